@@ -1,0 +1,57 @@
+#include "commands.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/formats.hpp"
+
+#include <fmt/format.h>
+
+#include <optional>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+void add_convert_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("convert", "Convert meshes (.obj .ply .gltf .glb -> .obj .ply) and animations "
+                                            "(.pc2, .gltf/.glb, blendshape folder [+ --weights] -> .pc2 or a folder of OBJ frames)");
+  auto in = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto weights = std::make_shared<std::string>();
+  auto mesh_path = std::make_shared<std::string>();
+  cmd->add_option("IN", *in, "input mesh or animation")->required();
+  cmd->add_option("OUT", *out, "output: .obj, .ply (.ascii.ply for ASCII), .pc2, or a folder for OBJ frames")->required();
+  cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
+  cmd->add_option("--mesh", *mesh_path, "rest mesh: the topology for OBJ frames and the rest pose of a .pc2 input");
+  cmd->callback([=] {
+    const fs::path src(*in), dst(*out);
+    const std::string ie = lower_extension(src), oe = lower_extension(dst);
+    const bool anim_in = fs::is_directory(src) || ie == ".pc2" || !weights->empty();
+    const bool anim_out = oe == ".pc2" || oe.empty();
+    if (!anim_in && !anim_out) {
+      write_mesh(dst, read_mesh(src));
+      fmt::print("wrote {}\n", dst.string());
+      return;
+    }
+    std::optional<Mesh> topology;
+    if (!mesh_path->empty()) topology = read_mesh(*mesh_path);
+    else if (ie == ".gltf" || ie == ".glb") topology = read_mesh(src);
+    if (!anim_out) {
+      // An animation source converted to a mesh file: write its rest mesh.
+      if (fs::is_directory(src)) {
+        throw Error(fmt::format("{}: a blendshape folder converts to .pc2 or a folder of OBJ frames, not {}", src.string(), oe));
+      }
+      throw Error(fmt::format("{}: cannot convert an animation to '{}' (expected .pc2 or a folder)", src.string(), oe));
+    }
+    const Animation anim = read_animation(src, *weights, topology ? &*topology : nullptr);
+    if (oe.empty() && !topology && fs::is_directory(src)) {
+      // The blendshape folder's own neutral mesh is the topology of its frames.
+      topology = read_mesh(find_neutral_mesh(src));
+    }
+    write_animation(dst, anim, topology ? &*topology : nullptr);
+    fmt::print("wrote {} ({} frames, {} vertices)\n", dst.string(), anim.num_frames(), anim.num_vertices());
+  });
+}
+
+}  // namespace hanimface::cli

@@ -1,0 +1,13 @@
+#pragma once
+// Each subcommand lives in its own cli/cmd_*.cpp and only wires library calls.
+
+#include <CLI/CLI.hpp>
+
+namespace hanimface::cli {
+
+void add_info_command(CLI::App& app);
+void add_convert_command(CLI::App& app);
+void add_render_command(CLI::App& app);
+void add_demo_command(CLI::App& app);
+
+}  // namespace hanimface::cli

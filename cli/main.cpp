@@ -1,0 +1,28 @@
+#include "commands.hpp"
+
+#include "hanimface/core/error.hpp"
+
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <exception>
+
+int main(int argc, char** argv) {
+  CLI::App app{"hanimface: region-based 3D facial expression modeling (Choi, Yoo, Lee, Brutzman, Web3D 2016)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "hanimface 0.1.0");
+  hanimface::cli::add_info_command(app);
+  hanimface::cli::add_convert_command(app);
+  hanimface::cli::add_render_command(app);
+  hanimface::cli::add_demo_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    // One line, non-zero exit: the library's messages already name the file and place.
+    fmt::print(stderr, "hanimface: error: {}\n", e.what());
+    return 1;
+  }
+  return 0;
+}

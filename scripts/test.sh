@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Install the dependencies, build everything and run every test: the Release build (tests and
+# benchmarks compiled), then the same tests under AddressSanitizer + UndefinedBehaviorSanitizer.
+# Usage: scripts/test.sh [--no-sanitize]
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+sanitize=1
+for arg in "$@"; do
+  case "$arg" in
+    --no-sanitize) sanitize=0 ;;
+    *) echo "usage: scripts/test.sh [--no-sanitize]" >&2; exit 2 ;;
+  esac
+done
+bash "$here/scripts/install-deps.sh"
+if [ ! -d "$here/../shared/data" ]; then
+  echo "test: ../shared/data not found: tests on real data will be skipped"
+fi
+
+echo "== Release build"
+bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release
+(cd "$here/build" && ctest --output-on-failure -j "$(nproc)")
+
+if [ "$sanitize" = 1 ]; then
+  echo "== ASan + UBSan build"
+  bash "$here/scripts/build.sh" "$here/build-sanitize" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHANIMFACE_SANITIZE=ON \
+    -DHANIMFACE_BUILD_BENCH=OFF
+  (cd "$here/build-sanitize" && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    ctest --output-on-failure -j "$(nproc)")
+fi

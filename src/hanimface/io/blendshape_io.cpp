@@ -1,0 +1,300 @@
+#include "hanimface/io/blendshape_io.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/obj.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <ostream>
+#include <set>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+}  // namespace
+
+fs::path find_neutral_mesh(const fs::path& folder) {
+  std::vector<fs::path> found;
+  for (const auto& e : fs::directory_iterator(folder))
+    if (e.is_regular_file() && lower_extension(e.path()) == ".obj" &&
+        lower(e.path().filename().string()).find("neutral") != std::string::npos)
+      found.push_back(e.path());
+  if (found.size() != 1)
+    throw Error(fmt::format("{}: expected exactly one neutral mesh named *neutral*.obj, found {}", folder.string(),
+                            found.size()));
+  return found[0];
+}
+
+namespace {
+
+std::vector<std::string> default_shapes(const fs::path& folder, const fs::path& neutral) {
+  const fs::path list = folder / "vertex_indices.json";
+  if (fs::exists(list)) {
+    try {
+      const auto j = nlohmann::json::parse(read_file_bytes(list));
+      if (j.contains("expressions")) return j.at("expressions").get<std::vector<std::string>>();
+    } catch (const nlohmann::json::exception& e) {
+      throw ParseError(list, "", fmt::format("cannot read the expression list: {}", e.what()));
+    }
+  }
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(folder))
+    if (e.is_regular_file() && lower_extension(e.path()) == ".obj" && e.path() != neutral)
+      names.push_back(e.path().stem().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+}  // namespace
+
+BlendshapeSet read_blendshape_folder(const fs::path& folder, const BlendshapeFolderOptions& options) {
+  if (!fs::is_directory(folder)) throw IoError(fmt::format("{}: not a folder of blendshape OBJ files", folder.string()));
+  const fs::path neutral = options.neutral.empty() ? find_neutral_mesh(folder) : options.neutral;
+  BlendshapeSet set;
+  set.names = options.shapes.empty() ? default_shapes(folder, neutral) : options.shapes;
+  set.neutral = read_obj(neutral);
+  const Eigen::Index nv = set.neutral.V.rows();
+  if (nv == 0) throw ParseError(neutral, "", "the neutral mesh has no vertices");
+  set.deltas.resize(static_cast<Eigen::Index>(set.names.size()), nv * 3);
+  const auto load = [&](size_t s) {
+    const fs::path file = folder / (set.names[s] + ".obj");
+    if (!fs::exists(file)) throw IoError(fmt::format("{}: shape '{}' is listed but its file is missing", file.string(), set.names[s]));
+    const ObjPositions shape = parse_obj_positions(read_file_bytes(file), file);
+    if (shape.V.rows() != nv)
+      throw ParseError(file, "", fmt::format("{} vertices, but the neutral mesh {} has {}", shape.V.rows(),
+                                             neutral.filename().string(), nv));
+    if (shape.num_faces != set.neutral.num_polygons())
+      throw ParseError(file, "", fmt::format("{} faces, but the neutral mesh {} has {}", shape.num_faces,
+                                             neutral.filename().string(), set.neutral.num_polygons()));
+    auto row = set.deltas.row(static_cast<Eigen::Index>(s));
+    for (Eigen::Index v = 0; v < nv; ++v)
+      for (int c = 0; c < 3; ++c) row[v * 3 + c] = static_cast<float>(shape.V(v, c) - set.neutral.V(v, c));
+  };
+  if (options.parallel)
+    tbb::parallel_for(size_t{0}, set.names.size(), load);
+  else
+    for (size_t s = 0; s < set.names.size(); ++s) load(s);
+  return set;
+}
+
+namespace {
+
+struct CsvRow {
+  std::vector<std::string_view> cells;
+  std::int64_t line;
+};
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r' || s.front() == '"')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r' || s.back() == '"')) s.remove_suffix(1);
+  return s;
+}
+
+std::vector<CsvRow> split_csv(std::string_view text) {
+  std::vector<CsvRow> rows;
+  std::int64_t line = 0;
+  size_t pos = 0;
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") pos = 3;  // UTF-8 byte order mark from spreadsheet exports
+  while (pos < text.size()) {
+    size_t eol = text.find('\n', pos);
+    if (eol == std::string_view::npos) eol = text.size();
+    ++line;
+    std::string_view l = text.substr(pos, eol - pos);
+    pos = eol + 1;
+    if (trim(l).empty() || trim(l).front() == '#') continue;
+    CsvRow row{{}, line};
+    size_t start = 0;
+    while (true) {
+      const size_t comma = l.find(',', start);
+      row.cells.push_back(trim(l.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
+      if (comma == std::string_view::npos) break;
+      start = comma + 1;
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+double parse_cell(std::string_view cell, const fs::path& name, std::int64_t line, size_t column, const std::string& header) {
+  double x = 0;
+  const char* b = cell.data();
+  const char* e = b + cell.size();
+  if (b < e && *b == '+') ++b;
+  auto [q, ec] = std::from_chars(b, e, x);
+  if (cell.empty() || ec != std::errc() || q != e)
+    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): expected a number, found '{}'", column + 1, header, cell));
+  if (!std::isfinite(x))
+    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): '{}' is not finite", column + 1, header, cell));
+  return x;
+}
+
+// Live Link Face timecode HH:MM:SS:FF or HH:MM:SS:FF.fff -> (seconds, frame field).
+std::pair<double, double> parse_timecode(std::string_view cell, const fs::path& name, std::int64_t line) {
+  double parts[4] = {0, 0, 0, 0};
+  int n = 0;
+  size_t start = 0;
+  while (n < 4) {
+    const size_t colon = cell.find(':', start);
+    const std::string_view piece = cell.substr(start, colon == std::string_view::npos ? std::string_view::npos : colon - start);
+    double x = 0;
+    auto [q, ec] = std::from_chars(piece.data(), piece.data() + piece.size(), x);
+    if (piece.empty() || ec != std::errc() || q != piece.data() + piece.size() || !std::isfinite(x) || x < 0) break;
+    parts[n++] = x;
+    if (colon == std::string_view::npos) break;
+    start = colon + 1;
+  }
+  if (n != 4)
+    throw ParseError(name, at_line(line), fmt::format("column 1 (Timecode): expected HH:MM:SS:FF, found '{}'", cell));
+  return {parts[0] * 3600.0 + parts[1] * 60.0 + parts[2], parts[3]};
+}
+
+// The ARKit face-tracking channels that are rotations, not blendshapes.
+bool is_arkit_rotation(const std::string& name) {
+  static const std::set<std::string> rotations = {"headyaw", "headpitch", "headroll", "lefteyeyaw", "lefteyepitch",
+                                                  "lefteyeroll", "righteyeyaw", "righteyepitch", "righteyeroll"};
+  return rotations.count(lower(name)) > 0;
+}
+
+}  // namespace
+
+WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, double fps) {
+  const auto rows = split_csv(text);
+  if (rows.empty()) throw ParseError(name, "", "empty weights CSV: expected a header 'frame|time,<shape>,...'");
+  const auto& header = rows[0].cells;
+  const std::string first = lower(std::string(header[0]));
+  const bool arkit = first == "timecode";
+  if (first != "frame" && first != "time" && !arkit)
+    throw ParseError(name, at_line(rows[0].line),
+                     fmt::format("first column must be 'frame', 'time' or 'Timecode', found '{}'", header[0]));
+  size_t first_shape = 1;
+  if (arkit && header.size() > 1 && lower(std::string(header[1])) == "blendshapecount") first_shape = 2;
+  WeightCurves curves;
+  curves.fps = fps;
+  std::vector<size_t> columns;
+  for (size_t c = first_shape; c < header.size(); ++c) {
+    const std::string n(header[c]);
+    if (n.empty()) throw ParseError(name, at_line(rows[0].line), fmt::format("column {} has an empty name", c + 1));
+    if (arkit && is_arkit_rotation(n)) continue;
+    if (std::find(curves.names.begin(), curves.names.end(), n) != curves.names.end())
+      throw ParseError(name, at_line(rows[0].line), fmt::format("column {} repeats the shape name '{}'", c + 1, n));
+    curves.names.push_back(n);
+    columns.push_back(c);
+  }
+  const Eigen::Index nf = static_cast<Eigen::Index>(rows.size() - 1);
+  curves.W.resize(nf, static_cast<Eigen::Index>(columns.size()));
+  curves.times.resize(static_cast<size_t>(nf));
+  std::vector<std::pair<double, double>> timecodes;
+  for (Eigen::Index k = 0; k < nf; ++k) {
+    const CsvRow& row = rows[static_cast<size_t>(k) + 1];
+    if (row.cells.size() != header.size())
+      throw ParseError(name, at_line(row.line),
+                       fmt::format("{} cells, but the header has {} columns", row.cells.size(), header.size()));
+    if (arkit)
+      timecodes.push_back(parse_timecode(row.cells[0], name, row.line));
+    else
+      curves.times[static_cast<size_t>(k)] =
+          parse_cell(row.cells[0], name, row.line, 0, std::string(header[0])) / (first == "frame" ? fps : 1.0);
+    for (size_t c = 0; c < columns.size(); ++c)
+      curves.W(k, static_cast<Eigen::Index>(c)) = static_cast<float>(
+          parse_cell(row.cells[columns[c]], name, row.line, columns[c], std::string(header[columns[c]])));
+  }
+  if (arkit && !timecodes.empty()) {
+    // The frame field counts at the capture rate; take the rate from the largest frame number seen.
+    double max_ff = 0;
+    for (auto& t : timecodes) max_ff = std::max(max_ff, std::floor(t.second));
+    const double rates[] = {24, 25, 30, 50, 60, 120};
+    double rate = 120;
+    for (double r : rates)
+      if (max_ff < r) {
+        rate = r;
+        break;
+      }
+    curves.fps = rate;
+    for (size_t k = 0; k < timecodes.size(); ++k)
+      curves.times[k] = timecodes[k].first + timecodes[k].second / rate - (timecodes[0].first + timecodes[0].second / rate);
+  }
+  for (size_t k = 1; k < curves.times.size(); ++k)
+    if (!(curves.times[k] > curves.times[k - 1]))
+      throw ParseError(name, at_line(rows[k + 1].line),
+                       fmt::format("time {} does not increase (previous row: {})", curves.times[k], curves.times[k - 1]));
+  if (first == "time" && curves.times.size() > 1)
+    curves.fps = static_cast<double>(curves.times.size() - 1) / (curves.times.back() - curves.times.front());
+  return curves;
+}
+
+WeightCurves read_weights_csv(const fs::path& path, double fps) { return parse_weights_csv(read_file_bytes(path), path, fps); }
+
+namespace {
+// eyeBlink_L, EyeBlinkLeft, eyeblinkleft -> "eyeblinkl"
+std::string canonical_shape_name(const std::string& name) {
+  std::string s;
+  for (char c : name)
+    if (c != '_' && c != ' ' && c != '-') s += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const auto ends = [&s](const std::string& suffix) {
+    return s.size() > suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+  };
+  if (ends("left")) s = s.substr(0, s.size() - 4) + "l";
+  else if (ends("right")) s = s.substr(0, s.size() - 5) + "r";
+  return s;
+}
+}  // namespace
+
+WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const fs::path& csv_name) {
+  WeightCurves out;
+  out.times = curves.times;
+  out.fps = curves.fps;
+  out.names = set.names;
+  out.W = MatrixXfR::Zero(curves.W.rows(), set.num_shapes());
+  std::vector<std::string> canon(set.names.size());
+  for (size_t s = 0; s < set.names.size(); ++s) canon[s] = canonical_shape_name(set.names[s]);
+  for (size_t c = 0; c < curves.names.size(); ++c) {
+    std::vector<int> targets;
+    if (int s = set.find(curves.names[c]); s >= 0) targets.push_back(s);
+    if (targets.empty()) {
+      const std::string key = canonical_shape_name(curves.names[c]);
+      for (size_t s = 0; s < canon.size(); ++s)
+        if (canon[s] == key) targets.push_back(static_cast<int>(s));
+      if (targets.empty())
+        for (size_t s = 0; s < canon.size(); ++s)
+          if (canon[s] == key + "l" || canon[s] == key + "r") targets.push_back(static_cast<int>(s));
+    }
+    if (targets.empty())
+      throw ParseError(csv_name, at_line(1),
+                       fmt::format("column '{}' names no shape of the blendshape set ({} shapes, e.g. '{}')",
+                                   curves.names[c], set.num_shapes(), set.names.empty() ? "" : set.names[0]));
+    for (int s : targets) out.W.col(s) += curves.W.col(static_cast<Eigen::Index>(c));
+  }
+  return out;
+}
+
+void write_weights_csv(const fs::path& path, const WeightCurves& curves) {
+  fmt::memory_buffer out;
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "frame");
+  for (const auto& n : curves.names) fmt::format_to(it, ",{}", n);
+  fmt::format_to(it, "\n");
+  for (Eigen::Index k = 0; k < curves.W.rows(); ++k) {
+    const double t = static_cast<size_t>(k) < curves.times.size() ? curves.times[static_cast<size_t>(k)] : k / curves.fps;
+    fmt::format_to(it, "{}", t * curves.fps);
+    for (Eigen::Index s = 0; s < curves.W.cols(); ++s) fmt::format_to(it, ",{}", curves.W(k, s));
+    fmt::format_to(it, "\n");
+  }
+  write_file_atomic(path, [&](std::ostream& o) { o.write(out.data(), static_cast<std::streamsize>(out.size())); });
+}
+
+}  // namespace hanimface

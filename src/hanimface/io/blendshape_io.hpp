@@ -1,0 +1,50 @@
+#pragma once
+/// \file Blendshape sets on disk (a neutral OBJ and a folder of same-topology expression OBJs, the
+/// ICT-FaceKit layout) and weight-curve CSV files that drive them.
+
+#include "hanimface/mesh/blendshapes.hpp"
+
+#include <filesystem>
+#include <string_view>
+
+namespace hanimface {
+
+struct BlendshapeFolderOptions {
+  /// The neutral mesh; empty: the folder's only `*neutral*.obj`.
+  std::filesystem::path neutral;
+  /// Shape names to load; empty: the `expressions` list of a `vertex_indices.json` in the folder
+  /// (ICT-FaceKit), else every other .obj in the folder, sorted by name.
+  std::vector<std::string> shapes;
+  /// Parse the files on all cores.
+  bool parallel = true;
+};
+
+/// The folder's only `*neutral*.obj`; Error when there is none or more than one.
+std::filesystem::path find_neutral_mesh(const std::filesystem::path& folder);
+
+/// Read a blendshape folder: the neutral mesh in full, each shape's positions, each shape's delta
+/// = shape - neutral. Error naming the file on a missing neutral, a vertex or face count that
+/// differs from the neutral's, or any OBJ parse error.
+BlendshapeSet read_blendshape_folder(const std::filesystem::path& folder, const BlendshapeFolderOptions& options = {});
+
+/// Read a weights CSV. Layouts:
+/// - first column `frame` (frame numbers, times = frame / fps) or `time` (seconds), then one
+///   column per shape name;
+/// - the ARKit / Live Link Face layout: `Timecode` (HH:MM:SS:FF[.sss]), `BlendShapeCount`, then
+///   the ARKit shape columns (`EyeBlinkLeft`, ...); head and eye rotation columns are skipped.
+/// ParseError "file:line N: ..." on a bad header, a row with the wrong number of cells, a cell that
+/// is not a finite number, or non-increasing times.
+WeightCurves read_weights_csv(const std::filesystem::path& path, double fps = 30.0);
+WeightCurves parse_weights_csv(std::string_view text, const std::filesystem::path& name, double fps = 30.0);
+
+/// Match curve names to the shapes of `set`: exact names first, then ARKit spellings
+/// (`EyeBlinkLeft` ↔ `eyeBlink_L`, case-insensitive), and a curve for an unsided ARKit shape
+/// (`BrowInnerUp`, `CheekPuff`) drives both `_L` and `_R` shapes when the set splits it.
+/// ParseError naming the CSV and the unknown column otherwise.
+WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set,
+                                     const std::filesystem::path& csv_name);
+
+/// Write weights as a `frame,...` CSV, atomically.
+void write_weights_csv(const std::filesystem::path& path, const WeightCurves& curves);
+
+}  // namespace hanimface

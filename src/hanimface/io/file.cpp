@@ -1,0 +1,61 @@
+#include "hanimface/io/file.hpp"
+
+#include "hanimface/core/error.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <unistd.h>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+std::string read_file_bytes(const fs::path& path) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw IoError(fmt::format("{}: is a folder, expected a file", path.string()));
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(fmt::format("{}: cannot open for reading ({})", path.string(), std::strerror(errno)));
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg();
+  if (size < 0) throw IoError(fmt::format("{}: cannot determine the file size", path.string()));
+  in.seekg(0, std::ios::beg);
+  std::string bytes(static_cast<size_t>(size), '\0');
+  if (size > 0 && !in.read(bytes.data(), size))
+    throw IoError(fmt::format("{}: read failed after {} of {} bytes", path.string(), in.gcount(), size));
+  return bytes;
+}
+
+void write_file_atomic(const fs::path& path, const std::function<void(std::ostream&)>& fill) {
+  static std::atomic<unsigned> counter{0};
+  const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  std::error_code ec;
+  fs::create_directories(parent, ec);
+  if (fs::is_directory(path, ec)) throw IoError(fmt::format("{}: is a folder, cannot write a file there", path.string()));
+  const fs::path tmp = parent / fmt::format(".{}.tmp{}.{}", path.filename().string(), ::getpid(), counter++);
+  try {
+    {
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      if (!out) throw IoError(fmt::format("{}: cannot open for writing ({})", path.string(), std::strerror(errno)));
+      fill(out);
+      out.flush();
+      if (!out) throw IoError(fmt::format("{}: write failed ({})", path.string(), std::strerror(errno)));
+    }
+    fs::rename(tmp, path);
+  } catch (...) {
+    fs::remove(tmp, ec);
+    throw;
+  }
+}
+
+std::string lower_extension(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
+}  // namespace hanimface

@@ -1,0 +1,93 @@
+#include "hanimface/io/formats.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/gltf/gltf_read.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/obj.hpp"
+#include "hanimface/io/pc2.hpp"
+#include "hanimface/io/ply.hpp"
+
+#include <fmt/format.h>
+
+#include <ostream>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+Mesh read_mesh(const fs::path& path) {
+  if (!fs::exists(path)) throw IoError(fmt::format("{}: no such file", path.string()));
+  const std::string ext = lower_extension(path);
+  if (ext == ".obj") return read_obj(path);
+  if (ext == ".ply") return read_ply(path);
+  if (ext == ".gltf" || ext == ".glb") return read_gltf(path).shapes.neutral;
+  throw Error(fmt::format("{}: unknown mesh type '{}' (expected .obj, .ply, .gltf or .glb)", path.string(), ext));
+}
+
+void write_mesh(const fs::path& path, const Mesh& mesh) {
+  const std::string ext = lower_extension(path);
+  if (ext == ".obj") return write_obj(path, mesh);
+  if (ext == ".ply") {
+    const bool ascii = path.stem().extension() == ".ascii";
+    return write_ply(path, mesh, ascii ? PlyFormat::Ascii : PlyFormat::BinaryLittleEndian);
+  }
+  throw Error(fmt::format("{}: cannot write mesh type '{}' (expected .obj or .ply)", path.string(), ext));
+}
+
+Animation read_animation(const fs::path& anim, const fs::path& weights_csv, const Mesh* rest) {
+  if (!fs::exists(anim)) throw IoError(fmt::format("{}: no such file or folder", anim.string()));
+  const std::string ext = lower_extension(anim);
+  Animation out;
+  if (fs::is_directory(anim)) {
+    const BlendshapeSet set = read_blendshape_folder(anim);
+    if (weights_csv.empty()) {
+      out = shapes_as_frames(set);
+    } else {
+      out = evaluate_blendshapes(set, match_weights_to_shapes(read_weights_csv(weights_csv), set, weights_csv));
+    }
+  } else if (ext == ".pc2") {
+    if (!weights_csv.empty()) throw Error(fmt::format("{}: a point cache takes no weights CSV", anim.string()));
+    return read_pc2(anim, rest ? &rest->V : nullptr);
+  } else if (ext == ".gltf" || ext == ".glb") {
+    const GltfScene scene = read_gltf(anim);
+    if (weights_csv.empty()) {
+      out = gltf_animation(scene);
+    } else {
+      out = evaluate_blendshapes(scene.shapes,
+                                 match_weights_to_shapes(read_weights_csv(weights_csv), scene.shapes, weights_csv));
+    }
+  } else if (ext == ".csv") {
+    throw Error(fmt::format("{}: a weights CSV needs its blendshapes: pass the shape folder as the animation and "
+                            "this file as the weights",
+                            anim.string()));
+  } else {
+    throw Error(fmt::format("{}: unknown animation type '{}' (expected .pc2, .gltf, .glb or a blendshape folder)",
+                            anim.string(), ext));
+  }
+  if (rest) {
+    if (rest->num_vertices() != out.num_vertices())
+      throw Error(fmt::format("{}: the animation has {} vertices but the mesh has {}", anim.string(),
+                              out.num_vertices(), rest->num_vertices()));
+    out.rest = rest->V;
+  }
+  return out;
+}
+
+void write_animation(const fs::path& path, const Animation& anim, const Mesh* topology) {
+  const std::string ext = lower_extension(path);
+  if (ext == ".pc2") return write_pc2(path, anim);
+  if (!ext.empty()) throw Error(fmt::format("{}: cannot write animation type '{}' (expected .pc2 or a folder)", path.string(), ext));
+  if (!topology) throw Error(fmt::format("{}: writing OBJ frames needs the mesh's polygons", path.string()));
+  if (topology->num_vertices() != anim.num_vertices())
+    throw Error(fmt::format("{}: the mesh has {} vertices, the animation {}", path.string(), topology->num_vertices(),
+                            anim.num_vertices()));
+  fs::create_directories(path);
+  for (int k = 0; k < anim.num_frames(); ++k) {
+    const std::string text = obj_text(*topology, anim.frame(k).cast<double>());
+    write_file_atomic(path / fmt::format("frame_{:04d}.obj", k),
+                      [&](std::ostream& o) { o.write(text.data(), static_cast<std::streamsize>(text.size())); });
+  }
+}
+
+}  // namespace hanimface

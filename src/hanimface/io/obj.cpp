@@ -1,0 +1,334 @@
+#include "hanimface/io/obj.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/file.hpp"
+
+#include <fmt/format.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <ostream>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// A cursor over one line; every parse failure is reported with the line it came from.
+struct LineParser {
+  const char* p;
+  const char* end;
+  const fs::path& file;
+  std::int64_t line;
+
+  [[noreturn]] void fail(const std::string& what) const { throw ParseError(file, at_line(line), what); }
+
+  void skip_space() {
+    while (p < end && (*p == ' ' || *p == '\t' || *p == '\r')) ++p;
+  }
+  bool at_end() {
+    skip_space();
+    return p >= end;
+  }
+  std::string_view word() {
+    skip_space();
+    const char* b = p;
+    while (p < end && *p != ' ' && *p != '\t' && *p != '\r') ++p;
+    return {b, static_cast<size_t>(p - b)};
+  }
+  std::string rest() {
+    skip_space();
+    const char* e = end;
+    while (e > p && (e[-1] == ' ' || e[-1] == '\t' || e[-1] == '\r')) --e;
+    return std::string(p, e);
+  }
+  double number(const char* what) {
+    skip_space();
+    if (p >= end) fail(fmt::format("expected {}, found the end of the line", what));
+    double x = 0.0;
+    const char* b = p;
+    if (*b == '+') ++b;  // from_chars does not take a leading plus, OBJ writers sometimes emit one
+    auto [q, ec] = std::from_chars(b, end, x);
+    if (ec != std::errc() || (q < end && *q != ' ' && *q != '\t' && *q != '\r'))
+      fail(fmt::format("expected {}, found '{}'", what, std::string(p, std::min<const char*>(end, p + 24))));
+    if (!std::isfinite(x)) fail(fmt::format("{} is not finite ('{}')", what, std::string(p, q)));
+    p = q;
+    return x;
+  }
+  bool has_number() {
+    skip_space();
+    return p < end;
+  }
+};
+
+// One face corner "i", "i/j", "i//k" or "i/j/k" with OBJ's 1-based or negative indices, resolved
+// to 0-based (-1 when absent). Range checks against the final counts happen after the file.
+struct Corner {
+  int v, t, n;
+};
+
+long parse_index(LineParser& lp, const char*& p, const char* token_end, const char* what) {
+  long value = 0;
+  auto [q, ec] = std::from_chars(p, token_end, value);
+  if (ec != std::errc() || q == p)
+    lp.fail(fmt::format("expected a {} index in face corner '{}'", what, std::string(lp.p, token_end)));
+  if (value == 0) lp.fail(fmt::format("{} index 0 in face corner '{}' (OBJ indices start at 1)", what,
+                                      std::string(lp.p, token_end)));
+  p = q;
+  return value;
+}
+
+int resolve(LineParser& lp, long idx, long count, const char* what) {
+  const long r = idx > 0 ? idx - 1 : count + idx;
+  if (r < 0)
+    lp.fail(fmt::format("relative {} index {} reaches before the first {} ({} defined so far)", what, idx, what, count));
+  if (r > 2147483646L) lp.fail(fmt::format("{} index {} is too large", what, idx));
+  return static_cast<int>(r);
+}
+
+Corner parse_corner(LineParser& lp, long nv, long nt, long nn) {
+  const char* token_end = lp.p;
+  while (token_end < lp.end && *token_end != ' ' && *token_end != '\t' && *token_end != '\r') ++token_end;
+  const char* p = lp.p;
+  Corner c{-1, -1, -1};
+  c.v = resolve(lp, parse_index(lp, p, token_end, "vertex"), nv, "vertex");
+  if (p < token_end && *p == '/') {
+    ++p;
+    if (p < token_end && *p != '/') c.t = resolve(lp, parse_index(lp, p, token_end, "texture"), nt, "texture");
+    if (p < token_end && *p == '/') {
+      ++p;
+      c.n = resolve(lp, parse_index(lp, p, token_end, "normal"), nn, "normal");
+    }
+  }
+  if (p != token_end) lp.fail(fmt::format("malformed face corner '{}'", std::string(lp.p, token_end)));
+  lp.p = token_end;
+  return c;
+}
+
+}  // namespace
+
+Mesh parse_obj(std::string_view text, const fs::path& name) {
+  Mesh mesh;
+  std::vector<double> pos, uv, nrm;
+  std::vector<std::uint8_t> colour;
+  bool any_colour = false, any_uv = false, any_normal = false;
+  pos.reserve(text.size() / 24);
+  std::vector<std::int64_t> poly_line;  // for range errors found after the whole file is read
+  PolygonPart current;
+  int current_part = -1;
+  std::vector<int> corners_v, corners_t, corners_n;
+
+  const char* p = text.data();
+  const char* const end = p + text.size();
+  std::int64_t line = 0;
+  while (p < end) {
+    const char* eol = static_cast<const char*>(std::memchr(p, '\n', static_cast<size_t>(end - p)));
+    if (!eol) eol = end;
+    ++line;
+    LineParser lp{p, eol, name, line};
+    p = eol + 1;
+    lp.skip_space();
+    if (lp.p >= lp.end || *lp.p == '#') continue;
+    const std::string_view kw = lp.word();
+    if (kw == "v") {
+      for (int c = 0; c < 3; ++c) pos.push_back(lp.number(c == 0 ? "x" : c == 1 ? "y" : "z"));
+      std::uint8_t rgb[3] = {255, 255, 255};
+      bool has_rgb = false;
+      if (lp.has_number()) {
+        const double w_or_r = lp.number("w or red");
+        if (lp.has_number()) {
+          const double g = lp.number("green"), b = lp.number("blue");
+          const double in[3] = {w_or_r, g, b};
+          for (int c = 0; c < 3; ++c) {
+            if (in[c] < 0.0 || in[c] > 1.0) lp.fail(fmt::format("vertex colour {} is outside 0..1", in[c]));
+            rgb[c] = static_cast<std::uint8_t>(std::lround(in[c] * 255.0));
+          }
+          has_rgb = true;
+        }
+      }
+      if (has_rgb && !any_colour) {
+        any_colour = true;
+        colour.assign(pos.size() / 3 * 3 - 3, 255);
+      }
+      if (any_colour) colour.insert(colour.end(), rgb, rgb + 3);
+      if (!lp.at_end()) lp.fail("expected 3 coordinates (optionally w, or r g b) after 'v'");
+    } else if (kw == "vt") {
+      uv.push_back(lp.number("u"));
+      uv.push_back(lp.has_number() ? lp.number("v") : 0.0);
+      if (lp.has_number()) lp.number("w");
+      if (!lp.at_end()) lp.fail("expected 'vt u [v [w]]'");
+    } else if (kw == "vn") {
+      for (int c = 0; c < 3; ++c) nrm.push_back(lp.number(c == 0 ? "normal x" : c == 1 ? "normal y" : "normal z"));
+      if (!lp.at_end()) lp.fail("expected 'vn x y z'");
+    } else if (kw == "f") {
+      corners_v.clear();
+      corners_t.clear();
+      corners_n.clear();
+      const long nv = static_cast<long>(pos.size() / 3), nt = static_cast<long>(uv.size() / 2),
+                 nn = static_cast<long>(nrm.size() / 3);
+      while (!lp.at_end()) {
+        const Corner c = parse_corner(lp, nv, nt, nn);
+        corners_v.push_back(c.v);
+        corners_t.push_back(c.t);
+        corners_n.push_back(c.n);
+      }
+      if (corners_v.size() < 3) lp.fail(fmt::format("a face needs at least 3 corners, found {}", corners_v.size()));
+      bool has_t = false, has_n = false;
+      for (size_t k = 0; k < corners_v.size(); ++k) {
+        has_t |= corners_t[k] >= 0;
+        has_n |= corners_n[k] >= 0;
+      }
+      // UV and normal columns are filled lazily so files without them stay small.
+      if (has_t && !any_uv) {
+        any_uv = true;
+        mesh.poly_uv.assign(mesh.poly_vertices.size(), -1);
+      }
+      if (has_n && !any_normal) {
+        any_normal = true;
+        mesh.poly_normal.assign(mesh.poly_vertices.size(), -1);
+      }
+      mesh.poly_vertices.insert(mesh.poly_vertices.end(), corners_v.begin(), corners_v.end());
+      if (any_uv) mesh.poly_uv.insert(mesh.poly_uv.end(), corners_t.begin(), corners_t.end());
+      if (any_normal) mesh.poly_normal.insert(mesh.poly_normal.end(), corners_n.begin(), corners_n.end());
+      mesh.poly_offsets.push_back(static_cast<int>(mesh.poly_vertices.size()));
+      poly_line.push_back(line);
+      if (current_part < 0 || !(mesh.parts[static_cast<size_t>(current_part)] == current)) {
+        current_part = -1;
+        for (size_t i = 0; i < mesh.parts.size(); ++i)
+          if (mesh.parts[i] == current) current_part = static_cast<int>(i);
+        if (current_part < 0) {
+          current_part = static_cast<int>(mesh.parts.size());
+          mesh.parts.push_back(current);
+        }
+      }
+      mesh.poly_part.push_back(current_part);
+    } else if (kw == "o") {
+      current.object = lp.rest();
+    } else if (kw == "g") {
+      current.group = lp.rest();
+    } else if (kw == "usemtl") {
+      current.material = lp.rest();
+    } else if (kw == "mtllib") {
+      mesh.material_libraries.push_back(lp.rest());
+    }
+    // Everything else (s, l, p, vp, curves, surfaces) carries nothing this toolkit uses.
+  }
+
+  const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
+  const auto check = [&](const std::vector<int>& idx, Eigen::Index count, const char* what) {
+    for (int poly = 0; poly < mesh.num_polygons(); ++poly)
+      for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k)
+        if (idx[static_cast<size_t>(k)] >= count)
+          throw ParseError(name, at_line(poly_line[static_cast<size_t>(poly)]),
+                           fmt::format("{} index {} is out of range (the file has {} {}s)", what,
+                                       idx[static_cast<size_t>(k)] + 1, count, what));
+  };
+  check(mesh.poly_vertices, nv, "vertex");
+  if (any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(uv.size() / 2), "texture");
+  if (any_normal) check(mesh.poly_normal, static_cast<Eigen::Index>(nrm.size() / 3), "normal");
+
+  mesh.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(pos.data(), nv, 3);
+  mesh.UV = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>>(uv.data(),
+                                                                                  static_cast<Eigen::Index>(uv.size() / 2), 2);
+  mesh.N = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(nrm.data(),
+                                                                                 static_cast<Eigen::Index>(nrm.size() / 3), 3);
+  if (any_colour) {
+    mesh.C.resize(nv, 4);
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      for (int c = 0; c < 3; ++c) mesh.C(v, c) = colour[static_cast<size_t>(v * 3 + c)];
+      mesh.C(v, 3) = 255;
+    }
+  }
+  // A file with no o/g/usemtl at all has one anonymous part: store none.
+  if (mesh.parts.size() == 1 && mesh.parts[0] == PolygonPart{}) {
+    mesh.parts.clear();
+    mesh.poly_part.clear();
+  }
+  triangulate(mesh);
+  return mesh;
+}
+
+Mesh read_obj(const fs::path& path) { return parse_obj(read_file_bytes(path), path); }
+
+ObjPositions parse_obj_positions(std::string_view text, const fs::path& name) {
+  std::vector<double> pos;
+  pos.reserve(text.size() / 40);
+  int faces = 0;
+  const char* p = text.data();
+  const char* const end = p + text.size();
+  std::int64_t line = 0;
+  while (p < end) {
+    const char* eol = static_cast<const char*>(std::memchr(p, '\n', static_cast<size_t>(end - p)));
+    if (!eol) eol = end;
+    ++line;
+    const char* b = p;
+    p = eol + 1;
+    while (b < eol && (*b == ' ' || *b == '\t')) ++b;
+    if (eol - b >= 2 && b[1] != 'n' && b[1] != 't' && b[0] == 'v' && (b[1] == ' ' || b[1] == '\t')) {
+      LineParser lp{b + 1, eol, name, line};
+      for (int c = 0; c < 3; ++c) pos.push_back(lp.number(c == 0 ? "x" : c == 1 ? "y" : "z"));
+      while (lp.has_number()) lp.number("w or colour");
+    } else if (eol - b >= 2 && b[0] == 'f' && (b[1] == ' ' || b[1] == '\t')) {
+      ++faces;
+    }
+  }
+  ObjPositions out;
+  out.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
+      pos.data(), static_cast<Eigen::Index>(pos.size() / 3), 3);
+  out.num_faces = faces;
+  return out;
+}
+
+std::string obj_text(const Mesh& mesh, const Eigen::MatrixXd& V) {
+  fmt::memory_buffer out;
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "# written by hanimface\n");
+  for (const auto& lib : mesh.material_libraries) fmt::format_to(it, "mtllib {}\n", lib);
+  const bool colour = mesh.C.rows() == V.rows() && V.rows() > 0;
+  for (Eigen::Index v = 0; v < V.rows(); ++v) {
+    // {} gives the shortest decimal that reads back to the same double: exact round trips.
+    if (colour)
+      fmt::format_to(it, "v {} {} {} {} {} {}\n", V(v, 0), V(v, 1), V(v, 2), mesh.C(v, 0) / 255.0,
+                     mesh.C(v, 1) / 255.0, mesh.C(v, 2) / 255.0);
+    else
+      fmt::format_to(it, "v {} {} {}\n", V(v, 0), V(v, 1), V(v, 2));
+  }
+  for (Eigen::Index t = 0; t < mesh.UV.rows(); ++t) fmt::format_to(it, "vt {} {}\n", mesh.UV(t, 0), mesh.UV(t, 1));
+  for (Eigen::Index n = 0; n < mesh.N.rows(); ++n)
+    fmt::format_to(it, "vn {} {} {}\n", mesh.N(n, 0), mesh.N(n, 1), mesh.N(n, 2));
+  const bool uv = mesh.poly_uv.size() == mesh.poly_vertices.size();
+  const bool nrm = mesh.poly_normal.size() == mesh.poly_vertices.size();
+  PolygonPart current;
+  for (int poly = 0; poly < mesh.num_polygons(); ++poly) {
+    if (!mesh.poly_part.empty()) {
+      const PolygonPart& part = mesh.parts[static_cast<size_t>(mesh.poly_part[static_cast<size_t>(poly)])];
+      if (part.object != current.object) fmt::format_to(it, "o {}\n", part.object);
+      if (part.group != current.group) fmt::format_to(it, "g {}\n", part.group);
+      if (part.material != current.material) fmt::format_to(it, "usemtl {}\n", part.material);
+      current = part;
+    }
+    fmt::format_to(it, "f");
+    for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k) {
+      const size_t ks = static_cast<size_t>(k);
+      const int t = uv ? mesh.poly_uv[ks] : -1, n = nrm ? mesh.poly_normal[ks] : -1;
+      fmt::format_to(it, " {}", mesh.poly_vertices[ks] + 1);
+      if (t >= 0 && n >= 0)
+        fmt::format_to(it, "/{}/{}", t + 1, n + 1);
+      else if (t >= 0)
+        fmt::format_to(it, "/{}", t + 1);
+      else if (n >= 0)
+        fmt::format_to(it, "//{}", n + 1);
+    }
+    fmt::format_to(it, "\n");
+  }
+  return fmt::to_string(out);
+}
+
+void write_obj(const fs::path& path, const Mesh& mesh) {
+  const std::string text = obj_text(mesh, mesh.V);
+  write_file_atomic(path, [&](std::ostream& out) { out.write(text.data(), static_cast<std::streamsize>(text.size())); });
+}
+
+}  // namespace hanimface

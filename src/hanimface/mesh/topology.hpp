@@ -1,0 +1,41 @@
+#pragma once
+/// \file Connectivity of a triangulated mesh: vertex adjacency, components, boundary loops.
+
+#include "hanimface/mesh/mesh.hpp"
+
+#include <vector>
+
+namespace hanimface {
+
+/// Vertex adjacency in compressed rows: the neighbours of v are
+/// `neighbors[offsets[v] .. offsets[v+1])`, sorted, without duplicates.
+struct Adjacency {
+  std::vector<int> offsets;
+  std::vector<int> neighbors;
+  int degree(int v) const { return offsets[v + 1] - offsets[v]; }
+  std::span<const int> of(int v) const {
+    return {neighbors.data() + offsets[v], static_cast<size_t>(offsets[v + 1] - offsets[v])};
+  }
+};
+
+/// Adjacency from the polygon edges (not the triangulation diagonals), so a quad corner is not a
+/// neighbour of the opposite corner. `num_vertices` vertices; isolated vertices get no neighbours.
+Adjacency vertex_adjacency(const Mesh& mesh);
+
+/// Adjacency from the edges of triangles F (#F by 3) over `num_vertices` vertices.
+Adjacency vertex_adjacency(const Eigen::MatrixXi& F, int num_vertices);
+
+/// Connected components: `label[v]` in 0..count-1, numbered by smallest vertex index;
+/// `sizes[c]` vertices in component c. Isolated vertices are components of their own.
+struct Components {
+  Eigen::VectorXi label;
+  std::vector<int> sizes;
+  int count() const { return static_cast<int>(sizes.size()); }
+};
+Components connected_components(const Adjacency& adjacency);
+
+/// Boundary loops of the triangulation: each loop is the ordered vertex cycle along edges used by
+/// exactly one triangle. Non-manifold boundary vertices are walked deterministically.
+std::vector<std::vector<int>> boundary_loops(const Eigen::MatrixXi& F, int num_vertices);
+
+}  // namespace hanimface

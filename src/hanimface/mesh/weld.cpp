@@ -1,0 +1,149 @@
+#include "hanimface/mesh/weld.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/mesh/topology.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+
+namespace hanimface {
+
+namespace {
+
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(int n) : parent(static_cast<size_t>(n)) { std::iota(parent.begin(), parent.end(), 0); }
+  int find(int x) {
+    while (parent[static_cast<size_t>(x)] != x) x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
+    return x;
+  }
+};
+
+}  // namespace
+
+WeldResult weld(const Mesh& mesh, const WeldOptions& options) {
+  const int n = mesh.num_vertices();
+  if (options.groups.size() != 0 && options.groups.size() != n)
+    throw Error(fmt::format("weld: {} group labels for {} vertices", options.groups.size(), n));
+  WeldResult result;
+  result.tolerance = options.relative_tolerance * bounding_box(mesh.V).diagonal();
+  const double tol = result.tolerance;
+
+  std::vector<char> candidate(static_cast<size_t>(n), 1);
+  if (options.borders_only) {
+    std::fill(candidate.begin(), candidate.end(), 0);
+    for (const auto& loop : boundary_loops(mesh.F, n))
+      for (int v : loop) candidate[static_cast<size_t>(v)] = 1;
+  }
+
+  // Spatial hash with cells of the tolerance: a vertex's partners lie in the 27 cells around it.
+  UnionFind uf(n);
+  std::vector<std::vector<int>> cluster_groups(static_cast<size_t>(n));
+  const bool grouped = options.groups.size() == n;
+  if (grouped)
+    for (int v = 0; v < n; ++v) cluster_groups[static_cast<size_t>(v)] = {options.groups[v]};
+  if (tol > 0.0) {
+    const auto cell_of = [tol](double x) { return static_cast<std::int64_t>(std::floor(x / tol)); };
+    const auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+      return static_cast<std::uint64_t>(x * 73856093) ^ static_cast<std::uint64_t>(y * 19349663) ^
+             static_cast<std::uint64_t>(z * 83492791);
+    };
+    std::unordered_map<std::uint64_t, std::vector<int>> grid;
+    for (int v = 0; v < n; ++v) {
+      if (!candidate[static_cast<size_t>(v)]) continue;
+      const std::int64_t cx = cell_of(mesh.V(v, 0)), cy = cell_of(mesh.V(v, 1)), cz = cell_of(mesh.V(v, 2));
+      for (std::int64_t dx = -1; dx <= 1; ++dx)
+        for (std::int64_t dy = -1; dy <= 1; ++dy)
+          for (std::int64_t dz = -1; dz <= 1; ++dz) {
+            auto it = grid.find(key(cx + dx, cy + dy, cz + dz));
+            if (it == grid.end()) continue;
+            for (int w : it->second) {
+              if ((mesh.V.row(v) - mesh.V.row(w)).norm() > tol) continue;
+              int a = uf.find(v), b = uf.find(w);
+              if (a == b) continue;
+              if (grouped) {
+                auto& ga = cluster_groups[static_cast<size_t>(a)];
+                auto& gb = cluster_groups[static_cast<size_t>(b)];
+                bool clash = false;
+                for (int g : ga) clash |= std::find(gb.begin(), gb.end(), g) != gb.end();
+                if (clash) continue;
+              }
+              if (a > b) std::swap(a, b);  // the root is the smallest index: deterministic numbering
+              uf.parent[static_cast<size_t>(b)] = a;
+              if (grouped) {
+                auto& ga = cluster_groups[static_cast<size_t>(a)];
+                auto& gb = cluster_groups[static_cast<size_t>(b)];
+                ga.insert(ga.end(), gb.begin(), gb.end());
+                gb.clear();
+              }
+            }
+          }
+      grid[key(cx, cy, cz)].push_back(v);
+    }
+  }
+
+  result.old_to_new.resize(n);
+  std::vector<int> root_to_new(static_cast<size_t>(n), -1);
+  int count = 0;
+  for (int v = 0; v < n; ++v) {
+    const int r = uf.find(v);
+    if (root_to_new[static_cast<size_t>(r)] < 0) root_to_new[static_cast<size_t>(r)] = count++;
+    result.old_to_new[v] = root_to_new[static_cast<size_t>(r)];
+  }
+  result.new_to_old_offsets.assign(static_cast<size_t>(count) + 1, 0);
+  for (int v = 0; v < n; ++v) ++result.new_to_old_offsets[static_cast<size_t>(result.old_to_new[v]) + 1];
+  for (int i = 0; i < count; ++i) result.new_to_old_offsets[static_cast<size_t>(i) + 1] += result.new_to_old_offsets[static_cast<size_t>(i)];
+  result.new_to_old.resize(static_cast<size_t>(n));
+  {
+    std::vector<int> fill(result.new_to_old_offsets.begin(), result.new_to_old_offsets.end() - 1);
+    for (int v = 0; v < n; ++v) result.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(result.old_to_new[v])]++)] = v;
+  }
+
+  Mesh& out = result.mesh;
+  out.V.resize(count, 3);
+  for (int i = 0; i < count; ++i) out.V.row(i) = mesh.V.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
+  if (mesh.C.rows() == n) {
+    out.C.resize(count, 4);
+    for (int i = 0; i < count; ++i) out.C.row(i) = mesh.C.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
+  }
+  out.UV = mesh.UV;
+  out.N = mesh.N;
+  out.parts = mesh.parts;
+  out.material_libraries = mesh.material_libraries;
+  const bool uv = mesh.poly_uv.size() == mesh.poly_vertices.size();
+  const bool nrm = mesh.poly_normal.size() == mesh.poly_vertices.size();
+  std::vector<int> pv, pt, pn;
+  for (int p = 0; p < mesh.num_polygons(); ++p) {
+    pv.clear();
+    pt.clear();
+    pn.clear();
+    for (int k = mesh.poly_offsets[p]; k < mesh.poly_offsets[p + 1]; ++k) {
+      const int v = result.old_to_new[mesh.poly_vertices[static_cast<size_t>(k)]];
+      if (!pv.empty() && pv.back() == v) continue;  // an edge collapsed by the weld
+      pv.push_back(v);
+      if (uv) pt.push_back(mesh.poly_uv[static_cast<size_t>(k)]);
+      if (nrm) pn.push_back(mesh.poly_normal[static_cast<size_t>(k)]);
+    }
+    while (pv.size() > 1 && pv.back() == pv.front()) {
+      pv.pop_back();
+      if (uv) pt.pop_back();
+      if (nrm) pn.pop_back();
+    }
+    std::vector<int> distinct = pv;
+    std::sort(distinct.begin(), distinct.end());
+    if (std::unique(distinct.begin(), distinct.end()) - distinct.begin() < 3) {
+      ++result.dropped_polygons;
+      continue;
+    }
+    out.add_polygon(pv, pt, pn);
+    if (!mesh.poly_part.empty()) out.poly_part.push_back(mesh.poly_part[static_cast<size_t>(p)]);
+  }
+  triangulate(out);
+  return result;
+}
+
+}  // namespace hanimface

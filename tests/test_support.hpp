@@ -1,0 +1,62 @@
+#pragma once
+// Shared helpers for the tests: real data location, temporary folders, and error expectations.
+
+#include "hanimface/core/error.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+#include <unistd.h>
+
+namespace hanimface::test {
+
+/// ../shared/data beside the repository (HANIMFACE_SHARED_DATA overrides), or empty when absent.
+inline std::filesystem::path shared_data() {
+  if (const char* env = std::getenv("HANIMFACE_SHARED_DATA")) return env;
+  const std::filesystem::path p = std::filesystem::path(HANIMFACE_SOURCE_DIR) / ".." / "shared" / "data";
+  return std::filesystem::exists(p) ? p : std::filesystem::path();
+}
+
+/// A fresh folder under the system temporary folder, removed at the end of the test.
+class TempDir {
+ public:
+  TempDir() {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    path_ = std::filesystem::temp_directory_path() /
+            ("hanimface_test_" + std::string(info ? info->test_suite_name() : "x") + "_" +
+             std::string(info ? info->name() : "y") + "_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+}  // namespace hanimface::test
+
+/// Skip the test with a clear message when ../shared/data (or a file in it) is absent.
+#define HANIMFACE_REQUIRE_DATA(relative)                                                        \
+  const std::filesystem::path data_path = ::hanimface::test::shared_data() / (relative);        \
+  if (::hanimface::test::shared_data().empty() || !std::filesystem::exists(data_path))          \
+  GTEST_SKIP() << "real data not found: " << (relative) << " (expected under ../shared/data)"
+
+/// Expect `stmt` to throw an exception of type `type` whose message contains every given part.
+#define EXPECT_THROW_MSG(stmt, type, ...)                                                        \
+  do {                                                                                           \
+    try {                                                                                        \
+      stmt;                                                                                      \
+      ADD_FAILURE() << "expected " #type " from " #stmt;                                       \
+    } catch (const type& e) {                                                                    \
+      for (const char* part : {__VA_ARGS__})                                                     \
+        EXPECT_NE(std::string(e.what()).find(part), std::string::npos)                           \
+            << "message '" << e.what() << "' lacks '" << part << "'";                          \
+    }                                                                                            \
+  } while (0)
