@@ -30,7 +30,14 @@ find_package(Threads REQUIRED)
 
 # One library, one source per algorithm area; the folders follow the data flow.
 file(GLOB_RECURSE HANIMFACE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/hanimface/*.cpp)
-add_library(hanimface STATIC ${HANIMFACE_SOURCES})
+file(GLOB HANIMFACE_EMBEDDED CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/data/embedded/*)
+set(HANIMFACE_EMBEDDED_CPP ${PROJECT_BINARY_DIR}/generated/embedded_data.cpp)
+add_custom_command(OUTPUT ${HANIMFACE_EMBEDDED_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${HANIMFACE_EMBEDDED_CPP} "-DINPUTS=${HANIMFACE_EMBEDDED}"
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed.cmake
+  DEPENDS ${HANIMFACE_EMBEDDED} ${PROJECT_SOURCE_DIR}/cmake/embed.cmake
+  COMMENT "Embedding data/embedded")
+add_library(hanimface STATIC ${HANIMFACE_SOURCES} ${HANIMFACE_EMBEDDED_CPP})
 target_include_directories(hanimface PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(hanimface SYSTEM PRIVATE /usr/include/stb)
 target_compile_definitions(hanimface PUBLIC HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -51,6 +58,7 @@ if(HANIMFACE_BUILD_TESTS)
   include(GoogleTest)
   # CLI tests run the real executable; the path is compiled in so discovery does not need it.
   target_compile_definitions(hanimface_tests PRIVATE HANIMFACE_CLI="$<TARGET_FILE:hanimface_cli>")
+  add_dependencies(hanimface_tests hanimface_cli)
   gtest_discover_tests(hanimface_tests DISCOVERY_TIMEOUT 60)
 endif()
 

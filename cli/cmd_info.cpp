@@ -105,11 +105,11 @@ void add_info_command(CLI::App& app) {
   cmd->callback([=] {
     const fs::path path(*file);
     const std::string ext = lower_extension(path);
-    fmt::print("{}\n", path.string());
     if (fs::is_directory(path) || ext == ".pc2") {
       std::optional<Mesh> rest;
       if (!mesh_path->empty()) rest = read_mesh(*mesh_path);
       const Animation anim = read_animation(path, *weights, rest ? &*rest : nullptr);
+      fmt::print("{}\n", path.string());
       if (rest) print_mesh(*rest);
       else fmt::print("vertices:   {}\n", grouped(anim.num_vertices()));
       print_animation(anim);
@@ -117,12 +117,15 @@ void add_info_command(CLI::App& app) {
     }
     if (ext == ".gltf" || ext == ".glb") {
       const GltfScene scene = read_gltf(path);
+      fmt::print("{}\n", path.string());
       print_mesh(scene.shapes.neutral);
       fmt::print("morph targets: {}\n", scene.shapes.num_shapes());
       if (scene.shapes.num_shapes() > 0) print_animation(read_animation(path, *weights));
       return;
     }
-    print_mesh(read_mesh(path));
+    const Mesh mesh = read_mesh(path);
+    fmt::print("{}\n", path.string());
+    print_mesh(mesh);
   });
 }
 

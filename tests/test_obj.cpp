@@ -3,7 +3,11 @@
 #include "hanimface/mesh/topology.hpp"
 #include "test_support.hpp"
 
+#include <fmt/format.h>
 #include <tiny_obj_loader.h>
+
+#include <charconv>
+#include <random>
 
 using namespace hanimface;
 using hanimface::test::TempDir;
@@ -179,4 +183,31 @@ TEST(Obj, IctNeutralMesh) {
   const Components c = connected_components(vertex_adjacency(m));
   EXPECT_EQ(c.count(), 56);
   EXPECT_EQ(*std::max_element(c.sizes.begin(), c.sizes.end()), 14062);
+}
+
+TEST(Obj, NumbersReadExactlyAsFromChars) {
+  // The reader's fast decimal path must give the same doubles as std::from_chars on every form.
+  std::mt19937_64 rng(3);
+  std::string text;
+  std::vector<std::string> tokens;
+  for (int i = 0; i < 30000; ++i) {
+    const int kind = i % 6;
+    const double x = std::uniform_real_distribution<double>(-50, 50)(rng);
+    std::string t = kind == 0   ? fmt::format("{}", x)
+                    : kind == 1 ? fmt::format("{:.6f}", x)
+                    : kind == 2 ? fmt::format("{:.3e}", x)
+                    : kind == 3 ? fmt::format("{:.17g}", x * 1e-9)
+                    : kind == 4 ? fmt::format("{}", static_cast<long long>(x * 1e6))
+                                : fmt::format("{:.22f}", x / 7.0);
+    tokens.push_back(t);
+  }
+  for (size_t i = 0; i + 2 < tokens.size(); i += 3) text += "v " + tokens[i] + " " + tokens[i + 1] + " " + tokens[i + 2] + "\n";
+  const Mesh m = parse_obj(text, "numbers.obj");
+  for (size_t i = 0; i + 2 < tokens.size(); i += 3)
+    for (int c = 0; c < 3; ++c) {
+      double expect = 0;
+      const std::string& t = tokens[i + static_cast<size_t>(c)];
+      std::from_chars(t.data(), t.data() + t.size(), expect);
+      ASSERT_EQ(m.V(static_cast<Eigen::Index>(i / 3), c), expect) << t;
+    }
 }

@@ -16,6 +16,40 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Plain decimals ("-2.48251", the form every OBJ exporter writes) with at most 19 significant
+// digits and 22 fraction digits: mantissa / 10^k is then one correctly rounded IEEE division
+// (Clinger's fast path), the same double std::from_chars gives, at a fraction of its cost.
+// Anything else (exponents, long mantissas, nan, inf) falls back to std::from_chars.
+std::from_chars_result parse_double(const char* p, const char* end, double& out) {
+  static constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                      1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  const char* q = p;
+  const bool negative = q < end && *q == '-';
+  if (negative) ++q;
+  std::uint64_t mantissa = 0;
+  int digits = 0, fraction = 0;
+  while (q < end && static_cast<unsigned>(*q - '0') < 10u) {
+    mantissa = mantissa * 10 + static_cast<unsigned>(*q - '0');
+    ++q;
+    ++digits;
+  }
+  if (q < end && *q == '.') {
+    ++q;
+    while (q < end && static_cast<unsigned>(*q - '0') < 10u) {
+      mantissa = mantissa * 10 + static_cast<unsigned>(*q - '0');
+      ++q;
+      ++digits;
+      ++fraction;
+    }
+  }
+  const bool plain_end = q == end || *q == ' ' || *q == '\t' || *q == '\r';
+  if (digits == 0 || digits > 19 || fraction > 22 || !plain_end || mantissa > (std::uint64_t{1} << 53))
+    return std::from_chars(p, end, out);
+  const double value = static_cast<double>(mantissa) / kPow10[fraction];
+  out = negative ? -value : value;
+  return {q, std::errc()};
+}
+
 // A cursor over one line; every parse failure is reported with the line it came from.
 struct LineParser {
   const char* p;
@@ -50,7 +84,7 @@ struct LineParser {
     double x = 0.0;
     const char* b = p;
     if (*b == '+') ++b;  // from_chars does not take a leading plus, OBJ writers sometimes emit one
-    auto [q, ec] = std::from_chars(b, end, x);
+    auto [q, ec] = parse_double(b, end, x);
     if (ec != std::errc() || (q < end && *q != ' ' && *q != '\t' && *q != '\r'))
       fail(fmt::format("expected {}, found '{}'", what, std::string(p, std::min<const char*>(end, p + 24))));
     if (!std::isfinite(x)) fail(fmt::format("{} is not finite ('{}')", what, std::string(p, q)));
@@ -217,17 +251,17 @@ Mesh parse_obj(std::string_view text, const fs::path& name) {
   }
 
   const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
-  const auto check = [&](const std::vector<int>& idx, Eigen::Index count, const char* what) {
+  const auto check = [&](const std::vector<int>& idx, Eigen::Index count, const char* what, const char* plural) {
     for (int poly = 0; poly < mesh.num_polygons(); ++poly)
       for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k)
         if (idx[static_cast<size_t>(k)] >= count)
           throw ParseError(name, at_line(poly_line[static_cast<size_t>(poly)]),
-                           fmt::format("{} index {} is out of range (the file has {} {}s)", what,
-                                       idx[static_cast<size_t>(k)] + 1, count, what));
+                           fmt::format("{} index {} is out of range (the file has {} {})", what,
+                                       idx[static_cast<size_t>(k)] + 1, count, plural));
   };
-  check(mesh.poly_vertices, nv, "vertex");
-  if (any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(uv.size() / 2), "texture");
-  if (any_normal) check(mesh.poly_normal, static_cast<Eigen::Index>(nrm.size() / 3), "normal");
+  check(mesh.poly_vertices, nv, "vertex", "vertices");
+  if (any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(uv.size() / 2), "texture", "texture coordinates");
+  if (any_normal) check(mesh.poly_normal, static_cast<Eigen::Index>(nrm.size() / 3), "normal", "normals");
 
   mesh.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(pos.data(), nv, 3);
   mesh.UV = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>>(uv.data(),
