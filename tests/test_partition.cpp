@@ -1,0 +1,183 @@
+#include "hanimface/partition/partition.hpp"
+#include "test_support.hpp"
+
+#include <cmath>
+
+using namespace hanimface;
+
+namespace {
+
+constexpr int kCols = 20, kRows = 8;
+int vid(int i, int j) { return j * (kCols + 1) + i; }
+
+// A (kCols x kRows) quad strip. Columns x < 10 bend in z with sin(t), columns x >= 10 shear in x
+// with cos(2t): two patches whose motions need different bases.
+struct TwoPatches {
+  Mesh mesh;
+  Animation anim;
+};
+
+TwoPatches two_patches(int frames = 12, bool with_island = false) {
+  TwoPatches t;
+  const int nv = (kCols + 1) * (kRows + 1) + (with_island ? 3 : 0);
+  t.mesh.V.resize(nv, 3);
+  for (int j = 0; j <= kRows; ++j)
+    for (int i = 0; i <= kCols; ++i) t.mesh.V.row(vid(i, j)) << i, j, 0;
+  for (int j = 0; j < kRows; ++j)
+    for (int i = 0; i < kCols; ++i) {
+      const int q[4] = {vid(i, j), vid(i + 1, j), vid(i + 1, j + 1), vid(i, j + 1)};
+      t.mesh.add_polygon(q);
+    }
+  if (with_island) {
+    const int base = (kCols + 1) * (kRows + 1);
+    t.mesh.V.row(base) << 30, 0, 0;
+    t.mesh.V.row(base + 1) << 31, 0, 0;
+    t.mesh.V.row(base + 2) << 30, 1, 0;
+    const int tri[3] = {base, base + 1, base + 2};
+    t.mesh.add_polygon(tri);
+  }
+  triangulate(t.mesh);
+  t.anim.rest = t.mesh.V;
+  t.anim.frames.resize(frames, nv * 3);
+  for (int f = 0; f < frames; ++f) {
+    const double s = std::sin(0.7 * f), c = std::cos(1.4 * f);
+    for (int v = 0; v < nv; ++v) {
+      Eigen::Vector3d p = t.mesh.V.row(v).transpose();
+      const double x = p.x(), y = p.y();
+      if (x < 9.5) p.z() += 0.1 * (x + 1) * s;
+      else if (x < 25) p.x() += 0.1 * (y + 1) * c;
+      for (int k = 0; k < 3; ++k) t.anim.frames(f, v * 3 + k) = static_cast<float>(p[k]);
+    }
+  }
+  return t;
+}
+
+// The true split: columns x < 10 are region 0 (feature point on the left), the rest region 1.
+int wrongly_split(const Partition& p) {
+  int wrong = 0;
+  for (int j = 0; j <= kRows; ++j)
+    for (int i = 0; i <= kCols; ++i) wrong += p.labels[vid(i, j)] != (i < 10 ? 0 : 1);
+  return wrong;
+}
+
+// Off-centre feature points: plain expansion draws the border at column 7, not 10.
+const std::vector<int> kSeeds = {vid(2, 4), vid(12, 4)};
+
+}  // namespace
+
+TEST(Partition, ExpansionLabelsEveryVertexInConnectedRegions) {
+  const TwoPatches t = two_patches();
+  for (auto m : {PartitionMethod::Expand, PartitionMethod::Geodesic}) {
+    PartitionOptions o;
+    o.method = m;
+    const Partition p = partition_mesh(t.mesh, kSeeds, nullptr, o);
+    EXPECT_EQ((p.labels.array() < 0).count(), 0);
+    EXPECT_TRUE(regions_connected(t.mesh, p.labels, 2));
+    // Round-based growth meets halfway between the seeds (columns 2 and 12).
+    EXPECT_EQ(p.labels[vid(7, 4)], 0);
+    EXPECT_EQ(p.labels[vid(8, 4)], 1);
+    EXPECT_GT(wrongly_split(p), 0);  // it ignores motion
+  }
+}
+
+TEST(Partition, ExpansionIsRoundBasedWithDeterministicTies) {
+  // Seeds two apart on a line of quads: the middle column is reached by both in the same round
+  // and goes to the smaller region index.
+  const TwoPatches t = two_patches();
+  PartitionOptions o;
+  const Partition p = partition_mesh(t.mesh, {vid(4, 4), vid(6, 4)}, nullptr, o);
+  EXPECT_EQ(p.labels[vid(5, 4)], 0);
+  const Partition q = partition_mesh(t.mesh, {vid(6, 4), vid(4, 4)}, nullptr, o);
+  EXPECT_EQ(q.labels[vid(5, 4)], 0);  // now the seed at column 6 is region 0
+  EXPECT_EQ(q.labels[vid(4, 4)], 1);
+}
+
+TEST(Partition, ClusteredPcaAndHybridFindTheMotionSplit) {
+  const TwoPatches t = two_patches();
+  PartitionOptions o;
+  o.basis = 1;
+  o.progress = false;
+  o.method = PartitionMethod::Expand;
+  const double expand_error = partition_mesh(t.mesh, kSeeds, &t.anim, o).recovery_rmse;
+  for (auto m : {PartitionMethod::ClusteredPca, PartitionMethod::Hybrid}) {
+    o.method = m;
+    const Partition p = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+    EXPECT_EQ(wrongly_split(p), 0) << method_name(m);
+    EXPECT_LT(p.recovery_rmse, 1e-6) << method_name(m);
+    EXPECT_GT(expand_error, 1e-3);
+    ASSERT_FALSE(p.history.empty());
+    EXPECT_EQ(p.history.back().moved, 0) << method_name(m);
+  }
+  o.method = PartitionMethod::Hybrid;
+  const Partition h = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+  EXPECT_TRUE(regions_connected(t.mesh, h.labels, 2));
+  EXPECT_EQ(h.labels[kSeeds[0]], 0);
+  EXPECT_EQ(h.labels[kSeeds[1]], 1);
+}
+
+TEST(Partition, DeterministicForASeed) {
+  const TwoPatches t = two_patches();
+  PartitionOptions o;
+  o.method = PartitionMethod::ClusteredPca;
+  o.kmeans_plus_plus = true;
+  o.seed = 5;
+  o.progress = false;
+  EXPECT_EQ(partition_mesh(t.mesh, kSeeds, &t.anim, o).labels, partition_mesh(t.mesh, kSeeds, &t.anim, o).labels);
+}
+
+TEST(Partition, FramesWithoutMotion) {
+  TwoPatches t = two_patches();
+  for (int f = 0; f < t.anim.num_frames(); ++f) t.anim.frame(f) = t.mesh.V.cast<float>();
+  PartitionOptions o;
+  o.progress = false;
+  for (auto m : {PartitionMethod::ClusteredPca, PartitionMethod::Hybrid}) {
+    o.method = m;
+    const Partition p = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+    EXPECT_EQ((p.labels.array() < 0).count(), 0);
+    EXPECT_EQ(p.recovery_rmse, 0.0);
+  }
+}
+
+TEST(Partition, ComponentsWithoutFeaturePoints) {
+  const TwoPatches t = two_patches(12, true);
+  PartitionOptions o;
+  const int island = (kCols + 1) * (kRows + 1);
+  const Partition nearest = partition_mesh(t.mesh, kSeeds, nullptr, o);
+  EXPECT_EQ(nearest.labels[island], 1);  // nearer to the seed at column 12
+  EXPECT_EQ(nearest.labels[island + 2], 1);
+  o.orphans = OrphanRule::Static;
+  const Partition still = partition_mesh(t.mesh, kSeeds, nullptr, o);
+  EXPECT_EQ(still.labels[island], -1);
+  EXPECT_EQ((still.labels.array() < 0).count(), 3);
+  o.method = PartitionMethod::Hybrid;
+  o.progress = false;
+  const Partition h = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+  EXPECT_EQ(h.labels[island], -1);
+}
+
+TEST(Partition, RegionGraphNeighboursAndBoundaries) {
+  const TwoPatches t = two_patches();
+  const Partition p = partition_mesh(t.mesh, kSeeds, nullptr, {});
+  const RegionGraph g = region_graph(t.mesh, p.labels, 2);
+  EXPECT_EQ(g.neighbors[0], std::vector<int>{1});
+  EXPECT_EQ(g.boundary_vertices[0].size(), static_cast<size_t>(kRows + 1));
+  EXPECT_EQ(g.sizes[0] + g.sizes[1], t.mesh.num_vertices());
+}
+
+TEST(Partition, BadInputs) {
+  const TwoPatches t = two_patches(3);
+  PartitionOptions o;
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, {}, nullptr, o), Error, "no feature points");
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, {0, 100000}, nullptr, o), Error, "vertex 100000", "outside");
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, {5, 5}, nullptr, o), Error, "both on vertex 5");
+  o.method = PartitionMethod::ClusteredPca;
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, kSeeds, nullptr, o), Error, "needs an animation");
+  o.basis = 4;
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, kSeeds, &t.anim, o), Error, "3 frames are fewer than the basis size 4");
+  Animation wrong = t.anim;
+  wrong.frames.conservativeResize(3, 30);
+  wrong.rest.conservativeResize(10, 3);
+  o.basis = 1;
+  EXPECT_THROW_MSG(partition_mesh(t.mesh, kSeeds, &wrong, o), Error, "10 vertices");
+  EXPECT_THROW_MSG(parse_partition_method("kmeans"), Error, "expand, geodesic, cpca or hybrid");
+}
