@@ -1,0 +1,89 @@
+#include "commands.hpp"
+
+#include "hanimface/core/progress.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/formats.hpp"
+#include "hanimface/io/obj.hpp"
+#include "hanimface/io/pc2.hpp"
+#include "hanimface/procedural/head.hpp"
+#include "hanimface/render/render.hpp"
+
+#include <fmt/format.h>
+
+#include <chrono>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+void add_demo_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("demo", "Run the pipeline on the embedded procedural head and write its results");
+  auto out = std::make_shared<std::string>("hanimface-demo");
+  cmd->add_option("--out", *out, "output folder")->capture_default_str();
+  cmd->callback([=] {
+    const auto t0 = std::chrono::steady_clock::now();
+    const fs::path dir(*out);
+    Progress progress("demo", 6);
+    const ProceduralHead head = make_procedural_head();
+    const Mesh& mesh = head.shapes.neutral;
+    progress.tick();
+
+    // The head and its expressions in the blendshape-folder layout any reader of ours takes back.
+    write_obj(dir / "head.obj", mesh);
+    const fs::path shapes = dir / "expressions";
+    write_obj(shapes / "neutral.obj", mesh);
+    for (int s = 0; s < head.shapes.num_shapes(); ++s) {
+      Mesh shape = mesh;
+      for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+        for (int c = 0; c < 3; ++c) shape.V(v, c) += head.shapes.deltas(s, v * 3 + c);
+      write_obj(shapes / (head.shapes.names[static_cast<size_t>(s)] + ".obj"), shape);
+    }
+    progress.tick();
+
+    const WeightCurves curves = procedural_head_curves(head);
+    write_weights_csv(dir / "weights.csv", curves);
+    const Animation anim = evaluate_blendshapes(head.shapes, curves);
+    write_pc2(dir / "animation.pc2", anim);
+    progress.tick();
+
+    RenderLayers layers;
+    for (const auto& [name, vertex] : head.landmarks) layers.points.push_back({vertex, name});
+    RenderOptions options;
+    options.title = "procedural head (front)";
+    write_png(dir / "head_front.png", render_mesh(mesh, mesh.V, layers, options));
+    progress.tick();
+    options.view = View::Left;
+    options.title = "procedural head (left side)";
+    write_png(dir / "head_left.png", render_mesh(mesh, mesh.V, layers, options));
+    progress.tick();
+
+    // The most expressive frame of the animation, framed like the rest pose.
+    int busiest = 0;
+    double most = -1;
+    for (int k = 0; k < anim.num_frames(); ++k) {
+      const double m = (anim.frame(k).cast<double>() - anim.rest).rowwise().norm().sum();
+      if (m > most) most = m, busiest = k;
+    }
+    Eigen::MatrixXd frame = anim.frame(busiest).cast<double>();
+    RenderLayers motion;
+    motion.values = (frame - anim.rest).rowwise().norm();
+    options.view = View::Front;
+    options.fit_box = bounding_box(mesh.V);
+    options.title = fmt::format("animation frame {} (colour: displacement)", busiest);
+    RenderInfo info;
+    write_png(dir / "animation_frame.png", render_mesh(mesh, frame, motion, options, &info));
+    progress.tick();
+    progress.done();
+
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    fmt::print("procedural head: {} vertices, {} polygons, {} parts, {} expressions, {} landmarks\n", mesh.num_vertices(),
+               mesh.num_polygons(), head.parts.size(), head.shapes.num_shapes(), head.landmarks.size());
+    fmt::print("animation: {} frames at {} fps; frame {} moves up to {:.3g} cm\n", anim.num_frames(), anim.fps, busiest,
+               info.value_range ? info.value_range->max : 0.0);
+    fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, head_front.png, head_left.png, "
+               "animation_frame.png) in {:.2f} s\n",
+               dir.string(), secs);
+  });
+}
+
+}  // namespace hanimface::cli
