@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   hanimface::cli::add_info_command(app);
   hanimface::cli::add_convert_command(app);
   hanimface::cli::add_render_command(app);
+  hanimface::cli::add_partition_command(app);
   hanimface::cli::add_demo_command(app);
   try {
     app.parse(argc, argv);

@@ -2,15 +2,18 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <chrono>
 #include <limits>
+#include <ostream>
 #include <queue>
 #include <random>
 
@@ -489,6 +492,31 @@ bool regions_connected(const Mesh& mesh, const Eigen::VectorXi& labels, int num_
     }
   }
   return std::all_of(pieces.begin(), pieces.end(), [](int p) { return p == 1; });
+}
+
+void write_labels_json(const std::filesystem::path& path, const Mesh& mesh, const Eigen::VectorXi& labels,
+                       const std::vector<std::string>& region_names, const std::vector<int>& feature_vertices, int loe,
+                       const std::string& method) {
+  const int K = static_cast<int>(region_names.size());
+  if (labels.size() != mesh.num_vertices())
+    throw Error(fmt::format("{}: {} labels for {} vertices", path.string(), labels.size(), mesh.num_vertices()));
+  if (feature_vertices.size() != region_names.size())
+    throw Error(fmt::format("{}: {} feature vertices for {} regions", path.string(), feature_vertices.size(), K));
+  const RegionGraph g = region_graph(mesh, labels, K);
+  nlohmann::json doc;
+  doc["loe"] = loe;
+  doc["method"] = method;
+  doc["labels"] = std::vector<int>(labels.data(), labels.data() + labels.size());
+  nlohmann::json regions = nlohmann::json::array();
+  for (int r = 0; r < K; ++r)
+    regions.push_back({{"name", region_names[static_cast<size_t>(r)]},
+                       {"feature_vertex", feature_vertices[static_cast<size_t>(r)]},
+                       {"size", g.sizes[static_cast<size_t>(r)]},
+                       {"neighbors", g.neighbors[static_cast<size_t>(r)]},
+                       {"boundary_vertices", g.boundary_vertices[static_cast<size_t>(r)]}});
+  doc["regions"] = regions;
+  const std::string text = doc.dump();
+  write_file_atomic(path, [&](std::ostream& o) { o << text << '\n'; });
 }
 
 }  // namespace hanimface

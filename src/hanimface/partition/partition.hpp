@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -82,5 +83,12 @@ RegionGraph region_graph(const Mesh& mesh, const Eigen::VectorXi& labels, int nu
 
 /// True when every region's vertices form one connected piece of the mesh (by mesh edges).
 bool regions_connected(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions);
+
+/// Write a labels JSON (the format read_labels_json reads) atomically:
+/// `{"loe", "method", "labels": [#V], "regions": [{"name", "feature_vertex", "size", "neighbors",
+/// "boundary_vertices"}]}`, with sizes, neighbours and boundaries computed on `mesh`.
+void write_labels_json(const std::filesystem::path& path, const Mesh& mesh, const Eigen::VectorXi& labels,
+                       const std::vector<std::string>& region_names, const std::vector<int>& feature_vertices, int loe,
+                       const std::string& method);
 
 }  // namespace hanimface

@@ -1,0 +1,90 @@
+#include "commands.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/io/formats.hpp"
+#include "hanimface/partition/partition.hpp"
+#include "hanimface/render/render.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <optional>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+void add_partition_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("partition", "Partition a mesh into one region per feature point (paper §2)");
+  struct Args {
+    std::string mesh, points, anim, weights, out, png, method = "expand", orphans = "nearest";
+    int basis = 4, max_iterations = 50;
+    unsigned seed = 1;
+    bool kmeanspp = false, force = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("MESH", a->mesh, "mesh (.obj .ply .gltf .glb)")->required();
+  cmd->add_option("--points", a->points, "feature points JSON: one region per point")->required();
+  cmd->add_option("--anim", a->anim, "animation for cpca and hybrid (.pc2, .gltf/.glb, blendshape folder)");
+  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+  cmd->add_option("--method", a->method, "expand | geodesic | cpca | hybrid")->capture_default_str();
+  cmd->add_option("--basis", a->basis, "PCA basis vectors per region (cpca, hybrid)")->capture_default_str();
+  cmd->add_option("--max-iterations", a->max_iterations, "iteration limit (cpca, hybrid)")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "random seed (k-means++ centres)")->capture_default_str();
+  cmd->add_flag("--kmeans++", a->kmeanspp, "cpca: k-means++ centres instead of the feature points");
+  cmd->add_option("--orphans", a->orphans, "components without a feature point: nearest | static")->capture_default_str();
+  cmd->add_flag("--force", a->force, "accept feature points made for a mesh with other positions");
+  cmd->add_option("-o,--output", a->out, "labels JSON to write")->required();
+  cmd->add_option("--png", a->png, "also draw the regions (front view) into this PNG");
+  cmd->callback([a] {
+    const Mesh mesh = read_mesh(a->mesh);
+    const FeaturePoints points = read_points_json(a->points);
+    check_points(points, mesh, a->points);
+    if (!points_hash_matches(points, mesh)) {
+      if (!a->force)
+        throw Error(fmt::format("{}: the feature points were placed on a mesh with other positions than {} "
+                                "(hash differs); pass --force to use them anyway",
+                                a->points, a->mesh));
+      fmt::print(stderr, "warning: {}: mesh hash differs from {}, used because of --force\n", a->points, a->mesh);
+    }
+    PartitionOptions o;
+    o.method = parse_partition_method(a->method);
+    o.basis = a->basis;
+    o.max_iterations = a->max_iterations;
+    o.seed = a->seed;
+    o.kmeans_plus_plus = a->kmeanspp;
+    if (a->orphans == "nearest") o.orphans = OrphanRule::NearestFeature;
+    else if (a->orphans == "static") o.orphans = OrphanRule::Static;
+    else throw Error(fmt::format("--orphans '{}': expected nearest or static", a->orphans));
+    std::optional<Animation> anim;
+    if (!a->anim.empty()) anim = read_animation(a->anim, a->weights, &mesh);
+    const auto t0 = std::chrono::steady_clock::now();
+    const Partition p = partition_mesh(mesh, points.vertices, anim ? &*anim : nullptr, o);
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    write_labels_json(a->out, mesh, p.labels, points.names, p.feature_vertices, points.loe, a->method);
+    for (size_t i = 0; i < p.history.size(); ++i)
+      fmt::print("iteration {:2}: error {:.6g}, {} vertices moved, {:.3f} s\n", i + 1, p.history[i].error,
+                 p.history[i].moved, p.history[i].seconds);
+    const RegionGraph g = region_graph(mesh, p.labels, p.num_regions());
+    const auto [smallest, largest] = std::minmax_element(g.sizes.begin(), g.sizes.end());
+    fmt::print("{}: {} regions (sizes {}..{}), {} static vertices, {:.3f} s", a->method, p.num_regions(), *smallest,
+               *largest, (p.labels.array() < 0).count(), secs);
+    if (anim) fmt::print(", PCA recovery RMSE with {} vectors per region {:.6g}", o.basis, p.recovery_rmse);
+    fmt::print("\nwrote {}\n", a->out);
+    if (!a->png.empty()) {
+      RenderLayers layers;
+      layers.labels = p.labels;
+      layers.region_names = points.names;
+      for (int r = 0; r < points.size(); ++r) layers.points.push_back({points.vertices[static_cast<size_t>(r)], ""});
+      RenderOptions ro;
+      ro.title = fmt::format("{} ({}, {} regions)", fs::path(a->mesh).filename().string(), a->method, p.num_regions());
+      ro.draw_point_names = false;
+      write_png(a->png, render_mesh(mesh, mesh.V, layers, ro));
+      fmt::print("wrote {}\n", a->png);
+    }
+  });
+}
+
+}  // namespace hanimface::cli
