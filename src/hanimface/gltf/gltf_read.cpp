@@ -1,0 +1,524 @@
+#include "hanimface/gltf/gltf_read.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/file.hpp"
+
+// The implementation lives in Debian's libtinygltf (built with its default options: stb_image,
+// stb_image_write and the default file-system callbacks), so no implementation macro here.
+#include <tiny_gltf.h>
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bit>
+#include <climits>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <set>
+
+namespace hanimface {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Textures are not needed: skip decoding them (and do not fail on images stb cannot read).
+bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
+  return true;
+}
+
+std::string trim(std::string s) {
+  while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
+  for (char& c : s)
+    if (c == '\n') c = ';';
+  return s;
+}
+
+const char* type_name(int type) {
+  switch (type) {
+    case TINYGLTF_TYPE_SCALAR: return "SCALAR";
+    case TINYGLTF_TYPE_VEC2: return "VEC2";
+    case TINYGLTF_TYPE_VEC3: return "VEC3";
+    case TINYGLTF_TYPE_VEC4: return "VEC4";
+    case TINYGLTF_TYPE_MAT2: return "MAT2";
+    case TINYGLTF_TYPE_MAT3: return "MAT3";
+    case TINYGLTF_TYPE_MAT4: return "MAT4";
+    default: return "unknown type";
+  }
+}
+
+int component_size(int ct) {
+  switch (ct) {
+    case TINYGLTF_COMPONENT_TYPE_BYTE:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return 1;
+    case TINYGLTF_COMPONENT_TYPE_SHORT:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: return 2;
+    case TINYGLTF_COMPONENT_TYPE_INT:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: return 4;
+    case TINYGLTF_COMPONENT_TYPE_DOUBLE: return 8;
+    default: return 0;
+  }
+}
+
+int type_components(int type) {
+  switch (type) {
+    case TINYGLTF_TYPE_SCALAR: return 1;
+    case TINYGLTF_TYPE_VEC2: return 2;
+    case TINYGLTF_TYPE_VEC3: return 3;
+    case TINYGLTF_TYPE_VEC4: return 4;
+    default: return 0;
+  }
+}
+
+/// One little-endian component as double; integers normalized as the glTF spec says when asked.
+double component(const unsigned char* p, int ct, bool normalized) {
+  auto le = [p](auto x) {
+    unsigned char b[sizeof(x)];
+    std::memcpy(b, p, sizeof(x));
+    if constexpr (std::endian::native == std::endian::big) std::reverse(b, b + sizeof(x));
+    std::memcpy(&x, b, sizeof(x));
+    return x;
+  };
+  switch (ct) {
+    case TINYGLTF_COMPONENT_TYPE_BYTE: {
+      const double c = le(std::int8_t{});
+      return normalized ? std::max(c / 127.0, -1.0) : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: {
+      const double c = le(std::uint8_t{});
+      return normalized ? c / 255.0 : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_SHORT: {
+      const double c = le(std::int16_t{});
+      return normalized ? std::max(c / 32767.0, -1.0) : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+      const double c = le(std::uint16_t{});
+      return normalized ? c / 65535.0 : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_INT: {
+      const double c = le(std::int32_t{});
+      return normalized ? std::max(c / 2147483647.0, -1.0) : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+      const double c = le(std::uint32_t{});
+      return normalized ? c / 4294967295.0 : c;
+    }
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: return le(float{});
+    case TINYGLTF_COMPONENT_TYPE_DOUBLE: return le(double{});
+    default: return 0.0;
+  }
+}
+
+class Reader {
+ public:
+  Reader(const fs::path& path, const tinygltf::Model& model, std::string warn)
+      : path_(path), m_(model), warn_(trim(std::move(warn))) {}
+
+  [[noreturn]] void fail(const std::string& where, const std::string& what) const {
+    throw ParseError(path_, where, warn_.empty() ? what : fmt::format("{} (tinygltf warnings: {})", what, warn_));
+  }
+
+  /// Accessor `index` as count * components doubles. `what` names the use for messages;
+  /// `types` lists the accepted types; integer components are accepted only when `integers`.
+  std::vector<double> read(int index, const std::string& what, std::initializer_list<int> types, bool integers,
+                           int* components = nullptr) const {
+    const std::string where = fmt::format("accessor {}", index);
+    if (index < 0 || static_cast<size_t>(index) >= m_.accessors.size())
+      fail("", fmt::format("{} refers to accessor {}, but there are {} accessors", what, index, m_.accessors.size()));
+    const tinygltf::Accessor& a = m_.accessors[static_cast<size_t>(index)];
+    if (std::find(types.begin(), types.end(), a.type) == types.end()) {
+      std::string expected;
+      for (int t : types) expected += (expected.empty() ? "" : " or ") + std::string(type_name(t));
+      fail(where, fmt::format("{} must be {}, not {}", what, expected, type_name(a.type)));
+    }
+    const int nc = type_components(a.type);
+    const int cs = component_size(a.componentType);
+    if (cs == 0) fail(where, fmt::format("{} has an invalid componentType {}", what, a.componentType));
+    const bool is_float = a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT ||
+                          a.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE;
+    if (!is_float && !integers)
+      fail(where, fmt::format("{} must have float components, not componentType {}", what, a.componentType));
+    if (components) *components = nc;
+    const size_t elem = static_cast<size_t>(nc) * static_cast<size_t>(cs);
+
+    std::vector<double> out;
+    if (a.bufferView < 0) {
+      // All zeros (then usually sparse); cap the size since no data backs the count.
+      if (a.count > (size_t{1} << 26))
+        fail(where, fmt::format("{} has count {} but no bufferView", what, a.count));
+      out.assign(a.count * static_cast<size_t>(nc), 0.0);
+    } else {
+      const auto [data, avail, stride] = view(a.bufferView, what, where, elem);
+      if (a.byteOffset > avail) fail(where, fmt::format("{} byteOffset {} is past the end of its bufferView", what, a.byteOffset));
+      const size_t room = avail - a.byteOffset;
+      if (a.count > 0 && (room < elem || (a.count - 1) > (room - elem) / stride))
+        fail(where, fmt::format("{} ({} elements of {} bytes, stride {}, at offset {}) runs past the end of its "
+                                "bufferView ({} bytes)",
+                                what, a.count, elem, stride, a.byteOffset, avail));
+      out.resize(a.count * static_cast<size_t>(nc));
+      const unsigned char* base = data + a.byteOffset;
+      for (size_t i = 0; i < a.count; ++i)
+        for (int c = 0; c < nc; ++c)
+          out[i * nc + c] = component(base + i * stride + static_cast<size_t>(c) * cs, a.componentType, a.normalized);
+    }
+
+    if (a.sparse.isSparse) {
+      const auto& sp = a.sparse;
+      if (sp.count < 1 || static_cast<size_t>(sp.count) > a.count)
+        fail(where, fmt::format("{} has sparse count {} for {} elements", what, sp.count, a.count));
+      const size_t n = static_cast<size_t>(sp.count);
+      const int ict = sp.indices.componentType;
+      if (ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+          ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+        fail(where, fmt::format("{} has sparse indices of invalid componentType {}", what, ict));
+      const size_t ics = static_cast<size_t>(component_size(ict));
+      if (sp.indices.byteOffset < 0 || sp.values.byteOffset < 0)
+        fail(where, fmt::format("{} has a negative sparse byteOffset", what));
+      const auto [idata, iavail, istride] = view(sp.indices.bufferView, what + " sparse indices", where, ics);
+      const auto [vdata, vavail, vstride] = view(sp.values.bufferView, what + " sparse values", where, elem);
+      (void)istride;
+      (void)vstride;
+      const size_t ioff = static_cast<size_t>(sp.indices.byteOffset), voff = static_cast<size_t>(sp.values.byteOffset);
+      if (ioff > iavail || (iavail - ioff) / ics < n)
+        fail(where, fmt::format("{} sparse indices run past the end of their bufferView", what));
+      if (voff > vavail || (vavail - voff) / elem < n)
+        fail(where, fmt::format("{} sparse values run past the end of their bufferView", what));
+      for (size_t j = 0; j < n; ++j) {
+        const double id = component(idata + ioff + j * ics, ict, false);
+        if (id >= static_cast<double>(a.count))
+          fail(where, fmt::format("{} sparse index {} is out of range for {} elements", what, id, a.count));
+        const size_t i = static_cast<size_t>(id);
+        for (int c = 0; c < nc; ++c)
+          out[i * nc + c] = component(vdata + voff + j * elem + static_cast<size_t>(c) * cs, a.componentType, a.normalized);
+      }
+    }
+    return out;
+  }
+
+  /// Accessor element count (after checking the index).
+  size_t count(int index, const std::string& what) const {
+    if (index < 0 || static_cast<size_t>(index) >= m_.accessors.size())
+      fail("", fmt::format("{} refers to accessor {}, but there are {} accessors", what, index, m_.accessors.size()));
+    return m_.accessors[static_cast<size_t>(index)].count;
+  }
+
+  const tinygltf::Model& model() const { return m_; }
+  const fs::path& path() const { return path_; }
+
+ private:
+  struct View {
+    const unsigned char* data;
+    size_t size;
+    size_t stride;
+  };
+
+  View view(int index, const std::string& what, const std::string& where, size_t elem) const {
+    if (index < 0 || static_cast<size_t>(index) >= m_.bufferViews.size())
+      fail(where, fmt::format("{} refers to bufferView {}, but there are {}", what, index, m_.bufferViews.size()));
+    const tinygltf::BufferView& bv = m_.bufferViews[static_cast<size_t>(index)];
+    if (bv.buffer < 0 || static_cast<size_t>(bv.buffer) >= m_.buffers.size())
+      fail(fmt::format("bufferView {}", index),
+           fmt::format("refers to buffer {}, but there are {}", bv.buffer, m_.buffers.size()));
+    const std::vector<unsigned char>& buf = m_.buffers[static_cast<size_t>(bv.buffer)].data;
+    if (bv.byteOffset > buf.size() || bv.byteLength > buf.size() - bv.byteOffset)
+      fail(fmt::format("bufferView {}", index),
+           fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)", bv.byteOffset,
+                       bv.byteOffset + bv.byteLength, bv.buffer, buf.size()));
+    size_t stride = elem;
+    if (bv.byteStride != 0) {
+      if (bv.byteStride < elem || bv.byteStride > 252)
+        fail(fmt::format("bufferView {}", index),
+             fmt::format("byteStride {} is invalid for {} elements of {} bytes", bv.byteStride, what, elem));
+      stride = bv.byteStride;
+    }
+    return {buf.data() + bv.byteOffset, bv.byteLength, stride};
+  }
+
+  const fs::path& path_;
+  const tinygltf::Model& m_;
+  std::string warn_;
+};
+
+/// Target names from extras.targetNames; empty, missing and duplicate names become target_<i>.
+std::vector<std::string> target_names(const tinygltf::Mesh& mesh, size_t n) {
+  std::vector<std::string> names(n);
+  auto take = [&](const tinygltf::Value& extras) {
+    if (!extras.IsObject() || !extras.Has("targetNames")) return false;
+    const tinygltf::Value& arr = extras.Get("targetNames");
+    if (!arr.IsArray()) return false;
+    for (size_t i = 0; i < n && i < arr.ArrayLen(); ++i)
+      if (arr.Get(static_cast<int>(i)).IsString()) names[i] = arr.Get(static_cast<int>(i)).Get<std::string>();
+    return true;
+  };
+  if (!take(mesh.extras))
+    for (const auto& prim : mesh.primitives)
+      if (take(prim.extras)) break;
+  std::set<std::string> used;
+  for (size_t i = 0; i < n; ++i) {
+    if (names[i].empty() || used.count(names[i])) {
+      std::string base = fmt::format("target_{}", i), name = base;
+      for (int k = 2; used.count(name); ++k) name = fmt::format("{}_{}", base, k);
+      names[i] = name;
+    }
+    used.insert(names[i]);
+  }
+  return names;
+}
+
+}  // namespace
+
+GltfScene read_gltf(const fs::path& path) {
+  const std::string ext = lower_extension(path);
+  if (ext != ".gltf" && ext != ".glb")
+    throw ParseError(path, "", fmt::format("unknown glTF extension '{}', expected .gltf or .glb", ext));
+  const std::string bytes = read_file_bytes(path);
+  if (bytes.size() > UINT_MAX) throw ParseError(path, "", "file is larger than 4 GiB");
+
+  tinygltf::TinyGLTF loader;
+  loader.SetImageLoader(&skip_image, nullptr);
+  tinygltf::Model model;
+  std::string err, warn;
+  const std::string base_dir = path.has_parent_path() ? path.parent_path().string() : std::string(".");
+  bool ok = false;
+  if (ext == ".glb") {
+    ok = loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
+                                     static_cast<unsigned int>(bytes.size()), base_dir);
+  } else {
+    ok = loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), static_cast<unsigned int>(bytes.size()),
+                                    base_dir);
+  }
+  if (!ok) {
+    std::string msg = "tinygltf cannot load the file: " + (trim(err).empty() ? std::string("unknown error") : trim(err));
+    if (!trim(warn).empty()) msg += " (warnings: " + trim(warn) + ")";
+    throw ParseError(path, "", msg);
+  }
+  const Reader r(path, model, warn);
+
+  // ---- Which mesh ----------------------------------------------------------------------------
+  if (model.meshes.empty()) r.fail("", "the file has no mesh");
+  int node_index = -1, mesh_index = -1;
+  auto has_targets = [&](int mi) {
+    for (const auto& prim : model.meshes[static_cast<size_t>(mi)].primitives)
+      if (!prim.targets.empty()) return true;
+    return false;
+  };
+  for (int pass = 0; pass < 2 && node_index < 0; ++pass)
+    for (size_t n = 0; n < model.nodes.size(); ++n) {
+      const int mi = model.nodes[n].mesh;
+      if (mi < 0) continue;
+      if (static_cast<size_t>(mi) >= model.meshes.size())
+        r.fail(fmt::format("node {}", n), fmt::format("refers to mesh {}, but there are {}", mi, model.meshes.size()));
+      if (pass == 0 && !has_targets(mi)) continue;
+      node_index = static_cast<int>(n);
+      mesh_index = mi;
+      break;
+    }
+  if (mesh_index < 0) mesh_index = 0;
+  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(mesh_index)];
+  const std::string node_name = node_index >= 0 ? model.nodes[static_cast<size_t>(node_index)].name : std::string();
+  const std::string mesh_where = fmt::format("mesh {}", mesh_index);
+
+  // ---- Primitives ----------------------------------------------------------------------------
+  GltfScene scene;
+  Mesh& mesh = scene.shapes.neutral;
+  std::vector<double> pos, uv;
+  std::vector<bool> has_uv_rows;
+  std::vector<std::vector<float>> deltas;
+  int num_targets = -1;
+  bool any_uv = false;
+  std::vector<int> tri;
+  for (size_t pi = 0; pi < gm.primitives.size(); ++pi) {
+    const tinygltf::Primitive& prim = gm.primitives[pi];
+    const std::string where = fmt::format("mesh {} primitive {}", mesh_index, pi);
+    const int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+    if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE || mode == TINYGLTF_MODE_LINE_LOOP ||
+        mode == TINYGLTF_MODE_LINE_STRIP)
+      continue;
+    if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
+      r.fail(where, fmt::format("unknown primitive mode {}", mode));
+
+    auto pit = prim.attributes.find("POSITION");
+    if (pit == prim.attributes.end()) r.fail(where, "has no POSITION attribute");
+    const std::vector<double> p = r.read(pit->second, where + " POSITION", {TINYGLTF_TYPE_VEC3}, true);
+    const size_t nvp = p.size() / 3;
+    const size_t offset = pos.size() / 3;
+    if (offset + nvp > static_cast<size_t>(INT_MAX)) r.fail(where, "too many vertices");
+    for (size_t i = 0; i < p.size(); ++i)
+      if (!std::isfinite(p[i]))
+        r.fail(where, fmt::format("POSITION of vertex {} is not finite ({})", i / 3, p[i]));
+    pos.insert(pos.end(), p.begin(), p.end());
+
+    // Texture coordinates.
+    auto uit = prim.attributes.find("TEXCOORD_0");
+    if (uit != prim.attributes.end()) {
+      const std::vector<double> t = r.read(uit->second, where + " TEXCOORD_0", {TINYGLTF_TYPE_VEC2}, true);
+      if (t.size() / 2 != nvp)
+        r.fail(where, fmt::format("TEXCOORD_0 has {} elements for {} vertices", t.size() / 2, nvp));
+      for (size_t i = 0; i < nvp; ++i) {
+        if (!std::isfinite(t[2 * i]) || !std::isfinite(t[2 * i + 1]))
+          r.fail(where, fmt::format("TEXCOORD_0 of vertex {} is not finite", i));
+        uv.push_back(t[2 * i]);
+        uv.push_back(1.0 - t[2 * i + 1]);
+      }
+      any_uv = true;
+    } else {
+      uv.insert(uv.end(), 2 * nvp, 0.0);
+    }
+
+    // Morph targets.
+    if (num_targets < 0) {
+      num_targets = static_cast<int>(prim.targets.size());
+      deltas.resize(prim.targets.size());
+    } else if (static_cast<size_t>(num_targets) != prim.targets.size()) {
+      r.fail(where, fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(),
+                                num_targets));
+    }
+    for (size_t t = 0; t < prim.targets.size(); ++t) {
+      std::vector<float>& d = deltas[t];
+      auto tit = prim.targets[t].find("POSITION");
+      if (tit == prim.targets[t].end()) {
+        d.insert(d.end(), 3 * nvp, 0.0f);
+        continue;
+      }
+      const std::vector<double> dp =
+          r.read(tit->second, fmt::format("{} target {} POSITION", where, t), {TINYGLTF_TYPE_VEC3}, true);
+      if (dp.size() / 3 != nvp)
+        r.fail(where, fmt::format("morph target {} has {} POSITION elements for {} vertices", t, dp.size() / 3, nvp));
+      for (size_t i = 0; i < dp.size(); ++i) {
+        const bool fits = std::isfinite(dp[i]) && std::abs(dp[i]) <= std::numeric_limits<float>::max();
+        const float f = fits ? static_cast<float>(dp[i]) : 0.0f;
+        if (!fits)
+          r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
+        d.push_back(f);
+      }
+    }
+
+    // Triangles.
+    std::vector<std::uint32_t> idx;
+    if (prim.indices >= 0) {
+      const std::vector<double> id = r.read(prim.indices, where + " indices", {TINYGLTF_TYPE_SCALAR}, true);
+      const int ct = model.accessors[static_cast<size_t>(prim.indices)].componentType;
+      if (ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+          ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+        r.fail(where, fmt::format("indices must be unsigned byte, short or int, not componentType {}", ct));
+      if (model.accessors[static_cast<size_t>(prim.indices)].normalized)
+        r.fail(where, "indices must not be normalized");
+      idx.reserve(id.size());
+      for (size_t i = 0; i < id.size(); ++i) {
+        if (id[i] >= static_cast<double>(nvp))
+          r.fail(where, fmt::format("index {} (element {}) is out of range for {} vertices", id[i], i, nvp));
+        idx.push_back(static_cast<std::uint32_t>(id[i]));
+      }
+    } else {
+      idx.resize(nvp);
+      for (size_t i = 0; i < nvp; ++i) idx[i] = static_cast<std::uint32_t>(i);
+    }
+    if (mode == TINYGLTF_MODE_TRIANGLES && idx.size() % 3 != 0)
+      r.fail(where, fmt::format("{} indices do not make whole triangles", idx.size()));
+
+    // Part of these polygons.
+    PolygonPart part{node_name, gm.name, std::string()};
+    if (prim.material >= 0) {
+      if (static_cast<size_t>(prim.material) >= model.materials.size())
+        r.fail(where, fmt::format("refers to material {}, but there are {}", prim.material, model.materials.size()));
+      part.material = model.materials[static_cast<size_t>(prim.material)].name;
+    }
+    auto found = std::find(mesh.parts.begin(), mesh.parts.end(), part);
+    const int part_index = static_cast<int>(found - mesh.parts.begin());
+    if (found == mesh.parts.end()) mesh.parts.push_back(part);
+
+    auto add = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
+      if (mesh.poly_vertices.size() + 3 > static_cast<size_t>(INT_MAX)) r.fail(where, "too many triangles");
+      tri = {static_cast<int>(offset + a), static_cast<int>(offset + b), static_cast<int>(offset + c)};
+      mesh.add_polygon(tri);
+      mesh.poly_part.push_back(part_index);
+    };
+    if (mode == TINYGLTF_MODE_TRIANGLES) {
+      for (size_t i = 0; i + 2 < idx.size(); i += 3) add(idx[i], idx[i + 1], idx[i + 2]);
+    } else if (mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
+      for (size_t i = 0; i + 2 < idx.size(); ++i)
+        if (i % 2 == 0) add(idx[i], idx[i + 1], idx[i + 2]);
+        else add(idx[i + 1], idx[i], idx[i + 2]);
+    } else {
+      for (size_t i = 1; i + 1 < idx.size(); ++i) add(idx[0], idx[i], idx[i + 1]);
+    }
+  }
+  if (num_targets < 0) r.fail(mesh_where, fmt::format("mesh '{}' has no triangle primitive", gm.name));
+
+  const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
+  mesh.V.resize(nv, 3);
+  for (Eigen::Index v = 0; v < nv; ++v)
+    for (int c = 0; c < 3; ++c) mesh.V(v, c) = pos[static_cast<size_t>(v) * 3 + c];
+  if (any_uv) {
+    mesh.UV.resize(nv, 2);
+    for (Eigen::Index v = 0; v < nv; ++v)
+      for (int c = 0; c < 2; ++c) mesh.UV(v, c) = uv[static_cast<size_t>(v) * 2 + c];
+    mesh.poly_uv = mesh.poly_vertices;
+  }
+  triangulate(mesh);
+
+  scene.shapes.names = target_names(gm, static_cast<size_t>(num_targets));
+  scene.shapes.deltas.resize(num_targets, 3 * nv);
+  for (int t = 0; t < num_targets; ++t)
+    for (Eigen::Index i = 0; i < 3 * nv; ++i) scene.shapes.deltas(t, i) = deltas[static_cast<size_t>(t)][static_cast<size_t>(i)];
+
+  // ---- Weight animation ----------------------------------------------------------------------
+  if (node_index < 0 || num_targets == 0) return scene;
+  for (size_t ai = 0; ai < model.animations.size(); ++ai) {
+    const tinygltf::Animation& anim = model.animations[ai];
+    for (size_t ci = 0; ci < anim.channels.size(); ++ci) {
+      const tinygltf::AnimationChannel& ch = anim.channels[ci];
+      if (ch.target_path != "weights" || ch.target_node != node_index) continue;
+      const std::string where = fmt::format("animation {} channel {}", ai, ci);
+      if (ch.sampler < 0 || static_cast<size_t>(ch.sampler) >= anim.samplers.size())
+        r.fail(where, fmt::format("refers to sampler {}, but the animation has {}", ch.sampler, anim.samplers.size()));
+      const tinygltf::AnimationSampler& s = anim.samplers[static_cast<size_t>(ch.sampler)];
+      const std::string& interp = s.interpolation.empty() ? std::string("LINEAR") : s.interpolation;
+      if (interp != "LINEAR" && interp != "STEP" && interp != "CUBICSPLINE")
+        r.fail(where, fmt::format("unknown interpolation '{}'", interp));
+      const std::vector<double> times = r.read(s.input, where + " input", {TINYGLTF_TYPE_SCALAR}, false);
+      const std::vector<double> out = r.read(s.output, where + " output", {TINYGLTF_TYPE_SCALAR}, true);
+      const size_t keys = times.size();
+      const size_t T = static_cast<size_t>(num_targets);
+      const size_t per_key = interp == "CUBICSPLINE" ? 3 * T : T;
+      if (out.size() != keys * per_key)
+        r.fail(where, fmt::format("weights output has {} values, expected {} keys x {} targets{} = {}", out.size(), keys,
+                                  T, interp == "CUBICSPLINE" ? " x 3 (CUBICSPLINE)" : "", keys * per_key));
+      for (size_t k = 0; k < keys; ++k) {
+        if (!std::isfinite(times[k])) r.fail(where, fmt::format("key time {} is not finite", k));
+        if (k > 0 && times[k] < times[k - 1])
+          r.fail(where, fmt::format("key times decrease at key {} ({} after {})", k, times[k], times[k - 1]));
+      }
+      WeightCurves curves;
+      curves.names = scene.shapes.names;
+      curves.times = times;
+      curves.W.resize(static_cast<Eigen::Index>(keys), num_targets);
+      const size_t first = interp == "CUBICSPLINE" ? T : 0;
+      for (size_t k = 0; k < keys; ++k)
+        for (size_t t = 0; t < T; ++t) {
+          const double w = out[k * per_key + first + t];
+          if (!std::isfinite(w) || std::abs(w) > std::numeric_limits<float>::max()) r.fail(where, fmt::format("weight of target {} at key {} is not finite", t, k));
+          curves.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(t)) = static_cast<float>(w);
+        }
+      curves.fps = 30.0;
+      if (keys >= 2 && times.back() > times.front()) {
+        const double fps = static_cast<double>(keys - 1) / (times.back() - times.front());
+        curves.fps = std::abs(fps - std::round(fps)) < 1e-3 ? std::round(fps) : fps;
+        if (curves.fps <= 0) curves.fps = fps;
+      }
+      scene.curves = std::move(curves);
+      return scene;
+    }
+  }
+  return scene;
+}
+
+Animation gltf_animation(const GltfScene& scene) {
+  if (scene.curves) return evaluate_blendshapes(scene.shapes, *scene.curves);
+  return shapes_as_frames(scene.shapes);
+}
+
+}  // namespace hanimface
