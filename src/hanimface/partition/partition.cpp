@@ -440,7 +440,7 @@ Partition partition_mesh(const Mesh& mesh, const std::vector<int>& seeds, const 
       break;
     }
   }
-  if (anim) out.recovery_rmse = pca_recovery_rmse(A, out.labels, K, options.basis);
+  if (anim && options.measure_recovery) out.recovery_rmse = pca_recovery_rmse(A, out.labels, K, options.basis);
   return out;
 }
 

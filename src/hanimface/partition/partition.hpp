@@ -38,6 +38,7 @@ struct PartitionOptions {
   bool kmeans_plus_plus = false;  ///< cpca: k-means++ centres instead of the feature points
   unsigned seed = 1;           ///< for k-means++
   bool progress = true;        ///< progress bar on a terminal
+  bool measure_recovery = true;  ///< fill Partition::recovery_rmse when an animation is given
 };
 
 /// One iteration of cpca or hybrid.
