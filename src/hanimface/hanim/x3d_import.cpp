@@ -1,0 +1,990 @@
+#include "hanimface/hanim/x3d_import.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/mesh/topology.hpp"
+#include "hanimface/mesh/weld.hpp"
+
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+#include <pugixml.hpp>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <set>
+#include <string_view>
+#include <unordered_map>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+bool starts_with_ci(std::string_view s, std::string_view prefix) {
+  return s.size() >= prefix.size() && lower(s.substr(0, prefix.size())) == lower(prefix);
+}
+
+bool is_separator(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == ','; }
+
+/// Calls f(token, position in s) for each whitespace- and/or comma-separated token.
+template <class F>
+void for_each_token(std::string_view s, F&& f) {
+  size_t i = 0;
+  while (i < s.size()) {
+    while (i < s.size() && is_separator(s[i])) ++i;
+    const size_t b = i;
+    while (i < s.size() && !is_separator(s[i])) ++i;
+    if (i > b) f(s.substr(b, i - b), b);
+  }
+}
+
+// One geometry's vertices (already in scene coordinates) and polygons (local indices).
+struct Block {
+  pugi::xml_node coord;                // the resolved Coordinate node (identity for displacers)
+  Eigen::Matrix3d linear = Eigen::Matrix3d::Identity();  // applied to displacements
+  Eigen::Affine3d xf = Eigen::Affine3d::Identity();
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::vector<int>> polygons;
+  std::vector<std::vector<int>> polygon_uv;  // per polygon, empty when the polygon has no UVs
+  std::vector<Eigen::Vector2d> uv;
+  int first = 0;  // offset in the unwelded concatenation, set at layout
+};
+
+struct DisplacerRef {
+  pugi::xml_node node;   // resolved
+  pugi::xml_node where;  // the element as written (for the line)
+  std::string owner;     // segment or joint name (a prefix to strip)
+  std::string owner_alt; // another spelling of the owner (DEF without hanim_, region name)
+};
+
+struct Seg {
+  X3dSegment out;
+  std::string def;
+  pugi::xml_node element;
+  std::vector<Block> blocks;
+  pugi::xml_node coord_field;  // resolved `coord` Coordinate, may be empty
+  std::vector<DisplacerRef> displacers;
+  int region = -1;
+  bool by_name = false;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  int count() const {
+    int n = 0;
+    for (const auto& b : blocks) n += static_cast<int>(b.points.size());
+    return n;
+  }
+};
+
+class Importer {
+ public:
+  Importer(const fs::path& path, const X3dImportOptions& options) : path_(path), options_(options) {}
+
+  X3dImport run();
+
+ private:
+  // ---- document access -------------------------------------------------------------------
+  long line_of_offset(std::ptrdiff_t offset) const {
+    if (offset < 0) return 0;
+    const auto it = std::upper_bound(newlines_.begin(), newlines_.end(), static_cast<size_t>(offset));
+    return static_cast<long>(it - newlines_.begin()) + 1;
+  }
+  long line_of(pugi::xml_node n) const { return n ? line_of_offset(n.offset_debug()) : 0; }
+  [[noreturn]] void fail(long line, const std::string& what) const {
+    throw ParseError(path_, line > 0 ? at_line(line) : std::string(), what);
+  }
+  // Byte offset of the k-th token of attribute `a` of element `n` (falls back to the element).
+  std::ptrdiff_t token_offset(pugi::xml_node n, pugi::xml_attribute a, size_t k) const {
+    const char* v = a.value();
+    if (v < buffer_.data() || v >= buffer_.data() + buffer_.size()) return n.offset_debug();
+    const size_t start = static_cast<size_t>(v - buffer_.data());
+    // Walk the original bytes (the in-place parse rewrote line ends inside values).
+    size_t i = start, seen = 0;
+    const char quote = start > 0 ? original_[start - 1] : '"';
+    while (i < original_.size() && original_[i] != quote) {
+      while (i < original_.size() && original_[i] != quote && is_separator(original_[i])) ++i;
+      if (i >= original_.size() || original_[i] == quote) break;
+      if (seen == k) return static_cast<std::ptrdiff_t>(i);
+      while (i < original_.size() && original_[i] != quote && !is_separator(original_[i])) ++i;
+      ++seen;
+    }
+    return static_cast<std::ptrdiff_t>(start);
+  }
+  [[noreturn]] void fail_at(pugi::xml_node n, const char* field, size_t token, const std::string& what) const {
+    const pugi::xml_attribute a = n.attribute(field);
+    fail(line_of_offset(a ? token_offset(n, a, token) : n.offset_debug()), what);
+  }
+  std::string label(pugi::xml_node n) const {
+    std::string s = n.name();
+    if (const char* def = n.attribute("DEF").value(); *def) s += fmt::format(" '{}'", def);
+    else if (const char* name = n.attribute("name").value(); *name) s += fmt::format(" '{}'", name);
+    return s;
+  }
+
+  std::vector<double> doubles(pugi::xml_node n, const char* field) const {
+    std::vector<double> out;
+    const pugi::xml_attribute a = n.attribute(field);
+    if (!a) return out;
+    size_t k = 0;
+    for_each_token(a.value(), [&](std::string_view tok, size_t) {
+      std::string_view t = tok;
+      if (!t.empty() && t.front() == '+') t.remove_prefix(1);
+      double x = 0.0;
+      const auto r = std::from_chars(t.data(), t.data() + t.size(), x);
+      if (r.ec != std::errc() || r.ptr != t.data() + t.size() || t.empty())
+        fail_at(n, field, k, fmt::format("{} {}: '{}' is not a number", label(n), field, tok));
+      if (!std::isfinite(x)) fail_at(n, field, k, fmt::format("{} {}: '{}' is NaN or infinite", label(n), field, tok));
+      out.push_back(x);
+      ++k;
+    });
+    return out;
+  }
+  std::vector<int> ints(pugi::xml_node n, const char* field) const {
+    std::vector<int> out;
+    const pugi::xml_attribute a = n.attribute(field);
+    if (!a) return out;
+    size_t k = 0;
+    for_each_token(a.value(), [&](std::string_view tok, size_t) {
+      std::string_view t = tok;
+      if (!t.empty() && t.front() == '+') t.remove_prefix(1);
+      bool negative = !t.empty() && t.front() == '-';
+      std::string_view digits = negative ? t.substr(1) : t;
+      int base = 10;
+      if (digits.size() > 2 && digits[0] == '0' && (digits[1] == 'x' || digits[1] == 'X')) {
+        digits.remove_prefix(2);
+        base = 16;
+      }
+      long long x = 0;
+      const auto r = std::from_chars(digits.data(), digits.data() + digits.size(), x, base);
+      if (digits.empty() || r.ec != std::errc() || r.ptr != digits.data() + digits.size() ||
+          x > std::numeric_limits<int>::max())
+        fail_at(n, field, k, fmt::format("{} {}: '{}' is not an integer", label(n), field, tok));
+      out.push_back(static_cast<int>(negative ? -x : x));
+      ++k;
+    });
+    return out;
+  }
+  std::vector<Eigen::Vector3d> vec3s(pugi::xml_node n, const char* field) const {
+    const std::vector<double> v = doubles(n, field);
+    if (v.size() % 3 != 0)
+      fail_at(n, field, v.size() - v.size() % 3,
+              fmt::format("{} {}: {} numbers, not a multiple of 3", label(n), field, v.size()));
+    std::vector<Eigen::Vector3d> out(v.size() / 3);
+    for (size_t i = 0; i < out.size(); ++i) out[i] = {v[3 * i], v[3 * i + 1], v[3 * i + 2]};
+    return out;
+  }
+  Eigen::Vector3d vec3(pugi::xml_node n, const char* field, const Eigen::Vector3d& fallback) const {
+    if (!n.attribute(field)) return fallback;
+    const std::vector<double> v = doubles(n, field);
+    if (v.size() != 3) fail(line_of(n), fmt::format("{} {}: {} numbers, expected 3", label(n), field, v.size()));
+    return {v[0], v[1], v[2]};
+  }
+  Eigen::AngleAxisd rotation(pugi::xml_node n, const char* field) const {
+    if (!n.attribute(field)) return Eigen::AngleAxisd(0.0, Eigen::Vector3d::UnitZ());
+    const std::vector<double> v = doubles(n, field);
+    if (v.size() != 4) fail(line_of(n), fmt::format("{} {}: {} numbers, expected 4 (axis, angle)", label(n), field, v.size()));
+    Eigen::Vector3d axis(v[0], v[1], v[2]);
+    if (axis.norm() < 1e-12) return Eigen::AngleAxisd(0.0, Eigen::Vector3d::UnitZ());
+    return Eigen::AngleAxisd(v[3], axis.normalized());
+  }
+  // X3D: P' = T * C * R * SR * S * -SR * -C * P.
+  Eigen::Affine3d local_transform(pugi::xml_node n) const {
+    const Eigen::Vector3d t = vec3(n, "translation", Eigen::Vector3d::Zero());
+    const Eigen::Vector3d c = vec3(n, "center", Eigen::Vector3d::Zero());
+    const Eigen::Vector3d s = vec3(n, "scale", Eigen::Vector3d::Ones());
+    const Eigen::AngleAxisd r = rotation(n, "rotation");
+    const Eigen::AngleAxisd sr = rotation(n, "scaleOrientation");
+    Eigen::Affine3d m = Eigen::Affine3d::Identity();
+    m.translate(t).translate(c).rotate(r).rotate(sr).scale(s).rotate(sr.inverse()).translate(-c);
+    return m;
+  }
+  pugi::xml_node resolve(pugi::xml_node n) const {
+    const pugi::xml_attribute use = n.attribute("USE");
+    if (!use) return n;
+    const auto it = defs_.find(use.value());
+    if (it == defs_.end()) fail(line_of(n), fmt::format("{} USE='{}' names no DEF'd node", n.name(), use.value()));
+    if (std::strcmp(it->second.name(), n.name()) != 0)
+      fail(line_of(n), fmt::format("{} USE='{}' refers to a {} node", n.name(), use.value(), it->second.name()));
+    return it->second;
+  }
+  pugi::xml_node child_of_type(pugi::xml_node n, std::initializer_list<const char*> types) const {
+    for (pugi::xml_node c : n.children()) {
+      if (c.type() != pugi::node_element) continue;
+      for (const char* t : types)
+        if (std::strcmp(c.name(), t) == 0) return resolve(c);
+    }
+    return {};
+  }
+  void warn_once(const std::string& key, const std::string& text) {
+    if (warned_.insert(key).second) result_.warnings.push_back(text);
+  }
+
+  // ---- traversal ------------------------------------------------------------------------------
+  void collect_defs(pugi::xml_node n) {
+    for (pugi::xml_node c : n.children()) {
+      if (c.type() != pugi::node_element) continue;
+      if (const char* def = c.attribute("DEF").value(); *def) {
+        if (!defs_.emplace(def, c).second)
+          warn_once(std::string("def:") + def, fmt::format("line {}: DEF '{}' defined twice; the first is used", line_of(c), def));
+      }
+      collect_defs(c);
+    }
+  }
+  void visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf);
+  void visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf);
+  void visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, bool skin, const std::string& joint);
+  void add_shape(pugi::xml_node shape, const Eigen::Affine3d& xf, int seg, bool skin);
+  void add_geometry(pugi::xml_node geometry, const Eigen::Affine3d& xf, Seg& target);
+
+  // ---- after traversal --------------------------------------------------------------------
+  void map_regions();
+  void build_mesh();
+  void build_expressions();
+  void build_curves();
+
+  fs::path path_;
+  X3dImportOptions options_;
+  std::string original_, buffer_;
+  std::vector<size_t> newlines_;
+  pugi::xml_document doc_;
+  std::unordered_map<std::string, pugi::xml_node> defs_;
+  std::set<std::string> warned_;
+
+  bool found_humanoid_ = false;
+  std::vector<Seg> segs_;
+  Seg skin_;
+  pugi::xml_node skin_coord_;
+  std::vector<DisplacerRef> skin_displacers_;
+  std::vector<Eigen::Vector3d> unwelded_;
+  Eigen::VectorXi unwelded_label_;
+  Eigen::VectorXi unwelded_segment_;
+  WeldResult weld_;
+  std::vector<std::string> shape_interpolator_;  // per shape, DEF of the driving interpolator or ""
+  X3dImport result_;
+};
+
+void Importer::visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf) {
+  for (pugi::xml_node raw : n.children()) {
+    if (raw.type() != pugi::node_element) continue;
+    const std::string type = raw.name();
+    if (type == "HAnimHumanoid") {
+      if (raw.attribute("USE")) continue;
+      if (found_humanoid_) {
+        warn_once("humanoids", fmt::format("line {}: more than one HAnimHumanoid; only the first is read", line_of(raw)));
+        continue;
+      }
+      found_humanoid_ = true;
+      visit_humanoid(raw, xf * local_transform(raw));
+    } else if (type == "Transform") {
+      const pugi::xml_node node = resolve(raw);
+      visit_scene(node, xf * local_transform(node));
+    } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" ||
+               type == "Switch" || type == "LOD" || type == "Billboard") {
+      visit_scene(resolve(raw), xf);
+    }
+  }
+}
+
+void Importer::visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf) {
+  const std::string name = humanoid.attribute("name").value();
+  for (pugi::xml_node raw : humanoid.children()) {
+    if (raw.type() != pugi::node_element) continue;
+    const std::string cf = raw.attribute("containerField").value();
+    const std::string type = raw.name();
+    if ((type == "Coordinate" || type == "CoordinateDouble") && cf == "skinCoord") {
+      skin_coord_ = resolve(raw);
+      continue;
+    }
+    if (type == "Coordinate" || type == "CoordinateDouble" || type == "Normal") continue;  // binding pose, normals
+    visit(raw, xf, -1, cf == "skin", name);
+  }
+}
+
+void Importer::visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, bool skin, const std::string& joint) {
+  const std::string type = raw.name();
+  // USE'd HAnim nodes are the reference lists (joints, segments, sites, viewpoints): not instances.
+  if (raw.attribute("USE") && type.rfind("HAnim", 0) == 0 && type != "HAnimDisplacer") return;
+  const pugi::xml_node n = resolve(raw);
+  const std::string cf = raw.attribute("containerField").value();
+  auto walk = [&](const Eigen::Affine3d& x, int s, bool sk, const std::string& j) {
+    for (pugi::xml_node c : n.children())
+      if (c.type() == pugi::node_element) visit(c, x, s, sk, j);
+  };
+  if (type == "HAnimJoint") {
+    walk(xf * local_transform(n), -1, false, n.attribute("name").value());
+  } else if (type == "HAnimSite") {
+    const Eigen::Affine3d x = xf * local_transform(n);
+    X3dSite site;
+    site.name = n.attribute("name").value();
+    if (site.name.empty()) site.name = n.attribute("DEF").value();
+    site.position = x * Eigen::Vector3d::Zero();
+    result_.sites.push_back(site);
+    walk(x, seg, skin, joint);
+  } else if (type == "Transform") {
+    walk(xf * local_transform(n), seg, skin, joint);
+  } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" ||
+             type == "Switch" || type == "LOD" || type == "Billboard") {
+    walk(xf, seg, skin, joint);
+  } else if (type == "HAnimSegment") {
+    if (seg >= 0) fail(line_of(raw), "HAnimSegment inside another HAnimSegment");
+    Seg s;
+    s.element = raw;
+    s.def = n.attribute("DEF").value();
+    s.out.name = n.attribute("name").value();
+    if (s.out.name.empty()) s.out.name = s.def;
+    segs_.push_back(std::move(s));
+    const int index = static_cast<int>(segs_.size()) - 1;
+    walk(xf, index, false, joint);
+  } else if (type == "Shape") {
+    add_shape(n, xf, seg, skin);
+  } else if (type == "IndexedFaceSet" || type == "IndexedTriangleSet") {
+    if (skin) add_geometry(n, xf, skin_);  // a skin geometry given without a Shape
+  } else if (type == "HAnimDisplacer") {
+    DisplacerRef d{n, raw, {}, {}};
+    if (seg >= 0) {
+      d.owner = segs_[static_cast<size_t>(seg)].out.name;
+      d.owner_alt = segs_[static_cast<size_t>(seg)].def;
+      if (starts_with_ci(d.owner_alt, "hanim_")) d.owner_alt = d.owner_alt.substr(6);
+      segs_[static_cast<size_t>(seg)].displacers.push_back(d);
+    } else {
+      d.owner = joint;
+      skin_displacers_.push_back(d);
+    }
+  } else if ((type == "Coordinate" || type == "CoordinateDouble") && seg >= 0 && cf == "coord") {
+    segs_[static_cast<size_t>(seg)].coord_field = n;
+  }
+  // Anything else (Viewpoint, Background, WorldInfo, ...) carries no geometry we read.
+}
+
+void Importer::add_shape(pugi::xml_node shape, const Eigen::Affine3d& xf, int seg, bool skin) {
+  const pugi::xml_node geometry = child_of_type(shape, {"IndexedFaceSet", "IndexedTriangleSet"});
+  if (!geometry) {
+    for (pugi::xml_node c : shape.children())
+      if (c.type() == pugi::node_element && std::strcmp(c.name(), "Appearance") != 0 &&
+          std::strstr(c.name(), "Metadata") != c.name())
+        warn_once(std::string("geom:") + c.name(),
+                  fmt::format("line {}: {} geometry is not read (only IndexedFaceSet and IndexedTriangleSet)",
+                              line_of(c), c.name()));
+    return;
+  }
+  if (seg >= 0) add_geometry(geometry, xf, segs_[static_cast<size_t>(seg)]);
+  else if (skin) add_geometry(geometry, xf, skin_);
+  else
+    warn_once("loose-shape", fmt::format("line {}: Shape outside any HAnimSegment and the humanoid skin is ignored",
+                                         line_of(shape)));
+}
+
+void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& target) {
+  const bool triangles = std::strcmp(g.name(), "IndexedTriangleSet") == 0;
+  const pugi::xml_node coord = child_of_type(g, {"Coordinate", "CoordinateDouble"});
+  if (!coord) {
+    warn_once(fmt::format("nocoord:{}", line_of(g)), fmt::format("line {}: {} without Coordinate ignored", line_of(g), label(g)));
+    return;
+  }
+  // Geometries of one segment sharing a Coordinate (and transform) share their vertices.
+  Block* block = nullptr;
+  for (Block& b : target.blocks)
+    if (b.coord == coord && b.xf.matrix().isApprox(xf.matrix())) block = &b;
+  if (!block) {
+    Block b;
+    b.coord = coord;
+    b.xf = xf;
+    b.linear = xf.linear();
+    for (const Eigen::Vector3d& p : vec3s(coord, "point")) b.points.push_back(xf * p);
+    target.blocks.push_back(std::move(b));
+    block = &target.blocks.back();
+  }
+  const int n = static_cast<int>(block->points.size());
+  const char* index_field = triangles ? "index" : "coordIndex";
+  const std::vector<int> index = ints(g, index_field);
+
+  // Texture coordinates: their own index (IndexedFaceSet texCoordIndex) or the coordinate index.
+  std::vector<Eigen::Vector2d> uv;
+  std::vector<int> uv_index;
+  if (const pugi::xml_node tc = child_of_type(g, {"TextureCoordinate"})) {
+    const std::vector<double> t = doubles(tc, "point");
+    if (t.size() % 2 != 0)
+      fail_at(tc, "point", t.size() - 1, fmt::format("{} point: {} numbers, not a multiple of 2", label(tc), t.size()));
+    for (size_t i = 0; i + 1 < t.size(); i += 2) uv.emplace_back(t[i], t[i + 1]);
+    uv_index = triangles ? index : ints(g, "texCoordIndex");
+    if (uv_index.empty()) uv_index = index;
+    if (uv_index.size() != index.size()) {
+      warn_once(fmt::format("uvcount:{}", line_of(g)),
+                fmt::format("line {}: {} has {} texCoordIndex values for {} coordIndex values; UVs dropped",
+                            line_of(g), label(g), uv_index.size(), index.size()));
+      uv.clear();
+      uv_index.clear();
+    }
+    for (size_t i = 0; i < uv_index.size(); ++i)
+      if (uv_index[i] >= static_cast<int>(uv.size()) || uv_index[i] < -1 || (uv_index[i] == -1) != (index[i] == -1 && !triangles))
+        fail_at(g, triangles ? index_field : "texCoordIndex", i,
+                fmt::format("{} texCoordIndex: value {} at position {} out of range or not matching coordIndex "
+                            "(the TextureCoordinate has {} points)", label(g), uv_index[i], i, uv.size()));
+  }
+  const int uv_base = static_cast<int>(block->uv.size());
+  block->uv.insert(block->uv.end(), uv.begin(), uv.end());
+
+  const bool ccw = std::string_view(g.attribute("ccw").as_string("true")) != "false";
+  int dropped = 0;
+  std::vector<int> poly, poly_uv;
+  auto flush = [&] {
+    if (poly.size() >= 3) {
+      if (!ccw) {
+        std::reverse(poly.begin(), poly.end());
+        std::reverse(poly_uv.begin(), poly_uv.end());
+      }
+      block->polygons.push_back(poly);
+      block->polygon_uv.push_back(poly_uv);
+    } else if (!poly.empty()) {
+      ++dropped;
+    }
+    poly.clear();
+    poly_uv.clear();
+  };
+  for (size_t i = 0; i < index.size(); ++i) {
+    const int v = index[i];
+    if (!triangles && v == -1) {
+      flush();
+      continue;
+    }
+    if (v < 0 || v >= n)
+      fail_at(g, index_field, i,
+              fmt::format("{} {}: index {} out of range (the Coordinate has {} points)", label(g), index_field, v, n));
+    poly.push_back(v);
+    if (!uv_index.empty()) poly_uv.push_back(uv_base + uv_index[i]);
+    if (triangles && poly.size() == 3) flush();
+  }
+  if (triangles && !poly.empty())
+    fail(line_of(g), fmt::format("{} index: {} values, not a multiple of 3", label(g), index.size()));
+  flush();
+  if (dropped > 0)
+    result_.warnings.push_back(fmt::format("line {}: {}: {} polygons with fewer than 3 corners dropped", line_of(g), label(g), dropped));
+}
+
+// ---- region mapping -------------------------------------------------------------------------
+
+void Importer::map_regions() {
+  const std::vector<Region>& catalog = regions_at_loe(1);
+  const int nr = static_cast<int>(catalog.size());
+  auto region_index = [&](const std::string& name) -> int {
+    if (name.empty()) return -1;
+    const Region* r = find_region(1, name);
+    return r ? r->index : -1;
+  };
+  // 1. By name (case-insensitive; also without a hanim_ prefix, and the DEF).
+  for (Seg& s : segs_) {
+    for (std::string candidate : {s.out.name, s.def}) {
+      if (starts_with_ci(candidate, "hanim_")) candidate = candidate.substr(6);
+      if ((s.region = region_index(candidate)) >= 0) break;
+    }
+    s.by_name = s.region >= 0;
+    const int n = s.count();
+    if (n > 0) {
+      for (const Block& b : s.blocks)
+        for (const auto& p : b.points) s.centroid += p;
+      s.centroid /= n;
+    }
+  }
+  std::vector<int> covered(static_cast<size_t>(nr), 0);  // segments with geometry per region
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max()), hi = -lo;
+  for (const Seg& s : segs_) {
+    if (s.count() > 0 && s.region >= 0) ++covered[static_cast<size_t>(s.region)];
+    for (const Block& b : s.blocks)
+      for (const auto& p : b.points) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
+      }
+  }
+  if (lo.x() > hi.x()) lo = hi = Eigen::Vector3d::Zero();
+  const double mid_x = 0.5 * (lo.x() + hi.x());
+  const double diagonal = (hi - lo).norm();
+  auto region_centroid = [&](int r) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (const Seg& s : segs_)
+      if (s.region == r && s.count() > 0) {
+        c += s.centroid * s.count();
+        n += s.count();
+      }
+    return n > 0 ? Eigen::Vector3d(c / n) : c;
+  };
+  auto assign = [&](Seg& s, int r, const std::string& why) {
+    s.region = r;
+    ++covered[static_cast<size_t>(r)];
+    result_.warnings.push_back(fmt::format("line {}: segment '{}' is not an LOE 1 region name (exporter glitch): "
+                                           "mapped to {}, {}", line_of(s.element), s.out.name,
+                                           catalog[static_cast<size_t>(r)].name, why));
+  };
+  auto unmatched = [&] {
+    std::vector<Seg*> out;
+    for (Seg& s : segs_)
+      if (s.region < 0 && s.count() > 0) out.push_back(&s);
+    return out;
+  };
+
+  // 2. A copy suffix ("left_upper_vermillion_lip001"): its base region, or the base's mirror when
+  // the geometry lies on the other side of the midline and the mirror has no geometry.
+  for (Seg* s : unmatched()) {
+    std::string base = s->out.name;
+    while (!base.empty() && std::isdigit(static_cast<unsigned char>(base.back()))) base.pop_back();
+    while (!base.empty() && (base.back() == '.' || base.back() == '_')) base.pop_back();
+    if (base.size() == s->out.name.size()) continue;
+    const int b = region_index(base);
+    if (b < 0) continue;
+    const Region& br = catalog[static_cast<size_t>(b)];
+    const int m = region_index(br.mirror);
+    if (covered[static_cast<size_t>(b)] == 0) {
+      assign(*s, b, fmt::format("its name without the copy suffix ({} has no other geometry)", br.name));
+    } else if (m >= 0 && covered[static_cast<size_t>(m)] == 0 &&
+               (region_centroid(b).x() - mid_x) * (s->centroid.x() - mid_x) < 0.0) {
+      assign(*s, m, fmt::format("the mirror of {} (its geometry lies on the other side of the midline and "
+                                "{} has no geometry)", br.name, catalog[static_cast<size_t>(m)].name));
+    } else {
+      assign(*s, b, "its name without the copy suffix (a second piece of that region)");
+    }
+  }
+  // 3. Known aliases.
+  static const std::pair<const char*, const char*> kAliases[] = {{"hair", "Occipital_scalp"}, {"scalp", "Occipital_scalp"}};
+  for (Seg* s : unmatched())
+    for (const auto& [alias, region] : kAliases)
+      if (lower(s->out.name) == alias && region_index(region) >= 0)
+        assign(*s, region_index(region), fmt::format("by the alias '{}' (the scalp)", alias));
+  // 4. Regions without geometry: by the mirrored position of their mirror partner, then the last
+  // one left.
+  {
+    struct Candidate { double distance; Seg* seg; int region; };
+    std::vector<Candidate> candidates;
+    for (Seg* s : unmatched())
+      for (int r = 0; r < nr; ++r) {
+        if (covered[static_cast<size_t>(r)] > 0) continue;
+        const int m = region_index(catalog[static_cast<size_t>(r)].mirror);
+        if (m < 0 || covered[static_cast<size_t>(m)] == 0) continue;
+        Eigen::Vector3d expected = region_centroid(m);
+        expected.x() = 2.0 * mid_x - expected.x();
+        const double d = (expected - s->centroid).norm();
+        if (d <= 0.05 * diagonal) candidates.push_back({d, s, r});
+      }
+    std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
+    for (const Candidate& c : candidates)
+      if (c.seg->region < 0 && covered[static_cast<size_t>(c.region)] == 0)
+        assign(*c.seg, c.region,
+               fmt::format("the region without geometry whose mirror partner {} lies at the mirrored position",
+                           catalog[static_cast<size_t>(c.region)].mirror));
+  }
+  {
+    const std::vector<Seg*> left = unmatched();
+    std::vector<int> missing;
+    for (int r = 0; r < nr; ++r)
+      if (covered[static_cast<size_t>(r)] == 0) missing.push_back(r);
+    if (left.size() == 1 && missing.size() == 1) assign(*left[0], missing[0], "the only LOE 1 region without geometry");
+  }
+  // 5. Anything else: the region of the nearest vertices of labelled segments (majority).
+  for (Seg* s : unmatched()) {
+    std::vector<int> votes(static_cast<size_t>(nr), 0);
+    for (const Block& b : s->blocks)
+      for (const auto& p : b.points) {
+        double best = std::numeric_limits<double>::max();
+        int best_region = -1;
+        for (const Seg& o : segs_) {
+          if (o.region < 0 || &o == s) continue;
+          for (const Block& ob : o.blocks)
+            for (const auto& q : ob.points)
+              if (const double d = (p - q).squaredNorm(); d < best) {
+                best = d;
+                best_region = o.region;
+              }
+        }
+        if (best_region >= 0) ++votes[static_cast<size_t>(best_region)];
+      }
+    const auto it = std::max_element(votes.begin(), votes.end());
+    if (it != votes.end() && *it > 0)
+      assign(*s, static_cast<int>(it - votes.begin()), "the region of most of its nearest labelled vertices");
+    else
+      result_.warnings.push_back(fmt::format("line {}: segment '{}' is not an LOE 1 region name; its vertices stay unlabelled",
+                                             line_of(s->element), s->out.name));
+  }
+  // Report the rest: regions with two segments, segments without geometry and region.
+  for (int r = 0; r < nr; ++r)
+    if (covered[static_cast<size_t>(r)] > 1)
+      result_.warnings.push_back(fmt::format("region {} is made of {} segments", catalog[static_cast<size_t>(r)].name,
+                                             covered[static_cast<size_t>(r)]));
+  std::string empty;
+  int empty_count = 0;
+  for (const Seg& s : segs_)
+    if (s.count() == 0 && !s.by_name) {
+      empty += (empty_count++ ? ", " : "") + s.out.name;
+    }
+  if (empty_count > 0)
+    result_.warnings.push_back(fmt::format("{} empty segments without an LOE 1 region ignored: {}", empty_count, empty));
+  for (Seg& s : segs_) s.out.region = s.region >= 0 ? catalog[static_cast<size_t>(s.region)].name : std::string();
+}
+
+// ---- mesh -----------------------------------------------------------------------------------
+
+void Importer::build_mesh() {
+  Mesh raw;
+  std::vector<Seg*> all;
+  for (Seg& s : segs_) all.push_back(&s);
+  if (skin_.count() > 0) {
+    skin_.out.name = "skin";
+    all.push_back(&skin_);
+  }
+  int next = 0;
+  std::vector<Eigen::Vector2d> uv;
+  bool any_uv = false, all_uv = true;
+  std::vector<int> labels, groups;
+  for (size_t k = 0; k < all.size(); ++k) {
+    Seg& s = *all[k];
+    s.out.first_vertex = next;
+    const std::string region = s.out.region;
+    const int part = static_cast<int>(raw.parts.size());
+    if (s.count() > 0) raw.parts.push_back({s.out.name, region, ""});
+    for (Block& b : s.blocks) {
+      b.first = next;
+      next += static_cast<int>(b.points.size());
+      for (const auto& p : b.points) {
+        unwelded_.push_back(p);
+        labels.push_back(s.region);
+        groups.push_back(static_cast<int>(k));
+      }
+      const int uv_base = static_cast<int>(uv.size());
+      uv.insert(uv.end(), b.uv.begin(), b.uv.end());
+      for (size_t p = 0; p < b.polygons.size(); ++p) {
+        std::vector<int> corners = b.polygons[p];
+        for (int& c : corners) c += b.first;
+        std::vector<int> tc = b.polygon_uv[p];
+        for (int& c : tc) c += uv_base;
+        if (tc.empty()) all_uv = false;
+        else any_uv = true;
+        raw.add_polygon(corners, tc);
+        raw.poly_part.push_back(part);
+      }
+    }
+    s.out.vertex_count = next - s.out.first_vertex;
+  }
+  if (!all_uv) {
+    raw.poly_uv.clear();
+    if (any_uv) result_.warnings.push_back("some geometries have no texture coordinates: UVs dropped for all");
+  } else if (any_uv) {
+    raw.UV.resize(static_cast<Eigen::Index>(uv.size()), 2);
+    for (size_t i = 0; i < uv.size(); ++i) raw.UV.row(static_cast<Eigen::Index>(i)) = uv[i].transpose();
+  }
+  const int n = static_cast<int>(unwelded_.size());
+  raw.V.resize(n, 3);
+  for (int i = 0; i < n; ++i) raw.V.row(i) = unwelded_[static_cast<size_t>(i)].transpose();
+  triangulate(raw);
+  unwelded_label_ = Eigen::Map<Eigen::VectorXi>(labels.data(), n);
+  unwelded_segment_ = Eigen::Map<Eigen::VectorXi>(groups.data(), n);
+
+  if (options_.weld) {
+    WeldOptions wo;
+    wo.relative_tolerance = options_.weld_tolerance;
+    wo.borders_only = true;
+    wo.groups = unwelded_segment_;
+    weld_ = weld(raw, wo);
+    if (weld_.dropped_polygons > 0)
+      result_.warnings.push_back(fmt::format("welding collapsed {} polygons (dropped)", weld_.dropped_polygons));
+  } else {
+    weld_ = WeldResult{};
+    weld_.mesh = raw;
+    weld_.old_to_new = Eigen::VectorXi::LinSpaced(n, 0, n - 1);
+    weld_.new_to_old_offsets.resize(static_cast<size_t>(n) + 1);
+    weld_.new_to_old.resize(static_cast<size_t>(n));
+    for (int i = 0; i <= n; ++i) weld_.new_to_old_offsets[static_cast<size_t>(i)] = i;
+    for (int i = 0; i < n; ++i) weld_.new_to_old[static_cast<size_t>(i)] = i;
+  }
+  result_.mesh = weld_.mesh;
+  result_.unwelded_to_welded = weld_.old_to_new;
+  const int nw = result_.mesh.num_vertices();
+
+  // Label of a welded vertex: the region of its smallest segment.
+  result_.labels = Eigen::VectorXi::Constant(nw, -1);
+  for (int v = 0; v < nw; ++v) {
+    int best = -1, best_size = std::numeric_limits<int>::max();
+    for (int k = weld_.new_to_old_offsets[static_cast<size_t>(v)]; k < weld_.new_to_old_offsets[static_cast<size_t>(v) + 1]; ++k) {
+      const int old = weld_.new_to_old[static_cast<size_t>(k)];
+      if (unwelded_label_[old] < 0) continue;
+      const int size = all[static_cast<size_t>(unwelded_segment_[old])]->out.vertex_count;
+      if (size < best_size) {
+        best_size = size;
+        best = unwelded_label_[old];
+      }
+    }
+    result_.labels[v] = best;
+  }
+  result_.components = nw > 0 ? connected_components(vertex_adjacency(result_.mesh)).count() : 0;
+
+  for (X3dSite& site : result_.sites) {
+    double best = std::numeric_limits<double>::max();
+    for (int v = 0; v < nw; ++v)
+      if (const double d = (result_.mesh.V.row(v).transpose() - site.position).squaredNorm(); d < best) {
+        best = d;
+        site.vertex = v;
+      }
+  }
+}
+
+// ---- expressions ----------------------------------------------------------------------------
+
+void Importer::build_expressions() {
+  // ROUTE targets: displacer DEF -> interpolator DEF.
+  std::map<std::string, std::string> driver;
+  for (pugi::xpath_node xn : doc_.select_nodes("//ROUTE")) {
+    const pugi::xml_node r = xn.node();
+    const std::string to_field = r.attribute("toField").value();
+    if (to_field != "weight" && to_field != "set_weight") continue;
+    const std::string from = r.attribute("fromNode").value();
+    const auto it = defs_.find(from);
+    if (it == defs_.end() || std::strcmp(it->second.name(), "ScalarInterpolator") != 0) {
+      warn_once("route:" + from, fmt::format("line {}: ROUTE to a displacer weight from '{}', which is not a DEF'd "
+                                             "ScalarInterpolator: ignored", line_of(r), from));
+      continue;
+    }
+    driver[r.attribute("toNode").value()] = from;
+  }
+
+  struct Group {
+    std::string name, interpolator;
+    std::vector<std::pair<int, Eigen::Vector3d>> moves;  // unwelded vertex, displacement
+  };
+  std::vector<Group> groups;
+  std::map<std::pair<std::string, std::string>, size_t> group_of;
+
+  auto strip = [](const std::string& name, std::initializer_list<std::string> owners) {
+    for (const std::string& o : owners)
+      if (!o.empty() && name.size() > o.size() + 1 && starts_with_ci(name, o + "_")) return name.substr(o.size() + 1);
+    return name;
+  };
+  struct Pending {
+    const DisplacerRef* ref;
+    const Block* block;
+    std::string name, interpolator;
+  };
+  std::vector<Pending> pending;
+  auto collect = [&](const DisplacerRef& d, const Block* block, const std::string& region) {
+    const pugi::xml_node n = d.node;
+    const std::string def = n.attribute("DEF").value();
+    std::string name = n.attribute("name").value();
+    name = name.empty() ? strip(def, {d.owner, d.owner_alt, region}) : strip(name, {d.owner, d.owner_alt, region});
+    if (name.empty()) name = "displacer";
+    const auto dr = driver.find(def);
+    pending.push_back({&d, block, name, dr == driver.end() ? std::string() : dr->second});
+  };
+  auto add = [&](const Pending& p) {
+    const DisplacerRef& d = *p.ref;
+    const Block* block = p.block;
+    const pugi::xml_node n = d.node;
+    const std::vector<int> index = ints(n, "coordIndex");
+    const std::vector<Eigen::Vector3d> disp = vec3s(n, "displacements");
+    if (index.size() != disp.size())
+      fail(line_of(d.where), fmt::format("{}: {} displacements for {} coordIndex values", label(n), disp.size(), index.size()));
+    if (!index.empty() && !block)
+      fail(line_of(d.where), fmt::format("{}: no coordinates to displace (its segment has no geometry using its coord)", label(n)));
+    auto key = std::make_pair(p.name, p.interpolator);
+    auto [it, fresh] = group_of.emplace(key, groups.size());
+    if (fresh) groups.push_back({p.name, p.interpolator, {}});
+    Group& g = groups[it->second];
+    for (size_t i = 0; i < index.size(); ++i) {
+      if (index[i] < 0 || index[i] >= static_cast<int>(block->points.size()))
+        fail_at(n, "coordIndex", i, fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)",
+                                                label(n), index[i], block->points.size()));
+      g.moves.emplace_back(block->first + index[i], block->linear * disp[i]);
+    }
+  };
+  for (Seg& s : segs_) {
+    const Block* block = nullptr;
+    if (s.coord_field) {
+      for (const Block& b : s.blocks)
+        if (b.coord == s.coord_field) block = &b;
+      if (!block && !s.displacers.empty() && !s.blocks.empty())
+        warn_once("coordfield:" + s.out.name,
+                  fmt::format("line {}: segment '{}': its coord is not the Coordinate of its geometry; displacers index "
+                              "the first geometry", line_of(s.element), s.out.name));
+    }
+    if (!block && !s.blocks.empty()) block = &s.blocks.front();
+    for (const DisplacerRef& d : s.displacers) collect(d, block, s.out.region);
+  }
+  if (!skin_displacers_.empty()) {
+    const Block* block = nullptr;
+    for (const Block& b : skin_.blocks)
+      if (b.coord == skin_coord_) block = &b;
+    if (!block && !skin_.blocks.empty()) block = &skin_.blocks.front();
+    for (const DisplacerRef& d : skin_displacers_) collect(d, block, {});
+  }
+  // A displacer left out of the ROUTEs while every routed displacer of its name has one driver
+  // (JinLipCornerPuller's left_upper_vermillion_lip001): it belongs to that driver's set.
+  std::map<std::string, std::set<std::string>> drivers_of_name;
+  for (const Pending& p : pending)
+    if (!p.interpolator.empty()) drivers_of_name[p.name].insert(p.interpolator);
+  for (Pending& p : pending) {
+    if (!p.interpolator.empty()) continue;
+    const auto it = drivers_of_name.find(p.name);
+    if (it == drivers_of_name.end() || it->second.size() != 1) continue;
+    p.interpolator = *it->second.begin();
+    result_.warnings.push_back(fmt::format(
+        "line {}: {} has no ROUTE to its weight while every other '{}' displacer is driven by '{}': joined to that set",
+        line_of(p.ref->where), label(p.ref->node), p.name, p.interpolator));
+  }
+  for (const Pending& p : pending) add(p);
+
+  // Names must be unique: a name driven by two interpolators gets the interpolator appended.
+  std::map<std::string, int> name_count;
+  for (const Group& g : groups) ++name_count[g.name];
+  const int nw = result_.mesh.num_vertices();
+  const double diagonal = bounding_box(result_.mesh.V).diagonal();
+  BlendshapeSet& set = result_.expressions;
+  set.neutral = result_.mesh;
+  set.deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(groups.size()), 3 * static_cast<Eigen::Index>(nw));
+  std::vector<Eigen::Vector3d> sum(static_cast<size_t>(nw));
+  std::vector<Eigen::Vector3d> per_old(unwelded_.size());
+  std::vector<char> listed(unwelded_.size());
+  for (size_t gi = 0; gi < groups.size(); ++gi) {
+    const Group& g = groups[gi];
+    set.names.push_back(name_count[g.name] > 1 && !g.interpolator.empty() ? g.name + "@" + g.interpolator : g.name);
+    shape_interpolator_.push_back(g.interpolator);
+    std::fill(per_old.begin(), per_old.end(), Eigen::Vector3d::Zero());
+    std::fill(listed.begin(), listed.end(), 0);
+    for (const auto& [old, d] : g.moves) {
+      per_old[static_cast<size_t>(old)] += d;  // a vertex listed twice: the displacements add up
+      listed[static_cast<size_t>(old)] = 1;
+    }
+    // A welded vertex moves by the mean of its copies (unlisted copies do not move).
+    int disagree = 0;
+    double worst = 0.0;
+    for (int v = 0; v < nw; ++v) {
+      const int b = weld_.new_to_old_offsets[static_cast<size_t>(v)], e = weld_.new_to_old_offsets[static_cast<size_t>(v) + 1];
+      bool any = false;
+      for (int k = b; k < e; ++k) any |= listed[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])] != 0;
+      if (!any) continue;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (int k = b; k < e; ++k) mean += per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])];
+      mean /= (e - b);
+      double spread = 0.0;
+      for (int k = b; k < e; ++k)
+        spread = std::max(spread, (per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])] - mean).norm());
+      if (spread > 1e-3 * diagonal) {
+        ++disagree;
+        worst = std::max(worst, spread);
+      }
+      for (int c = 0; c < 3; ++c) set.deltas(static_cast<Eigen::Index>(gi), 3 * v + c) = static_cast<float>(mean[c]);
+    }
+    if (disagree > 0)
+      result_.warnings.push_back(fmt::format(
+          "expression '{}': {} welded vertices whose copies have disagreeing displacements (up to {:.4g}, "
+          "{:.2g}% of the diagonal; a copy not listed by its displacer counts as 0): averaged",
+          set.names.back(), disagree, worst, 100.0 * worst / diagonal));
+  }
+}
+
+void Importer::build_curves() {
+  // interpolator DEF -> time sensor DEF
+  std::map<std::string, std::string> clock;
+  for (pugi::xpath_node xn : doc_.select_nodes("//ROUTE")) {
+    const pugi::xml_node r = xn.node();
+    const std::string to_field = r.attribute("toField").value();
+    if (to_field != "set_fraction" && to_field != "fraction") continue;
+    const auto it = defs_.find(r.attribute("fromNode").value());
+    if (it == defs_.end() || std::strcmp(it->second.name(), "TimeSensor") != 0) continue;
+    clock[r.attribute("toNode").value()] = it->first;
+  }
+  struct Curve { int shape; std::vector<double> key, value; double cycle; };
+  std::vector<Curve> curves;
+  for (size_t s = 0; s < shape_interpolator_.size(); ++s) {
+    const std::string& interp = shape_interpolator_[s];
+    if (interp.empty()) continue;
+    const auto c = clock.find(interp);
+    if (c == clock.end()) {
+      warn_once("noclock:" + interp, fmt::format("ScalarInterpolator '{}' drives displacers but no TimeSensor drives it: no curve", interp));
+      continue;
+    }
+    const pugi::xml_node in = defs_.at(interp), ts = defs_.at(c->second);
+    Curve cv{static_cast<int>(s), doubles(in, "key"), doubles(in, "keyValue"), 1.0};
+    if (cv.key.size() != cv.value.size())
+      fail(line_of(in), fmt::format("{}: {} key values for {} keyValue values", label(in), cv.key.size(), cv.value.size()));
+    if (cv.key.empty()) continue;
+    for (size_t i = 1; i < cv.key.size(); ++i)
+      if (cv.key[i] < cv.key[i - 1]) fail(line_of(in), fmt::format("{}: key is not non-decreasing", label(in)));
+    if (ts.attribute("cycleInterval")) {
+      const std::vector<double> ci = doubles(ts, "cycleInterval");
+      if (ci.size() != 1 || ci[0] <= 0.0) fail(line_of(ts), fmt::format("{}: cycleInterval must be one positive number", label(ts)));
+      cv.cycle = ci[0];
+    }
+    curves.push_back(std::move(cv));
+  }
+  if (curves.empty()) return;
+  std::vector<double> times;
+  for (const Curve& c : curves)
+    for (double k : c.key) times.push_back(k * c.cycle);
+  std::sort(times.begin(), times.end());
+  times.erase(std::unique(times.begin(), times.end(), [](double a, double b) { return std::abs(a - b) < 1e-9; }), times.end());
+  WeightCurves wc;
+  wc.times = times;
+  wc.W.resize(static_cast<Eigen::Index>(times.size()), static_cast<Eigen::Index>(curves.size()));
+  for (size_t ci = 0; ci < curves.size(); ++ci) {
+    const Curve& c = curves[ci];
+    wc.names.push_back(result_.expressions.names[static_cast<size_t>(c.shape)]);
+    for (size_t k = 0; k < times.size(); ++k) {
+      const double f = times[k] / c.cycle;
+      double w;
+      if (f <= c.key.front()) w = c.value.front();
+      else if (f >= c.key.back()) w = c.value.back();
+      else {
+        const size_t j = static_cast<size_t>(std::upper_bound(c.key.begin(), c.key.end(), f) - c.key.begin());
+        const double t = (f - c.key[j - 1]) / (c.key[j] - c.key[j - 1]);
+        w = c.value[j - 1] + t * (c.value[j] - c.value[j - 1]);
+      }
+      wc.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(ci)) = static_cast<float>(w);
+    }
+  }
+  // Uniform sampling gives the frame rate; otherwise keep the default.
+  if (times.size() >= 2) {
+    const double dt = (times.back() - times.front()) / static_cast<double>(times.size() - 1);
+    bool uniform = dt > 0.0;
+    for (size_t k = 1; k < times.size() && uniform; ++k) uniform = std::abs(times[k] - times[k - 1] - dt) < 1e-6 * dt + 1e-12;
+    if (uniform) wc.fps = 1.0 / dt;
+  }
+  result_.curves = std::move(wc);
+}
+
+X3dImport Importer::run() {
+  original_ = read_file_bytes(path_);
+  buffer_ = original_;
+  for (size_t i = 0; i < original_.size(); ++i)
+    if (original_[i] == '\n') newlines_.push_back(i);
+  const pugi::xml_parse_result parsed =
+      doc_.load_buffer_inplace(buffer_.data(), buffer_.size(), pugi::parse_default, pugi::encoding_auto);
+  if (!parsed) fail(line_of_offset(parsed.offset), fmt::format("malformed XML: {}", parsed.description()));
+  const pugi::xml_node x3d = doc_.child("X3D");
+  if (!x3d) fail(1, "not an X3D document (no <X3D> root element)");
+  const pugi::xml_node scene = x3d.child("Scene");
+  if (!scene) fail(line_of(x3d), "X3D document without a <Scene>");
+  collect_defs(scene);
+  visit_scene(scene, Eigen::Affine3d::Identity());
+  if (!found_humanoid_) fail(line_of(scene), "no HAnimHumanoid in the Scene (expected an H-Anim humanoid)");
+  if (segs_.empty() && skin_.count() == 0)
+    result_.warnings.push_back("the humanoid has no segment or skin geometry");
+  map_regions();
+  build_mesh();
+  for (const Seg& s : segs_) result_.segments.push_back(s.out);
+  build_expressions();
+  build_curves();
+  return std::move(result_);
+}
+
+}  // namespace
+
+X3dImport import_x3d(const fs::path& path, const X3dImportOptions& options) {
+  return Importer(path, options).run();
+}
+
+}  // namespace hanimface
