@@ -11,12 +11,9 @@
 
 using namespace hanimface;
 using hanimface::test::TempDir;
+using hanimface::test::write_text;
 
 namespace {
-
-void write_text(const std::filesystem::path& p, const std::string& text) {
-  write_file_atomic(p, [&](std::ostream& o) { o << text; });
-}
 
 // A folder with a neutral triangle pair and two shapes moving one vertex each.
 void make_folder(const TempDir& dir) {

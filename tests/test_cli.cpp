@@ -4,35 +4,13 @@
 #include "hanimface/io/pc2.hpp"
 #include "test_support.hpp"
 
-#include <cstdio>
-#include <sys/wait.h>
-
 using namespace hanimface;
+using hanimface::test::CliRun;
+using hanimface::test::run_cli;
 using hanimface::test::TempDir;
+using hanimface::test::write_text;
 
 namespace {
-
-struct CliRun {
-  int code;
-  std::string out;  // stdout and stderr together
-};
-
-CliRun run(const std::string& args) {
-  const std::string cmd = std::string(HANIMFACE_CLI) + " " + args + " 2>&1";
-  CliRun r{-1, {}};
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (!pipe) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
-  const int status = ::pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-void write_text(const std::filesystem::path& p, const std::string& text) {
-  write_file_atomic(p, [&](std::ostream& o) { o << text; });
-}
 
 const char* kTwoQuads = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf 1 2 3 4\nf 2 5 6 3\nf 7 8 9\n";
 
@@ -41,7 +19,7 @@ const char* kTwoQuads = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\nv
 TEST(Cli, InfoReportsCountsComponentsAndLoops) {
   TempDir dir;
   write_text(dir / "m.obj", kTwoQuads);
-  const CliRun r = run("info " + (dir / "m.obj").string());
+  const CliRun r = run_cli("info " + (dir / "m.obj").string());
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("vertices:   9"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("polygons:   3 (1 triangles, 2 quads)"), std::string::npos) << r.out;
@@ -55,8 +33,8 @@ TEST(Cli, ConvertObjPlyObjIsExact) {
   m.V(1, 0) = 1.0 / 3.0;
   write_obj(dir / "m.obj", m);
   for (const char* ply : {"m.ply", "m.ascii.ply"}) {
-    ASSERT_EQ(run("convert " + (dir / "m.obj").string() + " " + (dir / ply).string()).code, 0);
-    ASSERT_EQ(run("convert " + (dir / ply).string() + " " + (dir / "back.obj").string()).code, 0);
+    ASSERT_EQ(run_cli("convert " + (dir / "m.obj").string() + " " + (dir / ply).string()).code, 0);
+    ASSERT_EQ(run_cli("convert " + (dir / ply).string() + " " + (dir / "back.obj").string()).code, 0);
     const Mesh back = read_obj(dir / "back.obj");
     EXPECT_EQ(back.V, m.V) << ply;
     EXPECT_EQ(back.poly_offsets, m.poly_offsets) << ply;
@@ -70,17 +48,17 @@ TEST(Cli, BlendshapeFolderToPointCache) {
   write_text(dir / "shapes" / "neutral.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + faces);
   write_text(dir / "shapes" / "up.obj", "v 0 0 1\nv 1 0 0\nv 0 1 0\n" + faces);
   write_text(dir / "w.csv", "frame,up\n0,0\n1,0.5\n2,1\n");
-  const CliRun r = run("convert " + (dir / "shapes").string() + " " + (dir / "a.pc2").string() + " --weights " +
+  const CliRun r = run_cli("convert " + (dir / "shapes").string() + " " + (dir / "a.pc2").string() + " --weights " +
                     (dir / "w.csv").string());
   ASSERT_EQ(r.code, 0) << r.out;
   const Animation a = read_pc2(dir / "a.pc2");
   ASSERT_EQ(a.num_frames(), 3);
   EXPECT_FLOAT_EQ(a.frame(1)(0, 2), 0.5f);
-  const CliRun info = run("info " + (dir / "a.pc2").string());
+  const CliRun info = run_cli("info " + (dir / "a.pc2").string());
   EXPECT_NE(info.out.find("frames:     3"), std::string::npos) << info.out;
   EXPECT_NE(info.out.find("max 1 at frame 2"), std::string::npos) << info.out;
   // OBJ frames over the folder's own neutral polygons.
-  ASSERT_EQ(run("convert " + (dir / "shapes").string() + " " + (dir / "frames").string()).code, 0);
+  ASSERT_EQ(run_cli("convert " + (dir / "shapes").string() + " " + (dir / "frames").string()).code, 0);
   EXPECT_TRUE(std::filesystem::exists(dir / "frames" / "frame_0000.obj"));
   EXPECT_EQ(read_obj(dir / "frames" / "frame_0000.obj").V(0, 2), 1.0);
 }
@@ -88,22 +66,22 @@ TEST(Cli, BlendshapeFolderToPointCache) {
 TEST(Cli, ErrorsAreOneLineAndNonZero) {
   TempDir dir;
   write_text(dir / "bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n");
-  const CliRun r = run("info " + (dir / "bad.obj").string());
+  const CliRun r = run_cli("info " + (dir / "bad.obj").string());
   EXPECT_NE(r.code, 0);
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
   EXPECT_NE(r.out.find("bad.obj:line 4: vertex index 7 is out of range"), std::string::npos) << r.out;
-  const CliRun missing = run("convert " + (dir / "none.obj").string() + " " + (dir / "x.ply").string());
+  const CliRun missing = run_cli("convert " + (dir / "none.obj").string() + " " + (dir / "x.ply").string());
   EXPECT_NE(missing.code, 0);
   EXPECT_NE(missing.out.find("none.obj: no such file"), std::string::npos) << missing.out;
   EXPECT_FALSE(std::filesystem::exists(dir / "x.ply"));
-  const CliRun unknown = run("convert " + (dir / "bad.obj").string() + " " + (dir / "x.stl").string());
+  const CliRun unknown = run_cli("convert " + (dir / "bad.obj").string() + " " + (dir / "x.stl").string());
   EXPECT_NE(unknown.code, 0);
-  EXPECT_NE(run("frobnicate").code, 0);
+  EXPECT_NE(run_cli("frobnicate").code, 0);
 }
 
 TEST(Cli, HelpEverywhere) {
   for (const char* cmd : {"", "info ", "convert ", "render ", "demo "}) {
-    const CliRun r = run(std::string(cmd) + "--help");
+    const CliRun r = run_cli(std::string(cmd) + "--help");
     EXPECT_EQ(r.code, 0) << cmd;
     EXPECT_NE(r.out.find("Usage"), std::string::npos) << cmd << r.out;
   }
@@ -111,7 +89,7 @@ TEST(Cli, HelpEverywhere) {
 
 TEST(Cli, IctInfoMatchesThePublishedCounts) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
-  const CliRun r = run("info " + data_path.string());
+  const CliRun r = run_cli("info " + data_path.string());
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("vertices:   26,719"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("polygons:   26,384 (548 triangles, 25,836 quads)"), std::string::npos) << r.out;

@@ -15,7 +15,10 @@
 #include <sys/wait.h>
 
 using namespace hanimface;
+using hanimface::test::CliRun;
+using hanimface::test::run_cli;
 using hanimface::test::TempDir;
+using hanimface::test::write_text;
 
 namespace {
 
@@ -492,31 +495,6 @@ TEST(Render, IctFaceFrontAndLeftLookRight) {
   EXPECT_NE(left.at(512, 512), o.background);
 }
 
-namespace {
-
-struct CliRun {
-  int code;
-  std::string out;  // stdout and stderr together
-};
-
-CliRun run_cli(const std::string& args) {
-  const std::string cmd = std::string(HANIMFACE_CLI) + " " + args + " 2>&1";
-  CliRun r{-1, {}};
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (!pipe) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
-  const int status = ::pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-void write_text(const std::filesystem::path& p, const std::string& text) {
-  write_file_atomic(p, [&](std::ostream& os) { os << text; });
-}
-
-}  // namespace
 
 TEST(Render, CommandLine) {
   if (!std::filesystem::exists(HANIMFACE_CLI)) GTEST_SKIP() << "CLI not built: " << HANIMFACE_CLI;

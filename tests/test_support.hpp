@@ -3,7 +3,13 @@
 
 #include "hanimface/core/error.hpp"
 
+#include "hanimface/io/file.hpp"
+
 #include <gtest/gtest.h>
+
+#include <cstdio>
+#include <ostream>
+#include <sys/wait.h>
 
 #include <filesystem>
 #include <string>
@@ -39,6 +45,28 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+/// Exit code and output (stdout and stderr together) of the built CLI run with `args`.
+struct CliRun {
+  int code = -1;
+  std::string out;
+};
+inline CliRun run_cli(const std::string& args) {
+  const std::string cmd = std::string(HANIMFACE_CLI) + " " + args + " 2>&1";
+  CliRun r;
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (!pipe) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
+  const int status = ::pclose(pipe);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+inline void write_text(const std::filesystem::path& p, const std::string& text) {
+  write_file_atomic(p, [&](std::ostream& os) { os << text; });
+}
 
 }  // namespace hanimface::test
 
