@@ -300,7 +300,7 @@ ObjPositions parse_obj_positions(std::string_view text, const fs::path& name) {
     const char* b = p;
     p = eol + 1;
     while (b < eol && (*b == ' ' || *b == '\t')) ++b;
-    if (eol - b >= 2 && b[1] != 'n' && b[1] != 't' && b[0] == 'v' && (b[1] == ' ' || b[1] == '\t')) {
+    if (eol - b >= 2 && b[0] == 'v' && (b[1] == ' ' || b[1] == '\t')) {
       LineParser lp{b + 1, eol, name, line};
       for (int c = 0; c < 3; ++c) pos.push_back(lp.number(c == 0 ? "x" : c == 1 ? "y" : "z"));
       while (lp.has_number()) lp.number("w or colour");
