@@ -6,6 +6,8 @@
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <Spectra/MatOp/DenseSymMatProd.h>
+#include <Spectra/SymEigsSolver.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
@@ -68,6 +70,35 @@ std::vector<std::vector<int>> members_of(const Eigen::VectorXi& labels, int num_
   return members;
 }
 
+// The k leading eigenvectors (columns, largest eigenvalue first) of a symmetric matrix. Only a
+// few of ~160 are needed per region and iteration, so a Lanczos solve (Spectra) does the work of a
+// full decomposition at a fraction of its cost; small or degenerate cases use the full solver.
+Eigen::MatrixXd top_eigenvectors(const Eigen::MatrixXd& G, Eigen::Index k) {
+  const Eigen::Index m = G.rows();
+  if (m > 3 * k + 16 && G.squaredNorm() > 0) {
+    Spectra::DenseSymMatProd<double> op(G);
+    Spectra::SymEigsSolver<Spectra::DenseSymMatProd<double>> eigs(op, k, std::min<Eigen::Index>(m, std::max<Eigen::Index>(2 * k + 1, 20)));
+    try {
+      eigs.init();
+      eigs.compute(Spectra::SortRule::LargestAlge, 1000, 1e-10);
+      if (eigs.info() == Spectra::CompInfo::Successful) {
+        // Lanczos can report success with junk on numerically low-rank matrices (seen here: an
+        // eigenvalue of 1e6 for a covariance whose trace is 42), so accept only true eigenpairs of
+        // a positive semi-definite matrix.
+        const Eigen::MatrixXd V = eigs.eigenvectors();
+        const Eigen::VectorXd values = eigs.eigenvalues();
+        const double trace = G.trace();
+        const double residual = (G * V - V * values.asDiagonal()).norm();
+        if (values.maxCoeff() <= trace * (1 + 1e-9) && residual <= 1e-8 * std::max(trace, 1e-300)) return V;
+      }
+    } catch (const std::runtime_error&) {
+      // Spectra gives up on some rank-deficient matrices; the full solver below does not.
+    }
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(G);
+  return es.eigenvectors().rightCols(k).rowwise().reverse();
+}
+
 RegionBasis fit_basis(const Eigen::MatrixXd& A, const std::vector<int>& rows, int k) {
   const Eigen::Index D = A.cols();
   RegionBasis b;
@@ -85,18 +116,39 @@ RegionBasis fit_basis(const Eigen::MatrixXd& A, const std::vector<int>& rows, in
   b.basis.resize(kk, D);
   if (kk == 0) return b;
   // Decompose the smaller of the two Gram matrices: D by D covariance, or n by n for small regions.
-  if (n < D) {
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(R * R.transpose());
-    for (Eigen::Index i = 0; i < kk; ++i) {
-      const Eigen::Index col = n - 1 - i;
-      Eigen::RowVectorXd dir = es.eigenvectors().col(col).transpose() * R;
-      const double norm = dir.norm();
-      b.basis.row(i) = norm > 1e-12 ? Eigen::RowVectorXd(dir / norm) : Eigen::RowVectorXd::Zero(D);
+  const bool gram = n < D;
+  const Eigen::MatrixXd G = gram ? Eigen::MatrixXd(R * R.transpose()) : Eigen::MatrixXd(R.transpose() * R);
+  const Eigen::MatrixXd top = top_eigenvectors(G, kk);
+  for (Eigen::Index i = 0; i < kk; ++i) {
+    if (!gram) {
+      b.basis.row(i) = top.col(i).transpose();
+      continue;
     }
-  } else {
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(R.transpose() * R);
-    for (Eigen::Index i = 0; i < kk; ++i) b.basis.row(i) = es.eigenvectors().col(D - 1 - i).transpose();
+    Eigen::RowVectorXd dir = top.col(i).transpose() * R;
+    const double norm = dir.norm();
+    b.basis.row(i) = norm > 1e-12 ? Eigen::RowVectorXd(dir / norm) : Eigen::RowVectorXd::Zero(D);
   }
+  return b;
+}
+
+// Per-region first and second moments of the trajectory rows, kept up to date as vertices move so
+// that a region's basis is refitted from D by D sums instead of from all its rows.
+struct RegionMoments {
+  Eigen::RowVectorXd sum;   // D
+  Eigen::MatrixXd outer;    // D by D, lower triangle used
+  int count = 0;
+};
+
+RegionBasis basis_from_moments(const RegionMoments& m, int k) {
+  const Eigen::Index D = m.sum.size();
+  RegionBasis b;
+  b.mean = m.count > 0 ? Eigen::RowVectorXd(m.sum / m.count) : Eigen::RowVectorXd::Zero(D);
+  const Eigen::Index kk = std::min<Eigen::Index>(k, std::min<Eigen::Index>(m.count, D));
+  b.basis.resize(kk, D);
+  if (kk == 0) return b;
+  Eigen::MatrixXd C = m.outer.selfadjointView<Eigen::Lower>();
+  C.noalias() -= static_cast<double>(m.count) * b.mean.transpose() * b.mean;
+  b.basis = top_eigenvectors(C, kk).transpose();
   return b;
 }
 
@@ -369,32 +421,73 @@ void hybrid(const Mesh& mesh, const Adjacency& adj, const Eigen::MatrixXd& A, co
   std::vector<char> is_seed(static_cast<size_t>(mesh.num_vertices()), 0);
   for (int s : seeds) is_seed[static_cast<size_t>(s)] = 1;
   const Adjacency rings = face_rings(mesh);
+  const Eigen::Index D = A.cols();
+  std::vector<RegionMoments> moments(static_cast<size_t>(K));
+  {
+    const auto members = members_of(label, K);
+    tbb::parallel_for(0, K, [&](int r) {
+      const auto& rows = members[static_cast<size_t>(r)];
+      Eigen::MatrixXd R(static_cast<Eigen::Index>(rows.size()), D);
+      for (size_t i = 0; i < rows.size(); ++i) R.row(static_cast<Eigen::Index>(i)) = A.row(rows[i]);
+      auto& m = moments[static_cast<size_t>(r)];
+      m.sum = R.colwise().sum();
+      m.outer = Eigen::MatrixXd::Zero(D, D);
+      m.outer.selfadjointView<Eigen::Lower>().rankUpdate(R.transpose());
+      m.count = static_cast<int>(rows.size());
+    });
+  }
+  std::vector<RegionBasis> bases(static_cast<size_t>(K));
+  std::vector<char> dirty(static_cast<size_t>(K), 1);
+  const auto move = [&](int v, int from, int to) {
+    const Eigen::RowVectorXd a = A.row(v);
+    for (auto [r, sign] : {std::pair{from, -1.0}, std::pair{to, 1.0}}) {
+      auto& m = moments[static_cast<size_t>(r)];
+      m.sum += sign * a;
+      m.outer.selfadjointView<Eigen::Lower>().rankUpdate(a.transpose(), sign);
+      m.count += static_cast<int>(sign);
+      dirty[static_cast<size_t>(r)] = 1;
+    }
+  };
   double previous = std::numeric_limits<double>::infinity();
   Progress progress("hybrid", o.max_iterations, o.progress);
   for (int it = 0; it < o.max_iterations; ++it) {
     const auto t0 = std::chrono::steady_clock::now();
-    const auto bases = fit_all(A, label, K, o.basis);
+    tbb::parallel_for(0, K, [&](int r) {
+      if (dirty[static_cast<size_t>(r)]) bases[static_cast<size_t>(r)] = basis_from_moments(moments[static_cast<size_t>(r)], o.basis);
+    });
+    std::fill(dirty.begin(), dirty.end(), 0);
+    // Sweep the boundary with these bases until it settles: a vertex that moves exposes the next
+    // one, and fitting bases costs far more than a sweep.
     int moved = 0;
-    for (int v = 0; v < mesh.num_vertices(); ++v) {
-      const int r = label[v];
-      if (r < 0 || is_seed[static_cast<size_t>(v)]) continue;
-      // Candidate regions: those of v's neighbours other than its own.
-      int best_region = r;
-      double best = residual2(A, v, bases[static_cast<size_t>(r)]);
-      const double own = best;
-      for (int w : adj.of(v)) {
-        const int s = label[w];
-        if (s < 0 || s == r || s == best_region) continue;
-        const double e = residual2(A, v, bases[static_cast<size_t>(s)]);
-        if (e < best) best = e, best_region = s;
+    for (int sweep = 0; sweep < 16; ++sweep) {
+      int swept = 0;
+      for (int v = 0; v < mesh.num_vertices(); ++v) {
+        const int r = label[v];
+        if (r < 0 || is_seed[static_cast<size_t>(v)]) continue;
+        // Only boundary vertices can move: candidates are the regions of v's neighbours.
+        bool boundary = false;
+        for (int w : adj.of(v)) boundary |= label[w] >= 0 && label[w] != r;
+        if (!boundary) continue;
+        const double own = residual2(A, v, bases[static_cast<size_t>(r)]);
+        int best_region = r;
+        double best = own;
+        for (int w : adj.of(v)) {
+          const int s = label[w];
+          if (s < 0 || s == r || s == best_region) continue;
+          const double e = residual2(A, v, bases[static_cast<size_t>(s)]);
+          if (e < best) best = e, best_region = s;
+        }
+        // A relative margin keeps vertices with equal fits (e.g. still ones) where expansion put them.
+        if (best_region != r && best < own * (1.0 - 1e-6) - 1e-15 && removable(adj, rings, label, v)) {
+          move(v, r, best_region);
+          label[v] = best_region;
+          ++swept;
+        }
       }
-      // A relative margin keeps vertices with equal fits (e.g. still ones) where expansion put them.
-      if (best_region != r && best < own * (1.0 - 1e-6) - 1e-15 && removable(adj, rings, label, v)) {
-        label[v] = best_region;
-        ++moved;
-      }
+      moved += swept;
+      if (swept == 0) break;
     }
-    const double error = total_error(A, label, fit_all(A, label, K, o.basis));
+    const double error = total_error(A, label, bases);  // this iteration's bases, after its moves
     history.push_back({error, moved, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
     progress.tick();
     if (moved == 0 || std::abs(previous - error) <= o.tolerance * std::max(error, 1e-300)) break;

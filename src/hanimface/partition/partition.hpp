@@ -34,7 +34,7 @@ struct PartitionOptions {
   OrphanRule orphans = OrphanRule::NearestFeature;
   int basis = 4;               ///< PCA basis vectors per region (cpca, hybrid)
   int max_iterations = 50;     ///< cpca and hybrid iteration limit
-  double tolerance = 1e-4;     ///< stop when the relative change of the total error is below this
+  double tolerance = 1e-3;     ///< stop when the relative change of the total error is below this
   bool kmeans_plus_plus = false;  ///< cpca: k-means++ centres instead of the feature points
   unsigned seed = 1;           ///< for k-means++
   bool progress = true;        ///< progress bar on a terminal
