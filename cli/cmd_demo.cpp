@@ -4,7 +4,10 @@
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
+#include "hanimface/io/annotations.hpp"
 #include "hanimface/io/pc2.hpp"
+#include "hanimface/landmarks/placement.hpp"
+#include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "hanimface/render/render.hpp"
 
@@ -23,7 +26,7 @@ void add_demo_command(CLI::App& app) {
   cmd->callback([=] {
     const auto t0 = std::chrono::steady_clock::now();
     const fs::path dir(*out);
-    Progress progress("demo", 6);
+    Progress progress("demo", 8);
     const ProceduralHead head = make_procedural_head();
     const Mesh& mesh = head.shapes.neutral;
     progress.tick();
@@ -73,6 +76,27 @@ void add_demo_command(CLI::App& app) {
     RenderInfo info;
     write_png(dir / "animation_frame.png", render_mesh(mesh, frame, motion, options, &info));
     progress.tick();
+
+    // Feature points at LOE 3 and the partition they seed: expansion, then the paper's hybrid
+    // refined by the animation.
+    const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
+    write_points_json(dir / "points_loe3.json", points);
+    PartitionOptions po;
+    po.progress = false;
+    const Partition expanded = partition_mesh(mesh, points.vertices, &anim, po);
+    po.method = PartitionMethod::Hybrid;
+    const Partition hybrid = partition_mesh(mesh, points.vertices, &anim, po);
+    write_labels_json(dir / "labels_loe3.json", mesh, hybrid.labels, points.names, hybrid.feature_vertices, 3, "hybrid");
+    progress.tick();
+    RenderLayers regions;
+    regions.labels = hybrid.labels;
+    regions.region_names = points.names;
+    for (int v : points.vertices) regions.points.push_back({v, ""});
+    RenderOptions ro;
+    ro.title = fmt::format("procedural head: LOE 3 hybrid partition, {} regions", points.size());
+    ro.draw_point_names = false;
+    write_png(dir / "partition_loe3.png", render_mesh(mesh, mesh.V, regions, ro));
+    progress.tick();
     progress.done();
 
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -80,8 +104,11 @@ void add_demo_command(CLI::App& app) {
                mesh.num_polygons(), head.parts.size(), head.shapes.num_shapes(), head.landmarks.size());
     fmt::print("animation: {} frames at {} fps; frame {} moves up to {:.3g} cm\n", anim.num_frames(), anim.fps, busiest,
                info.value_range ? info.value_range->max : 0.0);
-    fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, head_front.png, head_left.png, "
-               "animation_frame.png) in {:.2f} s\n",
+    fmt::print("partition at LOE 3 ({} regions): PCA recovery RMSE with {} vectors per region: expansion {:.4g} cm, "
+               "hybrid {:.4g} cm after {} iterations\n",
+               points.size(), po.basis, expanded.recovery_rmse, hybrid.recovery_rmse, hybrid.history.size());
+    fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
+               "head_front.png, head_left.png, animation_frame.png, partition_loe3.png) in {:.2f} s\n",
                dir.string(), secs);
   });
 }

@@ -3,6 +3,9 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
+#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/landmarks/feature_points.hpp"
+#include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/render/render.hpp"
 
@@ -20,7 +23,7 @@ void add_partition_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("partition", "Partition a mesh into one region per feature point (paper §2)");
   struct Args {
     std::string mesh, points, anim, weights, out, png, method = "expand", orphans = "nearest";
-    int basis = 4, max_iterations = 50;
+    int basis = 4, max_iterations = 50, coarsen = 0;
     unsigned seed = 1;
     bool kmeanspp = false, force = false;
   };
@@ -38,6 +41,9 @@ void add_partition_command(CLI::App& app) {
   cmd->add_flag("--force", a->force, "accept feature points made for a mesh with other positions");
   cmd->add_option("-o,--output", a->out, "labels JSON to write")->required();
   cmd->add_option("--png", a->png, "also draw the regions (front view) into this PNG");
+  cmd->add_option("--coarsen", a->coarsen, "merge the regions into this coarser level of expression (1 or 2) by the "
+                                           "catalog's parents; feature points become the vertices nearest the merged "
+                                           "regions' centroids");
   cmd->callback([a] {
     const Mesh mesh = read_mesh(a->mesh);
     const FeaturePoints points = read_points_json(a->points);
@@ -63,7 +69,30 @@ void add_partition_command(CLI::App& app) {
     const auto t0 = std::chrono::steady_clock::now();
     const Partition p = partition_mesh(mesh, points.vertices, anim ? &*anim : nullptr, o);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    write_labels_json(a->out, mesh, p.labels, points.names, p.feature_vertices, points.loe, a->method);
+    Eigen::VectorXi labels = p.labels;
+    std::vector<std::string> names = points.names;
+    std::vector<int> features = p.feature_vertices;
+    int loe = points.loe;
+    if (a->coarsen > 0) {
+      if (points.loe < 2 || points.loe > 3 || a->coarsen >= points.loe)
+        throw Error(fmt::format("--coarsen {}: the points are LOE {}; a partition coarsens to a lower level only",
+                                a->coarsen, points.loe));
+      // Labels index the points; the catalog map needs catalog order.
+      const auto map = coarsening_map(points.loe, a->coarsen);
+      std::vector<int> to_coarse(names.size());
+      for (size_t i = 0; i < names.size(); ++i) {
+        const Region* r = find_region(points.loe, names[i]);
+        if (!r) throw Error(fmt::format("{}: '{}' is not a region of LOE {}", a->points, names[i], points.loe));
+        to_coarse[i] = map[static_cast<size_t>(r->index)];
+      }
+      for (Eigen::Index v = 0; v < labels.size(); ++v)
+        if (labels[v] >= 0) labels[v] = to_coarse[static_cast<size_t>(labels[v])];
+      names.clear();
+      for (const auto& r : regions_at_loe(a->coarsen)) names.push_back(r.name);
+      features = points_from_labels(mesh, labels, static_cast<int>(names.size()));
+      loe = a->coarsen;
+    }
+    write_labels_json(a->out, mesh, labels, names, features, loe, a->method);
     for (size_t i = 0; i < p.history.size(); ++i)
       fmt::print("iteration {:2}: error {:.6g}, {} vertices moved, {:.3f} s\n", i + 1, p.history[i].error,
                  p.history[i].moved, p.history[i].seconds);
@@ -75,11 +104,12 @@ void add_partition_command(CLI::App& app) {
     fmt::print("\nwrote {}\n", a->out);
     if (!a->png.empty()) {
       RenderLayers layers;
-      layers.labels = p.labels;
-      layers.region_names = points.names;
-      for (int r = 0; r < points.size(); ++r) layers.points.push_back({points.vertices[static_cast<size_t>(r)], ""});
+      layers.labels = labels;
+      layers.region_names = names;
+      for (int f : features) layers.points.push_back({f, ""});
       RenderOptions ro;
-      ro.title = fmt::format("{} ({}, {} regions)", fs::path(a->mesh).filename().string(), a->method, p.num_regions());
+      ro.title = fmt::format("{} ({}, LOE {}, {} regions)", fs::path(a->mesh).filename().string(), a->method, loe,
+                             names.size());
       ro.draw_point_names = false;
       write_png(a->png, render_mesh(mesh, mesh.V, layers, ro));
       fmt::print("wrote {}\n", a->png);
