@@ -95,3 +95,18 @@ TEST(Cli, IctInfoMatchesThePublishedCounts) {
   EXPECT_NE(r.out.find("polygons:   26,384 (548 triangles, 25,836 quads)"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("components: 56 (largest 14,062 vertices)"), std::string::npos) << r.out;
 }
+
+TEST(Cli, DemoWritesThePipelineOutputs) {
+  TempDir dir;
+  const CliRun r = run_cli("demo --out " + (dir / "demo").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"head.obj", "expressions/neutral.obj", "expressions/jawOpen.obj", "weights.csv", "animation.pc2",
+                        "points_loe3.json", "labels_loe3.json", "head_front.png", "head_left.png", "animation_frame.png",
+                        "partition_loe3.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir / "demo" / f)) << f;
+  // What it wrote reads back: the animation over the head, the labels over its vertices.
+  const Mesh head = read_obj(dir / "demo" / "head.obj");
+  const Animation a = read_pc2(dir / "demo" / "animation.pc2", &head.V);
+  EXPECT_EQ(a.num_frames(), 120);
+  EXPECT_NE(r.out.find("partition at LOE 3 (122 regions)"), std::string::npos) << r.out;
+}
