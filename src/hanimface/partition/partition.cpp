@@ -360,6 +360,9 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
   for (int r = 0; r < K; ++r) label[seeds[static_cast<size_t>(r)]] = r;
   // (c)-(e): region means and bases, then reassignment by least reconstruction error, until no
   // vertex moves or the error settles.
+  // The all-regions residual products dominate the cost; single precision halves it, and the
+  // residuals themselves are formed in double from them.
+  const Eigen::MatrixXf Af = A.cast<float>();
   double previous = std::numeric_limits<double>::infinity();
   Progress progress("clustered PCA", o.max_iterations, o.progress);
   for (int it = 0; it < o.max_iterations; ++it) {
@@ -377,14 +380,18 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
       if (b.basis.rows() > 0) B.middleRows(r * k, b.basis.rows()) = b.basis;
     }
     for (int r = 0; r < K; ++r) bm.segment(r * k, k) = B.middleRows(r * k, k) * M.row(r).transpose();
+    Eigen::MatrixXf MB(K + K * k, D);
+    MB.topRows(K) = M.cast<float>();
+    MB.bottomRows(K * k) = B.cast<float>();
     int moved = 0;
     double error = 0;
     Eigen::VectorXi next = label;
     for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
       const Eigen::Index bn = std::min(kBlock, n - b0);
       const auto rows = A.middleRows(b0, bn);
-      const Eigen::MatrixXd am = rows * M.transpose();  // bn by K
-      const Eigen::MatrixXd ab = rows * B.transpose();  // bn by K*k
+      const Eigen::MatrixXf products = Af.middleRows(b0, bn) * MB.transpose();  // bn by K + K*k
+      const auto am = products.leftCols(K);                                     // a . m_r
+      const auto ab = products.rightCols(K * k);                                // B_r a
       for (Eigen::Index i = 0; i < bn; ++i) {
         const Eigen::Index v = b0 + i;
         if (!active[v]) continue;
@@ -392,8 +399,8 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
         double best = std::numeric_limits<double>::infinity();
         int arg = label[v];
         for (int r = 0; r < K; ++r) {
-          const double d2 = a2 - 2.0 * am(i, r) + mm[r];
-          const double c2 = (ab.row(i).segment(r * k, k) - bm.segment(r * k, k).transpose()).squaredNorm();
+          const double d2 = a2 - 2.0 * static_cast<double>(am(i, r)) + mm[r];
+          const double c2 = (ab.row(i).segment(r * k, k).cast<double>() - bm.segment(r * k, k).transpose()).squaredNorm();
           const double e = d2 - c2;
           // Ties (within rounding) keep the earlier region, so equal fits cannot flip-flop.
           if (r == 0 || e < best - 1e-12 * (1.0 + std::abs(best))) best = e, arg = r;
