@@ -33,14 +33,7 @@ void add_demo_command(CLI::App& app) {
 
     // The head and its expressions in the blendshape-folder layout any reader of ours takes back.
     write_obj(dir / "head.obj", mesh);
-    const fs::path shapes = dir / "expressions";
-    write_obj(shapes / "neutral.obj", mesh);
-    for (int s = 0; s < head.shapes.num_shapes(); ++s) {
-      Mesh shape = mesh;
-      for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-        for (int c = 0; c < 3; ++c) shape.V(v, c) += head.shapes.deltas(s, v * 3 + c);
-      write_obj(shapes / (head.shapes.names[static_cast<size_t>(s)] + ".obj"), shape);
-    }
+    write_blendshape_folder(dir / "expressions", head.shapes);
     progress.tick();
 
     const WeightCurves curves = procedural_head_curves(head);

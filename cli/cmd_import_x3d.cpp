@@ -2,6 +2,7 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
+#include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
@@ -59,12 +60,7 @@ void add_import_x3d_command(CLI::App& app) {
       for (size_t i = 0; i < rows.size(); ++i) points.positions.row(static_cast<Eigen::Index>(i)) = x.mesh.V.row(rows[i]);
       write_points_json(dir / "points.json", points);
     }
-    for (int s = 0; s < x.expressions.num_shapes(); ++s) {
-      Mesh shape = x.mesh;
-      for (Eigen::Index v = 0; v < shape.V.rows(); ++v)
-        for (int c = 0; c < 3; ++c) shape.V(v, c) += x.expressions.deltas(s, v * 3 + c);
-      write_obj(dir / "expressions" / (x.expressions.names[static_cast<size_t>(s)] + ".obj"), shape);
-    }
+    write_blendshape_folder(dir / "expressions", x.expressions);
     if (x.curves) write_pc2(dir / "animation.pc2", evaluate_blendshapes(x.expressions, *x.curves));
     fmt::print("{}: {} segments, {} vertices welded to {} ({} components), {} labelled regions, {} expressions{}, {} "
                "warnings\nwrote {}\n",

@@ -167,3 +167,15 @@ TEST(Blendshapes, IctFaceKitMatchesAnIndependentBlend) {
   // Frames are float32 and the blend sums 53 float terms: allow 1e-6 of the 47.5 cm diagonal.
   EXPECT_LT(worst, 4.75e-5);
 }
+
+TEST(Blendshapes, FolderWriteReadRoundTrip) {
+  TempDir dir;
+  make_folder(dir);
+  const BlendshapeSet set = read_blendshape_folder(dir.path());
+  write_blendshape_folder(dir / "copy", set);
+  const BlendshapeSet back = read_blendshape_folder(dir / "copy");
+  EXPECT_EQ(back.names, set.names);
+  EXPECT_EQ(back.deltas, set.deltas);
+  EXPECT_EQ(back.neutral.V, set.neutral.V);
+  EXPECT_EQ(back.neutral.poly_vertices, set.neutral.poly_vertices);
+}

@@ -92,6 +92,16 @@ BlendshapeSet read_blendshape_folder(const fs::path& folder, const BlendshapeFol
   return set;
 }
 
+void write_blendshape_folder(const fs::path& folder, const BlendshapeSet& set) {
+  write_obj(folder / "neutral.obj", set.neutral);
+  Mesh shape = set.neutral;
+  for (int s = 0; s < set.num_shapes(); ++s) {
+    for (Eigen::Index v = 0; v < shape.V.rows(); ++v)
+      for (int c = 0; c < 3; ++c) shape.V(v, c) = set.neutral.V(v, c) + set.deltas(s, v * 3 + c);
+    write_obj(folder / (set.names[static_cast<size_t>(s)] + ".obj"), shape);
+  }
+}
+
 namespace {
 
 struct CsvRow {

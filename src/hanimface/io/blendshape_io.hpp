@@ -27,6 +27,10 @@ std::filesystem::path find_neutral_mesh(const std::filesystem::path& folder);
 /// differs from the neutral's, or any OBJ parse error.
 BlendshapeSet read_blendshape_folder(const std::filesystem::path& folder, const BlendshapeFolderOptions& options = {});
 
+/// Write a blendshape set in the layout read_blendshape_folder reads back: `neutral.obj` and one
+/// `<name>.obj` per shape (absolute positions), all over the neutral mesh's polygons.
+void write_blendshape_folder(const std::filesystem::path& folder, const BlendshapeSet& set);
+
 /// Read a weights CSV. Layouts:
 /// - first column `frame` (frame numbers, times = frame / fps) or `time` (seconds), then one
 ///   column per shape name;
