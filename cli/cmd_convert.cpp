@@ -37,13 +37,8 @@ void add_convert_command(CLI::App& app) {
     std::optional<Mesh> topology;
     if (!mesh_path->empty()) topology = read_mesh(*mesh_path);
     else if (ie == ".gltf" || ie == ".glb") topology = read_mesh(src);
-    if (!anim_out) {
-      // An animation source converted to a mesh file: write its rest mesh.
-      if (fs::is_directory(src)) {
-        throw Error(fmt::format("{}: a blendshape folder converts to .pc2 or a folder of OBJ frames, not {}", src.string(), oe));
-      }
-      throw Error(fmt::format("{}: cannot convert an animation to '{}' (expected .pc2 or a folder)", src.string(), oe));
-    }
+    if (!anim_out)
+      throw Error(fmt::format("{}: an animation converts to .pc2 or a folder of OBJ frames, not '{}'", src.string(), oe));
     const Animation anim = read_animation(src, *weights, topology ? &*topology : nullptr);
     if (oe.empty() && !topology && fs::is_directory(src)) {
       // The blendshape folder's own neutral mesh is the topology of its frames.

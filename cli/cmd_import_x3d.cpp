@@ -19,6 +19,14 @@ namespace hanimface::cli {
 
 namespace fs = std::filesystem;
 
+namespace {
+int labelled_regions(const Eigen::VectorXi& labels) {
+  std::set<int> regions(labels.data(), labels.data() + labels.size());
+  regions.erase(-1);
+  return static_cast<int>(regions.size());
+}
+}  // namespace
+
 void add_import_x3d_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("import-x3d", "Import an H-Anim X3D face (the Web3D LOE 1 models): welded mesh, LOE 1 "
                                                "labels, feature points, expressions and their animation");
@@ -65,7 +73,7 @@ void add_import_x3d_command(CLI::App& app) {
     fmt::print("{}: {} segments, {} vertices welded to {} ({} components), {} labelled regions, {} expressions{}, {} "
                "warnings\nwrote {}\n",
                *in, x.segments.size(), x.unwelded_to_welded.size(), x.mesh.num_vertices(), x.components,
-               labelled ? (x.labels.maxCoeff() >= 0 ? static_cast<int>(std::set<int>(x.labels.data(), x.labels.data() + x.labels.size()).size()) - ((x.labels.array() < 0).any() ? 1 : 0) : 0) : 0,
+               labelled_regions(x.labels),
                x.expressions.num_shapes(), x.curves ? " with animation" : "", x.warnings.size(), dir.string());
   });
 }
