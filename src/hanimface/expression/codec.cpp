@@ -1,0 +1,410 @@
+#include "hanimface/expression/codec.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/core/progress.hpp"
+#include "hanimface/expression/mvc.hpp"
+#include "hanimface/mesh/topology.hpp"
+
+#include <Eigen/Cholesky>
+#include <fmt/format.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <mutex>
+#include <set>
+#include <unordered_map>
+
+namespace hanimface {
+
+CodecVariant parse_codec_variant(const std::string& name) {
+  if (name == "paper") return CodecVariant::Paper;
+  if (name == "region") return CodecVariant::Region;
+  throw Error(fmt::format("unknown codec variant '{}' (expected paper or region)", name));
+}
+
+std::string variant_name(CodecVariant variant) { return variant == CodecVariant::Paper ? "paper" : "region"; }
+
+namespace {
+
+/// Solve (G + lambda I) X = B for symmetric positive semi-definite G.
+Eigen::MatrixXd ridge_solve(const Eigen::MatrixXd& G, double lambda, const Eigen::MatrixXd& B) {
+  Eigen::MatrixXd M = G;
+  M.diagonal().array() += lambda;
+  return Eigen::LDLT<Eigen::MatrixXd>(M).solve(B);
+}
+
+struct RegionInput {
+  const Mesh& mesh;
+  const Adjacency& adj;
+  const Eigen::VectorXi& labels;
+  const std::vector<int>& features;
+  const Eigen::MatrixXd& X;      ///< #F by 3#K feature displacements (head frame)
+  const MatrixXfR& D;            ///< #F by 3#V vertex displacements (head frame)
+  const std::vector<std::vector<int>>& region_neighbors;
+  const std::vector<std::vector<int>>& region_triangles;
+  const CodecOptions& options;
+  double floor;                  ///< absolute ridge floor (units: squared length times frames)
+};
+
+RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
+  const Eigen::MatrixXd& V = in.mesh.V;
+  const int rep = in.features[static_cast<size_t>(r)];
+  RegionBlock block;
+  block.region = r;
+  block.drivers.push_back(r);
+  for (int n : in.region_neighbors[static_cast<size_t>(r)]) block.drivers.push_back(n);
+  const int d = static_cast<int>(block.drivers.size());
+  std::vector<int> slot_of(in.features.size(), -1);
+  for (int j = 0; j < d; ++j) slot_of[static_cast<size_t>(block.drivers[static_cast<size_t>(j)])] = j;
+
+  // Cage loops: the border of the triangles lying wholly inside the region (region borders and
+  // mesh openings such as the eyes and the mouth alike).
+  const auto& tris = in.region_triangles[static_cast<size_t>(r)];
+  Eigen::MatrixXi subF(static_cast<int>(tris.size()), 3);
+  for (size_t t = 0; t < tris.size(); ++t) subF.row(static_cast<int>(t)) = in.mesh.F.row(tris[t]);
+  const auto loops = tris.empty() ? std::vector<std::vector<int>>{}
+                                  : boundary_loops(subF, static_cast<int>(V.rows()));
+  std::set<int> loop_set;
+  for (const auto& l : loops)
+    if (l.size() >= 3) loop_set.insert(l.begin(), l.end());
+
+  // Boundary: on a cage loop, or next to another region, or outside every inner triangle.
+  std::vector<int> boundary, interior;
+  std::set<int> tri_vertices;
+  for (int t : tris)
+    for (int k = 0; k < 3; ++k) tri_vertices.insert(in.mesh.F(t, k));
+  for (int v : members) {
+    if (v == rep) continue;
+    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0;
+    if (!is_boundary)
+      for (int u : in.adj.of(v))
+        if (in.labels[u] != r) {
+          is_boundary = true;
+          break;
+        }
+    (is_boundary ? boundary : interior).push_back(v);
+  }
+  block.vertices.push_back(rep);
+  block.vertices.insert(block.vertices.end(), boundary.begin(), boundary.end());
+  block.vertices.insert(block.vertices.end(), interior.begin(), interior.end());
+  block.num_boundary = 1 + static_cast<int>(boundary.size());
+  const int n = static_cast<int>(block.vertices.size());
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(3 * n, 3 * d);
+  std::unordered_map<int, int> row_of;
+  for (int i = 0; i < n; ++i) row_of[block.vertices[static_cast<size_t>(i)]] = i;
+  auto local_row = [&](int v) { return row_of.at(v); };
+
+  // Driver displacements and their Gram matrix over the training frames.
+  const int F = static_cast<int>(in.X.rows());
+  Eigen::MatrixXd Xr(F, 3 * d);
+  for (int j = 0; j < d; ++j) Xr.middleCols(3 * j, 3) = in.X.middleCols(3 * block.drivers[static_cast<size_t>(j)], 3);
+  const Eigen::MatrixXd G = Xr.transpose() * Xr;
+  auto targets = [&](int v) {
+    Eigen::MatrixXd Y(F, 3);
+    for (int k = 0; k < F; ++k)
+      for (int c = 0; c < 3; ++c) Y(k, c) = in.D(k, 3 * v + c);
+    return Y;
+  };
+
+  // The representative vertex moves with its feature point by definition.
+  A.block(0, 0, 3, 3).setIdentity();
+
+  // Boundary vertices: ridge regression onto their drivers, shrunk towards an inverse-distance blend
+  // of the touched regions' representative motion.
+  for (int i = 1; i < block.num_boundary; ++i) {
+    const int v = block.vertices[static_cast<size_t>(i)];
+    std::vector<int> touched{0};
+    for (int u : in.adj.of(v)) {
+      const int l = in.labels[u];
+      if (l >= 0 && l != r && slot_of[static_cast<size_t>(l)] >= 0 &&
+          std::find(touched.begin(), touched.end(), slot_of[static_cast<size_t>(l)]) == touched.end())
+        touched.push_back(slot_of[static_cast<size_t>(l)]);
+    }
+    std::vector<int> slots;
+    if (in.options.variant == CodecVariant::Paper) {
+      slots = touched;
+    } else {
+      for (int j = 0; j < d; ++j) slots.push_back(j);
+    }
+    const int s = static_cast<int>(slots.size());
+    Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
+    double wsum = 0.0;
+    std::vector<double> w(touched.size());
+    for (size_t t = 0; t < touched.size(); ++t) {
+      const int f = in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(touched[t])])];
+      w[t] = 1.0 / std::max((V.row(v) - V.row(f)).norm(), 1e-12);
+      wsum += w[t];
+    }
+    for (size_t t = 0; t < touched.size(); ++t) {
+      const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), touched[t]) - slots.begin());
+      prior.block(3 * pos, 0, 3, 3) = Eigen::Matrix3d::Identity() * (w[t] / wsum);
+    }
+    Eigen::MatrixXd Gs(3 * s, 3 * s), Xs(F, 3 * s);
+    for (int a = 0; a < s; ++a) {
+      Xs.middleCols(3 * a, 3) = Xr.middleCols(3 * slots[static_cast<size_t>(a)], 3);
+      for (int b = 0; b < s; ++b)
+        Gs.block(3 * a, 3 * b, 3, 3) = G.block(3 * slots[static_cast<size_t>(a)], 3 * slots[static_cast<size_t>(b)], 3, 3);
+    }
+    const double lambda = in.options.boundary_ridge * Gs.trace() / (3 * s) + in.floor;
+    const Eigen::MatrixXd M = ridge_solve(Gs, lambda, Xs.transpose() * targets(v) + lambda * prior);  // 3s by 3
+    for (int a = 0; a < s; ++a)
+      A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = M.block(3 * a, 0, 3, 3).transpose();
+  }
+
+  // Interior vertices: mean value coordinates on the closed cage over the loops and the
+  // representative vertex; their rows are the same blend of the cage vertices' rows.
+  if (!interior.empty()) {
+    // Region normal (area-weighted over its inner triangles) and radius (farthest loop vertex).
+    Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+    for (int t : tris) {
+      const Eigen::Vector3d a = V.row(in.mesh.F(t, 0)), b = V.row(in.mesh.F(t, 1)), c = V.row(in.mesh.F(t, 2));
+      normal += (b - a).cross(c - a);
+    }
+    double radius = 0.0;
+    for (int v : loop_set) radius = std::max(radius, (V.row(v) - V.row(rep)).norm());
+    // Lift away from the loops' centroid: above a bulging patch, below a hollow one (an eye socket),
+    // so the patch lies between the cone and the caps.
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (int v : loop_set) centroid += V.row(v).transpose();
+    if (!loop_set.empty()) centroid /= static_cast<double>(loop_set.size());
+    Eigen::Vector3d apex = V.row(rep).transpose();
+    if (normal.norm() > 0) {
+      normal.normalize();
+      if ((apex - centroid).dot(normal) < 0) normal = -normal;
+      apex += in.options.apex_lift * radius * normal;
+    }
+    const RegionCage cage = make_region_cage(V, loops, apex);
+    std::vector<int> cage_row(cage.loop_vertices.size() + 1);
+    for (size_t j = 0; j < cage.loop_vertices.size(); ++j) cage_row[j] = local_row(cage.loop_vertices[j]);
+    cage_row.back() = 0;  // the apex is the representative vertex
+    const bool have_cage = !cage.loop_vertices.empty();
+    for (int i = block.num_boundary; i < n; ++i) {
+      const int v = block.vertices[static_cast<size_t>(i)];
+      if (!have_cage) {
+        A.block(3 * i, 0, 3, 3).setIdentity();  // a closed region: moves with its representative
+        continue;
+      }
+      const Eigen::VectorXd w = cage.fold * mean_value_coordinates(V.row(v).transpose(), cage.V, cage.F);
+      for (Eigen::Index j = 0; j < w.size(); ++j)
+        if (w[j] != 0.0) A.middleRows(3 * i, 3) += w[j] * A.middleRows(3 * cage_row[static_cast<size_t>(j)], 3);
+    }
+    if (in.options.variant == CodecVariant::Region && F > 0) {
+      // Interior correction: what the cage interpolation misses in training, regressed on the drivers.
+      const int ni = n - block.num_boundary;
+      Eigen::MatrixXd R(F, 3 * ni);
+      for (int i = 0; i < ni; ++i) R.middleCols(3 * i, 3) = targets(block.vertices[static_cast<size_t>(block.num_boundary + i)]);
+      R -= Xr * A.bottomRows(3 * ni).transpose();
+      const double lambda = in.options.interior_ridge * G.trace() / (3 * d) + in.floor;
+      const Eigen::MatrixXd C = ridge_solve(G, lambda, Xr.transpose() * R);  // 3d by 3ni
+      A.bottomRows(3 * ni) += C.transpose();
+    }
+  }
+  block.A = A.cast<float>();
+  return block;
+}
+
+}  // namespace
+
+FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
+                         const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
+                         const CodecOptions& options) {
+  const int nv = static_cast<int>(mesh.V.rows());
+  const int K = static_cast<int>(feature_vertices.size());
+  if (labels.size() != nv)
+    throw Error(fmt::format("encode: {} labels for a mesh of {} vertices", labels.size(), nv));
+  if (frames.cols() != 3 * nv)
+    throw Error(fmt::format("encode: animation has {} vertices, the mesh {}", frames.cols() / 3, nv));
+  if (region_names.size() != feature_vertices.size())
+    throw Error(fmt::format("encode: {} region names for {} feature points", region_names.size(), K));
+  if (K == 0) throw Error("encode: no feature points");
+  for (int k = 0; k < K; ++k) {
+    const int f = feature_vertices[static_cast<size_t>(k)];
+    if (f < 0 || f >= nv)
+      throw Error(fmt::format("encode: feature point {} ({}) vertex {} out of range [0, {})", k, region_names[static_cast<size_t>(k)], f, nv));
+    if (labels[f] != k)
+      throw Error(fmt::format("encode: feature point {} ({}) lies on vertex {} labelled {}, not in its own region",
+                              k, region_names[static_cast<size_t>(k)], f, labels[f]));
+  }
+  for (int v = 0; v < nv; ++v)
+    if (labels[v] < -1 || labels[v] >= K)
+      throw Error(fmt::format("encode: label {} of vertex {} outside [-1, {})", labels[v], v, K));
+
+  FaceModel model;
+  model.loe = loe;
+  model.variant = options.variant;
+  model.mesh = mesh;
+  model.region_names = region_names;
+  model.feature_vertices = feature_vertices;
+
+  // Head frame: the rigid pose of every training frame removed.
+  MatrixXfR D = frames;
+  if (options.remove_rigid && frames.rows() > 0) {
+    model.rigid_vertices = choose_rigid_vertices(mesh.V, frames, options.rigid);
+    for (int k = 0; k < frames.rows(); ++k) {
+      const ConstFrameMap f(frames.row(k).data(), nv, 3);
+      const RigidPose pose = fit_rigid_pose(mesh.V, f, model.rigid_vertices);
+      FrameMap out(D.row(k).data(), nv, 3);
+      for (int v = 0; v < nv; ++v) out.row(v) = pose.unapply(f.row(v).transpose().cast<double>()).transpose().cast<float>();
+    }
+  }
+  for (int k = 0; k < D.rows(); ++k) {
+    FrameMap out(D.row(k).data(), nv, 3);
+    out -= mesh.V.cast<float>();
+  }
+  Eigen::MatrixXd X(D.rows(), 3 * K);
+  for (int k = 0; k < K; ++k)
+    for (int c = 0; c < 3; ++c) X.col(3 * k + c) = D.col(3 * feature_vertices[static_cast<size_t>(k)] + c).cast<double>();
+
+  Mesh tri = mesh;
+  if (tri.F.rows() == 0 && tri.num_polygons() > 0) triangulate(tri);
+  const Adjacency adj = vertex_adjacency(tri);
+  std::vector<std::vector<int>> members(static_cast<size_t>(K)), region_triangles(static_cast<size_t>(K));
+  std::vector<std::set<int>> neighbor_sets(static_cast<size_t>(K));
+  for (int v = 0; v < nv; ++v) {
+    if (labels[v] < 0) continue;
+    members[static_cast<size_t>(labels[v])].push_back(v);
+    for (int u : adj.of(v))
+      if (labels[u] >= 0 && labels[u] != labels[v]) neighbor_sets[static_cast<size_t>(labels[v])].insert(labels[u]);
+  }
+  for (Eigen::Index t = 0; t < tri.F.rows(); ++t) {
+    const int l = labels[tri.F(t, 0)];
+    if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l) region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
+  }
+  std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K));
+  for (int k = 0; k < K; ++k) region_neighbors[static_cast<size_t>(k)].assign(neighbor_sets[static_cast<size_t>(k)].begin(), neighbor_sets[static_cast<size_t>(k)].end());
+
+  const double diag = bounding_box(mesh.V).diagonal();
+  const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
+  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor};
+
+  model.blocks.resize(static_cast<size_t>(K));
+  std::mutex progress_mutex;
+  auto one = [&](int k) {
+    model.blocks[static_cast<size_t>(k)] = fit_region(in, k, members[static_cast<size_t>(k)]);
+    if (options.progress) {
+      std::lock_guard lock(progress_mutex);
+      options.progress->tick();
+    }
+  };
+  if (options.parallel)
+    tbb::parallel_for(0, K, one);
+  else
+    for (int k = 0; k < K; ++k) one(k);
+  return model;
+}
+
+Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame, double frame_step) {
+  const int nv = model.num_vertices();
+  const int K = model.num_features();
+  if (frames.cols() != 3 * nv)
+    throw Error(fmt::format("tracks: the frames have {} vertices, the model {}", frames.cols() / 3, nv));
+  Tracks t;
+  t.names = model.region_names;
+  t.positions.resize(frames.rows(), 3 * K);
+  for (int k = 0; k < frames.rows(); ++k) {
+    for (int j = 0; j < K; ++j)
+      t.positions.block(k, 3 * j, 1, 3) = frames.block(k, 3 * model.feature_vertices[static_cast<size_t>(j)], 1, 3);
+    t.frames.push_back(start_frame + k * frame_step);
+  }
+  if (!model.rigid_vertices.empty()) {
+    t.poses.resize(static_cast<size_t>(frames.rows()));
+    tbb::parallel_for(0, static_cast<int>(frames.rows()), [&](int k) {
+      t.poses[static_cast<size_t>(k)] = fit_rigid_pose(model.mesh.V, ConstFrameMap(frames.row(k).data(), nv, 3), model.rigid_vertices);
+    });
+  }
+  return t;
+}
+
+MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
+  const int K = model.num_features();
+  if (tracks.positions.cols() != 3 * K)
+    throw Error(fmt::format("decode: the tracks have {} feature points, the model {}", tracks.positions.cols() / 3, K));
+  if (!tracks.poses.empty() && static_cast<int>(tracks.poses.size()) != tracks.num_frames())
+    throw Error("decode: the tracks' poses and positions differ in frame count");
+  MatrixXfR dr(tracks.num_frames(), 3 * K);
+  for (int k = 0; k < tracks.num_frames(); ++k)
+    for (int j = 0; j < K; ++j) {
+      Eigen::Vector3d p = tracks.positions.block(k, 3 * j, 1, 3).transpose().cast<double>();
+      if (!tracks.poses.empty()) p = tracks.poses[static_cast<size_t>(k)].unapply(p);
+      dr.block(k, 3 * j, 1, 3) = (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(j)]).transpose()).transpose().cast<float>();
+    }
+  return dr;
+}
+
+void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options) {
+  const int K = model.num_features();
+  const int nv = model.num_vertices();
+  if (dr.cols() != 3 * K)
+    throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
+  const Eigen::Index F = dr.rows();
+  if (out.rows() != F || out.cols() != 3 * nv) out.resize(F, 3 * nv);
+  out.setZero();
+  const int batch = std::max(1, options.batch);
+  auto region = [&](int b) {
+    const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
+    const int n = static_cast<int>(blk.vertices.size());
+    const int d = static_cast<int>(blk.drivers.size());
+    if (n == 0) return;
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> X(std::min<Eigen::Index>(batch, F), 3 * d);
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> Y;
+    for (Eigen::Index f0 = 0; f0 < F; f0 += batch) {
+      const Eigen::Index m = std::min<Eigen::Index>(batch, F - f0);
+      if (X.rows() != m) X.resize(m, 3 * d);
+      for (int j = 0; j < d; ++j) X.middleCols(3 * j, 3) = dr.block(f0, 3 * blk.drivers[static_cast<size_t>(j)], m, 3);
+      Y.noalias() = X * blk.A.transpose();  // m by 3n
+      for (Eigen::Index k = 0; k < m; ++k) {
+        float* row = out.row(f0 + k).data();
+        for (int i = 0; i < n; ++i) {
+          float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
+          p[0] = Y(k, 3 * i);
+          p[1] = Y(k, 3 * i + 1);
+          p[2] = Y(k, 3 * i + 2);
+        }
+      }
+    }
+  };
+  const int R = static_cast<int>(model.blocks.size());
+  if (options.parallel)
+    tbb::parallel_for(0, R, region);
+  else
+    for (int b = 0; b < R; ++b) region(b);
+}
+
+MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options) {
+  MatrixXfR out;
+  decode_displacements(model, feature_displacements(model, tracks), out, options);
+  const int nv = model.num_vertices();
+  const Eigen::MatrixXf rest = model.mesh.V.cast<float>();
+  auto frame = [&](int k) {
+    FrameMap f(out.row(k).data(), nv, 3);
+    f += rest;
+    if (!tracks.poses.empty() && !tracks.poses[static_cast<size_t>(k)].is_identity()) {
+      const RigidPose& pose = tracks.poses[static_cast<size_t>(k)];
+      const Eigen::Matrix3f R = pose.rotation.toRotationMatrix().cast<float>();
+      const Eigen::RowVector3f t = pose.translation.transpose().cast<float>();
+      for (int v = 0; v < nv; ++v) f.row(v) = f.row(v) * R.transpose() + t;
+    }
+  };
+  if (options.parallel)
+    tbb::parallel_for(0, static_cast<int>(out.rows()), frame);
+  else
+    for (int k = 0; k < out.rows(); ++k) frame(k);
+  return out;
+}
+
+Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& model) {
+  std::vector<Eigen::Triplet<float>> entries;
+  for (const RegionBlock& blk : model.blocks)
+    for (size_t i = 0; i < blk.vertices.size(); ++i)
+      for (int c = 0; c < 3; ++c)
+        for (size_t j = 0; j < blk.drivers.size(); ++j)
+          for (int c2 = 0; c2 < 3; ++c2) {
+            const float a = blk.A(static_cast<Eigen::Index>(3 * i + c), static_cast<Eigen::Index>(3 * j + c2));
+            if (a != 0.0f) entries.emplace_back(3 * blk.vertices[i] + c, 3 * blk.drivers[j] + c2, a);
+          }
+  Eigen::SparseMatrix<float, Eigen::RowMajor> D(3 * model.num_vertices(), 3 * model.num_features());
+  D.setFromTriplets(entries.begin(), entries.end());
+  return D;
+}
+
+}  // namespace hanimface

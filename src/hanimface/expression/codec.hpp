@@ -1,0 +1,116 @@
+#pragma once
+/// \file The region codec (paper §3): per region a representative vertex (its feature point), the
+/// region's boundary vertices driven by transformation matrices of representative-vertex motion, and
+/// the interior by 3D mean value coordinates of a closed cage around the region. With the matrices
+/// and coordinates fixed, decoding is one sparse linear operator D (3#V by 3#K):
+///   x(t) = R(t) (x_rest + D dr(t)) + T(t),
+/// dr(t) the feature-point displacements in the head frame and (R, T) the rigid head pose.
+/// D is stored and evaluated as one dense block per region (its vertices by its drivers).
+
+#include "hanimface/expression/rigid.hpp"
+#include "hanimface/mesh/mesh.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include <string>
+#include <vector>
+
+namespace hanimface {
+
+class Progress;
+
+enum class CodecVariant {
+  /// The paper's method: boundary vertices driven by the representative vertices of the regions they
+  /// touch, interior vertices by mean value coordinates only.
+  Paper,
+  /// Boundary vertices driven by the own and every neighbouring region's representative vertex, and
+  /// an interior correction fitted to what the boundary does not explain (docs/codec.md).
+  Region,
+};
+CodecVariant parse_codec_variant(const std::string& name);  ///< "paper" | "region"
+std::string variant_name(CodecVariant variant);
+
+struct CodecOptions {
+  CodecVariant variant = CodecVariant::Region;
+  /// Ridge weight of the boundary matrices relative to the mean training energy of their drivers.
+  double boundary_ridge = 1e-2;
+  /// Ridge weight of the interior correction, relative as above.
+  double interior_ridge = 1e-1;
+  /// Absolute ridge floor: as if every driver had moved this fraction of the bounding-box diagonal
+  /// in every training frame. Directions training never excited fall back to the geometric prior
+  /// instead of exploding (GUIDE §2).
+  double ridge_floor = 1e-3;
+  /// The cage apex sits this fraction of the region's radius above the representative vertex, along
+  /// the region's mean normal, so that a bulging patch lies inside its cage (docs/codec.md). The
+  /// apex moves with the representative vertex.
+  double apex_lift = 0.5;
+  /// Remove rigid head motion before fitting (Kabsch on the vertices that move least).
+  bool remove_rigid = true;
+  RigidVertexOptions rigid;
+  bool parallel = true;
+  Progress* progress = nullptr;
+};
+
+/// One region's rows of the decoder: A (3 #vertices by 3 #drivers), row 3i+c = coordinate c of
+/// vertices[i], column 3j+c' = coordinate c' of feature point drivers[j] (drivers[0] = own).
+struct RegionBlock {
+  int region = -1;
+  std::vector<int> vertices;
+  std::vector<int> drivers;
+  Eigen::MatrixXf A;
+  int num_boundary = 0;  ///< vertices[0..num_boundary) are boundary vertices, then the interior
+};
+
+/// A fitted model: everything `decode` needs, and what a `.hfm` file holds.
+struct FaceModel {
+  int loe = 0;
+  CodecVariant variant = CodecVariant::Region;
+  Mesh mesh;                               ///< rest mesh (positions and polygons)
+  std::vector<std::string> region_names;   ///< #K, index = region = feature point
+  std::vector<int> feature_vertices;       ///< #K
+  std::vector<RegionBlock> blocks;         ///< one per region with vertices
+  std::vector<int> rigid_vertices;         ///< the vertices the head pose is fitted on
+  int num_vertices() const { return static_cast<int>(mesh.V.rows()); }
+  int num_features() const { return static_cast<int>(feature_vertices.size()); }
+};
+
+/// Fit a model. `frames` #F by 3#V absolute training positions; `labels` #V region per vertex
+/// (-1: static, never moves), region k's representative vertex is feature_vertices[k] and must carry
+/// label k. Throws Error on inconsistent sizes or labels.
+FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
+                         const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
+                         const CodecOptions& options = {});
+
+/// Per-frame feature-point positions (world coordinates) and, when present, the rigid head pose.
+struct Tracks {
+  std::vector<std::string> names;  ///< #K region names
+  MatrixXfR positions;             ///< #F by 3#K
+  std::vector<RigidPose> poses;    ///< #F or empty (identity)
+  std::vector<double> frames;      ///< frame numbers, #F
+  int num_frames() const { return static_cast<int>(positions.rows()); }
+};
+
+/// The tracks of full frames: the head pose by Kabsch on the model's rigid vertices, and the feature
+/// vertices' positions.
+Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame = 0.0,
+                          double frame_step = 1.0);
+
+/// dr: #F by 3#K feature displacements in the head frame (pose removed, rest subtracted).
+MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks);
+
+struct DecodeOptions {
+  bool parallel = true;  ///< threads over regions (TBB)
+  int batch = 64;        ///< frames per dense block product
+};
+
+/// out (#F by 3#V) = D dr for every frame: per-region dense products, batched over frames.
+void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options = {});
+
+/// Absolute positions of every frame of the tracks (rest + D dr, then the head pose).
+MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options = {});
+
+/// D as one sparse matrix (3#V by 3#K) of the same numbers the blocks hold.
+Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& model);
+
+}  // namespace hanimface

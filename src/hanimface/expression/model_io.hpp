@@ -1,0 +1,42 @@
+#pragma once
+/// \file The `.hfm` model file and the feature-track CSV.
+///
+/// `.hfm` version 1, all numbers little-endian:
+///   8 bytes magic "HANIMFM\x1a", u32 version, u64 payload bytes, payload, u64 FNV-1a 64 of payload.
+/// Payload: u32 loe, u32 variant (0 paper, 1 region), u32 #V, u32 #P polygons, u32 #K, u32 #blocks,
+/// u32 #rigid, u64 rest-mesh position_hash, f64 #V*3 rest positions, u32 #P+1 polygon offsets,
+/// u32 corner vertices, #K names (u32 length + UTF-8 bytes), u32 #K feature vertices, u32 rigid
+/// vertices, then per block: u32 region, u32 #n, u32 #d, u32 boundary count, u32 #n vertices,
+/// u32 #d drivers, f32 3n*3d operator entries (row-major).
+/// The reader checks the sizes before allocating, every index against its range, the checksum, and
+/// rejects unknown versions and trailing bytes.
+///
+/// Tracks CSV: header `frame,<region>_x,<region>_y,<region>_z,...` (regions in model order), then
+/// optionally `rigid_qw,rigid_qx,rigid_qy,rigid_qz,rigid_tx,rigid_ty,rigid_tz`; one row per frame.
+/// Positions are world coordinates; the rigid columns are the head pose (world = R rest-frame + t).
+
+#include "hanimface/expression/codec.hpp"
+
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+namespace hanimface {
+
+/// The serialized bytes of a model.
+std::string model_bytes(const FaceModel& model);
+/// Parse model bytes; ParseError naming `name` and the byte offset on anything malformed.
+FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name);
+
+void write_model(const std::filesystem::path& path, const FaceModel& model);
+FaceModel read_model(const std::filesystem::path& path);
+
+/// A JSON summary: sizes, LOE, variant, hash, regions with their feature vertex and block size.
+std::string model_summary_json(const FaceModel& model, std::uintmax_t file_bytes = 0);
+
+void write_tracks_csv(const std::filesystem::path& path, const Tracks& tracks);
+/// ParseError (file, line) on a bad header, a non-number, a wrong column count. When `expected`
+/// names are given the header must list exactly those regions in that order.
+Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std::string>& expected = {});
+
+}  // namespace hanimface

@@ -1,0 +1,344 @@
+// The region codec: mean value coordinates, rigid fits, fitting and decoding, and the model file.
+
+#include "test_support.hpp"
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/expression/mvc.hpp"
+#include "hanimface/expression/rigid.hpp"
+#include "hanimface/mesh/topology.hpp"
+#include "hanimface/partition/partition.hpp"
+
+#include <Eigen/Geometry>
+
+#include <random>
+
+using namespace hanimface;
+using hanimface::test::TempDir;
+
+namespace {
+
+/// A closed cage: the unit cube's 12 triangles, outward oriented.
+void cube(Eigen::MatrixXd& V, Eigen::MatrixXi& F) {
+  V.resize(8, 3);
+  for (int i = 0; i < 8; ++i) V.row(i) << (i & 1), (i >> 1) & 1, (i >> 2) & 1;
+  F.resize(12, 3);
+  F << 0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4, 2, 6, 3, 3, 6, 7, 0, 4, 2, 2, 4, 6, 1, 3, 5, 3, 7, 5;
+}
+
+/// A curved open grid (a piece of a cylinder) with a square hole, n by n vertices.
+Mesh curved_patch(int n, bool hole) {
+  Eigen::MatrixXd V(n * n, 3);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      const double a = 1.2 * (static_cast<double>(i) / (n - 1) - 0.5);
+      V.row(i * n + j) << std::sin(a), static_cast<double>(j) / (n - 1) - 0.5, std::cos(a);
+    }
+  std::vector<Eigen::Vector3i> tris;
+  for (int i = 0; i + 1 < n; ++i)
+    for (int j = 0; j + 1 < n; ++j) {
+      if (hole && i >= n / 3 && i < n / 3 + 2 && j >= n / 3 && j < n / 3 + 2) continue;
+      const int a = i * n + j, b = a + 1, c = a + n, d = c + 1;
+      tris.emplace_back(a, c, b);
+      tris.emplace_back(b, c, d);
+    }
+  Eigen::MatrixXi F(static_cast<int>(tris.size()), 3);
+  for (size_t t = 0; t < tris.size(); ++t) F.row(static_cast<int>(t)) = tris[t].transpose();
+  return mesh_from_triangles(V, F);
+}
+
+/// A smooth, nonlinear deformation field over a patch, mixed from `k` fixed bases by weights `w`.
+MatrixXfR frames_from(const Mesh& mesh, const Eigen::MatrixXd& W) {
+  const int nv = mesh.num_vertices();
+  MatrixXfR frames(W.rows(), 3 * nv);
+  for (int f = 0; f < W.rows(); ++f)
+    for (int v = 0; v < nv; ++v) {
+      const Eigen::Vector3d p = mesh.V.row(v);
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      d.z() += W(f, 0) * 0.05 * std::exp(-8 * (p.x() * p.x() + p.y() * p.y()));  // a puff
+      d.y() += W(f, 1) * 0.04 * std::max(0.0, p.x());                              // one side lifts
+      d.x() += W(f, 2) * 0.03 * std::sin(3 * p.y());                              // a shear
+      frames.block(f, 3 * v, 1, 3) = (p + d).transpose().cast<float>();
+    }
+  return frames;
+}
+
+struct Fixture {
+  Mesh mesh;
+  std::vector<int> features;
+  Eigen::VectorXi labels;
+  std::vector<std::string> names;
+  MatrixXfR train;
+};
+
+Fixture make_fixture(int n = 21) {
+  Fixture fx;
+  fx.mesh = curved_patch(n, true);
+  fx.features = {2 * n + 2, 2 * n + n - 3, (n - 3) * n + 2, (n - 3) * n + n - 3, (n / 2) * n + n / 2 + 3};
+  fx.names = {"a", "b", "c", "d", "e"};
+  fx.labels = partition_mesh(fx.mesh, fx.features, nullptr).labels;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> U(-1, 1);
+  Eigen::MatrixXd W(24, 3);
+  for (int i = 0; i < W.size(); ++i) W.data()[i] = U(rng);
+  fx.train = frames_from(fx.mesh, W);
+  return fx;
+}
+
+double max_abs(const MatrixXfR& a, const MatrixXfR& b) { return (a - b).cwiseAbs().maxCoeff(); }
+
+}  // namespace
+
+TEST(Mvc, ReproduceLinearFunctionsInsideAndOutsideAClosedCage) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  cube(V, F);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> U(-0.5, 1.5);
+  for (int t = 0; t < 200; ++t) {
+    const Eigen::Vector3d x(U(rng), U(rng), U(rng));
+    const Eigen::VectorXd w = mean_value_coordinates(x, V, F);
+    EXPECT_NEAR(w.sum(), 1.0, 1e-10);
+    EXPECT_LT((V.transpose() * w - x).norm(), 1e-9) << x.transpose();
+    // a linear function f(p) = a.p + b is interpolated exactly
+    const Eigen::Vector3d a(0.3, -2.0, 1.5);
+    EXPECT_NEAR((V * a).dot(w) + 0.7 * w.sum(), a.dot(x) + 0.7, 1e-9);
+  }
+  // strictly inside the cube, mean value coordinates are positive
+  const Eigen::VectorXd w = mean_value_coordinates(Eigen::Vector3d(0.3, 0.6, 0.5), V, F);
+  EXPECT_GT(w.minCoeff(), 0.0);
+}
+
+TEST(Mvc, OnTheCageVerticesAndFaces) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  cube(V, F);
+  Eigen::VectorXd w = mean_value_coordinates(V.row(5).transpose(), V, F);
+  EXPECT_DOUBLE_EQ(w[5], 1.0);
+  EXPECT_DOUBLE_EQ(w.sum(), 1.0);
+  // the centre of the bottom face z = 0 (triangles 0 2 1, 1 2 3): only those corners weigh
+  w = mean_value_coordinates(Eigen::Vector3d(0.25, 0.5, 0.0), V, F);
+  EXPECT_LT((V.transpose() * w - Eigen::Vector3d(0.25, 0.5, 0.0)).norm(), 1e-12);
+  for (int j = 4; j < 8; ++j) EXPECT_EQ(w[j], 0.0);
+}
+
+TEST(Mvc, RegionCageOfACurvedHoledPatchGivesTheRestShapeBack) {
+  const Mesh patch = curved_patch(15, true);
+  const auto loops = boundary_loops(patch.F, patch.num_vertices());
+  ASSERT_EQ(loops.size(), 2u);  // the outer border and the hole
+  const int apex = 7 * 15 + 9;
+  const RegionCage cage = make_region_cage(patch.V, loops, patch.V.row(apex).transpose());
+  // closed: every cage edge is used by exactly two triangles
+  EXPECT_TRUE(boundary_loops(cage.F, static_cast<int>(cage.V.rows())).empty());
+  double worst = 0.0;
+  for (int v = 0; v < patch.num_vertices(); ++v) {
+    const Eigen::VectorXd w = cage.fold * mean_value_coordinates(patch.V.row(v).transpose(), cage.V, cage.F);
+    Eigen::Vector3d x = w[cage.apex()] * patch.V.row(apex).transpose();
+    for (int j = 0; j < cage.apex(); ++j) x += w[j] * patch.V.row(cage.loop_vertices[static_cast<size_t>(j)]).transpose();
+    worst = std::max(worst, (x - patch.V.row(v).transpose()).norm());
+  }
+  EXPECT_LT(worst, 1e-8);
+}
+
+TEST(Rigid, KabschRecoversRotationAndTranslation) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> N(0, 1);
+  Eigen::MatrixXd P(30, 3);
+  for (int i = 0; i < P.size(); ++i) P.data()[i] = N(rng);
+  const Eigen::Quaterniond q = Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, -1).normalized()));
+  const Eigen::Vector3d t(0.5, -3, 2);
+  const Eigen::MatrixXd Q = (P * q.toRotationMatrix().transpose()).rowwise() + t.transpose();
+  const RigidPose pose = kabsch(P, Q);
+  EXPECT_LT(pose.rotation.angularDistance(q), 1e-12);
+  EXPECT_LT((pose.translation - t).norm(), 1e-12);
+  // a mirror image is not a rotation: Kabsch still returns a proper rotation
+  Eigen::MatrixXd M = P;
+  M.col(0) *= -1;
+  EXPECT_NEAR(kabsch(P, M).rotation.toRotationMatrix().determinant(), 1.0, 1e-12);
+}
+
+TEST(Codec, RestPoseDecodesExactly) {
+  const Fixture fx = make_fixture();
+  for (CodecVariant variant : {CodecVariant::Paper, CodecVariant::Region}) {
+    CodecOptions opt;
+    opt.variant = variant;
+    const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, opt);
+    MatrixXfR rest(1, 3 * fx.mesh.num_vertices());
+    for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+    const MatrixXfR out = decode(model, tracks_from_frames(model, rest));
+    const double diag = bounding_box(fx.mesh.V).diagonal();
+    EXPECT_LE(max_abs(out, rest), 1e-5 * diag) << variant_name(variant);
+  }
+}
+
+TEST(Codec, RigidlyMovedFaceDecodesExactly) {
+  Fixture fx = make_fixture();
+  // training in which the left columns of the patch stay still: those become the rigid vertices
+  for (int f = 0; f < fx.train.rows(); ++f)
+    for (int v = 0; v < fx.mesh.num_vertices(); ++v)
+      if (fx.mesh.V(v, 0) < -0.3) fx.train.block(f, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  ASSERT_FALSE(model.rigid_vertices.empty());
+  for (int v : model.rigid_vertices) EXPECT_LT(fx.mesh.V(v, 0), -0.3);
+
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  const Eigen::Vector3d t(0.3, -0.2, 0.5);
+  // frame 0: the rest pose moved; frame 1: an expression moved the same way
+  MatrixXfR moved(2, 3 * fx.mesh.num_vertices());
+  for (int v = 0; v < fx.mesh.num_vertices(); ++v) {
+    moved.block(0, 3 * v, 1, 3) = (R * fx.mesh.V.row(v).transpose() + t).transpose().cast<float>();
+    const Eigen::Vector3d e = fx.train.block(3, 3 * v, 1, 3).transpose().cast<double>();
+    moved.block(1, 3 * v, 1, 3) = (R * e + t).transpose().cast<float>();
+  }
+  const Tracks tracks = tracks_from_frames(model, moved);
+  ASSERT_EQ(tracks.poses.size(), 2u);
+  EXPECT_LT((tracks.poses[0].rotation.toRotationMatrix() - R).norm(), 1e-5);
+  const MatrixXfR out = decode(model, tracks);
+  const double diag = bounding_box(fx.mesh.V).diagonal();
+  EXPECT_LE((out.row(0) - moved.row(0)).cwiseAbs().maxCoeff(), 1e-5 * diag);
+  // the expression itself is only approximated, but by the same error as without the motion
+  MatrixXfR still(1, moved.cols());
+  still.row(0) = fx.train.row(3);
+  const MatrixXfR ref = decode(model, tracks_from_frames(model, still));
+  const MatrixXfR back = decode(model, tracks).row(1);
+  double worst = 0.0;
+  for (int v = 0; v < fx.mesh.num_vertices(); ++v) {
+    const Eigen::Vector3d a = back.block(0, 3 * v, 1, 3).transpose().cast<double>();
+    const Eigen::Vector3d b = R * ref.block(0, 3 * v, 1, 3).transpose().cast<double>() + t;
+    worst = std::max(worst, (a - b).norm());
+  }
+  EXPECT_LE(worst, 1e-5 * diag);
+}
+
+TEST(Codec, OperatorAndRegionBlocksAgree) {
+  const Fixture fx = make_fixture();
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  const auto D = decoder_operator(model);
+  ASSERT_EQ(D.rows(), 3 * fx.mesh.num_vertices());
+  ASSERT_EQ(D.cols(), 3 * model.num_features());
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> U(-0.05f, 0.05f);
+  MatrixXfR dr(70, D.cols());  // more than one batch
+  for (int i = 0; i < dr.size(); ++i) dr.data()[i] = U(rng);
+  MatrixXfR blocks, serial;
+  decode_displacements(model, dr, blocks);
+  DecodeOptions one;
+  one.parallel = false;
+  decode_displacements(model, dr, serial, one);
+  MatrixXfR small_batches;
+  one.batch = 7;
+  decode_displacements(model, dr, small_batches, one);
+  const MatrixXfR sparse = (D * dr.transpose()).transpose();
+  EXPECT_LT(max_abs(blocks, sparse), 1e-6);
+  EXPECT_EQ(max_abs(blocks, serial), 0.0);  // threads own disjoint rows: the same sums
+  EXPECT_LT(max_abs(blocks, small_batches), 1e-6);
+  // every vertex has a row, and the representative vertices follow their feature points exactly
+  for (int k = 0; k < model.num_features(); ++k)
+    for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(D.coeff(3 * fx.features[static_cast<size_t>(k)] + c, 3 * k + c), 1.0f);
+}
+
+TEST(Codec, TrainingFramesAreReproducedAndTheImprovedVariantIsCloser) {
+  const Fixture fx = make_fixture();
+  double err[2];
+  for (int i = 0; i < 2; ++i) {
+    CodecOptions opt;
+    opt.variant = i == 0 ? CodecVariant::Paper : CodecVariant::Region;
+    const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, opt);
+    const MatrixXfR out = decode(model, tracks_from_frames(model, fx.train));
+    err[i] = std::sqrt((out - fx.train).squaredNorm() / static_cast<double>(out.size()));
+  }
+  MatrixXfR rest(1, fx.train.cols());
+  for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  const double motion = std::sqrt((fx.train.rowwise() - rest.row(0)).squaredNorm() / static_cast<double>(fx.train.size()));
+  std::printf("training RMSE: motion %.5f, paper %.5f, region %.5f\n", motion, err[0], err[1]);
+  EXPECT_LT(err[0], 0.5 * motion);  // the paper's method explains most of the motion
+  EXPECT_LT(err[1], 0.5 * err[0]);  // the interior correction removes most of the rest
+}
+
+TEST(Codec, BadInputs) {
+  const Fixture fx = make_fixture();
+  Eigen::VectorXi bad = fx.labels;
+  bad[fx.features[1]] = 0;
+  EXPECT_THROW_MSG(fit_face_model(fx.mesh, fx.train, fx.features, bad, fx.names, 1), Error, "not in its own region");
+  EXPECT_THROW_MSG(fit_face_model(fx.mesh, fx.train.leftCols(30), fx.features, fx.labels, fx.names, 1), Error,
+                   "animation has 10 vertices");
+  std::vector<int> out_of_range = fx.features;
+  out_of_range[0] = 100000;
+  EXPECT_THROW_MSG(fit_face_model(fx.mesh, fx.train, out_of_range, fx.labels, fx.names, 1), Error, "out of range");
+  EXPECT_THROW_MSG(parse_codec_variant("fancy"), Error, "paper or region");
+}
+
+TEST(ModelFile, RoundTripsExactly) {
+  const Fixture fx = make_fixture();
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 2);
+  TempDir dir;
+  write_model(dir / "m.hfm", model);
+  const FaceModel back = read_model(dir / "m.hfm");
+  EXPECT_EQ(back.loe, 2);
+  EXPECT_EQ(back.variant, model.variant);
+  EXPECT_EQ(back.region_names, model.region_names);
+  EXPECT_EQ(back.feature_vertices, model.feature_vertices);
+  EXPECT_EQ(back.rigid_vertices, model.rigid_vertices);
+  EXPECT_EQ(back.mesh.V, model.mesh.V);
+  EXPECT_EQ(back.mesh.poly_vertices, model.mesh.poly_vertices);
+  ASSERT_EQ(back.blocks.size(), model.blocks.size());
+  for (size_t b = 0; b < back.blocks.size(); ++b) {
+    EXPECT_EQ(back.blocks[b].vertices, model.blocks[b].vertices);
+    EXPECT_EQ(back.blocks[b].drivers, model.blocks[b].drivers);
+    EXPECT_EQ(back.blocks[b].A, model.blocks[b].A);
+  }
+  EXPECT_EQ(model_bytes(back), model_bytes(model));
+  EXPECT_NE(model_summary_json(back).find("\"variant\": \"region\""), std::string::npos);
+}
+
+TEST(ModelFile, RejectsEveryTruncationAndByteFlip) {
+  const Fixture fx = make_fixture(9);
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70}, partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels,
+                                         {"a", "b", "c", "d"}, 1);
+  const std::string bytes = model_bytes(model);
+  for (size_t n = 0; n < bytes.size(); ++n)
+    EXPECT_THROW(parse_model(std::string_view(bytes).substr(0, n), "m.hfm"), ParseError) << n;
+  std::mt19937 rng(11);
+  for (int t = 0; t < 400; ++t) {
+    std::string b = bytes;
+    const size_t at = rng() % b.size();
+    b[at] = static_cast<char>(b[at] ^ static_cast<char>(1 + rng() % 255));
+    EXPECT_THROW(parse_model(b, "m.hfm"), ParseError) << at;
+  }
+  EXPECT_THROW_MSG(parse_model(bytes + "x", "m.hfm"), ParseError, "unexpected bytes after the checksum");
+  std::string v2 = bytes;
+  v2[8] = 2;
+  EXPECT_THROW_MSG(parse_model(v2, "m.hfm"), ParseError, "version 2 is not supported");
+  EXPECT_THROW_MSG(parse_model("hello", "m.hfm"), ParseError, "not a hanimface model");
+}
+
+TEST(Tracks, CsvRoundTripAndMalformedInput) {
+  Tracks t;
+  t.names = {"mouth", "nose"};
+  t.positions.resize(2, 6);
+  t.positions << 1, 2, 3, 4, 5, 6, 0.5f, -1e-3f, 7, 8, 9, 10;
+  t.frames = {0, 1};
+  t.poses.resize(2);
+  t.poses[1].rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  t.poses[1].translation = {1, 2, 3};
+  TempDir dir;
+  write_tracks_csv(dir / "t.csv", t);
+  const Tracks back = read_tracks_csv(dir / "t.csv", t.names);
+  EXPECT_EQ(back.names, t.names);
+  EXPECT_EQ(back.positions, t.positions);
+  ASSERT_EQ(back.poses.size(), 2u);
+  EXPECT_LT(back.poses[1].rotation.angularDistance(t.poses[1].rotation), 1e-12);
+  EXPECT_EQ(back.poses[1].translation, t.poses[1].translation);
+
+  using hanimface::test::write_text;
+  write_text(dir / "a.csv", "frame,mouth_x,mouth_y\n0,1,2\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "a.csv"), ParseError, "a.csv", "line 1", "triples");
+  write_text(dir / "b.csv", "frame,mouth_x,mouth_y,mouth_z\n0,1,2\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "b.csv"), ParseError, "line 2", "3 fields");
+  write_text(dir / "c.csv", "frame,mouth_x,mouth_y,mouth_z\n0,1,zz,3\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "c.csv"), ParseError, "line 2", "mouth_y", "not a finite number");
+  write_text(dir / "d.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "'nose'", "expects 'mouth'");
+  write_text(dir / "e.csv", "frame,mouth_x,mouth_y,mouth_z\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "e.csv"), ParseError, "no frames");
+}
