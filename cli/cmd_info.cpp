@@ -1,5 +1,7 @@
 #include "commands.hpp"
 
+#include "hanimface/expression/model_io.hpp"
+
 #include "hanimface/core/error.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/file.hpp"
@@ -103,12 +105,16 @@ void add_info_command(CLI::App& app) {
   auto file = std::make_shared<std::string>();
   auto weights = std::make_shared<std::string>();
   auto mesh_path = std::make_shared<std::string>();
-  cmd->add_option("FILE", *file, "mesh (.obj .ply .gltf .glb), animation (.pc2 .gltf .glb) or blendshape folder")->required();
+  cmd->add_option("FILE", *file, "mesh (.obj .ply .gltf .glb), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")->required();
   cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh for a .pc2 point cache");
   cmd->callback([=] {
     const fs::path path(*file);
     const std::string ext = lower_extension(path);
+    if (ext == ".hfm") {
+      fmt::print("{}", model_summary_json(read_model(path), fs::file_size(path)));
+      return;
+    }
     if (fs::is_directory(path) || ext == ".pc2") {
       std::optional<Mesh> rest;
       if (!mesh_path->empty()) rest = read_mesh(*mesh_path);

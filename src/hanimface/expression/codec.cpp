@@ -13,6 +13,7 @@
 #include <mutex>
 #include <set>
 #include <unordered_map>
+#include <unordered_set>
 
 namespace hanimface {
 
@@ -56,14 +57,29 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   const int d = static_cast<int>(block.drivers.size());
   std::vector<int> slot_of(in.features.size(), -1);
   for (int j = 0; j < d; ++j) slot_of[static_cast<size_t>(block.drivers[static_cast<size_t>(j)])] = j;
+  const bool improved = in.options.variant == CodecVariant::Region;
 
   // Cage loops: the border of the triangles lying wholly inside the region (region borders and
   // mesh openings such as the eyes and the mouth alike).
   const auto& tris = in.region_triangles[static_cast<size_t>(r)];
   Eigen::MatrixXi subF(static_cast<int>(tris.size()), 3);
   for (size_t t = 0; t < tris.size(); ++t) subF.row(static_cast<int>(t)) = in.mesh.F.row(tris[t]);
-  const auto loops = tris.empty() ? std::vector<std::vector<int>>{}
-                                  : boundary_loops(subF, static_cast<int>(V.rows()));
+  // Only the part of the region connected to its representative vertex gets a cage; other
+  // components that joined the region (teeth, eyelashes) are interpolated by distance below.
+  std::unordered_set<int> component{rep};
+  {
+    std::vector<int> stack{rep};
+    while (!stack.empty()) {
+      const int v = stack.back();
+      stack.pop_back();
+      for (int u : in.adj.of(v))
+        if (in.labels[u] == r && component.insert(u).second) stack.push_back(u);
+    }
+  }
+  std::vector<std::vector<int>> loops;
+  if (!tris.empty())
+    for (auto& l : boundary_loops(subF, static_cast<int>(V.rows())))
+      if (l.size() >= 3 && component.count(l.front())) loops.push_back(std::move(l));
   std::set<int> loop_set;
   for (const auto& l : loops)
     if (l.size() >= 3) loop_set.insert(l.begin(), l.end());
@@ -128,16 +144,18 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const int s = static_cast<int>(slots.size());
     Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
-    double wsum = 0.0;
-    std::vector<double> w(touched.size());
-    for (size_t t = 0; t < touched.size(); ++t) {
-      const int f = in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(touched[t])])];
-      w[t] = 1.0 / std::max((V.row(v) - V.row(f)).norm(), 1e-12);
-      wsum += w[t];
-    }
-    for (size_t t = 0; t < touched.size(); ++t) {
-      const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), touched[t]) - slots.begin());
-      prior.block(3 * pos, 0, 3, 3) = Eigen::Matrix3d::Identity() * (w[t] / wsum);
+    {
+      double wsum = 0.0;
+      std::vector<double> w(touched.size());
+      for (size_t t = 0; t < touched.size(); ++t) {
+        const int f = in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(touched[t])])];
+        w[t] = 1.0 / std::max((V.row(v) - V.row(f)).norm(), 1e-12);
+        wsum += w[t];
+      }
+      for (size_t t = 0; t < touched.size(); ++t) {
+        const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), touched[t]) - slots.begin());
+        prior.block(3 * pos, 0, 3, 3) = Eigen::Matrix3d::Identity() * (w[t] / wsum);
+      }
     }
     Eigen::MatrixXd Gs(3 * s, 3 * s), Xs(F, 3 * s);
     for (int a = 0; a < s; ++a) {
@@ -181,14 +199,29 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     for (int i = block.num_boundary; i < n; ++i) {
       const int v = block.vertices[static_cast<size_t>(i)];
       if (!have_cage) {
-        A.block(3 * i, 0, 3, 3).setIdentity();  // a closed region: moves with its representative
+        // A closed region (an eyeball, a tooth) moves with its representative; the improved
+        // variant's correction adds what the training shows.
+        A.block(3 * i, 0, 3, 3).setIdentity();
         continue;
       }
-      const Eigen::VectorXd w = cage.fold * mean_value_coordinates(V.row(v).transpose(), cage.V, cage.F);
+      Eigen::VectorXd w;
+      if (component.count(v)) w = cage.fold * mean_value_coordinates(V.row(v).transpose(), cage.V, cage.F);
+      // Mean value coordinates go wild where the cage folds over itself (a region wrapping into the
+      // mouth); there, and off the representative's component, inverse-square distance weights over
+      // the same cage vertices stay bounded and positive.
+      if (w.size() == 0 || !w.allFinite() || w.cwiseAbs().sum() > in.options.mvc_bound) {
+        ++block.mvc_fallbacks;
+        w.resize(cage.apex() + 1);
+        for (int j = 0; j <= cage.apex(); ++j) {
+          const int u = j < cage.apex() ? cage.loop_vertices[static_cast<size_t>(j)] : rep;
+          w[j] = 1.0 / std::max((V.row(v) - V.row(u)).squaredNorm(), 1e-24);
+        }
+        w /= w.sum();
+      }
       for (Eigen::Index j = 0; j < w.size(); ++j)
         if (w[j] != 0.0) A.middleRows(3 * i, 3) += w[j] * A.middleRows(3 * cage_row[static_cast<size_t>(j)], 3);
     }
-    if (in.options.variant == CodecVariant::Region && F > 0) {
+    if (improved && F > 0) {
       // Interior correction: what the cage interpolation misses in training, regressed on the drivers.
       const int ni = n - block.num_boundary;
       Eigen::MatrixXd R(F, 3 * ni);
@@ -271,7 +304,20 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l) region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
   }
   std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K));
-  for (int k = 0; k < K; ++k) region_neighbors[static_cast<size_t>(k)].assign(neighbor_sets[static_cast<size_t>(k)].begin(), neighbor_sets[static_cast<size_t>(k)].end());
+  for (int k = 0; k < K; ++k) {
+    auto& nb = region_neighbors[static_cast<size_t>(k)];
+    nb.assign(neighbor_sets[static_cast<size_t>(k)].begin(), neighbor_sets[static_cast<size_t>(k)].end());
+    // Regions with few mesh neighbours (a tooth, an eyeball) also take the nearest representative
+    // vertices in space, so that their motion can follow a rotation.
+    if (options.variant == CodecVariant::Region && static_cast<int>(nb.size()) + 1 < options.min_drivers) {
+      std::vector<std::pair<double, int>> by_distance;
+      for (int j = 0; j < K; ++j)
+        if (j != k && std::find(nb.begin(), nb.end(), j) == nb.end())
+          by_distance.emplace_back((mesh.V.row(feature_vertices[static_cast<size_t>(j)]) - mesh.V.row(feature_vertices[static_cast<size_t>(k)])).norm(), j);
+      std::sort(by_distance.begin(), by_distance.end());
+      for (size_t i = 0; i < by_distance.size() && static_cast<int>(nb.size()) + 1 < options.min_drivers; ++i) nb.push_back(by_distance[i].second);
+    }
+  }
 
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);

@@ -36,7 +36,7 @@ struct CodecOptions {
   /// Ridge weight of the boundary matrices relative to the mean training energy of their drivers.
   double boundary_ridge = 1e-2;
   /// Ridge weight of the interior correction, relative as above.
-  double interior_ridge = 1e-1;
+  double interior_ridge = 1e-2;
   /// Absolute ridge floor: as if every driver had moved this fraction of the bounding-box diagonal
   /// in every training frame. Directions training never excited fall back to the geometric prior
   /// instead of exploding (GUIDE §2).
@@ -44,7 +44,12 @@ struct CodecOptions {
   /// The cage apex sits this fraction of the region's radius above the representative vertex, along
   /// the region's mean normal, so that a bulging patch lies inside its cage (docs/codec.md). The
   /// apex moves with the representative vertex.
-  double apex_lift = 0.5;
+  double apex_lift = 0.25;
+  /// Interior vertices whose mean value coordinates sum to more than this in absolute value (the
+  /// cage folds over itself) are interpolated by inverse-square distance instead.
+  double mvc_bound = 3.0;
+  /// Improved variant: regions with fewer drivers than this take the nearest other representatives.
+  int min_drivers = 6;
   /// Remove rigid head motion before fitting (Kabsch on the vertices that move least).
   bool remove_rigid = true;
   RigidVertexOptions rigid;
@@ -60,6 +65,7 @@ struct RegionBlock {
   std::vector<int> drivers;
   Eigen::MatrixXf A;
   int num_boundary = 0;  ///< vertices[0..num_boundary) are boundary vertices, then the interior
+  int mvc_fallbacks = 0;  ///< fit diagnostics (not stored): interior vertices not given mean value coordinates
 };
 
 /// A fitted model: everything `decode` needs, and what a `.hfm` file holds.

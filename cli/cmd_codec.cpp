@@ -1,0 +1,166 @@
+#include "commands.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/core/progress.hpp"
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/io/formats.hpp"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <optional>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// Feature vertex per labelled region: the labels file's own, else the feature point of that name.
+std::vector<int> region_features(const RegionLabels& labels, const FeaturePoints* points, const std::string& labels_file) {
+  std::vector<int> out(labels.region_names.size(), -1);
+  for (size_t r = 0; r < out.size(); ++r) {
+    if (r < labels.feature_vertices.size()) out[r] = labels.feature_vertices[r];
+    if (points) {
+      for (int i = 0; i < points->size(); ++i)
+        if (points->names[static_cast<size_t>(i)] == labels.region_names[r]) {
+          if (out[r] >= 0 && out[r] != points->vertices[static_cast<size_t>(i)])
+            fmt::print(stderr, "warning: region {}: the labels say feature vertex {}, the points {}; using the points\n",
+                       labels.region_names[r], out[r], points->vertices[static_cast<size_t>(i)]);
+          out[r] = points->vertices[static_cast<size_t>(i)];
+        }
+    }
+    if (out[r] < 0)
+      throw Error(fmt::format("{}: region '{}' has no feature vertex (give --points with a point of that name)", labels_file,
+                              labels.region_names[r]));
+  }
+  return out;
+}
+
+/// Frames of an animation file over the model's mesh.
+Animation model_frames(const FaceModel& model, const std::string& anim, const std::string& weights) {
+  return read_animation(anim, weights, &model.mesh);
+}
+
+}  // namespace
+
+void add_codec_commands(CLI::App& app) {
+  {
+    auto* cmd = app.add_subcommand("encode", "Fit the region model (paper §3): boundary matrices, mean value coordinates, interior correction");
+    struct Args {
+      std::string mesh, anim, weights, points, labels, out, variant = "region";
+      double lift = 0.25;
+      bool no_rigid = false;
+    };
+    auto a = std::make_shared<Args>();
+    cmd->add_option("--mesh", a->mesh, "rest mesh (.obj .ply .gltf .glb)")->required();
+    cmd->add_option("--anim", a->anim, "training animation (.pc2, .gltf/.glb, blendshape folder)")->required();
+    cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+    cmd->add_option("--points", a->points, "feature points JSON (one per region)");
+    cmd->add_option("--labels", a->labels, "region labels JSON (hanimface partition)")->required();
+    cmd->add_option("--variant", a->variant, "region (boundary by own + neighbour regions, interior correction) | paper")->capture_default_str();
+    cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")->capture_default_str();
+    cmd->add_flag("--no-rigid", a->no_rigid, "do not remove rigid head motion");
+    cmd->add_option("-o,--output", a->out, "model file to write (.hfm)")->required();
+    cmd->callback([a] {
+      const Mesh mesh = read_mesh(a->mesh);
+      const RegionLabels labels = read_labels_json(a->labels);
+      check_labels(labels, mesh, a->labels);
+      std::optional<FeaturePoints> points;
+      if (!a->points.empty()) {
+        points = read_points_json(a->points);
+        check_points(*points, mesh, a->points);
+      }
+      const std::vector<int> features = region_features(labels, points ? &*points : nullptr, a->labels);
+      const Animation anim = read_animation(a->anim, a->weights, &mesh);
+      CodecOptions o;
+      o.variant = parse_codec_variant(a->variant);
+      o.apex_lift = a->lift;
+      o.remove_rigid = !a->no_rigid;
+      Progress progress("fitting regions", static_cast<std::int64_t>(features.size()));
+      o.progress = &progress;
+      const auto t0 = std::chrono::steady_clock::now();
+      const FaceModel model = fit_face_model(mesh, anim.frames, features, labels.labels, labels.region_names,
+                                             labels.loe ? labels.loe : (points ? points->loe : 0), o);
+      progress.done();
+      const double fit_s = seconds_since(t0);
+      write_model(a->out, model);
+      // Training error: how well the model reproduces the frames it was fitted on.
+      const MatrixXfR back = decode(model, tracks_from_frames(model, anim.frames));
+      const double rmse = std::sqrt((back - anim.frames).squaredNorm() / std::max<double>(1.0, static_cast<double>(back.size()) / 3.0));
+      const double diag = bounding_box(mesh.V).diagonal();
+      fmt::print("{} variant: {} regions, {} frames, {} rigid vertices, fitted in {:.2f} s\n", a->variant, features.size(),
+                 anim.num_frames(), model.rigid_vertices.size(), fit_s);
+      fmt::print("training RMSE {:.4g} ({:.3f}% of the bounding-box diagonal)\n", rmse, 100.0 * rmse / diag);
+      fmt::print("wrote {} ({} bytes)\n", a->out, fs::file_size(a->out));
+    });
+  }
+  {
+    auto* cmd = app.add_subcommand("tracks", "Per-frame feature-point positions and head pose out of full frames (CSV)");
+    struct Args {
+      std::string model, frames, weights, out;
+    };
+    auto a = std::make_shared<Args>();
+    cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
+    cmd->add_option("--from-frames", a->frames, "animation over the model's mesh (.pc2, .gltf/.glb, blendshape folder)")->required();
+    cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+    cmd->add_option("-o,--output", a->out, "tracks CSV to write")->required();
+    cmd->callback([a] {
+      const FaceModel model = read_model(a->model);
+      const Animation anim = model_frames(model, a->frames, a->weights);
+      const Tracks t = tracks_from_frames(model, anim.frames, anim.start_frame, anim.frame_step);
+      write_tracks_csv(a->out, t);
+      fmt::print("{} frames of {} feature points{}\nwrote {}\n", t.num_frames(), t.names.size(),
+                 t.poses.empty() ? "" : " with the head pose", a->out);
+    });
+  }
+  {
+    auto* cmd = app.add_subcommand("decode", "All vertex positions from feature-point tracks (or from the feature points of full frames)");
+    struct Args {
+      std::string model, tracks, frames, weights, out;
+    };
+    auto a = std::make_shared<Args>();
+    cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
+    auto* tracks = cmd->add_option("--tracks", a->tracks, "tracks CSV (hanimface tracks)");
+    auto* frames = cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
+    tracks->excludes(frames);
+    cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+    cmd->add_option("-o,--output", a->out, "output: .pc2, or a folder of OBJ frames (no extension)")->required();
+    cmd->callback([a] {
+      if (a->tracks.empty() == a->frames.empty()) throw Error("decode: give exactly one of --tracks and --from-frames");
+      const FaceModel model = read_model(a->model);
+      Tracks t;
+      std::optional<Animation> truth;
+      if (!a->tracks.empty()) {
+        t = read_tracks_csv(a->tracks, model.region_names);
+      } else {
+        truth = model_frames(model, a->frames, a->weights);
+        t = tracks_from_frames(model, truth->frames, truth->start_frame, truth->frame_step);
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      Animation out;
+      out.rest = model.mesh.V;
+      out.frames = decode(model, t);
+      const double secs = seconds_since(t0);
+      if (t.frames.size() >= 2) out.frame_step = t.frames[1] - t.frames[0];
+      if (!t.frames.empty()) out.start_frame = t.frames[0];
+      write_animation(a->out, out, &model.mesh);
+      fmt::print("decoded {} frames of {} vertices in {:.1f} ms\n", out.num_frames(), model.num_vertices(), 1e3 * secs);
+      if (truth) {
+        const double rmse = std::sqrt((out.frames - truth->frames).squaredNorm() / (static_cast<double>(out.frames.size()) / 3.0));
+        fmt::print("RMSE against the frames {:.4g} ({:.3f}% of the bounding-box diagonal)\n", rmse,
+                   100.0 * rmse / bounding_box(model.mesh.V).diagonal());
+      }
+      fmt::print("wrote {}\n", a->out);
+    });
+  }
+}
+
+}  // namespace hanimface::cli
