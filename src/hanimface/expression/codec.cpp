@@ -115,6 +115,21 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   Eigen::MatrixXd Xr(F, 3 * d);
   for (int j = 0; j < d; ++j) Xr.middleCols(3 * j, 3) = in.X.middleCols(3 * block.drivers[static_cast<size_t>(j)], 3);
   const Eigen::MatrixXd G = Xr.transpose() * Xr;
+  // Isotropic fits treat the three coordinates of a frame as three samples of one scalar weight
+  // per driver: Xi (3F by d), Gi = Xi^T Xi.
+  const bool iso = improved && in.options.isotropic;
+  Eigen::MatrixXd Xi(3 * F, d);
+  for (int k = 0; k < F; ++k)
+    for (int c = 0; c < 3; ++c)
+      for (int j = 0; j < d; ++j) Xi(3 * k + c, j) = Xr(k, 3 * j + c);
+  const Eigen::MatrixXd Gi = Xi.transpose() * Xi;
+  auto stacked = [&](const Eigen::MatrixXd& Y) {  // F by 3m -> 3F by m
+    Eigen::MatrixXd S(3 * F, Y.cols() / 3);
+    for (int k = 0; k < F; ++k)
+      for (int c = 0; c < 3; ++c)
+        for (Eigen::Index m = 0; m < S.cols(); ++m) S(3 * k + c, m) = Y(k, 3 * m + c);
+    return S;
+  };
   auto targets = [&](int v) {
     Eigen::MatrixXd Y(F, 3);
     for (int k = 0; k < F; ++k)
@@ -156,6 +171,19 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
         const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), touched[t]) - slots.begin());
         prior.block(3 * pos, 0, 3, 3) = Eigen::Matrix3d::Identity() * (w[t] / wsum);
       }
+    }
+    if (iso) {
+      Eigen::MatrixXd Gs(s, s), Xs(3 * F, s);
+      Eigen::VectorXd p(s);
+      for (int a = 0; a < s; ++a) {
+        Xs.col(a) = Xi.col(slots[static_cast<size_t>(a)]);
+        p[a] = prior(3 * a, 0);
+        for (int b = 0; b < s; ++b) Gs(a, b) = Gi(slots[static_cast<size_t>(a)], slots[static_cast<size_t>(b)]);
+      }
+      const double lambda = in.options.boundary_ridge * Gs.trace() / s + in.floor;
+      const Eigen::VectorXd m = ridge_solve(Gs, lambda, Xs.transpose() * stacked(targets(v)) + lambda * p);
+      for (int a = 0; a < s; ++a) A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = m[a] * Eigen::Matrix3d::Identity();
+      continue;
     }
     Eigen::MatrixXd Gs(3 * s, 3 * s), Xs(F, 3 * s);
     for (int a = 0; a < s; ++a) {
@@ -227,12 +255,27 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
       Eigen::MatrixXd R(F, 3 * ni);
       for (int i = 0; i < ni; ++i) R.middleCols(3 * i, 3) = targets(block.vertices[static_cast<size_t>(block.num_boundary + i)]);
       R -= Xr * A.bottomRows(3 * ni).transpose();
-      const double lambda = in.options.interior_ridge * G.trace() / (3 * d) + in.floor;
-      const Eigen::MatrixXd C = ridge_solve(G, lambda, Xr.transpose() * R);  // 3d by 3ni
-      A.bottomRows(3 * ni) += C.transpose();
+      if (iso) {
+        const double lambda = in.options.interior_ridge * Gi.trace() / d + in.floor;
+        const Eigen::MatrixXd C = ridge_solve(Gi, lambda, Xi.transpose() * stacked(R));  // d by ni
+        for (int i = 0; i < ni; ++i)
+          for (int j = 0; j < d; ++j) A.block(3 * (block.num_boundary + i), 3 * j, 3, 3) += C(j, i) * Eigen::Matrix3d::Identity();
+      } else {
+        const double lambda = in.options.interior_ridge * G.trace() / (3 * d) + in.floor;
+        const Eigen::MatrixXd C = ridge_solve(G, lambda, Xr.transpose() * R);  // 3d by 3ni
+        A.bottomRows(3 * ni) += C.transpose();
+      }
     }
   }
-  block.A = A.cast<float>();
+  block.isotropic = iso;
+  if (iso) {
+    // Every 3 by 3 block is a multiple of the identity: keep one number per vertex and driver.
+    block.A.resize(n, d);
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < d; ++j) block.A(i, j) = static_cast<float>(A(3 * i, 3 * j));
+  } else {
+    block.A = A.cast<float>();
+  }
   return block;
 }
 
@@ -377,6 +420,54 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
   return dr;
 }
 
+namespace {
+
+/// Frames [f0, f0+m) of one region: gather the drivers' displacements, one dense product, scatter.
+void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index m, MatrixXfR& out,
+                  Eigen::MatrixXf& X, Eigen::MatrixXf& Y) {
+  const int n = static_cast<int>(blk.vertices.size());
+  const int d = static_cast<int>(blk.drivers.size());
+  if (blk.isotropic) {
+    // X: d by 3m (driver j, frame k, coordinate c at column 3k+c); Y = A X: n by 3m.
+    X.resize(d, 3 * m);
+    for (int j = 0; j < d; ++j)
+      for (Eigen::Index k = 0; k < m; ++k)
+        for (int c = 0; c < 3; ++c) X(j, 3 * k + c) = dr(f0 + k, 3 * blk.drivers[static_cast<size_t>(j)] + c);
+    Y.noalias() = blk.A.lazyProduct(X);
+    for (Eigen::Index k = 0; k < m; ++k) {
+      float* row = out.row(f0 + k).data();
+      const float* y0 = Y.col(3 * k).data();
+      const float* y1 = Y.col(3 * k + 1).data();
+      const float* y2 = Y.col(3 * k + 2).data();
+      for (int i = 0; i < n; ++i) {
+        float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
+        p[0] = y0[i];
+        p[1] = y1[i];
+        p[2] = y2[i];
+      }
+    }
+    return;
+  }
+  // X: 3d by m; Y = A X: 3n by m.
+  X.resize(3 * d, m);
+  for (int j = 0; j < d; ++j)
+    for (int c = 0; c < 3; ++c)
+      for (Eigen::Index k = 0; k < m; ++k) X(3 * j + c, k) = dr(f0 + k, 3 * blk.drivers[static_cast<size_t>(j)] + c);
+  Y.noalias() = blk.A.lazyProduct(X);
+  for (Eigen::Index k = 0; k < m; ++k) {
+    float* row = out.row(f0 + k).data();
+    const float* y = Y.col(k).data();
+    for (int i = 0; i < n; ++i) {
+      float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
+      p[0] = y[3 * i];
+      p[1] = y[3 * i + 1];
+      p[2] = y[3 * i + 2];
+    }
+  }
+}
+
+}  // namespace
+
 void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options) {
   const int K = model.num_features();
   const int nv = model.num_vertices();
@@ -384,36 +475,35 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
     throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
   const Eigen::Index F = dr.rows();
   if (out.rows() != F || out.cols() != 3 * nv) out.resize(F, 3 * nv);
-  out.setZero();
-  const int batch = std::max(1, options.batch);
-  auto region = [&](int b) {
-    const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
-    const int n = static_cast<int>(blk.vertices.size());
-    const int d = static_cast<int>(blk.drivers.size());
-    if (n == 0) return;
-    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> X(std::min<Eigen::Index>(batch, F), 3 * d);
-    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> Y;
-    for (Eigen::Index f0 = 0; f0 < F; f0 += batch) {
-      const Eigen::Index m = std::min<Eigen::Index>(batch, F - f0);
-      if (X.rows() != m) X.resize(m, 3 * d);
-      for (int j = 0; j < d; ++j) X.middleCols(3 * j, 3) = dr.block(f0, 3 * blk.drivers[static_cast<size_t>(j)], m, 3);
-      Y.noalias() = X * blk.A.transpose();  // m by 3n
-      for (Eigen::Index k = 0; k < m; ++k) {
-        float* row = out.row(f0 + k).data();
-        for (int i = 0; i < n; ++i) {
-          float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
-          p[0] = Y(k, 3 * i);
-          p[1] = Y(k, 3 * i + 1);
-          p[2] = Y(k, 3 * i + 2);
-        }
-      }
+  // Vertices in no region (static) stay at zero; the blocks overwrite all others.
+  std::vector<char> covered(static_cast<size_t>(nv), 0);
+  for (const RegionBlock& blk : model.blocks)
+    for (int v : blk.vertices) covered[static_cast<size_t>(v)] = 1;
+  if (std::find(covered.begin(), covered.end(), 0) != covered.end()) out.setZero();
+  const Eigen::Index batch = std::max(1, options.batch);
+  const int R = static_cast<int>(model.blocks.size());
+  // Frames outside, regions inside: a batch of output rows stays in cache while every region
+  // writes into it, and threads own disjoint frames.
+  auto frames = [&](Eigen::Index f0, Eigen::Index f1) {
+    Eigen::MatrixXf X, Y;
+    for (Eigen::Index b0 = f0; b0 < f1; b0 += batch) {
+      const Eigen::Index m = std::min(batch, f1 - b0);
+      for (int b = 0; b < R; ++b) decode_block(model.blocks[static_cast<size_t>(b)], dr, b0, m, out, X, Y);
     }
   };
-  const int R = static_cast<int>(model.blocks.size());
-  if (options.parallel)
-    tbb::parallel_for(0, R, region);
-  else
-    for (int b = 0; b < R; ++b) region(b);
+  if (!options.parallel) {
+    frames(0, F);
+  } else if (F >= 2 * batch) {
+    const Eigen::Index chunks = (F + batch - 1) / batch;
+    tbb::parallel_for(Eigen::Index{0}, chunks, [&](Eigen::Index c) { frames(c * batch, std::min(F, (c + 1) * batch)); });
+  } else {
+    // Few frames: split the regions instead.
+    tbb::parallel_for(0, R, [&](int b) {
+      Eigen::MatrixXf X, Y;
+      for (Eigen::Index b0 = 0; b0 < F; b0 += batch)
+        decode_block(model.blocks[static_cast<size_t>(b)], dr, b0, std::min(batch, F - b0), out, X, Y);
+    });
+  }
 }
 
 MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options) {
@@ -442,12 +532,18 @@ Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& mo
   std::vector<Eigen::Triplet<float>> entries;
   for (const RegionBlock& blk : model.blocks)
     for (size_t i = 0; i < blk.vertices.size(); ++i)
-      for (int c = 0; c < 3; ++c)
-        for (size_t j = 0; j < blk.drivers.size(); ++j)
+      for (size_t j = 0; j < blk.drivers.size(); ++j)
+        for (int c = 0; c < 3; ++c) {
+          if (blk.isotropic) {
+            const float a = blk.A(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+            if (a != 0.0f) entries.emplace_back(3 * blk.vertices[i] + c, 3 * blk.drivers[j] + c, a);
+            continue;
+          }
           for (int c2 = 0; c2 < 3; ++c2) {
             const float a = blk.A(static_cast<Eigen::Index>(3 * i + c), static_cast<Eigen::Index>(3 * j + c2));
             if (a != 0.0f) entries.emplace_back(3 * blk.vertices[i] + c, 3 * blk.drivers[j] + c2, a);
           }
+        }
   Eigen::SparseMatrix<float, Eigen::RowMajor> D(3 * model.num_vertices(), 3 * model.num_features());
   D.setFromTriplets(entries.begin(), entries.end());
   return D;

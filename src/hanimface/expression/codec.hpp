@@ -45,6 +45,10 @@ struct CodecOptions {
   /// the region's mean normal, so that a bulging patch lies inside its cage (docs/codec.md). The
   /// apex moves with the representative vertex.
   double apex_lift = 0.25;
+  /// Improved variant: scalar weights per vertex and driver instead of 3 by 3 matrices: a third of
+  /// the decode work, a ninth of the operator, and on ICT-FaceKit a lower error on expressions the
+  /// training never saw (docs/codec.md). The paper variant always fits full matrices.
+  bool isotropic = true;
   /// Interior vertices whose mean value coordinates sum to more than this in absolute value (the
   /// cage folds over itself) are interpolated by inverse-square distance instead.
   double mvc_bound = 3.0;
@@ -57,7 +61,8 @@ struct CodecOptions {
   Progress* progress = nullptr;
 };
 
-/// One region's rows of the decoder: A (3 #vertices by 3 #drivers), row 3i+c = coordinate c of
+/// One region's rows of the decoder: A (3 #vertices by 3 #drivers, or #vertices by #drivers when
+/// isotropic), row 3i+c = coordinate c of
 /// vertices[i], column 3j+c' = coordinate c' of feature point drivers[j] (drivers[0] = own).
 struct RegionBlock {
   int region = -1;
@@ -65,6 +70,9 @@ struct RegionBlock {
   std::vector<int> drivers;
   Eigen::MatrixXf A;
   int num_boundary = 0;  ///< vertices[0..num_boundary) are boundary vertices, then the interior
+  /// A is #vertices by #drivers: one weight per vertex and driver for x, y and z alike (a multiple
+  /// of the identity per 3 by 3 block).
+  bool isotropic = false;
   int mvc_fallbacks = 0;  ///< fit diagnostics (not stored): interior vertices not given mean value coordinates
 };
 
@@ -106,8 +114,8 @@ Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, doubl
 MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks);
 
 struct DecodeOptions {
-  bool parallel = true;  ///< threads over regions (TBB)
-  int batch = 64;        ///< frames per dense block product
+  bool parallel = true;  ///< threads over frame batches, or over regions for fewer frames (TBB)
+  int batch = 8;         ///< frames per dense block product
 };
 
 /// out (#F by 3#V) = D dr for every frame: per-region dense products, batched over frames.

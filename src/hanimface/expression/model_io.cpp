@@ -117,6 +117,7 @@ std::string model_bytes(const FaceModel& model) {
     w.put_u32(b.vertices.size());
     w.put_u32(b.drivers.size());
     w.put_u32(b.num_boundary);
+    w.put_u32(b.isotropic ? 1u : 0u);
     for (int v : b.vertices) w.put_u32(v);
     for (int d : b.drivers) w.put_u32(d);
     const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A = b.A;
@@ -205,6 +206,9 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     const std::uint32_t d = r.count("a block driver count", 4);
     blk.num_boundary = static_cast<int>(r.u32("a block boundary count"));
     if (static_cast<std::uint32_t>(blk.num_boundary) > n) r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
+    const std::uint32_t kind = r.u32("a block kind");
+    if (kind > 1) r.fail(fmt::format("block {} has unknown kind {} (0 matrices, 1 isotropic)", b, kind));
+    blk.isotropic = kind == 1;
     for (std::uint32_t i = 0; i < n; ++i) {
       const int v = static_cast<int>(r.index("a block vertex", nv));
       if (covered[static_cast<size_t>(v)]) r.fail(fmt::format("vertex {} appears in two blocks", v));
@@ -212,9 +216,10 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
       blk.vertices.push_back(v);
     }
     for (std::uint32_t j = 0; j < d; ++j) blk.drivers.push_back(static_cast<int>(r.index("a block driver", nk)));
-    const std::uint64_t entries = 9ull * n * d;
+    const std::uint64_t entries = (blk.isotropic ? 1ull : 9ull) * n * d;
     if (entries * 4 > payload.size() - r.pos()) r.fail(fmt::format("block {} operator ({} floats) does not fit", b, entries));
-    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A(3 * n, 3 * d);
+    const std::uint32_t rows = blk.isotropic ? n : 3 * n, cols = blk.isotropic ? d : 3 * d;
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A(rows, cols);
     r.bytes(A.data(), entries * 4, "a block operator");
     if (!A.allFinite()) r.fail(fmt::format("block {} operator has a non-finite entry", b));
     blk.A = A;

@@ -6,8 +6,9 @@
 /// Payload: u32 loe, u32 variant (0 paper, 1 region), u32 #V, u32 #P polygons, u32 #K, u32 #blocks,
 /// u32 #rigid, u64 rest-mesh position_hash, f64 #V*3 rest positions, u32 #P+1 polygon offsets,
 /// u32 corner vertices, #K names (u32 length + UTF-8 bytes), u32 #K feature vertices, u32 rigid
-/// vertices, then per block: u32 region, u32 #n, u32 #d, u32 boundary count, u32 #n vertices,
-/// u32 #d drivers, f32 3n*3d operator entries (row-major).
+/// vertices, then per block: u32 region, u32 #n, u32 #d, u32 boundary count, u32 kind (0: 3 by 3
+/// matrices, 1: isotropic), u32 #n vertices, u32 #d drivers, f32 operator entries (row-major,
+/// 3n by 3d, or n by d when isotropic).
 /// The reader checks the sizes before allocating, every index against its range, the checksum, and
 /// rejects unknown versions and trailing bytes.
 ///
