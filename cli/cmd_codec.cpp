@@ -55,7 +55,7 @@ void add_codec_commands(CLI::App& app) {
   {
     auto* cmd = app.add_subcommand("encode", "Fit the region model (paper §3): boundary matrices, mean value coordinates, interior correction");
     struct Args {
-      std::string mesh, anim, weights, points, labels, out, variant = "region";
+      std::string mesh, anim, weights, points, labels, out, variant = "region", weights_kind = "isotropic";
       double lift = 0.25;
       bool no_rigid = false;
     };
@@ -66,6 +66,7 @@ void add_codec_commands(CLI::App& app) {
     cmd->add_option("--points", a->points, "feature points JSON (one per region)");
     cmd->add_option("--labels", a->labels, "region labels JSON (hanimface partition)")->required();
     cmd->add_option("--variant", a->variant, "region (boundary by own + neighbour regions, interior correction) | paper")->capture_default_str();
+    cmd->add_option("--region-weights", a->weights_kind, "region variant: isotropic (one weight per driver) | matrices (3x3 per driver)")->capture_default_str();
     cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")->capture_default_str();
     cmd->add_flag("--no-rigid", a->no_rigid, "do not remove rigid head motion");
     cmd->add_option("-o,--output", a->out, "model file to write (.hfm)")->required();
@@ -83,6 +84,9 @@ void add_codec_commands(CLI::App& app) {
       CodecOptions o;
       o.variant = parse_codec_variant(a->variant);
       o.apex_lift = a->lift;
+      if (a->weights_kind != "isotropic" && a->weights_kind != "matrices")
+        throw Error(fmt::format("--region-weights '{}': expected isotropic or matrices", a->weights_kind));
+      o.isotropic = a->weights_kind == "isotropic";
       o.remove_rigid = !a->no_rigid;
       Progress progress("fitting regions", static_cast<std::int64_t>(features.size()));
       o.progress = &progress;

@@ -1,6 +1,8 @@
 #include "commands.hpp"
 
 #include "hanimface/core/progress.hpp"
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
@@ -26,7 +28,7 @@ void add_demo_command(CLI::App& app) {
   cmd->callback([=] {
     const auto t0 = std::chrono::steady_clock::now();
     const fs::path dir(*out);
-    Progress progress("demo", 8);
+    Progress progress("demo", 10);
     const ProceduralHead head = make_procedural_head();
     const Mesh& mesh = head.shapes.neutral;
     progress.tick();
@@ -90,6 +92,49 @@ void add_demo_command(CLI::App& app) {
     ro.draw_point_names = false;
     write_png(dir / "partition_loe3.png", render_mesh(mesh, mesh.V, regions, ro));
     progress.tick();
+
+    // The codec (paper §3): trained on the 11 expression shapes alone, judged on the animation's
+    // blends of them, which it never saw; the paper's method and the improved variant side by side.
+    const Animation shapes = shapes_as_frames(head.shapes);
+    struct CodecRun {
+      const char* name;
+      double rmse = 0, max = 0;
+      size_t bytes = 0;
+    };
+    std::vector<CodecRun> runs{{"paper"}, {"region"}};
+    Eigen::VectorXd region_error;
+    for (auto& run : runs) {
+      CodecOptions co;
+      co.variant = parse_codec_variant(run.name);
+      const FaceModel model = fit_face_model(mesh, shapes.frames, hybrid.feature_vertices, hybrid.labels, points.names, 3, co);
+      const Tracks tracks = tracks_from_frames(model, anim.frames, anim.start_frame, anim.frame_step);
+      const MatrixXfR decoded = decode(model, tracks);
+      const MatrixXfR diff = decoded - anim.frames;
+      Eigen::VectorXd per_vertex = Eigen::VectorXd::Zero(mesh.num_vertices());
+      for (int k = 0; k < diff.rows(); ++k)
+        for (int v = 0; v < mesh.num_vertices(); ++v) {
+          const double e = diff.block(k, 3 * v, 1, 3).squaredNorm();
+          per_vertex[v] += e;
+          run.max = std::max(run.max, std::sqrt(e));
+        }
+      run.rmse = std::sqrt(per_vertex.sum() / (static_cast<double>(diff.rows()) * mesh.num_vertices()));
+      run.bytes = model_bytes(model).size();
+      if (co.variant == CodecVariant::Region) {
+        write_model(dir / "model_loe3.hfm", model);
+        write_tracks_csv(dir / "tracks_loe3.csv", tracks);
+        Animation decoded_anim = anim;
+        decoded_anim.frames = decoded;
+        write_pc2(dir / "decoded.pc2", decoded_anim);
+        region_error = (per_vertex / static_cast<double>(diff.rows())).cwiseSqrt();
+      }
+    }
+    progress.tick();
+    RenderLayers heat;
+    heat.values = region_error;
+    RenderOptions ho;
+    ho.title = "codec error per vertex (RMS over the animation, cm), region variant, LOE 3";
+    write_png(dir / "codec_error_loe3.png", render_mesh(mesh, mesh.V, heat, ho));
+    progress.tick();
     progress.done();
 
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -100,8 +145,15 @@ void add_demo_command(CLI::App& app) {
     fmt::print("partition at LOE 3 ({} regions): PCA recovery RMSE with {} vectors per region: expansion {:.4g} cm, "
                "hybrid {:.4g} cm after {} iterations\n",
                points.size(), po.basis, expanded.recovery_rmse, hybrid.recovery_rmse, hybrid.history.size());
+    const double diag = bounding_box(mesh.V).diagonal();
+    fmt::print("codec at LOE 3, trained on the {} shapes, tested on the {} animation frames (unseen blends):\n",
+               head.shapes.num_shapes(), anim.num_frames());
+    for (const auto& run : runs)
+      fmt::print("  {:7} RMSE {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n", run.name, run.rmse,
+                 100 * run.rmse / diag, run.max, run.bytes);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
-               "head_front.png, head_left.png, animation_frame.png, partition_loe3.png) in {:.2f} s\n",
+               "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, head_front.png, head_left.png, animation_frame.png, "
+               "partition_loe3.png, codec_error_loe3.png) in {:.2f} s\n",
                dir.string(), secs);
   });
 }

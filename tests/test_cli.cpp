@@ -4,6 +4,8 @@
 #include "hanimface/io/pc2.hpp"
 #include "test_support.hpp"
 
+#include <fmt/format.h>
+
 using namespace hanimface;
 using hanimface::test::CliRun;
 using hanimface::test::run_cli;
@@ -102,11 +104,57 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
   ASSERT_EQ(r.code, 0) << r.out;
   for (const char* f : {"head.obj", "expressions/neutral.obj", "expressions/jawOpen.obj", "weights.csv", "animation.pc2",
                         "points_loe3.json", "labels_loe3.json", "head_front.png", "head_left.png", "animation_frame.png",
-                        "partition_loe3.png"})
+                        "partition_loe3.png", "model_loe3.hfm", "tracks_loe3.csv", "decoded.pc2", "codec_error_loe3.png"})
     EXPECT_TRUE(std::filesystem::exists(dir / "demo" / f)) << f;
   // What it wrote reads back: the animation over the head, the labels over its vertices.
   const Mesh head = read_obj(dir / "demo" / "head.obj");
   const Animation a = read_pc2(dir / "demo" / "animation.pc2", &head.V);
   EXPECT_EQ(a.num_frames(), 120);
   EXPECT_NE(r.out.find("partition at LOE 3 (122 regions)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("codec at LOE 3"), std::string::npos) << r.out;
+}
+
+TEST(Cli, EncodeTracksDecodeRoundTrip) {
+  TempDir dir;
+  const std::string d = (dir / "demo").string();
+  ASSERT_EQ(run_cli("demo --out " + d).code, 0);
+  // Encode from the PC2 animation, take its tracks, decode them: the same as decoding the frames.
+  CliRun r = run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json "
+                                 "--points {0}/points_loe3.json -o {0}/m.hfm", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("training RMSE"), std::string::npos) << r.out;
+  r = run_cli(fmt::format("tracks {0}/m.hfm --from-frames {0}/animation.pc2 -o {0}/t.csv", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = run_cli(fmt::format("decode {0}/m.hfm --tracks {0}/t.csv -o {0}/a.pc2", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = run_cli(fmt::format("decode {0}/m.hfm --from-frames {0}/animation.pc2 -o {0}/b.pc2", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("RMSE against the frames"), std::string::npos) << r.out;
+  const Mesh head = read_obj(dir / "demo" / "head.obj");
+  const Animation a = read_pc2(dir / "demo" / "a.pc2", &head.V), b = read_pc2(dir / "demo" / "b.pc2", &head.V);
+  ASSERT_EQ(a.num_frames(), 120);
+  // the CSV holds shortest round-trip floats: the two decodes agree to float rounding
+  EXPECT_LT((a.frames - b.frames).cwiseAbs().maxCoeff(), 1e-4);
+  r = run_cli(fmt::format("info {0}/m.hfm", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"feature_points\": 122"), std::string::npos) << r.out;
+
+  // Bad input: a corrupt model, tracks for other regions, both track sources.
+  std::string bytes = read_file_bytes(dir / "demo" / "m.hfm");
+  bytes[bytes.size() / 2] ^= 0x20;
+  write_text(dir / "bad.hfm", bytes);
+  r = run_cli(fmt::format("decode {}/bad.hfm --tracks {}/t.csv -o {}/c.pc2", dir.path().string(), d, d));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("bad.hfm"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("checksum mismatch"), std::string::npos) << r.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "demo" / "c.pc2"));
+  write_text(dir / "t2.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
+  r = run_cli(fmt::format("decode {}/m.hfm --tracks {}/t2.csv -o {}/c.pc2", d, dir.path().string(), d));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("t2.csv"), std::string::npos) << r.out;
+  r = run_cli(fmt::format("decode {0}/m.hfm --tracks {0}/t.csv --from-frames {0}/animation.pc2 -o {0}/c.pc2", d));
+  EXPECT_NE(r.code, 0);
+  r = run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json --variant x -o {0}/m2.hfm", d));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("paper or region"), std::string::npos) << r.out;
 }
