@@ -7,6 +7,7 @@
 
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -379,7 +380,21 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     tbb::parallel_for(0, K, one);
   else
     for (int k = 0; k < K; ++k) one(k);
+  index_blocks(model);
   return model;
+}
+
+void index_blocks(FaceModel& model) {
+  int total = 0;
+  for (const RegionBlock& blk : model.blocks) total += static_cast<int>(blk.vertices.size());
+  model.slot.assign(static_cast<size_t>(model.num_vertices()), total);
+  model.block_offsets.clear();
+  int pos = 0;
+  for (const RegionBlock& blk : model.blocks) {
+    model.block_offsets.push_back(pos);
+    for (int v : blk.vertices) model.slot[static_cast<size_t>(v)] = pos++;
+  }
+  model.block_offsets.push_back(pos);
 }
 
 Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame, double frame_step) {
@@ -428,17 +443,33 @@ void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, 
   const int n = static_cast<int>(blk.vertices.size());
   const int d = static_cast<int>(blk.drivers.size());
   if (blk.isotropic) {
-    // X: d by 3m (driver j, frame k, coordinate c at column 3k+c); Y = A X: n by 3m.
-    X.resize(d, 3 * m);
-    for (int j = 0; j < d; ++j)
-      for (Eigen::Index k = 0; k < m; ++k)
-        for (int c = 0; c < 3; ++c) X(j, 3 * k + c) = dr(f0 + k, 3 * blk.drivers[static_cast<size_t>(j)] + c);
-    Y.noalias() = blk.A.lazyProduct(X);
+    // Per frame: y_c = A x_c for the three coordinates in one pass over A's columns (A is a few KB,
+    // it stays in L1 across the batch), then each vertex's three values go to its place.
+    Y.resize(n, 3);
+    float* y0 = Y.col(0).data();
+    float* y1 = Y.col(1).data();
+    float* y2 = Y.col(2).data();
     for (Eigen::Index k = 0; k < m; ++k) {
+      const float* x = dr.row(f0 + k).data();
+      for (int j = 0; j < d; ++j) {
+        const float* a = blk.A.col(j).data();
+        const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
+        const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
+        if (j == 0) {
+          for (int i = 0; i < n; ++i) {
+            y0[i] = a[i] * x0;
+            y1[i] = a[i] * x1;
+            y2[i] = a[i] * x2;
+          }
+        } else {
+          for (int i = 0; i < n; ++i) {
+            y0[i] += a[i] * x0;
+            y1[i] += a[i] * x1;
+            y2[i] += a[i] * x2;
+          }
+        }
+      }
       float* row = out.row(f0 + k).data();
-      const float* y0 = Y.col(3 * k).data();
-      const float* y1 = Y.col(3 * k + 1).data();
-      const float* y2 = Y.col(3 * k + 2).data();
       for (int i = 0; i < n; ++i) {
         float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
         p[0] = y0[i];
@@ -466,6 +497,57 @@ void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, 
   }
 }
 
+/// Isotropic models, frames [f0, f1): every block writes its x, y and z planes contiguously into a
+/// region-ordered buffer, and one pass in vertex order interleaves them into the frame. Sequential
+/// writes instead of one scattered store per coordinate (measured: the scatter was half the time).
+void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index f1, MatrixXfR& out) {
+  const int total = model.block_offsets.back();
+  // x, y and z planes, each with one trailing zero: the slot of the static vertices.
+  thread_local std::vector<float> buf;
+  buf.assign(3 * (static_cast<size_t>(total) + 1), 0.0f);
+  float* bx = buf.data();
+  float* by = bx + total + 1;
+  float* bz = by + total + 1;
+  const int nv = model.num_vertices();
+  for (Eigen::Index k = f0; k < f1; ++k) {
+    const float* x = dr.row(k).data();
+    for (size_t b = 0; b < model.blocks.size(); ++b) {
+      const RegionBlock& blk = model.blocks[b];
+      const int n = static_cast<int>(blk.vertices.size());
+      const int d = static_cast<int>(blk.drivers.size());
+      float* y0 = bx + model.block_offsets[b];
+      float* y1 = by + model.block_offsets[b];
+      float* y2 = bz + model.block_offsets[b];
+      for (int j = 0; j < d; ++j) {
+        const float* a = blk.A.col(j).data();
+        const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
+        const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
+        if (j == 0) {
+          for (int i = 0; i < n; ++i) {
+            y0[i] = a[i] * x0;
+            y1[i] = a[i] * x1;
+            y2[i] = a[i] * x2;
+          }
+        } else {
+          for (int i = 0; i < n; ++i) {
+            y0[i] += a[i] * x0;
+            y1[i] += a[i] * x1;
+            y2[i] += a[i] * x2;
+          }
+        }
+      }
+    }
+    float* row = out.row(k).data();
+    const int* slot = model.slot.data();
+    for (int v = 0; v < nv; ++v) {
+      const int s = slot[v];
+      row[3 * v] = bx[s];
+      row[3 * v + 1] = by[s];
+      row[3 * v + 2] = bz[s];
+    }
+  }
+}
+
 }  // namespace
 
 void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options) {
@@ -482,6 +564,15 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
   if (std::find(covered.begin(), covered.end(), 0) != covered.end()) out.setZero();
   const Eigen::Index batch = std::max(1, options.batch);
   const int R = static_cast<int>(model.blocks.size());
+  const bool all_isotropic = std::all_of(model.blocks.begin(), model.blocks.end(), [](const RegionBlock& b) { return b.isotropic; });
+  if (all_isotropic && static_cast<int>(model.slot.size()) == nv && !model.block_offsets.empty()) {
+    if (options.parallel && F > 1)
+      tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, F, std::max<Eigen::Index>(1, batch)),
+                        [&](const tbb::blocked_range<Eigen::Index>& r) { decode_isotropic(model, dr, r.begin(), r.end(), out); });
+    else
+      decode_isotropic(model, dr, 0, F, out);
+    return;
+  }
   // Frames outside, regions inside: a batch of output rows stays in cache while every region
   // writes into it, and threads own disjoint frames.
   auto frames = [&](Eigen::Index f0, Eigen::Index f1) {

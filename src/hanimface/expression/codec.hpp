@@ -85,6 +85,10 @@ struct FaceModel {
   std::vector<int> feature_vertices;       ///< #K
   std::vector<RegionBlock> blocks;         ///< one per region with vertices
   std::vector<int> rigid_vertices;         ///< the vertices the head pose is fitted on
+  /// Derived (index_blocks): each vertex's position in the blocks' concatenated vertex order (the
+  /// total count for a static vertex), and each block's first position plus the total.
+  std::vector<int> slot;
+  std::vector<int> block_offsets;
   int num_vertices() const { return static_cast<int>(mesh.V.rows()); }
   int num_features() const { return static_cast<int>(feature_vertices.size()); }
 };
@@ -95,6 +99,9 @@ struct FaceModel {
 FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
                          const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
                          const CodecOptions& options = {});
+
+/// Fill FaceModel::slot and block_offsets from the blocks (fit and read do it).
+void index_blocks(FaceModel& model);
 
 /// Per-frame feature-point positions (world coordinates) and, when present, the rigid head pose.
 struct Tracks {

@@ -226,6 +226,7 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     m.blocks.push_back(std::move(blk));
   }
   if (!r.at_end()) r.fail("unexpected bytes at the end of the payload");
+  index_blocks(m);
   return m;
 }
 
