@@ -1,7 +1,10 @@
 #include "hanimface/partition/partition.hpp"
 #include "test_support.hpp"
 
+#include <Eigen/Eigenvalues>
+
 #include <cmath>
+#include <limits>
 
 using namespace hanimface;
 
@@ -50,6 +53,78 @@ TwoPatches two_patches(int frames = 12, bool with_island = false) {
     }
   }
   return t;
+}
+
+// Two patches with a small deterministic jitter per vertex and frame: no two vertices move alike,
+// so clustered PCA takes several iterations to settle and ties cannot hide a wrong residual.
+TwoPatches jittered_patches() {
+  TwoPatches t = two_patches(16);
+  for (int f = 0; f < t.anim.num_frames(); ++f)
+    for (Eigen::Index c = 0; c < t.anim.frames.cols(); ++c)
+      t.anim.frames(f, c) += 0.02f * static_cast<float>(std::sin(12.9898 * static_cast<double>(c) + 78.233 * f));
+  return t;
+}
+
+// Sattler et al.'s iteration written the plain way: every region's mean and basis from its rows,
+// every vertex against every region, each iteration. The library keeps moments and residuals
+// from one iteration to the next; it must make the same choices.
+struct ReferenceCpca {
+  Eigen::VectorXi labels;
+  std::vector<double> errors;
+  std::vector<int> moved;
+};
+
+ReferenceCpca reference_cpca(const Eigen::MatrixXd& A, const std::vector<int>& seeds, int k, double tolerance) {
+  const Eigen::Index n = A.rows(), D = A.cols();
+  const int K = static_cast<int>(seeds.size());
+  ReferenceCpca out;
+  out.labels.resize(n);
+  for (Eigen::Index v = 0; v < n; ++v) {
+    double best = std::numeric_limits<double>::infinity();
+    for (int r = 0; r < K; ++r) {
+      const double d = (A.row(v) - A.row(seeds[static_cast<size_t>(r)])).squaredNorm();
+      if (d < best) best = d, out.labels[v] = r;
+    }
+  }
+  for (int r = 0; r < K; ++r) out.labels[seeds[static_cast<size_t>(r)]] = r;
+  double previous = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < 50; ++it) {
+    std::vector<Eigen::RowVectorXd> means(static_cast<size_t>(K));
+    std::vector<Eigen::MatrixXd> bases(static_cast<size_t>(K));  // D by k, zero columns past the rank
+    for (int r = 0; r < K; ++r) {
+      std::vector<Eigen::Index> rows;
+      for (Eigen::Index v = 0; v < n; ++v)
+        if (out.labels[v] == r) rows.push_back(v);
+      Eigen::MatrixXd R(static_cast<Eigen::Index>(rows.size()), D);
+      for (size_t i = 0; i < rows.size(); ++i) R.row(static_cast<Eigen::Index>(i)) = A.row(rows[i]);
+      means[static_cast<size_t>(r)] = R.colwise().mean();
+      R.rowwise() -= means[static_cast<size_t>(r)];
+      const Eigen::MatrixXd C = R.transpose() * R;
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(C);
+      Eigen::MatrixXd B = es.eigenvectors().rightCols(k);
+      for (int q = 0; q < k; ++q)
+        if (es.eigenvalues()[D - k + q] <= 1e-12 * C.trace()) B.col(q).setZero();
+      bases[static_cast<size_t>(r)] = B;
+    }
+    Eigen::VectorXi next = out.labels;
+    double error = 0;
+    for (Eigen::Index v = 0; v < n; ++v) {
+      double best = std::numeric_limits<double>::infinity();
+      for (int r = 0; r < K; ++r) {
+        const Eigen::RowVectorXd d = A.row(v) - means[static_cast<size_t>(r)];
+        const double e = d.squaredNorm() - (d * bases[static_cast<size_t>(r)]).squaredNorm();
+        if (r == 0 || e < best - 1e-12 * (1.0 + std::abs(best))) best = e, next[v] = r;
+      }
+      error += std::max(0.0, best);
+    }
+    for (int r = 0; r < K; ++r) next[seeds[static_cast<size_t>(r)]] = r;
+    out.moved.push_back(static_cast<int>((next.array() != out.labels.array()).count()));
+    out.errors.push_back(error);
+    out.labels = next;
+    if (out.moved.back() == 0 || std::abs(previous - error) <= tolerance * error) break;
+    previous = error;
+  }
+  return out;
 }
 
 // The true split: columns x < 10 are region 0 (feature point on the left), the rest region 1.
@@ -180,4 +255,63 @@ TEST(Partition, BadInputs) {
   o.basis = 1;
   EXPECT_THROW_MSG(partition_mesh(t.mesh, kSeeds, &wrong, o), Error, "10 vertices");
   EXPECT_THROW_MSG(parse_partition_method("kmeans"), Error, "expand, geodesic, cpca or hybrid");
+}
+
+TEST(Partition, ClusteredPcaMatchesThePlainIteration) {
+  const TwoPatches t = jittered_patches();
+  const std::vector<int> seeds = {vid(2, 4), vid(12, 4), vid(5, 1), vid(17, 7), vid(9, 6)};
+  PartitionOptions o;
+  o.method = PartitionMethod::ClusteredPca;
+  o.basis = 2;
+  o.progress = false;
+  o.tolerance = 0;  // to the end: until no vertex moves
+  const Partition p = partition_mesh(t.mesh, seeds, &t.anim, o);
+  const ReferenceCpca ref = reference_cpca(trajectory_matrix(t.anim), seeds, o.basis, o.tolerance);
+  ASSERT_GE(ref.moved.size(), 3u);  // several iterations, so the kept moments and residuals are used
+  ASSERT_EQ(p.history.size(), ref.moved.size());
+  for (size_t i = 0; i < ref.moved.size(); ++i) {
+    EXPECT_EQ(p.history[i].moved, ref.moved[i]) << "iteration " << i;
+    // The library forms residuals from single-precision products, the reference in double.
+    EXPECT_NEAR(p.history[i].error, ref.errors[i], 1e-3 * ref.errors[i]) << "iteration " << i;
+  }
+  EXPECT_EQ(p.labels, ref.labels);
+}
+
+TEST(Partition, PruningAndWarmStartsChangeNoChoice) {
+  // The bound-based skipping of residuals and the warm-started eigen-solves are shortcuts: with
+  // them off, every residual is computed and every basis solved from scratch, to the same answer.
+  const TwoPatches t = jittered_patches();
+  const std::vector<int> seeds = {vid(2, 4), vid(12, 4), vid(5, 1), vid(17, 7), vid(9, 6)};
+  for (auto m : {PartitionMethod::ClusteredPca, PartitionMethod::Hybrid}) {
+    PartitionOptions o;
+    o.method = m;
+    o.basis = 2;
+    o.progress = false;
+    o.tolerance = 0;
+    const Partition fast = partition_mesh(t.mesh, seeds, &t.anim, o);
+    o.prune = false;
+    o.warm_start = false;
+    const Partition full = partition_mesh(t.mesh, seeds, &t.anim, o);
+    EXPECT_EQ(fast.labels, full.labels) << method_name(m);
+    ASSERT_EQ(fast.history.size(), full.history.size()) << method_name(m);
+    ASSERT_GE(full.history.size(), 2u) << method_name(m);
+    for (size_t i = 0; i < full.history.size(); ++i) {
+      EXPECT_EQ(fast.history[i].moved, full.history[i].moved) << method_name(m) << " iteration " << i;
+      // Residuals from block products and one at a time differ in single-precision rounding.
+      EXPECT_NEAR(fast.history[i].error, full.history[i].error, 1e-3 * full.history[i].error) << method_name(m);
+    }
+  }
+}
+
+TEST(Partition, ClusteredPcaTwoPatchesSameWithAndWithoutPruning) {
+  const TwoPatches t = two_patches();
+  PartitionOptions o;
+  o.method = PartitionMethod::ClusteredPca;
+  o.basis = 1;
+  o.progress = false;
+  const Partition fast = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+  o.prune = false;
+  const Partition full = partition_mesh(t.mesh, kSeeds, &t.anim, o);
+  EXPECT_EQ(fast.labels, full.labels);
+  EXPECT_EQ(wrongly_split(fast), 0);
 }

@@ -6,6 +6,7 @@
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 #include <Spectra/MatOp/DenseSymMatProd.h>
 #include <Spectra/SymEigsSolver.h>
 #include <fmt/format.h>
@@ -13,7 +14,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cstdint>
 #include <limits>
 #include <ostream>
 #include <queue>
@@ -39,28 +42,47 @@ std::string method_name(PartitionMethod method) {
   return "?";
 }
 
-Eigen::MatrixXd trajectory_matrix(const Animation& anim) {
+namespace {
+
+// Row-major, so that one vertex's trajectory is contiguous: the methods read rows one at a time
+// (residuals, moving vertices) and gather them by region.
+using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+RowMatrixXd trajectory_rows(const Animation& anim) {
   const Eigen::Index nv = anim.num_vertices(), nf = anim.num_frames();
-  Eigen::MatrixXd A(nv, 3 * nf);
-  for (Eigen::Index f = 0; f < nf; ++f) {
-    const ConstFrameMap frame = anim.frame(static_cast<int>(f));
-    A.middleCols(3 * f, 3) = frame.cast<double>();
-  }
-  for (int c = 0; c < 3; ++c) {
-    Eigen::VectorXd mean = Eigen::VectorXd::Zero(nv);
-    for (Eigen::Index f = 0; f < nf; ++f) mean += A.col(3 * f + c);
-    mean /= static_cast<double>(std::max<Eigen::Index>(nf, 1));
-    for (Eigen::Index f = 0; f < nf; ++f) A.col(3 * f + c) -= mean;
+  RowMatrixXd A(nv, 3 * nf);
+  const double frames = static_cast<double>(std::max<Eigen::Index>(nf, 1));
+  // A transpose of the frames, by blocks of vertices so that both sides stay in cache.
+  constexpr Eigen::Index kBlock = 64;
+  for (Eigen::Index v0 = 0; v0 < nv; v0 += kBlock) {
+    const Eigen::Index v1 = std::min(nv, v0 + kBlock);
+    for (Eigen::Index f = 0; f < nf; ++f) {
+      const float* frame = anim.frames.row(f).data();
+      for (Eigen::Index v = v0; v < v1; ++v)
+        for (Eigen::Index c = 0; c < 3; ++c) A(v, 3 * f + c) = static_cast<double>(frame[3 * v + c]);
+    }
+    for (Eigen::Index v = v0; v < v1; ++v)
+      for (Eigen::Index c = 0; c < 3; ++c) {
+        double mean = 0;
+        for (Eigen::Index f = 0; f < nf; ++f) mean += A(v, 3 * f + c);
+        mean /= frames;
+        for (Eigen::Index f = 0; f < nf; ++f) A(v, 3 * f + c) -= mean;
+      }
   }
   return A;
 }
+
+}  // namespace
+
+Eigen::MatrixXd trajectory_matrix(const Animation& anim) { return trajectory_rows(anim); }
 
 namespace {
 
 // A region's PCA model: mean row and k orthonormal basis rows, #dims each.
 struct RegionBasis {
   Eigen::RowVectorXd mean;
-  Eigen::MatrixXd basis;  // k by D
+  RowMatrixXd basis;  // k by D
 };
 
 std::vector<std::vector<int>> members_of(const Eigen::VectorXi& labels, int num_regions) {
@@ -70,16 +92,31 @@ std::vector<std::vector<int>> members_of(const Eigen::VectorXi& labels, int num_
   return members;
 }
 
+RowMatrixXd gather(const RowMatrixXd& A, const std::vector<int>& rows) {
+  RowMatrixXd R(static_cast<Eigen::Index>(rows.size()), A.cols());
+  for (size_t i = 0; i < rows.size(); ++i) R.row(static_cast<Eigen::Index>(i)) = A.row(rows[i]);
+  return R;
+}
+
 // The k leading eigenvectors (columns, largest eigenvalue first) of a symmetric matrix. Only a
 // few of ~160 are needed per region and iteration, so a Lanczos solve (Spectra) does the work of a
 // full decomposition at a fraction of its cost; small or degenerate cases use the full solver.
-Eigen::MatrixXd top_eigenvectors(const Eigen::MatrixXd& G, Eigen::Index k) {
+Eigen::MatrixXd top_eigenvectors(const Eigen::MatrixXd& G, Eigen::Index k, const RowMatrixXd* warm = nullptr) {
   const Eigen::Index m = G.rows();
   if (m > 3 * k + 16 && G.squaredNorm() > 0) {
     Spectra::DenseSymMatProd<double> op(G);
     Spectra::SymEigsSolver<Spectra::DenseSymMatProd<double>> eigs(op, k, std::min<Eigen::Index>(m, std::max<Eigen::Index>(2 * k + 1, 20)));
     try {
-      eigs.init();
+      // A region that changed by a few vertices has nearly the eigenvectors it had: starting the
+      // Krylov space from their sum (weighted, plus a fixed spread over all coordinates so that no
+      // direction is missed) saves restarts. The answer is held to the same test either way.
+      if (warm && warm->rows() == k && warm->cols() == m) {
+        Eigen::VectorXd start = Eigen::VectorXd::Constant(m, 1e-3 / std::sqrt(static_cast<double>(m)));
+        for (Eigen::Index i = 0; i < k; ++i) start += static_cast<double>(i + 1) * warm->row(i).transpose();
+        eigs.init(start.data());
+      } else {
+        eigs.init();
+      }
       eigs.compute(Spectra::SortRule::LargestAlge, 1000, 1e-10);
       if (eigs.info() == Spectra::CompInfo::Successful) {
         // Lanczos can report success with junk on numerically low-rank matrices (seen here: an
@@ -99,7 +136,7 @@ Eigen::MatrixXd top_eigenvectors(const Eigen::MatrixXd& G, Eigen::Index k) {
   return es.eigenvectors().rightCols(k).rowwise().reverse();
 }
 
-RegionBasis fit_basis(const Eigen::MatrixXd& A, const std::vector<int>& rows, int k) {
+RegionBasis fit_basis(const RowMatrixXd& A, const std::vector<int>& rows, int k) {
   const Eigen::Index D = A.cols();
   RegionBasis b;
   b.mean = Eigen::RowVectorXd::Zero(D);
@@ -107,8 +144,7 @@ RegionBasis fit_basis(const Eigen::MatrixXd& A, const std::vector<int>& rows, in
     b.basis.resize(0, D);
     return b;
   }
-  Eigen::MatrixXd R(static_cast<Eigen::Index>(rows.size()), D);
-  for (size_t i = 0; i < rows.size(); ++i) R.row(static_cast<Eigen::Index>(i)) = A.row(rows[i]);
+  RowMatrixXd R = gather(A, rows);
   b.mean = R.colwise().mean();
   R.rowwise() -= b.mean;
   const Eigen::Index n = R.rows();
@@ -139,7 +175,61 @@ struct RegionMoments {
   int count = 0;
 };
 
-RegionBasis basis_from_moments(const RegionMoments& m, int k) {
+RegionMoments moments_of(const RowMatrixXd& A, const std::vector<int>& rows) {
+  const RowMatrixXd R = gather(A, rows);
+  RegionMoments m;
+  m.sum = R.colwise().sum();
+  m.outer = Eigen::MatrixXd::Zero(A.cols(), A.cols());
+  if (R.rows() > 0) m.outer.selfadjointView<Eigen::Lower>().rankUpdate(R.transpose());
+  m.count = static_cast<int>(rows.size());
+  return m;
+}
+
+// Moves the vertices whose label differs between `before` and `after` in the moments: rank
+// updates with the rows that left and entered, or a fresh sum where most of a region changed
+// (fewer operations, and no rounding carried along). Returns which regions changed.
+std::vector<char> update_moments(const RowMatrixXd& A, const Eigen::VectorXi& before, const Eigen::VectorXi& after,
+                                 std::vector<RegionMoments>& moments) {
+  const int K = static_cast<int>(moments.size());
+  std::vector<std::vector<int>> in(static_cast<size_t>(K)), out(static_cast<size_t>(K));
+  for (Eigen::Index v = 0; v < before.size(); ++v) {
+    if (before[v] == after[v]) continue;
+    if (before[v] >= 0) out[static_cast<size_t>(before[v])].push_back(static_cast<int>(v));
+    if (after[v] >= 0) in[static_cast<size_t>(after[v])].push_back(static_cast<int>(v));
+  }
+  std::vector<char> changed(static_cast<size_t>(K), 0);
+  std::vector<char> fresh(static_cast<size_t>(K), 0);
+  bool any_fresh = false;
+  for (int r = 0; r < K; ++r) {
+    const size_t moves = in[static_cast<size_t>(r)].size() + out[static_cast<size_t>(r)].size();
+    changed[static_cast<size_t>(r)] = moves > 0;
+    const int count = moments[static_cast<size_t>(r)].count + static_cast<int>(in[static_cast<size_t>(r)].size()) -
+                      static_cast<int>(out[static_cast<size_t>(r)].size());
+    fresh[static_cast<size_t>(r)] = moves > 0 && 2 * moves >= static_cast<size_t>(count);
+    any_fresh |= fresh[static_cast<size_t>(r)] != 0;
+  }
+  std::vector<std::vector<int>> members;
+  if (any_fresh) members = members_of(after, K);
+  tbb::parallel_for(0, K, [&](int r) {
+    const auto ur = static_cast<size_t>(r);
+    if (!changed[ur]) return;
+    if (fresh[ur]) {
+      moments[ur] = moments_of(A, members[ur]);
+      return;
+    }
+    auto& m = moments[ur];
+    for (auto [rows, sign] : {std::pair{&in[ur], 1.0}, std::pair{&out[ur], -1.0}}) {
+      if (rows->empty()) continue;
+      const RowMatrixXd R = gather(A, *rows);
+      m.sum += sign * R.colwise().sum();
+      m.outer.selfadjointView<Eigen::Lower>().rankUpdate(R.transpose(), sign);
+      m.count += static_cast<int>(sign) * static_cast<int>(rows->size());
+    }
+  });
+  return changed;
+}
+
+RegionBasis basis_from_moments(const RegionMoments& m, int k, const RowMatrixXd* warm = nullptr) {
   const Eigen::Index D = m.sum.size();
   RegionBasis b;
   b.mean = m.count > 0 ? Eigen::RowVectorXd(m.sum / m.count) : Eigen::RowVectorXd::Zero(D);
@@ -148,29 +238,63 @@ RegionBasis basis_from_moments(const RegionMoments& m, int k) {
   if (kk == 0) return b;
   Eigen::MatrixXd C = m.outer.selfadjointView<Eigen::Lower>();
   C.noalias() -= static_cast<double>(m.count) * b.mean.transpose() * b.mean;
-  b.basis = top_eigenvectors(C, kk).transpose();
+  b.basis = top_eigenvectors(C, kk, warm).transpose();
+  // A region of few vertices has fewer directions of variance than k; the eigenvectors beyond them
+  // are arbitrary null-space directions (rounding picks them) that would "reconstruct" unrelated
+  // rows, so they become zero rows, as fit_basis makes them.
+  const double floor = 1e-12 * std::max(C.trace(), 0.0);
+  for (Eigen::Index i = 0; i < kk; ++i)
+    if (b.basis.row(i) * C * b.basis.row(i).transpose() <= floor) b.basis.row(i).setZero();
   return b;
 }
 
-double residual2(const Eigen::MatrixXd& A, int v, const RegionBasis& b) {
-  const Eigen::RowVectorXd d = A.row(v) - b.mean;
-  if (b.basis.rows() == 0) return d.squaredNorm();
-  const Eigen::VectorXd c = b.basis * d.transpose();
-  return std::max(0.0, d.squaredNorm() - c.squaredNorm());
+// |a - m|^2 - |B (a - m)|^2 for row v, without temporaries.
+double residual2(const RowMatrixXd& A, int v, const RegionBasis& b) {
+  const auto d = A.row(v) - b.mean;
+  double e = d.squaredNorm();
+  for (Eigen::Index i = 0; i < b.basis.rows(); ++i) {
+    const double c = d.dot(b.basis.row(i));
+    e -= c * c;
+  }
+  return std::max(0.0, e);
 }
 
-std::vector<RegionBasis> fit_all(const Eigen::MatrixXd& A, const Eigen::VectorXi& labels, int num_regions, int k) {
+// Sum over a region's rows of the residual in basis b, from the region's moments alone:
+// sum |a - m|^2 - sum |B (a - m)|^2 with the sums expanded (count, sum, outer products).
+double moments_residual(const RegionMoments& g, const RegionBasis& b) {
+  if (g.count == 0) return 0.0;
+  const auto O = g.outer.selfadjointView<Eigen::Lower>();
+  const double n = g.count;
+  double e = g.outer.trace() - 2.0 * g.sum.dot(b.mean) + n * b.mean.squaredNorm();
+  for (Eigen::Index q = 0; q < b.basis.rows(); ++q) {
+    const Eigen::VectorXd bq = b.basis.row(q).transpose();
+    const double bm = bq.dot(b.mean.transpose()), bs = g.sum.dot(b.basis.row(q));
+    e -= bq.dot(O * bq) - 2.0 * bs * bm + n * bm * bm;
+  }
+  return std::max(0.0, e);
+}
+
+std::vector<RegionBasis> fit_all(const RowMatrixXd& A, const Eigen::VectorXi& labels, int num_regions, int k) {
   const auto members = members_of(labels, num_regions);
   std::vector<RegionBasis> bases(static_cast<size_t>(num_regions));
   tbb::parallel_for(0, num_regions, [&](int r) { bases[static_cast<size_t>(r)] = fit_basis(A, members[static_cast<size_t>(r)], k); });
   return bases;
 }
 
-double total_error(const Eigen::MatrixXd& A, const Eigen::VectorXi& labels, const std::vector<RegionBasis>& bases) {
+double total_error(const RowMatrixXd& A, const Eigen::VectorXi& labels, const std::vector<RegionBasis>& bases) {
   double e = 0;
   for (Eigen::Index v = 0; v < labels.size(); ++v)
     if (labels[v] >= 0) e += residual2(A, static_cast<int>(v), bases[static_cast<size_t>(labels[v])]);
   return e;
+}
+
+double recovery_rmse(const RowMatrixXd& A, const Eigen::VectorXi& labels, int num_regions, int basis) {
+  const auto bases = fit_all(A, labels, num_regions, basis);
+  Eigen::Index count = 0;
+  for (Eigen::Index v = 0; v < labels.size(); ++v) count += labels[v] >= 0;
+  const double frames = static_cast<double>(A.cols() / 3);
+  if (count == 0 || frames == 0) return 0.0;
+  return std::sqrt(total_error(A, labels, bases) / (static_cast<double>(count) * frames));
 }
 
 // Multi-source growth. By rounds: a vertex reached in round t joins the smallest region index
@@ -268,34 +392,6 @@ Adjacency face_rings(const Mesh& mesh) {
   return ring;
 }
 
-// Removing v from its region keeps the region connected when v's edge neighbours in the region
-// are connected to each other through the region's vertices of v's face ring (edges only, v
-// excluded): any path through v can then go around it.
-bool removable(const Adjacency& adj, const Adjacency& rings, const Eigen::VectorXi& label, int v) {
-  const int r = label[v];
-  std::vector<int> ring;
-  for (int w : rings.of(v))
-    if (label[w] == r) ring.push_back(w);
-  if (ring.empty()) return false;
-  std::vector<char> seen(ring.size(), 0);
-  std::vector<size_t> stack{0};
-  seen[0] = 1;
-  while (!stack.empty()) {
-    const size_t i = stack.back();
-    stack.pop_back();
-    auto nb = adj.of(ring[i]);
-    for (size_t j = 0; j < ring.size(); ++j)
-      if (!seen[j] && std::binary_search(nb.begin(), nb.end(), ring[j])) {
-        seen[j] = 1;
-        stack.push_back(j);
-      }
-  }
-  for (int w : adj.of(v))
-    if (label[w] == r && !seen[static_cast<size_t>(std::lower_bound(ring.begin(), ring.end(), w) - ring.begin())])
-      return false;
-  return true;
-}
-
 void check_inputs(const Mesh& mesh, const std::vector<int>& seeds, const Animation* anim, const PartitionOptions& o) {
   if (seeds.empty()) throw Error("partition: no feature points");
   std::vector<int> seen(static_cast<size_t>(mesh.num_vertices()), -1);
@@ -320,7 +416,7 @@ void check_inputs(const Mesh& mesh, const std::vector<int>& seeds, const Animati
   if (o.basis < 1) throw Error(fmt::format("partition: basis size {} must be at least 1", o.basis));
 }
 
-Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& seeds, const Eigen::VectorXi& active,
+Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seeds, const Eigen::VectorXi& active,
                               const PartitionOptions& o, std::vector<PartitionIteration>& history) {
   const Eigen::Index n = A.rows(), D = A.cols();
   const int K = static_cast<int>(seeds.size());
@@ -346,7 +442,7 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
   // (b) nearest centre.
   Eigen::VectorXi label = Eigen::VectorXi::Constant(n, -1);
   const Eigen::VectorXd cn = centres.rowwise().squaredNorm();
-  constexpr Eigen::Index kBlock = 4096;
+  constexpr Eigen::Index kBlock = 2048;
   for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
     const Eigen::Index bn = std::min(kBlock, n - b0);
     const Eigen::MatrixXd dots = A.middleRows(b0, bn) * centres.transpose();
@@ -360,58 +456,163 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
   for (int r = 0; r < K; ++r) label[seeds[static_cast<size_t>(r)]] = r;
   // (c)-(e): region means and bases, then reassignment by least reconstruction error, until no
   // vertex moves or the error settles.
-  // The all-regions residual products dominate the cost; single precision halves it, and the
-  // residuals themselves are formed in double from them.
-  const Eigen::MatrixXf Af = A.cast<float>();
+  //
+  // What makes this affordable: the moments of each region are updated with the vertices that
+  // moved instead of being summed again, and only regions that a vertex entered or left get a new
+  // basis. A region that kept its basis keeps its residuals. For a changed region, most residuals
+  // need not be computed either: a lower bound (how far the region's subspace moved since the
+  // residual was last computed) shows that the region cannot be the vertex's least, and only the
+  // residuals the bound cannot rule out are computed. Regions that moved much, and all of them in
+  // the first iteration, get all their residuals from block products instead.
+  //
+  // The residual products dominate the cost; single precision halves it, and the residuals
+  // themselves are formed in double from them.
+  const Eigen::Index k = o.basis;
+  const RowMatrixXf Af = A.cast<float>();
+  const Eigen::VectorXd a2 = A.rowwise().squaredNorm();
+  // Per vertex and region: E the residual when it was last computed, valid whether that was with
+  // the region's current basis, and for the others a lower bound L on the residual's square root
+  // and an upper bound U on the distance to the region's mean (see the pruning below).
+  // Row-major: the assignment reads a vertex's row of every region.
+  RowMatrixXd E(n, K);
+  RowMatrixXf L(n, K), U(n, K);
+  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> valid(n, K);
+  std::vector<RegionMoments> moments(static_cast<size_t>(K));
+  {
+    const auto members = members_of(label, K);
+    tbb::parallel_for(0, K, [&](int r) { moments[static_cast<size_t>(r)] = moments_of(A, members[static_cast<size_t>(r)]); });
+  }
+  std::vector<RegionBasis> bases(static_cast<size_t>(K));
+  // The products of a row with a region's model, in single precision like the block products:
+  // mean first, then the k basis rows (zero rows past the region's rank), plus |m|^2 and B m.
+  RowMatrixXf models = RowMatrixXf::Zero(K * (1 + k), D);
+  Eigen::VectorXd mm = Eigen::VectorXd::Zero(K), bm = Eigen::VectorXd::Zero(K * k);
+  std::vector<char> changed(static_cast<size_t>(K), 1);
+  std::vector<float> drift_angle(static_cast<size_t>(K), 1.0f), drift_mean(static_cast<size_t>(K), 0.0f);
+  const auto exact = [&](Eigen::Index v, int r) {
+    const auto row = Af.row(v);
+    const auto model = models.middleRows(r * (1 + k), 1 + k);
+    double e = a2[v] - 2.0 * static_cast<double>(row.dot(model.row(0))) + mm[r];
+    const double d2 = e;
+    for (Eigen::Index q = 0; q < k; ++q) {
+      const double c = static_cast<double>(row.dot(model.row(1 + q))) - bm[r * k + q];
+      e -= c * c;
+    }
+    E(v, r) = e;
+    L(v, r) = static_cast<float>(std::sqrt(std::max(0.0, e)));
+    U(v, r) = static_cast<float>(std::sqrt(std::max(0.0, d2)));
+    valid(v, r) = 1;
+    return e;
+  };
   double previous = std::numeric_limits<double>::infinity();
   Progress progress("clustered PCA", o.max_iterations, o.progress);
   for (int it = 0; it < o.max_iterations; ++it) {
     const auto t0 = std::chrono::steady_clock::now();
-    const auto bases = fit_all(A, label, K, o.basis);
-    // residual(v, r) = |a - m_r|^2 - |B_r (a - m_r)|^2, evaluated for all regions by blocks of rows.
-    const Eigen::Index k = o.basis;
-    Eigen::MatrixXd M(K, D), B(K * k, D);
-    Eigen::VectorXd mm(K), bm(K * k);  // |m_r|^2 and B_r m_r
-    B.setZero();
-    for (int r = 0; r < K; ++r) {
-      const auto& b = bases[static_cast<size_t>(r)];
-      M.row(r) = b.mean;
-      mm[r] = b.mean.squaredNorm();
-      if (b.basis.rows() > 0) B.middleRows(r * k, b.basis.rows()) = b.basis;
+    std::vector<int> dirty;
+    for (int r = 0; r < K; ++r)
+      if (changed[static_cast<size_t>(r)]) dirty.push_back(r);
+    tbb::parallel_for(size_t{0}, dirty.size(), [&](size_t j) {
+      const auto r = static_cast<size_t>(dirty[j]);
+      RegionBasis b = basis_from_moments(moments[r], o.basis, it > 0 && o.warm_start ? &bases[r].basis : nullptr);
+      if (it > 0) {
+        // How far the region's affine subspace moved: the mean by |m' - m|, the directions by the
+        // sine of the largest angle between the old and new spans, |P' - P| (1 when the rank
+        // changed). A little slack covers basis rows that are orthonormal only to rounding.
+        const auto rank = [](const RowMatrixXd& B) { return (B.rowwise().squaredNorm().array() > 0.5).count(); };
+        double angle = 1.0;
+        const auto r0 = rank(bases[r].basis), r1 = rank(b.basis);
+        if (r0 == r1 && r0 == 0) angle = 0.0;
+        else if (r0 == r1 && r0 == b.basis.rows() && r0 == bases[r].basis.rows()) {
+          const Eigen::MatrixXd overlap = bases[r].basis * b.basis.transpose();
+          const double smin = Eigen::JacobiSVD<Eigen::MatrixXd>(overlap).singularValues().minCoeff();
+          angle = std::min(1.0, std::sqrt(std::max(0.0, 1.0 - smin * smin)) + 1e-6);
+        }
+        drift_angle[r] = static_cast<float>(angle);
+        drift_mean[r] = static_cast<float>((b.mean - bases[r].mean).norm() * (1 + 1e-6) + 1e-12);
+      }
+      bases[r] = std::move(b);
+      const auto& nb = bases[r];
+      const auto ri = static_cast<Eigen::Index>(r);
+      models.middleRows(ri * (1 + k), 1 + k).setZero();
+      models.row(ri * (1 + k)) = nb.mean.cast<float>();
+      mm[ri] = nb.mean.squaredNorm();
+      bm.segment(ri * k, k).setZero();
+      for (Eigen::Index q = 0; q < nb.basis.rows(); ++q) {
+        models.row(ri * (1 + k) + 1 + q) = nb.basis.row(q).cast<float>();
+        bm[ri * k + q] = nb.basis.row(q).dot(nb.mean);
+      }
+    });
+    // Which changed regions get a whole new column of residuals from block products (all of
+    // them at first, and those that moved much), and which only the residuals a bound cannot rule out.
+    std::vector<int> full, bounded;
+    for (int r : dirty) {
+      if (!o.prune || it == 0 || drift_angle[static_cast<size_t>(r)] > 0.5f) full.push_back(r);
+      else bounded.push_back(r);
     }
-    for (int r = 0; r < K; ++r) bm.segment(r * k, k) = B.middleRows(r * k, k) * M.row(r).transpose();
-    Eigen::MatrixXf MB(K + K * k, D);
-    MB.topRows(K) = M.cast<float>();
-    MB.bottomRows(K * k) = B.cast<float>();
+    // dist(a, S') >= dist(a, S) - |P' - P| |a - m| - |m' - m| for the old and new subspaces S, S',
+    // and |a - m'| <= |a - m| + |m' - m|.
+    for (Eigen::Index v = 0; v < n; ++v)
+      for (int r : bounded) {
+        const auto ur = static_cast<size_t>(r);
+        const float lower = valid(v, r) ? static_cast<float>(std::sqrt(std::max(0.0, E(v, r)))) : L(v, r);
+        L(v, r) = lower - drift_angle[ur] * U(v, r) - drift_mean[ur];
+        U(v, r) += drift_mean[ur];
+        valid(v, r) = 0;
+      }
+    // residual(v, r) = |a - m_r|^2 - |B_r (a - m_r)|^2 for those regions, by blocks of rows.
+    const auto nfull = static_cast<Eigen::Index>(full.size());
+    if (nfull > 0) {
+      RowMatrixXf MB(nfull * (1 + k), D);
+      for (Eigen::Index j = 0; j < nfull; ++j)
+        MB.middleRows(j * (1 + k), 1 + k) = models.middleRows(full[static_cast<size_t>(j)] * (1 + k), 1 + k);
+      for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
+        const Eigen::Index bn = std::min(kBlock, n - b0);
+        const Eigen::MatrixXf P = Af.middleRows(b0, bn) * MB.transpose();  // bn by nfull (1 + k)
+        for (Eigen::Index j = 0; j < nfull; ++j) {
+          const int r = full[static_cast<size_t>(j)];
+          auto e = E.col(r).segment(b0, bn).array();
+          e = a2.segment(b0, bn).array() - 2.0 * P.col(j * (1 + k)).cast<double>().array() + mm[r];
+          U.col(r).segment(b0, bn) = e.max(0.0).sqrt().cast<float>();
+          for (Eigen::Index q = 0; q < k; ++q) e -= (P.col(j * (1 + k) + 1 + q).cast<double>().array() - bm[r * k + q]).square();
+          L.col(r).segment(b0, bn) = e.max(0.0).sqrt().cast<float>();
+          valid.col(r).segment(b0, bn).setOnes();
+        }
+      }
+    }
     int moved = 0;
     double error = 0;
     Eigen::VectorXi next = label;
-    for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
-      const Eigen::Index bn = std::min(kBlock, n - b0);
-      const auto rows = A.middleRows(b0, bn);
-      const Eigen::MatrixXf products = Af.middleRows(b0, bn) * MB.transpose();  // bn by K + K*k
-      const auto am = products.leftCols(K);                                     // a . m_r
-      const auto ab = products.rightCols(K * k);                                // B_r a
-      for (Eigen::Index i = 0; i < bn; ++i) {
-        const Eigen::Index v = b0 + i;
-        if (!active[v]) continue;
-        const double a2 = rows.row(i).squaredNorm();
-        double best = std::numeric_limits<double>::infinity();
-        int arg = label[v];
-        for (int r = 0; r < K; ++r) {
-          const double d2 = a2 - 2.0 * static_cast<double>(am(i, r)) + mm[r];
-          const double c2 = (ab.row(i).segment(r * k, k).cast<double>() - bm.segment(r * k, k).transpose()).squaredNorm();
-          const double e = d2 - c2;
-          // Ties (within rounding) keep the earlier region, so equal fits cannot flip-flop.
-          if (r == 0 || e < best - 1e-12 * (1.0 + std::abs(best))) best = e, arg = r;
-        }
-        next[v] = arg;
-        error += std::max(0.0, best);
+    Eigen::VectorXd value(K);
+    for (Eigen::Index v = 0; v < n; ++v) {
+      if (!active[v]) continue;
+      // Pruning: a region whose residual provably exceeds the vertex's residual in its own region
+      // cannot be the least, so it is not computed. The bound is exact; the margin covers the
+      // single-precision products, so the choice is the one of computing every residual.
+      const int own = label[v];
+      double least = valid(v, own) ? E(v, own) : exact(v, own);
+      for (int r = 0; r < K; ++r)
+        if (valid(v, r)) least = std::min(least, E(v, r));
+      const double margin = least + 1e-5 * a2[v];
+      for (int r = 0; r < K; ++r) {
+        if (valid(v, r)) value[r] = E(v, r);
+        else if (L(v, r) > 0 && static_cast<double>(L(v, r)) * L(v, r) > margin + 1e-5 * mm[r]) value[r] = std::numeric_limits<double>::infinity();
+        else value[r] = exact(v, r);
       }
+      double best = std::numeric_limits<double>::infinity();
+      int arg = -1;
+      for (int r = 0; r < K; ++r) {
+        const double e = value[r];
+        if (!(e < std::numeric_limits<double>::infinity())) continue;
+        // Ties (within rounding) keep the earlier region, so equal fits cannot flip-flop.
+        if (arg < 0 || e < best - 1e-12 * (1.0 + std::abs(best))) best = e, arg = r;
+      }
+      next[v] = arg;
+      error += std::max(0.0, best);
     }
     // The feature points anchor their regions, so every region keeps a member.
     for (int r = 0; r < K; ++r) next[seeds[static_cast<size_t>(r)]] = r;
     for (Eigen::Index v = 0; v < n; ++v) moved += next[v] != label[v];
+    changed = update_moments(A, label, next, moments);
     label = next;
     history.push_back({error, moved, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
     progress.tick();
@@ -422,79 +623,121 @@ Eigen::VectorXi clustered_pca(const Eigen::MatrixXd& A, const std::vector<int>& 
   return label;
 }
 
-void hybrid(const Mesh& mesh, const Adjacency& adj, const Eigen::MatrixXd& A, const std::vector<int>& seeds,
+// Removing v from its region keeps the region connected when v's edge neighbours in the region
+// are connected to each other through the region's vertices of v's face ring (edges only, v
+// excluded): any path through v can then go around it.
+bool removable(const Adjacency& adj, const Adjacency& rings, const Eigen::VectorXi& label, int v) {
+  const int r = label[v];
+  thread_local std::vector<int> ring;
+  thread_local std::vector<char> seen;
+  thread_local std::vector<size_t> stack;
+  ring.clear();
+  for (int w : rings.of(v))
+    if (label[w] == r) ring.push_back(w);
+  if (ring.empty()) return false;
+  seen.assign(ring.size(), 0);
+  stack.assign(1, 0);
+  seen[0] = 1;
+  while (!stack.empty()) {
+    const size_t i = stack.back();
+    stack.pop_back();
+    auto nb = adj.of(ring[i]);
+    for (size_t j = 0; j < ring.size(); ++j)
+      if (!seen[j] && std::binary_search(nb.begin(), nb.end(), ring[j])) {
+        seen[j] = 1;
+        stack.push_back(j);
+      }
+  }
+  for (int w : adj.of(v))
+    if (label[w] == r && !seen[static_cast<size_t>(std::lower_bound(ring.begin(), ring.end(), w) - ring.begin())])
+      return false;
+  return true;
+}
+
+void hybrid(const Mesh& mesh, const Adjacency& adj, const RowMatrixXd& A, const std::vector<int>& seeds,
             const PartitionOptions& o, Eigen::VectorXi& label, std::vector<PartitionIteration>& history) {
   const int K = static_cast<int>(seeds.size());
-  std::vector<char> is_seed(static_cast<size_t>(mesh.num_vertices()), 0);
+  const int nv = mesh.num_vertices();
+  std::vector<char> is_seed(static_cast<size_t>(nv), 0);
   for (int s : seeds) is_seed[static_cast<size_t>(s)] = 1;
   const Adjacency rings = face_rings(mesh);
-  const Eigen::Index D = A.cols();
   std::vector<RegionMoments> moments(static_cast<size_t>(K));
   {
     const auto members = members_of(label, K);
-    tbb::parallel_for(0, K, [&](int r) {
-      const auto& rows = members[static_cast<size_t>(r)];
-      Eigen::MatrixXd R(static_cast<Eigen::Index>(rows.size()), D);
-      for (size_t i = 0; i < rows.size(); ++i) R.row(static_cast<Eigen::Index>(i)) = A.row(rows[i]);
-      auto& m = moments[static_cast<size_t>(r)];
-      m.sum = R.colwise().sum();
-      m.outer = Eigen::MatrixXd::Zero(D, D);
-      m.outer.selfadjointView<Eigen::Lower>().rankUpdate(R.transpose());
-      m.count = static_cast<int>(rows.size());
-    });
+    tbb::parallel_for(0, K, [&](int r) { moments[static_cast<size_t>(r)] = moments_of(A, members[static_cast<size_t>(r)]); });
   }
   std::vector<RegionBasis> bases(static_cast<size_t>(K));
-  std::vector<char> dirty(static_cast<size_t>(K), 1);
-  const auto move = [&](int v, int from, int to) {
-    const Eigen::RowVectorXd a = A.row(v);
-    for (auto [r, sign] : {std::pair{from, -1.0}, std::pair{to, 1.0}}) {
-      auto& m = moments[static_cast<size_t>(r)];
-      m.sum += sign * a;
-      m.outer.selfadjointView<Eigen::Lower>().rankUpdate(a.transpose(), sign);
-      m.count += static_cast<int>(sign);
-      dirty[static_cast<size_t>(r)] = 1;
-    }
+  std::vector<char> changed(static_cast<size_t>(K), 1);
+  // Residuals of boundary vertices in their own and neighbouring regions, computed when a sweep
+  // first needs them in an iteration (the bases are fixed within one) and looked up afterwards; a
+  // few slots per vertex cover almost every case. Interior vertices never need theirs: the total
+  // error comes from the region moments.
+  constexpr int kSlots = 4;
+  std::vector<std::array<std::pair<int, double>, kSlots>> cache(static_cast<size_t>(nv));
+  std::vector<int> cached(static_cast<size_t>(nv), 0), stamp(static_cast<size_t>(nv), -1);
+  const auto residual_in = [&](int v, int s, int it) {
+    const auto uv = static_cast<size_t>(v);
+    if (stamp[uv] != it) stamp[uv] = it, cached[uv] = 0;
+    for (int i = 0; i < cached[uv]; ++i)
+      if (cache[uv][static_cast<size_t>(i)].first == s) return cache[uv][static_cast<size_t>(i)].second;
+    const double e = residual2(A, v, bases[static_cast<size_t>(s)]);
+    if (cached[uv] < kSlots) cache[uv][static_cast<size_t>(cached[uv]++)] = {s, e};
+    return e;
   };
+  // A vertex's decision depends only on the bases (fixed within an iteration) and the labels of its
+  // face ring, so a sweep needs to look again only at vertices whose ring changed since their last
+  // visit; the moves are exactly those of sweeping every vertex.
+  std::vector<char> pending(static_cast<size_t>(nv), 0);
   double previous = std::numeric_limits<double>::infinity();
   Progress progress("hybrid", o.max_iterations, o.progress);
   for (int it = 0; it < o.max_iterations; ++it) {
     const auto t0 = std::chrono::steady_clock::now();
     tbb::parallel_for(0, K, [&](int r) {
-      if (dirty[static_cast<size_t>(r)]) bases[static_cast<size_t>(r)] = basis_from_moments(moments[static_cast<size_t>(r)], o.basis);
+      const auto ur = static_cast<size_t>(r);
+      if (changed[ur]) bases[ur] = basis_from_moments(moments[ur], o.basis, it > 0 && o.warm_start ? &bases[ur].basis : nullptr);
     });
-    std::fill(dirty.begin(), dirty.end(), 0);
+    const Eigen::VectorXi start = label;
+    std::fill(pending.begin(), pending.end(), 1);
     // Sweep the boundary with these bases until it settles: a vertex that moves exposes the next
     // one, and fitting bases costs far more than a sweep.
     int moved = 0;
     for (int sweep = 0; sweep < 16; ++sweep) {
       int swept = 0;
-      for (int v = 0; v < mesh.num_vertices(); ++v) {
+      for (int v = 0; v < nv; ++v) {
+        if (!pending[static_cast<size_t>(v)]) continue;
+        pending[static_cast<size_t>(v)] = 0;
         const int r = label[v];
         if (r < 0 || is_seed[static_cast<size_t>(v)]) continue;
         // Only boundary vertices can move: candidates are the regions of v's neighbours.
         bool boundary = false;
         for (int w : adj.of(v)) boundary |= label[w] >= 0 && label[w] != r;
         if (!boundary) continue;
-        const double own = residual2(A, v, bases[static_cast<size_t>(r)]);
+        const double mine = residual_in(v, r, it);
         int best_region = r;
-        double best = own;
+        double best = mine;
         for (int w : adj.of(v)) {
           const int s = label[w];
           if (s < 0 || s == r || s == best_region) continue;
-          const double e = residual2(A, v, bases[static_cast<size_t>(s)]);
+          const double e = residual_in(v, s, it);
           if (e < best) best = e, best_region = s;
         }
         // A relative margin keeps vertices with equal fits (e.g. still ones) where expansion put them.
-        if (best_region != r && best < own * (1.0 - 1e-6) - 1e-15 && removable(adj, rings, label, v)) {
-          move(v, r, best_region);
+        if (best_region != r && best < mine * (1.0 - 1e-6) - 1e-15 && removable(adj, rings, label, v)) {
           label[v] = best_region;
+          pending[static_cast<size_t>(v)] = 1;
+          for (int w : rings.of(v)) pending[static_cast<size_t>(w)] = 1;
           ++swept;
         }
       }
       moved += swept;
       if (swept == 0) break;
     }
-    const double error = total_error(A, label, bases);  // this iteration's bases, after its moves
+    changed = update_moments(A, start, label, moments);
+    // This iteration's bases, after its moves.
+    std::vector<double> region_error(static_cast<size_t>(K));
+    tbb::parallel_for(0, K, [&](int r) { region_error[static_cast<size_t>(r)] = moments_residual(moments[static_cast<size_t>(r)], bases[static_cast<size_t>(r)]); });
+    double error = 0;
+    for (double e : region_error) error += e;
     history.push_back({error, moved, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
     progress.tick();
     if (moved == 0 || std::abs(previous - error) <= o.tolerance * std::max(error, 1e-300)) break;
@@ -506,12 +749,7 @@ void hybrid(const Mesh& mesh, const Adjacency& adj, const Eigen::MatrixXd& A, co
 }  // namespace
 
 double pca_recovery_rmse(const Eigen::MatrixXd& A, const Eigen::VectorXi& labels, int num_regions, int basis) {
-  const auto bases = fit_all(A, labels, num_regions, basis);
-  Eigen::Index count = 0;
-  for (Eigen::Index v = 0; v < labels.size(); ++v) count += labels[v] >= 0;
-  const double frames = static_cast<double>(A.cols() / 3);
-  if (count == 0 || frames == 0) return 0.0;
-  return std::sqrt(total_error(A, labels, bases) / (static_cast<double>(count) * frames));
+  return recovery_rmse(RowMatrixXd(A), labels, num_regions, basis);
 }
 
 Partition partition_mesh(const Mesh& mesh, const std::vector<int>& seeds, const Animation* anim,
@@ -520,8 +758,8 @@ Partition partition_mesh(const Mesh& mesh, const std::vector<int>& seeds, const 
   const Adjacency adj = vertex_adjacency(mesh);
   Partition out;
   out.feature_vertices = seeds;
-  Eigen::MatrixXd A;
-  if (anim) A = trajectory_matrix(*anim);
+  RowMatrixXd A;
+  if (anim) A = trajectory_rows(*anim);
   const int K = static_cast<int>(seeds.size());
   switch (options.method) {
     case PartitionMethod::Expand:
@@ -540,7 +778,7 @@ Partition partition_mesh(const Mesh& mesh, const std::vector<int>& seeds, const 
       break;
     }
   }
-  if (anim && options.measure_recovery) out.recovery_rmse = pca_recovery_rmse(A, out.labels, K, options.basis);
+  if (anim && options.measure_recovery) out.recovery_rmse = recovery_rmse(A, out.labels, K, options.basis);
   return out;
 }
 

@@ -36,6 +36,12 @@ struct PartitionOptions {
   int max_iterations = 50;     ///< cpca and hybrid iteration limit
   double tolerance = 1e-3;     ///< stop when the relative change of the total error is below this
   bool kmeans_plus_plus = false;  ///< cpca: k-means++ centres instead of the feature points
+  /// cpca: skip the residuals of regions that a bound proves cannot be a vertex's least (the bound
+  /// follows how far each region's mean and subspace moved since the residual was computed). The
+  /// assignments are those of computing every changed region's residuals; off only to check that.
+  bool prune = true;
+  /// cpca, hybrid: start each region's eigen-solve from its previous basis (same convergence test).
+  bool warm_start = true;
   unsigned seed = 1;           ///< for k-means++
   bool progress = true;        ///< progress bar on a terminal
   bool measure_recovery = true;  ///< fill Partition::recovery_rmse when an animation is given
