@@ -176,6 +176,11 @@ void add_eval_command(CLI::App& app) {
       if (rl.num_regions() != points.size())
         throw Error(fmt::format("{}: {} regions, but {} has {} feature points: the regions must be the points", a->labels,
                                 rl.num_regions(), a->points, points.size()));
+      for (int i = 0; i < points.size(); ++i)
+        if (rl.region_names[i] != points.names[i])
+          throw Error(fmt::format("{}: region {} is '{}', but feature point {} of {} is '{}': the regions must be "
+                                  "the points, in their order",
+                                  a->labels, i, rl.region_names[i], i, a->points, points.names[i]));
       labels = rl.labels;
       label_source = a->labels;
     } else {
@@ -212,10 +217,16 @@ void add_eval_command(CLI::App& app) {
       std::vector<const MethodResult*> rows;
       for (const auto& row : report.rows)
         if (wanted.empty() || std::find(wanted.begin(), wanted.end(), row.name) != wanted.end()) rows.push_back(&row);
-      // One colour range for every picture, so that they compare.
+      // One colour range for every picture, so that they compare; the 99th percentile rather than
+      // the maximum, or a few teeth or lip-seam vertices leave the face one dark colour.
       double top = 0;
       for (const MethodResult* r : rows)
-        if (r->failure.empty() && r->vertex_rms.size()) top = std::max(top, r->vertex_rms.maxCoeff());
+        if (r->failure.empty() && r->vertex_rms.size()) {
+          std::vector<double> v(r->vertex_rms.data(), r->vertex_rms.data() + r->vertex_rms.size());
+          const size_t k = (v.size() * 99) / 100;
+          std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+          top = std::max(top, v[k]);
+        }
       const std::string prefix = safe_prefix(eo.dataset + "-" + split.name + "-");
       for (const MethodResult* r : rows)
         for (const auto& p : write_error_heatmaps(a->heatmap, prefix, *mesh, report, *r, labels, top))

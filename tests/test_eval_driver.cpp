@@ -251,3 +251,29 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   EXPECT_EQ(bad_rows.code, 1);
   EXPECT_NE(bad_rows.out.find("no row named 'nope'"), std::string::npos) << bad_rows.out;
 }
+
+TEST(EvalCli, LabelsMustBeTheFeaturePoints) {
+  const SmallHead& h = small_head();
+  test::TempDir dir;
+  write_blendshape_folder(dir / "shapes", h.head.shapes);
+  FeaturePoints p;
+  p.names = h.names;
+  p.vertices = h.features;
+  p.positions.resize(static_cast<Eigen::Index>(h.features.size()), 3);
+  for (size_t i = 0; i < h.features.size(); ++i)
+    p.positions.row(static_cast<Eigen::Index>(i)) = h.head.shapes.neutral.V.row(h.features[i]);
+  write_points_json(dir / "points.json", p);
+  write_labels_json(dir / "labels.json", h.head.shapes.neutral, h.labels, h.names, h.features, 0, "expand");
+  std::vector<std::string> swapped = h.names;
+  std::swap(swapped[0], swapped[1]);
+  write_labels_json(dir / "swapped.json", h.head.shapes.neutral, h.labels, swapped, h.features, 0, "expand");
+  const std::string base = fmt::format("eval --anim {} --points {} --split combos --test-frames 3 --train-mixes 3 "
+                                       "--cpca-labels -o {} --labels ",
+                                       (dir / "shapes").string(), (dir / "points.json").string(),
+                                       (dir / "r.json").string());
+  const auto ok = test::run_cli(base + (dir / "labels.json").string());
+  ASSERT_EQ(ok.code, 0) << ok.out;
+  const auto bad = test::run_cli(base + (dir / "swapped.json").string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.out.find("region 0 is '" + swapped[0] + "'"), std::string::npos) << bad.out;
+}
