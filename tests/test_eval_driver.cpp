@@ -113,7 +113,10 @@ TEST(EvalDriver, BaselinesOnUnseenCombinations) {
     names.push_back(m.name);
     EXPECT_TRUE(m.failure.empty()) << m.name << ": " << m.failure;
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"no motion", "ridge", "ridge+rbf-prior", "rbf-biharmonic", "pca", "cpca"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"no motion", "ridge", "ridge+rbf-prior", "rbf-biharmonic", "raw float32", "pca",
+                                      "cpca"}));
+  EXPECT_EQ(row(r, "raw float32").error.rmse, 0.0);
+  EXPECT_DOUBLE_EQ(row(r, "raw float32").size.total_bpvf, 96.0);
 
   // No motion: the error is the test frames' displacement itself.
   const MatrixXfR D = frame_displacements(sp.test, h.head.shapes.neutral.V);
@@ -140,7 +143,7 @@ TEST(EvalDriver, BaselinesOnUnseenCombinations) {
   EXPECT_GT(r.moving_vertices, 0);
 
   const nlohmann::json j = report_json(r);
-  EXPECT_EQ(j["rows"].size(), 6u);
+  EXPECT_EQ(j["rows"].size(), 7u);
   EXPECT_EQ(j["rows"][0]["method"], "no motion");
   EXPECT_EQ(j["rows"][4]["regime"], "compression");
   EXPECT_EQ(j["rows"][1]["region_rmse"].size(), h.features.size());
@@ -232,7 +235,7 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_EQ(j["split"], "leave-out:mouth");
-  EXPECT_EQ(j["rows"].size(), 6u);
+  EXPECT_EQ(j["rows"].size(), 7u);
   EXPECT_EQ(j["test_frames"], 6);
   EXPECT_TRUE(std::filesystem::exists(dir / "t.md"));
   EXPECT_TRUE(std::filesystem::exists(dir / "hm" / "shapes-leave-out-mouth-rbf-biharmonic-vertices.png")) << ok.out;
@@ -276,4 +279,28 @@ TEST(EvalCli, LabelsMustBeTheFeaturePoints) {
   const auto bad = test::run_cli(base + (dir / "swapped.json").string());
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.out.find("region 0 is '" + swapped[0] + "'"), std::string::npos) << bad.out;
+}
+
+TEST(EvalCli, TemporalSplitOfAWeightedSequence) {
+  const SmallHead& h = small_head();
+  test::TempDir dir;
+  write_blendshape_folder(dir / "shapes", h.head.shapes);
+  write_weights_csv(dir / "w.csv", procedural_head_curves(h.head, 40));
+  FeaturePoints p;
+  p.names = h.names;
+  p.vertices = h.features;
+  p.positions.resize(static_cast<Eigen::Index>(h.features.size()), 3);
+  for (size_t i = 0; i < h.features.size(); ++i)
+    p.positions.row(static_cast<Eigen::Index>(i)) = h.head.shapes.neutral.V.row(h.features[i]);
+  write_points_json(dir / "points.json", p);
+  const auto r = test::run_cli(fmt::format("eval --anim {} --weights {} --points {} --split temporal --train-fraction 0.75 "
+                                           "--cpca-labels -o {}",
+                                           (dir / "shapes").string(), (dir / "w.csv").string(),
+                                           (dir / "points.json").string(), (dir / "r.json").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream in(dir / "r.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["split"], "temporal");
+  EXPECT_EQ(j["train_frames"], 30);
+  EXPECT_EQ(j["test_frames"], 10);
 }

@@ -42,6 +42,21 @@ class NoMotion final : public EvalMethod {
   Eigen::MatrixXd rest_;
 };
 
+/// The frames themselves as float32: exact, 96 bits per vertex per frame, the size to beat.
+class RawFloat32 final : public EvalMethod {
+ public:
+  std::string name() const override { return "raw float32"; }
+  bool feature_driven() const override { return false; }
+  void fit(const EvalInput& in, const MatrixXfR&) override { vertices_ = in.mesh.num_vertices(); }
+  MatrixXfR reconstruct(const MatrixXfR& test) override { return test; }
+  std::size_t model_bytes() const override { return 0; }
+  double stream_bytes_per_frame() const override { return 12.0 * vertices_; }
+  std::string details() const override { return "the frames as they are (96 bpvf)"; }
+
+ private:
+  int vertices_ = 0;
+};
+
 class RidgeMethod final : public EvalMethod {
  public:
   RidgeMethod(std::string name, RidgeOptions o) : name_(std::move(name)), o_(o) {}
@@ -210,6 +225,7 @@ std::vector<std::unique_ptr<EvalMethod>> baseline_methods(const BaselineOptions&
     t.kernel = RbfKernel::ThinPlate;
     m.push_back(std::make_unique<RbfMethod>(t));
   }
+  if (o.raw_float32) m.push_back(std::make_unique<RawFloat32>());
   m.push_back(std::make_unique<PcaMethod>());
   m.push_back(std::make_unique<CpcaMethod>(o.cpca_sattler, o.cpca_iterations));
   return m;

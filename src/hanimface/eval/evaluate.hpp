@@ -120,11 +120,12 @@ struct BaselineOptions {
   /// frames, seeded at the feature points) or the given labels.
   bool cpca_sattler = true;
   int cpca_iterations = 10;          ///< cap on Sattler's iterations (each costs a PCA per cluster)
+  bool raw_float32 = true;           ///< the "raw float32" row: the frames as they are, 96 bpvf
 };
 
 /// The rows every table has: "no motion" (the rest pose: the floor to beat), "ridge",
-/// "ridge+rbf-prior", "rbf-biharmonic" (and "rbf-thin-plate"), then the compression codecs
-/// "pca" and "cpca". Append codec rows to the returned list.
+/// "ridge+rbf-prior", "rbf-biharmonic" (and "rbf-thin-plate"), then the compression rows
+/// "raw float32", "pca" and "cpca". Append codec rows to the returned list.
 std::vector<std::unique_ptr<EvalMethod>> baseline_methods(const BaselineOptions& options = {});
 
 /// The report as JSON (per-region RMSE with names; per-vertex errors left out).
