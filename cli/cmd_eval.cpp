@@ -162,6 +162,7 @@ void add_eval_command(CLI::App& app) {
     co.test_frames = a->test_frames;
     co.train_mixes = a->train_mixes;
     co.max_active = a->max_active;
+    co.min_active = std::min(co.min_active, std::max(a->max_active, 1));
     Split split;
     if (a->split == "combos") split = combination_split(*set, co);
     else if (a->split.rfind("leave-out:", 0) == 0) split = leave_out_split(*set, a->split.substr(10), co);

@@ -69,6 +69,12 @@ TEST(EvalSplits, CombinationsAreSeededSparseMixes) {
   o.seed = 2;
   EXPECT_NE(combination_split(s, o).test_weights, sp.test_weights);
   EXPECT_THROW_MSG(combination_split(small_set({}), o), Error, "no shapes");
+  o.test_frames = 0;
+  EXPECT_THROW_MSG(combination_split(s, o), Error, "0 test frames", "at least 1 test frame");
+  o.test_frames = 5;
+  o.min_active = 3;
+  o.max_active = 2;
+  EXPECT_THROW_MSG(leave_out_split(s, "other", o), Error, "3..2 active shapes");
 }
 
 TEST(EvalSplits, LeaveOutTrainsWithoutTheGroup) {

@@ -76,12 +76,23 @@ void check_set(const BlendshapeSet& set, const char* what) {
                             set.deltas.rows(), set.deltas.cols(), set.neutral.V.rows()));
 }
 
+void check_options(const ComboOptions& o, const char* what) {
+  if (o.test_frames < 1 || o.train_mixes < 0 || o.min_active < 1 || o.max_active < o.min_active)
+    throw Error(fmt::format("{}: {} test frames, {} training mixes, {}..{} active shapes: expected at least 1 test "
+                            "frame, no negative count and 1 <= min_active <= max_active",
+                            what, o.test_frames, o.train_mixes, o.min_active, o.max_active));
+  if (!(o.min_weight >= 0 && o.min_weight <= o.max_weight))
+    throw Error(fmt::format("{}: weights in [{}, {}]: expected 0 <= min_weight <= max_weight", what, o.min_weight,
+                            o.max_weight));
+}
+
 bool contains(const std::string& s, const char* word) { return s.find(word) != std::string::npos; }
 
 }  // namespace
 
 Split combination_split(const BlendshapeSet& set, const ComboOptions& o) {
   check_set(set, "combination split");
+  check_options(o, "combination split");
   std::mt19937 rng(o.seed);
   const int S = set.num_shapes();
   std::vector<int> all(S);
@@ -111,6 +122,7 @@ std::string expression_group(const std::string& name) {
 
 Split leave_out_split(const BlendshapeSet& set, const std::string& group, const ComboOptions& o) {
   check_set(set, "leave-out split");
+  check_options(o, "leave-out split");
   const int S = set.num_shapes();
   std::vector<int> in, out;
   std::set<std::string> groups;
