@@ -1,6 +1,7 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/io/annotations.hpp"
@@ -41,7 +42,7 @@ std::vector<std::unique_ptr<EvalMethod>> eval_methods(const EvalArgs& a) {
   o.thin_plate_too = a.thin_plate;
   o.cpca_sattler = !a.cpca_labels;
   std::vector<std::unique_ptr<EvalMethod>> methods = baseline_methods(o);
-  // methods.push_back(std::make_unique<...>(...));
+  for (auto& m : codec_methods()) methods.push_back(std::move(m));
   return methods;
 }
 
