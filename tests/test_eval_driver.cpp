@@ -235,8 +235,9 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_EQ(j["split"], "leave-out:mouth");
-  EXPECT_EQ(j["rows"].size(), 7u);
+  ASSERT_EQ(j["rows"].size(), 9u);  // 7 baselines + the codec's two variants
   EXPECT_EQ(j["test_frames"], 6);
+  for (const auto& row : j["rows"]) EXPECT_FALSE(row.contains("failure")) << row.dump();
   EXPECT_TRUE(std::filesystem::exists(dir / "t.md"));
   EXPECT_TRUE(std::filesystem::exists(dir / "hm" / "shapes-leave-out-mouth-rbf-biharmonic-vertices.png")) << ok.out;
 
