@@ -11,6 +11,7 @@ void add_render_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_partition_command(CLI::App& app);
 void add_import_x3d_command(CLI::App& app);
+void add_export_x3d_command(CLI::App& app);
 void add_landmarks_command(CLI::App& app);
 /// Adds `check` and `place` to the `landmarks` subcommand.
 void add_landmark_points_commands(CLI::App& landmarks);

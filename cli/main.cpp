@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   hanimface::cli::add_landmark_transfer_command(*app.get_subcommand("landmarks"));
   hanimface::cli::add_partition_command(app);
   hanimface::cli::add_import_x3d_command(app);
+  hanimface::cli::add_export_x3d_command(app);
   hanimface::cli::add_demo_command(app);
   try {
     app.parse(argc, argv);

@@ -16,6 +16,13 @@ if [ ! -d "$here/../shared/data" ]; then
   echo "test: ../shared/data not found: tests on real data will be skipped"
 fi
 
+# The X_ITE browser test's node packages (pinned by the committed package-lock.json).
+if command -v npm >/dev/null 2>&1; then
+  (cd "$here/tests/x3d_browser" && npm ci --no-audit --no-fund --loglevel=error)
+else
+  echo "test: npm not found: the X_ITE browser test will be skipped"
+fi
+
 echo "== Release build"
 bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release
 (cd "$here/build" && ctest --output-on-failure -j "$(nproc)")

@@ -75,6 +75,7 @@ struct Seg {
   pugi::xml_node element;
   std::vector<Block> blocks;
   pugi::xml_node coord_field;  // resolved `coord` Coordinate, may be empty
+  pugi::xml_node meta;         // MetadataSet name="hanimface", may be empty
   std::vector<DisplacerRef> displacers;
   int region = -1;
   bool by_name = false;
@@ -228,6 +229,55 @@ class Importer {
   void warn_once(const std::string& key, const std::string& text) {
     if (warned_.insert(key).second) result_.warnings.push_back(text);
   }
+  // The node's `MetadataSet name="hanimface"` (export_x3d's), or an empty node.
+  pugi::xml_node hanimface_meta(pugi::xml_node n) const {
+    for (pugi::xml_node c : n.children("MetadataSet")) {
+      const pugi::xml_node m = resolve(c);
+      if (std::string_view(m.attribute("name").value()) == "hanimface") return m;
+    }
+    return {};
+  }
+  pugi::xml_node meta_value(pugi::xml_node set, const char* type, const char* name) const {
+    for (pugi::xml_node c : set.children(type))
+      if (std::string_view(c.attribute("name").value()) == name) return resolve(c);
+    return {};
+  }
+  std::vector<int> meta_ints(pugi::xml_node set, const char* name, bool required) const {
+    const pugi::xml_node m = meta_value(set, "MetadataInteger", name);
+    if (!m) {
+      if (required) fail(line_of(set), fmt::format("hanimface metadata without MetadataInteger '{}'", name));
+      return {};
+    }
+    return ints(m, "value");
+  }
+  int meta_int(pugi::xml_node set, const char* name) const {
+    const std::vector<int> v = meta_ints(set, name, true);
+    if (v.size() != 1) fail(line_of(set), fmt::format("hanimface metadata '{}': {} values, expected 1", name, v.size()));
+    return v[0];
+  }
+  // An MFString value: double-quoted strings with \" and \\ escapes.
+  std::optional<std::vector<std::string>> meta_strings(pugi::xml_node set, const char* name) const {
+    const pugi::xml_node m = meta_value(set, "MetadataString", name);
+    if (!m) return std::nullopt;
+    std::vector<std::string> out;
+    const std::string_view v = m.attribute("value").value();
+    size_t i = 0;
+    while (true) {
+      while (i < v.size() && is_separator(v[i])) ++i;
+      if (i >= v.size()) break;
+      if (v[i] != '"') fail(line_of(m), fmt::format("MetadataString '{}': expected a quoted string at character {}", name, i));
+      std::string item;
+      ++i;
+      while (i < v.size() && v[i] != '"') {
+        if (v[i] == '\\' && i + 1 < v.size()) ++i;
+        item += v[i++];
+      }
+      if (i >= v.size()) fail(line_of(m), fmt::format("MetadataString '{}': unterminated string", name));
+      ++i;
+      out.push_back(std::move(item));
+    }
+    return out;
+  }
 
   // ---- traversal ------------------------------------------------------------------------------
   void collect_defs(pugi::xml_node n) {
@@ -249,6 +299,8 @@ class Importer {
   // ---- after traversal --------------------------------------------------------------------
   void map_regions();
   void build_mesh();
+  void build_exact();
+  void reorder_exact();
   void build_expressions();
   void build_curves();
 
@@ -261,6 +313,8 @@ class Importer {
   std::set<std::string> warned_;
 
   bool found_humanoid_ = false;
+  pugi::xml_node humanoid_meta_;
+  std::vector<pugi::xml_node> site_meta_;  // per site
   std::vector<Seg> segs_;
   Seg skin_;
   pugi::xml_node skin_coord_;
@@ -297,6 +351,7 @@ void Importer::visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf) {
 
 void Importer::visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf) {
   const std::string name = humanoid.attribute("name").value();
+  humanoid_meta_ = hanimface_meta(humanoid);
   for (pugi::xml_node raw : humanoid.children()) {
     if (raw.type() != pugi::node_element) continue;
     const std::string cf = raw.attribute("containerField").value();
@@ -329,6 +384,7 @@ void Importer::visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, boo
     if (site.name.empty()) site.name = n.attribute("DEF").value();
     site.position = x * Eigen::Vector3d::Zero();
     result_.sites.push_back(site);
+    site_meta_.push_back(hanimface_meta(n));
     walk(x, seg, skin, joint);
   } else if (type == "Transform") {
     walk(xf * local_transform(n), seg, skin, joint);
@@ -342,6 +398,7 @@ void Importer::visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, boo
     s.def = n.attribute("DEF").value();
     s.out.name = n.attribute("name").value();
     if (s.out.name.empty()) s.out.name = s.def;
+    s.meta = hanimface_meta(n);
     segs_.push_back(std::move(s));
     const int index = static_cast<int>(segs_.size()) - 1;
     walk(xf, index, false, joint);
@@ -734,6 +791,184 @@ void Importer::build_mesh() {
   }
 }
 
+// ---- files written by export_x3d ----------------------------------------------------------
+
+void Importer::build_exact() {
+  const pugi::xml_node hm = humanoid_meta_;
+  const int version = meta_int(hm, "version");
+  if (version != 1) fail(line_of(hm), fmt::format("hanimface metadata version {} (this reader knows version 1)", version));
+  const int nv = meta_int(hm, "vertex_count"), np = meta_int(hm, "polygon_count");
+  result_.loe = meta_int(hm, "loe");
+  if (nv < 0 || np < 0 || result_.loe < 1 || result_.loe > kMaxLoe)
+    fail(line_of(hm), fmt::format("hanimface metadata: vertex_count {}, polygon_count {}, loe {} out of range", nv, np, result_.loe));
+  result_.region_names = meta_strings(hm, "region_names").value_or(std::vector<std::string>{});
+  const int nr = static_cast<int>(result_.region_names.size());
+  auto check_label = [&](int label, pugi::xml_node where) {
+    if (label < -1 || label >= nr)
+      fail(line_of(where), fmt::format("hanimface metadata: region {} out of range ({} region names)", label, nr));
+  };
+
+  // The pieces of geometry in document order with, per local point, the vertex it is.
+  struct Piece { Seg* seg; Block* block; std::vector<int> vertices; int owned; int label; std::vector<int> polygons; };
+  std::vector<Piece> pieces;
+  std::vector<int> vertex_labels;
+  const bool has_skin = skin_.count() > 0;
+  for (Seg& s : segs_) {
+    if (s.blocks.empty()) continue;
+    if (!s.meta) fail(line_of(s.element), fmt::format("segment '{}' has geometry but no hanimface metadata", s.out.name));
+    if (s.blocks.size() != 1)
+      fail(line_of(s.element), fmt::format("segment '{}': {} geometries with different coordinates, expected 1", s.out.name, s.blocks.size()));
+    Piece p{&s, &s.blocks.front(), meta_ints(s.meta, "vertices", true), meta_int(s.meta, "owned"), meta_int(s.meta, "region"),
+            meta_ints(s.meta, "polygons", true)};
+    check_label(p.label, s.meta);
+    s.region = p.label;
+    s.out.region = p.label >= 0 ? result_.region_names[static_cast<size_t>(p.label)] : std::string();
+    pieces.push_back(std::move(p));
+  }
+  if (has_skin) {
+    if (skin_.blocks.size() != 1) fail(line_of(hm), fmt::format("the skin has {} coordinate sets, expected 1", skin_.blocks.size()));
+    vertex_labels = meta_ints(hm, "labels", true);
+    if (static_cast<int>(vertex_labels.size()) != nv)
+      fail(line_of(hm), fmt::format("hanimface metadata: {} labels for {} vertices", vertex_labels.size(), nv));
+    for (int l : vertex_labels) check_label(l, hm);
+    std::vector<int> ids(static_cast<size_t>(skin_.count())), polys(skin_.blocks.front().polygons.size());
+    for (size_t i = 0; i < ids.size(); ++i) ids[i] = static_cast<int>(i);
+    for (size_t i = 0; i < polys.size(); ++i) polys[i] = static_cast<int>(i);
+    skin_.out.name = "skin";
+    pieces.push_back({&skin_, &skin_.blocks.front(), ids, static_cast<int>(ids.size()), -1, polys});
+  }
+
+  Mesh mesh;
+  mesh.V.resize(nv, 3);
+  result_.labels = Eigen::VectorXi::Constant(nv, -1);
+  std::vector<int> owner_old(static_cast<size_t>(nv), -1);
+  std::vector<std::vector<int>> corners(static_cast<size_t>(np));
+  std::vector<char> polygon_seen(static_cast<size_t>(np), 0);
+  std::vector<int> old_to_new;
+  int next = 0;
+  for (Piece& p : pieces) {
+    const pugi::xml_node where = p.seg == &skin_ ? hm : p.seg->meta;
+    Block& b = *p.block;
+    if (p.vertices.size() != b.points.size())
+      fail(line_of(where), fmt::format("'{}': hanimface metadata lists {} vertices for {} coordinates", p.seg->out.name,
+                                       p.vertices.size(), b.points.size()));
+    if (p.polygons.size() != b.polygons.size())
+      fail(line_of(where), fmt::format("'{}': hanimface metadata lists {} polygons for {} in the geometry", p.seg->out.name,
+                                       p.polygons.size(), b.polygons.size()));
+    if (p.owned < 0 || p.owned > static_cast<int>(p.vertices.size()))
+      fail(line_of(where), fmt::format("'{}': hanimface metadata owned {} out of range", p.seg->out.name, p.owned));
+    b.first = next;
+    p.seg->out.first_vertex = next;
+    p.seg->out.vertex_count = static_cast<int>(b.points.size());
+    for (size_t k = 0; k < p.vertices.size(); ++k) {
+      const int v = p.vertices[k];
+      if (v < 0 || v >= nv) fail(line_of(where), fmt::format("'{}': hanimface vertex {} out of range ({} vertices)", p.seg->out.name, v, nv));
+      old_to_new.push_back(v);
+      unwelded_.push_back(b.points[k]);
+      if (static_cast<int>(k) < p.owned) {
+        if (owner_old[static_cast<size_t>(v)] >= 0)
+          fail(line_of(where), fmt::format("'{}': vertex {} is owned by two pieces of geometry", p.seg->out.name, v));
+        owner_old[static_cast<size_t>(v)] = next + static_cast<int>(k);
+        mesh.V.row(v) = b.points[k].transpose();
+        result_.labels[v] = p.seg == &skin_ ? vertex_labels[static_cast<size_t>(v)] : p.label;
+      }
+    }
+    for (size_t q = 0; q < p.polygons.size(); ++q) {
+      const int pi = p.polygons[q];
+      if (pi < 0 || pi >= np || polygon_seen[static_cast<size_t>(pi)])
+        fail(line_of(where), fmt::format("'{}': hanimface polygon {} out of range or given twice", p.seg->out.name, pi));
+      polygon_seen[static_cast<size_t>(pi)] = 1;
+      for (int c : b.polygons[q]) corners[static_cast<size_t>(pi)].push_back(p.vertices[static_cast<size_t>(c)]);
+    }
+    next += static_cast<int>(b.points.size());
+  }
+  for (int v = 0; v < nv; ++v)
+    if (owner_old[static_cast<size_t>(v)] < 0) fail(line_of(hm), fmt::format("hanimface metadata: vertex {} is in no piece of geometry", v));
+  for (int pi = 0; pi < np; ++pi) {
+    if (!polygon_seen[static_cast<size_t>(pi)]) fail(line_of(hm), fmt::format("hanimface metadata: polygon {} is in no geometry", pi));
+    mesh.add_polygon(corners[static_cast<size_t>(pi)]);
+  }
+  triangulate(mesh);
+
+  // The vertex <- copies map, the owned copy first.
+  const int n_old = next;
+  weld_ = WeldResult{};
+  weld_.old_to_new = Eigen::Map<Eigen::VectorXi>(old_to_new.data(), n_old);
+  weld_.new_to_old_offsets.assign(static_cast<size_t>(nv) + 1, 0);
+  for (int old = 0; old < n_old; ++old) ++weld_.new_to_old_offsets[static_cast<size_t>(old_to_new[static_cast<size_t>(old)]) + 1];
+  for (int v = 0; v < nv; ++v) weld_.new_to_old_offsets[static_cast<size_t>(v) + 1] += weld_.new_to_old_offsets[static_cast<size_t>(v)];
+  weld_.new_to_old.assign(static_cast<size_t>(n_old), -1);
+  std::vector<int> fill(weld_.new_to_old_offsets.begin(), weld_.new_to_old_offsets.end() - 1);
+  for (int v = 0; v < nv; ++v) weld_.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(v)]++)] = owner_old[static_cast<size_t>(v)];
+  for (int old = 0; old < n_old; ++old) {
+    const int v = old_to_new[static_cast<size_t>(old)];
+    if (old != owner_old[static_cast<size_t>(v)]) weld_.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(v)]++)] = old;
+  }
+  weld_.mesh = mesh;
+  result_.mesh = std::move(mesh);
+  result_.unwelded_to_welded = weld_.old_to_new;
+  result_.components = nv > 0 ? connected_components(vertex_adjacency(result_.mesh)).count() : 0;
+
+  for (size_t i = 0; i < result_.sites.size(); ++i) {
+    X3dSite& site = result_.sites[i];
+    if (site_meta_[i]) {
+      site.vertex = meta_int(site_meta_[i], "vertex");
+      if (site.vertex < 0 || site.vertex >= nv)
+        fail(line_of(site_meta_[i]), fmt::format("site '{}': hanimface vertex {} out of range ({} vertices)", site.name, site.vertex, nv));
+      continue;
+    }
+    double best = std::numeric_limits<double>::max();
+    for (int v = 0; v < nv; ++v)
+      if (const double d = (result_.mesh.V.row(v).transpose() - site.position).squaredNorm(); d < best) {
+        best = d;
+        site.vertex = v;
+      }
+  }
+  // The points' order, when every site records it.
+  std::vector<std::pair<int, size_t>> order;
+  for (size_t i = 0; i < result_.sites.size(); ++i) {
+    const std::vector<int> p = site_meta_[i] ? meta_ints(site_meta_[i], "point", false) : std::vector<int>{};
+    if (p.size() != 1) return;
+    order.emplace_back(p[0], i);
+  }
+  std::sort(order.begin(), order.end());
+  std::vector<X3dSite> sorted;
+  for (const auto& [point, i] : order) sorted.push_back(result_.sites[i]);
+  result_.sites = std::move(sorted);
+}
+
+// Shapes and curves in the recorded order (shapes the file gives no displacer to move nothing).
+void Importer::reorder_exact() {
+  BlendshapeSet& set = result_.expressions;
+  if (const auto names = meta_strings(humanoid_meta_, "expressions")) {
+    MatrixXfR deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(names->size()), set.deltas.cols());
+    for (size_t s = 0; s < names->size(); ++s)
+      if (const int old = set.find((*names)[s]); old >= 0) deltas.row(static_cast<Eigen::Index>(s)) = set.deltas.row(old);
+    for (const std::string& n : set.names)
+      if (std::find(names->begin(), names->end(), n) == names->end())
+        result_.warnings.push_back(fmt::format("expression '{}' is not in the recorded expression list: dropped", n));
+    set.names = *names;
+    set.deltas = std::move(deltas);
+  }
+  if (result_.curves) {
+    if (const auto names = meta_strings(humanoid_meta_, "curves")) {
+      WeightCurves& c = *result_.curves;
+      std::vector<std::string> order;
+      std::vector<Eigen::Index> cols;
+      for (const std::string& n : *names) {
+        const auto it = std::find(c.names.begin(), c.names.end(), n);
+        if (it == c.names.end()) continue;  // a curve of a shape that moves nothing
+        order.push_back(n);
+        cols.push_back(it - c.names.begin());
+      }
+      MatrixXfR W(c.W.rows(), static_cast<Eigen::Index>(cols.size()));
+      for (size_t k = 0; k < cols.size(); ++k) W.col(static_cast<Eigen::Index>(k)) = c.W.col(cols[k]);
+      c.names = std::move(order);
+      c.W = std::move(W);
+    }
+  }
+}
+
 // ---- expressions ----------------------------------------------------------------------------
 
 void Importer::build_expressions() {
@@ -867,8 +1102,18 @@ void Importer::build_expressions() {
       for (int k = b; k < e; ++k) any |= listed[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])] != 0;
       if (!any) continue;
       Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (int k = b; k < e; ++k) mean += per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])];
-      mean /= (e - b);
+      if (result_.exact) {
+        // Copies joined by recorded index carry the same written numbers: take one as it is, so
+        // that no averaging rounds them.
+        for (int k = b; k < e; ++k)
+          if (listed[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])]) {
+            mean = per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])];
+            break;
+          }
+      } else {
+        for (int k = b; k < e; ++k) mean += per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])];
+        mean /= (e - b);
+      }
       double spread = 0.0;
       for (int k = b; k < e; ++k)
         spread = std::max(spread, (per_old[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])] - mean).norm());
@@ -936,7 +1181,9 @@ void Importer::build_curves() {
     for (size_t k = 0; k < times.size(); ++k) {
       const double f = times[k] / c.cycle;
       double w;
-      if (f <= c.key.front()) w = c.value.front();
+      const size_t near = static_cast<size_t>(std::lower_bound(c.key.begin(), c.key.end(), f - 1e-9) - c.key.begin());
+      if (near < c.key.size() && std::abs(c.key[near] - f) <= 1e-9) w = c.value[near];  // a key time: its value as written
+      else if (f <= c.key.front()) w = c.value.front();
       else if (f >= c.key.back()) w = c.value.back();
       else {
         const size_t j = static_cast<size_t>(std::upper_bound(c.key.begin(), c.key.end(), f) - c.key.begin());
@@ -973,11 +1220,23 @@ X3dImport Importer::run() {
   if (!found_humanoid_) fail(line_of(scene), "no HAnimHumanoid in the Scene (expected an H-Anim humanoid)");
   if (segs_.empty() && skin_.count() == 0)
     result_.warnings.push_back("the humanoid has no segment or skin geometry");
-  map_regions();
-  build_mesh();
+  if (humanoid_meta_) {
+    result_.exact = true;
+    build_exact();
+  } else {
+    map_regions();
+    build_mesh();
+    for (const auto& r : regions_at_loe(1)) result_.region_names.push_back(r.name);
+  }
   for (const Seg& s : segs_) result_.segments.push_back(s.out);
+  for (X3dSite& site : result_.sites) {
+    std::string base = site.name;
+    if (base.size() > 3 && base.compare(base.size() - 3, 3, "_pt") == 0) base.resize(base.size() - 3);
+    if (const Region* r = find_region(result_.loe, base)) site.region = r->name;
+  }
   build_expressions();
   build_curves();
+  if (result_.exact) reorder_exact();
   return std::move(result_);
 }
 

@@ -40,7 +40,9 @@ struct X3dSegment {
 struct X3dSite {
   std::string name;
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
-  int vertex = -1;  ///< nearest welded vertex, -1 when the mesh is empty
+  int vertex = -1;  ///< nearest welded vertex (the recorded one in a hanimface file), -1 when the mesh is empty
+  /// Catalog name (level X3dImport::loe) when the site is named `<region hanim name>_pt`, else "".
+  std::string region;
 };
 
 /// Everything read from one X3D file.
@@ -50,10 +52,19 @@ struct X3dImport {
   /// applied). `parts` holds one part per segment (object = segment name, group = region) and
   /// `poly_part` the part of every polygon; UVs are kept when every geometry has them.
   Mesh mesh;
-  /// #V (welded): LOE 1 region index (catalog order) per vertex, -1 for none. A vertex welded from
+  /// #V (welded): region index into region_names per vertex, -1 for none. In a file without
+  /// hanimface metadata the regions are the LOE 1 catalog (catalog order), and a vertex welded from
   /// several regions takes the region of its smallest segment (fewest vertices; ties: file order),
   /// so that small all-border regions such as the lip corners keep vertices.
   Eigen::VectorXi labels;
+  /// The names labels index: the 43 LOE 1 catalog names, or the names a hanimface file records.
+  std::vector<std::string> region_names;
+  /// Level of expression detail of region_names (1 unless a hanimface file records another).
+  int loe = 1;
+  /// True when the file carries export_x3d's metadata (MetadataSet name="hanimface"): the mesh is
+  /// then rebuilt exactly as exported (vertex and polygon order, copies joined by index, no weld),
+  /// with the recorded labels, site vertices and expression and curve order.
+  bool exact = false;
   std::vector<X3dSegment> segments;
   std::vector<X3dSite> sites;
   /// neutral = mesh. One shape per displacer set: displacers are grouped by their `name` with the
@@ -76,6 +87,11 @@ struct X3dImport {
 };
 
 /// Read an X3D (3.x or 4.0, XML encoding) file with one HAnimHumanoid.
+///
+/// A file written by export_x3d (its humanoid has a `MetadataSet name="hanimface"`) is read back
+/// exactly: the recorded vertex indices of every segment's (or the skin's) points, polygon order,
+/// regions, site vertices, expression and curve order; ParseError when that metadata disagrees with
+/// the geometry (a vertex without an owner, a polygon given twice, counts that do not match).
 ///
 /// Segment names map to the LOE 1 catalog by the `name` field (case-insensitive; a `hanim_` prefix
 /// and the DEF are tried as well). Segments with geometry whose name is not a catalog region are
