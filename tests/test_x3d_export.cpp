@@ -162,7 +162,7 @@ fs::path schema(bool revision_2024) {
   GTEST_SKIP() << "X3D schema not found (expected ../shared/data/x3d-schema)"
 
 ToolRun xmllint(const fs::path& file, bool revision_2024) {
-  return run_tool("xmllint --noout --schema '" + schema(revision_2024).string() + "' '" + file.string() + "'");
+  return run_tool("xmllint --nonet --noout --schema '" + schema(revision_2024).string() + "' '" + file.string() + "'");
 }
 
 // The file without its `<Coordinate USE=... containerField="coord" />` lines (the HAnimSegment coord

@@ -42,6 +42,11 @@ const TYPES = {
 function serve(roots, page) {
   const server = http.createServer((req, res) => {
     const url = decodeURIComponent(new URL(req.url, "http://localhost").pathname);
+    if (url === "/favicon.ico") {
+      res.writeHead(204);
+      res.end();
+      return;
+    }
     if (url === "/" || url === "/index.html") {
       res.writeHead(200, { "Content-Type": "text/html" });
       res.end(page);
@@ -68,7 +73,8 @@ async function main() {
   const text = fs.readFileSync(a.file, "utf8");
   const interpolators = [...text.matchAll(/<ScalarInterpolator DEF="([^"]+)"/g)].map((m) => m[1]);
   const clocks = [...text.matchAll(/<TimeSensor DEF="([^"]+)"/g)].map((m) => m[1]);
-  const displacer = (text.match(/<HAnimDisplacer DEF="([^"]+)"/) ?? [])[1];
+  // The displacers whose weights the animation drives (ROUTE targets).
+  const displacers = [...new Set([...text.matchAll(/toNode="([^"]+)" toField="(?:set_)?weight"/g)].map((m) => m[1]))];
   const page_html = `<!DOCTYPE html><html><head><meta charset="utf-8">
 <script src="/x_ite/x_ite.min.js"></script>
 <style>html,body{margin:0;padding:0;overflow:hidden;background:#000}
@@ -90,18 +96,19 @@ x3d-canvas{display:block;width:${W}px;height:${H}px}</style></head>
     page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
     page.on("pageerror", (e) => errors.push(String(e)));
     page.on("requestfailed", (r) => errors.push(`request failed: ${r.url()}`));
+    page.on("response", (r) => { if (r.status() >= 400) errors.push(`HTTP ${r.status()}: ${r.url()}`); });
     await page.goto(`http://127.0.0.1:${port}/index.html`);
     const sceneUrl = `http://127.0.0.1:${port}/scene/${encodeURIComponent(path.basename(a.file))}`;
-    const clockMoves = await page.evaluate(async ({ sceneUrl, displacer }) => {
+    const clockMoves = await page.evaluate(async ({ sceneUrl, displacers }) => {
       const canvas = document.getElementById("c");
       const browser = X3D.getBrowser(canvas);
       await browser.loadURL(new X3D.MFString(sceneUrl));
-      if (!displacer) return null;
-      const d = browser.currentScene.getNamedNode(displacer);
-      const w0 = d.weight;
+      if (!displacers.length) return null;
+      const nodes = displacers.map((d) => browser.currentScene.getNamedNode(d));
+      const w0 = nodes.map((n) => n.weight);
       await new Promise((r) => setTimeout(r, 400));
-      return d.weight !== w0;
-    }, { sceneUrl, displacer });
+      return nodes.some((n, i) => n.weight !== w0[i]);
+    }, { sceneUrl, displacers });
     const show = async (f) => {
       await page.evaluate(async ({ f, clocks, interpolators }) => {
         const browser = X3D.getBrowser(document.getElementById("c"));
