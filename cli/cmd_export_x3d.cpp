@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <optional>
 
 namespace hanimface::cli {
@@ -22,7 +24,7 @@ WeightCurves each_shape_in_turn(const BlendshapeSet& set, double fps) {
   WeightCurves c;
   c.names = set.names;
   c.fps = fps;
-  const int per_shape = static_cast<int>(fps);
+  const int per_shape = std::max(2, static_cast<int>(std::lround(fps)));
   const int frames = per_shape * set.num_shapes() + 1;
   c.W = MatrixXfR::Zero(frames, set.num_shapes());
   for (int k = 0; k < frames; ++k) {

@@ -941,14 +941,22 @@ void Importer::build_exact() {
 void Importer::reorder_exact() {
   BlendshapeSet& set = result_.expressions;
   if (const auto names = meta_strings(humanoid_meta_, "expressions")) {
-    MatrixXfR deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(names->size()), set.deltas.cols());
-    for (size_t s = 0; s < names->size(); ++s)
-      if (const int old = set.find((*names)[s]); old >= 0) deltas.row(static_cast<Eigen::Index>(s)) = set.deltas.row(old);
-    for (const std::string& n : set.names)
-      if (std::find(names->begin(), names->end(), n) == names->end())
-        result_.warnings.push_back(fmt::format("expression '{}' is not in the recorded expression list: dropped", n));
-    set.names = *names;
-    set.deltas = std::move(deltas);
+    if (set.names != *names) {
+      // Rows are written once each (no zero fill first): the set may be hundreds of shapes wide.
+      std::map<std::string, int> row_of;
+      for (int r = 0; r < set.num_shapes(); ++r) row_of.emplace(set.names[static_cast<size_t>(r)], r);
+      MatrixXfR deltas(static_cast<Eigen::Index>(names->size()), set.deltas.cols());
+      for (size_t s = 0; s < names->size(); ++s) {
+        const auto it = row_of.find((*names)[s]);
+        if (it != row_of.end()) deltas.row(static_cast<Eigen::Index>(s)) = set.deltas.row(it->second);
+        else deltas.row(static_cast<Eigen::Index>(s)).setZero();
+      }
+      for (const std::string& n : set.names)
+        if (std::find(names->begin(), names->end(), n) == names->end())
+          result_.warnings.push_back(fmt::format("expression '{}' is not in the recorded expression list: dropped", n));
+      set.names = *names;
+      set.deltas = std::move(deltas);
+    }
   }
   if (result_.curves) {
     if (const auto names = meta_strings(humanoid_meta_, "curves")) {
@@ -1081,26 +1089,35 @@ void Importer::build_expressions() {
   set.neutral = result_.mesh;
   set.deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(groups.size()), 3 * static_cast<Eigen::Index>(nw));
   std::vector<Eigen::Vector3d> sum(static_cast<size_t>(nw));
-  std::vector<Eigen::Vector3d> per_old(unwelded_.size());
-  std::vector<char> listed(unwelded_.size());
+  std::vector<Eigen::Vector3d> per_old(unwelded_.size(), Eigen::Vector3d::Zero());
+  std::vector<char> listed(unwelded_.size(), 0), seen_new(static_cast<size_t>(nw), 0);
+  std::vector<int> touched_old, touched_new;
   for (size_t gi = 0; gi < groups.size(); ++gi) {
     const Group& g = groups[gi];
     set.names.push_back(name_count[g.name] > 1 && !g.interpolator.empty() ? g.name + "@" + g.interpolator : g.name);
     shape_interpolator_.push_back(g.interpolator);
-    std::fill(per_old.begin(), per_old.end(), Eigen::Vector3d::Zero());
-    std::fill(listed.begin(), listed.end(), 0);
+    // Only the vertices a displacer lists are visited (hundreds of sparse shapes stay cheap);
+    // per_old and listed are all zero between groups.
+    touched_old.clear();
+    touched_new.clear();
     for (const auto& [old, d] : g.moves) {
+      if (!listed[static_cast<size_t>(old)]) {
+        listed[static_cast<size_t>(old)] = 1;
+        touched_old.push_back(old);
+        const int v = weld_.old_to_new[old];
+        if (!seen_new[static_cast<size_t>(v)]) {
+          seen_new[static_cast<size_t>(v)] = 1;
+          touched_new.push_back(v);
+        }
+      }
       per_old[static_cast<size_t>(old)] += d;  // a vertex listed twice: the displacements add up
-      listed[static_cast<size_t>(old)] = 1;
     }
+    std::sort(touched_new.begin(), touched_new.end());
     // A welded vertex moves by the mean of its copies (unlisted copies do not move).
     int disagree = 0;
     double worst = 0.0;
-    for (int v = 0; v < nw; ++v) {
+    for (const int v : touched_new) {
       const int b = weld_.new_to_old_offsets[static_cast<size_t>(v)], e = weld_.new_to_old_offsets[static_cast<size_t>(v) + 1];
-      bool any = false;
-      for (int k = b; k < e; ++k) any |= listed[static_cast<size_t>(weld_.new_to_old[static_cast<size_t>(k)])] != 0;
-      if (!any) continue;
       Eigen::Vector3d mean = Eigen::Vector3d::Zero();
       if (result_.exact) {
         // Copies joined by recorded index carry the same written numbers: take one as it is, so
@@ -1123,6 +1140,11 @@ void Importer::build_expressions() {
       }
       for (int c = 0; c < 3; ++c) set.deltas(static_cast<Eigen::Index>(gi), 3 * v + c) = static_cast<float>(mean[c]);
     }
+    for (const int old : touched_old) {
+      per_old[static_cast<size_t>(old)].setZero();
+      listed[static_cast<size_t>(old)] = 0;
+    }
+    for (const int v : touched_new) seen_new[static_cast<size_t>(v)] = 0;
     if (disagree > 0)
       result_.warnings.push_back(fmt::format(
           "expression '{}': {} welded vertices whose copies have disagreeing displacements (up to {:.4g}, "
