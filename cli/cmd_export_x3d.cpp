@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <optional>
+#include <utility>
 
 namespace hanimface::cli {
 
@@ -37,6 +38,29 @@ WeightCurves each_shape_in_turn(const BlendshapeSet& set, double fps) {
   return c;
 }
 
+// An animation of absolute frames (.pc2, glTF) as one shape per frame (frame minus rest), each at
+// weight 1 at its own time and 0 at the others: the browser's linear interpolation of the weights
+// then blends neighbouring frames exactly as linear interpolation of the positions would.
+std::pair<BlendshapeSet, WeightCurves> frames_as_shapes(const Animation& anim, const Mesh& mesh) {
+  BlendshapeSet set;
+  set.neutral = mesh;
+  const int nf = anim.num_frames(), nv = anim.num_vertices();
+  set.deltas.resize(nf, 3 * nv);
+  WeightCurves c;
+  c.fps = anim.fps;
+  c.W = MatrixXfR::Zero(nf, nf);
+  for (int k = 0; k < nf; ++k) {
+    set.names.push_back(fmt::format("frame_{:04d}", k));
+    for (int v = 0; v < nv; ++v)
+      for (int j = 0; j < 3; ++j)
+        set.deltas(k, 3 * v + j) = anim.frames(k, 3 * v + j) - static_cast<float>(anim.rest(v, j));
+    c.times.push_back((anim.start_frame + k * anim.frame_step) / anim.fps);
+    c.W(k, k) = 1.0f;
+  }
+  c.names = set.names;
+  return {std::move(set), std::move(c)};
+}
+
 }  // namespace
 
 void add_export_x3d_command(CLI::App& app) {
@@ -53,7 +77,8 @@ void add_export_x3d_command(CLI::App& app) {
   cmd->add_option("--mesh", a->mesh, "mesh (.obj .ply .gltf .glb); default: the neutral of --anim");
   cmd->add_option("--labels", a->labels, "region labels JSON (catalog region names)");
   cmd->add_option("--points", a->points, "feature points JSON: HAnimSites <region>_pt");
-  cmd->add_option("--anim", a->anim, "expression set: a blendshape folder (neutral + shape OBJs)");
+  cmd->add_option("--anim", a->anim, "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
+                                     "(.pc2, .gltf/.glb): one displacer per frame, each frame's weight 1 at its time");
   cmd->add_option("--weights", a->weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
   cmd->add_option("--fps", a->fps, "frame rate of the default animation")->capture_default_str();
   cmd->add_option("--layout", a->layout, "segments | skin")->capture_default_str();
@@ -86,14 +111,18 @@ void add_export_x3d_command(CLI::App& app) {
     if (a->labels.empty()) throw Error("export-x3d: --labels is required (or --from a folder with labels.json)");
     X3dFace face;
     std::optional<BlendshapeSet> shapes;
-    if (!a->anim.empty()) {
-      if (!fs::is_directory(a->anim))
-        throw Error(fmt::format("--anim {}: expected a blendshape folder (neutral OBJ plus one OBJ per shape)", a->anim));
-      shapes = read_blendshape_folder(a->anim);
-    }
+    const bool frames = !a->anim.empty() && !fs::is_directory(a->anim);
+    if (!a->anim.empty() && !frames) shapes = read_blendshape_folder(a->anim);
     if (!a->mesh.empty()) face.mesh = read_mesh(a->mesh);
     else if (shapes) face.mesh = shapes->neutral;
-    else throw Error("export-x3d: --mesh is required (or --anim, whose neutral mesh is used)");
+    else throw Error("export-x3d: --mesh is required (or --anim with a blendshape folder, whose neutral mesh is used)");
+    if (frames) {
+      const Animation anim = read_animation(a->anim, a->weights, &face.mesh);
+      auto [set, curves] = frames_as_shapes(anim, face.mesh);
+      shapes = std::move(set);
+      face.curves = std::move(curves);
+      a->weights.clear();  // used by read_animation
+    }
     face.labels = read_labels_json(a->labels);
     check_labels(face.labels, face.mesh, a->labels);
     if (!a->points.empty()) {
@@ -107,7 +136,9 @@ void add_export_x3d_command(CLI::App& app) {
       if (shapes->neutral.num_vertices() != face.mesh.num_vertices())
         throw Error(fmt::format("--anim {}: {} vertices, but the mesh has {}", a->anim, shapes->neutral.num_vertices(),
                                 face.mesh.num_vertices()));
-      if (!a->weights.empty())
+      if (face.curves) {
+        // frames of an animation, already timed
+      } else if (!a->weights.empty())
         face.curves = match_weights_to_shapes(read_weights_csv(a->weights, a->fps), *shapes, a->weights);
       else if (shapes->num_shapes() > 0)
         face.curves = each_shape_in_turn(*shapes, a->fps);

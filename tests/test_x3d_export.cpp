@@ -5,6 +5,7 @@
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
+#include "hanimface/io/pc2.hpp"
 #include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
@@ -450,6 +451,27 @@ TEST(X3dExport, CliExportsAProceduralHeadWithAnExpressionFolder) {
   const X3dImport t = import_x3d(dir / "turn.x3d");
   ASSERT_TRUE(t.curves.has_value());
   EXPECT_EQ(t.curves->W.cols(), face.expressions->num_shapes());
+}
+
+TEST(X3dExport, CliExportsAPointCacheAsOneDisplacerPerFrame) {
+  const X3dFace face = procedural_face(40, 6);
+  TempDir dir;
+  write_obj(dir / "head.obj", face.mesh);
+  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names,
+                    face.labels.feature_vertices, 3, "expand");
+  const Animation anim = evaluate_blendshapes(*face.expressions, *face.curves);
+  write_pc2(dir / "anim.pc2", anim);
+  const auto r = test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --anim '{}' --layout skin -o '{}'",
+                                           (dir / "head.obj").string(), (dir / "labels.json").string(),
+                                           (dir / "anim.pc2").string(), (dir / "pc2.x3d").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const X3dImport x = import_x3d(dir / "pc2.x3d");
+  ASSERT_TRUE(x.curves.has_value());
+  ASSERT_EQ(x.curves->W.rows(), anim.num_frames());
+  // Frame k of the imported animation is frame k of the cache (to float precision of rest + delta).
+  const Animation back = evaluate_blendshapes(x.expressions, *x.curves);
+  ASSERT_EQ(back.num_frames(), anim.num_frames());
+  EXPECT_LT((back.frames - anim.frames).cwiseAbs().maxCoeff(), 1e-5f);
 }
 
 // ---- malformed input ------------------------------------------------------------------------------
