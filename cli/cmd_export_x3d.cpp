@@ -1,6 +1,7 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/expression/model_io.hpp"
 #include "hanimface/hanim/x3d_export.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
@@ -67,7 +68,7 @@ void add_export_x3d_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("export-x3d", "Export a face as an H-Anim X3D 4.0 humanoid: regions as segments or one "
                                                "skin, feature points as sites, expressions as displacers, animation");
   struct Args {
-    std::string from, mesh, labels, points, anim, weights, layout = "segments", out, name = "face";
+    std::string from, mesh, labels, points, anim, weights, layout = "segments", out, name = "face", model, tracks;
     double fps = 30.0;
     bool no_segment_coord = false;
   };
@@ -79,6 +80,8 @@ void add_export_x3d_command(CLI::App& app) {
   cmd->add_option("--points", a->points, "feature points JSON: HAnimSites <region>_pt");
   cmd->add_option("--anim", a->anim, "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
                                      "(.pc2, .gltf/.glb): one displacer per frame, each frame's weight 1 at its time");
+  cmd->add_option("--model", a->model, "an encoded model (.hfm): its decoder as one displacer per feature point and axis");
+  cmd->add_option("--tracks", a->tracks, "tracks CSV driving --model's displacers (hanimface tracks)");
   cmd->add_option("--weights", a->weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
   cmd->add_option("--fps", a->fps, "frame rate of the default animation")->capture_default_str();
   cmd->add_option("--layout", a->layout, "segments | skin")->capture_default_str();
@@ -111,17 +114,34 @@ void add_export_x3d_command(CLI::App& app) {
     if (a->labels.empty()) throw Error("export-x3d: --labels is required (or --from a folder with labels.json)");
     X3dFace face;
     std::optional<BlendshapeSet> shapes;
+    std::optional<FaceModel> model;
+    if (!a->model.empty()) {
+      if (!a->anim.empty()) throw Error("export-x3d: give --anim or --model, not both");
+      if (a->tracks.empty()) throw Error("export-x3d: --model needs --tracks (the feature tracks that drive it)");
+      model = read_model(a->model);
+      if (a->mesh.empty()) face.mesh = model->mesh;
+    } else if (!a->tracks.empty()) {
+      throw Error("export-x3d: --tracks needs --model");
+    }
     const bool frames = !a->anim.empty() && !fs::is_directory(a->anim);
     if (!a->anim.empty() && !frames) shapes = read_blendshape_folder(a->anim);
     if (!a->mesh.empty()) face.mesh = read_mesh(a->mesh);
     else if (shapes) face.mesh = shapes->neutral;
-    else throw Error("export-x3d: --mesh is required (or --anim with a blendshape folder, whose neutral mesh is used)");
+    else if (model) {
+      // the model's own rest mesh
+    } else throw Error("export-x3d: --mesh is required (or --anim with a blendshape folder, whose neutral mesh is used)");
     if (frames) {
       const Animation anim = read_animation(a->anim, a->weights, &face.mesh);
       auto [set, curves] = frames_as_shapes(anim, face.mesh);
       shapes = std::move(set);
       face.curves = std::move(curves);
       a->weights.clear();  // used by read_animation
+    }
+    if (model) {
+      if (face.mesh.num_vertices() != model->num_vertices())
+        throw Error(fmt::format("--model {}: {} vertices, but the mesh has {}", a->model, model->num_vertices(), face.mesh.num_vertices()));
+      shapes = decoder_columns(*model);
+      face.curves = tracks_as_weights(*model, read_tracks_csv(a->tracks, model->region_names), a->fps);
     }
     face.labels = read_labels_json(a->labels);
     check_labels(face.labels, face.mesh, a->labels);

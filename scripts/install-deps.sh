@@ -8,7 +8,7 @@ packages=(
   libeigen3-dev libspectra-dev libtinyobjloader-dev libtinygltf-dev libpugixml-dev
   libcli11-dev libfmt-dev libspdlog-dev libtbb-dev nlohmann-json3-dev libstb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libxml2-utils
+  libxml2-utils jq
   # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
   # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
   chromium nodejs npm

@@ -6,6 +6,11 @@
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/expression/mvc.hpp"
 #include "hanimface/expression/rigid.hpp"
+#include "hanimface/hanim/x3d_export.hpp"
+#include "hanimface/hanim/x3d_import.hpp"
+#include "hanimface/landmarks/placement.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/procedural/head.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 
@@ -341,4 +346,43 @@ TEST(Tracks, CsvRoundTripAndMalformedInput) {
   EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "'nose'", "expects 'mouth'");
   write_text(dir / "e.csv", "frame,mouth_x,mouth_y,mouth_z\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "e.csv"), ParseError, "no frames");
+}
+
+TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {
+  // The procedural head at LOE 3 with its hybrid-free expansion regions: encode its shapes, export
+  // the decoder as displacers driven by the tracks, import the file, and blend what came back.
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
+  PartitionOptions po;
+  po.progress = false;
+  const Partition part = partition_mesh(mesh, points.vertices, nullptr, po);
+  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
+  const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
+  const MatrixXfR some = anim.frames.topRows(12);
+  Tracks tracks = tracks_from_frames(model, some);
+  const MatrixXfR decoded = decode(model, tracks);
+
+  X3dFace face;
+  face.mesh = mesh;
+  face.labels.loe = 1;
+  face.labels.labels = part.labels;
+  face.labels.region_names = points.names;
+  face.expressions = decoder_columns(model);
+  face.curves = tracks_as_weights(model, tracks, 30.0);
+  ASSERT_EQ(face.expressions->num_shapes(), 3 * model.num_features());
+  TempDir dir;
+  X3dExportOptions xo;
+  xo.layout = X3dLayout::Skin;
+  export_x3d(dir / "codec.x3d", face, xo);
+  const X3dImport back = import_x3d(dir / "codec.x3d");
+  ASSERT_TRUE(back.curves.has_value());
+  const Animation played = evaluate_blendshapes(back.expressions, *back.curves);
+  ASSERT_EQ(played.num_frames(), some.rows());
+  // the browser's sum of weighted displacers is our decode, to the written float precision
+  EXPECT_LT((played.frames - decoded).cwiseAbs().maxCoeff(), 1e-4 * bounding_box(mesh.V).diagonal());
+  // head motion cannot be a displacer: refused with a clear message
+  tracks.poses.assign(static_cast<size_t>(tracks.num_frames()), RigidPose{});
+  tracks.poses[3].translation = {1, 0, 0};
+  EXPECT_THROW_MSG(tracks_as_weights(model, tracks, 30.0), Error, "head motion (frame 3)");
 }

@@ -640,4 +640,38 @@ Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& mo
   return D;
 }
 
+BlendshapeSet decoder_columns(const FaceModel& model) {
+  BlendshapeSet set;
+  set.neutral = model.mesh;
+  const auto D = decoder_operator(model);
+  const int K = model.num_features();
+  set.deltas = MatrixXfR::Zero(3 * K, 3 * model.num_vertices());
+  for (int r = 0; r < D.outerSize(); ++r)
+    for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it) set.deltas(it.col(), r) = it.value();
+  for (int k = 0; k < K; ++k)
+    for (const char* axis : {"_x", "_y", "_z"}) set.names.push_back(model.region_names[static_cast<size_t>(k)] + axis);
+  return set;
+}
+
+WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, double fps) {
+  // Kabsch on still vertices gives the identity only to rounding: allow a micro-radian and a
+  // millionth of the diagonal.
+  const double diag = bounding_box(model.mesh.V).diagonal();
+  for (size_t k = 0; k < tracks.poses.size(); ++k) {
+    const RigidPose& p = tracks.poses[k];
+    if (p.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || p.translation.norm() > 1e-6 * diag)
+      throw Error(fmt::format("the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
+                              "without it", k));
+  }
+  WeightCurves c;
+  c.fps = fps;
+  c.W = feature_displacements(model, tracks);
+  for (int k = 0; k < model.num_features(); ++k)
+    for (const char* axis : {"_x", "_y", "_z"}) c.names.push_back(model.region_names[static_cast<size_t>(k)] + axis);
+  const double t0 = tracks.frames.empty() ? 0.0 : tracks.frames.front();
+  for (int k = 0; k < tracks.num_frames(); ++k)
+    c.times.push_back(((k < static_cast<int>(tracks.frames.size()) ? tracks.frames[static_cast<size_t>(k)] : k) - t0) / fps);
+  return c;
+}
+
 }  // namespace hanimface

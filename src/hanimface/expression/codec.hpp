@@ -8,6 +8,7 @@
 /// D is stored and evaluated as one dense block per region (its vertices by its drivers).
 
 #include "hanimface/expression/rigid.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/mesh.hpp"
 
 #include <Eigen/Core>
@@ -133,5 +134,14 @@ MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptio
 
 /// D as one sparse matrix (3#V by 3#K) of the same numbers the blocks hold.
 Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& model);
+
+/// The operator's columns as shapes over the rest mesh, one per feature point and axis, named
+/// `<region>_x`, `<region>_y`, `<region>_z`: weighting each by that coordinate's displacement and
+/// summing is the decode (what the X3D exporter writes as HAnimDisplacers).
+BlendshapeSet decoder_columns(const FaceModel& model);
+
+/// The tracks' feature displacements as weight curves for decoder_columns (time = frame / fps).
+/// The head pose is not part of it: Error when the tracks carry a pose other than the identity.
+WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, double fps);
 
 }  // namespace hanimface
