@@ -11,8 +11,13 @@ packages=(
   libxml2-utils jq
   # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
   # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
-  chromium nodejs npm
+  chromium
 )
+# Node.js and npm: Debian's packages unless a node with npm is already installed (a NodeSource
+# nodejs, as on the CI machines, bundles npm and conflicts with Debian's npm package).
+if ! { command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; }; then
+  packages+=(nodejs npm)
+fi
 
 missing=()
 for p in "${packages[@]}"; do
