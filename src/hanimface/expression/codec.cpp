@@ -437,38 +437,46 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
 
 namespace {
 
+/// One frame of an isotropic block: y_c = A x_c for the three coordinates in one pass over A's
+/// columns (A is a few KB and stays in L1 across frames).
+void isotropic_product(const RegionBlock& blk, const float* x, float* y0, float* y1, float* y2) {
+  const int n = static_cast<int>(blk.vertices.size());
+  const int d = static_cast<int>(blk.drivers.size());
+  for (int j = 0; j < d; ++j) {
+    const float* a = blk.A.col(j).data();
+    const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
+    const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
+    if (j == 0) {
+      for (int i = 0; i < n; ++i) {
+        y0[i] = a[i] * x0;
+        y1[i] = a[i] * x1;
+        y2[i] = a[i] * x2;
+      }
+    } else {
+      for (int i = 0; i < n; ++i) {
+        y0[i] += a[i] * x0;
+        y1[i] += a[i] * x1;
+        y2[i] += a[i] * x2;
+      }
+    }
+  }
+}
+
 /// Frames [f0, f0+m) of one region: gather the drivers' displacements, one dense product, scatter.
 void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index m, MatrixXfR& out,
                   Eigen::MatrixXf& X, Eigen::MatrixXf& Y) {
   const int n = static_cast<int>(blk.vertices.size());
   const int d = static_cast<int>(blk.drivers.size());
   if (blk.isotropic) {
-    // Per frame: y_c = A x_c for the three coordinates in one pass over A's columns (A is a few KB,
-    // it stays in L1 across the batch), then each vertex's three values go to its place.
+    // A model mixing block kinds (decode_isotropic takes all-isotropic ones): per frame, then
+    // each vertex's three values go to its place.
     Y.resize(n, 3);
     float* y0 = Y.col(0).data();
     float* y1 = Y.col(1).data();
     float* y2 = Y.col(2).data();
     for (Eigen::Index k = 0; k < m; ++k) {
       const float* x = dr.row(f0 + k).data();
-      for (int j = 0; j < d; ++j) {
-        const float* a = blk.A.col(j).data();
-        const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
-        const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
-        if (j == 0) {
-          for (int i = 0; i < n; ++i) {
-            y0[i] = a[i] * x0;
-            y1[i] = a[i] * x1;
-            y2[i] = a[i] * x2;
-          }
-        } else {
-          for (int i = 0; i < n; ++i) {
-            y0[i] += a[i] * x0;
-            y1[i] += a[i] * x1;
-            y2[i] += a[i] * x2;
-          }
-        }
-      }
+      isotropic_product(blk, x, y0, y1, y2);
       float* row = out.row(f0 + k).data();
       for (int i = 0; i < n; ++i) {
         float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
@@ -513,29 +521,10 @@ void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index 
     const float* x = dr.row(k).data();
     for (size_t b = 0; b < model.blocks.size(); ++b) {
       const RegionBlock& blk = model.blocks[b];
-      const int n = static_cast<int>(blk.vertices.size());
-      const int d = static_cast<int>(blk.drivers.size());
       float* y0 = bx + model.block_offsets[b];
       float* y1 = by + model.block_offsets[b];
       float* y2 = bz + model.block_offsets[b];
-      for (int j = 0; j < d; ++j) {
-        const float* a = blk.A.col(j).data();
-        const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
-        const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
-        if (j == 0) {
-          for (int i = 0; i < n; ++i) {
-            y0[i] = a[i] * x0;
-            y1[i] = a[i] * x1;
-            y2[i] = a[i] * x2;
-          }
-        } else {
-          for (int i = 0; i < n; ++i) {
-            y0[i] += a[i] * x0;
-            y1[i] += a[i] * x1;
-            y2[i] += a[i] * x2;
-          }
-        }
-      }
+      isotropic_product(blk, x, y0, y1, y2);
     }
     float* row = out.row(k).data();
     const int* slot = model.slot.data();
