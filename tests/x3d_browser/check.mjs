@@ -5,7 +5,8 @@
 //
 // The animation is stopped (TimeSensor enabled = false) and every ScalarInterpolator is sent the
 // same set_fraction, so the pictures do not depend on how fast the machine is; before that the
-// script checks that the running clock changes a displacer weight (the ROUTE chain works).
+// script checks that the running clock changes a displacer weight within 20 s (the ROUTE chain
+// works).
 // Writes DIR/frame_a.png, DIR/frame_b.png and DIR/diff.png, and prints one line
 // "REPORT {json}" with the console errors, the face pixels and the changed pixels inside and
 // outside the box (where the face may move) and between two drawings of the same time.
@@ -106,8 +107,14 @@ x3d-canvas{display:block;width:${W}px;height:${H}px}</style></head>
       if (!displacers.length) return null;
       const nodes = displacers.map((d) => browser.currentScene.getNamedNode(d));
       const w0 = nodes.map((n) => n.weight);
-      await new Promise((r) => setTimeout(r, 400));
-      return nodes.some((n, i) => n.weight !== w0[i]);
+      // Poll frame by frame: on a loaded machine the first clock ticks can come seconds late,
+      // and a fixed wait made this check fail in CI while the ROUTE chain was fine.
+      const deadline = performance.now() + 20000;
+      while (performance.now() < deadline) {
+        await new Promise((r) => requestAnimationFrame(r));
+        if (nodes.some((n, i) => n.weight !== w0[i])) return true;
+      }
+      return false;
     }, { sceneUrl, displacers });
     const show = async (f) => {
       await page.evaluate(async ({ f, clocks, interpolators }) => {
