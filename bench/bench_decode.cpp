@@ -17,6 +17,8 @@
 #include <memory>
 #include <random>
 
+#include <sched.h>
+
 namespace fs = std::filesystem;
 using namespace hanimface;
 
@@ -67,6 +69,15 @@ const Setup* setup() {
     for (int v = 0; v < nv; ++v)
       for (int c = 0; c < 3; ++c) frames(k, 3 * v + c) += static_cast<float>(out->mesh.V(v, c));
   out->dr = feature_displacements(out->model, tracks_from_frames(out->model, frames));
+  size_t weights = 0, decoded = 0;
+  for (const RegionBlock& b : out->model.blocks) {
+    weights += b.vertices.size() * b.drivers.size();
+    decoded += b.vertices.size();
+  }
+  fmt::print("model: {} vertices ({} decoded) in {} regions, {} weights ({:.1f} drivers per vertex), {} entries of {} "
+             "vertices in the decoder's chunks\n",
+             nv, decoded, out->model.blocks.size(), weights, static_cast<double>(weights) / static_cast<double>(std::max<size_t>(decoded, 1)),
+             out->model.entry_driver.size(), kDecodeLanes);
   s = std::move(out);
   return s.get();
 }
@@ -88,6 +99,7 @@ void BM_CopyFrame(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * n * sizeof(float)));
+  state.counters["frames"] = 1;
 }
 
 /// What a user runs per frame: neutral + sum_s w_s delta_s over all 53 shapes.
@@ -102,6 +114,7 @@ void BM_DenseBlendshapesFrame(benchmark::State& state) {
     k = (k + 1) % kFrames;
   }
   state.SetItemsProcessed(state.iterations());
+  state.counters["frames"] = 1;
 }
 
 /// The same, batched over 64 frames as one matrix product (per-frame time reported).
@@ -113,6 +126,7 @@ void BM_DenseBlendshapesBatched(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data());
   }
   state.SetItemsProcessed(state.iterations() * 64);
+  state.counters["frames"] = 64;
 }
 
 void decode_bench(benchmark::State& state, int frames, int batch, bool parallel) {
@@ -127,11 +141,19 @@ void decode_bench(benchmark::State& state, int frames, int batch, bool parallel)
     benchmark::DoNotOptimize(out.data());
   }
   state.SetItemsProcessed(state.iterations() * frames);
+  state.counters["frames"] = frames;  // per iteration, for the ratio table
 }
 
 void BM_DecodeFrame(benchmark::State& state) { decode_bench(state, 1, 1, false); }
 void BM_DecodeBatched(benchmark::State& state) { decode_bench(state, 64, static_cast<int>(state.range(0)), false); }
-void BM_DecodeBatchedThreads(benchmark::State& state) { decode_bench(state, 256, 8, true); }
+void BM_DecodeBatchedThreads(benchmark::State& state) {
+  cpu_set_t cpus;
+  if (sched_getaffinity(0, sizeof cpus, &cpus) == 0 && CPU_COUNT(&cpus) < 2) {
+    state.SkipWithError("one CPU allowed (taskset?): a threaded figure would mean nothing");
+    return;
+  }
+  decode_bench(state, 256, 8, true);
+}
 
 BENCHMARK(BM_CopyFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DenseBlendshapesFrame)->Unit(benchmark::kMicrosecond);
@@ -146,12 +168,13 @@ class RatioReporter : public benchmark::ConsoleReporter {
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const Run& r : runs) {
       if (r.error_occurred) continue;
+      // With --benchmark_repetitions the median stands for the benchmark; other aggregates are skipped.
+      const bool aggregate = r.run_type == Run::RT_Aggregate;
+      if (aggregate && r.aggregate_name != "median") continue;
       const double per_iter = r.GetAdjustedRealTime();  // in the run's time unit (microseconds)
-      const auto it = r.counters.find("items_per_second");
-      double frames_per_iter = 1.0;
-      if (it != r.counters.end() && r.real_accumulated_time > 0)
-        frames_per_iter = it->second.value * r.real_accumulated_time / static_cast<double>(r.iterations);
-      per_frame_us[r.benchmark_name()] = per_iter / std::max(frames_per_iter, 1e-12);
+      const auto it = r.counters.find("frames");
+      const double frames_per_iter = it == r.counters.end() ? 1.0 : it->second.value;
+      per_frame_us[r.run_name.str()] = per_iter / std::max(frames_per_iter, 1e-12);
     }
     ConsoleReporter::ReportRuns(runs);
   }

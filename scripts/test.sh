@@ -29,8 +29,9 @@ bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release
 
 if [ "$sanitize" = 1 ]; then
   echo "== ASan + UBSan build"
+  # Generic x86-64 here (NATIVE=OFF): the decoder's portable kernel is tested too, not only AVX2.
   bash "$here/scripts/build.sh" "$here/build-sanitize" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHANIMFACE_SANITIZE=ON \
-    -DHANIMFACE_BUILD_BENCH=OFF
+    -DHANIMFACE_BUILD_BENCH=OFF -DHANIMFACE_NATIVE=OFF
   (cd "$here/build-sanitize" && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --output-on-failure -j "$(nproc)")
 fi

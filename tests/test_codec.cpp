@@ -242,6 +242,28 @@ TEST(Codec, OperatorAndRegionBlocksAgree) {
     for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(D.coeff(3 * fx.features[static_cast<size_t>(k)] + c, 3 * k + c), 1.0f);
 }
 
+TEST(Codec, ChunkedDecodeKeepsStaticVerticesStillAndHandlesThePartialChunk) {
+  Fixture fx = make_fixture();
+  const int nv = fx.mesh.num_vertices();
+  ASSERT_NE(nv % kDecodeLanes, 0) << "the fixture should end in a partial chunk";
+  // the last row of the patch is static (in no region); a chunk mixes static and moving vertices
+  for (int v = nv - 21 + 3; v < nv; ++v) fx.labels[v] = -1;
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  ASSERT_EQ(model.chunk_vertex.size(), static_cast<size_t>((nv + kDecodeLanes - 1) / kDecodeLanes));
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> U(-0.05f, 0.05f);
+  MatrixXfR dr(5, 3 * model.num_features());
+  for (int i = 0; i < dr.size(); ++i) dr.data()[i] = U(rng);
+  MatrixXfR out = MatrixXfR::Constant(5, 3 * nv, 7.0f);  // stale values must be overwritten
+  DecodeOptions one;
+  one.parallel = false;
+  decode_displacements(model, dr, out, one);
+  const MatrixXfR sparse = (decoder_operator(model) * dr.transpose()).transpose();
+  EXPECT_LT(max_abs(out, sparse), 1e-6);
+  for (int v = nv - 21 + 3; v < nv; ++v) EXPECT_EQ(out.block(0, 3 * v, 5, 3).cwiseAbs().maxCoeff(), 0.0f) << v;
+  EXPECT_GT(out.leftCols(3 * (nv - 21)).cwiseAbs().maxCoeff(), 0.0f);
+}
+
 TEST(Codec, TrainingFramesAreReproducedAndTheImprovedVariantIsCloser) {
   const Fixture fx = make_fixture();
   double err[2];

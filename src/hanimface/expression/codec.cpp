@@ -11,6 +11,10 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <type_traits>
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#endif
 #include <mutex>
 #include <set>
 #include <unordered_map>
@@ -385,16 +389,50 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
 }
 
 void index_blocks(FaceModel& model) {
-  int total = 0;
-  for (const RegionBlock& blk : model.blocks) total += static_cast<int>(blk.vertices.size());
-  model.slot.assign(static_cast<size_t>(model.num_vertices()), total);
-  model.block_offsets.clear();
-  int pos = 0;
-  for (const RegionBlock& blk : model.blocks) {
-    model.block_offsets.push_back(pos);
-    for (int v : blk.vertices) model.slot[static_cast<size_t>(v)] = pos++;
+  constexpr int L = kDecodeLanes;
+  model.chunk_begin.clear();
+  model.chunk_vertex.clear();
+  model.entry_driver.clear();
+  model.entry_weights.clear();
+  if (!std::all_of(model.blocks.begin(), model.blocks.end(), [](const RegionBlock& b) { return b.isotropic; })) return;
+  const int nv = model.num_vertices();
+  // Each vertex's block and row in it (-1: static).
+  std::vector<int> block_of(static_cast<size_t>(nv), -1), row_of(static_cast<size_t>(nv), -1);
+  for (size_t b = 0; b < model.blocks.size(); ++b)
+    for (size_t i = 0; i < model.blocks[b].vertices.size(); ++i) {
+      const auto v = static_cast<size_t>(model.blocks[b].vertices[i]);
+      block_of[v] = static_cast<int>(b);
+      row_of[v] = static_cast<int>(i);
+    }
+  std::vector<int> drivers;
+  for (int v0 = 0; v0 < nv; v0 += L) {
+    model.chunk_begin.push_back(static_cast<int>(model.entry_driver.size()));
+    drivers.clear();
+    for (int v = v0; v < std::min(nv, v0 + L); ++v)
+      if (block_of[static_cast<size_t>(v)] >= 0) {
+        const auto& d = model.blocks[static_cast<size_t>(block_of[static_cast<size_t>(v)])].drivers;
+        drivers.insert(drivers.end(), d.begin(), d.end());
+      }
+    std::sort(drivers.begin(), drivers.end());
+    drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
+    const size_t first = model.entry_weights.size();
+    model.entry_driver.insert(model.entry_driver.end(), drivers.begin(), drivers.end());
+    model.entry_weights.resize(first + drivers.size() * L, 0.0f);
+    for (int v = v0; v < std::min(nv, v0 + L); ++v) {
+      const int b = block_of[static_cast<size_t>(v)];
+      if (b < 0) continue;
+      const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
+      for (size_t j = 0; j < blk.drivers.size(); ++j) {
+        const size_t e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
+        model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] = blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
+      }
+    }
   }
-  model.block_offsets.push_back(pos);
+  model.chunk_begin.push_back(static_cast<int>(model.entry_driver.size()));
+  // Vertex order, and the drivers as their first column in a displacement row.
+  for (int& d : model.entry_driver) d *= 3;
+  model.chunk_vertex.resize(model.chunk_begin.size() - 1);
+  for (size_t c = 0; c < model.chunk_vertex.size(); ++c) model.chunk_vertex[c] = static_cast<int>(c) * L;
 }
 
 Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame, double frame_step) {
@@ -505,36 +543,98 @@ void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, 
   }
 }
 
-/// Isotropic models, frames [f0, f1): every block writes its x, y and z planes contiguously into a
-/// region-ordered buffer, and one pass in vertex order interleaves them into the frame. Sequential
-/// writes instead of one scattered store per coordinate (measured: the scatter was half the time).
-void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index f1, MatrixXfR& out) {
-  const int total = model.block_offsets.back();
-  // x, y and z planes, each with one trailing zero: the slot of the static vertices.
-  thread_local std::vector<float> buf;
-  buf.assign(3 * (static_cast<size_t>(total) + 1), 0.0f);
-  float* bx = buf.data();
-  float* by = bx + total + 1;
-  float* bz = by + total + 1;
+#if defined(__AVX2__) && defined(__FMA__)
+/// x, y, z of 8 consecutive vertices to 24 interleaved floats: an in-lane 3 by 4 transpose on both
+/// 128-bit halves at once (unpacks and shufps), then the halves put in place.
+inline void store_xyz8(float* p, __m256 x, __m256 y, __m256 z) {
+  const __m256 xy_lo = _mm256_unpacklo_ps(x, y);  // x0 y0 x1 y1 | x4 y4 x5 y5
+  const __m256 xy_hi = _mm256_unpackhi_ps(x, y);  // x2 y2 x3 y3 | x6 ...
+  const __m256 zx_lo = _mm256_unpacklo_ps(z, x);  // z0 x0 z1 x1
+  const __m256 zx_hi = _mm256_unpackhi_ps(z, x);  // z2 x2 z3 x3
+  const __m256 yz_lo = _mm256_unpacklo_ps(y, z);  // y0 z0 y1 z1
+  const __m256 yz_hi = _mm256_unpackhi_ps(y, z);  // y2 z2 y3 z3
+  const __m256 a = _mm256_shuffle_ps(xy_lo, zx_lo, _MM_SHUFFLE(3, 0, 1, 0));  // x0 y0 z0 x1 | x4 y4 z4 x5
+  const __m256 b = _mm256_shuffle_ps(yz_lo, xy_hi, _MM_SHUFFLE(1, 0, 3, 2));  // y1 z1 x2 y2 | y5 z5 x6 y6
+  const __m256 c = _mm256_shuffle_ps(zx_hi, yz_hi, _MM_SHUFFLE(3, 2, 3, 0));  // z2 x3 y3 z3 | z6 x7 y7 z7
+  _mm256_storeu_ps(p, _mm256_permute2f128_ps(a, b, 0x20));
+  _mm256_storeu_ps(p + 8, _mm256_permute2f128_ps(c, a, 0x30));
+  _mm256_storeu_ps(p + 16, _mm256_permute2f128_ps(b, c, 0x31));
+}
+#endif
+
+/// One frame of an isotropic model (x: its displacement row, y: the output row), chunk after chunk
+/// of consecutive vertices, the chunk's sums in registers and written already interleaved.
+/// Measured on ICT-FaceKit (bench_decode): passing several frames over the weights at once was
+/// slower, not faster (the decode is bound by the FMA chains, not by reading the weights).
+void decode_chunks(const FaceModel& model, const float* x, float* y) {
+  constexpr int L = kDecodeLanes;
   const int nv = model.num_vertices();
-  for (Eigen::Index k = f0; k < f1; ++k) {
-    const float* x = dr.row(k).data();
-    for (size_t b = 0; b < model.blocks.size(); ++b) {
-      const RegionBlock& blk = model.blocks[b];
-      float* y0 = bx + model.block_offsets[b];
-      float* y1 = by + model.block_offsets[b];
-      float* y2 = bz + model.block_offsets[b];
-      isotropic_product(blk, x, y0, y1, y2);
+  const int chunks = static_cast<int>(model.chunk_vertex.size());
+  const float* weights = model.entry_weights.data();
+  const int* column = model.entry_driver.data();
+  const int* begin = model.chunk_begin.data();
+  for (int c = 0; c < chunks; ++c) {
+    const int v0 = model.chunk_vertex[static_cast<size_t>(c)];
+    const int e1 = begin[c + 1];
+    int e = begin[c];
+#if defined(__AVX2__) && defined(__FMA__)
+    static_assert(L == 8, "one AVX register per coordinate");
+    // Two sets of sums, for even and odd entries: three chains alone wait on the FMA latency.
+    // Named variables, not an array indexed in a helper: that sent the sums through the stack
+    // (4.5 cycles per entry, measured).
+    __m256 x0 = _mm256_setzero_ps(), y0 = x0, z0 = x0, x1 = x0, y1 = x0, z1 = x0;
+    auto weight = [&](int i) {
+      __m256 a = _mm256_loadu_ps(weights + static_cast<ptrdiff_t>(i) * L);
+      asm("" : "+x"(a));  // one load in a register, not one folded into each of the three FMAs
+      return a;
+    };
+    for (; e + 2 <= e1; e += 2) {
+      const __m256 a = weight(e), b = weight(e + 1);
+      const float* p = x + column[e];
+      const float* q = x + column[e + 1];
+      x0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p), x0);
+      y0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 1), y0);
+      z0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 2), z0);
+      x1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q), x1);
+      y1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q + 1), y1);
+      z1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q + 2), z1);
     }
-    float* row = out.row(k).data();
-    const int* slot = model.slot.data();
-    for (int v = 0; v < nv; ++v) {
-      const int s = slot[v];
-      row[3 * v] = bx[s];
-      row[3 * v + 1] = by[s];
-      row[3 * v + 2] = bz[s];
+    if (e < e1) {
+      const __m256 a = weight(e);
+      const float* p = x + column[e];
+      x0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p), x0);
+      y0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 1), y0);
+      z0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 2), z0);
     }
+    x0 = _mm256_add_ps(x0, x1);
+    y0 = _mm256_add_ps(y0, y1);
+    z0 = _mm256_add_ps(z0, z1);
+    float* out = y + 3 * v0;
+    if (v0 + L <= nv) {
+      store_xyz8(out, x0, y0, z0);
+    } else {
+      alignas(32) float t[3][L];
+      _mm256_store_ps(t[0], x0);
+      _mm256_store_ps(t[1], y0);
+      _mm256_store_ps(t[2], z0);
+      for (int i = 0; i < nv - v0; ++i)
+        for (int k = 0; k < 3; ++k) out[3 * i + k] = t[k][i];
+    }
+#else
+    using Lanes = Eigen::Array<float, L, 1>;
+    Lanes acc[3] = {Lanes::Zero(), Lanes::Zero(), Lanes::Zero()};
+    for (; e < e1; ++e) {
+      const Lanes a = Eigen::Map<const Lanes>(weights + static_cast<ptrdiff_t>(e) * L);
+      for (int k = 0; k < 3; ++k) acc[k] += a * x[column[e] + k];
+    }
+    for (int i = 0; i < std::min(L, nv - v0); ++i)
+      for (int k = 0; k < 3; ++k) y[3 * (v0 + i) + k] = acc[k][i];
+#endif
   }
+}
+
+void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index f1, MatrixXfR& out) {
+  for (Eigen::Index k = f0; k < f1; ++k) decode_chunks(model, dr.row(k).data(), out.row(k).data());
 }
 
 }  // namespace
@@ -546,15 +646,10 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
     throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
   const Eigen::Index F = dr.rows();
   if (out.rows() != F || out.cols() != 3 * nv) out.resize(F, 3 * nv);
-  // Vertices in no region (static) stay at zero; the blocks overwrite all others.
-  std::vector<char> covered(static_cast<size_t>(nv), 0);
-  for (const RegionBlock& blk : model.blocks)
-    for (int v : blk.vertices) covered[static_cast<size_t>(v)] = 1;
-  if (std::find(covered.begin(), covered.end(), 0) != covered.end()) out.setZero();
   const Eigen::Index batch = std::max(1, options.batch);
   const int R = static_cast<int>(model.blocks.size());
-  const bool all_isotropic = std::all_of(model.blocks.begin(), model.blocks.end(), [](const RegionBlock& b) { return b.isotropic; });
-  if (all_isotropic && static_cast<int>(model.slot.size()) == nv && !model.block_offsets.empty()) {
+  // The chunk layout writes every value (static vertices get zero weights).
+  if (static_cast<int>(model.chunk_vertex.size()) == (nv + kDecodeLanes - 1) / kDecodeLanes) {
     if (options.parallel && F > 1)
       tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, F, std::max<Eigen::Index>(1, batch)),
                         [&](const tbb::blocked_range<Eigen::Index>& r) { decode_isotropic(model, dr, r.begin(), r.end(), out); });
@@ -562,6 +657,11 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
       decode_isotropic(model, dr, 0, F, out);
     return;
   }
+  // Vertices in no region (static) stay at zero; the blocks overwrite all others.
+  std::vector<char> covered(static_cast<size_t>(nv), 0);
+  for (const RegionBlock& blk : model.blocks)
+    for (int v : blk.vertices) covered[static_cast<size_t>(v)] = 1;
+  if (std::find(covered.begin(), covered.end(), 0) != covered.end()) out.setZero();
   // Frames outside, regions inside: a batch of output rows stays in cache while every region
   // writes into it, and threads own disjoint frames.
   auto frames = [&](Eigen::Index f0, Eigen::Index f1) {

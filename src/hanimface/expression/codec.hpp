@@ -65,6 +65,9 @@ struct CodecOptions {
 /// One region's rows of the decoder: A (3 #vertices by 3 #drivers, or #vertices by #drivers when
 /// isotropic), row 3i+c = coordinate c of
 /// vertices[i], column 3j+c' = coordinate c' of feature point drivers[j] (drivers[0] = own).
+/// Consecutive vertices decoded together in registers (8 floats: one AVX register).
+inline constexpr int kDecodeLanes = 8;
+
 struct RegionBlock {
   int region = -1;
   std::vector<int> vertices;
@@ -86,10 +89,16 @@ struct FaceModel {
   std::vector<int> feature_vertices;       ///< #K
   std::vector<RegionBlock> blocks;         ///< one per region with vertices
   std::vector<int> rigid_vertices;         ///< the vertices the head pose is fitted on
-  /// Derived (index_blocks): each vertex's position in the blocks' concatenated vertex order (the
-  /// total count for a static vertex), and each block's first position plus the total.
-  std::vector<int> slot;
-  std::vector<int> block_offsets;
+  /// Derived (index_blocks), when every block is isotropic: the operator in chunks of kDecodeLanes
+  /// consecutive vertices, starting at vertex chunk_vertex[c]. Chunk c has entries chunk_begin[c] ..
+  /// chunk_begin[c+1], one per driver any of its vertices uses: the driver's first column in a
+  /// displacement row (entry_driver, 3 k) and kDecodeLanes weights (entry_weights, zero where a
+  /// vertex does not use that driver or is static). Decoding writes each chunk's values already
+  /// interleaved, with no permutation pass.
+  std::vector<int> chunk_vertex;
+  std::vector<int> chunk_begin;
+  std::vector<int> entry_driver;
+  std::vector<float> entry_weights;
   int num_vertices() const { return static_cast<int>(mesh.V.rows()); }
   int num_features() const { return static_cast<int>(feature_vertices.size()); }
 };
@@ -101,7 +110,7 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
                          const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
                          const CodecOptions& options = {});
 
-/// Fill FaceModel::slot and block_offsets from the blocks (fit and read do it).
+/// Fill FaceModel's derived decode layout from the blocks (fit and read do it).
 void index_blocks(FaceModel& model);
 
 /// Per-frame feature-point positions (world coordinates) and, when present, the rigid head pose.
