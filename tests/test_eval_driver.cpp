@@ -113,8 +113,8 @@ TEST(EvalDriver, BaselinesOnUnseenCombinations) {
     names.push_back(m.name);
     EXPECT_TRUE(m.failure.empty()) << m.name << ": " << m.failure;
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"no motion", "ridge", "ridge+rbf-prior", "rbf-biharmonic", "raw float32", "pca",
-                                      "cpca"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"no motion", "ridge", "ridge+rbf-prior", "rbf-biharmonic", "surface-biharmonic",
+                                             "raw float32", "pca", "cpca"}));
   EXPECT_EQ(row(r, "raw float32").error.rmse, 0.0);
   EXPECT_DOUBLE_EQ(row(r, "raw float32").size.total_bpvf, 96.0);
 
@@ -136,6 +136,9 @@ TEST(EvalDriver, BaselinesOnUnseenCombinations) {
   EXPECT_LT(row(r, "rbf-biharmonic").error.rmse, row(r, "no motion").error.rmse);
   // RBF interpolates at the feature vertices.
   for (int v : h.features) EXPECT_LT(row(r, "rbf-biharmonic").vertex_rms[v], 1e-4);
+  // So does the surface interpolation (over the whole head it is no better than no motion: its
+  // weights overshoot between close feature points; docs/eval.md).
+  for (int v : h.features) EXPECT_LT(row(r, "surface-biharmonic").vertex_rms[v], 1e-4);
   // Compression rows at equal stream: 3 floats per feature point.
   EXPECT_LE(row(r, "pca").size.stream_bytes_per_frame, r.budget.stream_bytes_per_frame);
   EXPECT_LE(row(r, "cpca").size.stream_bytes_per_frame, r.budget.stream_bytes_per_frame);
@@ -143,9 +146,9 @@ TEST(EvalDriver, BaselinesOnUnseenCombinations) {
   EXPECT_GT(r.moving_vertices, 0);
 
   const nlohmann::json j = report_json(r);
-  EXPECT_EQ(j["rows"].size(), 7u);
+  EXPECT_EQ(j["rows"].size(), 8u);
   EXPECT_EQ(j["rows"][0]["method"], "no motion");
-  EXPECT_EQ(j["rows"][4]["regime"], "compression");
+  EXPECT_EQ(j["rows"][5]["regime"], "compression");
   EXPECT_EQ(j["rows"][1]["region_rmse"].size(), h.features.size());
   const std::string md = report_markdown(r);
   EXPECT_NE(md.find("| rbf-biharmonic | feature |"), std::string::npos) << md;
@@ -235,7 +238,7 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_EQ(j["split"], "leave-out:mouth");
-  ASSERT_EQ(j["rows"].size(), 9u);  // 7 baselines + the codec's two variants
+  ASSERT_EQ(j["rows"].size(), 10u);  // 8 baselines + the codec's two variants
   EXPECT_EQ(j["test_frames"], 6);
   for (const auto& row : j["rows"]) EXPECT_FALSE(row.contains("failure")) << row.dump();
   EXPECT_TRUE(std::filesystem::exists(dir / "t.md"));

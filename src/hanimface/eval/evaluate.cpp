@@ -1,6 +1,7 @@
 #include "hanimface/eval/evaluate.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/mesh/surface_interpolation.hpp"
 #include "hanimface/render/render.hpp"
 
 #include <fmt/format.h>
@@ -119,6 +120,38 @@ class RbfMethod final : public EvalMethod {
   std::vector<int> fv_;
 };
 
+/// Feature displacements spread over the surface by the smoothest (biharmonic) field; no training.
+class SurfaceBiharmonicMethod final : public EvalMethod {
+ public:
+  std::string name() const override { return "surface-biharmonic"; }
+  bool feature_driven() const override { return true; }
+  void fit(const EvalInput& in, const MatrixXfR&) override {
+    rest_ = in.mesh.V;
+    fv_ = in.feature_vertices;
+    W_ = surface_biharmonic_weights(in.mesh, fv_);
+  }
+  MatrixXfR reconstruct(const MatrixXfR& test) override {
+    const MatrixXfR d = feature_displacements(test, rest_, fv_);  // F by 3K
+    const int K = static_cast<int>(fv_.size());
+    const int nv = static_cast<int>(rest_.rows());
+    MatrixXfR Y(d.rows(), 3 * nv);
+    for (Eigen::Index f = 0; f < d.rows(); ++f) {
+      const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>> df(d.row(f).data(), K, 3);
+      Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(Y.row(f).data(), nv, 3) = W_ * df;
+    }
+    add_rest(Y, rest_);
+    return Y;
+  }
+  std::size_t model_bytes() const override { return 4 * fv_.size() + 4; }
+  double stream_bytes_per_frame() const override { return 12.0 * fv_.size(); }
+  std::string details() const override { return "cotangent biharmonic field through the feature points, no training"; }
+
+ private:
+  Eigen::MatrixXd rest_;
+  std::vector<int> fv_;
+  Eigen::MatrixXf W_;
+};
+
 class PcaMethod final : public EvalMethod {
  public:
   std::string name() const override { return "pca"; }
@@ -220,6 +253,7 @@ std::vector<std::unique_ptr<EvalMethod>> baseline_methods(const BaselineOptions&
     m.push_back(std::make_unique<RidgeMethod>("ridge+rbf-prior", p));
   }
   m.push_back(std::make_unique<RbfMethod>(o.rbf));
+  m.push_back(std::make_unique<SurfaceBiharmonicMethod>());
   if (o.thin_plate_too) {
     RbfOptions t = o.rbf;
     t.kernel = RbfKernel::ThinPlate;
