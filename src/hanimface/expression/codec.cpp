@@ -581,7 +581,7 @@ void decode_chunks(const FaceModel& model, const float* x, float* y) {
     static_assert(L == 8, "one AVX register per coordinate");
     // Two sets of sums, for even and odd entries: three chains alone wait on the FMA latency.
     // Named variables, not an array indexed in a helper: that sent the sums through the stack
-    // (4.5 cycles per entry, measured).
+    // (about 2 ns per entry instead of 1, measured on ICT-FaceKit).
     __m256 x0 = _mm256_setzero_ps(), y0 = x0, z0 = x0, x1 = x0, y1 = x0, z1 = x0;
     auto weight = [&](int i) {
       __m256 a = _mm256_loadu_ps(weights + static_cast<ptrdiff_t>(i) * L);
