@@ -424,7 +424,8 @@ void index_blocks(FaceModel& model) {
       const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
       for (size_t j = 0; j < blk.drivers.size(); ++j) {
         const size_t e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
-        model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] = blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
+        // += : a driver listed twice in a block adds up, as in decoder_operator
+        model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] += blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
       }
     }
   }
