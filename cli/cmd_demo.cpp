@@ -1,9 +1,12 @@
 #include "commands.hpp"
 
 #include "hanimface/core/progress.hpp"
+#include "hanimface/eval/codec_method.hpp"
+#include "hanimface/eval/evaluate.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/annotations.hpp"
@@ -28,7 +31,7 @@ void add_demo_command(CLI::App& app) {
   cmd->callback([=] {
     const auto t0 = std::chrono::steady_clock::now();
     const fs::path dir(*out);
-    Progress progress("demo", 10);
+    Progress progress("demo", 11);
     const ProceduralHead head = make_procedural_head();
     const Mesh& mesh = head.shapes.neutral;
     progress.tick();
@@ -135,6 +138,18 @@ void add_demo_command(CLI::App& app) {
     ho.title = "codec error per vertex (RMS over the animation, cm), region variant, LOE 3";
     write_png(dir / "codec_error_loe3.png", render_mesh(mesh, mesh.V, heat, ho));
     progress.tick();
+    // The same split judged against the baselines a user would pick instead (docs/eval.md), with
+    // the same regions and feature points: one table, as Markdown and JSON.
+    auto methods = baseline_methods();
+    for (auto& m : codec_methods()) methods.push_back(std::move(m));
+    const EvalInput eval_in{mesh, hybrid.feature_vertices, points.names, hybrid.labels, points.size(), 3};
+    EvalOptions eo;
+    eo.dataset = "procedural head LOE 3 (demo)";
+    eo.split = "the 120 animation frames, trained on the 11 shapes";
+    const EvalReport report = evaluate(eval_in, shapes.frames, anim.frames, methods, eo);
+    write_file_atomic(dir / "eval_loe3.md", [&](std::ostream& os) { os << report_markdown(report); });
+    write_file_atomic(dir / "eval_loe3.json", [&](std::ostream& os) { os << report_json(report).dump(2) << "\n"; });
+    progress.tick();
     progress.done();
 
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -149,11 +164,15 @@ void add_demo_command(CLI::App& app) {
     fmt::print("codec at LOE 3, trained on the {} shapes, tested on the {} animation frames (unseen blends):\n",
                head.shapes.num_shapes(), anim.num_frames());
     for (const auto& run : runs)
-      fmt::print("  {:7} RMSE {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n", run.name, run.rmse,
+      fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n", run.name, run.rmse,
                  100 * run.rmse / diag, run.max, run.bytes);
+    fmt::print("against the baselines on the same frames (RMSE over the moving vertices, cm; eval_loe3.md):\n");
+    for (const MethodResult& row : report.rows)
+      if (row.failure.empty()) fmt::print("  {:26} {:.4f}\n", row.name, row.error.moving_rmse);
+      else fmt::print("  {:26} failed: {}\n", row.name, row.failure);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
-               "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, head_front.png, head_left.png, animation_frame.png, "
-               "partition_loe3.png, codec_error_loe3.png) in {:.2f} s\n",
+               "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
+               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png) in {:.2f} s\n",
                dir.string(), secs);
   });
 }

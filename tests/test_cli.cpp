@@ -5,6 +5,10 @@
 #include "test_support.hpp"
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <map>
 
 using namespace hanimface;
 using hanimface::test::CliRun;
@@ -104,8 +108,22 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
   ASSERT_EQ(r.code, 0) << r.out;
   for (const char* f : {"head.obj", "expressions/neutral.obj", "expressions/jawOpen.obj", "weights.csv", "animation.pc2",
                         "points_loe3.json", "labels_loe3.json", "head_front.png", "head_left.png", "animation_frame.png",
-                        "partition_loe3.png", "model_loe3.hfm", "tracks_loe3.csv", "decoded.pc2", "codec_error_loe3.png"})
+                        "partition_loe3.png", "model_loe3.hfm", "tracks_loe3.csv", "decoded.pc2", "codec_error_loe3.png",
+                        "eval_loe3.md", "eval_loe3.json"})
     EXPECT_TRUE(std::filesystem::exists(dir / "demo" / f)) << f;
+  // The table has the codec and the baselines, every row fitted, the codec below no motion.
+  {
+    std::ifstream in(dir / "demo" / "eval_loe3.json");
+    const nlohmann::json j = nlohmann::json::parse(in);
+    std::map<std::string, double> moving;
+    for (const auto& row : j["rows"]) {
+      EXPECT_FALSE(row.contains("failure")) << row.dump();
+      if (row.contains("moving_rmse")) moving[row["method"].get<std::string>()] = row["moving_rmse"].get<double>();
+    }
+    for (const char* m : {"no motion", "ridge", "rbf-biharmonic", "pca", "region codec (paper)", "region codec (improved)"})
+      EXPECT_TRUE(moving.count(m)) << m;
+    EXPECT_LT(moving["region codec (improved)"], 0.5 * moving["no motion"]);
+  }
   // What it wrote reads back: the animation over the head, the labels over its vertices.
   const Mesh head = read_obj(dir / "demo" / "head.obj");
   const Animation a = read_pc2(dir / "demo" / "animation.pc2", &head.V);
