@@ -164,8 +164,8 @@ void add_demo_command(CLI::App& app) {
     fmt::print("codec at LOE 3, trained on the {} shapes, tested on the {} animation frames (unseen blends):\n",
                head.shapes.num_shapes(), anim.num_frames());
     for (const auto& run : runs)
-      fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n", run.name, run.rmse,
-                 100 * run.rmse / diag, run.max, run.bytes);
+      fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n",
+                 run.name, run.rmse, 100 * run.rmse / diag, run.max, run.bytes);
     fmt::print("against the baselines on the same frames (RMSE over the moving vertices, cm; eval_loe3.md):\n");
     for (const MethodResult& row : report.rows)
       if (row.failure.empty()) fmt::print("  {:26} {:.4f}\n", row.name, row.error.moving_rmse);
