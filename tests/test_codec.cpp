@@ -249,7 +249,7 @@ TEST(Codec, ChunkedDecodeKeepsStaticVerticesStillAndHandlesThePartialChunk) {
   // the last row of the patch is static (in no region); a chunk mixes static and moving vertices
   for (int v = nv - 21 + 3; v < nv; ++v) fx.labels[v] = -1;
   const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
-  ASSERT_EQ(model.chunk_vertex.size(), static_cast<size_t>((nv + kDecodeLanes - 1) / kDecodeLanes));
+  ASSERT_EQ(model.chunk_begin.size(), static_cast<size_t>((nv + kDecodeLanes - 1) / kDecodeLanes + 1));
   std::mt19937 rng(4);
   std::uniform_real_distribution<float> U(-0.05f, 0.05f);
   MatrixXfR dr(5, 3 * model.num_features());

@@ -391,7 +391,6 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
 void index_blocks(FaceModel& model) {
   constexpr int L = kDecodeLanes;
   model.chunk_begin.clear();
-  model.chunk_vertex.clear();
   model.entry_driver.clear();
   model.entry_weights.clear();
   if (!std::all_of(model.blocks.begin(), model.blocks.end(), [](const RegionBlock& b) { return b.isotropic; })) return;
@@ -430,10 +429,8 @@ void index_blocks(FaceModel& model) {
     }
   }
   model.chunk_begin.push_back(static_cast<int>(model.entry_driver.size()));
-  // Vertex order, and the drivers as their first column in a displacement row.
+  // The drivers as their first column in a displacement row.
   for (int& d : model.entry_driver) d *= 3;
-  model.chunk_vertex.resize(model.chunk_begin.size() - 1);
-  for (size_t c = 0; c < model.chunk_vertex.size(); ++c) model.chunk_vertex[c] = static_cast<int>(c) * L;
 }
 
 Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame, double frame_step) {
@@ -570,12 +567,12 @@ inline void store_xyz8(float* p, __m256 x, __m256 y, __m256 z) {
 void decode_chunks(const FaceModel& model, const float* x, float* y) {
   constexpr int L = kDecodeLanes;
   const int nv = model.num_vertices();
-  const int chunks = static_cast<int>(model.chunk_vertex.size());
+  const int chunks = static_cast<int>(model.chunk_begin.size()) - 1;
   const float* weights = model.entry_weights.data();
   const int* column = model.entry_driver.data();
   const int* begin = model.chunk_begin.data();
   for (int c = 0; c < chunks; ++c) {
-    const int v0 = model.chunk_vertex[static_cast<size_t>(c)];
+    const int v0 = c * L;
     const int e1 = begin[c + 1];
     int e = begin[c];
 #if defined(__AVX2__) && defined(__FMA__)
@@ -650,7 +647,7 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
   const Eigen::Index batch = std::max(1, options.batch);
   const int R = static_cast<int>(model.blocks.size());
   // The chunk layout writes every value (static vertices get zero weights).
-  if (static_cast<int>(model.chunk_vertex.size()) == (nv + kDecodeLanes - 1) / kDecodeLanes) {
+  if (static_cast<int>(model.chunk_begin.size()) == (nv + kDecodeLanes - 1) / kDecodeLanes + 1) {
     if (options.parallel && F > 1)
       tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, F, std::max<Eigen::Index>(1, batch)),
                         [&](const tbb::blocked_range<Eigen::Index>& r) { decode_isotropic(model, dr, r.begin(), r.end(), out); });

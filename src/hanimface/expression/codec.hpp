@@ -62,12 +62,12 @@ struct CodecOptions {
   Progress* progress = nullptr;
 };
 
-/// One region's rows of the decoder: A (3 #vertices by 3 #drivers, or #vertices by #drivers when
-/// isotropic), row 3i+c = coordinate c of
-/// vertices[i], column 3j+c' = coordinate c' of feature point drivers[j] (drivers[0] = own).
 /// Consecutive vertices decoded together in registers (8 floats: one AVX register).
 inline constexpr int kDecodeLanes = 8;
 
+/// One region's rows of the decoder: A (3 #vertices by 3 #drivers, or #vertices by #drivers when
+/// isotropic), row 3i+c = coordinate c of
+/// vertices[i], column 3j+c' = coordinate c' of feature point drivers[j] (drivers[0] = own).
 struct RegionBlock {
   int region = -1;
   std::vector<int> vertices;
@@ -90,12 +90,11 @@ struct FaceModel {
   std::vector<RegionBlock> blocks;         ///< one per region with vertices
   std::vector<int> rigid_vertices;         ///< the vertices the head pose is fitted on
   /// Derived (index_blocks), when every block is isotropic: the operator in chunks of kDecodeLanes
-  /// consecutive vertices, starting at vertex chunk_vertex[c]. Chunk c has entries chunk_begin[c] ..
-  /// chunk_begin[c+1], one per driver any of its vertices uses: the driver's first column in a
-  /// displacement row (entry_driver, 3 k) and kDecodeLanes weights (entry_weights, zero where a
-  /// vertex does not use that driver or is static). Decoding writes each chunk's values already
-  /// interleaved, with no permutation pass.
-  std::vector<int> chunk_vertex;
+  /// consecutive vertices, chunk c starting at vertex c kDecodeLanes. Chunk c has entries
+  /// chunk_begin[c] .. chunk_begin[c+1], one per driver any of its vertices uses: the driver's
+  /// first column in a displacement row (entry_driver, 3 k) and kDecodeLanes weights
+  /// (entry_weights, zero where a vertex does not use that driver or is static). Decoding writes
+  /// each chunk's values already interleaved, with no permutation pass. Empty otherwise.
   std::vector<int> chunk_begin;
   std::vector<int> entry_driver;
   std::vector<float> entry_weights;
