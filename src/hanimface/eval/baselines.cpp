@@ -96,14 +96,19 @@ void RbfInterpolator::fit(const Eigen::MatrixXd& rest, const std::vector<int>& f
 }
 
 MatrixXfR RbfInterpolator::predict(const MatrixXfR& X) const {
-  const Eigen::Index K = B_.cols(), V = B_.rows();
+  const Eigen::Index K = B_.cols();
   if (X.cols() != 3 * K)
     throw Error(fmt::format("RBF: {} feature columns, expected {} (3 per feature point)", X.cols(), 3 * K));
+  return apply_point_operator(B_, X);
+}
+
+MatrixXfR apply_point_operator(const Eigen::MatrixXf& B, const MatrixXfR& X) {
+  const Eigen::Index K = B.cols(), V = B.rows();
   MatrixXfR Y(X.rows(), 3 * V);
   for (Eigen::Index f = 0; f < X.rows(); ++f) {
     Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>> xf(X.row(f).data(), K, 3);
     Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>> yf(Y.row(f).data(), V, 3);
-    yf.noalias() = B_ * xf;
+    yf.noalias() = B * xf;
   }
   return Y;
 }

@@ -29,6 +29,10 @@ MatrixXfR frame_displacements(const MatrixXfR& frames, const Eigen::MatrixXd& re
 /// #F by 3#V: displacements plus rest (in place).
 void add_rest(MatrixXfR& displacements, const Eigen::MatrixXd& rest);
 
+/// Vertex displacements of a per-point operator B (#V by K: vertex v moves by sum_k B(v,k) times
+/// feature k's displacement, the same for x, y and z): #F by 3K in, #F by 3#V out.
+MatrixXfR apply_point_operator(const Eigen::MatrixXf& B, const MatrixXfR& feature_displacements);
+
 // ---------------------------------------------------------------------------------------------
 
 enum class RbfKernel {

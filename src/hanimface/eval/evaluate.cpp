@@ -131,14 +131,7 @@ class SurfaceBiharmonicMethod final : public EvalMethod {
     W_ = surface_biharmonic_weights(in.mesh, fv_);
   }
   MatrixXfR reconstruct(const MatrixXfR& test) override {
-    const MatrixXfR d = feature_displacements(test, rest_, fv_);  // F by 3K
-    const int K = static_cast<int>(fv_.size());
-    const int nv = static_cast<int>(rest_.rows());
-    MatrixXfR Y(d.rows(), 3 * nv);
-    for (Eigen::Index f = 0; f < d.rows(); ++f) {
-      const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>> df(d.row(f).data(), K, 3);
-      Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(Y.row(f).data(), nv, 3) = W_ * df;
-    }
+    MatrixXfR Y = apply_point_operator(W_, feature_displacements(test, rest_, fv_));
     add_rest(Y, rest_);
     return Y;
   }
