@@ -2,6 +2,7 @@
 // variant) against copying a frame (memcpy: the limit) and against dense evaluation of the 53
 // blendshapes (what a user would run instead), single thread, ratios from the same run.
 // Run: build/bench_decode   (prints the Google Benchmark table, then the ratios)
+#include "bench_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
@@ -24,11 +25,6 @@ using namespace hanimface;
 
 namespace {
 
-fs::path shared() {
-  if (const char* env = std::getenv("HANIMFACE_SHARED_DATA")) return env;
-  return fs::path(HANIMFACE_SOURCE_DIR) / "../shared/data";
-}
-
 struct Setup {
   Mesh mesh;
   MatrixXfR deltas;   // 53 by 3#V
@@ -44,7 +40,7 @@ const Setup* setup() {
   static bool tried = false;
   if (tried) return s.get();
   tried = true;
-  const fs::path folder = shared() / "ict-facekit/FaceXModel";
+  const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
   if (!fs::exists(folder)) return nullptr;
   auto out = std::make_unique<Setup>();
   out->mesh = read_mesh(folder / "generic_neutral_mesh.obj");

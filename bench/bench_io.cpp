@@ -1,6 +1,7 @@
 // Reading the ICT-FaceKit blendshape set (neutral + 53 expression OBJs, 147 MB): our reader against
 // reading the same bytes without parsing (the limit) and against tinyobjloader (what a user would
 // pick instead). Run: build/bench_io --benchmark_counters_tabular=true
+#include "bench_support.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 
@@ -16,10 +17,7 @@ using namespace hanimface;
 
 namespace {
 
-fs::path ict_folder() {
-  if (const char* env = std::getenv("HANIMFACE_SHARED_DATA")) return fs::path(env) / "ict-facekit/FaceXModel";
-  return fs::path(HANIMFACE_SOURCE_DIR) / "../shared/data/ict-facekit/FaceXModel";
-}
+fs::path ict_folder() { return bench::shared_data() / "ict-facekit/FaceXModel"; }
 
 std::vector<fs::path> ict_files() {
   std::vector<fs::path> files{ict_folder() / "generic_neutral_mesh.obj"};

@@ -1,6 +1,7 @@
 // Partitioning ICT-FaceKit (26,719 vertices; the 53 expressions as frames; LOE 3 feature points)
 // by each method: time, iterations and the linear PCA recovery error with k vectors per region.
 // Run: build/bench_partition --benchmark_counters_tabular=true
+#include "bench_support.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/partition/partition.hpp"
@@ -15,11 +16,6 @@ using namespace hanimface;
 
 namespace {
 
-fs::path shared_data() {
-  if (const char* env = std::getenv("HANIMFACE_SHARED_DATA")) return env;
-  return fs::path(HANIMFACE_SOURCE_DIR) / "../shared/data";
-}
-
 struct Ict {
   Mesh mesh;
   Animation anim;
@@ -31,7 +27,7 @@ const Ict* ict(int loe) {
   static bool tried[4] = {false, false, false, false};
   if (!tried[loe]) {
     tried[loe] = true;
-    const fs::path folder = shared_data() / "ict-facekit/FaceXModel";
+    const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
     const fs::path points = fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks" / ("ict-facekit-loe" + std::to_string(loe) + ".json");
     if (fs::exists(folder) && fs::exists(points)) {
       const BlendshapeSet set = read_blendshape_folder(folder);

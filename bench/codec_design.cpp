@@ -4,6 +4,7 @@
 // Splits: unseen random blends of the 53 shapes (train on the shapes), and leave-mouth-out (train on
 // the shapes not named mouth* or jaw*, test on those). RMSE in cm over the vertices that move
 // (more than 1e-3 cm in some test frame). Run: build/codec_design  (prints a Markdown table)
+#include "bench_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
@@ -19,11 +20,6 @@ namespace fs = std::filesystem;
 using namespace hanimface;
 
 namespace {
-
-fs::path shared() {
-  if (const char* env = std::getenv("HANIMFACE_SHARED_DATA")) return env;
-  return fs::path(HANIMFACE_SOURCE_DIR) / "../shared/data";
-}
 
 MatrixXfR rows_of(const MatrixXfR& m, const std::vector<int>& rows) {
   MatrixXfR out(static_cast<Eigen::Index>(rows.size()), m.cols());
@@ -48,7 +44,7 @@ double rmse_moving(const Mesh& mesh, const MatrixXfR& approx, const MatrixXfR& t
 }  // namespace
 
 int main() {
-  const fs::path folder = shared() / "ict-facekit/FaceXModel";
+  const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
   if (!fs::exists(folder)) {
     fmt::print(stderr, "ICT-FaceKit not found under {}\n", folder.string());
     return 1;
