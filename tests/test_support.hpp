@@ -46,13 +46,13 @@ class TempDir {
   std::filesystem::path path_;
 };
 
-/// Exit code and output (stdout and stderr together) of the built CLI run with `args`.
+/// Exit code and output (stdout and stderr together) of a shell command.
 struct CliRun {
   int code = -1;
   std::string out;
 };
-inline CliRun run_cli(const std::string& args) {
-  const std::string cmd = std::string(HANIMFACE_CLI) + " " + args + " 2>&1";
+inline CliRun run_command(const std::string& command) {
+  const std::string cmd = command + " 2>&1";
   CliRun r;
   FILE* pipe = ::popen(cmd.c_str(), "r");
   if (!pipe) return r;
@@ -63,6 +63,8 @@ inline CliRun run_cli(const std::string& args) {
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
 }
+/// The built CLI run with `args`.
+inline CliRun run_cli(const std::string& args) { return run_command(std::string(HANIMFACE_CLI) + " " + args); }
 
 inline void write_text(const std::filesystem::path& p, const std::string& text) {
   write_file_atomic(p, [&](std::ostream& os) { os << text; });

@@ -28,6 +28,8 @@ namespace hanimface {
 namespace {
 
 namespace fs = std::filesystem;
+using test::CliRun;
+using test::run_command;
 using test::TempDir;
 
 // ---- faces to export --------------------------------------------------------------------------
@@ -134,23 +136,7 @@ X3dImport export_import(const X3dFace& face, X3dLayout layout, const fs::path& p
 
 // ---- real programs --------------------------------------------------------------------------------
 
-struct ToolRun {
-  int code = -1;
-  std::string out;
-};
-ToolRun run_tool(const std::string& cmd) {
-  ToolRun r;
-  FILE* pipe = ::popen((cmd + " 2>&1").c_str(), "r");
-  if (!pipe) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
-  const int status = ::pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-bool have_xmllint() { return run_tool("xmllint --version").code == 0; }
+bool have_xmllint() { return run_command("xmllint --version").code == 0; }
 
 fs::path schema(bool revision_2024) {
   const fs::path d = test::shared_data() / "x3d-schema";
@@ -162,8 +148,8 @@ fs::path schema(bool revision_2024) {
   if (test::shared_data().empty() || !fs::exists(schema(false)))                                           \
   GTEST_SKIP() << "X3D schema not found (expected ../shared/data/x3d-schema)"
 
-ToolRun xmllint(const fs::path& file, bool revision_2024) {
-  return run_tool("xmllint --nonet --noout --schema '" + schema(revision_2024).string() + "' '" + file.string() + "'");
+CliRun xmllint(const fs::path& file, bool revision_2024) {
+  return run_command("xmllint --nonet --noout --schema '" + schema(revision_2024).string() + "' '" + file.string() + "'");
 }
 
 // The file without its `<Coordinate USE=... containerField="coord" />` lines (the HAnimSegment coord
@@ -188,15 +174,15 @@ int strip_segment_coord(const fs::path& in, const fs::path& out) {
 // only thing the full file needs.
 void expect_schema_valid(const fs::path& file, X3dLayout layout, const TempDir& dir) {
   if (layout == X3dLayout::Skin) {
-    const ToolRun r = xmllint(file, true);
+    const CliRun r = xmllint(file, true);
     EXPECT_EQ(r.code, 0) << r.out.substr(0, 2000);
     return;
   }
   const fs::path stripped = dir / (file.stem().string() + "_nocoord.x3d");
   const int removed = strip_segment_coord(file, stripped);
-  const ToolRun r = xmllint(stripped, false);
+  const CliRun r = xmllint(stripped, false);
   EXPECT_EQ(r.code, 0) << r.out.substr(0, 2000);
-  const ToolRun full = xmllint(file, false);
+  const CliRun full = xmllint(file, false);
   if (removed == 0) {
     EXPECT_EQ(full.code, 0) << full.out.substr(0, 2000);
     return;
@@ -218,7 +204,7 @@ void expect_schema_valid(const fs::path& file, X3dLayout layout, const TempDir& 
 fs::path browser_dir() { return fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "x3d_browser"; }
 
 std::string browser_missing() {
-  if (run_tool("node --version").code != 0) return "node not installed";
+  if (run_command("node --version").code != 0) return "node not installed";
   if (!fs::exists(browser_dir() / "node_modules" / "x_ite") || !fs::exists(browser_dir() / "node_modules" / "playwright-core"))
     return "tests/x3d_browser/node_modules missing (run npm ci there; scripts/test.sh does)";
   if (!fs::exists("/usr/bin/chromium")) return "/usr/bin/chromium missing (Debian chromium; scripts/install-deps.sh)";
@@ -238,7 +224,7 @@ BrowserResult run_browser(const fs::path& file, double f0, double f1, const fs::
   const std::string cmd = fmt::format("node '{}' --file '{}' --out '{}' --fractions {} {} --box {} {} {} {}",
                                       (browser_dir() / "check.mjs").string(), file.string(), out_dir.string(), f0, f1,
                                       box[0], box[1], box[2], box[3]);
-  const ToolRun r = run_tool("timeout 120 " + cmd);
+  const CliRun r = run_command("timeout 120 " + cmd);
   BrowserResult b;
   b.out = r.out;
   const size_t at = r.out.rfind("\nREPORT ");
@@ -599,14 +585,14 @@ TEST(X3dExport, ProceduralHeadPassesTheX3dSchema) {
   X3dExportOptions o;
   o.segment_coord = false;
   export_x3d(dir / "nocoord.x3d", face, o);
-  const ToolRun r = xmllint(dir / "nocoord.x3d", false);
+  const CliRun r = xmllint(dir / "nocoord.x3d", false);
   EXPECT_EQ(r.code, 0) << r.out.substr(0, 2000);
   X3dFace still = face;
   still.expressions.reset();
   still.curves.reset();
   o.layout = X3dLayout::Skin;
   export_x3d(dir / "still.x3d", still, o);
-  const ToolRun r2 = xmllint(dir / "still.x3d", false);
+  const CliRun r2 = xmllint(dir / "still.x3d", false);
   EXPECT_EQ(r2.code, 0) << r2.out.substr(0, 2000);
 }
 
