@@ -2,6 +2,7 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
+#include "hanimface/expression/jaw.hpp"
 #include "hanimface/expression/mvc.hpp"
 #include "hanimface/mesh/topology.hpp"
 
@@ -32,6 +33,13 @@ std::string variant_name(CodecVariant variant) { return variant == CodecVariant:
 
 namespace {
 
+/// Isotropic weights smaller than this are stored as zero, so that the decoder's chunks skip them
+/// (index_blocks): ridge rows of vertices that hardly move in training (the upper teeth, say) come
+/// out at 1e-7 and below, and such a weight moves a vertex by less than float32 resolves on a
+/// face-sized position. On ICT-FaceKit LOE 3: 32,311 chunk entries without it, 29,011 with it,
+/// the same leave-out and combination errors to 4 digits (bench/mouth_parts, codec_design).
+constexpr double kNegligibleWeight = 1e-6;
+
 /// Solve (G + lambda I) X = B for symmetric positive semi-definite G.
 Eigen::MatrixXd ridge_solve(const Eigen::MatrixXd& G, double lambda, const Eigen::MatrixXd& B) {
   Eigen::MatrixXd M = G;
@@ -50,6 +58,7 @@ struct RegionInput {
   const std::vector<std::vector<int>>& region_triangles;
   const CodecOptions& options;
   double floor;                  ///< absolute ridge floor (units: squared length times frames)
+  const JawBinding& jaw;         ///< inactive unless the improved variant binds the mouth interior
 };
 
 RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
@@ -94,9 +103,11 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   std::set<int> tri_vertices;
   for (int t : tris)
     for (int k = 0; k < 3; ++k) tri_vertices.insert(in.mesh.F(t, k));
+  auto bone_of = [&](int v) { return in.jaw.active() ? in.jaw.bone[static_cast<size_t>(v)] : Bone::None; };
   for (int v : members) {
     if (v == rep) continue;
-    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0;
+    // Vertices riding on a bone get their own ridge row towards the bone's motion, not the cage's.
+    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None;
     if (!is_boundary)
       for (int u : in.adj.of(v))
         if (in.labels[u] != r) {
@@ -164,7 +175,18 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const int s = static_cast<int>(slots.size());
     Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
-    {
+    if (const Bone bone = bone_of(v); bone != Bone::None) {
+      // The skull does not move in the head frame (prior zero; a row that never moves in training
+      // fits to exactly zero). The mandible moves as its fitted rigid motion.
+      if (bone == Bone::Jaw) {
+        const Eigen::VectorXd w = in.jaw.weights_at(V.row(v).transpose());
+        for (size_t j = 0; j < in.jaw.jaw_features.size(); ++j) {
+          const int slot = slot_of[static_cast<size_t>(in.jaw.jaw_features[j])];
+          const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), slot) - slots.begin());
+          prior.block(3 * pos, 0, 3, 3) += Eigen::Matrix3d::Identity() * w[static_cast<Eigen::Index>(j)];
+        }
+      }
+    } else {
       double wsum = 0.0;
       std::vector<double> w(touched.size());
       for (size_t t = 0; t < touched.size(); ++t) {
@@ -277,7 +299,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     // Every 3 by 3 block is a multiple of the identity: keep one number per vertex and driver.
     block.A.resize(n, d);
     for (int i = 0; i < n; ++i)
-      for (int j = 0; j < d; ++j) block.A(i, j) = static_cast<float>(A(3 * i, 3 * j));
+      for (int j = 0; j < d; ++j) block.A(i, j) = std::abs(A(3 * i, 3 * j)) < kNegligibleWeight ? 0.0f : static_cast<float>(A(3 * i, 3 * j));
   } else {
     block.A = A.cast<float>();
   }
@@ -367,9 +389,27 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     }
   }
 
+  JawBinding jaw;
+  if (options.variant == CodecVariant::Region && options.jaw_prior) {
+    jaw = bind_jaw(tri, adj, labels, feature_vertices, region_names, loe);
+    // A region holding a jaw-bound vertex is driven by every jaw feature point too; one that lies
+    // wholly on the bones only by them.
+    if (jaw.active())
+      for (int k = 0; k < K; ++k) {
+        const auto& mk = members[static_cast<size_t>(k)];
+        const bool has_jaw = std::any_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] == Bone::Jaw; });
+        if (!has_jaw) continue;
+        const bool all_bound = std::all_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] != Bone::None; });
+        auto& nb = region_neighbors[static_cast<size_t>(k)];
+        if (all_bound) nb.clear();
+        for (int j : jaw.jaw_features)
+          if (j != k && std::find(nb.begin(), nb.end(), j) == nb.end()) nb.push_back(j);
+      }
+  }
+
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
-  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor};
+  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor, jaw};
 
   model.blocks.resize(static_cast<size_t>(K));
   std::mutex progress_mutex;
@@ -414,6 +454,21 @@ void index_blocks(FaceModel& model) {
       }
     std::sort(drivers.begin(), drivers.end());
     drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
+    // Drivers whose weights are zero for every vertex of the chunk (rows of vertices on the skull,
+    // say) cost a multiply-add per lane for nothing.
+    drivers.erase(std::remove_if(drivers.begin(), drivers.end(),
+                                 [&](int k) {
+                                   for (int v = v0; v < std::min(nv, v0 + L); ++v) {
+                                     const int b = block_of[static_cast<size_t>(v)];
+                                     if (b < 0) continue;
+                                     const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
+                                     for (size_t j = 0; j < blk.drivers.size(); ++j)
+                                       if (blk.drivers[j] == k && blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j)) != 0.0f)
+                                         return false;
+                                   }
+                                   return true;
+                                 }),
+                  drivers.end());
     const size_t first = model.entry_weights.size();
     model.entry_driver.insert(model.entry_driver.end(), drivers.begin(), drivers.end());
     model.entry_weights.resize(first + drivers.size() * L, 0.0f);
@@ -422,7 +477,9 @@ void index_blocks(FaceModel& model) {
       if (b < 0) continue;
       const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
       for (size_t j = 0; j < blk.drivers.size(); ++j) {
-        const size_t e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
+        const auto it = std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]);
+        if (it == drivers.end() || *it != blk.drivers[j]) continue;  // all zero in this chunk
+        const size_t e = static_cast<size_t>(it - drivers.begin());
         // += : a driver listed twice in a block adds up, as in decoder_operator
         model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] += blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
       }

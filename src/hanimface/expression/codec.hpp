@@ -55,6 +55,10 @@ struct CodecOptions {
   double mvc_bound = 3.0;
   /// Improved variant: regions with fewer drivers than this take the nearest other representatives.
   int min_drivers = 6;
+  /// Improved variant: teeth, gums and tongue fall back to the motion of the bone they ride on
+  /// (expression/jaw.hpp) where the training shows nothing: the mandible's fitted rigid motion, or
+  /// none for the skull. Needs the catalog's region names and at least 4 jaw feature points.
+  bool jaw_prior = true;
   /// Remove rigid head motion before fitting (Kabsch on the vertices that move least).
   bool remove_rigid = true;
   RigidVertexOptions rigid;
