@@ -122,8 +122,16 @@ int main() {
         if (v <= kParts[4].last) agree += same, ++total;
         else teeth_agree += same, ++teeth;
       }
-      fmt::print("Bones against jawOpen: gums and tongue {} of {} vertices agree ({:.0f}%), teeth {} of {}\n\n", agree,
+      fmt::print("Bones against jawOpen: gums and tongue {} of {} vertices agree ({:.0f}%), teeth {} of {}\n", agree,
                  total, 100.0 * agree / total, teeth_agree, teeth);
+      std::string lining = "Lining vertices by part:";
+      for (const Part& p : kParts) {
+        int n = 0;
+        for (int v = p.first; v <= p.last; ++v) n += binding.lining[static_cast<size_t>(v)];
+        lining += fmt::format(" {} {},", p.name, n);
+      }
+      lining.back() = '\n';
+      fmt::print("{}\n", lining);
     }
   }
 

@@ -4,6 +4,7 @@
 
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/jaw.hpp"
+#include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Geometry>
@@ -15,13 +16,14 @@ namespace {
 /// A toy mouth: 7 upper and 7 lower teeth (closed boxes) along an arch, a curved tongue sheet
 /// below the lower teeth, a gum strip above the upper teeth labelled with a tongue region (as a
 /// partition labels the gums of a gums-and-tongue mesh), and one lower tooth labelled with an
-/// upper-teeth region (as the orphan rule does with teeth in occlusion).
+/// upper-teeth region (as the orphan rule does with teeth in occlusion); and a lip: a sheet from
+/// just in front of the lower incisors forward, its feature point at the front.
 struct Mouth {
   Mesh mesh;
   std::vector<int> features;
   std::vector<std::string> names;
   Eigen::VectorXi labels;
-  std::vector<int> upper, lower, stray, tongue, gum;  ///< vertices by part
+  std::vector<int> upper, lower, stray, tongue, gum, lip;  ///< vertices by part
 };
 
 Mouth make_mouth() {
@@ -91,6 +93,21 @@ Mouth make_mouth() {
       }
   // The gum strip above the upper incisors, labelled Tongue_dorsum.
   box({0, 1.1, 2.9}, 0.2, tongue_regions[1], m.gum);
+  // The lip: 5 by 9 vertices, z from 3.45 (0.15 before the lower incisors' front) to 5.05.
+  const int lip_region = add_name("Center_lower_vermillion_lip"), lb = static_cast<int>(V.size());
+  for (int i = 0; i < 5; ++i)
+    for (int j = 0; j < 9; ++j) {
+      V.emplace_back(-0.4 + 0.2 * i, -0.35, 3.45 + 0.2 * j);
+      label.push_back(lip_region);
+      m.lip.push_back(lb + i * 9 + j);
+    }
+  for (int i = 0; i + 1 < 5; ++i)
+    for (int j = 0; j + 1 < 9; ++j) {
+      const int a = lb + i * 9 + j;
+      T.emplace_back(a, a + 1, a + 9);
+      T.emplace_back(a + 1, a + 10, a + 9);
+    }
+  m.features.push_back(lb + 2 * 9 + 8);  // front middle
 
   Eigen::MatrixXd VV(static_cast<int>(V.size()), 3);
   for (size_t i = 0; i < V.size(); ++i) VV.row(static_cast<int>(i)) = V[i].transpose();
@@ -137,6 +154,20 @@ TEST(Jaw, BindsTeethByTheirSideOfTheOcclusalPlaneAndTheRestByTheNearestTooth) {
   for (int v : m.stray) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Jaw) << "lower tooth in an upper region, " << v;
   for (int v : m.tongue) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Jaw) << v;
   for (int v : m.gum) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Skull) << "gum in a tongue region, " << v;
+  // The lip is on no bone; its vertices nearer to a tooth than to the lip's point line the mouth.
+  const Eigen::RowVector3d rep = m.mesh.V.row(m.features.back());
+  int lining = 0;
+  for (int v : m.lip) {
+    EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::None);
+    double to_tooth = 1e9;
+    for (const auto* part : {&m.upper, &m.lower, &m.stray, &m.tongue, &m.gum})
+      for (int u : *part) to_tooth = std::min(to_tooth, (m.mesh.V.row(u) - m.mesh.V.row(v)).norm());
+    EXPECT_EQ(b.lining[static_cast<size_t>(v)] != 0, to_tooth < (m.mesh.V.row(v) - rep).norm()) << v;
+    lining += b.lining[static_cast<size_t>(v)];
+  }
+  EXPECT_GT(lining, 5);
+  EXPECT_LT(lining, static_cast<int>(m.lip.size()) - 5);
+  for (int v : m.upper) EXPECT_EQ(b.lining[static_cast<size_t>(v)], 0);
 }
 
 TEST(Jaw, AffineWeightsReproduceAFiniteRigidMotionAnywhere) {
@@ -199,6 +230,31 @@ TEST(Jaw, CodecFollowsAJawTheTrainingNeverMoved) {
     EXPECT_LT(part_error(with, test, *part), 1e-4 * diag);
   EXPECT_LT(part_error(with, test, m.upper), 1e-6 * diag);
   EXPECT_LT(part_error(with, test, m.gum), 1e-6 * diag);
+  // Where the training shows nothing, a lining vertex moves by the share of the RBF interpolant
+  // its drivers carry: the lip's point, the jaw's and its neighbours'.
+  {
+    CodecOptions o;
+    o.remove_rigid = false;
+    const FaceModel model = fit_face_model(m.mesh, train, m.features, m.labels, m.names, 3, o);
+    const JawBinding b = bind_jaw(m.mesh, vertex_adjacency(m.mesh), m.labels, m.features, m.names, 3);
+    RbfInterpolator rbf;
+    rbf.fit(m.mesh.V, m.features);
+    const RegionBlock& blk = *std::find_if(model.blocks.begin(), model.blocks.end(), [&](const RegionBlock& x) {
+      return x.region == static_cast<int>(m.names.size()) - 1;
+    });
+    int checked = 0;
+    for (int v : m.lip) {
+      if (!b.lining[static_cast<size_t>(v)]) continue;
+      Eigen::Vector3d expect = m.mesh.V.row(v).transpose();
+      for (int k : blk.drivers) {
+        const int f = m.features[static_cast<size_t>(k)];
+        expect += rbf.operator_matrix()(v, k) * (test.block(0, 3 * f, 1, 3).cast<double>().transpose() - m.mesh.V.row(f).transpose());
+      }
+      EXPECT_LT((with.block(0, 3 * v, 1, 3).cast<double>().transpose() - expect).norm(), 1e-5 * diag) << v;
+      ++checked;
+    }
+    EXPECT_GT(checked, 5);
+  }
   // Without the bones a tooth only follows its own point: its far side misses the rotation, and
   // the stray lower tooth follows the upper molar's point, which stays.
   EXPECT_GT(part_error(without, test, m.lower), 50 * part_error(with, test, m.lower));

@@ -3,7 +3,7 @@
 /// frames only and then applied to frames it never saw:
 /// - feature-driven (they read only the feature vertices of a frame): global ridge regression from
 ///   feature displacements to all vertex displacements, and RBF interpolation of the feature
-///   displacements over the rest positions;
+///   displacements over the rest positions (mesh/space_interpolation.hpp);
 /// - compression codecs (they encode the full frame): global PCA and clustered PCA (Sattler,
 ///   Sarlette, Klein, SCA 2005), with the number of components chosen to meet a size budget.
 ///
@@ -11,6 +11,7 @@
 /// for K feature vertices (x y z per feature point, in the order given).
 
 #include "hanimface/mesh/mesh.hpp"
+#include "hanimface/mesh/space_interpolation.hpp"
 
 #include <Eigen/Core>
 
@@ -28,44 +29,6 @@ MatrixXfR frame_displacements(const MatrixXfR& frames, const Eigen::MatrixXd& re
 
 /// #F by 3#V: displacements plus rest (in place).
 void add_rest(MatrixXfR& displacements, const Eigen::MatrixXd& rest);
-
-/// Vertex displacements of a per-point operator B (#V by K: vertex v moves by sum_k B(v,k) times
-/// feature k's displacement, the same for x, y and z): #F by 3K in, #F by 3#V out.
-MatrixXfR apply_point_operator(const Eigen::MatrixXf& B, const MatrixXfR& feature_displacements);
-
-// ---------------------------------------------------------------------------------------------
-
-enum class RbfKernel {
-  Biharmonic,  ///< phi(r) = r, the biharmonic spline in 3D
-  ThinPlate,   ///< phi(r) = r^2 log r
-};
-
-struct RbfOptions {
-  RbfKernel kernel = RbfKernel::Biharmonic;
-  /// Added to the kernel matrix's diagonal, in the kernel's units; 0 interpolates exactly.
-  double smoothing = 0.0;
-};
-
-/// RBF interpolation of K feature displacements over the rest positions, with an affine part:
-/// d(x) = sum_k w_k phi(|x - c_k|) + a0 + A x, with sum w_k = 0 and sum w_k c_k = 0, per axis.
-/// The (K+4) system is solved once; since d is linear in the feature displacements, fit() folds
-/// the solve into a #V by K matrix B and decoding one frame is one product B (K by 3).
-/// Reproduces affine displacement fields exactly and interpolates at the centres.
-class RbfInterpolator {
- public:
-  /// Centres = rest positions of `features` (rest #V by 3). Error with fewer than 4 feature
-  /// points, an index out of range, or centres that are coincident or all in one plane (the
-  /// system is then singular).
-  void fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const RbfOptions& options = {});
-  /// #F by 3K feature displacements to #F by 3#V vertex displacements.
-  MatrixXfR predict(const MatrixXfR& feature_displacements) const;
-  /// #V by K: vertex v moves by sum_k B(v,k) times feature k's displacement.
-  const Eigen::MatrixXf& operator_matrix() const { return B_; }
-  int num_features() const { return static_cast<int>(B_.cols()); }
-
- private:
-  Eigen::MatrixXf B_;
-};
 
 // ---------------------------------------------------------------------------------------------
 

@@ -4,6 +4,7 @@
 #include "hanimface/core/progress.hpp"
 #include "hanimface/expression/jaw.hpp"
 #include "hanimface/expression/mvc.hpp"
+#include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Cholesky>
@@ -17,6 +18,7 @@
 #include <immintrin.h>
 #endif
 #include <mutex>
+#include <optional>
 #include <set>
 #include <unordered_map>
 #include <unordered_set>
@@ -59,6 +61,7 @@ struct RegionInput {
   const CodecOptions& options;
   double floor;                  ///< absolute ridge floor (units: squared length times frames)
   const JawBinding& jaw;         ///< inactive unless the improved variant binds the mouth interior
+  const Eigen::MatrixXf* rbf;    ///< RBF operator (#V by K), the prior of the mouth's lining, or null
 };
 
 RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
@@ -107,7 +110,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   for (int v : members) {
     if (v == rep) continue;
     // Vertices riding on a bone get their own ridge row towards the bone's motion, not the cage's.
-    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None;
+    const bool lines = in.rbf && in.jaw.lining[static_cast<size_t>(v)];
+    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines;
     if (!is_boundary)
       for (int u : in.adj.of(v))
         if (in.labels[u] != r) {
@@ -175,7 +179,12 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const int s = static_cast<int>(slots.size());
     Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
-    if (const Bone bone = bone_of(v); bone != Bone::None) {
+    if (in.rbf && in.jaw.lining[static_cast<size_t>(v)]) {
+      // The lining: the share of the RBF interpolant that this row's drivers carry, not
+      // renormalised. It moves less than its lips where teeth and tongue points hold the RBF back.
+      for (int a = 0; a < s; ++a)
+        prior.block(3 * a, 0, 3, 3) = Eigen::Matrix3d::Identity() * static_cast<double>((*in.rbf)(v, block.drivers[static_cast<size_t>(slots[static_cast<size_t>(a)])]));
+    } else if (const Bone bone = bone_of(v); bone != Bone::None) {
       // The skull does not move in the head frame (prior zero; a row that never moves in training
       // fits to exactly zero). The mandible moves as its fitted rigid motion.
       if (bone == Bone::Jaw) {
@@ -407,9 +416,16 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
       }
   }
 
+  std::optional<Eigen::MatrixXf> rbf;
+  if (jaw.active() && std::find(jaw.lining.begin(), jaw.lining.end(), 1) != jaw.lining.end()) {
+    RbfInterpolator interpolator;
+    interpolator.fit(mesh.V, feature_vertices);
+    rbf = interpolator.operator_matrix();
+  }
+
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
-  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor, jaw};
+  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor, jaw, rbf ? &*rbf : nullptr};
 
   model.blocks.resize(static_cast<size_t>(K));
   std::mutex progress_mutex;

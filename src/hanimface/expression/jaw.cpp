@@ -3,8 +3,10 @@
 #include "hanimface/landmarks/catalog.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <Eigen/SVD>
 
+#include <algorithm>
 #include <limits>
 
 namespace hanimface {
@@ -117,6 +119,21 @@ JawBinding bind_jaw(const Mesh& mesh, const Adjacency& adjacency, const Eigen::V
     }
     out.bone[static_cast<size_t>(v)] = out.bone[static_cast<size_t>(nearest)];
   }
+  out.lining.assign(static_cast<size_t>(nv), 0);
+  std::vector<int> bound;
+  for (int v = 0; v < nv; ++v)
+    if (out.bone[static_cast<size_t>(v)] != Bone::None) bound.push_back(v);
+  Eigen::AlignedBox3d box;
+  for (int u : bound) box.extend(mesh.V.row(u).transpose());
+  for (int v = 0; v < nv; ++v) {
+    if (labels[v] < 0 || out.bone[static_cast<size_t>(v)] != Bone::None) continue;
+    const double to_rep = (mesh.V.row(v) - mesh.V.row(feature_vertices[static_cast<size_t>(labels[v])])).squaredNorm();
+    if (box.squaredExteriorDistance(mesh.V.row(v).transpose()) >= to_rep) continue;  // no bound vertex is nearer
+    out.lining[static_cast<size_t>(v)] = std::any_of(bound.begin(), bound.end(), [&](int u) {
+      return (mesh.V.row(u) - mesh.V.row(v)).squaredNorm() < to_rep;
+    });
+  }
+
   // Least squares for [a0; A] in d(x) = a0 + A^T (x - c) over the jaw features: (B^T B)^-1 B^T.
   Eigen::MatrixXd B(J, 4);
   B.col(0).setOnes();

@@ -34,6 +34,9 @@ enum class Bone : signed char { None = -1, Skull = 0, Jaw = 1 };
 struct JawBinding {
   std::vector<Bone> bone;        ///< per vertex; None outside teeth and tongue regions
   std::vector<int> jaw_features; ///< feature point (region) indices on the mandible
+  /// Per vertex: lines the mouth (not on a bone, and nearer to a bone-bound vertex than to its
+  /// region's representative: the mouth socket behind the lips, the inner lips).
+  std::vector<char> lining;
   /// 4 by #jaw_features: the affine fit's coefficients [a0; A] from the jaw features' displacements.
   Eigen::MatrixXd affine;
   Eigen::Vector3d center = Eigen::Vector3d::Zero();  ///< the jaw features' mean rest position
