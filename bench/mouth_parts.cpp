@@ -150,7 +150,7 @@ int main() {
   CodecOptions co;
   co.remove_rigid = false;  // as in hanimface eval: the test frames carry no head motion
   co.jaw_prior = false;
-  row("improved, no jaw prior", split.test,
+  row("improved, jaw_prior off (no bones, no lining)", split.test,
       decode_frames(fit_face_model(mesh, split.train, points.vertices, labels, points.names, 3, co), dr, mesh), mesh);
   co.jaw_prior = true;
   const FaceModel model = fit_face_model(mesh, split.train, points.vertices, labels, points.names, 3, co);
