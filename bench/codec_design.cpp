@@ -44,11 +44,7 @@ double rmse_moving(const Mesh& mesh, const MatrixXfR& approx, const MatrixXfR& t
 }  // namespace
 
 int main() {
-  const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
-  if (!fs::exists(folder)) {
-    fmt::print(stderr, "ICT-FaceKit not found under {}\n", folder.string());
-    return 1;
-  }
+  const fs::path folder = bench::ict_facekit_or_exit();
   const Mesh mesh = read_mesh(folder / "generic_neutral_mesh.obj");
   const Animation shapes = read_animation(folder, {}, &mesh);
   const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks/ict-facekit-loe3.json");

@@ -74,11 +74,7 @@ MatrixXfR decode_frames(const FaceModel& model, const MatrixXfR& dr, const Mesh&
 }  // namespace
 
 int main() {
-  const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
-  if (!fs::exists(folder)) {
-    fmt::print(stderr, "ICT-FaceKit not found under {}\n", folder.string());
-    return 1;
-  }
+  const fs::path folder = bench::ict_facekit_or_exit();
   const BlendshapeSet set = read_blendshape_folder(folder);
   Mesh mesh = set.neutral;
   if (mesh.F.rows() == 0) triangulate(mesh);
