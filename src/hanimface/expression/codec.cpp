@@ -38,8 +38,9 @@ namespace {
 /// Isotropic weights smaller than this are stored as zero, so that the decoder's chunks skip them
 /// (index_blocks): ridge rows of vertices that hardly move in training (the upper teeth, say) come
 /// out at 1e-7 and below, and such a weight moves a vertex by less than float32 resolves on a
-/// face-sized position. On ICT-FaceKit LOE 3: 32,311 chunk entries without it, 29,011 with it,
-/// the same leave-out and combination errors to 4 digits (bench/mouth_parts, codec_design).
+/// face-sized position. On ICT-FaceKit LOE 3 (with the bones, before the lining): 32,311 chunk
+/// entries without it, 29,011 with it, the same leave-out and combination errors to 4 digits
+/// (bench/mouth_parts, codec_design).
 constexpr double kNegligibleWeight = 1e-6;
 
 /// Solve (G + lambda I) X = B for symmetric positive semi-definite G.
@@ -109,7 +110,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   auto bone_of = [&](int v) { return in.jaw.active() ? in.jaw.bone[static_cast<size_t>(v)] : Bone::None; };
   for (int v : members) {
     if (v == rep) continue;
-    // Vertices riding on a bone get their own ridge row towards the bone's motion, not the cage's.
+    // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
+    // priors (below) instead of the cage's interpolation.
     const bool lines = in.rbf && in.jaw.lining[static_cast<size_t>(v)];
     bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines;
     if (!is_boundary)
