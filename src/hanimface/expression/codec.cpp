@@ -108,12 +108,12 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   for (int t : tris)
     for (int k = 0; k < 3; ++k) tri_vertices.insert(in.mesh.F(t, k));
   auto bone_of = [&](int v) { return in.jaw.active() ? in.jaw.bone[static_cast<size_t>(v)] : Bone::None; };
+  auto lines_mouth = [&](int v) { return in.rbf && in.jaw.lining[static_cast<size_t>(v)]; };
   for (int v : members) {
     if (v == rep) continue;
     // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
     // priors (below) instead of the cage's interpolation.
-    const bool lines = in.rbf && in.jaw.lining[static_cast<size_t>(v)];
-    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines;
+    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
     if (!is_boundary)
       for (int u : in.adj.of(v))
         if (in.labels[u] != r) {
@@ -181,7 +181,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const int s = static_cast<int>(slots.size());
     Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
-    if (in.rbf && in.jaw.lining[static_cast<size_t>(v)]) {
+    if (lines_mouth(v)) {
       // The lining: the share of the RBF interpolant that this row's drivers carry, not
       // renormalised. It moves less than its lips where teeth and tongue points hold the RBF back.
       for (int a = 0; a < s; ++a)
@@ -472,36 +472,29 @@ void index_blocks(FaceModel& model) {
       }
     std::sort(drivers.begin(), drivers.end());
     drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
-    // Drivers whose weights are zero for every vertex of the chunk (rows of vertices on the skull,
-    // say) cost a multiply-add per lane for nothing.
-    drivers.erase(std::remove_if(drivers.begin(), drivers.end(),
-                                 [&](int k) {
-                                   for (int v = v0; v < std::min(nv, v0 + L); ++v) {
-                                     const int b = block_of[static_cast<size_t>(v)];
-                                     if (b < 0) continue;
-                                     const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
-                                     for (size_t j = 0; j < blk.drivers.size(); ++j)
-                                       if (blk.drivers[j] == k && blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j)) != 0.0f)
-                                         return false;
-                                   }
-                                   return true;
-                                 }),
-                  drivers.end());
     const size_t first = model.entry_weights.size();
-    model.entry_driver.insert(model.entry_driver.end(), drivers.begin(), drivers.end());
     model.entry_weights.resize(first + drivers.size() * L, 0.0f);
     for (int v = v0; v < std::min(nv, v0 + L); ++v) {
       const int b = block_of[static_cast<size_t>(v)];
       if (b < 0) continue;
       const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
       for (size_t j = 0; j < blk.drivers.size(); ++j) {
-        const auto it = std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]);
-        if (it == drivers.end() || *it != blk.drivers[j]) continue;  // all zero in this chunk
-        const size_t e = static_cast<size_t>(it - drivers.begin());
+        const size_t e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
         // += : a driver listed twice in a block adds up, as in decoder_operator
         model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] += blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
       }
     }
+    // Entries whose 8 weights are all zero (rows of vertices on the skull, say) would cost a
+    // multiply-add per lane for nothing: keep only the others.
+    size_t kept = 0;
+    for (size_t e = 0; e < drivers.size(); ++e) {
+      const auto lanes = model.entry_weights.begin() + static_cast<std::ptrdiff_t>(first + e * L);
+      if (std::all_of(lanes, lanes + L, [](float w) { return w == 0.0f; })) continue;
+      if (kept != e) std::copy(lanes, lanes + L, model.entry_weights.begin() + static_cast<std::ptrdiff_t>(first + kept * L));
+      model.entry_driver.push_back(drivers[e]);
+      ++kept;
+    }
+    model.entry_weights.resize(first + kept * L);
   }
   model.chunk_begin.push_back(static_cast<int>(model.entry_driver.size()));
   // The drivers as their first column in a displacement row.
