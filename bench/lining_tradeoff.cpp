@@ -5,7 +5,7 @@
 // here, outside the codec, in the ways listed below, and every other vertex keeps the model's
 // decode. The first refit uses the codec's own settings and must give back the model's error: it
 // checks that this program refits what the codec fits.
-// Run: build/lining_tradeoff  (prints a Markdown table; about a minute)
+// Run: build/lining_tradeoff  (prints a Markdown table; about 15 s)
 #include "bench_support.hpp"
 #include "hanimface/eval/baselines.hpp"
 #include "hanimface/eval/splits.hpp"
