@@ -15,7 +15,8 @@ namespace {
 
 /// A toy mouth: 7 upper and 7 lower teeth (closed boxes) along an arch, a curved tongue sheet
 /// below the lower teeth, a gum strip above the upper teeth labelled with a tongue region (as a
-/// partition labels the gums of a gums-and-tongue mesh), and one lower tooth labelled with an
+/// partition labels the gums of a gums-and-tongue mesh), a hump of the tongue up under the palate,
+/// and one lower tooth labelled with an
 /// upper-teeth region (as the orphan rule does with teeth in occlusion); and a lip: a sheet from
 /// just in front of the lower incisors forward, its feature point at the front.
 struct Mouth {
@@ -93,6 +94,9 @@ Mouth make_mouth() {
       }
   // The gum strip above the upper incisors, labelled Tongue_dorsum.
   box({0, 1.1, 2.9}, 0.2, tongue_regions[1], m.gum);
+  // A hump of the tongue's back up under the palate, Tongue_dorsum too: nearer to an upper molar
+  // than to any lower tooth, nearer still to its region's point, and on the mandible.
+  box({0, 0.2, 0.6}, 0.1, tongue_regions[1], m.tongue);
   // The lip: 5 by 9 vertices, z from 3.45 (0.15 before the lower incisors' front) to 5.05.
   const int lip_region = add_name("Center_lower_vermillion_lip"), lb = static_cast<int>(V.size());
   for (int i = 0; i < 5; ++i)

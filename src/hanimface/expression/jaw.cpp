@@ -118,6 +118,12 @@ JawBinding bind_jaw(const Mesh& mesh, const Adjacency& adjacency, const Eigen::V
       if (d < best) best = d, nearest = u;
     }
     out.bone[static_cast<size_t>(v)] = out.bone[static_cast<size_t>(nearest)];
+    // A tongue vertex nearer to its region's point than to any tooth is on the tongue's body, which
+    // rides on the mandible even where it lies under the palate, nearer to an upper tooth.
+    const int l = labels[v];
+    if (!is_teeth[static_cast<size_t>(l)] && region_bone[static_cast<size_t>(l)] == Bone::Jaw &&
+        (mesh.V.row(v) - mesh.V.row(feature_vertices[static_cast<size_t>(l)])).squaredNorm() < best)
+      out.bone[static_cast<size_t>(v)] = Bone::Jaw;
   }
   out.lining.assign(static_cast<size_t>(nv), 0);
   std::vector<int> bound;

@@ -10,8 +10,9 @@
 /// teeth regions; one holding a teeth feature point takes its region's bone, any other goes by the
 /// side of the occlusal plane its centroid lies on (halfway between the upper and the lower teeth
 /// that hold feature points); every other vertex of a teeth or tongue region takes the bone of the
-/// nearest tooth vertex. On ICT-FaceKit that binds 94% of the gums and tongue as jawOpen moves them
-/// (docs/codec.md).
+/// nearest tooth vertex, except that a tongue-region vertex nearer to its region's point than to
+/// any tooth is the tongue's body and rides on the mandible. On ICT-FaceKit that binds 95% of the
+/// gums and tongue as jawOpen moves them (docs/codec.md).
 ///
 /// The mandible is rigid, and a rigid motion is affine: the least-squares affine fit to the jaw
 /// feature points' displacements reproduces it exactly, and the fitted field at a position x is a
