@@ -232,6 +232,22 @@ int main() {
   const SplitFit combos = fit_split(mesh, points, combination_split(set));
   fmt::print("ICT-FaceKit LOE 3: {} lining vertices of {} (leave-out), {} (combos); moving RMSE, cm\n\n",
              leave.lining.size(), mesh.V.rows(), combos.lining.size());
+  // Which shapes move the lining: the training shapes of leave-out:mouth move it too.
+  {
+    std::vector<std::pair<double, std::string>> by_motion;
+    for (Eigen::Index k = 0; k < set.deltas.rows(); ++k) {
+      double sq = 0.0;
+      for (int v : leave.lining) sq += set.deltas.block(k, 3 * v, 1, 3).squaredNorm();
+      const std::string& name = set.names[static_cast<size_t>(k)];
+      const bool trained = expression_group(name) != "mouth";
+      by_motion.emplace_back(std::sqrt(sq / static_cast<double>(leave.lining.size())), name + (trained ? " (trained on)" : ""));
+    }
+    std::sort(by_motion.rbegin(), by_motion.rend());
+    std::string top = "Shapes by RMS motion of the lining (cm), leave-out:mouth's training shapes marked:";
+    for (size_t i = 0; i < by_motion.size() && i < 20; ++i) top += fmt::format(" {} {:.2f},", by_motion[i].second, by_motion[i].first);
+    top.back() = '\n';
+    fmt::print("{}\n", top);
+  }
   fmt::print("| lining rows | leave-out:mouth | combos |\n|---|---|---|\n");
   auto line = [](const std::string& name, double a, double b) { fmt::print("| {} | {:.4f} | {:.4f} |\n", name, a, b); };
   RbfInterpolator rbf;
