@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -19,6 +20,9 @@
 #include <random>
 
 #include <sched.h>
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 
 namespace fs = std::filesystem;
 using namespace hanimface;
@@ -74,6 +78,12 @@ const Setup* setup() {
              "vertices in the decoder's chunks\n",
              nv, decoded, out->model.blocks.size(), weights, static_cast<double>(weights) / static_cast<double>(std::max<size_t>(decoded, 1)),
              out->model.entry_driver.size(), kDecodeLanes);
+  size_t tiny = 0;  // entries whose 8 weights are all below 1e-3: what pruning small weights would save
+  for (size_t e = 0; e < out->model.entry_driver.size(); ++e) {
+    const auto lanes = out->model.entry_weights.begin() + static_cast<std::ptrdiff_t>(e * kDecodeLanes);
+    tiny += std::all_of(lanes, lanes + kDecodeLanes, [](float w) { return std::abs(w) < 1e-3f; });
+  }
+  fmt::print("{} of the entries ({:.1f}%) have all weights below 1e-3\n", tiny, 100.0 * static_cast<double>(tiny) / static_cast<double>(out->model.entry_driver.size()));
   s = std::move(out);
   return s.get();
 }
@@ -151,6 +161,172 @@ void BM_DecodeBatchedThreads(benchmark::State& state) {
   decode_bench(state, 256, 8, true);
 }
 
+// Two kernel experiments beside the library's decoder, to show what bounds it (README).
+//
+// Fixed entry counts: every chunk padded (zero weights) or cut to N entries. The result is wrong
+// where a chunk is cut; only the time matters. If the decoder's time came from mispredicted ends of
+// the variable-length entry loops, a fixed count would be faster per entry than the real layout.
+void BM_DecodeFrameFixedEntries(benchmark::State& state) {
+  REQUIRE_SETUP(state);
+  const int N = static_cast<int>(state.range(0));
+  FaceModel m = S->model;
+  m.chunk_begin.clear();
+  m.entry_driver.clear();
+  m.entry_weights.clear();
+  for (size_t c = 0; c + 1 < S->model.chunk_begin.size(); ++c) {
+    m.chunk_begin.push_back(static_cast<int>(m.entry_driver.size()));
+    const int b = S->model.chunk_begin[c], e = S->model.chunk_begin[c + 1];
+    for (int i = 0; i < N; ++i) {
+      const bool real = b + i < e;
+      m.entry_driver.push_back(real ? S->model.entry_driver[static_cast<size_t>(b + i)] : 0);
+      for (int l = 0; l < kDecodeLanes; ++l)
+        m.entry_weights.push_back(real ? S->model.entry_weights[static_cast<size_t>((b + i) * kDecodeLanes + l)] : 0.0f);
+    }
+  }
+  m.chunk_begin.push_back(static_cast<int>(m.entry_driver.size()));
+  DecodeOptions o;
+  o.parallel = false;
+  MatrixXfR out;
+  const MatrixXfR dr = S->dr.topRows(1);
+  for (auto _ : state) {
+    decode_displacements(m, dr, out, o);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["frames"] = 1;
+  state.counters["entries"] = static_cast<double>(m.entry_driver.size());
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+/// The chunk layout of index_blocks with 16 vertices per chunk (one AVX-512 register).
+struct Chunks16 {
+  std::vector<int> begin, column;
+  std::vector<float> weights;
+};
+
+Chunks16 chunks16(const FaceModel& model) {
+  constexpr int L = 16;
+  const int nv = model.num_vertices();
+  std::vector<int> block_of(static_cast<size_t>(nv), -1), row_of(static_cast<size_t>(nv), -1);
+  for (size_t b = 0; b < model.blocks.size(); ++b)
+    for (size_t i = 0; i < model.blocks[b].vertices.size(); ++i) {
+      block_of[static_cast<size_t>(model.blocks[b].vertices[i])] = static_cast<int>(b);
+      row_of[static_cast<size_t>(model.blocks[b].vertices[i])] = static_cast<int>(i);
+    }
+  Chunks16 out;
+  for (int v0 = 0; v0 < nv; v0 += L) {
+    out.begin.push_back(static_cast<int>(out.column.size()));
+    std::vector<int> drivers;
+    for (int v = v0; v < std::min(nv, v0 + L); ++v)
+      if (const int b = block_of[static_cast<size_t>(v)]; b >= 0)
+        drivers.insert(drivers.end(), model.blocks[static_cast<size_t>(b)].drivers.begin(), model.blocks[static_cast<size_t>(b)].drivers.end());
+    std::sort(drivers.begin(), drivers.end());
+    drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
+    std::vector<float> w(drivers.size() * L, 0.0f);
+    for (int v = v0; v < std::min(nv, v0 + L); ++v) {
+      const int b = block_of[static_cast<size_t>(v)];
+      if (b < 0) continue;
+      const RegionBlock& blk = model.blocks[static_cast<size_t>(b)];
+      for (size_t j = 0; j < blk.drivers.size(); ++j) {
+        const auto e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
+        w[e * L + static_cast<size_t>(v - v0)] += blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
+      }
+    }
+    for (size_t e = 0; e < drivers.size(); ++e) {
+      if (std::all_of(w.begin() + static_cast<std::ptrdiff_t>(e * L), w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L), [](float x) { return x == 0.0f; })) continue;
+      out.column.push_back(3 * drivers[e]);
+      out.weights.insert(out.weights.end(), w.begin() + static_cast<std::ptrdiff_t>(e * L), w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L));
+    }
+  }
+  out.begin.push_back(static_cast<int>(out.column.size()));
+  return out;
+}
+
+/// One frame with 16 vertices per chunk: the same sums as the library's kernel, in AVX-512
+/// registers, written interleaved by two-source permutes.
+__attribute__((target("avx512f"))) void decode16(const Chunks16& ch, int nv, const float* x, float* y) {
+  __m512i pick_xy[3], pick_z[3];  // output register j, lane l: float 16 j + l of the chunk's 48
+  for (int j = 0; j < 3; ++j) {
+    alignas(64) int a[16], b[16];
+    for (int l = 0; l < 16; ++l) {
+      const int g = 16 * j + l, v = g / 3, k = g % 3;
+      a[l] = k == 0 ? v : (k == 1 ? 16 + v : 0);
+      b[l] = k == 2 ? 16 + v : l;
+    }
+    pick_xy[j] = _mm512_load_si512(a);
+    pick_z[j] = _mm512_load_si512(b);
+  }
+  const int chunks = static_cast<int>(ch.begin.size()) - 1;
+  for (int c = 0; c < chunks; ++c) {
+    __m512 x0 = _mm512_setzero_ps(), y0 = x0, z0 = x0, x1 = x0, y1 = x0, z1 = x0;
+    int e = ch.begin[static_cast<size_t>(c)];
+    const int e1 = ch.begin[static_cast<size_t>(c) + 1];
+    for (; e + 2 <= e1; e += 2) {
+      const __m512 a = _mm512_loadu_ps(ch.weights.data() + static_cast<std::ptrdiff_t>(e) * 16);
+      const __m512 b = _mm512_loadu_ps(ch.weights.data() + static_cast<std::ptrdiff_t>(e + 1) * 16);
+      const float* p = x + ch.column[static_cast<size_t>(e)];
+      const float* q = x + ch.column[static_cast<size_t>(e) + 1];
+      x0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[0]), x0);
+      y0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[1]), y0);
+      z0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[2]), z0);
+      x1 = _mm512_fmadd_ps(b, _mm512_set1_ps(q[0]), x1);
+      y1 = _mm512_fmadd_ps(b, _mm512_set1_ps(q[1]), y1);
+      z1 = _mm512_fmadd_ps(b, _mm512_set1_ps(q[2]), z1);
+    }
+    if (e < e1) {
+      const __m512 a = _mm512_loadu_ps(ch.weights.data() + static_cast<std::ptrdiff_t>(e) * 16);
+      const float* p = x + ch.column[static_cast<size_t>(e)];
+      x0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[0]), x0);
+      y0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[1]), y0);
+      z0 = _mm512_fmadd_ps(a, _mm512_set1_ps(p[2]), z0);
+    }
+    x0 = _mm512_add_ps(x0, x1);
+    y0 = _mm512_add_ps(y0, y1);
+    z0 = _mm512_add_ps(z0, z1);
+    const int v0 = 16 * c;
+    float* out = y + 3 * v0;
+    if (v0 + 16 <= nv) {
+      for (int j = 0; j < 3; ++j)
+        _mm512_storeu_ps(out + 16 * j, _mm512_permutex2var_ps(_mm512_permutex2var_ps(x0, pick_xy[j], y0), pick_z[j], z0));
+    } else {
+      alignas(64) float t[3][16];
+      _mm512_store_ps(t[0], x0);
+      _mm512_store_ps(t[1], y0);
+      _mm512_store_ps(t[2], z0);
+      for (int i = 0; i < nv - v0; ++i)
+        for (int k = 0; k < 3; ++k) out[3 * i + k] = t[k][i];
+    }
+  }
+}
+
+void BM_DecodeFrameAvx512x16(benchmark::State& state) {
+  REQUIRE_SETUP(state);
+  if (!__builtin_cpu_supports("avx512f")) {
+    state.SkipWithError("no AVX-512 on this processor");
+    return;
+  }
+  const Chunks16 ch = chunks16(S->model);
+  const int nv = S->mesh.num_vertices();
+  MatrixXfR out(1, 3 * nv), library;
+  DecodeOptions o;
+  o.parallel = false;
+  decode_displacements(S->model, S->dr.topRows(1), library, o);
+  decode16(ch, nv, S->dr.row(0).data(), out.data());
+  if (!out.isApprox(library, 1e-5f)) {
+    state.SkipWithError("the 16-lane kernel disagrees with the library's decoder");
+    return;
+  }
+  for (auto _ : state) {
+    decode16(ch, nv, S->dr.row(0).data(), out.data());
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["frames"] = 1;
+  state.counters["entries"] = static_cast<double>(ch.column.size());
+}
+BENCHMARK(BM_DecodeFrameAvx512x16)->Unit(benchmark::kMicrosecond);
+#endif
+
+BENCHMARK(BM_DecodeFrameFixedEntries)->Unit(benchmark::kMicrosecond)->Arg(8)->Arg(12);
 BENCHMARK(BM_CopyFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DenseBlendshapesFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DenseBlendshapesBatched)->Unit(benchmark::kMicrosecond);
@@ -198,6 +374,7 @@ int main(int argc, char** argv) {
     fmt::print("\nper frame (us), single thread unless noted; ratio to memcpy / speed-up over dense blendshapes:\n");
     for (const char* name : {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched", "BM_DecodeFrame",
                              "BM_DecodeBatched/4", "BM_DecodeBatched/8", "BM_DecodeBatched/16", "BM_DecodeBatched/64",
+                             "BM_DecodeFrameAvx512x16", "BM_DecodeFrameFixedEntries/8", "BM_DecodeFrameFixedEntries/12",
                              "BM_DecodeBatchedThreads/real_time"}) {
       const double us = get(name);
       if (us > 0) fmt::print("  {:36} {:9.1f} us   {:6.2f}x memcpy   {:6.2f}x faster than dense\n", name, us, us / copy, dense / us);
