@@ -1,9 +1,15 @@
 #pragma once
 /// \file What the benchmark programs share.
 
+#include "hanimface/eval/splits.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/partition/partition.hpp"
+
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <vector>
 
 namespace hanimface::bench {
 
@@ -22,6 +28,34 @@ inline std::filesystem::path ict_facekit_or_exit() {
     std::exit(1);
   }
   return folder;
+}
+
+/// ICT-FaceKit's shapes, its triangulated neutral mesh and the shipped LOE 3 feature points, for
+/// the programs that measure the mouth on them (exit status 1 without the data).
+struct IctLoe3 {
+  BlendshapeSet set;
+  Mesh mesh;
+  FeaturePoints points;
+};
+
+inline IctLoe3 ict_loe3_or_exit() {
+  IctLoe3 d;
+  d.set = read_blendshape_folder(ict_facekit_or_exit());
+  d.mesh = d.set.neutral;
+  if (d.mesh.F.rows() == 0) triangulate(d.mesh);
+  d.points = read_points_json(std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data/landmarks/ict-facekit-loe3.json");
+  return d;
+}
+
+/// The regions `hanimface eval` uses on a split: expansion from the points over the training frames.
+inline Eigen::VectorXi training_regions(const Mesh& mesh, const std::vector<int>& points, const Split& split) {
+  Animation train;
+  train.rest = mesh.V;
+  train.frames = split.train;
+  PartitionOptions po;
+  po.progress = false;
+  po.measure_recovery = false;
+  return partition_mesh(mesh, points, &train, po).labels;
 }
 
 }  // namespace hanimface::bench

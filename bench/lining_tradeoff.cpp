@@ -187,13 +187,7 @@ SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Split& s
   s.test_d = minus_rest(split.test, mesh.V);
   s.train_x = feature_displacements(split.train, mesh.V, points.vertices);
   s.test_x = feature_displacements(split.test, mesh.V, points.vertices);
-  Animation train;
-  train.rest = mesh.V;
-  train.frames = split.train;
-  PartitionOptions po;
-  po.progress = false;
-  po.measure_recovery = false;
-  const Eigen::VectorXi labels = partition_mesh(mesh, points.vertices, &train, po).labels;
+  const Eigen::VectorXi labels = bench::training_regions(mesh, points.vertices, split);
   s.options.remove_rigid = false;  // as in hanimface eval: the frames carry no head motion
   s.model = fit_face_model(mesh, split.train, points.vertices, labels, points.names, 3, s.options);
   decode_displacements(s.model, s.train_x, s.train_decoded);
@@ -223,11 +217,7 @@ SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Split& s
 }  // namespace
 
 int main() {
-  const fs::path folder = bench::ict_facekit_or_exit();
-  const BlendshapeSet set = read_blendshape_folder(folder);
-  Mesh mesh = set.neutral;
-  if (mesh.F.rows() == 0) triangulate(mesh);
-  const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks/ict-facekit-loe3.json");
+  const auto [set, mesh, points] = bench::ict_loe3_or_exit();
   const SplitFit leave = fit_split(mesh, points, leave_out_split(set, "mouth"));
   const SplitFit combos = fit_split(mesh, points, combination_split(set));
   fmt::print("ICT-FaceKit LOE 3: {} lining vertices of {} (leave-out), {} (combos); moving RMSE, cm\n\n",

@@ -80,13 +80,7 @@ std::pair<double, double> run(const Mesh& mesh, const FeaturePoints& points, con
       if (moving[static_cast<size_t>(v)]) sq += (d.middleCols(3 * v, 3) - truth.middleCols(3 * v, 3)).squaredNorm(), n += truth.rows();
     return std::sqrt(sq / static_cast<double>(n));
   };
-  Animation train;
-  train.rest = mesh.V;
-  train.frames = split.train;
-  PartitionOptions po;
-  po.progress = false;
-  po.measure_recovery = false;
-  const Eigen::VectorXi labels = partition_mesh(mesh, points.vertices, &train, po).labels;
+  const Eigen::VectorXi labels = bench::training_regions(mesh, points.vertices, split);
   const MatrixXfR dr = feature_displacements(split.test, mesh.V, points.vertices);
   CodecOptions co;
   co.remove_rigid = false;  // as in hanimface eval: the frames carry no head motion
@@ -100,11 +94,7 @@ std::pair<double, double> run(const Mesh& mesh, const FeaturePoints& points, con
 }  // namespace
 
 int main() {
-  const fs::path folder = bench::ict_facekit_or_exit();
-  const BlendshapeSet set = read_blendshape_folder(folder);
-  Mesh mesh = set.neutral;
-  if (mesh.F.rows() == 0) triangulate(mesh);
-  const FeaturePoints shipped = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks/ict-facekit-loe3.json");
+  const auto [set, mesh, shipped] = bench::ict_loe3_or_exit();
   const Split leave = leave_out_split(set, "mouth"), combos = combination_split(set);
   fmt::print("ICT-FaceKit LOE 3 and extra points on the mouth socket; moving RMSE, cm; target: improved at most half of RBF\n\n");
   fmt::print("| extra points | leave-out: improved | RBF | improved / RBF | combos: improved | RBF |\n|---|---|---|---|---|---|\n");

@@ -74,23 +74,13 @@ MatrixXfR decode_frames(const FaceModel& model, const MatrixXfR& dr, const Mesh&
 }  // namespace
 
 int main() {
-  const fs::path folder = bench::ict_facekit_or_exit();
-  const BlendshapeSet set = read_blendshape_folder(folder);
-  Mesh mesh = set.neutral;
-  if (mesh.F.rows() == 0) triangulate(mesh);
+  const auto [set, mesh, points] = bench::ict_loe3_or_exit();
   if (mesh.num_vertices() != kParts.back().last + 1) {
     fmt::print(stderr, "expected ICT-FaceKit's {} vertices, got {}\n", kParts.back().last + 1, mesh.num_vertices());
     return 1;
   }
-  const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks/ict-facekit-loe3.json");
   const Split split = leave_out_split(set, "mouth");
-  Animation train;
-  train.rest = mesh.V;
-  train.frames = split.train;
-  PartitionOptions po;
-  po.progress = false;
-  po.measure_recovery = false;
-  const Eigen::VectorXi labels = partition_mesh(mesh, points.vertices, &train, po).labels;
+  const Eigen::VectorXi labels = bench::training_regions(mesh, points.vertices, split);
   const MatrixXfR dr = feature_displacements(split.test, mesh.V, points.vertices);
 
   // The binding of the gums and tongue against jawOpen: a vertex is carried by the mandible there
