@@ -120,9 +120,11 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
       EXPECT_FALSE(row.contains("failure")) << row.dump();
       if (row.contains("moving_rmse")) moving[row["method"].get<std::string>()] = row["moving_rmse"].get<double>();
     }
-    for (const char* m : {"no motion", "ridge", "rbf-biharmonic", "pca", "region codec (paper)", "region codec (improved)"})
+    for (const char* m : {"no motion", "ridge", "rbf-biharmonic", "pca", "region codec (paper)", "region codec (improved)",
+                          "region codec (improved, 3x3)"})
       EXPECT_TRUE(moving.count(m)) << m;
     EXPECT_LT(moving["region codec (improved)"], 0.5 * moving["no motion"]);
+    EXPECT_LT(moving["region codec (improved, 3x3)"], 0.5 * moving["no motion"]);
   }
   // What it wrote reads back: the animation over the head, the labels over its vertices.
   const Mesh head = read_obj(dir / "demo" / "head.obj");

@@ -238,7 +238,7 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_EQ(j["split"], "leave-out:mouth");
-  ASSERT_EQ(j["rows"].size(), 10u);  // 8 baselines + the codec's two variants
+  ASSERT_EQ(j["rows"].size(), 11u);  // 8 baselines + the codec's three rows (paper, improved, improved with 3x3)
   EXPECT_EQ(j["test_frames"], 6);
   for (const auto& row : j["rows"]) EXPECT_FALSE(row.contains("failure")) << row.dump();
   EXPECT_TRUE(std::filesystem::exists(dir / "t.md"));

@@ -60,6 +60,12 @@ std::vector<std::unique_ptr<EvalMethod>> codec_methods() {
   paper.variant = CodecVariant::Paper;
   out.push_back(std::make_unique<RegionCodecMethod>("region codec (paper)", paper));
   out.push_back(std::make_unique<RegionCodecMethod>("region codec (improved)", CodecOptions{}));
+  // The same with a 3x3 matrix per driver (`encode --region-weights matrices`): nine times the
+  // operator and no chunked decoder, measured beside the default because since the mouth's bones
+  // and lining it is no worse on left-out expressions and better on blends (docs/eval.md).
+  CodecOptions matrices;
+  matrices.isotropic = false;
+  out.push_back(std::make_unique<RegionCodecMethod>("region codec (improved, 3x3)", matrices));
   return out;
 }
 

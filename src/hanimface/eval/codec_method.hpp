@@ -30,7 +30,8 @@ class RegionCodecMethod : public EvalMethod {
   std::optional<FaceModel> model_;
 };
 
-/// The paper's method and the improved variant, with the library defaults.
+/// The paper's method, the improved variant with the library defaults, and the improved variant with
+/// 3x3 matrices instead of one weight per driver.
 std::vector<std::unique_ptr<EvalMethod>> codec_methods();
 
 }  // namespace hanimface
