@@ -8,6 +8,7 @@
 // Run: build/lining_tradeoff  (prints a Markdown table; about 15 s)
 #include "bench_support.hpp"
 #include "hanimface/eval/baselines.hpp"
+#include "hanimface/eval/metrics.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/jaw.hpp"
@@ -29,18 +30,12 @@ using namespace hanimface;
 
 namespace {
 
-MatrixXfR minus_rest(MatrixXfR frames, const Eigen::MatrixXd& rest) {
-  for (Eigen::Index k = 0; k < frames.rows(); ++k)
-    for (Eigen::Index v = 0; v < rest.rows(); ++v)
-      for (int c = 0; c < 3; ++c) frames(k, 3 * v + c) -= static_cast<float>(rest(v, c));
-  return frames;
-}
-
 /// Everything one split's refits share.
 struct SplitFit {
   SplitFit(const Mesh& m, const FeaturePoints& p) : mesh(m), points(p) {}
   const Mesh& mesh;
   const FeaturePoints& points;
+  MatrixXfR test;                      ///< test frames (positions)
   MatrixXfR train_d, test_d;           ///< vertex displacements
   MatrixXfR train_x, test_x;           ///< feature displacements
   MatrixXfR train_decoded, test_decoded;
@@ -49,20 +44,14 @@ struct SplitFit {
   FaceModel model;
   CodecOptions options;
   JawBinding jaw;
-  Eigen::MatrixXf rbf;                 ///< #V by K
-  std::vector<char> moving;
+  const Eigen::MatrixXf* rbf = nullptr;  ///< #V by K
   double floor = 0.0;                  ///< the codec's absolute ridge floor
 };
 
-double moving_rmse(const SplitFit& s, const MatrixXfR& approx) {
-  double sq = 0.0;
-  long n = 0;
-  for (Eigen::Index v = 0; v < s.mesh.V.rows(); ++v) {
-    if (!s.moving[static_cast<size_t>(v)]) continue;
-    sq += (approx.middleCols(3 * v, 3) - s.test_d.middleCols(3 * v, 3)).squaredNorm();
-    n += s.test_d.rows();
-  }
-  return std::sqrt(sq / static_cast<double>(n));
+/// The eval's moving RMSE of test displacements `approx`.
+double moving_rmse(const SplitFit& s, MatrixXfR approx) {
+  add_rest(approx, s.mesh.V);
+  return compare_frames(s.test, approx, s.mesh.V).moving_rmse;
 }
 
 /// A lining row's prior: the codec's (the share of the RBF interpolant its drivers carry), or a
@@ -95,7 +84,7 @@ MatrixXfR refit(const SplitFit& s, const Prior& prior, int extra_drivers, double
     Eigen::MatrixXd X(3 * F, d);
     Eigen::VectorXd y(3 * F), p = Eigen::VectorXd::Zero(d);
     if (prior.rbf_share)
-      for (int j = 0; j < d; ++j) p[j] = s.rbf(v, drivers[static_cast<size_t>(j)]);
+      for (int j = 0; j < d; ++j) p[j] = (*s.rbf)(v, drivers[static_cast<size_t>(j)]);
     for (int k = 0; k < F; ++k)
       for (int c = 0; c < 3; ++c) {
         y[3 * k + c] = s.train_d(k, 3 * v + c) - (prior.rbf_share ? 0.0f : prior.train(k, 3 * v + c));
@@ -181,10 +170,11 @@ Prior surface_prior(const SplitFit& s, double touch_edges, bool from_truth = fal
   return prior;
 }
 
-SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Split& split) {
+SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Eigen::MatrixXf& rbf, const Split& split) {
   SplitFit s(mesh, points);
-  s.train_d = minus_rest(split.train, mesh.V);
-  s.test_d = minus_rest(split.test, mesh.V);
+  s.test = split.test;
+  s.train_d = frame_displacements(split.train, mesh.V);
+  s.test_d = frame_displacements(split.test, mesh.V);
   s.train_x = feature_displacements(split.train, mesh.V, points.vertices);
   s.test_x = feature_displacements(split.test, mesh.V, points.vertices);
   const Eigen::VectorXi labels = bench::training_regions(mesh, points.vertices, split);
@@ -193,22 +183,12 @@ SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Split& s
   decode_displacements(s.model, s.train_x, s.train_decoded);
   decode_displacements(s.model, s.test_x, s.test_decoded);
   s.jaw = bind_jaw(mesh, vertex_adjacency(mesh), labels, points.vertices, points.names, 3);
-  RbfInterpolator rbf;
-  rbf.fit(mesh.V, points.vertices);
-  s.rbf = rbf.operator_matrix();
+  s.rbf = &rbf;
   s.drivers_of.assign(static_cast<size_t>(mesh.V.rows()), -1);
   for (size_t b = 0; b < s.model.blocks.size(); ++b)
     for (int v : s.model.blocks[b].vertices) s.drivers_of[static_cast<size_t>(v)] = static_cast<int>(b);
   for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
     if (s.jaw.lining[static_cast<size_t>(v)] && s.drivers_of[static_cast<size_t>(v)] >= 0) s.lining.push_back(static_cast<int>(v));
-  const double threshold = 1e-4 * bounding_box(mesh.V).diagonal();  // as hanimface eval
-  s.moving.assign(static_cast<size_t>(mesh.V.rows()), 0);
-  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-    for (Eigen::Index k = 0; k < s.test_d.rows(); ++k)
-      if (s.test_d.block(k, 3 * v, 1, 3).norm() > threshold) {
-        s.moving[static_cast<size_t>(v)] = 1;
-        break;
-      }
   const double diag = bounding_box(mesh.V).diagonal();
   s.floor = std::max<double>(1.0, static_cast<double>(split.train.rows())) * std::pow(s.options.ridge_floor * diag, 2);
   return s;
@@ -218,8 +198,10 @@ SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Split& s
 
 int main() {
   const auto [set, mesh, points] = bench::ict_loe3_or_exit();
-  const SplitFit leave = fit_split(mesh, points, leave_out_split(set, "mouth"));
-  const SplitFit combos = fit_split(mesh, points, combination_split(set));
+  RbfInterpolator rbf;
+  rbf.fit(mesh.V, points.vertices);
+  const SplitFit leave = fit_split(mesh, points, rbf.operator_matrix(), leave_out_split(set, "mouth"));
+  const SplitFit combos = fit_split(mesh, points, rbf.operator_matrix(), combination_split(set));
   fmt::print("ICT-FaceKit LOE 3: {} lining vertices of {} (leave-out), {} (combos); moving RMSE, cm\n\n",
              leave.lining.size(), mesh.V.rows(), combos.lining.size());
   // Which shapes move the lining: the training shapes of leave-out:mouth move it too.
@@ -240,8 +222,6 @@ int main() {
   }
   fmt::print("| lining rows | leave-out:mouth | combos |\n|---|---|---|\n");
   auto line = [](const std::string& name, double a, double b) { fmt::print("| {} | {:.4f} | {:.4f} |\n", name, a, b); };
-  RbfInterpolator rbf;
-  rbf.fit(mesh.V, points.vertices);
   line("RBF baseline (all vertices)", moving_rmse(leave, rbf.predict(leave.test_x)), moving_rmse(combos, rbf.predict(combos.test_x)));
   line("the model as fitted (default)", moving_rmse(leave, leave.test_decoded), moving_rmse(combos, combos.test_decoded));
   const Prior share;

@@ -10,6 +10,7 @@
 #include "bench_support.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/eval/baselines.hpp"
+#include "hanimface/eval/metrics.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/io/annotations.hpp"
@@ -65,20 +66,9 @@ FeaturePoints with_spots(const Mesh& mesh, FeaturePoints points, const std::vect
 
 /// Moving RMSE (as hanimface eval) of the improved codec and of RBF on one split.
 std::pair<double, double> run(const Mesh& mesh, const FeaturePoints& points, const Split& split) {
-  MatrixXfR truth = split.test;
-  const double threshold = 1e-4 * bounding_box(mesh.V).diagonal();
-  std::vector<char> moving(static_cast<size_t>(mesh.V.rows()), 0);
-  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-    for (Eigen::Index k = 0; k < truth.rows(); ++k) {
-      for (int c = 0; c < 3; ++c) truth(k, 3 * v + c) -= static_cast<float>(mesh.V(v, c));
-      if (truth.block(k, 3 * v, 1, 3).norm() > threshold) moving[static_cast<size_t>(v)] = 1;
-    }
-  auto rmse = [&](const MatrixXfR& d) {
-    double sq = 0.0;
-    long n = 0;
-    for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-      if (moving[static_cast<size_t>(v)]) sq += (d.middleCols(3 * v, 3) - truth.middleCols(3 * v, 3)).squaredNorm(), n += truth.rows();
-    return std::sqrt(sq / static_cast<double>(n));
+  auto rmse = [&](MatrixXfR displacements) {
+    add_rest(displacements, mesh.V);
+    return compare_frames(split.test, displacements, mesh.V).moving_rmse;
   };
   const Eigen::VectorXi labels = bench::training_regions(mesh, points.vertices, split);
   const MatrixXfR dr = feature_displacements(split.test, mesh.V, points.vertices);

@@ -16,9 +16,9 @@ namespace {
 /// A toy mouth: 7 upper and 7 lower teeth (closed boxes) along an arch, a curved tongue sheet
 /// below the lower teeth, a gum strip above the upper teeth labelled with a tongue region (as a
 /// partition labels the gums of a gums-and-tongue mesh), a hump of the tongue up under the palate,
-/// and one lower tooth labelled with an
-/// upper-teeth region (as the orphan rule does with teeth in occlusion); and a lip: a sheet from
-/// just in front of the lower incisors forward, its feature point at the front.
+/// and one lower tooth labelled with an upper-teeth region (as the orphan rule does with teeth in
+/// occlusion); and a lip: a sheet from just in front of the lower incisors forward, its feature
+/// point at the front.
 struct Mouth {
   Mesh mesh;
   std::vector<int> features;
