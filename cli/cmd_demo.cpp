@@ -18,6 +18,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 
 namespace hanimface::cli {
@@ -167,9 +168,11 @@ void add_demo_command(CLI::App& app) {
       fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n",
                  run.name, run.rmse, 100 * run.rmse / diag, run.max, run.bytes);
     fmt::print("against the baselines on the same frames (RMSE over the moving vertices, cm; eval_loe3.md):\n");
+    size_t width = 0;
+    for (const MethodResult& row : report.rows) width = std::max(width, row.name.size());
     for (const MethodResult& row : report.rows)
-      if (row.failure.empty()) fmt::print("  {:26} {:.4f}\n", row.name, row.error.moving_rmse);
-      else fmt::print("  {:26} failed: {}\n", row.name, row.failure);
+      if (row.failure.empty()) fmt::print("  {:{}} {:.4f}\n", row.name, width, row.error.moving_rmse);
+      else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
                "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
                "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png) in {:.2f} s\n",
