@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const std::exception& e) {
     // One line, non-zero exit: the library's messages already name the file and place.
-    fmt::print(stderr, "hanimface: error: {}\n", e.what());
+    fmt::print(stderr, "hanimface: error: {}\n", hanimface::printable(e.what()));
     return 1;
   }
   return 0;

@@ -52,6 +52,16 @@ void write_file_atomic(const fs::path& path, const std::function<void(std::ostre
   }
 }
 
+void reject_bare_cr(std::string_view text, const fs::path& name) {
+  for (size_t i = text.find('\r'); i != std::string_view::npos; i = text.find('\r', i + 1)) {
+    if (i + 1 == text.size() || text[i + 1] == '\n') continue;  // CRLF, or a CR ending the file
+    const auto line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(i), '\n');
+    throw ParseError(name, at_line(line),
+                     "carriage return without a line feed: CR-only line ends (classic Mac OS) are not supported, "
+                     "expected LF or CRLF");
+  }
+}
+
 std::string lower_extension(const fs::path& path) {
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });

@@ -5,6 +5,7 @@
 #include <functional>
 #include <iosfwd>
 #include <string>
+#include <string_view>
 
 namespace hanimface {
 
@@ -15,6 +16,11 @@ std::string read_file_bytes(const std::filesystem::path& path);
 /// failure (an exception from `fill` included) never leaves a half-written output. Creates the
 /// parent folder when missing.
 void write_file_atomic(const std::filesystem::path& path, const std::function<void(std::ostream&)>& fill);
+
+/// ParseError naming the line when `text` has a carriage return that is not followed by a line
+/// feed. The text readers split lines at LF (and drop the CR of CRLF); a CR-only file (classic
+/// Mac OS) would otherwise be one long line with a misleading error, or CRs inside names.
+void reject_bare_cr(std::string_view text, const std::filesystem::path& name);
 
 /// Lower-case extension with the dot (".obj"), "" when none.
 std::string lower_extension(const std::filesystem::path& path);
