@@ -25,13 +25,9 @@ json parse_json(const fs::path& path) {
   try {
     return json::parse(text);
   } catch (const json::parse_error& e) {
-    // Drop nlohmann's "[json.exception.parse_error.101] " tag; the rest names line and column.
-    std::string what = e.what();
-    if (const auto close = what.find("] "); what.rfind("[json.", 0) == 0 && close != std::string::npos)
-      what = what.substr(close + 2);
-    throw ParseError(path, at_byte(static_cast<std::int64_t>(e.byte)), "invalid JSON: " + what);
+    throw ParseError(path, at_byte(static_cast<std::int64_t>(e.byte)), "invalid JSON: " + json_error_message(e.what()));
   } catch (const json::exception& e) {
-    throw ParseError(path, "", std::string("invalid JSON: ") + e.what());
+    throw ParseError(path, "", "invalid JSON: " + json_error_message(e.what()));
   }
 }
 
@@ -190,6 +186,7 @@ void write_points_json(const fs::path& path, const FeaturePoints& points) {
 
 Eigen::VectorXd read_values_text(const fs::path& path) {
   const std::string text = read_file_bytes(path);
+  reject_bare_cr(text, path);
   std::vector<double> values;
   size_t start = 0;
   std::int64_t line = 0;
@@ -205,10 +202,10 @@ Eigen::VectorXd read_values_text(const fs::path& path) {
     const std::string_view digits = s.front() == '+' ? s.substr(1) : s;
     const auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v);
     if (ec == std::errc::result_out_of_range)
-      throw ParseError(path, at_line(line), fmt::format("number '{}' is out of the double range", s));
+      throw ParseError(path, at_line(line), fmt::format("number '{}' is out of the double range", excerpt(s)));
     if (ec != std::errc() || ptr != digits.data() + digits.size())
-      throw ParseError(path, at_line(line), fmt::format("expected one number per line, got '{}'", s));
-    if (!std::isfinite(v)) throw ParseError(path, at_line(line), fmt::format("value '{}' is not a finite number", s));
+      throw ParseError(path, at_line(line), fmt::format("expected one number per line, got '{}'", excerpt(s)));
+    if (!std::isfinite(v)) throw ParseError(path, at_line(line), fmt::format("value '{}' is not a finite number", excerpt(s)));
     values.push_back(v);
   }
   return Eigen::Map<const Eigen::VectorXd>(values.data(), static_cast<Eigen::Index>(values.size()));

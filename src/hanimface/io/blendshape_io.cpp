@@ -12,6 +12,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <ostream>
 #include <set>
 
@@ -49,7 +50,7 @@ std::vector<std::string> default_shapes(const fs::path& folder, const fs::path& 
       const auto j = nlohmann::json::parse(read_file_bytes(list));
       if (j.contains("expressions")) return j.at("expressions").get<std::vector<std::string>>();
     } catch (const nlohmann::json::exception& e) {
-      throw ParseError(list, "", fmt::format("cannot read the expression list: {}", e.what()));
+      throw ParseError(list, "", fmt::format("cannot read the expression list: {}", json_error_message(e.what())));
     }
   }
   std::vector<std::string> names;
@@ -147,9 +148,11 @@ double parse_cell(std::string_view cell, const fs::path& name, std::int64_t line
   if (b < e && *b == '+') ++b;
   auto [q, ec] = std::from_chars(b, e, x);
   if (cell.empty() || ec != std::errc() || q != e)
-    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): expected a number, found '{}'", column + 1, header, cell));
+    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): expected a number, found '{}'", column + 1,
+                                                      excerpt(header), excerpt(cell)));
   if (!std::isfinite(x))
-    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): '{}' is not finite", column + 1, header, cell));
+    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): '{}' is not finite", column + 1, excerpt(header),
+                                                      excerpt(cell)));
   return x;
 }
 
@@ -169,7 +172,7 @@ std::pair<double, double> parse_timecode(std::string_view cell, const fs::path& 
     start = colon + 1;
   }
   if (n != 4)
-    throw ParseError(name, at_line(line), fmt::format("column 1 (Timecode): expected HH:MM:SS:FF, found '{}'", cell));
+    throw ParseError(name, at_line(line), fmt::format("column 1 (Timecode): expected HH:MM:SS:FF, found '{}'", excerpt(cell)));
   return {parts[0] * 3600.0 + parts[1] * 60.0 + parts[2], parts[3]};
 }
 
@@ -183,14 +186,17 @@ bool is_arkit_rotation(const std::string& name) {
 }  // namespace
 
 WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, double fps) {
+  if (!std::isfinite(fps) || fps <= 0.0) throw Error(fmt::format("{}: frame rate {} must be positive", name.string(), fps));
+  reject_bare_cr(text, name);
   const auto rows = split_csv(text);
   if (rows.empty()) throw ParseError(name, "", "empty weights CSV: expected a header 'frame|time,<shape>,...'");
+  if (rows.size() == 1) throw ParseError(name, at_line(rows[0].line + 1), "no frames after the header");
   const auto& header = rows[0].cells;
   const std::string first = lower(std::string(header[0]));
   const bool arkit = first == "timecode";
   if (first != "frame" && first != "time" && !arkit)
     throw ParseError(name, at_line(rows[0].line),
-                     fmt::format("first column must be 'frame', 'time' or 'Timecode', found '{}'", header[0]));
+                     fmt::format("first column must be 'frame', 'time' or 'Timecode', found '{}'", excerpt(header[0])));
   size_t first_shape = 1;
   if (arkit && header.size() > 1 && lower(std::string(header[1])) == "blendshapecount") first_shape = 2;
   WeightCurves curves;
@@ -201,7 +207,7 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     if (n.empty()) throw ParseError(name, at_line(rows[0].line), fmt::format("column {} has an empty name", c + 1));
     if (arkit && is_arkit_rotation(n)) continue;
     if (std::find(curves.names.begin(), curves.names.end(), n) != curves.names.end())
-      throw ParseError(name, at_line(rows[0].line), fmt::format("column {} repeats the shape name '{}'", c + 1, n));
+      throw ParseError(name, at_line(rows[0].line), fmt::format("column {} repeats the shape name '{}'", c + 1, excerpt(n)));
     curves.names.push_back(n);
     columns.push_back(c);
   }
@@ -219,9 +225,14 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     else
       curves.times[static_cast<size_t>(k)] =
           parse_cell(row.cells[0], name, row.line, 0, std::string(header[0])) / (first == "frame" ? fps : 1.0);
-    for (size_t c = 0; c < columns.size(); ++c)
-      curves.W(k, static_cast<Eigen::Index>(c)) = static_cast<float>(
-          parse_cell(row.cells[columns[c]], name, row.line, columns[c], std::string(header[columns[c]])));
+    for (size_t c = 0; c < columns.size(); ++c) {
+      const double w = parse_cell(row.cells[columns[c]], name, row.line, columns[c], std::string(header[columns[c]]));
+      // Weights are stored as float: 1e39 would silently become infinity.
+      if (std::abs(w) > std::numeric_limits<float>::max())
+        throw ParseError(name, at_line(row.line), fmt::format("column {} ('{}'): weight {} is outside the float range",
+                                                              columns[c] + 1, excerpt(header[columns[c]]), w));
+      curves.W(k, static_cast<Eigen::Index>(c)) = static_cast<float>(w);
+    }
   }
   if (arkit && !timecodes.empty()) {
     // The frame field counts at the capture rate; take the rate from the largest frame number seen.
@@ -238,12 +249,20 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     for (size_t k = 0; k < timecodes.size(); ++k)
       curves.times[k] = timecodes[k].first + timecodes[k].second / rate - (timecodes[0].first + timecodes[0].second / rate);
   }
+  for (size_t k = 0; k < curves.times.size(); ++k)
+    if (!std::isfinite(curves.times[k]))
+      throw ParseError(name, at_line(rows[k + 1].line), fmt::format("the row's time ({}) is not finite", curves.times[k]));
   for (size_t k = 1; k < curves.times.size(); ++k)
     if (!(curves.times[k] > curves.times[k - 1]))
       throw ParseError(name, at_line(rows[k + 1].line),
                        fmt::format("time {} does not increase (previous row: {})", curves.times[k], curves.times[k - 1]));
-  if (first == "time" && curves.times.size() > 1)
+  if (first == "time" && curves.times.size() > 1) {
     curves.fps = static_cast<double>(curves.times.size() - 1) / (curves.times.back() - curves.times.front());
+    if (!std::isnormal(curves.fps))
+      throw ParseError(name, at_line(rows.back().line),
+                       fmt::format("times {} to {} give no usable frame rate ({} frames per second)", curves.times.front(),
+                                   curves.times.back(), curves.fps));
+  }
   return curves;
 }
 

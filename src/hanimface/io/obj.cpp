@@ -86,8 +86,8 @@ struct LineParser {
     if (*b == '+') ++b;  // from_chars does not take a leading plus, OBJ writers sometimes emit one
     auto [q, ec] = parse_double(b, end, x);
     if (ec != std::errc() || (q < end && *q != ' ' && *q != '\t' && *q != '\r'))
-      fail(fmt::format("expected {}, found '{}'", what, std::string(p, std::min<const char*>(end, p + 24))));
-    if (!std::isfinite(x)) fail(fmt::format("{} is not finite ('{}')", what, std::string(p, q)));
+      fail(fmt::format("expected {}, found '{}'", what, excerpt(std::string_view(p, static_cast<size_t>(end - p)), 24)));
+    if (!std::isfinite(x)) fail(fmt::format("{} is not finite ('{}')", what, excerpt(std::string_view(p, static_cast<size_t>(q - p)))));
     p = q;
     return x;
   }
@@ -107,9 +107,9 @@ long parse_index(LineParser& lp, const char*& p, const char* token_end, const ch
   long value = 0;
   auto [q, ec] = std::from_chars(p, token_end, value);
   if (ec != std::errc() || q == p)
-    lp.fail(fmt::format("expected a {} index in face corner '{}'", what, std::string(lp.p, token_end)));
+    lp.fail(fmt::format("expected a {} index in face corner '{}'", what, excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
   if (value == 0) lp.fail(fmt::format("{} index 0 in face corner '{}' (OBJ indices start at 1)", what,
-                                      std::string(lp.p, token_end)));
+                                      excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
   p = q;
   return value;
 }
@@ -136,7 +136,7 @@ Corner parse_corner(LineParser& lp, long nv, long nt, long nn) {
       c.n = resolve(lp, parse_index(lp, p, token_end, "normal"), nn, "normal");
     }
   }
-  if (p != token_end) lp.fail(fmt::format("malformed face corner '{}'", std::string(lp.p, token_end)));
+  if (p != token_end) lp.fail(fmt::format("malformed face corner '{}'", excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
   lp.p = token_end;
   return c;
 }
@@ -144,6 +144,7 @@ Corner parse_corner(LineParser& lp, long nv, long nt, long nn) {
 }  // namespace
 
 Mesh parse_obj(std::string_view text, const fs::path& name) {
+  reject_bare_cr(text, name);
   Mesh mesh;
   std::vector<double> pos, uv, nrm;
   std::vector<std::uint8_t> colour;
@@ -287,6 +288,7 @@ Mesh parse_obj(std::string_view text, const fs::path& name) {
 Mesh read_obj(const fs::path& path) { return parse_obj(read_file_bytes(path), path); }
 
 ObjPositions parse_obj_positions(std::string_view text, const fs::path& name) {
+  reject_bare_cr(text, name);
   std::vector<double> pos;
   pos.reserve(text.size() / 40);
   int faces = 0;

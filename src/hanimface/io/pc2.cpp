@@ -44,7 +44,14 @@ Animation parse_pc2(std::string_view bytes, const fs::path& name, const Eigen::M
   if (samples < 0) throw ParseError(name, at_byte(28), fmt::format("sample count {} is negative", samples));
   if (!std::isfinite(start) || !std::isfinite(rate) || rate <= 0.0f)
     throw ParseError(name, at_byte(20), fmt::format("start frame {} and sample rate {} must be finite, the rate positive", start, rate));
-  const std::uint64_t expected = kHeader + static_cast<std::uint64_t>(points) * static_cast<std::uint64_t>(samples) * 12u;
+  // points x samples x 12 can exceed 64 bits (2^31 x 2^31 x 12): compare by division first.
+  const std::uint64_t frame_bytes = static_cast<std::uint64_t>(points) * 12u;
+  const std::uint64_t data_bytes = bytes.size() - kHeader;
+  if (static_cast<std::uint64_t>(samples) > data_bytes / frame_bytes + 1)
+    throw ParseError(name, at_byte(static_cast<std::int64_t>(bytes.size())),
+                     fmt::format("truncated: {} points x {} samples need {} x {} bytes, the file has {}", points, samples,
+                                 frame_bytes, samples, bytes.size()));
+  const std::uint64_t expected = kHeader + frame_bytes * static_cast<std::uint64_t>(samples);
   if (bytes.size() < expected)
     throw ParseError(name, at_byte(static_cast<std::int64_t>(bytes.size())),
                      fmt::format("truncated: {} points x {} samples need {} bytes, the file has {}", points, samples,

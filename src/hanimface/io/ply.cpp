@@ -137,14 +137,6 @@ std::optional<double> parse_double(std::string_view s) {
   return v;
 }
 
-/// Printable excerpt of a token for messages (binary garbage must not flood the message).
-std::string show(std::string_view s) {
-  std::string out;
-  for (char c : s.substr(0, 40)) out += (static_cast<unsigned char>(c) >= 32 && static_cast<unsigned char>(c) < 127) ? c : '?';
-  if (s.size() > 40) out += "...";
-  return out;
-}
-
 /// Reads the values of the data section, ASCII (one element instance per line) or binary.
 class DataReader {
  public:
@@ -179,7 +171,7 @@ class DataReader {
     if (next_token_ < tokens_.size())
       throw ParseError(file_, at_line(line_),
                        fmt::format("{} has {} values, more than its properties declare (extra value '{}')", what_,
-                                   tokens_.size(), show(tokens_[next_token_])));
+                                   tokens_.size(), excerpt(tokens_[next_token_])));
   }
 
   /// Place of the current record for messages.
@@ -195,7 +187,7 @@ class DataReader {
     if (enc_ == Encoding::Ascii) {
       if (next_token_ >= tokens_.size())
         throw ParseError(file_, at_line(line_),
-                         fmt::format("{} ends before property '{}' (too few values on the line)", what_, prop));
+                         fmt::format("{} ends before property '{}' (too few values on the line)", what_, excerpt(prop)));
       std::string_view tok = tokens_[next_token_++];
       double v = 0;
       if (ptype_is_integer(t)) {
@@ -205,23 +197,23 @@ class DataReader {
           v = *d;
         } else {
           throw ParseError(file_, at_line(line_),
-                           fmt::format("{}: property '{}' expects an integer ({}), found '{}'", what_, prop,
-                                       ptype_name(t), show(tok)));
+                           fmt::format("{}: property '{}' expects an integer ({}), found '{}'", what_, excerpt(prop),
+                                       ptype_name(t), excerpt(tok)));
         }
         if (v < ptype_min(t) || v > ptype_max(t))
           throw ParseError(file_, at_line(line_),
-                           fmt::format("{}: property '{}' value {} is out of range for {}", what_, prop, show(tok),
+                           fmt::format("{}: property '{}' value {} is out of range for {}", what_, excerpt(prop), excerpt(tok),
                                        ptype_name(t)));
       } else {
         auto d = parse_double(tok);
         if (!d)
           throw ParseError(file_, at_line(line_),
-                           fmt::format("{}: property '{}' expects a number, found '{}'", what_, prop, show(tok)));
+                           fmt::format("{}: property '{}' expects a number, found '{}'", what_, excerpt(prop), excerpt(tok)));
         v = *d;
         if (t == PType::Float32 && std::isfinite(v)) {
           if (std::abs(v) > static_cast<double>(std::numeric_limits<float>::max()))
             throw ParseError(file_, at_line(line_),
-                             fmt::format("{}: property '{}' value {} is out of range for float", what_, prop, show(tok)));
+                             fmt::format("{}: property '{}' value {} is out of range for float", what_, excerpt(prop), excerpt(tok)));
           v = static_cast<double>(static_cast<float>(v));
         }
       }
@@ -255,7 +247,7 @@ class DataReader {
   std::int64_t read_count(PType t, std::string_view prop) {
     const double c = read(t, prop);
     if (!std::isfinite(c) || c < 0 || c != std::floor(c))
-      throw ParseError(file_, where_value(), fmt::format("{}: list '{}' has an invalid length {}", what_, prop, c));
+      throw ParseError(file_, where_value(), fmt::format("{}: list '{}' has an invalid length {}", what_, excerpt(prop), c));
     return static_cast<std::int64_t>(c);
   }
 
@@ -273,7 +265,7 @@ class DataReader {
         auto toks = split_ws(data_.substr(pos_, end - pos_));
         if (!toks.empty())
           throw ParseError(file_, at_line(line_),
-                           fmt::format("unexpected data '{}' after the last element", show(toks[0])));
+                           fmt::format("unexpected data '{}' after the last element", excerpt(toks[0])));
         pos_ = end >= data_.size() ? data_.size() : end + 1;
       }
     }
@@ -321,6 +313,8 @@ Mesh read_ply(const fs::path& path) {
   size_t pos = 0;
   std::int64_t line = 0;
   bool ended = false;
+  const size_t header_end = all.find("end_header");
+  reject_bare_cr(all.substr(0, header_end == std::string_view::npos ? all.size() : header_end), path);
   while (pos < all.size()) {
     size_t end = all.find('\n', pos);
     if (end == std::string_view::npos) end = all.size();
@@ -346,10 +340,10 @@ Mesh read_ply(const fs::path& path) {
       else
         throw ParseError(path, at_line(line),
                          fmt::format("unknown format '{}', expected ascii, binary_little_endian or binary_big_endian",
-                                     show(tok[1])));
+                                     excerpt(tok[1])));
       auto version = parse_double(tok[2]);
       if (!version || *version != 1.0)
-        throw ParseError(path, at_line(line), fmt::format("unsupported PLY version '{}', expected 1.0", show(tok[2])));
+        throw ParseError(path, at_line(line), fmt::format("unsupported PLY version '{}', expected 1.0", excerpt(tok[2])));
       continue;
     }
     if (kw == "element") {
@@ -357,9 +351,9 @@ Mesh read_ply(const fs::path& path) {
       auto count = parse_int(tok[2]);
       if (!count || *count < 0)
         throw ParseError(path, at_line(line),
-                         fmt::format("element '{}' has an invalid count '{}'", show(tok[1]), show(tok[2])));
+                         fmt::format("element '{}' has an invalid count '{}'", excerpt(tok[1]), excerpt(tok[2])));
       for (const Element& e : elements)
-        if (e.name == tok[1]) throw ParseError(path, at_line(line), fmt::format("a second element '{}'", show(tok[1])));
+        if (e.name == tok[1]) throw ParseError(path, at_line(line), fmt::format("a second element '{}'", excerpt(tok[1])));
       elements.push_back(Element{std::string(tok[1]), *count, line, {}});
       continue;
     }
@@ -370,10 +364,10 @@ Mesh read_ply(const fs::path& path) {
         if (tok.size() != 5) throw ParseError(path, at_line(line), "expected 'property list <count type> <item type> <name>'");
         auto ct = ptype_from_name(tok[2]);
         auto it = ptype_from_name(tok[3]);
-        if (!ct) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", show(tok[2])));
-        if (!it) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", show(tok[3])));
+        if (!ct) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[2])));
+        if (!it) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[3])));
         if (!ptype_is_integer(*ct))
-          throw ParseError(path, at_line(line), fmt::format("list length type must be an integer type, not '{}'", tok[2]));
+          throw ParseError(path, at_line(line), fmt::format("list length type must be an integer type, not '{}'", excerpt(tok[2])));
         p.is_list = true;
         p.count_type = *ct;
         p.type = *it;
@@ -381,14 +375,14 @@ Mesh read_ply(const fs::path& path) {
       } else {
         if (tok.size() != 3) throw ParseError(path, at_line(line), "expected 'property <type> <name>'");
         auto t = ptype_from_name(tok[1]);
-        if (!t) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", show(tok[1])));
+        if (!t) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[1])));
         p.type = *t;
         p.name = std::string(tok[2]);
       }
       for (const Property& q : elements.back().props)
         if (q.name == p.name)
           throw ParseError(path, at_line(line),
-                           fmt::format("a second property '{}' in element '{}'", p.name, elements.back().name));
+                           fmt::format("a second property '{}' in element '{}'", excerpt(p.name), excerpt(elements.back().name)));
       elements.back().props.push_back(p);
       continue;
     }
@@ -397,11 +391,12 @@ Mesh read_ply(const fs::path& path) {
       ended = true;
       break;
     }
-    throw ParseError(path, at_line(line), fmt::format("unknown header line '{}'", show(text)));
+    throw ParseError(path, at_line(line), fmt::format("unknown header line '{}'", excerpt(text)));
   }
   if (line == 0) throw ParseError(path, at_line(1), "empty file, expected 'ply'");
   if (!ended) throw ParseError(path, at_line(line + 1), "unexpected end of file in the header, expected 'end_header'");
   if (!enc) throw ParseError(path, at_line(line), "the header has no 'format' line");
+  if (*enc == Encoding::Ascii) reject_bare_cr(all, path);
 
   // ---- Roles of the vertex and face properties -----------------------------------------------
   const Element* vertex_el = nullptr;
@@ -420,7 +415,7 @@ Mesh read_ply(const fs::path& path) {
   auto scalar_prop = [&](std::initializer_list<const char*> names) {
     const int i = find_prop(ve, names);
     if (i >= 0 && ve.props[i].is_list)
-      throw ParseError(path, at_line(ve.line), fmt::format("vertex property '{}' must not be a list", ve.props[i].name));
+      throw ParseError(path, at_line(ve.line), fmt::format("vertex property '{}' must not be a list", excerpt(ve.props[i].name)));
     return i;
   };
   const int px = scalar_prop({"x"}), py = scalar_prop({"y"}), pz = scalar_prop({"z"});
@@ -441,7 +436,7 @@ Mesh read_ply(const fs::path& path) {
     const Property& p = face_el->props[pf];
     if (!p.is_list || !ptype_is_integer(p.type))
       throw ParseError(path, at_line(face_el->line),
-                       fmt::format("face property '{}' must be a list of an integer type", p.name));
+                       fmt::format("face property '{}' must be a list of an integer type", excerpt(p.name)));
   }
 
   // ---- Data ----------------------------------------------------------------------------------
@@ -462,7 +457,7 @@ Mesh read_ply(const fs::path& path) {
     const bool is_face = &e == face_el;
     values.resize(e.props.size());
     for (std::int64_t k = 0; k < e.count; ++k) {
-      what = fmt::format("{} {}", e.name, k);
+      what = fmt::format("{} {}", excerpt(e.name), k);
       in.begin_record(what);
       for (size_t pi = 0; pi < e.props.size(); ++pi) {
         const Property& p = e.props[pi];
@@ -495,13 +490,18 @@ Mesh read_ply(const fs::path& path) {
         const double x = values[pidx];
         if (!std::isfinite(x))
           throw ParseError(path, in.where(),
-                           fmt::format("{} has a non-finite coordinate {} = {}", what, e.props[pidx].name, x));
+                           fmt::format("{} has a non-finite coordinate {} = {}", what, excerpt(e.props[pidx].name), x));
         vpos.push_back(x);
       }
+      const auto finite = [&](int pidx) {
+        if (!std::isfinite(values[pidx]))
+          throw ParseError(path, in.where(), fmt::format("{} has a non-finite {} = {}", what, excerpt(e.props[pidx].name), values[pidx]));
+        return values[pidx];
+      };
       if (has_normals)
-        for (int c = 0; c < 3; ++c) vnorm.push_back(values[pn[c]]);
+        for (int c = 0; c < 3; ++c) vnorm.push_back(finite(pn[c]));
       if (has_uv)
-        for (int c = 0; c < 2; ++c) vuv.push_back(values[puv[c]]);
+        for (int c = 0; c < 2; ++c) vuv.push_back(finite(puv[c]));
       if (has_colour) {
         for (int c = 0; c < 3; ++c) vcol.push_back(colour_byte(values[pc[c]], e.props[pc[c]].type));
         vcol.push_back(pc[3] >= 0 ? colour_byte(values[pc[3]], e.props[pc[3]].type) : std::uint8_t{255});

@@ -134,7 +134,7 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
   try {
     doc = json::parse(json_text.begin(), json_text.end());
   } catch (const json::parse_error& e) {
-    throw ParseError(source_name, at_byte(static_cast<std::int64_t>(e.byte)), fmt::format("not valid JSON ({})", e.what()));
+    throw ParseError(source_name, at_byte(static_cast<std::int64_t>(e.byte)), fmt::format("not valid JSON ({})", json_error_message(e.what())));
   }
   if (!doc.is_object()) throw ParseError(source_name, "", "expected a JSON object at the top level");
   if (doc.value("format", std::string()) != "hanimface-region-catalog")
