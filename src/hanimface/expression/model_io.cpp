@@ -10,6 +10,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <sstream>
 
 namespace hanimface {
@@ -123,7 +124,10 @@ std::string model_bytes(const FaceModel& model) {
     const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A = b.A;
     w.raw(A.data(), sizeof(float) * static_cast<size_t>(A.size()));
   }
-  const std::string payload = std::move(w.str());
+  return model_file_bytes(w.str());
+}
+
+std::string model_file_bytes(std::string_view payload) {
   Writer file;
   file.raw(kMagic, sizeof kMagic);
   file.put<std::uint32_t>(kVersion);
@@ -180,7 +184,11 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
   if (position_hash(m.mesh.V) != hash) r.fail("rest positions do not match the recorded mesh hash");
   m.mesh.poly_offsets.assign(np + 1, 0);
   for (std::uint32_t p = 0; p <= np; ++p) {
-    m.mesh.poly_offsets[p] = static_cast<int>(r.u32("the polygon offsets"));
+    // Bounded by the corners the payload can hold before the cast to int (an offset near 2^31
+    // would overflow it, and offset + 3 below).
+    const std::uint32_t o = r.u32("the polygon offsets");
+    if (o > payload.size() / 4) r.fail(fmt::format("polygon offset {} exceeds the {} corners the file can hold", o, payload.size() / 4));
+    m.mesh.poly_offsets[p] = static_cast<int>(o);
     if (p > 0 && m.mesh.poly_offsets[p] < m.mesh.poly_offsets[p - 1] + 3)
       r.fail(fmt::format("polygon {} has fewer than 3 corners", p - 1));
   }
@@ -203,6 +211,7 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     RegionBlock blk;
     blk.region = static_cast<int>(r.index("a block region", nk));
     const std::uint32_t n = r.count("a block vertex count", 4);
+    if (n == 0) r.fail(fmt::format("block {} has no vertices", b));
     const std::uint32_t d = r.count("a block driver count", 4);
     blk.num_boundary = static_cast<int>(r.u32("a block boundary count"));
     if (static_cast<std::uint32_t>(blk.num_boundary) > n) r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
@@ -216,11 +225,14 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
       blk.vertices.push_back(v);
     }
     for (std::uint32_t j = 0; j < d; ++j) blk.drivers.push_back(static_cast<int>(r.index("a block driver", nk)));
+    // The decoder takes drivers[0] as the block's own feature point.
+    if (d == 0 || blk.drivers[0] != blk.region)
+      r.fail(fmt::format("block {} of region {} does not list its own feature point as its first driver", b, blk.region));
     const std::uint64_t entries = (blk.isotropic ? 1ull : 9ull) * n * d;
     if (entries * 4 > payload.size() - r.pos()) r.fail(fmt::format("block {} operator ({} floats) does not fit", b, entries));
     const std::uint32_t rows = blk.isotropic ? n : 3 * n, cols = blk.isotropic ? d : 3 * d;
     Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A(rows, cols);
-    r.bytes(A.data(), entries * 4, "a block operator");
+    if (entries > 0) r.bytes(A.data(), entries * 4, "a block operator");
     if (!A.allFinite()) r.fail(fmt::format("block {} operator has a non-finite entry", b));
     blk.A = A;
     m.blocks.push_back(std::move(blk));
@@ -286,6 +298,7 @@ void write_tracks_csv(const std::filesystem::path& path, const Tracks& tracks) {
 
 Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std::string>& expected) {
   const std::string text = read_file_bytes(path);
+  reject_bare_cr(text, path);
   std::istringstream in(text);
   std::string line;
   int line_no = 0;
@@ -314,7 +327,8 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
   if (rigid) {
     for (int i = 0; i < 7; ++i)
       if (header[header.size() - 7 + static_cast<size_t>(i)] != rigid_names[i])
-        throw ParseError(path, at_line(1), fmt::format("expected rigid column '{}'", rigid_names[i]));
+        throw ParseError(path, at_line(1), fmt::format("expected rigid column '{}', found '{}'", rigid_names[i],
+                                                              excerpt(header[header.size() - 7 + static_cast<size_t>(i)])));
     cols -= 7;
   }
   if (cols % 3 != 0 || cols == 0)
@@ -323,16 +337,16 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
   for (size_t j = 0; j < cols / 3; ++j) {
     const std::string& x = header[1 + 3 * j];
     if (x.size() < 3 || x.substr(x.size() - 2) != "_x")
-      throw ParseError(path, at_line(1), fmt::format("column {} '{}' should be <region>_x", 2 + 3 * j, x));
+      throw ParseError(path, at_line(1), fmt::format("column {} '{}' should be <region>_x", 2 + 3 * j, excerpt(x)));
     const std::string name = x.substr(0, x.size() - 2);
     if (header[2 + 3 * j] != name + "_y" || header[3 + 3 * j] != name + "_z")
-      throw ParseError(path, at_line(1), fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, name, name));
+      throw ParseError(path, at_line(1), fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, excerpt(name), excerpt(name)));
     t.names.push_back(name);
   }
   if (!expected.empty() && t.names != expected) {
     for (size_t j = 0; j < std::min(expected.size(), t.names.size()); ++j)
       if (t.names[j] != expected[j])
-        throw ParseError(path, at_line(1), fmt::format("region {} is '{}', the model expects '{}' (tracks list the model's regions in its order)", j + 1, t.names[j], expected[j]));
+        throw ParseError(path, at_line(1), fmt::format("region {} is '{}', the model expects '{}' (tracks list the model's regions in its order)", j + 1, excerpt(t.names[j]), excerpt(expected[j])));
     throw ParseError(path, at_line(1), fmt::format("{} regions, the model has {}", t.names.size(), expected.size()));
   }
   std::vector<std::vector<float>> rows;
@@ -346,7 +360,13 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     for (size_t i = 0; i < f.size(); ++i) {
       const auto res = std::from_chars(f[i].data(), f[i].data() + f[i].size(), vals[i]);
       if (res.ec != std::errc() || res.ptr != f[i].data() + f[i].size() || !std::isfinite(vals[i]))
-        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): '{}' is not a finite number", i + 1, header[i], f[i]));
+        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): '{}' is not a finite number", i + 1,
+                                                             excerpt(header[i]), excerpt(f[i])));
+      // Positions are stored as float (1e39 would silently become infinity); the pose is held to
+      // the same range so that products with it stay finite.
+      if (i >= 1 && std::abs(vals[i]) > std::numeric_limits<float>::max())
+        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): {} is outside the float range", i + 1,
+                                                             excerpt(header[i]), vals[i]));
     }
     t.frames.push_back(vals[0]);
     rows.emplace_back(vals.begin() + 1, vals.begin() + 1 + static_cast<std::ptrdiff_t>(cols));
@@ -354,8 +374,9 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
       RigidPose p;
       const size_t o = 1 + cols;
       Eigen::Quaterniond q(vals[o], vals[o + 1], vals[o + 2], vals[o + 3]);
-      if (q.norm() < 1e-6) throw ParseError(path, at_line(line_no), "rigid rotation quaternion has zero length");
-      p.rotation = q.normalized();
+      const double qn = q.coeffs().stableNorm();
+      if (!(qn >= 1e-6)) throw ParseError(path, at_line(line_no), "rigid rotation quaternion has zero length");
+      p.rotation = Eigen::Quaterniond(q.coeffs() / qn);
       p.translation = {vals[o + 4], vals[o + 5], vals[o + 6]};
       t.poses.push_back(p);
     }

@@ -26,6 +26,10 @@ namespace hanimface {
 
 /// The serialized bytes of a model.
 std::string model_bytes(const FaceModel& model);
+/// A payload wrapped as a whole `.hfm` file: magic, version, size, the payload, its checksum
+/// (model_bytes is model_file_bytes of the serialized payload). Tests and fuzzers use it to reach
+/// the payload checks behind a valid checksum.
+std::string model_file_bytes(std::string_view payload);
 /// Parse model bytes; ParseError naming `name` and the byte offset on anything malformed.
 FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name);
 
