@@ -47,15 +47,25 @@ WeldResult weld(const Mesh& mesh, const WeldOptions& options) {
   if (grouped)
     for (int v = 0; v < n; ++v) cluster_groups[static_cast<size_t>(v)] = {options.groups[v]};
   if (tol > 0.0) {
-    const auto cell_of = [tol](double x) { return static_cast<std::int64_t>(std::floor(x / tol)); };
+    // Cells count from the box's low corner, so they stay near diagonal / tol (1 / relative
+    // tolerance) whatever the coordinates; the clamp keeps the conversion defined even for
+    // coordinates near 1e308, whose differences overflow. The hash mixes in unsigned arithmetic,
+    // where wrapping is defined.
+    const Eigen::RowVector3d lo = mesh.V.size() > 0 ? Eigen::RowVector3d(mesh.V.colwise().minCoeff()) : Eigen::RowVector3d::Zero();
+    const auto cell_of = [tol](double x, double low) {
+      const double c = std::floor((x - low) / tol);
+      constexpr double kMax = 4.0e18;  // below 2^62: c + 1 cannot overflow either
+      return std::isnan(c) ? std::int64_t{0} : static_cast<std::int64_t>(std::clamp(c, -kMax, kMax));
+    };
     const auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
-      return static_cast<std::uint64_t>(x * 73856093) ^ static_cast<std::uint64_t>(y * 19349663) ^
-             static_cast<std::uint64_t>(z * 83492791);
+      return static_cast<std::uint64_t>(x) * 73856093u ^ static_cast<std::uint64_t>(y) * 19349663u ^
+             static_cast<std::uint64_t>(z) * 83492791u;
     };
     std::unordered_map<std::uint64_t, std::vector<int>> grid;
     for (int v = 0; v < n; ++v) {
       if (!candidate[static_cast<size_t>(v)]) continue;
-      const std::int64_t cx = cell_of(mesh.V(v, 0)), cy = cell_of(mesh.V(v, 1)), cz = cell_of(mesh.V(v, 2));
+      const std::int64_t cx = cell_of(mesh.V(v, 0), lo.x()), cy = cell_of(mesh.V(v, 1), lo.y()),
+                         cz = cell_of(mesh.V(v, 2), lo.z());
       for (std::int64_t dx = -1; dx <= 1; ++dx)
         for (std::int64_t dy = -1; dy <= 1; ++dy)
           for (std::int64_t dz = -1; dz <= 1; ++dz) {
