@@ -126,9 +126,9 @@ class Importer {
     fail(line_of_offset(a ? token_offset(n, a, token) : n.offset_debug()), what);
   }
   std::string label(pugi::xml_node n) const {
-    std::string s = n.name();
-    if (const char* def = n.attribute("DEF").value(); *def) s += fmt::format(" '{}'", def);
-    else if (const char* name = n.attribute("name").value(); *name) s += fmt::format(" '{}'", name);
+    std::string s = excerpt(n.name());
+    if (const char* def = n.attribute("DEF").value(); *def) s += fmt::format(" '{}'", excerpt(def));
+    else if (const char* name = n.attribute("name").value(); *name) s += fmt::format(" '{}'", excerpt(name));
     return s;
   }
 
@@ -143,8 +143,8 @@ class Importer {
       double x = 0.0;
       const auto r = std::from_chars(t.data(), t.data() + t.size(), x);
       if (r.ec != std::errc() || r.ptr != t.data() + t.size() || t.empty())
-        fail_at(n, field, k, fmt::format("{} {}: '{}' is not a number", label(n), field, tok));
-      if (!std::isfinite(x)) fail_at(n, field, k, fmt::format("{} {}: '{}' is NaN or infinite", label(n), field, tok));
+        fail_at(n, field, k, fmt::format("{} {}: '{}' is not a number", label(n), field, excerpt(tok)));
+      if (!std::isfinite(x)) fail_at(n, field, k, fmt::format("{} {}: '{}' is NaN or infinite", label(n), field, excerpt(tok)));
       out.push_back(x);
       ++k;
     });
@@ -169,7 +169,7 @@ class Importer {
       const auto r = std::from_chars(digits.data(), digits.data() + digits.size(), x, base);
       if (digits.empty() || r.ec != std::errc() || r.ptr != digits.data() + digits.size() ||
           x > std::numeric_limits<int>::max())
-        fail_at(n, field, k, fmt::format("{} {}: '{}' is not an integer", label(n), field, tok));
+        fail_at(n, field, k, fmt::format("{} {}: '{}' is not an integer", label(n), field, excerpt(tok)));
       out.push_back(static_cast<int>(negative ? -x : x));
       ++k;
     });
@@ -213,9 +213,10 @@ class Importer {
     const pugi::xml_attribute use = n.attribute("USE");
     if (!use) return n;
     const auto it = defs_.find(use.value());
-    if (it == defs_.end()) fail(line_of(n), fmt::format("{} USE='{}' names no DEF'd node", n.name(), use.value()));
+    if (it == defs_.end()) fail(line_of(n), fmt::format("{} USE='{}' names no DEF'd node", excerpt(n.name()), excerpt(use.value())));
     if (std::strcmp(it->second.name(), n.name()) != 0)
-      fail(line_of(n), fmt::format("{} USE='{}' refers to a {} node", n.name(), use.value(), it->second.name()));
+      fail(line_of(n), fmt::format("{} USE='{}' refers to a {} node", excerpt(n.name()), excerpt(use.value()),
+                                   excerpt(it->second.name())));
     return it->second;
   }
   pugi::xml_node child_of_type(pugi::xml_node n, std::initializer_list<const char*> types) const {
@@ -280,15 +281,63 @@ class Importer {
   }
 
   // ---- traversal ------------------------------------------------------------------------------
-  void collect_defs(pugi::xml_node n) {
-    for (pugi::xml_node c : n.children()) {
+  // Iterative, in document order: a file nested thousands of levels deep must not overflow the
+  // stack here (the walk below has a depth limit with a message instead).
+  void collect_defs(pugi::xml_node root) {
+    std::vector<pugi::xml_node> stack;
+    for (pugi::xml_node c = root.last_child(); c; c = c.previous_sibling()) stack.push_back(c);
+    while (!stack.empty()) {
+      const pugi::xml_node c = stack.back();
+      stack.pop_back();
       if (c.type() != pugi::node_element) continue;
+      ++elements_;
       if (const char* def = c.attribute("DEF").value(); *def) {
         if (!defs_.emplace(def, c).second)
-          warn_once(std::string("def:") + def, fmt::format("line {}: DEF '{}' defined twice; the first is used", line_of(c), def));
+          warn_once(std::string("def:") + def,
+                    fmt::format("line {}: DEF '{}' defined twice; the first is used", line_of(c), excerpt(def)));
       }
-      collect_defs(c);
+      for (pugi::xml_node k = c.last_child(); k; k = k.previous_sibling()) stack.push_back(k);
     }
+  }
+  // One level of the scene walk. A USE that names its own ancestor would recurse forever, a file
+  // nested thousands of levels deep would overflow the stack, and USEs of USEs can multiply the
+  // visits exponentially: each is refused with a message.
+  static constexpr int kMaxDepth = 256;
+  class Level {
+   public:
+    Level(Importer& im, pugi::xml_node raw, pugi::xml_node node) : im_(im) {
+      if (std::find(im.walk_.begin(), im.walk_.end(), node) != im.walk_.end())
+        im.fail(im.line_of(raw), fmt::format("a USE of {} inside {} itself (a cycle)", im.label(node), im.label(node)));
+      if (im.walk_.size() >= kMaxDepth)
+        im.fail(im.line_of(raw), fmt::format("nodes nested deeper than {} levels", kMaxDepth));
+      if (++im.visits_ > 64 * im.elements_ + 4096)
+        im.fail(im.line_of(raw), fmt::format("USE references expand the {} elements of the file into more than {} "
+                                             "node visits", im.elements_, 64 * im.elements_ + 4096));
+      im.walk_.push_back(node);
+    }
+    ~Level() { im_.walk_.pop_back(); }
+    Level(const Level&) = delete;
+    Level& operator=(const Level&) = delete;
+
+   private:
+    Importer& im_;
+  };
+  // Geometry values (points and indices) read so far, USE'd copies included, against a limit from
+  // the file's size: every value written costs at least two bytes, so only USEs can reach it.
+  void charge(size_t values, pugi::xml_node where) {
+    const size_t limit = original_.size() + (size_t{1} << 20);
+    values_ += values;
+    if (values_ > limit)
+      fail(line_of(where), fmt::format("USE references expand the geometry of this {}-byte file beyond {} values",
+                                       original_.size(), limit));
+  }
+  // A dense table (expressions x vertices, curve keys x curves) from counts the file sets: refused
+  // beyond 2^26 entries or 16 per byte of the file, whichever is more.
+  void check_table(size_t rows, size_t cols, const char* what) const {
+    const double limit = std::max(67108864.0, 16.0 * static_cast<double>(original_.size()));
+    if (static_cast<double>(rows) * static_cast<double>(cols) > limit)
+      fail(0, fmt::format("{} would need {} x {} values, more than the {} allowed for a file of {} bytes", what, rows,
+                          cols, limit, original_.size()));
   }
   void visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf);
   void visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf);
@@ -311,6 +360,8 @@ class Importer {
   pugi::xml_document doc_;
   std::unordered_map<std::string, pugi::xml_node> defs_;
   std::set<std::string> warned_;
+  std::vector<pugi::xml_node> walk_;  // the resolved nodes of the scene walk, outermost first
+  size_t elements_ = 0, visits_ = 0, values_ = 0;
 
   bool found_humanoid_ = false;
   pugi::xml_node humanoid_meta_;
@@ -328,6 +379,7 @@ class Importer {
 };
 
 void Importer::visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf) {
+  const Level level(*this, n, n);
   for (pugi::xml_node raw : n.children()) {
     if (raw.type() != pugi::node_element) continue;
     const std::string type = raw.name();
@@ -370,6 +422,7 @@ void Importer::visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, boo
   // USE'd HAnim nodes are the reference lists (joints, segments, sites, viewpoints): not instances.
   if (raw.attribute("USE") && type.rfind("HAnim", 0) == 0 && type != "HAnimDisplacer") return;
   const pugi::xml_node n = resolve(raw);
+  const Level level(*this, raw, n);
   const std::string cf = raw.attribute("containerField").value();
   auto walk = [&](const Eigen::Affine3d& x, int s, bool sk, const std::string& j) {
     for (pugi::xml_node c : n.children())
@@ -457,13 +510,21 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
     b.coord = coord;
     b.xf = xf;
     b.linear = xf.linear();
-    for (const Eigen::Vector3d& p : vec3s(coord, "point")) b.points.push_back(xf * p);
+    const std::vector<Eigen::Vector3d> points = vec3s(coord, "point");
+    charge(points.size(), g);
+    for (const Eigen::Vector3d& p : points) {
+      b.points.push_back(xf * p);
+      if (!b.points.back().allFinite())
+        fail(line_of(coord), fmt::format("{} point {} is not finite in scene coordinates (the transforms above it "
+                                         "overflow)", label(coord), b.points.size() - 1));
+    }
     target.blocks.push_back(std::move(b));
     block = &target.blocks.back();
   }
   const int n = static_cast<int>(block->points.size());
   const char* index_field = triangles ? "index" : "coordIndex";
   const std::vector<int> index = ints(g, index_field);
+  charge(index.size(), g);
 
   // Texture coordinates: their own index (IndexedFaceSet texCoordIndex) or the coordinate index.
   std::vector<Eigen::Vector2d> uv;
@@ -811,6 +872,17 @@ void Importer::build_exact() {
   // The pieces of geometry in document order with, per local point, the vertex it is.
   struct Piece { Seg* seg; Block* block; std::vector<int> vertices; int owned; int label; std::vector<int> polygons; };
   std::vector<Piece> pieces;
+  // The counts size the tables below: they must not exceed what the geometry holds.
+  size_t geometry_points = skin_.count() > 0 && !skin_.blocks.empty() ? skin_.blocks.front().points.size() : 0;
+  size_t geometry_polygons = skin_.count() > 0 && !skin_.blocks.empty() ? skin_.blocks.front().polygons.size() : 0;
+  for (const Seg& s : segs_)
+    if (!s.blocks.empty()) {
+      geometry_points += s.blocks.front().points.size();
+      geometry_polygons += s.blocks.front().polygons.size();
+    }
+  if (static_cast<size_t>(std::max(nv, 0)) > geometry_points || static_cast<size_t>(std::max(np, 0)) > geometry_polygons)
+    fail(line_of(hm), fmt::format("hanimface metadata: vertex_count {} and polygon_count {}, but the geometry has {} "
+                                  "points and {} polygons", nv, np, geometry_points, geometry_polygons));
   std::vector<int> vertex_labels;
   const bool has_skin = skin_.count() > 0;
   for (Seg& s : segs_) {
@@ -1042,6 +1114,8 @@ void Importer::build_expressions() {
         fail_at(n, "coordIndex", i, fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)",
                                                 label(n), index[i], block->points.size()));
       g.moves.emplace_back(block->first + index[i], block->linear * disp[i]);
+      if (!g.moves.back().second.allFinite())
+        fail_at(n, "displacements", 3 * i, fmt::format("{} displacement {} is not finite in scene coordinates", label(n), i));
     }
   };
   for (Seg& s : segs_) {
@@ -1087,6 +1161,7 @@ void Importer::build_expressions() {
   const double diagonal = bounding_box(result_.mesh.V).diagonal();
   BlendshapeSet& set = result_.expressions;
   set.neutral = result_.mesh;
+  check_table(groups.size(), 3 * static_cast<size_t>(nw), "the displacers' expressions");
   set.deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(groups.size()), 3 * static_cast<Eigen::Index>(nw));
   std::vector<Eigen::Vector3d> sum(static_cast<size_t>(nw));
   std::vector<Eigen::Vector3d> per_old(unwelded_.size(), Eigen::Vector3d::Zero());
@@ -1191,11 +1266,20 @@ void Importer::build_curves() {
   if (curves.empty()) return;
   std::vector<double> times;
   for (const Curve& c : curves)
-    for (double k : c.key) times.push_back(k * c.cycle);
+    for (double k : c.key) {
+      times.push_back(k * c.cycle);
+      if (!std::isfinite(times.back()))
+        fail(0, fmt::format("key {} times cycleInterval {} is not a finite time", k, c.cycle));
+    }
+  for (const Curve& c : curves)
+    for (double v : c.value)
+      if (std::abs(v) > std::numeric_limits<float>::max())
+        fail(0, fmt::format("ScalarInterpolator keyValue {} is outside the float range of weights", v));
   std::sort(times.begin(), times.end());
   times.erase(std::unique(times.begin(), times.end(), [](double a, double b) { return std::abs(a - b) < 1e-9; }), times.end());
   WeightCurves wc;
   wc.times = times;
+  check_table(times.size(), curves.size(), "the weight curves");
   wc.W.resize(static_cast<Eigen::Index>(times.size()), static_cast<Eigen::Index>(curves.size()));
   for (size_t ci = 0; ci < curves.size(); ++ci) {
     const Curve& c = curves[ci];
@@ -1220,7 +1304,7 @@ void Importer::build_curves() {
     const double dt = (times.back() - times.front()) / static_cast<double>(times.size() - 1);
     bool uniform = dt > 0.0;
     for (size_t k = 1; k < times.size() && uniform; ++k) uniform = std::abs(times[k] - times[k - 1] - dt) < 1e-6 * dt + 1e-12;
-    if (uniform) wc.fps = 1.0 / dt;
+    if (uniform && std::isnormal(1.0 / dt)) wc.fps = 1.0 / dt;
   }
   result_.curves = std::move(wc);
 }
