@@ -8,12 +8,14 @@
 #include <tiny_gltf.h>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <bit>
 #include <climits>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <set>
 
@@ -28,11 +30,165 @@ bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, in
   return true;
 }
 
+/// tinygltf's error or warning text as part of one message: lines joined by ';', data URIs (their
+/// payload can be megabytes) cut to their head, nlohmann's tags gone, and at most 500 bytes.
 std::string trim(std::string s) {
   while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
   for (char& c : s)
     if (c == '\n') c = ';';
-  return s;
+  for (size_t at = s.find("data:"); at != std::string::npos; at = s.find("data:", at + 1)) {
+    size_t end = at;
+    while (end < s.size() && s[end] != ' ' && s[end] != ';' && s[end] != '"' && s[end] != '\'' && s[end] != ']') ++end;
+    if (end - at > 48) s = s.substr(0, at + 40) + fmt::format("...({} bytes)", end - at) + s.substr(end);
+  }
+  return excerpt(json_error_message(s), 500);
+}
+
+// ---- Checks before tinygltf sees the file ----------------------------------------------------
+
+/// glTF nests a handful of levels (root, meshes, primitives, attributes); `extras` may nest more.
+/// tinygltf converts JSON to its values recursively, so 15,000 levels overflow the stack.
+constexpr int kMaxJsonDepth = 128;
+/// External buffers are read whole; a larger file is refused before reading.
+constexpr std::uintmax_t kMaxExternalBytes = std::uintmax_t{1} << 32;
+
+/// The JSON text of a .gltf, or of a .glb's first chunk, and its offset in the file.
+struct JsonText {
+  std::string_view text;
+  size_t offset = 0;
+};
+
+JsonText json_text(const std::string& bytes, bool glb, const fs::path& path) {
+  if (!glb) return {bytes, 0};
+  const auto u32 = [&](size_t at) {
+    std::uint32_t v;
+    std::memcpy(&v, bytes.data() + at, 4);
+    return v;
+  };
+  if (bytes.size() < 20 || bytes.compare(0, 4, "glTF") != 0)
+    throw ParseError(path, at_byte(0), "not a GLB file: expected the magic 'glTF' and a 20-byte header");
+  if (u32(4) != 2) throw ParseError(path, at_byte(4), fmt::format("GLB version {} is not supported (expected 2)", u32(4)));
+  if (u32(16) != 0x4E4F534Au)
+    throw ParseError(path, at_byte(16), "the first GLB chunk is not of type JSON");
+  if (u32(12) > bytes.size() - 20)
+    throw ParseError(path, at_byte(12), fmt::format("the JSON chunk announces {} bytes, {} follow its header", u32(12),
+                                                    bytes.size() - 20));
+  return {std::string_view(bytes).substr(20, u32(12)), 20};
+}
+
+/// ParseError at the byte where the JSON nests deeper than kMaxJsonDepth.
+void check_json_depth(const JsonText& json, const fs::path& path) {
+  int depth = 0;
+  bool in_string = false;
+  const std::string_view t = json.text;
+  for (size_t i = 0; i < t.size(); ++i) {
+    const char c = t[i];
+    if (in_string) {
+      if (c == '\\') ++i;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth)
+        throw ParseError(path, at_byte(static_cast<std::int64_t>(json.offset + i)),
+                         fmt::format("JSON nested deeper than {} levels", kMaxJsonDepth));
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+}
+
+std::string percent_decoded(std::string_view uri) {
+  std::string out;
+  for (size_t i = 0; i < uri.size(); ++i) {
+    const auto hex = [](char c) { return std::isxdigit(static_cast<unsigned char>(c)) != 0; };
+    if (uri[i] == '%' && i + 2 < uri.size() && hex(uri[i + 1]) && hex(uri[i + 2])) {
+      out += static_cast<char>(std::stoi(std::string(uri.substr(i + 1, 2)), nullptr, 16));
+      i += 2;
+    } else {
+      out += uri[i];
+    }
+  }
+  return out;
+}
+
+/// Whether `file` (absolute) lies inside `folder` (canonical), symbolic links resolved.
+bool inside(const fs::path& file, const fs::path& folder) {
+  std::error_code ec;
+  const fs::path real = fs::weakly_canonical(file, ec);
+  if (ec) return false;
+  const auto [f, r] = std::mismatch(folder.begin(), folder.end(), real.begin(), real.end());
+  return f == folder.end() && r != real.end();
+}
+
+/// A buffer URI names a file in the glTF's folder or below: a relative path without a scheme.
+/// Anything else (an absolute path, '..' out of the folder, file:, http:) could make the reader
+/// return another file's bytes as vertex positions, so it is refused.
+void check_buffer_uris(const JsonText& json, const fs::path& path, const fs::path& folder) {
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(json.text);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw ParseError(path, at_byte(static_cast<std::int64_t>(json.offset + e.byte)),
+                     "invalid JSON: " + json_error_message(e.what(), json.offset > 0));
+  }
+  if (!doc.is_object() || !doc.contains("buffers") || !doc["buffers"].is_array()) return;
+  const nlohmann::json& buffers = doc["buffers"];
+  for (size_t i = 0; i < buffers.size(); ++i) {
+    if (!buffers[i].is_object() || !buffers[i].contains("uri") || !buffers[i]["uri"].is_string()) continue;
+    const std::string uri = buffers[i]["uri"].get<std::string>();
+    if (uri.rfind("data:", 0) == 0) continue;
+    const std::string name = percent_decoded(uri);
+    const size_t colon = name.find(':'), slash = name.find_first_of("/\\");
+    const bool scheme = colon != std::string::npos && (slash == std::string::npos || colon < slash);
+    if (scheme || name.empty() || name[0] == '/' || name[0] == '\\')
+      throw ParseError(path, fmt::format("buffers[{}].uri", i),
+                       fmt::format("'{}' is not a relative path: only files inside the glTF's folder are read",
+                                   excerpt(uri)));
+    if (!inside(folder / name, folder))
+      throw ParseError(path, fmt::format("buffers[{}].uri", i),
+                       fmt::format("'{}' leads outside the glTF's folder: only files inside it are read", excerpt(uri)));
+  }
+}
+
+/// tinygltf's file callbacks confined to one folder: the check above, once more where the files
+/// are opened (tinygltf also tries each URI relative to the working folder).
+struct Confinement {
+  fs::path folder;
+};
+
+bool confined_exists(const std::string& file, void* user) {
+  const auto* c = static_cast<const Confinement*>(user);
+  std::error_code ec;
+  return inside(fs::path(file), c->folder) && fs::is_regular_file(file, ec);
+}
+
+std::string confined_expand(const std::string& file, void*) { return file; }
+
+bool confined_read(std::vector<unsigned char>* out, std::string* err, const std::string& file, void* user) {
+  const auto* c = static_cast<const Confinement*>(user);
+  std::error_code ec;
+  if (!inside(fs::path(file), c->folder)) {
+    if (err) *err += "outside the glTF's folder";
+    return false;
+  }
+  const std::uintmax_t size = fs::file_size(file, ec);
+  if (ec || size > kMaxExternalBytes) {
+    if (err) *err += ec ? "cannot determine its size" : "larger than 4 GiB";
+    return false;
+  }
+  std::ifstream in(file, std::ios::binary);
+  out->resize(static_cast<size_t>(size));
+  if (!in || (size > 0 && !in.read(reinterpret_cast<char*>(out->data()), static_cast<std::streamsize>(size)))) {
+    if (err) *err += "cannot read it";
+    return false;
+  }
+  return true;
+}
+
+bool no_write(std::string* err, const std::string&, const std::vector<unsigned char>&, void*) {
+  if (err) *err += "writing is disabled";
+  return false;
 }
 
 const char* type_name(int type) {
@@ -114,8 +270,9 @@ double component(const unsigned char* p, int ct, bool normalized) {
 
 class Reader {
  public:
-  Reader(const fs::path& path, const tinygltf::Model& model, std::string warn)
-      : path_(path), m_(model), warn_(trim(std::move(warn))) {}
+  Reader(const fs::path& path, const tinygltf::Model& model, std::string warn, size_t data_bytes)
+      : path_(path), m_(model), warn_(trim(std::move(warn))),
+        budget_(4 * data_bytes + (size_t{1} << 20)), no_view_limit_(std::max<size_t>(data_bytes, 4096)) {}
 
   [[noreturn]] void fail(const std::string& where, const std::string& what) const {
     throw ParseError(path_, where, warn_.empty() ? what : fmt::format("{} (tinygltf warnings: {})", what, warn_));
@@ -144,11 +301,19 @@ class Reader {
     if (components) *components = nc;
     const size_t elem = static_cast<size_t>(nc) * static_cast<size_t>(cs);
 
+    // Elements read over all accessors (several primitives may read one large accessor) stay
+    // within a multiple of the file's bytes, so a small file cannot ask for gigabytes.
+    if (a.count > budget_ / static_cast<size_t>(nc) - spent_ / static_cast<size_t>(nc))
+      fail(where, fmt::format("{} ({} elements) would take the values read from this file beyond {}, 4 per byte of "
+                              "its data", what, a.count, budget_));
+    spent_ += a.count * static_cast<size_t>(nc);
     std::vector<double> out;
     if (a.bufferView < 0) {
-      // All zeros (then usually sparse); cap the size since no data backs the count.
-      if (a.count > (size_t{1} << 26))
-        fail(where, fmt::format("{} has count {} but no bufferView", what, a.count));
+      // All zeros (then usually sparse): no data backs the count, so it is held to the file's size
+      // (a sparse morph target has as many elements as POSITION, whose data is in the file).
+      if (a.count > no_view_limit_)
+        fail(where, fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count,
+                                no_view_limit_));
       out.assign(a.count * static_cast<size_t>(nc), 0.0);
     } else {
       const auto [data, avail, stride] = view(a.bufferView, what, where, elem);
@@ -240,6 +405,8 @@ class Reader {
   const fs::path& path_;
   const tinygltf::Model& m_;
   std::string warn_;
+  size_t budget_, no_view_limit_;
+  mutable size_t spent_ = 0;
 };
 
 /// Target names from extras.targetNames; empty, missing and duplicate names become target_<i>.
@@ -273,17 +440,26 @@ std::vector<std::string> target_names(const tinygltf::Mesh& mesh, size_t n) {
 GltfScene read_gltf(const fs::path& path) {
   const std::string ext = lower_extension(path);
   if (ext != ".gltf" && ext != ".glb")
-    throw ParseError(path, "", fmt::format("unknown glTF extension '{}', expected .gltf or .glb", ext));
+    throw ParseError(path, "", fmt::format("unknown glTF extension '{}', expected .gltf or .glb", excerpt(ext)));
   const std::string bytes = read_file_bytes(path);
   if (bytes.size() > UINT_MAX) throw ParseError(path, "", "file is larger than 4 GiB");
 
+  const bool glb = ext == ".glb";
+  const JsonText json = json_text(bytes, glb, path);
+  check_json_depth(json, path);
+  std::error_code ec;
+  Confinement confinement{fs::weakly_canonical(fs::absolute(path, ec).parent_path(), ec)};
+  if (ec) throw IoError(fmt::format("{}: cannot resolve its folder ({})", path.string(), ec.message()));
+  check_buffer_uris(json, path, confinement.folder);
+
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(&skip_image, nullptr);
+  loader.SetFsCallbacks({&confined_exists, &confined_expand, &confined_read, &no_write, &confinement});
   tinygltf::Model model;
   std::string err, warn;
-  const std::string base_dir = path.has_parent_path() ? path.parent_path().string() : std::string(".");
+  const std::string base_dir = confinement.folder.string();
   bool ok = false;
-  if (ext == ".glb") {
+  if (glb) {
     ok = loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
                                      static_cast<unsigned int>(bytes.size()), base_dir);
   } else {
@@ -295,7 +471,9 @@ GltfScene read_gltf(const fs::path& path) {
     if (!trim(warn).empty()) msg += " (warnings: " + trim(warn) + ")";
     throw ParseError(path, "", msg);
   }
-  const Reader r(path, model, warn);
+  size_t data_bytes = bytes.size();
+  for (const auto& b : model.buffers) data_bytes += b.data.size();
+  const Reader r(path, model, warn, data_bytes);
 
   // ---- Which mesh ----------------------------------------------------------------------------
   if (model.meshes.empty()) r.fail("", "the file has no mesh");
@@ -446,7 +624,7 @@ GltfScene read_gltf(const fs::path& path) {
       for (size_t i = 1; i + 1 < idx.size(); ++i) add(idx[0], idx[i], idx[i + 1]);
     }
   }
-  if (num_targets < 0) r.fail(mesh_where, fmt::format("mesh '{}' has no triangle primitive", gm.name));
+  if (num_targets < 0) r.fail(mesh_where, fmt::format("mesh '{}' has no triangle primitive", excerpt(gm.name)));
 
   const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
   mesh.V.resize(nv, 3);
@@ -478,7 +656,7 @@ GltfScene read_gltf(const fs::path& path) {
       const tinygltf::AnimationSampler& s = anim.samplers[static_cast<size_t>(ch.sampler)];
       const std::string& interp = s.interpolation.empty() ? std::string("LINEAR") : s.interpolation;
       if (interp != "LINEAR" && interp != "STEP" && interp != "CUBICSPLINE")
-        r.fail(where, fmt::format("unknown interpolation '{}'", interp));
+        r.fail(where, fmt::format("unknown interpolation '{}'", excerpt(interp)));
       const std::vector<double> times = r.read(s.input, where + " input", {TINYGLTF_TYPE_SCALAR}, false);
       const std::vector<double> out = r.read(s.output, where + " output", {TINYGLTF_TYPE_SCALAR}, true);
       const size_t keys = times.size();
