@@ -11,6 +11,7 @@ endif()
 option(HANIMFACE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(HANIMFACE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(HANIMFACE_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(HANIMFACE_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; combine with HANIMFACE_SANITIZE)" OFF)
 option(HANIMFACE_NATIVE "Optimise for this machine's processor (-march=native without AVX-512): Eigen then uses AVX2/FMA" ON)
 
 add_compile_options(-Wall -Wextra -Wshadow -pedantic)
@@ -25,6 +26,15 @@ endif()
 if(HANIMFACE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(HANIMFACE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "HANIMFACE_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  # Coverage instrumentation everywhere; only the fuzz targets link libFuzzer's main. The tests and
+  # the CLI of the same build run as usual (the sanitizer runtime provides the coverage hooks).
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -79,4 +89,18 @@ if(HANIMFACE_BUILD_BENCH)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE hanimface benchmark::benchmark tinyobjloader::tinyobjloader)
   endforeach()
+endif()
+
+if(HANIMFACE_FUZZ)
+  # One target per reader (tests/fuzz/fuzz_<reader>.cpp) and the seed corpus generator;
+  # scripts/fuzz.sh builds the corpora and runs them (docs/fuzzing.md).
+  file(GLOB HANIMFACE_FUZZ_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
+  foreach(src ${HANIMFACE_FUZZ_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE hanimface)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  endforeach()
+  add_executable(hanimface_fuzz_seeds ${PROJECT_SOURCE_DIR}/tests/fuzz/make_seeds.cpp)
+  target_link_libraries(hanimface_fuzz_seeds PRIVATE hanimface)
 endif()

@@ -9,6 +9,8 @@ packages=(
   libcli11-dev libfmt-dev libspdlog-dev libtbb-dev nlohmann-json3-dev libstb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libxml2-utils jq
+  # The sanitizer build and the fuzz targets (scripts/fuzz.sh): clang with libFuzzer's runtime.
+  clang libclang-rt-14-dev
   # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
   # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
   chromium

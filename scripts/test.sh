@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Install the dependencies, build everything and run every test: the Release build (tests and
-# benchmarks compiled), then the same tests under AddressSanitizer + UndefinedBehaviorSanitizer.
+# benchmarks compiled), then the same tests under AddressSanitizer + UndefinedBehaviorSanitizer
+# (clang), whose build also runs each reader's fuzz target briefly (scripts/fuzz.sh runs them longer).
 # Usage: scripts/test.sh [--no-sanitize]
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -28,10 +29,13 @@ bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release
 (cd "$here/build" && ctest --output-on-failure -j "$(nproc)")
 
 if [ "$sanitize" = 1 ]; then
-  echo "== ASan + UBSan build"
+  echo "== ASan + UBSan build (clang; also the fuzz targets)"
   # Generic x86-64 here (NATIVE=OFF): the decoder's portable kernel is tested too, not only AVX2.
-  bash "$here/scripts/build.sh" "$here/build-sanitize" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHANIMFACE_SANITIZE=ON \
-    -DHANIMFACE_BUILD_BENCH=OFF -DHANIMFACE_NATIVE=OFF
+  # One build serves the tests and the fuzz targets (HANIMFACE_FUZZ adds coverage instrumentation).
+  bash "$here/scripts/build.sh" "$here/build-sanitize" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DHANIMFACE_SANITIZE=ON -DHANIMFACE_FUZZ=ON -DHANIMFACE_BUILD_BENCH=OFF -DHANIMFACE_NATIVE=OFF
   (cd "$here/build-sanitize" && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --output-on-failure -j "$(nproc)")
+  echo "== Fuzz targets: replay every seed and regression input, then 10 s of fuzzing each"
+  bash "$here/scripts/fuzz.sh" --build "$here/build-sanitize" --time 10
 fi

@@ -1,0 +1,28 @@
+#pragma once
+// What both .hfm targets check on an accepted model: it writes back to the same bytes, and the
+// decoder (its chunked layout included) runs on it: zero feature motion moves no vertex.
+#include "fuzz_support.hpp"
+
+#include "hanimface/expression/model_io.hpp"
+
+namespace hanimface::fuzz {
+
+inline void check_hfm(std::string_view file_bytes) {
+  run([&] {
+    const FaceModel m = parse_model(file_bytes, "in.hfm");
+    check_mesh(m.mesh);
+    FUZZ_CHECK(model_bytes(m) == file_bytes);
+    FUZZ_CHECK(m.region_names.size() == m.feature_vertices.size());
+    const MatrixXfR dr = MatrixXfR::Zero(2, 3 * static_cast<Eigen::Index>(m.num_features()));
+    MatrixXfR out;
+    DecodeOptions serial;
+    serial.parallel = false;
+    decode_displacements(m, dr, out, serial);
+    FUZZ_CHECK(out.rows() == 2 && out.cols() == 3 * static_cast<Eigen::Index>(m.num_vertices()));
+    FUZZ_CHECK(out.isZero(0.0f));
+    const auto D = decoder_operator(m);
+    FUZZ_CHECK(D.rows() == 3 * m.num_vertices() && D.cols() == 3 * m.num_features());
+  }, "in.hfm");
+}
+
+}  // namespace hanimface::fuzz
