@@ -2,6 +2,6 @@
 #include "gltf_check.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
-  hanimface::fuzz::check_gltf(hanimface::fuzz::input_file(hanimface::fuzz::bytes(data, size), "in.glb"));
+  hanimface::fuzz::check_gltf(data, size, "in.glb");
   return 0;
 }

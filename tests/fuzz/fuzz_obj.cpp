@@ -10,8 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
   fuzz::run([&] {
     const Mesh mesh = parse_obj(text, "in.obj");
     fuzz::check_mesh(mesh);
-    const Mesh back = parse_obj(obj_text(mesh, mesh.V), "back.obj");
-    fuzz::check_same_geometry(mesh, back);
+    fuzz::must([&] { fuzz::check_same_geometry(mesh, parse_obj(obj_text(mesh, mesh.V), "back.obj")); });
   }, "in.obj");
   fuzz::run([&] {
     const ObjPositions p = parse_obj_positions(text, "in.obj");

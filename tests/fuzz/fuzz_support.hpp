@@ -78,6 +78,25 @@ void run(F&& f, std::string_view file = {}) {
   }
 }
 
+/// A step after an accepted input (a write and read back) must not fail: an Error there is a
+/// finding, reported with its message.
+template <class F>
+void must(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    std::fprintf(stderr, "round trip failed: %s\n", e.what());
+    std::abort();
+  }
+}
+
+/// The input as file `name`, handed to `read` through run(): the targets of readers that take a path.
+template <class F>
+void with_input_file(const std::uint8_t* data, size_t size, const std::string& name, F&& read) {
+  const std::filesystem::path path = input_file(bytes(data, size), name);
+  run([&] { read(path); }, name);
+}
+
 template <class M>
 bool all_finite(const M& m) {
   for (Eigen::Index i = 0; i < m.size(); ++i)

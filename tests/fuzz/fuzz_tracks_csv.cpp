@@ -7,8 +7,7 @@
 using namespace hanimface;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
-  const auto path = fuzz::input_file(fuzz::bytes(data, size), "in.csv");
-  fuzz::run([&] {
+  fuzz::with_input_file(data, size, "in.csv", [](const std::filesystem::path& path) {
     const Tracks t = read_tracks_csv(path);
     FUZZ_CHECK(t.num_frames() > 0);
     FUZZ_CHECK(t.positions.cols() == 3 * static_cast<Eigen::Index>(t.names.size()));
@@ -19,11 +18,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
       FUZZ_CHECK(std::abs(p.rotation.norm() - 1.0) < 1e-9);
       FUZZ_CHECK(p.translation.allFinite());
     }
-    const auto out = fuzz::private_folder() / "back.csv";
-    write_tracks_csv(out, t);
-    const Tracks back = read_tracks_csv(out, t.names);
-    FUZZ_CHECK(back.positions == t.positions);
-    FUZZ_CHECK(back.frames == t.frames);
-  }, "in.csv");
+    fuzz::must([&] {
+      const auto out = fuzz::private_folder() / "back.csv";
+      write_tracks_csv(out, t);
+      const Tracks back = read_tracks_csv(out, t.names);
+      FUZZ_CHECK(back.positions == t.positions);
+      FUZZ_CHECK(back.frames == t.frames);
+    });
+  });
   return 0;
 }

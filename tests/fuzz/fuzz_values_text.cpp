@@ -6,7 +6,8 @@
 using namespace hanimface;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
-  const auto path = fuzz::input_file(fuzz::bytes(data, size), "in.txt");
-  fuzz::run([&] { FUZZ_CHECK(fuzz::all_finite(read_values_text(path))); }, "in.txt");
+  fuzz::with_input_file(data, size, "in.txt", [](const std::filesystem::path& path) {
+    FUZZ_CHECK(fuzz::all_finite(read_values_text(path)));
+  });
   return 0;
 }

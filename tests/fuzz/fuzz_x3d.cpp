@@ -7,8 +7,7 @@
 using namespace hanimface;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
-  const auto path = fuzz::input_file(fuzz::bytes(data, size), "in.x3d");
-  fuzz::run([&] {
+  fuzz::with_input_file(data, size, "in.x3d", [](const std::filesystem::path& path) {
     const X3dImport x = import_x3d(path);
     fuzz::check_mesh(x.mesh);
     const int nv = x.mesh.num_vertices();
@@ -25,6 +24,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
     FUZZ_CHECK(x.expressions.deltas.rows() == 0 || x.expressions.deltas.cols() == 3 * nv);
     FUZZ_CHECK(fuzz::all_finite(x.expressions.deltas));
     if (x.curves) fuzz::check_curves(*x.curves);
-  }, "in.x3d");
+  });
   return 0;
 }

@@ -6,8 +6,8 @@
 
 namespace hanimface::fuzz {
 
-inline void check_gltf(const std::filesystem::path& path) {
-  run([&] {
+inline void check_gltf(const std::uint8_t* data, size_t size, const std::string& name) {
+  with_input_file(data, size, name, [](const std::filesystem::path& path) {
     const GltfScene scene = read_gltf(path);
     check_shapes(scene.shapes);
     FUZZ_CHECK(scene.shapes.neutral.num_polygons() > 0);
@@ -21,7 +21,7 @@ inline void check_gltf(const std::filesystem::path& path) {
       const Animation anim = gltf_animation(scene);
       FUZZ_CHECK(anim.frames.rows() == static_cast<Eigen::Index>(frames));
     }
-  }, path.filename().string());
+  });
 }
 
 }  // namespace hanimface::fuzz

@@ -177,8 +177,8 @@ inline std::vector<HostileInput> hostile_inputs() {
   in.push_back({"tracks_csv", "track_1e39.csv", "frame,a_x,a_y,a_z\n0,0,0,1e39\n", "float range"});
 
   // ---- Messages: raw bytes, long excerpts, CR-only lines, library tags ----------------------
-  in.push_back({"obj", "terminal_escape.obj", "v 0 0 0\nv 1 0 0\nv \x1b[2J\x1b[31mred\r\x07 0 0\nf 1 2 3\n", "\\x1b"});
-  in.push_back({"obj", "nul_in_number.obj", std::string("v 1 2 3\nv 1 2 \0 0\n", 20), "\\x00"});
+  in.push_back({"obj", "terminal_escape.obj", "v 0 0 0\nv 1 0 0\nv \x1b[2J\x1b[31mred\x07 0 0\nf 1 2 3\n", "\\x1b"});
+  in.push_back({"obj", "nul_in_number.obj", std::string("v 1 2 3\nv 1 2 \0 0\n", 18), "\\x00"});
   in.push_back({"obj", "cr_only.obj", "v 0 0 0\rv 1 0 0\rv 0 1 0\rf 1 2 3\r", "CR-only"});
   in.push_back({"ply", "cr_only.ply",
                 "ply\rformat ascii 1.0\relement vertex 3\rproperty float x\rproperty float y\rproperty float z\r"
@@ -192,7 +192,7 @@ inline std::vector<HostileInput> hostile_inputs() {
     doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + std::string(100000, '!');
     in.push_back({"gltf", "data_uri_100k_bad.gltf", doc.dump(), "bytes)"});
   }
-  in.push_back({"glb", "json_error.glb", sample_glb("{\"asset\": {\"version\": \"2.0\"}, \x1b]0;title\x07 }"), "byte 2"});
+  in.push_back({"glb", "json_error.glb", sample_glb("{\"asset\": {\"version\": \"2.0\"}, \x1b]0;title\x07 }"), "invalid JSON"});
   in.push_back({"labels_json", "syntax_error.json", "{\"labels\": [0, 1,\n \x1b[31m]}", "invalid JSON"});
   return in;
 }

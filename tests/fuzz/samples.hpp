@@ -68,23 +68,22 @@ struct SampleFit {
 };
 
 inline SampleFit sample_fit() {
+  // Vertex v is grid point (v / n, v % n) on a cylinder; quad q's two triangles, except one quad
+  // left out (a hole, as the mouth and eyes make).
   const int n = 9;
   Eigen::MatrixXd V(n * n, 3);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) {
-      const double a = 1.2 * (static_cast<double>(i) / (n - 1) - 0.5);
-      V.row(i * n + j) << std::sin(a), static_cast<double>(j) / (n - 1) - 0.5, std::cos(a);
-    }
-  std::vector<Eigen::Vector3i> tris;
-  for (int i = 0; i + 1 < n; ++i)
-    for (int j = 0; j + 1 < n; ++j) {
-      if (i == 4 && j == 4) continue;
-      const int a = i * n + j, b = a + 1, c = a + n, d = c + 1;
-      tris.emplace_back(a, c, b);
-      tris.emplace_back(b, c, d);
-    }
-  Eigen::MatrixXi F(static_cast<int>(tris.size()), 3);
-  for (size_t t = 0; t < tris.size(); ++t) F.row(static_cast<int>(t)) = tris[t].transpose();
+  for (int v = 0; v < n * n; ++v) {
+    const double a = 1.2 * ((v / n) / (n - 1.0) - 0.5), h = (v % n) / (n - 1.0) - 0.5;
+    V.row(v) << std::sin(a), h, std::cos(a);
+  }
+  const int quads = (n - 1) * (n - 1), hole = 4 * (n - 1) + 4;
+  Eigen::MatrixXi F(2 * (quads - 1), 3);
+  for (int q = 0, t = 0; q < quads; ++q) {
+    if (q == hole) continue;
+    const int corner = (q / (n - 1)) * n + q % (n - 1);
+    F.row(t++) << corner, corner + n, corner + 1;
+    F.row(t++) << corner + 1, corner + n, corner + n + 1;
+  }
   SampleFit s;
   s.mesh = mesh_from_triangles(V, F);
   s.features = {10, 16, 60, 70};
@@ -158,47 +157,31 @@ inline std::string sample_x3d_export() {
 }
 
 /// A Web3D-style split face without hanimface metadata: two segments sharing an edge, DEF/USE,
-/// displacers, a clock and an interpolator routed to their weights (the weld and mapping path).
+/// displacers, a clock and an interpolator routed to their weights (the weld and mapping path),
+/// under transforms.
 inline std::string sample_x3d_segments() {
-  return R"(<?xml version="1.0" encoding="UTF-8"?>
-<X3D profile='Immersive' version='4.0'>
-<Scene>
-<TimeSensor DEF='Clock' cycleInterval='2' loop='true'/>
-<ScalarInterpolator DEF='Adapter' key='0 0.5 1' keyValue='0 1 0'/>
-<Transform translation='0 0.5 0' scale='2 2 2'>
-<HAnimHumanoid DEF='hanim_humanoid' name='humanoid' version='2.0'>
- <HAnimJoint DEF='hanim_root' name='humanoid_root' containerField='skeleton' center='0 1 0' rotation='0 1 0 0.5'>
-  <HAnimSegment DEF='hanim_Left_cheek' name='left_cheek'>
-   <Shape>
-    <IndexedFaceSet DEF='A-FACES' coordIndex='0 1 2 3 -1' texCoordIndex='0 1 2 3 -1'>
-     <Coordinate DEF='A_COORD' point='0 0 0, 1 0 0, 1 1 0, 0 1 0'/>
-     <TextureCoordinate point='0 0 1 0 1 1 0 1'/>
-    </IndexedFaceSet>
-   </Shape>
-   <Coordinate USE='A_COORD' containerField='coord'/>
-   <HAnimDisplacer DEF='A_smile' name='left_cheek_smile' weight='0' coordIndex='1 2' displacements='0 0 1, 0 0 1'/>
-  </HAnimSegment>
-  <HAnimSegment DEF='hanim_Right_cheek' name='Right_Cheek'>
-   <Shape>
-    <IndexedTriangleSet index='0 1 2 0 2 3'>
-     <Coordinate DEF='B_COORD' point='1 0 0 2 0 0 2 1 0 1 1 0'/>
-    </IndexedTriangleSet>
-   </Shape>
-   <Coordinate USE='B_COORD' containerField='coord'/>
-   <HAnimDisplacer DEF='B_smile' name='right_cheek_smile' coordIndex='0 3 1' displacements='0 0 1 0 0 1 0 0 2'/>
-  </HAnimSegment>
-  <HAnimSite DEF='hanim_Left_cheek_pt' name='Left_cheek_pt' translation='0.5 0.5 0'/>
- </HAnimJoint>
- <HAnimJoint USE='hanim_root' containerField='joints'/>
- <HAnimSegment USE='hanim_Left_cheek' containerField='segments'/>
-</HAnimHumanoid>
-</Transform>
-<ROUTE fromNode='Clock' fromField='fraction_changed' toNode='Adapter' toField='set_fraction'/>
-<ROUTE fromNode='Adapter' fromField='value_changed' toNode='A_smile' toField='weight'/>
-<ROUTE fromNode='Adapter' fromField='value_changed' toNode='B_smile' toField='set_weight'/>
-</Scene>
-</X3D>
-)";
+  std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<X3D profile='Immersive' version='3.3'><Scene>\n"
+                  "<TimeSensor DEF='T' cycleInterval='3' loop='true'/>\n"
+                  "<ScalarInterpolator DEF='S' key='0 0.25 1' keyValue='0 0.5 1'/>\n"
+                  "<Transform translation='0 1 0' rotation='0 0 1 0.25'><HAnimHumanoid DEF='H' name='jin' version='2.0'>\n"
+                  "<HAnimJoint DEF='J' name='skullbase' containerField='skeleton' center='0 1 0' scale='1 1 2'>\n";
+  // Two segments meeting along x = 1; the second one's triangles by index, its points USE'd.
+  x += "<HAnimSegment DEF='hanim_Nasal_tip' name='nasal_tip'><Shape><IndexedFaceSet coordIndex='3 2 1 0 -1' ccw='false' "
+       "texCoordIndex='0 1 2 3 -1'><Coordinate DEF='C1' point='0 0 0 1 0 0 1 1 0 0 1 0'/>"
+       "<TextureCoordinate point='0 0, 1 0, 1 1, 0 1'/></IndexedFaceSet></Shape>"
+       "<Coordinate USE='C1' containerField='coord'/>"
+       "<HAnimDisplacer DEF='D1' name='nasal_tip_wrinkle' coordIndex='0 1' displacements='0 0 0.5 0 0 0.25'/></HAnimSegment>\n";
+  x += "<HAnimSegment DEF='hanim_Chin' name='Chin'><Group><Shape><IndexedTriangleSet index='0 1 2 0 2 3'>"
+       "<Coordinate DEF='C2' point='1 0 0, 2 0 0, 2 1 0, 1 1 0'/></IndexedTriangleSet></Shape></Group>"
+       "<Coordinate USE='C2' containerField='coord'/>"
+       "<HAnimDisplacer DEF='D2' name='chin_wrinkle' coordIndex='3' displacements='0 0.125 0'/></HAnimSegment>\n";
+  x += "<HAnimSite DEF='hanim_Chin_pt' name='Chin_pt' translation='1.5 0.5 0'/>\n</HAnimJoint>\n"
+       "<HAnimJoint USE='J' containerField='joints'/><HAnimSegment USE='hanim_Chin' containerField='segments'/>\n"
+       "</HAnimHumanoid></Transform>\n"
+       "<ROUTE fromNode='T' fromField='fraction_changed' toNode='S' toField='set_fraction'/>\n"
+       "<ROUTE fromNode='S' fromField='value_changed' toNode='D1' toField='weight'/>\n"
+       "<ROUTE fromNode='S' fromField='value_changed' toNode='D2' toField='set_weight'/>\n</Scene></X3D>\n";
+  return x;
 }
 
 inline std::string base64(std::string_view bytes) {
