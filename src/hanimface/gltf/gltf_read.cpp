@@ -301,6 +301,12 @@ class Reader {
     if (components) *components = nc;
     const size_t elem = static_cast<size_t>(nc) * static_cast<size_t>(cs);
 
+    // All zeros (then usually sparse) without a bufferView: no data backs the count, so it is held
+    // to the file's size (a sparse morph target has as many elements as POSITION, whose data is in
+    // the file).
+    if (a.bufferView < 0 && a.count > no_view_limit_)
+      fail(where, fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count,
+                              no_view_limit_));
     // Elements read over all accessors (several primitives may read one large accessor) stay
     // within a multiple of the file's bytes, so a small file cannot ask for gigabytes.
     if (a.count > budget_ / static_cast<size_t>(nc) - spent_ / static_cast<size_t>(nc))
@@ -309,11 +315,6 @@ class Reader {
     spent_ += a.count * static_cast<size_t>(nc);
     std::vector<double> out;
     if (a.bufferView < 0) {
-      // All zeros (then usually sparse): no data backs the count, so it is held to the file's size
-      // (a sparse morph target has as many elements as POSITION, whose data is in the file).
-      if (a.count > no_view_limit_)
-        fail(where, fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count,
-                                no_view_limit_));
       out.assign(a.count * static_cast<size_t>(nc), 0.0);
     } else {
       const auto [data, avail, stride] = view(a.bufferView, what, where, elem);
