@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cctype>
 #include <climits>
 #include <cmath>
 #include <cstring>
@@ -33,14 +34,15 @@ bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, in
 /// tinygltf's error or warning text as part of one message: lines joined by ';', data URIs (their
 /// payload can be megabytes) cut to their head, nlohmann's tags gone, and at most 500 bytes.
 std::string trim(std::string s) {
+  // A data URI runs to white space or a quote (it holds ';' and ',' itself).
+  for (size_t at = s.find("data:"); at != std::string::npos; at = s.find("data:", at + 1)) {
+    size_t end = at;
+    while (end < s.size() && !std::isspace(static_cast<unsigned char>(s[end])) && s[end] != '"' && s[end] != '\'') ++end;
+    if (end - at > 48) s = s.substr(0, at + 40) + fmt::format("...({} bytes)", end - at) + s.substr(end);
+  }
   while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
   for (char& c : s)
     if (c == '\n') c = ';';
-  for (size_t at = s.find("data:"); at != std::string::npos; at = s.find("data:", at + 1)) {
-    size_t end = at;
-    while (end < s.size() && s[end] != ' ' && s[end] != ';' && s[end] != '"' && s[end] != '\'' && s[end] != ']') ++end;
-    if (end - at > 48) s = s.substr(0, at + 40) + fmt::format("...({} bytes)", end - at) + s.substr(end);
-  }
   return excerpt(json_error_message(s), 500);
 }
 
