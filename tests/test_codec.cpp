@@ -16,6 +16,8 @@
 
 #include <Eigen/Geometry>
 
+#include <cstring>
+#include <limits>
 #include <random>
 
 using namespace hanimface;
@@ -162,7 +164,10 @@ TEST(Rigid, KabschRecoversRotationAndTranslation) {
   EXPECT_NEAR(kabsch(P, M).rotation.toRotationMatrix().determinant(), 1.0, 1e-12);
 }
 
-TEST(Codec, RestPoseDecodesExactly) {
+TEST(Codec, RestPoseAndFeaturePointsDecodeExactly) {
+  // Zero feature motion gives the rest whatever the operator; the representative vertices of
+  // moved frames must land exactly on their tracked positions, which only a right operator does
+  // (its rows for a representative vertex are the identity on its own driver).
   const Fixture fx = make_fixture();
   for (CodecVariant variant : {CodecVariant::Paper, CodecVariant::Region}) {
     CodecOptions opt;
@@ -173,6 +178,14 @@ TEST(Codec, RestPoseDecodesExactly) {
     const MatrixXfR out = decode(model, tracks_from_frames(model, rest));
     const double diag = bounding_box(fx.mesh.V).diagonal();
     EXPECT_LE(max_abs(out, rest), 1e-5 * diag) << variant_name(variant);
+    const Tracks tracks = tracks_from_frames(model, fx.train);
+    const MatrixXfR moved = decode(model, tracks);
+    double worst = 0.0;
+    for (int f = 0; f < tracks.num_frames(); ++f)
+      for (int k = 0; k < model.num_features(); ++k)
+        for (int c = 0; c < 3; ++c)
+          worst = std::max<double>(worst, std::abs(moved(f, 3 * fx.features[static_cast<size_t>(k)] + c) - tracks.positions(f, 3 * k + c)));
+    EXPECT_LE(worst, 1e-5 * diag) << variant_name(variant);
   }
 }
 
@@ -215,9 +228,24 @@ TEST(Codec, RigidlyMovedFaceDecodesExactly) {
   EXPECT_LE(worst, 1e-5 * diag);
 }
 
+/// The three kinds of model the CLI makes: the improved variant with one weight per driver (the
+/// default) or 3x3 matrices (--region-weights matrices), and the paper's (3x3 matrices).
+static std::vector<std::pair<std::string, CodecOptions>> model_kinds() {
+  CodecOptions matrices;
+  matrices.isotropic = false;
+  CodecOptions paper;
+  paper.variant = CodecVariant::Paper;
+  return {{"isotropic", CodecOptions{}}, {"matrices", matrices}, {"paper", paper}};
+}
+
 TEST(Codec, OperatorAndRegionBlocksAgree) {
+  for (const auto& [kind, options] : model_kinds()) {
+  SCOPED_TRACE(kind);
   const Fixture fx = make_fixture();
-  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, options);
+  const bool isotropic = kind == "isotropic";
+  for (const RegionBlock& b : model.blocks) ASSERT_EQ(b.isotropic, isotropic);
+  EXPECT_EQ(model.chunk_begin.empty(), !isotropic);  // the chunked layout serves isotropic models only
   const auto D = decoder_operator(model);
   ASSERT_EQ(D.rows(), 3 * fx.mesh.num_vertices());
   ASSERT_EQ(D.cols(), 3 * model.num_features());
@@ -240,6 +268,15 @@ TEST(Codec, OperatorAndRegionBlocksAgree) {
   // every vertex has a row, and the representative vertices follow their feature points exactly
   for (int k = 0; k < model.num_features(); ++k)
     for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(D.coeff(3 * fx.features[static_cast<size_t>(k)] + c, 3 * k + c), 1.0f);
+  // 3x3 blocks couple the axes: some x row must read a y or z column.
+  if (!isotropic) {
+    double cross = 0.0;
+    for (int r = 0; r < D.outerSize(); r += 3)
+      for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it)
+        if (it.col() % 3 != 0) cross = std::max<double>(cross, std::abs(it.value()));
+    EXPECT_GT(cross, 0.0);
+  }
+  }
 }
 
 TEST(Codec, ChunkedDecodeKeepsStaticVerticesStillAndHandlesThePartialChunk) {
@@ -316,6 +353,96 @@ TEST(ModelFile, RoundTripsExactly) {
   }
   EXPECT_EQ(model_bytes(back), model_bytes(model));
   EXPECT_NE(model_summary_json(back).find("\"variant\": \"region\""), std::string::npos);
+}
+
+TEST(ModelFile, EveryKindOfBlockRoundTripsAndDecodesTheSame) {
+  const Fixture fx = make_fixture(9);
+  const std::vector<int> features = {10, 16, 60, 70};
+  const Eigen::VectorXi labels = partition_mesh(fx.mesh, features, nullptr).labels;
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<float> U(-0.05f, 0.05f);
+  MatrixXfR dr(3, 12);
+  for (int i = 0; i < dr.size(); ++i) dr.data()[i] = U(rng);
+  for (const auto& [kind, options] : model_kinds()) {
+    SCOPED_TRACE(kind);
+    const FaceModel model = fit_face_model(fx.mesh, fx.train, features, labels, {"a", "b", "c", "d"}, 1, options);
+    const std::string bytes = model_bytes(model);
+    const FaceModel back = parse_model(bytes, "m.hfm");
+    EXPECT_EQ(model_bytes(back), bytes);
+    EXPECT_EQ(back.variant, model.variant);
+    ASSERT_EQ(back.blocks.size(), model.blocks.size());
+    for (size_t b = 0; b < back.blocks.size(); ++b) {
+      EXPECT_EQ(back.blocks[b].isotropic, model.blocks[b].isotropic);
+      EXPECT_EQ(back.blocks[b].A, model.blocks[b].A);
+      EXPECT_EQ(back.blocks[b].num_boundary, model.blocks[b].num_boundary);
+    }
+    MatrixXfR a, c;
+    decode_displacements(model, dr, a);
+    decode_displacements(back, dr, c);
+    EXPECT_EQ(a, c);
+  }
+}
+
+/// Byte offset, in the file, of the first block's header (region, n, d, boundary, kind).
+static size_t first_block_offset(const FaceModel& m) {
+  size_t at = 20 + 7 * 4 + 8 + static_cast<size_t>(m.num_vertices()) * 24 + m.mesh.poly_offsets.size() * 4 +
+              m.mesh.poly_vertices.size() * 4;
+  for (const auto& n : m.region_names) at += 4 + n.size();
+  return at + 4 * (m.feature_vertices.size() + m.rigid_vertices.size());
+}
+
+/// The file with the payload bytes at `at` replaced by `value`, behind a correct checksum.
+static std::string patched(const std::string& file, size_t at, std::uint32_t value) {
+  std::string payload = file.substr(20, file.size() - 28);
+  std::memcpy(payload.data() + (at - 20), &value, 4);
+  return model_file_bytes(payload);
+}
+
+TEST(ModelFile, ContentChecksBehindAValidChecksum) {
+  const Fixture fx = make_fixture(9);
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70}, partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels,
+                                         {"a", "b", "c", "d"}, 1);
+  const std::string bytes = model_bytes(model);
+  ASSERT_EQ(model_file_bytes(bytes.substr(20, bytes.size() - 28)), bytes);
+  ASSERT_NO_THROW(parse_model(bytes, "m.hfm"));
+  const size_t block = first_block_offset(model);
+  std::uint32_t region = 0;
+  std::memcpy(&region, bytes.data() + block, 4);
+  ASSERT_EQ(region, static_cast<std::uint32_t>(model.blocks[0].region));  // the layout is as computed
+  const auto msg = [](const std::string& b) {
+    try {
+      parse_model(b, "m.hfm");
+    } catch (const ParseError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(msg(patched(bytes, block + 16, 2)).find("unknown kind 2"), std::string::npos);
+  EXPECT_NE(msg(patched(bytes, block, 99)).find("a block region 99 out of range"), std::string::npos);
+  EXPECT_NE(msg(patched(bytes, block + 4, 0)).find("has no vertices"), std::string::npos);
+  EXPECT_NE(msg(patched(bytes, block + 12, 1000000)).find("boundary count exceeds"), std::string::npos);
+  // A feature vertex past the mesh, a polygon corner past the mesh, a bad first offset.
+  const size_t features = block - 4 * (model.feature_vertices.size() + model.rigid_vertices.size());
+  EXPECT_NE(msg(patched(bytes, features, 100000)).find("a feature vertex 100000 out of range"), std::string::npos);
+  const size_t offsets = 20 + 7 * 4 + 8 + static_cast<size_t>(model.num_vertices()) * 24;
+  const size_t corners = offsets + model.mesh.poly_offsets.size() * 4;
+  EXPECT_NE(msg(patched(bytes, corners, 100000)).find("a polygon corner vertex 100000 out of range"), std::string::npos);
+  EXPECT_NE(msg(patched(bytes, offsets, 1)).find("polygon 0 has fewer than 3 corners"), std::string::npos);
+  EXPECT_NE(msg(patched(bytes, offsets + 4, 2147483647)).find("exceeds"), std::string::npos);
+  // The first block's first vertex repeated in the second block.
+  FaceModel twice = model;
+  twice.blocks[1].vertices[0] = twice.blocks[0].vertices[0];
+  EXPECT_NE(msg(model_bytes(twice)).find("appears in two blocks"), std::string::npos);
+  // Non-finite numbers: a rest position (with the hash of the changed mesh) and an operator entry.
+  FaceModel nan_rest = model;
+  nan_rest.mesh.V(3, 1) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(msg(model_bytes(nan_rest)).find("rest position of vertex 3 is not finite"), std::string::npos);
+  FaceModel inf_entry = model;
+  inf_entry.blocks[2].A(0, 0) = std::numeric_limits<float>::infinity();
+  EXPECT_NE(msg(model_bytes(inf_entry)).find("block 2 operator has a non-finite entry"), std::string::npos);
+  FaceModel foreign_driver = model;
+  foreign_driver.blocks[1].drivers[0] = (foreign_driver.blocks[1].region + 1) % 4;
+  EXPECT_NE(msg(model_bytes(foreign_driver)).find("first driver"), std::string::npos);
 }
 
 TEST(ModelFile, RejectsEveryTruncationAndByteFlip) {

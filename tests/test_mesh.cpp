@@ -2,6 +2,7 @@
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/mesh/weld.hpp"
 #include "test_support.hpp"
+#include <random>
 
 using namespace hanimface;
 
@@ -122,10 +123,22 @@ TEST(Weld, GroupsAndBordersConstrainMerging) {
 }
 
 TEST(Mesh, PositionHashIgnoresTinyNoiseButNotMotion) {
-  Eigen::MatrixXd V = Eigen::MatrixXd::Random(50, 3);
+  // A row of points 1e6 long: the hash's quantum (1e-6 of the diagonal) is then 1, and integer
+  // coordinates lie in the middle of their cells, so noise of up to 0.05 quanta on every interior
+  // coordinate must not change the hash, while moving one point by one quantum must.
+  Eigen::MatrixXd V = Eigen::MatrixXd::Zero(50, 3);
+  for (int i = 1; i < 49; ++i) V(i, 0) = 1000.0 * i + 7;
+  V(49, 0) = 1e6;
   const auto h = position_hash(V);
-  Eigen::MatrixXd W = V;
-  W(3, 1) += 1e-3;
-  EXPECT_NE(position_hash(W), h);
+  Eigen::MatrixXd noisy = V;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> noise(-0.05, 0.05);
+  for (int i = 1; i < 49; ++i)
+    for (int c = 0; c < 3; ++c) noisy(i, c) += noise(rng);
+  ASSERT_NE(noisy, V);
+  EXPECT_EQ(position_hash(noisy), h);
+  Eigen::MatrixXd moved = V;
+  moved(3, 1) += 1.0;
+  EXPECT_NE(position_hash(moved), h);
   EXPECT_EQ(position_hash(V), h);
 }

@@ -155,6 +155,31 @@ TEST(Partition, ExpansionLabelsEveryVertexInConnectedRegions) {
   }
 }
 
+TEST(Partition, GeodesicExpansionFollowsEdgeLengthsNotRounds) {
+  // A strip of quads whose left ten columns are 1 apart and right ten 0.1 apart, seeds at both
+  // ends: rounds meet at column 10, edge-length distance halfway along (between columns 5 and 6).
+  Eigen::MatrixXd V(42, 3);
+  for (int i = 0; i <= 20; ++i)
+    for (int j = 0; j < 2; ++j) V.row(2 * i + j) << (i <= 10 ? i : 10 + 0.1 * (i - 10)), 0.05 * j, 0.0;
+  Eigen::MatrixXi F(40, 3);
+  for (int i = 0; i < 20; ++i) {
+    F.row(2 * i) << 2 * i, 2 * i + 2, 2 * i + 1;
+    F.row(2 * i + 1) << 2 * i + 1, 2 * i + 2, 2 * i + 3;
+  }
+  const Mesh strip = mesh_from_triangles(V, F);
+  PartitionOptions o;
+  o.method = PartitionMethod::Expand;
+  const Partition rounds = partition_mesh(strip, {0, 40}, nullptr, o);
+  o.method = PartitionMethod::Geodesic;
+  const Partition geodesic = partition_mesh(strip, {0, 40}, nullptr, o);
+  EXPECT_EQ(rounds.labels[2 * 8], 0);
+  EXPECT_EQ(rounds.labels[2 * 12], 1);
+  EXPECT_EQ(geodesic.labels[2 * 5], 0);
+  EXPECT_EQ(geodesic.labels[2 * 6], 1);
+  EXPECT_EQ(geodesic.labels[2 * 8], 1);
+  EXPECT_TRUE(regions_connected(strip, geodesic.labels, 2));
+}
+
 TEST(Partition, ExpansionIsRoundBasedWithDeterministicTies) {
   // Seeds two apart on a line of quads: the middle column is reached by both in the same round
   // and goes to the smaller region index.

@@ -18,6 +18,7 @@
 #include <pugixml.hpp>
 
 #include <array>
+#include <map>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -124,6 +125,18 @@ void expect_round_trip(const X3dFace& face, const X3dImport& x) {
   } else {
     EXPECT_FALSE(x.curves.has_value());
   }
+}
+
+/// What an import holds, as a face to export again.
+X3dFace face_of(const X3dImport& x) {
+  X3dFace face;
+  face.mesh = x.mesh;
+  face.labels.loe = x.loe;
+  face.labels.labels = x.labels;
+  face.labels.region_names = x.region_names;
+  face.expressions = x.expressions;
+  face.curves = x.curves;
+  return face;
 }
 
 X3dImport export_import(const X3dFace& face, X3dLayout layout, const fs::path& path, X3dExportStats* stats = nullptr) {
@@ -317,6 +330,126 @@ TEST(X3dExport, ManySparseDisplacersWithLargeSignedWeightsRoundTrip) {
   }
 }
 
+// ---- without hanimface metadata: the path a file from another exporter takes ------------------
+
+/// The file without export_x3d's metadata (every MetadataSet name="hanimface").
+void strip_hanimface_metadata(const fs::path& in, const fs::path& out) {
+  pugi::xml_document doc;
+  ASSERT_TRUE(doc.load_file(in.c_str()));
+  std::vector<pugi::xml_node> sets;
+  for (const pugi::xpath_node& n : doc.select_nodes("//MetadataSet[@name='hanimface']")) sets.push_back(n.node());
+  ASSERT_FALSE(sets.empty());
+  for (pugi::xml_node n : sets) n.parent().remove_child(n);
+  ASSERT_TRUE(doc.save_file(out.c_str()));
+}
+
+/// Import of the segments export with its metadata stripped: the face is rebuilt by segment names
+/// (LOE 1 catalog) and by welding the segments' copies of border vertices. The vertices come back
+/// in another order, so they are matched by position (float, as the file holds them).
+void expect_rebuilt_without_metadata(const X3dFace& face, const fs::path& dir, const X3dImportOptions& options = {},
+                                     int unwelded_copies = 0) {
+  export_x3d(dir / "with.x3d", face);
+  strip_hanimface_metadata(dir / "with.x3d", dir / "without.x3d");
+  const X3dImport x = import_x3d(dir / "without.x3d", options);
+  EXPECT_FALSE(x.exact);
+  ASSERT_GE(x.mesh.num_vertices(), face.mesh.num_vertices());
+  ASSERT_LE(x.mesh.num_vertices(), face.mesh.num_vertices() + unwelded_copies);
+  EXPECT_EQ(x.mesh.num_polygons(), face.mesh.num_polygons());
+  const auto key = [](const Eigen::MatrixXd& V, int v) {
+    return std::array<float, 3>{static_cast<float>(V(v, 0)), static_cast<float>(V(v, 1)), static_cast<float>(V(v, 2))};
+  };
+  std::map<std::array<float, 3>, std::vector<int>> original;
+  for (int v = 0; v < face.mesh.num_vertices(); ++v) original[key(face.mesh.V, v)].push_back(v);
+  // Vertices at one position (a face's separate parts may touch) are matched only as a group:
+  // -1, and left out of the per-vertex checks.
+  std::vector<int> match(static_cast<size_t>(x.mesh.num_vertices()), -1);
+  int ambiguous = 0;
+  for (int v = 0; v < x.mesh.num_vertices(); ++v) {
+    const auto it = original.find(key(x.mesh.V, v));
+    ASSERT_NE(it, original.end()) << "vertex " << v << " is not a vertex of the face";
+    if (it->second.size() == 1) match[static_cast<size_t>(v)] = it->second.front();
+    else ++ambiguous;
+  }
+  EXPECT_LT(ambiguous, face.mesh.num_vertices() / 100);
+  // Labels: every vertex inside a region keeps it (a border vertex takes one of its regions).
+  std::vector<char> border(static_cast<size_t>(face.mesh.num_vertices()), 0);
+  for (int t = 0; t < face.mesh.num_triangles(); ++t)
+    for (int c = 0; c < 3; ++c)
+      if (face.labels.labels[face.mesh.F(t, c)] != face.labels.labels[face.mesh.F(t, (c + 1) % 3)])
+        border[static_cast<size_t>(face.mesh.F(t, c))] = border[static_cast<size_t>(face.mesh.F(t, (c + 1) % 3))] = 1;
+  int interior = 0;
+  for (int v = 0; v < x.mesh.num_vertices(); ++v) {
+    const int o = match[static_cast<size_t>(v)];
+    if (o < 0 || border[static_cast<size_t>(o)] || face.labels.labels[o] < 0) continue;
+    ++interior;
+    ASSERT_GE(x.labels[v], 0) << v;
+    EXPECT_EQ(find_region(1, x.region_names[static_cast<size_t>(x.labels[v])])->name,
+              find_region(1, face.labels.region_names[static_cast<size_t>(face.labels.labels[o])])->name) << v;
+  }
+  EXPECT_GT(interior, face.mesh.num_vertices() / 2);
+  // Expressions and curves: the same shapes over the matched vertices.
+  ASSERT_TRUE(face.expressions.has_value());
+  ASSERT_EQ(x.expressions.num_shapes(), face.expressions->num_shapes());
+  for (int s = 0; s < x.expressions.num_shapes(); ++s) {
+    const int fs_index = face.expressions->find(x.expressions.names[static_cast<size_t>(s)]);
+    ASSERT_GE(fs_index, 0) << x.expressions.names[static_cast<size_t>(s)];
+    double worst = 0.0;
+    for (int v = 0; v < x.mesh.num_vertices(); ++v)
+      for (int c = 0; c < 3 && match[static_cast<size_t>(v)] >= 0; ++c)
+        worst = std::max<double>(worst, std::abs(x.expressions.deltas(s, 3 * v + c) -
+                                                 face.expressions->deltas(fs_index, 3 * match[static_cast<size_t>(v)] + c)));
+    EXPECT_EQ(worst, 0.0) << x.expressions.names[static_cast<size_t>(s)];
+  }
+  ASSERT_TRUE(x.curves.has_value());
+  EXPECT_EQ(x.curves->W.rows(), face.curves->W.rows());
+}
+
+TEST(X3dExport, WithoutItsMetadataAFaceIsRebuiltBySegmentNamesAndWelding) {
+  // A curved 12 x 12 grid in four LOE 1 regions (quadrants), one expression moving a corner.
+  const int n = 12;
+  Eigen::MatrixXd V(n * n, 3);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) V.row(i * n + j) << i, j, 0.05 * (i - 5.5) * (i - 5.5) + 0.01 * j;
+  Eigen::MatrixXi F(2 * (n - 1) * (n - 1), 3);
+  for (int i = 0, t = 0; i + 1 < n; ++i)
+    for (int j = 0; j + 1 < n; ++j, t += 2) {
+      F.row(t) << i * n + j, (i + 1) * n + j, i * n + j + 1;
+      F.row(t + 1) << i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1;
+    }
+  X3dFace face;
+  face.mesh = mesh_from_triangles(V, F);
+  face.labels.loe = 1;
+  face.labels.region_names = {"Left_cheek", "Right_cheek", "Chin", "Nasal_tip"};
+  face.labels.labels.resize(n * n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) face.labels.labels[i * n + j] = (i < n / 2 ? 0 : 1) + (j < n / 2 ? 0 : 2);
+  BlendshapeSet set;
+  set.names = {"pull"};
+  set.deltas = MatrixXfR::Zero(1, 3 * n * n);
+  for (int v = 0; v < n * n; ++v) set.deltas(0, 3 * v + 2) = static_cast<float>(0.125 * std::max(0.0, V(v, 0) - 6.0));
+  face.expressions = set;
+  WeightCurves c;
+  c.names = {"pull"};
+  c.W.resize(3, 1);
+  c.W << 0, 1, 0.5f;
+  c.times = {0, 0.5, 1};
+  face.curves = c;
+  TempDir dir;
+  expect_rebuilt_without_metadata(face, dir.path());
+}
+
+TEST(X3dExport, JinWithoutItsMetadataIsRebuiltTheSame) {
+  HANIMFACE_REQUIRE_DATA("web3d-jin-loe1/JinJawDrop.x3d");
+  const X3dFace face = face_of(import_x3d(data_path));
+  TempDir dir;
+  // The exported copies of a vertex carry the same numbers, so a weld of exact copies rebuilds
+  // the face; the default tolerance (1e-3 of the diagonal) would also join 4 pairs of the
+  // imported face's own vertices that lie closer than that. Seen: 4 copies stay apart.
+  X3dImportOptions exact_copies;
+  exact_copies.weld_tolerance = 1e-9;
+  expect_rebuilt_without_metadata(face, dir.path(), exact_copies, 4);
+}
+
 TEST(X3dExport, UnlabelledVerticesAndNoOptionalPartsRoundTrip) {
   X3dFace face;
   face.mesh = default_procedural_face().mesh;
@@ -360,20 +493,13 @@ TEST(X3dExport, IctFaceKitLoe3WithItsExpressionsRoundTrips) {
 
 TEST(X3dExport, JinReExportedFromItsImportRoundTrips) {
   HANIMFACE_REQUIRE_DATA("web3d-jin-loe1/JinJawDrop.x3d");
-  const X3dImport jin = import_x3d(data_path);
-  X3dFace face;
-  face.mesh = jin.mesh;
-  face.labels.loe = jin.loe;
-  face.labels.labels = jin.labels;
-  face.labels.region_names = jin.region_names;
-  face.expressions = jin.expressions;
-  face.curves = jin.curves;
+  const X3dFace face = face_of(import_x3d(data_path));
   TempDir dir;
   for (X3dLayout layout : {X3dLayout::Segments, X3dLayout::Skin}) {
     SCOPED_TRACE(layout == X3dLayout::Skin ? "skin" : "segments");
     const X3dImport x = export_import(face, layout, dir / "jin.x3d");
     expect_round_trip(face, x);
-    EXPECT_EQ(x.mesh.num_vertices(), jin.mesh.num_vertices());
+    EXPECT_EQ(x.mesh.num_vertices(), face.mesh.num_vertices());
     if (have_xmllint() && fs::exists(schema(false))) expect_schema_valid(dir / "jin.x3d", layout, dir);
   }
 }
