@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <fstream>
 #include <map>
 
@@ -155,6 +156,19 @@ TEST(Cli, EncodeTracksDecodeRoundTrip) {
   ASSERT_EQ(a.num_frames(), 120);
   // the CSV holds shortest round-trip floats: the two decodes agree to float rounding
   EXPECT_LT((a.frames - b.frames).cwiseAbs().maxCoeff(), 1e-4);
+  // and both reproduce the frames they were encoded from: most of the motion, far below no motion
+  const Animation frames = read_pc2(dir / "demo" / "animation.pc2", &head.V);
+  ASSERT_EQ(frames.frames.cols(), a.frames.cols());
+  double err = 0.0, still = 0.0;
+  for (int k = 0; k < a.num_frames(); ++k)
+    for (int v = 0; v < head.num_vertices(); ++v)
+      for (int c = 0; c < 3; ++c) {
+        const double f = frames.frames(k, 3 * v + c);
+        err += std::pow(a.frames(k, 3 * v + c) - f, 2);
+        still += std::pow(head.V(v, c) - f, 2);
+      }
+  EXPECT_LT(err, 0.25 * still) << "decode RMSE " << std::sqrt(err / a.frames.size()) << ", no motion "
+                               << std::sqrt(still / a.frames.size());
   r = run_cli(fmt::format("info {0}/m.hfm", d));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("\"feature_points\": 122"), std::string::npos) << r.out;

@@ -83,15 +83,8 @@ TEST(HostileInput, WeldedFarFromTheOriginOrOverAHugeRange) {
 }
 
 TEST(HostileInput, CliExitsWithOneErrorLineWithinLimits) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "the address-space limit is meaningless under AddressSanitizer (its shadow memory); "
-                  "the Release build runs this test";
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-  GTEST_SKIP() << "the address-space limit is meaningless under AddressSanitizer (its shadow memory); "
-                  "the Release build runs this test";
-#endif
-#endif
+  HANIMFACE_SKIP_WHEN_SANITIZED("an address-space limit is meaningless under AddressSanitizer (its shadow memory); "
+                                "the Release build runs this test");
   TempDir dir;
   const Mesh mesh = fuzz::sample_mesh();
   write_obj(dir / "mesh.obj", mesh);

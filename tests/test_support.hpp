@@ -72,6 +72,23 @@ inline void write_text(const std::filesystem::path& p, const std::string& text) 
 
 }  // namespace hanimface::test
 
+/// 1 in a build with AddressSanitizer (gcc defines __SANITIZE_ADDRESS__, clang has the feature).
+#if defined(__SANITIZE_ADDRESS__)
+#define HANIMFACE_SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define HANIMFACE_SANITIZED 1
+#endif
+#endif
+#ifndef HANIMFACE_SANITIZED
+#define HANIMFACE_SANITIZED 0
+#endif
+
+/// Skip a test in the sanitizer build: one whose minutes there would push CI past its budget while
+/// the code it runs is already under the sanitizers in other tests, or one the sanitizer defeats.
+#define HANIMFACE_SKIP_WHEN_SANITIZED(why) \
+  if (HANIMFACE_SANITIZED) GTEST_SKIP() << "skipped in the sanitizer build: " << (why)
+
 /// Skip the test with a clear message when ../shared/data (or a file in it) is absent.
 #define HANIMFACE_REQUIRE_DATA(relative)                                                        \
   const std::filesystem::path data_path = ::hanimface::test::shared_data() / (relative);        \
