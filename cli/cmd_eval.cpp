@@ -118,7 +118,7 @@ void add_eval_command(CLI::App& app) {
                                 a->anim, a->split));
       if (has_x3d_files(anim_path)) {
         JinExpressions jin = load_jin_expressions(anim_path);
-        for (const auto& s : jin.skipped) fmt::print(stderr, "warning: {}\n", s);
+        for (const auto& s : jin.skipped) fmt::print(stderr, "warning: {}\n", printable(s));
         set = std::move(jin.set);
       } else {
         set = read_blendshape_folder(anim_path);

@@ -57,7 +57,7 @@ void add_import_x3d_command(CLI::App& app) {
     X3dImportOptions o;
     o.weld_tolerance = *tolerance;
     const X3dImport x = import_x3d(*in, o);
-    for (const auto& w : x.warnings) fmt::print(stderr, "warning: {}: {}\n", *in, w);
+    for (const auto& w : x.warnings) fmt::print(stderr, "warning: {}: {}\n", *in, printable(w));
     const fs::path dir(*out);
     write_obj(dir / "mesh.obj", x.mesh);
     const std::vector<std::string>& names = x.region_names;
