@@ -1,6 +1,7 @@
 #include "hanimface/io/blendshape_io.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 
@@ -173,11 +174,15 @@ std::pair<double, double> parse_timecode(std::string_view cell, const fs::path& 
   return {parts[0] * 3600.0 + parts[1] * 60.0 + parts[2], parts[3]};
 }
 
-// The ARKit face-tracking channels that are rotations, not blendshapes.
-bool is_arkit_rotation(const std::string& name) {
-  static const std::set<std::string> rotations = {"headyaw", "headpitch", "headroll", "lefteyeyaw", "lefteyepitch",
-                                                  "lefteyeroll", "righteyeyaw", "righteyepitch", "righteyeroll"};
-  return rotations.count(lower(name)) > 0;
+// The ARKit face-tracking channels that are rotations, not blendshapes: their column in
+// WeightCurves::head_rotation (0..2) or eye_rotation (3..8 -> 0..5), -1 for a blendshape.
+int arkit_rotation(const std::string& name) {
+  static const char* const rotations[] = {"headyaw",     "headpitch",    "headroll",     "lefteyeyaw", "lefteyepitch",
+                                          "lefteyeroll", "righteyeyaw", "righteyepitch", "righteyeroll"};
+  const std::string n = lower(name);
+  for (int i = 0; i < 9; ++i)
+    if (n == rotations[i]) return i;
+  return -1;
 }
 
 }  // namespace
@@ -196,18 +201,29 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
   WeightCurves curves;
   curves.fps = fps;
   std::vector<size_t> columns;
+  int rotation_column[9];
+  std::fill(std::begin(rotation_column), std::end(rotation_column), -1);
   for (size_t c = first_shape; c < header.size(); ++c) {
     const std::string n(header[c]);
     if (n.empty()) throw ParseError(name, at_line(rows[0].line), fmt::format("column {} has an empty name", c + 1));
-    if (arkit && is_arkit_rotation(n)) continue;
+    if (const int r = arkit_rotation(n); r >= 0) {
+      if (rotation_column[r] >= 0)
+        throw ParseError(name, at_line(rows[0].line), fmt::format("column {} repeats the rotation '{}'", c + 1, n));
+      rotation_column[r] = static_cast<int>(c);
+      continue;
+    }
     if (std::find(curves.names.begin(), curves.names.end(), n) != curves.names.end())
       throw ParseError(name, at_line(rows[0].line), fmt::format("column {} repeats the shape name '{}'", c + 1, n));
     curves.names.push_back(n);
     columns.push_back(c);
   }
+  const bool head = rotation_column[0] >= 0 || rotation_column[1] >= 0 || rotation_column[2] >= 0;
+  const bool eyes = std::any_of(rotation_column + 3, rotation_column + 9, [](int c) { return c >= 0; });
   const Eigen::Index nf = static_cast<Eigen::Index>(rows.size() - 1);
   curves.W.resize(nf, static_cast<Eigen::Index>(columns.size()));
   curves.times.resize(static_cast<size_t>(nf));
+  if (head) curves.head_rotation = Eigen::MatrixXd::Zero(nf, 3);
+  if (eyes) curves.eye_rotation = Eigen::MatrixXd::Zero(nf, 6);
   std::vector<std::pair<double, double>> timecodes;
   for (Eigen::Index k = 0; k < nf; ++k) {
     const CsvRow& row = rows[static_cast<size_t>(k) + 1];
@@ -222,6 +238,13 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     for (size_t c = 0; c < columns.size(); ++c)
       curves.W(k, static_cast<Eigen::Index>(c)) = static_cast<float>(
           parse_cell(row.cells[columns[c]], name, row.line, columns[c], std::string(header[columns[c]])));
+    for (int r = 0; r < 9; ++r) {
+      if (rotation_column[r] < 0) continue;
+      const size_t c = static_cast<size_t>(rotation_column[r]);
+      const double angle = parse_cell(row.cells[c], name, row.line, c, std::string(header[c]));
+      if (r < 3) curves.head_rotation(k, r) = angle;
+      else curves.eye_rotation(k, r - 3) = angle;
+    }
   }
   if (arkit && !timecodes.empty()) {
     // The frame field counts at the capture rate; take the rate from the largest frame number seen.
@@ -244,6 +267,16 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
                        fmt::format("time {} does not increase (previous row: {})", curves.times[k], curves.times[k - 1]));
   if (first == "time" && curves.times.size() > 1)
     curves.fps = static_cast<double>(curves.times.size() - 1) / (curves.times.back() - curves.times.front());
+  if (arkit && curves.times.size() > 1) {
+    // The rows' own spacing is the animation's rate: a 60 fps capture with every other row kept
+    // plays at 30 fps. The median step ignores a dropped frame.
+    std::vector<double> steps;
+    for (size_t k = 1; k < curves.times.size(); ++k) steps.push_back(curves.times[k] - curves.times[k - 1]);
+    std::nth_element(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2), steps.end());
+    const double step = steps[steps.size() / 2];
+    // Timecodes carry milliseconds at most: round the rate to 0.001 fps.
+    curves.fps = std::round(1000.0 / step) / 1000.0;
+  }
   return curves;
 }
 
@@ -264,14 +297,18 @@ std::string canonical_shape_name(const std::string& name) {
 }
 }  // namespace
 
-WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const fs::path& csv_name) {
+WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const fs::path& csv_name,
+                                     const WeightMatchOptions& options) {
   WeightCurves out;
   out.times = curves.times;
   out.fps = curves.fps;
   out.names = set.names;
+  out.head_rotation = curves.head_rotation;
+  out.eye_rotation = curves.eye_rotation;
   out.W = MatrixXfR::Zero(curves.W.rows(), set.num_shapes());
   std::vector<std::string> canon(set.names.size());
   for (size_t s = 0; s < set.names.size(); ++s) canon[s] = canonical_shape_name(set.names[s]);
+  std::vector<std::string> unknown;
   for (size_t c = 0; c < curves.names.size(); ++c) {
     std::vector<int> targets;
     if (int s = set.find(curves.names[c]); s >= 0) targets.push_back(s);
@@ -283,11 +320,18 @@ WeightCurves match_weights_to_shapes(const WeightCurves& curves, const Blendshap
         for (size_t s = 0; s < canon.size(); ++s)
           if (canon[s] == key + "l" || canon[s] == key + "r") targets.push_back(static_cast<int>(s));
     }
-    if (targets.empty())
-      throw ParseError(csv_name, at_line(1),
-                       fmt::format("column '{}' names no shape of the blendshape set ({} shapes, e.g. '{}')",
-                                   curves.names[c], set.num_shapes(), set.names.empty() ? "" : set.names[0]));
+    if (targets.empty()) unknown.push_back(curves.names[c]);
     for (int s : targets) out.W.col(s) += curves.W.col(static_cast<Eigen::Index>(c));
+  }
+  if (!unknown.empty()) {
+    std::string list;
+    for (const auto& u : unknown) list += (list.empty() ? "'" : ", '") + u + "'";
+    const std::string what = fmt::format("{} {} no shape of the blendshape set ({} shapes, e.g. '{}')", list,
+                                         unknown.size() == 1 ? "names" : "name", set.num_shapes(),
+                                         set.names.empty() ? "" : set.names[0]);
+    if (options.strict) throw ParseError(csv_name, at_line(1), "column " + what);
+    warn(fmt::format("{}:{}: {} skipped: {} (--strict makes this an error)", csv_name.string(), at_line(1),
+                     unknown.size() == 1 ? "a column" : fmt::format("{} columns", unknown.size()), what));
   }
   return out;
 }

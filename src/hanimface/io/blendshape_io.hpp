@@ -35,18 +35,29 @@ void write_blendshape_folder(const std::filesystem::path& folder, const Blendsha
 /// - first column `frame` (frame numbers, times = frame / fps) or `time` (seconds), then one
 ///   column per shape name;
 /// - the ARKit / Live Link Face layout: `Timecode` (HH:MM:SS:FF[.sss]), `BlendShapeCount`, then
-///   the ARKit shape columns (`EyeBlinkLeft`, ...); head and eye rotation columns are skipped.
+///   the ARKit shape columns (`EyeBlinkLeft`, ...). The frame rate is the rows' own (the median
+///   step between timecodes), so a 60 fps capture with every other row kept reads as 30 fps.
+/// Rotation columns in any layout (`HeadYaw`, `HeadPitch`, `HeadRoll`, `LeftEyeYaw`, ...,
+/// `RightEyeRoll`, case-insensitive) are radians and fill WeightCurves::head_rotation and
+/// eye_rotation instead of shape curves.
 /// ParseError "file:line N: ..." on a bad header, a row with the wrong number of cells, a cell that
 /// is not a finite number, or non-increasing times.
 WeightCurves read_weights_csv(const std::filesystem::path& path, double fps = 30.0);
 WeightCurves parse_weights_csv(std::string_view text, const std::filesystem::path& name, double fps = 30.0);
 
+struct WeightMatchOptions {
+  /// A column that names no shape of the set is an error instead of a warning.
+  bool strict = false;
+};
+
 /// Match curve names to the shapes of `set`: exact names first, then ARKit spellings
 /// (`EyeBlinkLeft` ↔ `eyeBlink_L`, case-insensitive), and a curve for an unsided ARKit shape
-/// (`BrowInnerUp`, `CheekPuff`) drives both `_L` and `_R` shapes when the set splits it.
-/// ParseError naming the CSV and the unknown column otherwise.
+/// (`BrowInnerUp`, `CheekPuff`) drives both `_L` and `_R` shapes when the set splits it. Columns
+/// that match no shape (Live Link Face always writes `TongueOut`, which ICT-FaceKit lacks) are
+/// skipped with one warning naming them all; with `options.strict` they are a ParseError naming
+/// the CSV and the columns. The head and eye rotations are carried over.
 WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set,
-                                     const std::filesystem::path& csv_name);
+                                     const std::filesystem::path& csv_name, const WeightMatchOptions& options = {});
 
 /// Write weights as a `frame,...` CSV, atomically.
 void write_weights_csv(const std::filesystem::path& path, const WeightCurves& curves);
