@@ -45,8 +45,10 @@ std::vector<int> region_features(const RegionLabels& labels, const FeaturePoints
 }
 
 /// Frames of an animation file over the model's mesh.
-Animation model_frames(const FaceModel& model, const std::string& anim, const std::string& weights) {
-  return read_animation(anim, weights, &model.mesh);
+Animation model_frames(const FaceModel& model, const std::string& anim, const std::string& weights, bool strict) {
+  MeshReadOptions ro;
+  ro.strict = strict;
+  return read_animation(anim, weights, &model.mesh, ro);
 }
 
 }  // namespace
@@ -57,10 +59,10 @@ void add_codec_commands(CLI::App& app) {
     struct Args {
       std::string mesh, anim, weights, points, labels, out, variant = "region", weights_kind = "isotropic";
       double lift = 0.25;
-      bool no_rigid = false;
+      bool no_rigid = false, strict = false;
     };
     auto a = std::make_shared<Args>();
-    cmd->add_option("--mesh", a->mesh, "rest mesh (.obj .ply .gltf .glb)")->required();
+    cmd->add_option("--mesh", a->mesh, "rest mesh (.obj .ply .gltf .glb .x3d)")->required();
     cmd->add_option("--anim", a->anim, "training animation (.pc2, .gltf/.glb, blendshape folder)")->required();
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
     cmd->add_option("--points", a->points, "feature points JSON (one per region)");
@@ -69,9 +71,13 @@ void add_codec_commands(CLI::App& app) {
     cmd->add_option("--region-weights", a->weights_kind, "region variant: isotropic (one weight per driver) | matrices (3x3 per driver)")->capture_default_str();
     cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")->capture_default_str();
     cmd->add_flag("--no-rigid", a->no_rigid, "do not remove rigid head motion");
+    cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
     cmd->add_option("-o,--output", a->out, "model file to write (.hfm)")->required();
     cmd->callback([a] {
-      const Mesh mesh = read_mesh(a->mesh);
+      if (!(a->lift > 0) || !std::isfinite(a->lift)) throw Error(fmt::format("--apex-lift {}: expected a positive number", a->lift));
+      MeshReadOptions ro;
+      ro.strict = a->strict;
+      const Mesh mesh = read_mesh(a->mesh, ro);
       const RegionLabels labels = read_labels_json(a->labels);
       check_labels(labels, mesh, a->labels);
       std::optional<FeaturePoints> points;
@@ -80,7 +86,7 @@ void add_codec_commands(CLI::App& app) {
         check_points(*points, mesh, a->points);
       }
       const std::vector<int> features = region_features(labels, points ? &*points : nullptr, a->labels);
-      const Animation anim = read_animation(a->anim, a->weights, &mesh);
+      const Animation anim = read_animation(a->anim, a->weights, &mesh, ro);
       CodecOptions o;
       o.variant = parse_codec_variant(a->variant);
       o.apex_lift = a->lift;
@@ -110,15 +116,17 @@ void add_codec_commands(CLI::App& app) {
     auto* cmd = app.add_subcommand("tracks", "Per-frame feature-point positions and head pose out of full frames (CSV)");
     struct Args {
       std::string model, frames, weights, out;
+      bool strict = false;
     };
     auto a = std::make_shared<Args>();
     cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
     cmd->add_option("--from-frames", a->frames, "animation over the model's mesh (.pc2, .gltf/.glb, blendshape folder)")->required();
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+    cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
     cmd->add_option("-o,--output", a->out, "tracks CSV to write")->required();
     cmd->callback([a] {
       const FaceModel model = read_model(a->model);
-      const Animation anim = model_frames(model, a->frames, a->weights);
+      const Animation anim = model_frames(model, a->frames, a->weights, a->strict);
       const Tracks t = tracks_from_frames(model, anim.frames, anim.start_frame, anim.frame_step);
       write_tracks_csv(a->out, t);
       fmt::print("{} frames of {} feature points{}\nwrote {}\n", t.num_frames(), t.names.size(),
@@ -129,6 +137,7 @@ void add_codec_commands(CLI::App& app) {
     auto* cmd = app.add_subcommand("decode", "All vertex positions from feature-point tracks (or from the feature points of full frames)");
     struct Args {
       std::string model, tracks, frames, weights, out;
+      bool strict = false;
     };
     auto a = std::make_shared<Args>();
     cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
@@ -136,6 +145,7 @@ void add_codec_commands(CLI::App& app) {
     auto* frames = cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
     tracks->excludes(frames);
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+    cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
     cmd->add_option("-o,--output", a->out, "output: .pc2, or a folder of OBJ frames (no extension)")->required();
     cmd->callback([a] {
       if (a->tracks.empty() == a->frames.empty()) throw Error("decode: give exactly one of --tracks and --from-frames");
@@ -145,7 +155,7 @@ void add_codec_commands(CLI::App& app) {
       if (!a->tracks.empty()) {
         t = read_tracks_csv(a->tracks, model.region_names);
       } else {
-        truth = model_frames(model, a->frames, a->weights);
+        truth = model_frames(model, a->frames, a->weights, a->strict);
         t = tracks_from_frames(model, truth->frames, truth->start_frame, truth->frame_step);
       }
       const auto t0 = std::chrono::steady_clock::now();

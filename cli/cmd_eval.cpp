@@ -1,6 +1,7 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/progress.hpp"
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/eval/splits.hpp"
@@ -58,11 +59,6 @@ std::string safe_prefix(const std::string& s) {
   return out;
 }
 
-Mesh load_mesh(const std::string& path) {
-  if (lower_extension(path) == ".x3d") return import_x3d(path).mesh;
-  return read_mesh(path);
-}
-
 }  // namespace
 
 void add_eval_command(CLI::App& app) {
@@ -101,9 +97,17 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--heatmap", a->heatmap, "folder for per-region and per-vertex error pictures");
   cmd->add_option("--heatmap-rows", a->heatmap_rows, "comma-separated rows to draw (default: all)");
   cmd->callback([a] {
+    if (a->test_frames < 1) throw Error(fmt::format("--test-frames {}: expected at least 1", a->test_frames));
+    if (a->train_mixes < 0) throw Error(fmt::format("--train-mixes {}: expected 0 or more", a->train_mixes));
+    if (a->max_active < 1) throw Error(fmt::format("--max-active {}: expected at least 1", a->max_active));
+    if (!(a->train_fraction > 0 && a->train_fraction < 1))
+      throw Error(fmt::format("--train-fraction {}: expected a fraction between 0 and 1", a->train_fraction));
+    if (!(a->moving_threshold >= 0 && a->moving_threshold < 1))
+      throw Error(fmt::format("--moving-threshold {}: expected a fraction of the diagonal in 0..1", a->moving_threshold));
+    if (a->budget_bytes < 0) throw Error(fmt::format("--budget-bytes {}: expected 0 or more", a->budget_bytes));
     const fs::path anim_path(a->anim);
     std::optional<Mesh> mesh;
-    if (!a->mesh.empty()) mesh = load_mesh(a->mesh);
+    if (!a->mesh.empty()) mesh = read_mesh(a->mesh);
     std::optional<BlendshapeSet> set;
     std::optional<Animation> anim;
     if (a->split == "temporal") {
@@ -205,7 +209,10 @@ void add_eval_command(CLI::App& app) {
     eo.budget_like = a->budget_like;
     eo.dataset = a->dataset.empty() ? anim_path.filename().string() : a->dataset;
     eo.split = split.name;
+    Progress progress(fmt::format("eval: {} rows", methods.size()), static_cast<std::int64_t>(methods.size()));
+    eo.progress = &progress;
     const EvalReport report = evaluate(in, split.train, split.test, methods, eo);
+    progress.done();
 
     nlohmann::json j = report_json(report);
     j["labels"] = label_source;

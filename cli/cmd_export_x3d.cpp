@@ -70,12 +70,13 @@ void add_export_x3d_command(CLI::App& app) {
   struct Args {
     std::string from, mesh, labels, points, anim, weights, layout = "segments", out, name = "face", model, tracks;
     double fps = 30.0;
-    bool no_segment_coord = false;
+    bool no_segment_coord = false, strict = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--from", a->from, "a folder written by import-x3d (mesh.obj, labels.json, points.json, "
                                      "expressions/, weights.csv): re-export it");
-  cmd->add_option("--mesh", a->mesh, "mesh (.obj .ply .gltf .glb); default: the neutral of --anim");
+  cmd->add_option("--mesh", a->mesh, "mesh (.obj .ply .gltf .glb .x3d); default: the neutral of --anim");
+  cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->add_option("--labels", a->labels, "region labels JSON (catalog region names)");
   cmd->add_option("--points", a->points, "feature points JSON: HAnimSites <region>_pt");
   cmd->add_option("--anim", a->anim, "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
@@ -95,7 +96,11 @@ void add_export_x3d_command(CLI::App& app) {
     o.layout = parse_x3d_layout(a->layout);
     o.humanoid_name = a->name;
     o.segment_coord = !a->no_segment_coord;
-    if (a->fps <= 0.0) throw Error(fmt::format("--fps {}: expected a positive frame rate", a->fps));
+    if (!(a->fps > 0.0) || a->fps > 1e4) throw Error(fmt::format("--fps {}: expected a positive frame rate", a->fps));
+    MeshReadOptions ro;
+    ro.strict = a->strict;
+    WeightMatchOptions wo;
+    wo.strict = a->strict;
     if (!a->from.empty()) {
       const fs::path dir(a->from);
       if (!fs::is_directory(dir)) throw Error(fmt::format("--from {}: not a folder", a->from));
@@ -125,13 +130,13 @@ void add_export_x3d_command(CLI::App& app) {
     }
     const bool frames = !a->anim.empty() && !fs::is_directory(a->anim);
     if (!a->anim.empty() && !frames) shapes = read_blendshape_folder(a->anim);
-    if (!a->mesh.empty()) face.mesh = read_mesh(a->mesh);
+    if (!a->mesh.empty()) face.mesh = read_mesh(a->mesh, ro);
     else if (shapes) face.mesh = shapes->neutral;
     else if (model) {
       // the model's own rest mesh
     } else throw Error("export-x3d: --mesh is required (or --anim with a blendshape folder, whose neutral mesh is used)");
     if (frames) {
-      const Animation anim = read_animation(a->anim, a->weights, &face.mesh);
+      const Animation anim = read_animation(a->anim, a->weights, &face.mesh, ro);
       auto [set, curves] = frames_as_shapes(anim, face.mesh);
       shapes = std::move(set);
       face.curves = std::move(curves);
@@ -159,7 +164,7 @@ void add_export_x3d_command(CLI::App& app) {
       if (face.curves) {
         // frames of an animation, already timed
       } else if (!a->weights.empty())
-        face.curves = match_weights_to_shapes(read_weights_csv(a->weights, a->fps), *shapes, a->weights);
+        face.curves = match_weights_to_shapes(read_weights_csv(a->weights, a->fps), *shapes, a->weights, wo);
       else if (shapes->num_shapes() > 0)
         face.curves = each_shape_in_turn(*shapes, a->fps);
       face.expressions = std::move(shapes);

@@ -105,20 +105,25 @@ void add_info_command(CLI::App& app) {
   auto file = std::make_shared<std::string>();
   auto weights = std::make_shared<std::string>();
   auto mesh_path = std::make_shared<std::string>();
-  cmd->add_option("FILE", *file, "mesh (.obj .ply .gltf .glb), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")->required();
+  auto strict = std::make_shared<bool>(false);
+  cmd->add_option("FILE", *file, "mesh (.obj .ply .gltf .glb .x3d), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")->required();
+  cmd->add_flag("--strict", *strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh for a .pc2 point cache");
   cmd->callback([=] {
     const fs::path path(*file);
     const std::string ext = lower_extension(path);
+    MeshReadOptions ro;
+    ro.strict = *strict;
+    ro.require_faces = false;  // a point cloud can be described
     if (ext == ".hfm") {
       fmt::print("{}", model_summary_json(read_model(path), fs::file_size(path)));
       return;
     }
     if (fs::is_directory(path) || ext == ".pc2") {
       std::optional<Mesh> rest;
-      if (!mesh_path->empty()) rest = read_mesh(*mesh_path);
-      const Animation anim = read_animation(path, *weights, rest ? &*rest : nullptr);
+      if (!mesh_path->empty()) rest = read_mesh(*mesh_path, ro);
+      const Animation anim = read_animation(path, *weights, rest ? &*rest : nullptr, ro);
       fmt::print("{}\n", path.string());
       if (rest) print_mesh(*rest);
       else fmt::print("vertices:   {}\n", grouped(anim.num_vertices()));
@@ -127,13 +132,14 @@ void add_info_command(CLI::App& app) {
     }
     if (ext == ".gltf" || ext == ".glb") {
       const GltfScene scene = read_gltf(path);
+      check_mesh(scene.shapes.neutral, path, ro);
       fmt::print("{}\n", path.string());
       print_mesh(scene.shapes.neutral);
       fmt::print("morph targets: {}\n", scene.shapes.num_shapes());
-      if (scene.shapes.num_shapes() > 0) print_animation(read_animation(path, *weights));
+      if (scene.shapes.num_shapes() > 0) print_animation(read_animation(path, *weights, nullptr, ro));
       return;
     }
-    const Mesh mesh = read_mesh(path);
+    const Mesh mesh = read_mesh(path, ro);
     fmt::print("{}\n", path.string());
     print_mesh(mesh);
   });

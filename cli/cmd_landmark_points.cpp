@@ -3,6 +3,8 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
@@ -27,19 +29,15 @@ namespace {
 
 constexpr const char* kProceduralHead = "procedural-head";
 
-std::string lower_extension(const fs::path& p) {
-  std::string e = p.extension().string();
-  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return e;
-}
-
 /// A mesh file, `procedural-head` (the embedded head), or an X3D humanoid (welded, with its LOE 1
 /// labels when `x3d_labels` is given).
 Mesh load_mesh(const std::string& path, std::optional<Eigen::VectorXi>* x3d_labels = nullptr) {
   if (path == kProceduralHead) return make_procedural_head().shapes.neutral;
-  if (lower_extension(path) == ".x3d") {
+  if (lower_extension(path) == ".x3d" && x3d_labels) {
     X3dImport imp = import_x3d(path);
-    if (x3d_labels) *x3d_labels = imp.labels;
+    for (const auto& w : imp.warnings) warn(fmt::format("{}: {}", path, w));
+    check_mesh(imp.mesh, path);
+    *x3d_labels = imp.labels;
     return std::move(imp.mesh);
   }
   return read_mesh(path);

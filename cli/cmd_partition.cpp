@@ -25,10 +25,11 @@ void add_partition_command(CLI::App& app) {
     std::string mesh, points, anim, weights, out, png, method = "expand", orphans = "nearest";
     int basis = 4, max_iterations = 50, coarsen = 0;
     unsigned seed = 1;
-    bool kmeanspp = false, force = false;
+    bool kmeanspp = false, force = false, strict = false;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("MESH", a->mesh, "mesh (.obj .ply .gltf .glb)")->required();
+  cmd->add_option("MESH", a->mesh, "mesh (.obj .ply .gltf .glb .x3d)")->required();
+  cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->add_option("--points", a->points, "feature points JSON: one region per point")->required();
   cmd->add_option("--anim", a->anim, "animation for cpca and hybrid (.pc2, .gltf/.glb, blendshape folder)");
   cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
@@ -45,7 +46,12 @@ void add_partition_command(CLI::App& app) {
                                            "catalog's parents; feature points become the vertices nearest the merged "
                                            "regions' centroids");
   cmd->callback([a] {
-    const Mesh mesh = read_mesh(a->mesh);
+    if (a->basis < 1) throw Error(fmt::format("--basis {}: expected at least 1 basis vector", a->basis));
+    if (a->max_iterations < 1) throw Error(fmt::format("--max-iterations {}: expected at least 1", a->max_iterations));
+    if (a->coarsen < 0) throw Error(fmt::format("--coarsen {}: expected 1 or 2", a->coarsen));
+    MeshReadOptions ro;
+    ro.strict = a->strict;
+    const Mesh mesh = read_mesh(a->mesh, ro);
     const FeaturePoints points = read_points_json(a->points);
     check_points(points, mesh, a->points);
     if (!points_hash_matches(points, mesh)) {
@@ -65,7 +71,7 @@ void add_partition_command(CLI::App& app) {
     else if (a->orphans == "static") o.orphans = OrphanRule::Static;
     else throw Error(fmt::format("--orphans '{}': expected nearest or static", a->orphans));
     std::optional<Animation> anim;
-    if (!a->anim.empty()) anim = read_animation(a->anim, a->weights, &mesh);
+    if (!a->anim.empty()) anim = read_animation(a->anim, a->weights, &mesh, ro);
     const auto t0 = std::chrono::steady_clock::now();
     const Partition p = partition_mesh(mesh, points.vertices, anim ? &*anim : nullptr, o);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -21,7 +21,7 @@ struct RenderArgs {
   std::string mesh, output, labels, points, values, view = "front", anim, weights, title;
   int frame = -1;
   int width = 1024, height = 1024;
-  bool no_borders = false, no_names = false, no_legend = false, flat = false, no_title = false;
+  bool no_borders = false, no_names = false, no_legend = false, flat = false, no_title = false, strict = false;
 };
 
 BoundingBox merge(const BoundingBox& a, const BoundingBox& b) {
@@ -33,7 +33,11 @@ void run_render(const RenderArgs& a) {
   if (a.frame >= 0 && a.anim.empty()) throw Error("render: --frame needs --anim (the animation to take the frame from)");
   if (!a.weights.empty() && a.anim.empty()) throw Error("render: --weights needs --anim (the blendshape folder it drives)");
 
-  const Mesh mesh = read_mesh(a.mesh);
+  if (a.width < 16 || a.height < 16 || a.width > 16384 || a.height > 16384)
+    throw Error(fmt::format("render: --width {} --height {}: expected 16..16384 pixels each", a.width, a.height));
+  MeshReadOptions ro;
+  ro.strict = a.strict;
+  const Mesh mesh = read_mesh(a.mesh, ro);
   Eigen::MatrixXd V = mesh.V;
   RenderOptions options;
   options.width = a.width;
@@ -46,7 +50,7 @@ void run_render(const RenderArgs& a) {
 
   std::string frame_note;
   if (!a.anim.empty()) {
-    const Animation anim = read_animation(a.anim, a.weights, &mesh);
+    const Animation anim = read_animation(a.anim, a.weights, &mesh, ro);
     if (anim.num_vertices() != mesh.num_vertices())
       throw Error(fmt::format("render: {} has {} vertices, the mesh {} has {}", a.anim, anim.num_vertices(), a.mesh,
                               mesh.num_vertices()));
@@ -115,7 +119,7 @@ void add_render_command(CLI::App& app) {
       "feature points (--points). Views: front (camera on +Z), left (camera on the subject's left, +X: the face "
       "points to the image's left), right (camera on -X), top (camera on +Y, face toward the image bottom).");
   auto a = std::make_shared<RenderArgs>();
-  cmd->add_option("MESH", a->mesh, "mesh to draw (.obj .ply .gltf .glb)")->required();
+  cmd->add_option("MESH", a->mesh, "mesh to draw (.obj .ply .gltf .glb .x3d)")->required();
   cmd->add_option("-o,--output", a->output, "PNG to write")->required();
   cmd->add_option("--labels", a->labels, "region labels JSON (one region index per vertex)");
   cmd->add_option("--points", a->points, "feature points JSON");
@@ -132,6 +136,7 @@ void add_render_command(CLI::App& app) {
   cmd->add_flag("--no-names", a->no_names, "draw feature points without their names");
   cmd->add_flag("--no-legend", a->no_legend, "draw no region legend");
   cmd->add_flag("--flat", a->flat, "flat shading per triangle instead of smooth");
+  cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->callback([a] { run_render(*a); });
 }
 

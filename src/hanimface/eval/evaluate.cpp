@@ -317,6 +317,7 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
     } catch (const std::exception& e) {
       row.failure = e.what();
     }
+    if (o.progress) o.progress->tick();
   };
   for (size_t i = 0; i < methods.size(); ++i)
     if (methods[i]->feature_driven()) run(i);

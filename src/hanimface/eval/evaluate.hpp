@@ -9,6 +9,7 @@
 /// - compression rows (feature_driven() false) encode the full test frames; their size follows a
 ///   budget (set_budget) so that they are compared at equal size.
 
+#include "hanimface/core/progress.hpp"
 #include "hanimface/eval/baselines.hpp"
 #include "hanimface/eval/metrics.hpp"
 #include "hanimface/mesh/mesh.hpp"
@@ -103,6 +104,7 @@ struct EvalOptions {
   std::string budget_like;
   std::string dataset;  ///< label for the report
   std::string split;    ///< label for the report
+  Progress* progress = nullptr;  ///< ticked once per method fitted and judged, when set
 };
 
 /// Fit and judge every method. A method that throws gets a row with `failure` set (the run goes

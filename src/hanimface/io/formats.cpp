@@ -1,6 +1,8 @@
 #include "hanimface/io/formats.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
+#include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
@@ -10,19 +12,50 @@
 
 #include <fmt/format.h>
 
+#include <cctype>
+#include <cmath>
 #include <ostream>
 
 namespace hanimface {
 
 namespace fs = std::filesystem;
 
-Mesh read_mesh(const fs::path& path) {
+void check_mesh(const Mesh& mesh, const fs::path& name, const MeshReadOptions& options) {
+  if (mesh.num_vertices() == 0) throw ParseError(name, "", "the mesh has no vertices (expected a face mesh)");
+  if (options.require_faces && mesh.num_polygons() == 0)
+    throw ParseError(name, "", fmt::format("the mesh has {} vertices but no polygons (expected a surface)", mesh.num_vertices()));
+  // Coordinates this large are an export unit or byte-order error, and would overflow the
+  // squared distances the algorithms take.
+  constexpr double kAbsurd = 1e9;
+  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+    for (int c = 0; c < 3; ++c) {
+      const double x = mesh.V(v, c);
+      if (!std::isfinite(x) || std::abs(x) > kAbsurd)
+        throw ParseError(name, "", fmt::format("vertex {} coordinate {} is {} (expected a finite number within ±1e9)", v,
+                                               "xyz"[c], x));
+    }
+}
+
+Mesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
   if (!fs::exists(path)) throw IoError(fmt::format("{}: no such file", path.string()));
+  if (fs::is_directory(path)) throw IoError(fmt::format("{}: a folder, expected a mesh file", path.string()));
   const std::string ext = lower_extension(path);
-  if (ext == ".obj") return read_obj(path);
-  if (ext == ".ply") return read_ply(path);
-  if (ext == ".gltf" || ext == ".glb") return read_gltf(path).shapes.neutral;
-  throw Error(fmt::format("{}: unknown mesh type '{}' (expected .obj, .ply, .gltf or .glb)", path.string(), ext));
+  Mesh mesh;
+  if (ext == ".obj") mesh = read_obj(path);
+  else if (ext == ".ply") mesh = read_ply(path);
+  else if (ext == ".gltf" || ext == ".glb") mesh = read_gltf(path).shapes.neutral;
+  else if (ext == ".x3d") {
+    X3dImportOptions xo;
+    xo.strict = options.strict;
+    X3dImport x = import_x3d(path, xo);
+    for (const auto& w : x.warnings) warn(fmt::format("{}: {}", path.string(), w));
+    mesh = std::move(x.mesh);
+  } else {
+    throw Error(fmt::format("{}: unknown mesh type '{}' (expected .obj, .ply, .gltf, .glb or .x3d)", path.string(), ext));
+  }
+  check_mesh(mesh, path, options);
+  if (mesh.F.rows() == 0 && mesh.num_polygons() > 0) triangulate(mesh);
+  return mesh;
 }
 
 void write_mesh(const fs::path& path, const Mesh& mesh) {
@@ -35,7 +68,9 @@ void write_mesh(const fs::path& path, const Mesh& mesh) {
   throw Error(fmt::format("{}: cannot write mesh type '{}' (expected .obj or .ply)", path.string(), ext));
 }
 
-Animation read_animation(const fs::path& anim, const fs::path& weights_csv, const Mesh* rest) {
+Animation read_animation(const fs::path& anim, const fs::path& weights_csv, const Mesh* rest, const MeshReadOptions& options) {
+  WeightMatchOptions wo;
+  wo.strict = options.strict;
   if (!fs::exists(anim)) throw IoError(fmt::format("{}: no such file or folder", anim.string()));
   const std::string ext = lower_extension(anim);
   Animation out;
@@ -44,7 +79,7 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
     if (weights_csv.empty()) {
       out = shapes_as_frames(set);
     } else {
-      out = evaluate_blendshapes(set, match_weights_to_shapes(read_weights_csv(weights_csv), set, weights_csv));
+      out = evaluate_blendshapes(set, match_weights_to_shapes(read_weights_csv(weights_csv), set, weights_csv, wo));
     }
   } else if (ext == ".pc2") {
     if (!weights_csv.empty()) throw Error(fmt::format("{}: a point cache takes no weights CSV", anim.string()));
@@ -55,7 +90,7 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
       out = gltf_animation(scene);
     } else {
       out = evaluate_blendshapes(scene.shapes,
-                                 match_weights_to_shapes(read_weights_csv(weights_csv), scene.shapes, weights_csv));
+                                 match_weights_to_shapes(read_weights_csv(weights_csv), scene.shapes, weights_csv, wo));
     }
   } else if (ext == ".csv") {
     throw Error(fmt::format("{}: a weights CSV needs its blendshapes: pass the shape folder as the animation and "
@@ -85,7 +120,15 @@ void write_animation(const fs::path& path, const Animation& anim, const Mesh* to
   fs::create_directories(path);
   for (int k = 0; k < anim.num_frames(); ++k) {
     const std::string text = obj_text(*topology, anim.frame(k).cast<double>());
-    write_file_atomic(path / fmt::format("frame_{:04d}.obj", k),
+    std::string name = fmt::format("frame_{:04d}", k);
+    if (static_cast<size_t>(k) < anim.frame_names.size() && !anim.frame_names[static_cast<size_t>(k)].empty()) {
+      // The frame's own name (a shape of a blendshape folder), reduced to characters every file
+      // system takes.
+      name += "_";
+      for (char c : anim.frame_names[static_cast<size_t>(k)])
+        name += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.') ? c : '_';
+    }
+    write_file_atomic(path / (name + ".obj"),
                       [&](std::ostream& o) { o.write(text.data(), static_cast<std::streamsize>(text.size())); });
   }
 }

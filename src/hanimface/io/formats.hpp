@@ -8,8 +8,23 @@
 
 namespace hanimface {
 
-/// A mesh from .obj, .ply, .gltf or .glb (by extension); Error listing the known types otherwise.
-Mesh read_mesh(const std::filesystem::path& path);
+struct MeshReadOptions {
+  /// A mesh without polygons (a point cloud) is an error: every algorithm here needs a surface.
+  bool require_faces = true;
+  /// Input defects that the readers repair with a warning (an X3D node with an index out of
+  /// range, a weights column naming no shape) are errors instead.
+  bool strict = false;
+};
+
+/// A mesh from .obj, .ply, .gltf, .glb or .x3d (by extension; an X3D humanoid is imported and its
+/// segments welded, see import_x3d, and its warnings are reported through warn()); Error listing
+/// the known types otherwise. ParseError naming the file when the mesh has no vertices, no
+/// polygons (unless `options.require_faces` is false), or a coordinate that is not finite or
+/// beyond 1e9 in magnitude.
+Mesh read_mesh(const std::filesystem::path& path, const MeshReadOptions& options = {});
+
+/// The checks read_mesh makes, for meshes from elsewhere (`name` is the file named in the error).
+void check_mesh(const Mesh& mesh, const std::filesystem::path& name, const MeshReadOptions& options = {});
 
 /// Write a mesh as .obj or .ply (binary little-endian; .ascii.ply for ASCII).
 void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
@@ -21,11 +36,14 @@ void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 ///   by `weights_csv` when given, else one frame per shape at weight 1.
 /// A .csv given as `anim` is an error that says to pass the shape folder with the CSV as weights.
 /// When `rest` is given its vertex count must match (Error naming both counts).
+/// `options.strict` makes a weights column that names no shape an error (else it is skipped with
+/// a warning).
 Animation read_animation(const std::filesystem::path& anim, const std::filesystem::path& weights_csv = {},
-                         const Mesh* rest = nullptr);
+                         const Mesh* rest = nullptr, const MeshReadOptions& options = {});
 
-/// Write an animation as .pc2, or as a folder of OBJ frames (`frame_0000.obj` ...) over the
-/// polygons of `topology` when `path` has no extension.
+/// Write an animation as .pc2, or as a folder of OBJ frames (`frame_0000.obj` ...; with the frame
+/// names when the animation has them, `frame_0000_jawOpen.obj`) over the polygons of `topology`
+/// when `path` has no extension.
 void write_animation(const std::filesystem::path& path, const Animation& anim, const Mesh* topology = nullptr);
 
 }  // namespace hanimface
