@@ -48,14 +48,21 @@ void add_import_x3d_command(CLI::App& app) {
   auto in = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   auto tolerance = std::make_shared<double>(X3dImportOptions{}.weld_tolerance);
+  auto strict = std::make_shared<bool>(false);
   cmd->add_option("FILE", *in, "X3D file (.x3d, XML encoding, X3D 3.3 or 4.0)")->required();
   cmd->add_option("-o,--output", *out, "folder to write mesh.obj, labels.json, points.json, expressions/, animation.pc2 and weights.csv")
       ->required();
   cmd->add_option("--weld-tolerance", *tolerance, "weld distance as a fraction of the bounding-box diagonal")
       ->capture_default_str();
+  cmd->add_flag("--strict", *strict, "a defect local to one node (an index out of range, a displacer without coordinates) "
+                                     "is an error instead of a warning and a dropped node");
   cmd->callback([=] {
+    // Above a tenth of the diagonal a weld merges the whole face into a few vertices.
+    if (!(*tolerance >= 0 && *tolerance <= 0.1))
+      throw Error(fmt::format("--weld-tolerance {}: expected a fraction of the diagonal in 0..0.1", *tolerance));
     X3dImportOptions o;
     o.weld_tolerance = *tolerance;
+    o.strict = *strict;
     const X3dImport x = import_x3d(*in, o);
     for (const auto& w : x.warnings) fmt::print(stderr, "warning: {}: {}\n", *in, w);
     const fs::path dir(*out);
@@ -96,7 +103,9 @@ void add_import_x3d_command(CLI::App& app) {
         fmt::print(stderr, "warning: {}: some regions have no vertices and the file has no region sites: no points.json\n", *in);
       }
     }
+    // Written unlabelled too (every vertex -1): export-x3d --from then re-exports any humanoid.
     if (labelled) write_labels_json(dir / "labels.json", x.mesh, x.labels, names, feature, x.loe, "x3d-segments");
+    else write_labels_json(dir / "labels.json", x.mesh, x.labels, {}, {}, x.loe, "x3d-segments");
     if (!points.names.empty()) {
       points.positions.resize(static_cast<Eigen::Index>(positions.size()), 3);
       for (size_t i = 0; i < positions.size(); ++i) points.positions.row(static_cast<Eigen::Index>(i)) = positions[i].transpose();

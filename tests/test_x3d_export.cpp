@@ -687,6 +687,65 @@ TEST_P(X3dBrowser, XiteShowsTheAnimationMovingOnlyTheMovingPart) {
   EXPECT_EQ(rep["changedRepeat"].get<int>(), 0) << "the same time drawn twice differs";
 }
 
+// Third-party H-Anim files as published (glitches included): imported with warnings, re-exported
+// from the import folder to a file the schema accepts and X_ITE plays.
+class ThirdPartyX3d : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(ThirdPartyX3d, ImportsWithWarningsAndReExportsToAValidPlayableFile) {
+  HANIMFACE_REQUIRE_DATA("web3d-hanim-examples/" + GetParam());
+  TempDir dir;
+  const auto imp = test::run_cli(fmt::format("import-x3d '{}' -o '{}'", data_path.string(), (dir / "in").string()));
+  ASSERT_EQ(imp.code, 0) << imp.out;
+  EXPECT_NE(imp.out.find("warning: "), std::string::npos) << imp.out;
+  const X3dImport x = import_x3d(data_path);
+  if (GetParam() == "JoeKick.x3d") {
+    // A skin with the displacer of its sacrum segment (which moves the skin coordinates); the
+    // tooth's displacer keeps the indices its 6 points have.
+    EXPECT_GT(x.mesh.num_vertices(), 300);
+    ASSERT_GE(x.expressions.num_shapes(), 1);
+    EXPECT_GT(x.expressions.deltas.cwiseAbs().maxCoeff(), 0.0f);
+    EXPECT_TRUE(std::any_of(x.warnings.begin(), x.warnings.end(),
+                            [](const std::string& w) { return w.find("texCoordIndex") != std::string::npos; }));
+    EXPECT_TRUE(std::any_of(x.warnings.begin(), x.warnings.end(),
+                            [](const std::string& w) { return w.find("displacements dropped") != std::string::npos; }));
+  } else if (GetParam() == "MultiFacialAnimationMenu.x3d") {
+    // All 30 action units, each named after its driver (AnimationAdapter_JinBlink -> JinBlink).
+    ASSERT_EQ(x.expressions.num_shapes(), 30);
+    EXPECT_NE(std::find(x.expressions.names.begin(), x.expressions.names.end(), "JinJawDrop"), x.expressions.names.end());
+    EXPECT_TRUE(std::any_of(x.warnings.begin(), x.warnings.end(), [](const std::string& w) {
+      return w.find("6 displacers in segments without geometry dropped") != std::string::npos;
+    }));
+  } else {
+    EXPECT_EQ((x.labels.array() >= 0).count(), x.mesh.num_vertices());  // the Jin face inside a LayerSet
+  }
+  const fs::path out = dir / "re.x3d";
+  const auto r = test::run_cli(fmt::format("export-x3d --from '{}' --layout skin -o '{}'", (dir / "in").string(), out.string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const X3dImport again = import_x3d(out);
+  EXPECT_EQ(again.mesh.num_vertices(), x.mesh.num_vertices());
+  EXPECT_EQ(again.expressions.num_shapes(), x.expressions.num_shapes());
+  if (have_xmllint() && fs::exists(schema(true))) {
+    const CliRun v = xmllint(out, true);
+    EXPECT_EQ(v.code, 0) << v.out.substr(0, 2000);
+  }
+  const std::string missing = browser_missing();
+  if (!missing.empty()) GTEST_SKIP() << "X_ITE browser check skipped: " << missing;
+  const BrowserResult b = run_browser(out, 0.0, 0.5, dir.path(), {0, 0, 640, 480});
+  ASSERT_TRUE(b.ok) << b.out.substr(0, 4000);
+  EXPECT_EQ(b.report["errors"].size(), 0u) << b.report["errors"].dump();
+  EXPECT_GT(b.report["facePixels"].get<int>(), 500) << "nothing is drawn";
+  if (x.curves) {
+    EXPECT_TRUE(b.report["clockMoves"].get<bool>()) << "the TimeSensor does not drive the weights";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Web3dExamples, ThirdPartyX3d,
+                         ::testing::Values("JoeKick.x3d", "MultiFacialAnimationMenu.x3d", "BackToCoordinate.x3d"),
+                         [](const auto& param_info) {
+                           std::string n = param_info.param;
+                           return n.substr(0, n.find('.'));
+                         });
+
 INSTANTIATE_TEST_SUITE_P(Faces, X3dBrowser, ::testing::Values("procedural-segments", "ict-skin", "jin-segments"),
                          [](const auto& param_info) {
                            std::string n = param_info.param;

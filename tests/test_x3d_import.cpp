@@ -339,11 +339,25 @@ TEST(X3dImport, SkinCoordAndJointDisplacers) {
 
 // ---- malformed input: ParseError naming the file and the line ----------------------------------
 
-void expect_parse_error(const std::string& text, const std::string& marker, const std::string& what) {
+void expect_parse_error(const std::string& text, const std::string& marker, const std::string& what, bool strict = false) {
   TempDir dir;
   const auto path = write(dir, "bad.x3d", text);
   const std::string where = "line " + std::to_string(line_of(text, marker));
-  EXPECT_THROW_MSG(import_x3d(path), ParseError, "bad.x3d", where.c_str(), what.c_str());
+  X3dImportOptions o;
+  o.strict = strict;
+  EXPECT_THROW_MSG(import_x3d(path, o), ParseError, "bad.x3d", where.c_str(), what.c_str());
+}
+
+// Without --strict, the same defect drops what it spoils, with a warning naming the line.
+X3dImport expect_dropped(const std::string& text, const std::string& marker, const std::string& what) {
+  TempDir dir;
+  const auto path = write(dir, "bad.x3d", text);
+  const std::string where = "line " + std::to_string(line_of(text, marker)) + ":";
+  X3dImport x = import_x3d(path);
+  EXPECT_TRUE(std::any_of(x.warnings.begin(), x.warnings.end(), [&](const std::string& w) {
+    return w.find(where) != std::string::npos && w.find(what) != std::string::npos;
+  })) << "no warning with '" << where << "' and '" << what << "'";
+  return x;
 }
 
 const char* kOneSegment = R"(
@@ -380,17 +394,113 @@ TEST(X3dImport, MalformedXmlGivesTheLine) {
 }
 
 TEST(X3dImport, CoordIndexOutOfRange) {
-  expect_parse_error(one_segment("coordIndex='0 1 2 -1'", "coordIndex='0 1 3 -1'"), "coordIndex='0 1 3", "index 3 out of range");
+  const std::string text = one_segment("coordIndex='0 1 2 -1'", "coordIndex='0 1 2 -1 0 1 3 -1'");
+  expect_parse_error(text, "0 1 3 -1", "index 3 out of range", true);
+  const X3dImport x = expect_dropped(text, "0 1 3 -1", "index 3 out of range");
+  EXPECT_EQ(x.mesh.num_polygons(), 1);  // the sound triangle stays
+  EXPECT_TRUE(has_warning(x, "1 polygon with an index out of range dropped"));
+}
+
+TEST(X3dImport, TexCoordIndexOutOfRangeDropsTheTextureCoordinates) {
+  std::string bad = one_segment("</IndexedFaceSet>", "<TextureCoordinate point='0 0 1 0 0 1'/></IndexedFaceSet>");
+  bad.replace(bad.find("coordIndex='0 1 2 -1'"), 21, "coordIndex='0 1 2 -1' texCoordIndex='0 1 5 -1'");
+  expect_parse_error(bad, "texCoordIndex", "value 5", true);
+  const X3dImport x = expect_dropped(bad, "texCoordIndex", "value 5");
+  EXPECT_EQ(x.mesh.num_polygons(), 1);
+  EXPECT_EQ(x.mesh.UV.rows(), 0);
 }
 
 TEST(X3dImport, DisplacerIndexOutOfRange) {
-  expect_parse_error(one_segment("coordIndex='0' displacements", "coordIndex='7' displacements"), "coordIndex='7'",
-                     "index 7 out of range");
+  const std::string text = one_segment("coordIndex='0' displacements='0 1 0'", "coordIndex='0 7' displacements='0 1 0 0 0 1'");
+  expect_parse_error(text, "coordIndex='0 7'", "index 7 out of range", true);
+  const X3dImport x = expect_dropped(text, "coordIndex='0 7'", "index 7 out of range");
+  EXPECT_TRUE(has_warning(x, "1 of its 2 displacements dropped"));
+  ASSERT_EQ(x.expressions.num_shapes(), 1);
+  EXPECT_FLOAT_EQ(x.expressions.deltas(0, 1), 1.0f);  // index 0's displacement kept
 }
 
 TEST(X3dImport, DisplacementsNotMatchingCoordIndex) {
-  expect_parse_error(one_segment("displacements='0 1 0'", "displacements='0 1 0 0 0 1'"), "<HAnimDisplacer",
-                     "2 displacements for 1 coordIndex");
+  const std::string text = one_segment("displacements='0 1 0'", "displacements='0 1 0 0 0 1'");
+  expect_parse_error(text, "<HAnimDisplacer", "2 displacements for 1 coordIndex", true);
+  const X3dImport x = expect_dropped(text, "<HAnimDisplacer", "displacer dropped");
+  EXPECT_EQ(x.expressions.num_shapes(), 0);
+}
+
+TEST(X3dImport, DisplacerWithoutCoordinatesIsDropped) {
+  // A second segment with a displacer but no geometry (MultiFacialAnimationMenu has six).
+  const std::string text = one_segment("</HAnimJoint>", "<HAnimSegment name='Neck'><HAnimDisplacer name='neck_x' "
+                                                         "coordIndex='0' displacements='1 0 0'/></HAnimSegment></HAnimJoint>");
+  expect_parse_error(text, "<HAnimDisplacer name='neck_x'", "no coordinates to displace", true);
+  TempDir dir;
+  const X3dImport x = import_x3d(write(dir, "empty_segment.x3d", text));
+  EXPECT_TRUE(has_warning(x, "1 displacer in segments without geometry dropped"));
+  ASSERT_EQ(x.expressions.num_shapes(), 1);  // chin_up stays
+}
+
+TEST(X3dImport, HumanoidsInsideGroupingNodesAndLayersAreFound) {
+  TempDir dir;
+  for (const auto& [open, close] : std::vector<std::pair<std::string, std::string>>{
+           {"<LayerSet><Layer>", "</Layer></LayerSet>"},
+           {"<Group><Switch whichChoice='0'><Collision>", "</Collision></Switch></Group>"},
+           {"<Anchor url='\"x.html\"'><Transform translation='1 0 0'>", "</Transform></Anchor>"}}) {
+    SCOPED_TRACE(open);
+    const X3dImport x = import_x3d(write(dir, "nested.x3d", x3d40(open + kOneSegment + close)));
+    EXPECT_EQ(x.mesh.num_vertices(), 3);
+    if (open.find("translation") != std::string::npos) {
+      EXPECT_DOUBLE_EQ(x.mesh.V(1, 0), 2.0);
+    }
+  }
+}
+
+TEST(X3dImport, AnInlinedHumanoidInTheSameFolderIsRead) {
+  TempDir dir;
+  write(dir, "face.x3d", x3d40(kOneSegment));
+  const X3dImport x =
+      import_x3d(write(dir, "scene.x3d", x3d40("<Transform translation='0 0 5'><Inline url='\"face.x3d\" "
+                                              "\"https://example.org/face.x3d\"'/></Transform>")));
+  EXPECT_EQ(x.mesh.num_vertices(), 3);
+  EXPECT_DOUBLE_EQ(x.mesh.V(0, 2), 5.0);
+  EXPECT_TRUE(has_warning(x, "Inline'd file face.x3d"));
+  // A url with a folder is not followed.
+  EXPECT_THROW_MSG(import_x3d(write(dir, "far.x3d", x3d40("<Inline url='\"../face.x3d\"'/>"))), ParseError,
+                   "no HAnimHumanoid");
+  // Files that inline each other stop.
+  write(dir, "a.x3d", x3d40("<Inline url='\"b.x3d\"'/>"));
+  write(dir, "b.x3d", x3d40("<Inline url='\"a.x3d\"'/>"));
+  EXPECT_THROW_MSG(import_x3d(dir / "a.x3d"), ParseError, "inline each other");
+}
+
+TEST(X3dImport, GenericDisplacerNamesGiveWayToTheDriversOrTheFile) {
+  // Two expressions whose displacers are all "<segment>_morphinterpolator", told apart by their
+  // drivers (as in MultiFacialAnimationMenu.x3d): named after the drivers without their common
+  // prefix. One such expression alone: named after the file.
+  const std::string two = R"(
+<TimeSensor DEF='Clock' cycleInterval='1'/>
+<ScalarInterpolator DEF='AnimationAdapter_JinBlink' key='0 1' keyValue='0 1'/>
+<ScalarInterpolator DEF='AnimationAdapter_JinWink' key='0 1' keyValue='1 0'/>
+<HAnimHumanoid name='h'>
+ <HAnimJoint name='humanoid_root' containerField='skeleton'>
+  <HAnimSegment name='chin'>
+   <Shape><IndexedFaceSet coordIndex='0 1 2 -1'><Coordinate point='0 0 0 1 0 0 0 1 0'/></IndexedFaceSet></Shape>
+   <HAnimDisplacer DEF='Chin_MorphInterpolator_JinBlink' name='chin_morphinterpolator' coordIndex='0' displacements='0 1 0'/>
+   <HAnimDisplacer DEF='Chin_MorphInterpolator_JinWink' name='chin_morphinterpolator' coordIndex='1' displacements='0 1 0'/>
+  </HAnimSegment>
+ </HAnimJoint>
+</HAnimHumanoid>
+<ROUTE fromNode='Clock' fromField='fraction_changed' toNode='AnimationAdapter_JinBlink' toField='set_fraction'/>
+<ROUTE fromNode='Clock' fromField='fraction_changed' toNode='AnimationAdapter_JinWink' toField='set_fraction'/>
+<ROUTE fromNode='AnimationAdapter_JinBlink' fromField='value_changed' toNode='Chin_MorphInterpolator_JinBlink' toField='weight'/>
+<ROUTE fromNode='AnimationAdapter_JinWink' fromField='value_changed' toNode='Chin_MorphInterpolator_JinWink' toField='weight'/>
+)";
+  TempDir dir;
+  const X3dImport x = import_x3d(write(dir, "menu.x3d", x3d40(two)));
+  EXPECT_EQ(x.expressions.names, (std::vector<std::string>{"JinBlink", "JinWink"}));
+  ASSERT_TRUE(x.curves.has_value());
+  EXPECT_EQ(x.curves->names, x.expressions.names);
+  std::string one = two;
+  one.erase(one.find("   <HAnimDisplacer DEF='Chin_MorphInterpolator_JinWink'"),
+            one.find("  </HAnimSegment>") - one.find("   <HAnimDisplacer DEF='Chin_MorphInterpolator_JinWink'"));
+  EXPECT_EQ(import_x3d(write(dir, "JinBlink.x3d", x3d40(one))).expressions.names, std::vector<std::string>{"JinBlink"});
 }
 
 TEST(X3dImport, PointCountNotAMultipleOfThree) {

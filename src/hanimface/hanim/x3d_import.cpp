@@ -50,6 +50,23 @@ void for_each_token(std::string_view s, F&& f) {
   }
 }
 
+// The strings of an MFString field ('"a.x3d" "b.x3d"'); a value without quotes is one string.
+std::vector<std::string> mf_strings(std::string_view v) {
+  std::vector<std::string> out;
+  size_t i = 0;
+  if (v.find('"') == std::string_view::npos) {
+    for_each_token(v, [&](std::string_view t, size_t) { out.emplace_back(t); });
+    return out;
+  }
+  while ((i = v.find('"', i)) != std::string_view::npos) {
+    const size_t e = v.find('"', i + 1);
+    if (e == std::string_view::npos) break;
+    out.emplace_back(v.substr(i + 1, e - i - 1));
+    i = e + 1;
+  }
+  return out;
+}
+
 // One geometry's vertices (already in scene coordinates) and polygons (local indices).
 struct Block {
   pugi::xml_node coord;                // the resolved Coordinate node (identity for displacers)
@@ -89,7 +106,8 @@ struct Seg {
 
 class Importer {
  public:
-  Importer(const fs::path& path, const X3dImportOptions& options) : path_(path), options_(options) {}
+  Importer(const fs::path& path, const X3dImportOptions& options, int inline_depth = 0)
+      : path_(path), options_(options), inline_depth_(inline_depth) {}
 
   X3dImport run();
 
@@ -291,6 +309,7 @@ class Importer {
     }
   }
   void visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf);
+  bool read_inlined();
   void visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf);
   void visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, bool skin, const std::string& joint);
   void add_shape(pugi::xml_node shape, const Eigen::Affine3d& xf, int seg, bool skin);
@@ -304,8 +323,11 @@ class Importer {
   void build_expressions();
   void build_curves();
 
+  static constexpr int kMaxInlineDepth = 8;
   fs::path path_;
   X3dImportOptions options_;
+  int inline_depth_ = 0;
+  std::vector<std::pair<pugi::xml_node, Eigen::Affine3d>> inlines_;
   std::string original_, buffer_;
   std::vector<size_t> newlines_;
   pugi::xml_document doc_;
@@ -343,10 +365,55 @@ void Importer::visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf) {
       const pugi::xml_node node = resolve(raw);
       visit_scene(node, xf * local_transform(node));
     } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" ||
-               type == "Switch" || type == "LOD" || type == "Billboard") {
+               type == "Switch" || type == "LOD" || type == "Billboard" || type == "LayerSet" || type == "Layer") {
       visit_scene(resolve(raw), xf);
+    } else if (type == "Inline") {
+      inlines_.push_back({resolve(raw), xf});
     }
   }
+}
+
+// The humanoid of an Inline'd file in the same folder, its positions in this scene's coordinates.
+bool Importer::read_inlined() {
+  for (const auto& [node, xf] : inlines_) {
+    for (const std::string& url : mf_strings(node.attribute("url").value())) {
+      const fs::path name = fs::path(url).filename();
+      // Only a file beside this one: a url with a folder or a scheme is not followed.
+      if (name.empty() || fs::path(url) != name || lower(name.extension().string()) != ".x3d") continue;
+      const fs::path file = path_.parent_path() / name;
+      if (!fs::is_regular_file(file)) {
+        result_.warnings.push_back(fmt::format("line {}: Inline url '{}': no such file beside {}", line_of(node), url,
+                                               path_.filename().string()));
+        continue;
+      }
+      if (inline_depth_ >= kMaxInlineDepth)
+        fail(line_of(node), fmt::format("Inline '{}': more than {} files inline each other", url, kMaxInlineDepth));
+      Importer inner(file, options_, inline_depth_ + 1);
+      X3dImport x;
+      try {
+        x = inner.run();
+      } catch (const ParseError& e) {
+        if (std::string(e.what()).find("no HAnimHumanoid") != std::string::npos) continue;
+        throw;
+      }
+      const Eigen::Matrix3d L = xf.linear();
+      for (Eigen::Index v = 0; v < x.mesh.V.rows(); ++v) x.mesh.V.row(v) = (xf * Eigen::Vector3d(x.mesh.V.row(v))).transpose();
+      x.expressions.neutral.V = x.mesh.V;
+      for (Eigen::Index r = 0; r < x.expressions.deltas.rows(); ++r)
+        for (Eigen::Index v = 0; v < x.mesh.V.rows(); ++v) {
+          const Eigen::Vector3f d = x.expressions.deltas.row(r).segment<3>(3 * v).transpose();
+          x.expressions.deltas.row(r).segment<3>(3 * v) = (L.cast<float>() * d).transpose();
+        }
+      for (X3dSite& site : x.sites) site.position = xf * site.position;
+      x.warnings.insert(x.warnings.begin(),
+                        fmt::format("line {}: the humanoid is read from the Inline'd file {}", line_of(node), name.string()));
+      for (std::string& w : x.warnings)
+        if (&w != &x.warnings.front()) w = name.string() + ": " + w;
+      result_ = std::move(x);
+      return true;
+    }
+  }
+  return false;
 }
 
 void Importer::visit_humanoid(pugi::xml_node humanoid, const Eigen::Affine3d& xf) {
@@ -483,19 +550,32 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
       uv_index.clear();
     }
     for (size_t i = 0; i < uv_index.size(); ++i)
-      if (uv_index[i] >= static_cast<int>(uv.size()) || uv_index[i] < -1 || (uv_index[i] == -1) != (index[i] == -1 && !triangles))
-        fail_at(g, triangles ? index_field : "texCoordIndex", i,
-                fmt::format("{} texCoordIndex: value {} at position {} out of range or not matching coordIndex "
-                            "(the TextureCoordinate has {} points)", label(g), uv_index[i], i, uv.size()));
+      if (uv_index[i] >= static_cast<int>(uv.size()) || uv_index[i] < -1 || (uv_index[i] == -1) != (index[i] == -1 && !triangles)) {
+        const std::string what = fmt::format("{} texCoordIndex: value {} at position {} out of range or not matching "
+                                             "coordIndex (the TextureCoordinate has {} points)",
+                                             label(g), uv_index[i], i, uv.size());
+        if (options_.strict) fail_at(g, triangles ? index_field : "texCoordIndex", i, what);
+        // The texture coordinates of this geometry are unusable; its polygons stay.
+        result_.warnings.push_back(fmt::format("line {}: {}: this geometry's texture coordinates dropped",
+                                               line_of_offset(token_offset(g, g.attribute(triangles ? index_field : "texCoordIndex"), i)),
+                                               what));
+        uv.clear();
+        uv_index.clear();
+        break;
+      }
   }
   const int uv_base = static_cast<int>(block->uv.size());
   block->uv.insert(block->uv.end(), uv.begin(), uv.end());
 
   const bool ccw = std::string_view(g.attribute("ccw").as_string("true")) != "false";
-  int dropped = 0;
+  int dropped = 0, bad_polygons = 0;
+  bool bad = false;  // the polygon being read has an index out of range
+  std::string first_bad;
   std::vector<int> poly, poly_uv;
   auto flush = [&] {
-    if (poly.size() >= 3) {
+    if (bad) {
+      ++bad_polygons;
+    } else if (poly.size() >= 3) {
       if (!ccw) {
         std::reverse(poly.begin(), poly.end());
         std::reverse(poly_uv.begin(), poly_uv.end());
@@ -507,6 +587,7 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
     }
     poly.clear();
     poly_uv.clear();
+    bad = false;
   };
   for (size_t i = 0; i < index.size(); ++i) {
     const int v = index[i];
@@ -514,16 +595,28 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
       flush();
       continue;
     }
-    if (v < 0 || v >= n)
-      fail_at(g, index_field, i,
-              fmt::format("{} {}: index {} out of range (the Coordinate has {} points)", label(g), index_field, v, n));
+    if (v < 0 || v >= n) {
+      const std::string what =
+          fmt::format("{} {}: index {} out of range (the Coordinate has {} points)", label(g), index_field, v, n);
+      if (options_.strict) fail_at(g, index_field, i, what);
+      if (first_bad.empty())
+        first_bad = fmt::format("line {}: {}", line_of_offset(token_offset(g, g.attribute(index_field), i)), what);
+      bad = true;
+    }
     poly.push_back(v);
     if (!uv_index.empty()) poly_uv.push_back(uv_base + uv_index[i]);
     if (triangles && poly.size() == 3) flush();
   }
-  if (triangles && !poly.empty())
-    fail(line_of(g), fmt::format("{} index: {} values, not a multiple of 3", label(g), index.size()));
+  if (triangles && !poly.empty()) {
+    const std::string what = fmt::format("{} index: {} values, not a multiple of 3", label(g), index.size());
+    if (options_.strict) fail(line_of(g), what);
+    result_.warnings.push_back(fmt::format("line {}: {}: the last {} values dropped", line_of(g), what, poly.size()));
+    poly.clear();
+  }
   flush();
+  if (bad_polygons > 0)
+    result_.warnings.push_back(fmt::format("{}: {} polygon{} with an index out of range dropped", first_bad, bad_polygons,
+                                           bad_polygons == 1 ? "" : "s"));
   if (dropped > 0)
     result_.warnings.push_back(fmt::format("line {}: {}: {} polygons with fewer than 3 corners dropped", line_of(g), label(g), dropped));
 }
@@ -1014,6 +1107,7 @@ void Importer::build_expressions() {
     std::string name, interpolator;
   };
   std::vector<Pending> pending;
+  std::vector<std::string> no_coordinates;  // displacers dropped for want of coordinates
   auto collect = [&](const DisplacerRef& d, const Block* block, const std::string& region) {
     const pugi::xml_node n = d.node;
     const std::string def = n.attribute("DEF").value();
@@ -1029,26 +1123,49 @@ void Importer::build_expressions() {
     const pugi::xml_node n = d.node;
     const std::vector<int> index = ints(n, "coordIndex");
     const std::vector<Eigen::Vector3d> disp = vec3s(n, "displacements");
-    if (index.size() != disp.size())
-      fail(line_of(d.where), fmt::format("{}: {} displacements for {} coordIndex values", label(n), disp.size(), index.size()));
-    if (!index.empty() && !block)
-      fail(line_of(d.where), fmt::format("{}: no coordinates to displace (its segment has no geometry using its coord)", label(n)));
+    if (index.size() != disp.size()) {
+      const std::string what = fmt::format("{}: {} displacements for {} coordIndex values", label(n), disp.size(), index.size());
+      if (options_.strict) fail(line_of(d.where), what);
+      result_.warnings.push_back(fmt::format("line {}: {}: displacer dropped", line_of(d.where), what));
+      return;
+    }
+    if (!block) {
+      const std::string what = fmt::format("{}: no coordinates to displace (its segment has no geometry using its coord)", label(n));
+      if (options_.strict && !index.empty()) fail(line_of(d.where), what);
+      no_coordinates.push_back(fmt::format("{} (line {})", label(n), line_of(d.where)));
+      return;
+    }
     auto key = std::make_pair(p.name, p.interpolator);
     auto [it, fresh] = group_of.emplace(key, groups.size());
     if (fresh) groups.push_back({p.name, p.interpolator, {}});
     Group& g = groups[it->second];
+    int out_of_range = 0;
+    std::string first;
     for (size_t i = 0; i < index.size(); ++i) {
-      if (index[i] < 0 || index[i] >= static_cast<int>(block->points.size()))
-        fail_at(n, "coordIndex", i, fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)",
-                                                label(n), index[i], block->points.size()));
+      if (index[i] < 0 || index[i] >= static_cast<int>(block->points.size())) {
+        const std::string what = fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)",
+                                             label(n), index[i], block->points.size());
+        if (options_.strict) fail_at(n, "coordIndex", i, what);
+        if (out_of_range++ == 0)
+          first = fmt::format("line {}: {}", line_of_offset(token_offset(n, n.attribute("coordIndex"), i)), what);
+        continue;
+      }
       g.moves.emplace_back(block->first + index[i], block->linear * disp[i]);
     }
+    if (out_of_range > 0)
+      result_.warnings.push_back(fmt::format("{}: {} of its {} displacements dropped (indices past its coordinates)",
+                                             first, out_of_range, index.size()));
   };
   for (Seg& s : segs_) {
     const Block* block = nullptr;
     if (s.coord_field) {
       for (const Block& b : s.blocks)
         if (b.coord == s.coord_field) block = &b;
+      // A segment without geometry whose coord is the humanoid's skin coordinates: its displacers
+      // move the skin (H-Anim's skinned humanoids, JoeKick).
+      if (!block && s.blocks.empty())
+        for (const Block& b : skin_.blocks)
+          if (b.coord == s.coord_field) block = &b;
       if (!block && !s.displacers.empty() && !s.blocks.empty())
         warn_once("coordfield:" + s.out.name,
                   fmt::format("line {}: segment '{}': its coord is not the Coordinate of its geometry; displacers index "
@@ -1079,7 +1196,44 @@ void Importer::build_expressions() {
         line_of(p.ref->where), label(p.ref->node), p.name, p.interpolator));
   }
   for (const Pending& p : pending) add(p);
+  if (!no_coordinates.empty()) {
+    std::string list;
+    for (size_t i = 0; i < no_coordinates.size() && i < 8; ++i) list += (i ? ", " : "") + no_coordinates[i];
+    if (no_coordinates.size() > 8) list += fmt::format(", ... ({} more)", no_coordinates.size() - 8);
+    result_.warnings.push_back(fmt::format("{} displacer{} in segments without geometry dropped (nothing to displace): {}",
+                                           no_coordinates.size(), no_coordinates.size() == 1 ? "" : "s", list));
+  }
 
+  // An exporter's generic displacer name says nothing: name the expression after its driver, or
+  // after the file when it holds one expression (the Jin files: JinJawDrop.x3d).
+  if (!result_.exact) {
+    const auto generic = [](const std::string& n) {
+      const std::string l = lower(n);
+      return l.empty() || l.find("interpolator") != std::string::npos || l == "displacer" || l == "morph";
+    };
+    std::vector<std::string> drivers;
+    for (const Group& g : groups)
+      if (generic(g.name) && !g.interpolator.empty()) drivers.push_back(g.interpolator);
+    std::sort(drivers.begin(), drivers.end());
+    drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
+    size_t shared = 0;  // length of the '_'-ended prefix every driver has
+    if (drivers.size() >= 2) {
+      size_t common = 0;
+      while (common < drivers.front().size() && common < drivers.back().size() &&
+             drivers.front()[common] == drivers.back()[common])
+        ++common;
+      const size_t underscore = drivers.front().rfind('_', common == 0 ? 0 : common - 1);
+      if (underscore != std::string::npos && underscore < common) shared = underscore + 1;
+    }
+    size_t generic_groups = 0;
+    for (const Group& g : groups) generic_groups += generic(g.name);
+    for (Group& g : groups) {
+      if (!generic(g.name)) continue;
+      if (drivers.size() >= 2 && !g.interpolator.empty()) g.name = g.interpolator.substr(shared);
+      else if (generic_groups == 1 && groups.size() == 1) g.name = path_.stem().string();
+      else if (!g.interpolator.empty()) g.name = g.interpolator;
+    }
+  }
   // Names must be unique: a name driven by two interpolators gets the interpolator appended.
   std::map<std::string, int> name_count;
   for (const Group& g : groups) ++name_count[g.name];
@@ -1166,12 +1320,13 @@ void Importer::build_curves() {
   }
   struct Curve { int shape; std::vector<double> key, value; double cycle; };
   std::vector<Curve> curves;
+  std::vector<std::string> unclocked;
   for (size_t s = 0; s < shape_interpolator_.size(); ++s) {
     const std::string& interp = shape_interpolator_[s];
     if (interp.empty()) continue;
     const auto c = clock.find(interp);
     if (c == clock.end()) {
-      warn_once("noclock:" + interp, fmt::format("ScalarInterpolator '{}' drives displacers but no TimeSensor drives it: no curve", interp));
+      if (std::find(unclocked.begin(), unclocked.end(), interp) == unclocked.end()) unclocked.push_back(interp);
       continue;
     }
     const pugi::xml_node in = defs_.at(interp), ts = defs_.at(c->second);
@@ -1187,6 +1342,16 @@ void Importer::build_curves() {
       cv.cycle = ci[0];
     }
     curves.push_back(std::move(cv));
+  }
+  if (!unclocked.empty()) {
+    // A menu or a script starts these (MultiFacialAnimationMenu.x3d): nothing to sample.
+    std::string list;
+    for (size_t i = 0; i < unclocked.size() && i < 4; ++i) list += (i ? ", " : "") + unclocked[i];
+    if (unclocked.size() > 4) list += fmt::format(", ... ({} more)", unclocked.size() - 4);
+    result_.warnings.push_back(fmt::format("{} ScalarInterpolator{} drive{} displacers but no TimeSensor drives {}: no curve "
+                                           "for {}",
+                                           unclocked.size(), unclocked.size() == 1 ? "" : "s",
+                                           unclocked.size() == 1 ? "s" : "", unclocked.size() == 1 ? "it" : "them", list));
   }
   if (curves.empty()) return;
   std::vector<double> times;
@@ -1239,7 +1404,11 @@ X3dImport Importer::run() {
   if (!scene) fail(line_of(x3d), "X3D document without a <Scene>");
   collect_defs(scene);
   visit_scene(scene, Eigen::Affine3d::Identity());
+  if (!found_humanoid_ && read_inlined()) return std::move(result_);
   if (!found_humanoid_) fail(line_of(scene), "no HAnimHumanoid in the Scene (expected an H-Anim humanoid)");
+  if (const size_t n = doc_.select_nodes("//CoordinateInterpolator").size(); n > 0)
+    result_.warnings.push_back(fmt::format("{} CoordinateInterpolator node{} not read: only HAnimDisplacer expressions are "
+                                           "imported", n, n == 1 ? " is" : "s are"));
   if (segs_.empty() && skin_.count() == 0)
     result_.warnings.push_back("the humanoid has no segment or skin geometry");
   if (humanoid_meta_) {

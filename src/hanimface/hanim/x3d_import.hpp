@@ -26,6 +26,12 @@ struct X3dImportOptions {
   /// Weld the segments into one mesh; false keeps the plain concatenation (unwelded_to_welded is
   /// then the identity).
   bool weld = true;
+  /// A defect local to one node (a coordIndex or texCoordIndex past its points, a displacer index
+  /// past its coordinates, a displacer without coordinates, displacements not matching their
+  /// indices) is a ParseError. False (the default): that polygon, those texture coordinates,
+  /// those displacer values or that displacer are dropped, with a warning naming the line and what
+  /// was dropped.
+  bool strict = false;
 };
 
 /// One HAnimSegment of the file, in document order (segments without geometry included).
@@ -69,9 +75,14 @@ struct X3dImport {
   std::vector<X3dSite> sites;
   /// neutral = mesh. One shape per displacer set: displacers are grouped by their `name` with the
   /// owning segment's name as prefix removed (`chin_morphinterpolator` → `morphinterpolator`) and by
-  /// the ScalarInterpolator that drives them. The set's name is that stripped name. A shape's delta
-  /// is the displacements at weight 1, transformed like the coordinates they displace; where several
-  /// displaced copies weld into one vertex, their displacements are averaged.
+  /// the ScalarInterpolator that drives them. The set's name is that stripped name, unless it is an
+  /// exporter's generic one (`morphinterpolator`, `displacer`, empty): then the driving
+  /// interpolator's DEF without the `_`-ended prefix all interpolators share
+  /// (`AnimationAdapter_JinBlink` → `JinBlink`), or, for a file with one expression, the file's
+  /// name (`JinJawDrop.x3d` → `JinJawDrop`). Names left equal get `@<interpolator>` appended. A
+  /// shape's delta is the displacements at weight 1, transformed like the coordinates they
+  /// displace; where several displaced copies weld into one vertex, their displacements are
+  /// averaged.
   BlendshapeSet expressions;
   /// When a TimeSensor drives ScalarInterpolators that drive displacer weights: one curve per such
   /// shape, sampled at the union of the interpolators' keys times cycleInterval (seconds), values
@@ -86,7 +97,10 @@ struct X3dImport {
   int components = 0;
 };
 
-/// Read an X3D (3.x or 4.0, XML encoding) file with one HAnimHumanoid.
+/// Read an X3D (3.x or 4.0, XML encoding) file with one HAnimHumanoid. The humanoid may sit in the
+/// Scene or inside LayerSet, Layer, Group, StaticGroup, Transform, Switch, Collision, Anchor, LOD
+/// or Billboard nodes; when the file has none, the first `Inline` whose url names an .x3d file in
+/// the same folder that has one is read instead (its Transforms applied).
 ///
 /// A file written by export_x3d (its humanoid has a `MetadataSet name="hanimface"`) is read back
 /// exactly: the recorded vertex indices of every segment's (or the skin's) points, polygon order,
@@ -103,8 +117,8 @@ struct X3dImport {
 ///
 /// Throws ParseError (file and line) for malformed XML, a missing Scene or HAnimHumanoid, a
 /// non-number or NaN/Inf in a numeric field, a vector field whose count is not a multiple of its
-/// size, a coordIndex/index or displacer coordIndex out of range, displacements not matching the
-/// displacer's coordIndex, and an unresolved USE; IoError when the file cannot be read.
+/// size, and an unresolved USE; with `options.strict` also for the local defects listed there
+/// (else they are dropped with a warning); IoError when the file cannot be read.
 X3dImport import_x3d(const std::filesystem::path& path, const X3dImportOptions& options = {});
 
 }  // namespace hanimface
