@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <numbers>
+#include <set>
 #include <sys/wait.h>
 
 using namespace hanimface;
@@ -251,6 +252,87 @@ TEST(Render, NeighbouringRegionsGetDifferentColours) {
         EXPECT_NE(colours[j * 8 + i], colours[(j + 1) * 8 + i + 1]);
       }
     }
+}
+
+TEST(Render, RegionsTouchingOnlyInThePictureGetDifferentColours) {
+  // Two planes, one in front of the other and not connected: each plane one region. They share no
+  // mesh edge, but the picture shows them side by side (lips in front of teeth).
+  Mesh a = plane(10), b = plane(10);
+  Mesh m;
+  m.V.resize(a.V.rows() * 2, 3);
+  m.V << a.V, b.V;
+  m.V.bottomRows(b.V.rows()).col(0).array() += 2.0;  // the second plane continues the first to the right
+  m.V.bottomRows(b.V.rows()).col(2).array() -= 0.5;
+  m.F.resize(a.F.rows() * 2, 3);
+  m.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
+  Eigen::VectorXi labels(m.num_vertices());
+  labels.head(a.V.rows()).setConstant(0);
+  labels.tail(b.V.rows()).setConstant(1);
+  // Without the picture both could take any colour; in it they touch, so they differ.
+  RenderLayers layers;
+  layers.labels = labels;
+  layers.region_names = {"front", "back"};
+  RenderOptions o = small(200);
+  o.ambient = 1.0;
+  o.draw_borders = false;
+  o.draw_legend = false;
+  const Image img = render_mesh(m, m.V, layers, o, nullptr);
+  EXPECT_NE(img.at(50, 100), img.at(150, 100));
+}
+
+TEST(Render, PaletteColoursAreAllUsedAndNeighboursFarApart) {
+  // A strip of 40 regions in a row: each touches two others. The colouring uses the whole palette
+  // (every colour about equally) and neighbours are clearly different.
+  const Mesh m = plane(80);
+  Eigen::VectorXi labels(m.num_vertices());
+  for (int v = 0; v < m.num_vertices(); ++v) labels[v] = std::min(39, static_cast<int>((m.V(v, 0) + 1) * 20));
+  const auto colours = region_colors(m.F, labels, 40);
+  std::set<Rgb> distinct(colours.begin(), colours.end());
+  EXPECT_GE(distinct.size(), 16u);
+  for (int r = 0; r + 1 < 40; ++r) EXPECT_GT(diff(colours[static_cast<size_t>(r)], colours[static_cast<size_t>(r) + 1]), 60) << r;
+}
+
+TEST(Render, TheLegendListsEveryRegionAndGrowsThePictureWhenNeeded) {
+  const Mesh m = plane(60);
+  Eigen::VectorXi labels(m.num_vertices());
+  std::vector<std::string> names;
+  for (int r = 0; r < 120; ++r) names.push_back(fmt::format("Region_number_{}_with_a_long_name", r));
+  for (int v = 0; v < m.num_vertices(); ++v) {
+    const int i = std::min(11, static_cast<int>((m.V(v, 0) + 1) * 6)), j = std::min(9, static_cast<int>((m.V(v, 1) + 1) * 5));
+    labels[v] = j * 12 + i;
+  }
+  RenderLayers layers;
+  layers.labels = labels;
+  layers.region_names = names;
+  RenderOptions o;
+  o.width = o.height = 1024;
+  RenderInfo info;
+  const Image img = render_mesh(m, m.V, layers, o, &info);
+  EXPECT_EQ(info.legend_entries, 120);
+  EXPECT_EQ(img.width, 1024);
+  EXPECT_GT(img.height, 1024);  // the legend went below the picture
+  EXPECT_EQ(info.labels_unplaced, 0);
+  EXPECT_EQ(info.labels_placed, 120);  // every region's number is in the picture
+  // A few regions fit beside the picture: the image keeps its size.
+  layers.region_names.resize(12);
+  for (auto& n : layers.region_names) n = n.substr(0, 9);
+  for (int v = 0; v < m.num_vertices(); ++v) layers.labels[v] = labels[v] % 12;
+  const Image small_legend = render_mesh(m, m.V, layers, o, &info);
+  EXPECT_EQ(small_legend.height, 1024);
+  EXPECT_EQ(info.legend_entries, 12);
+}
+
+TEST(Render, CrowdedPointNamesDoNotOverlap) {
+  // 30 points within a few pixels of each other: each name still gets its own place (leader lines).
+  const Mesh m = plane(41);
+  RenderLayers layers;
+  for (int k = 0; k < 30; ++k) layers.points.push_back({20 * 41 + 20 + (k % 5) - 2 + 41 * (k / 5 - 3), fmt::format("point_{}", k)});
+  RenderOptions o = small(800);
+  RenderInfo info;
+  render_mesh(m, m.V, layers, o, &info);
+  EXPECT_EQ(info.points_drawn, 30);
+  EXPECT_EQ(info.labels_placed, 30);
+  EXPECT_EQ(info.labels_unplaced, 0);
 }
 
 TEST(Render, HeatmapEndsAreTheColourMapEnds) {

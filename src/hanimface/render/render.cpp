@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 #include <ostream>
 #include <set>
 
@@ -260,35 +261,82 @@ Rgb colormap(double t) {
 
 Rgb region_color(int label) { return label < 0 ? Rgb{200, 200, 200} : palette_color(label % static_cast<int>(kPalette.size())); }
 
-std::vector<Rgb> region_colors(const Eigen::MatrixXi& F, const Eigen::VectorXi& labels, int num_regions) {
-  std::vector<std::set<int>> neighbours(static_cast<size_t>(std::max(num_regions, 0)));
+namespace {
+
+// Squared distance of two colours, weighted for the eye (red 2, green 4, blue 3: a cheap
+// stand-in for a perceptual space that keeps the pink/apricot-like pairs apart).
+double colour_distance(Rgb a, Rgb b) {
+  const double dr = a[0] - b[0], dg = a[1] - b[1], db = a[2] - b[2];
+  return 2 * dr * dr + 4 * dg * dg + 3 * db * db;
+}
+
+// Colour the region graph: no two neighbours share a palette colour (while the palette lasts),
+// each region takes, among the colours its neighbours leave free, the one furthest from the
+// colours around it (neighbours, then their neighbours at half weight), with the least used one
+// winning near-ties, so that every colour is used and similar colours stay apart. Regions are
+// taken most constrained first (DSATUR: most differently coloured neighbours, then most
+// neighbours).
+std::vector<Rgb> colour_region_graph(const std::vector<std::set<int>>& neighbours) {
+  const int n = static_cast<int>(neighbours.size());
+  const int P = static_cast<int>(kPalette.size());
+  std::vector<int> slot(static_cast<size_t>(n), -1), uses(static_cast<size_t>(P), 0);
+  std::vector<std::set<int>> seen(static_cast<size_t>(n));  // slots around each region
+  int generated = P;
+  for (int step = 0; step < n; ++step) {
+    int r = -1;
+    for (int c = 0; c < n; ++c) {
+      if (slot[static_cast<size_t>(c)] >= 0) continue;
+      if (r < 0 || seen[static_cast<size_t>(c)].size() > seen[static_cast<size_t>(r)].size() ||
+          (seen[static_cast<size_t>(c)].size() == seen[static_cast<size_t>(r)].size() &&
+           neighbours[static_cast<size_t>(c)].size() > neighbours[static_cast<size_t>(r)].size()))
+        r = c;
+    }
+    std::vector<std::pair<Rgb, double>> around;  // colour, weight
+    for (int nb : neighbours[static_cast<size_t>(r)]) {
+      if (slot[static_cast<size_t>(nb)] >= 0) around.emplace_back(palette_color(slot[static_cast<size_t>(nb)]), 1.0);
+      for (int nn : neighbours[static_cast<size_t>(nb)])
+        if (nn != r && slot[static_cast<size_t>(nn)] >= 0) around.emplace_back(palette_color(slot[static_cast<size_t>(nn)]), 0.5);
+    }
+    int chosen = -1;
+    double best = -1;
+    for (int k = 0; k < P; ++k) {
+      if (seen[static_cast<size_t>(r)].count(k)) continue;
+      double nearest = 1e18;
+      for (const auto& [c, w] : around) nearest = std::min(nearest, colour_distance(palette_color(k), c) / w);
+      // Least used first among colours about as far from their surroundings.
+      const double score = std::min(nearest, 6e4) - 2e3 * uses[static_cast<size_t>(k)];
+      if (score > best) best = score, chosen = k;
+    }
+    if (chosen < 0) chosen = generated++;  // every palette colour is taken around r
+    else ++uses[static_cast<size_t>(chosen)];
+    slot[static_cast<size_t>(r)] = chosen;
+    for (int nb : neighbours[static_cast<size_t>(r)]) seen[static_cast<size_t>(nb)].insert(chosen);
+  }
+  std::vector<Rgb> colours;
+  colours.reserve(slot.size());
+  for (int sl : slot) colours.push_back(palette_color(sl));
+  return colours;
+}
+
+void add_mesh_adjacency(const Eigen::MatrixXi& F, const Eigen::VectorXi& labels, std::vector<std::set<int>>& neighbours) {
+  const int num_regions = static_cast<int>(neighbours.size());
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
       const int a = F(f, k), b = F(f, (k + 1) % 3);
       if (a < 0 || b < 0 || a >= labels.size() || b >= labels.size()) continue;
       const int la = labels[a], lb = labels[b];
       if (la == lb || la < 0 || lb < 0 || la >= num_regions || lb >= num_regions) continue;
-      neighbours[la].insert(lb);
-      neighbours[lb].insert(la);
+      neighbours[static_cast<size_t>(la)].insert(lb);
+      neighbours[static_cast<size_t>(lb)].insert(la);
     }
-  // Greedy colouring that starts each region at its own palette slot, so colours stay varied,
-  // and moves on while an already coloured neighbour has that slot.
-  const int P = static_cast<int>(kPalette.size());
-  std::vector<int> slot(neighbours.size(), -1);
-  for (int r = 0; r < num_regions; ++r) {
-    std::set<int> used;
-    for (int nb : neighbours[r])
-      if (slot[nb] >= 0) used.insert(slot[nb]);
-    int chosen = -1;
-    for (int k = 0; k < P && chosen < 0; ++k)
-      if (!used.count((r + k) % P)) chosen = (r + k) % P;
-    if (chosen < 0) chosen = P + r;  // every palette colour is taken around r: use a generated one
-    slot[r] = chosen;
-  }
-  std::vector<Rgb> colours;
-  colours.reserve(slot.size());
-  for (int s : slot) colours.push_back(palette_color(s));
-  return colours;
+}
+
+}  // namespace
+
+std::vector<Rgb> region_colors(const Eigen::MatrixXi& F, const Eigen::VectorXi& labels, int num_regions) {
+  std::vector<std::set<int>> neighbours(static_cast<size_t>(std::max(num_regions, 0)));
+  add_mesh_adjacency(F, labels, neighbours);
+  return colour_region_graph(neighbours);
 }
 
 std::array<int, 2> text_size(const std::string& text, int scale) {
@@ -327,6 +375,63 @@ ValueRange heatmap_range(const Eigen::VectorXd& values, const RenderOptions& opt
   return r;
 }
 
+namespace {
+
+// Labels (point names, region numbers) placed so that none covers another: the rects already
+// taken, and a search from the preferred spots outward in rings around the anchor.
+class LabelPlacer {
+ public:
+  explicit LabelPlacer(Rect bounds) : bounds_(bounds) {}
+  void take(const Rect& r) { taken_.push_back(r); }
+  bool fits(const Rect& r) const {
+    if (r.x0 < bounds_.x0 || r.y0 < bounds_.y0 || r.x1 > bounds_.x1 || r.y1 > bounds_.y1) return false;
+    return std::none_of(taken_.begin(), taken_.end(),
+                        [&](const Rect& t) { return r.x0 < t.x1 && t.x0 < r.x1 && r.y0 < t.y1 && t.y0 < r.y1; });
+  }
+  /// The first free rect of size w x h among `preferred` (top-left corners), then on rings of
+  /// growing radius around (ax, ay) up to `reach` pixels; nullopt when none is free.
+  std::optional<Rect> find(double ax, double ay, int w, int h, const std::vector<std::array<int, 2>>& preferred,
+                           int reach) const {
+    for (const auto& [x, y] : preferred)
+      if (const Rect r{x, y, x + w, y + h}; fits(r)) return r;
+    const int step = std::max(4, h / 2);
+    for (int radius = step; radius <= reach; radius += step) {
+      const int around = std::max(8, static_cast<int>(2 * M_PI * radius / step));
+      for (int k = 0; k < around; ++k) {
+        const double a = 2 * M_PI * k / around;
+        const int x = static_cast<int>(std::lround(ax + radius * std::cos(a) - w / 2.0));
+        const int y = static_cast<int>(std::lround(ay + radius * std::sin(a) - h / 2.0));
+        if (const Rect r{x, y, x + w, y + h}; fits(r)) return r;
+      }
+    }
+    return std::nullopt;
+  }
+
+ private:
+  Rect bounds_;
+  std::vector<Rect> taken_;
+};
+
+// A line of the given width in pixels (a leader from a label to what it names), dark-edged so it
+// reads on any colour.
+void draw_line(Image& img, double x0, double y0, double x1, double y1, int width, Rgb colour) {
+  const double len = std::hypot(x1 - x0, y1 - y0);
+  const int steps = std::max(1, static_cast<int>(std::ceil(len)));
+  for (const auto& [r, c] : {std::pair{0.5 * width + 1.0, Rgb{10, 10, 10}}, std::pair{0.5 * width, colour}})
+    for (int i = 0; i <= steps; ++i) {
+      const double t = static_cast<double>(i) / steps;
+      fill_disc(img, x0 + t * (x1 - x0), y0 + t * (y1 - y0), r, c);
+    }
+}
+
+// Where a leader line from (ax, ay) meets the rect.
+std::array<double, 2> nearest_on_rect(const Rect& r, double ax, double ay) {
+  return {std::clamp(ax, static_cast<double>(r.x0), static_cast<double>(r.x1)),
+          std::clamp(ay, static_cast<double>(r.y0), static_cast<double>(r.y1))};
+}
+
+}  // namespace
+
 Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers& layers, const RenderOptions& options,
                   RenderInfo* info) {
   // Meshes built by hand may carry polygons only; the rasterizer needs triangles.
@@ -343,7 +448,6 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
   const int W = options.width, H = options.height;
   const int S = std::max(1, static_cast<int>(std::lround(std::min(W, H) / 512.0)));  // text scale: 2 at 1024
   const int pad = 4 * S;
-  Image img(W, H, options.background);
   RenderInfo local;
   RenderInfo& out = info ? *info : local;
   out = RenderInfo{};
@@ -356,9 +460,10 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     out.value_range = range;
   }
   const int num_regions = labelled ? std::max(static_cast<int>(layers.region_names.size()), layers.labels.maxCoeff() + 1) : 0;
-  const std::vector<Rgb> colours = labelled ? region_colors(F, layers.labels, num_regions) : std::vector<Rgb>{};
 
-  // Layout: title strip on top, colour bar or legend on the right, the mesh in the rest.
+  // Layout: title strip on top, colour bar or legend on the right, the mesh in the rest. A legend
+  // that does not fit in one column on the right goes below the picture, in as many columns as
+  // the width takes, and the image grows to hold it: every region is listed.
   Rect area{0, 0, W, H};
   // The title shrinks, then loses its end, rather than running off the picture.
   int title_scale = S + 1;
@@ -371,18 +476,41 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
   if (!title.empty()) area.y0 = text_size(title, title_scale)[1] + 2 * pad;
   const std::string max_text = heatmap ? format_value(range.max) : "", min_text = heatmap ? format_value(range.min) : "";
   const int bar_w = 14 * S;
-  int legend_rows = 0, legend_w = 0;
   const int row_h = (kGlyphHeight + 4) * S;
+  const int swatch = kGlyphHeight * S;
+  const bool legend = !heatmap && labelled && options.draw_legend && !layers.region_names.empty();
+  const bool numbers = legend && options.draw_region_numbers;
+  std::vector<std::string> entries;
+  int legend_columns = 0, legend_rows = 0, column_w = 0, total_h = H;
+  bool legend_below = false;
   if (heatmap) {
     const int text_w = std::max(text_size(max_text, S)[0], text_size(min_text, S)[0]);
     area.x1 = W - (pad + bar_w + pad + text_w + 2 * pad);
-  } else if (labelled && options.draw_legend && !layers.region_names.empty()) {
-    legend_rows = std::min(static_cast<int>(layers.region_names.size()), std::max(0, (H - area.y0 - 2 * pad) / row_h));
-    for (int r = 0; r < legend_rows; ++r) legend_w = std::max(legend_w, text_size(layers.region_names[r], S)[0]);
-    legend_w = std::min(legend_w + row_h + 3 * pad, W / 3);
-    area.x1 = W - legend_w;
+  } else if (legend) {
+    const int n = static_cast<int>(layers.region_names.size());
+    for (int r = 0; r < n; ++r)
+      entries.push_back(numbers ? fmt::format("{:>3} {}", r + 1, layers.region_names[static_cast<size_t>(r)])
+                                : layers.region_names[static_cast<size_t>(r)]);
+    int text_w = 0;
+    for (const auto& e : entries) text_w = std::max(text_w, text_size(e, S)[0]);
+    column_w = swatch + pad + text_w + 3 * pad;
+    if (n * row_h <= H - area.y0 - 2 * pad && column_w <= W / 3) {
+      legend_columns = 1;
+      legend_rows = n;
+      area.x1 = W - column_w;
+    } else {
+      legend_below = true;
+      column_w = std::min(column_w, W - 2 * pad);
+      legend_columns = std::max(1, (W - 2 * pad) / column_w);
+      legend_rows = (n + legend_columns - 1) / legend_columns;
+      total_h = H + legend_rows * row_h + 2 * pad;
+      if (total_h > kMaxImageSide)
+        throw Error(fmt::format("render: a legend of {} regions needs a {}-pixel tall image (at most {})", n, total_h,
+                                kMaxImageSide));
+    }
   }
   if (area.width() < 8 || area.height() < 8) area = Rect{0, 0, W, H};  // too small for panels: draw over them
+  Image img(W, total_h, options.background);
 
   const BoundingBox box = options.fit_box ? *options.fit_box : bounding_box(V);
   const Projection proj = fit_projection(box, options.view, area, options.margin);
@@ -428,10 +556,56 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     }
   }
 
+  // Barycentric weights of a covered pixel in its triangle.
+  const auto weights = [&](int px, int py, int f, double w[3]) {
+    const int c0 = F(f, 0), c1 = F(f, 1), c2 = F(f, 2);
+    const double x0 = P(c0, 0), y0 = P(c0, 1), x1 = P(c1, 0), y1 = P(c1, 1), x2 = P(c2, 0), y2 = P(c2, 1);
+    const double cx = px + 0.5, cy = py + 0.5;
+    const double inv = 1.0 / ((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0));
+    // Clamped: the inside test allowed a hair of negative weight.
+    w[0] = std::max(0.0, ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) * inv);
+    w[1] = std::max(0.0, ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) * inv);
+    w[2] = std::max(0.0, 1.0 - w[0] - w[1]);
+  };
+
+  // Region of every pixel: its triangle's corner nearest the pixel.
+  std::vector<int> pixel_label(labelled ? npix : 0, -2);  // -2 = no surface
+  if (labelled)
+    for (int py = area.y0; py < area.y1; ++py)
+      for (int px = area.x0; px < area.x1; ++px) {
+        const size_t i = static_cast<size_t>(py) * W + px;
+        const int f = tri[i];
+        if (f < 0) continue;
+        double w[3];
+        weights(px, py, f, w);
+        const int nearest = w[0] >= w[1] ? (w[0] >= w[2] ? 0 : 2) : (w[1] >= w[2] ? 1 : 2);
+        pixel_label[i] = layers.labels[F(f, nearest)];
+      }
+  // Colours: regions that share a mesh edge or touch in the picture (the lips and the teeth of a
+  // face are separate meshes) are neighbours.
+  std::vector<Rgb> colours;
+  if (labelled) {
+    std::vector<std::set<int>> neighbours(static_cast<size_t>(num_regions));
+    add_mesh_adjacency(F, layers.labels, neighbours);
+    for (int py = area.y0; py < area.y1; ++py)
+      for (int px = area.x0; px < area.x1; ++px) {
+        const size_t i = static_cast<size_t>(py) * W + px;
+        const int a = pixel_label[i];
+        if (a < 0) continue;
+        for (const size_t j : {i + 1, i + static_cast<size_t>(W)}) {
+          if ((j == i + 1 && px + 1 >= area.x1) || (j != i + 1 && py + 1 >= area.y1)) continue;
+          const int b = pixel_label[j];
+          if (b < 0 || b == a) continue;
+          neighbours[static_cast<size_t>(a)].insert(b);
+          neighbours[static_cast<size_t>(b)].insert(a);
+        }
+      }
+    colours = colour_region_graph(neighbours);
+  }
+
   // Shading pass.
   const Eigen::MatrixXd N = options.smooth_shading ? vertex_normals(V, F) : Eigen::MatrixXd();
   const Eigen::Vector3d light = proj.axes.toward;  // headlight
-  std::vector<int> pixel_label(labelled ? npix : 0, -2);  // -2 = no surface
   const double span = range.max - range.min;
   for (int py = area.y0; py < area.y1; ++py)
     for (int px = area.x0; px < area.x1; ++px) {
@@ -441,16 +615,7 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       ++out.pixels_covered;
       const int corner[3] = {F(f, 0), F(f, 1), F(f, 2)};
       double w[3];
-      {
-        const double x0 = P(corner[0], 0), y0 = P(corner[0], 1), x1 = P(corner[1], 0), y1 = P(corner[1], 1);
-        const double x2 = P(corner[2], 0), y2 = P(corner[2], 1);
-        const double cx = px + 0.5, cy = py + 0.5;
-        const double inv = 1.0 / ((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0));
-        // Clamped: the inside test allowed a hair of negative weight.
-        w[0] = std::max(0.0, ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) * inv);
-        w[1] = std::max(0.0, ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) * inv);
-        w[2] = std::max(0.0, 1.0 - w[0] - w[1]);
-      }
+      weights(px, py, f, w);
       Eigen::Vector3d normal = Eigen::Vector3d::Zero();
       if (options.smooth_shading)
         for (int k = 0; k < 3; ++k) normal += w[k] * N.row(corner[k]).transpose();
@@ -461,13 +626,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       const double len = normal.norm();
       const double lambert = len > 0 ? std::abs(normal.dot(light)) / len : 1.0;
       const double shade = options.ambient + (1.0 - options.ambient) * lambert;
-      const int nearest = w[0] >= w[1] ? (w[0] >= w[2] ? 0 : 2) : (w[1] >= w[2] ? 1 : 2);
       Rgb colour = options.base_color;
-      if (labelled) {
-        const int label = layers.labels[corner[nearest]];
-        pixel_label[i] = label;
-        if (label >= 0 && !heatmap) colour = colours[label];
-      }
+      if (labelled && !heatmap && pixel_label[i] >= 0) colour = colours[static_cast<size_t>(pixel_label[i])];
       if (heatmap) {
         double value = 0;
         for (int k = 0; k < 3; ++k) value += w[k] * layers.values[corner[k]];
@@ -536,43 +696,124 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     }
   }
   const double dot_r = 2.5 * S + 0.5, ring_r = dot_r + 1.5 * S;
-  if (options.draw_point_names) {
-    // Greedy placement: beside the dot on the right, else on the left, else a row or two up or
-    // down, so that names of nearby points do not print over each other.
-    std::vector<Rect> taken;
-    const int box_pad = 2 * S;
-    auto overlaps = [&](const Rect& r) {
-      return std::any_of(taken.begin(), taken.end(),
-                         [&](const Rect& t) { return r.x0 < t.x1 && t.x0 < r.x1 && r.y0 < t.y1 && t.y0 < r.y1; });
-    };
-    for (const Placed& p : visible) {
-      if (p.point->name.empty()) continue;
-      const auto [tw, th] = text_size(p.point->name, S);
-      const int right_x = static_cast<int>(std::lround(p.x + ring_r + 3 * S));
-      const int left_x = static_cast<int>(std::lround(p.x - ring_r - 3 * S)) - tw;
-      const int mid_y = static_cast<int>(std::lround(p.y)) - th / 2;
-      const int step = th + 2 * box_pad + 1;
-      Rect chosen{};
-      bool found = false;
-      for (int dy : {0, -step, step, -2 * step, 2 * step}) {
-        for (int x : {right_x, left_x}) {
-          if (x < box_pad || x + tw + box_pad > W) continue;  // clamping would slide the name over its dot
-          const int tx = x;
-          const int ty = std::clamp(mid_y + dy, box_pad, std::max(box_pad, H - th - box_pad));
-          const Rect r{tx - box_pad, ty - box_pad, tx + tw + box_pad, ty + th + box_pad};
-          if (!found && !overlaps(r)) chosen = r, found = true;
-        }
-        if (found) break;
+  const int box_pad = 2 * S;
+  LabelPlacer placer(Rect{0, area.y0, W, H});
+  for (const Placed& p : visible) {
+    const int r = static_cast<int>(std::ceil(ring_r));
+    placer.take({static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1, static_cast<int>(p.y) + r + 1});
+  }
+  struct Label {
+    Rect rect;
+    std::string text;
+    double ax, ay;  // what it names; a leader line joins them when the label is not beside it
+    bool leader;
+  };
+  std::vector<Label> labels_drawn;
+  const auto add_label = [&](const std::string& text, double ax, double ay, const std::vector<std::array<int, 2>>& preferred,
+                             bool beside_first) {
+    const auto [tw, th] = text_size(text, S);
+    const int w = tw + 2 * box_pad, h = th + 2 * box_pad;
+    std::optional<Rect> r = placer.find(ax, ay, w, h, preferred, std::max(W, H) / 3);
+    if (!r) {
+      ++out.labels_unplaced;
+      return;
+    }
+    placer.take(*r);
+    const auto [lx, ly] = nearest_on_rect(*r, ax, ay);
+    const double gap = std::hypot(lx - ax, ly - ay);
+    const bool leader = !(beside_first && gap <= ring_r + 4 * S) && gap > 1.0;
+    labels_drawn.push_back({*r, text, ax, ay, leader});
+    ++out.labels_placed;
+  };
+
+  // Region numbers, each on its region's visible part (the pixel nearest the part's centroid),
+  // smallest regions first: they have the least room.
+  if (numbers) {
+    std::vector<double> sx(static_cast<size_t>(num_regions), 0), sy(static_cast<size_t>(num_regions), 0);
+    std::vector<long long> count(static_cast<size_t>(num_regions), 0);
+    for (int py = area.y0; py < area.y1; ++py)
+      for (int px = area.x0; px < area.x1; ++px) {
+        const int l = pixel_label[static_cast<size_t>(py) * W + px];
+        if (l < 0) continue;
+        sx[static_cast<size_t>(l)] += px + 0.5, sy[static_cast<size_t>(l)] += py + 0.5, ++count[static_cast<size_t>(l)];
       }
-      if (!found) {  // crowded: fall back to the right of the dot
-        const int tx = std::clamp(right_x, box_pad, std::max(box_pad, W - tw - box_pad));
-        const int ty = std::clamp(mid_y, box_pad, std::max(box_pad, H - th - box_pad));
-        chosen = {tx - box_pad, ty - box_pad, tx + tw + box_pad, ty + th + box_pad};
+    std::vector<double> best(static_cast<size_t>(num_regions), std::numeric_limits<double>::infinity());
+    std::vector<std::array<double, 2>> anchor(static_cast<size_t>(num_regions));
+    for (int l = 0; l < num_regions; ++l)
+      if (count[static_cast<size_t>(l)] > 0) sx[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)], sy[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)];
+    for (int py = area.y0; py < area.y1; ++py)
+      for (int px = area.x0; px < area.x1; ++px) {
+        const int l = pixel_label[static_cast<size_t>(py) * W + px];
+        if (l < 0) continue;
+        const double d = std::hypot(px + 0.5 - sx[static_cast<size_t>(l)], py + 0.5 - sy[static_cast<size_t>(l)]);
+        if (d < best[static_cast<size_t>(l)]) best[static_cast<size_t>(l)] = d, anchor[static_cast<size_t>(l)] = {px + 0.5, py + 0.5};
       }
-      taken.push_back(chosen);
-      draw_text(img, chosen.x0 + box_pad, chosen.y0 + box_pad, p.point->name, S, {255, 255, 255}, true);
+    std::vector<int> order;
+    for (int l = 0; l < static_cast<int>(layers.region_names.size()); ++l)
+      if (count[static_cast<size_t>(l)] > 0) order.push_back(l);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return count[static_cast<size_t>(a)] < count[static_cast<size_t>(b)]; });
+    for (int l : order) {
+      const std::string text = std::to_string(l + 1);
+      const auto [tw, th] = text_size(text, S);
+      const auto [ax, ay] = anchor[static_cast<size_t>(l)];
+      const int x = static_cast<int>(std::lround(ax)) - tw / 2 - box_pad, y = static_cast<int>(std::lround(ay)) - th / 2 - box_pad;
+      add_label(text, ax, ay, {{x, y}}, false);
     }
   }
+  // Point names: beside the dot on the right, else on the left, else a row or two up or down, else
+  // a little further out with a leader line. When that leaves a name without a place (a crowded
+  // face), every point gets its number instead, and the names go to a list below the picture.
+  std::vector<std::string> point_entries;
+  if (options.draw_point_names) {
+    const auto place_all = [&](bool numbered, LabelPlacer& trial, std::vector<Label>& placed) {
+      int missed = 0;
+      for (size_t k = 0; k < visible.size(); ++k) {
+        const Placed& p = visible[k];
+        if (p.point->name.empty()) continue;
+        const std::string text = numbered ? std::to_string(static_cast<int>(p.point - layers.points.data()) + 1) : p.point->name;
+        const auto [tw, th] = text_size(text, S);
+        const int right_x = static_cast<int>(std::lround(p.x + ring_r + 3 * S)) - box_pad;
+        const int left_x = static_cast<int>(std::lround(p.x - ring_r - 3 * S)) - tw - box_pad;
+        const int mid_y = static_cast<int>(std::lround(p.y)) - th / 2 - box_pad;
+        const int step = th + 2 * box_pad + 1;
+        std::vector<std::array<int, 2>> preferred;
+        for (int dy : {0, -step, step, -2 * step, 2 * step})
+          for (int x : {right_x, left_x}) preferred.push_back({x, mid_y + dy});
+        const int w = tw + 2 * box_pad, h = th + 2 * box_pad;
+        const std::optional<Rect> r = trial.find(p.x, p.y, w, h, preferred, 6 * step);
+        if (!r) {
+          ++missed;
+          continue;
+        }
+        trial.take(*r);
+        const auto [lx, ly] = nearest_on_rect(*r, p.x, p.y);
+        placed.push_back({*r, text, p.x, p.y, std::hypot(lx - p.x, ly - p.y) > ring_r + 4 * S});
+      }
+      return missed;
+    };
+    LabelPlacer trial = placer;
+    std::vector<Label> named;
+    if (place_all(false, trial, named) == 0) {
+      placer = trial;
+      labels_drawn.insert(labels_drawn.end(), named.begin(), named.end());
+      out.labels_placed += static_cast<int>(named.size());
+    } else {
+      std::vector<Label> numbered;
+      out.labels_unplaced += place_all(true, placer, numbered);
+      labels_drawn.insert(labels_drawn.end(), numbered.begin(), numbered.end());
+      out.labels_placed += static_cast<int>(numbered.size());
+      out.point_names_numbered = true;
+      for (const Placed& p : visible)
+        if (!p.point->name.empty())
+          point_entries.push_back(fmt::format("{:>3} {}", static_cast<int>(p.point - layers.points.data()) + 1, p.point->name));
+    }
+  }
+  for (const Label& l : labels_drawn)
+    if (l.leader) {
+      const auto [lx, ly] = nearest_on_rect(l.rect, l.ax, l.ay);
+      draw_line(img, l.ax, l.ay, lx, ly, std::max(1, S / 2), {255, 255, 255});
+    }
+  for (const Label& l : labels_drawn) draw_text(img, l.rect.x0 + box_pad, l.rect.y0 + box_pad, l.text, S, {255, 255, 255}, true);
   // Dots last so no name box covers a neighbouring point.
   for (const Placed& p : visible) {
     fill_disc(img, p.x, p.y, ring_r, {10, 10, 10});
@@ -593,20 +834,36 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       draw_text(img, bx1 + 2 * pad, top, max_text, S, {255, 255, 255}, false);
       draw_text(img, bx1 + 2 * pad, bottom - th, min_text, S, {255, 255, 255}, false);
     }
-  } else if (legend_rows > 0) {
-    const int x0 = area.x1 + pad;
-    int y = area.y0 + pad;
-    const int shown = static_cast<int>(layers.region_names.size()) > legend_rows ? legend_rows - 1 : legend_rows;
-    for (int r = 0; r < shown; ++r, y += row_h) {
-      const int sw = kGlyphHeight * S;
-      fill_rect(img, x0, y, x0 + sw, y + sw, {10, 10, 10});
-      fill_rect(img, x0 + 1, y + 1, x0 + sw - 1, y + sw - 1, colours[r]);
-      draw_text(img, x0 + sw + pad, y, layers.region_names[r], S, {255, 255, 255}, false);
+  } else if (legend_columns > 0) {
+    const int x_start = legend_below ? pad : area.x1 + pad;
+    const int y_start = legend_below ? H + pad : area.y0 + pad;
+    for (int r = 0; r < static_cast<int>(entries.size()); ++r) {
+      const int x0 = x_start + (r / legend_rows) * column_w, y = y_start + (r % legend_rows) * row_h;
+      fill_rect(img, x0, y, x0 + swatch, y + swatch, {10, 10, 10});
+      fill_rect(img, x0 + 1, y + 1, x0 + swatch - 1, y + swatch - 1, colours[static_cast<size_t>(r)]);
+      draw_text(img, x0 + swatch + pad, y, entries[static_cast<size_t>(r)], S, {255, 255, 255}, false);
     }
-    if (shown < static_cast<int>(layers.region_names.size()))
-      draw_text(img, x0, y, fmt::format("+{} more", layers.region_names.size() - shown), S, {255, 255, 255}, false);
+    out.legend_entries = static_cast<int>(entries.size());
   }
   if (!title.empty()) draw_text(img, pad, pad, title, title_scale, {255, 255, 255}, false);
+  if (!point_entries.empty()) {
+    // The names of the numbered points, in columns below everything else.
+    int text_w = 0;
+    for (const auto& e : point_entries) text_w = std::max(text_w, text_size(e, S)[0]);
+    const int col_w = std::min(text_w + 3 * pad, W - 2 * pad);
+    const int cols = std::max(1, (W - 2 * pad) / col_w);
+    const int rows = (static_cast<int>(point_entries.size()) + cols - 1) / cols;
+    const int extra = rows * row_h + 2 * pad;
+    if (img.height + extra > kMaxImageSide)
+      throw Error(fmt::format("render: the names of {} points need a {}-pixel tall image (at most {})",
+                              point_entries.size(), img.height + extra, kMaxImageSide));
+    Image full(W, img.height + extra, options.background);
+    std::copy(img.pixels.begin(), img.pixels.end(), full.pixels.begin());
+    for (int k = 0; k < static_cast<int>(point_entries.size()); ++k)
+      draw_text(full, pad + (k / rows) * col_w, img.height + pad + (k % rows) * row_h, point_entries[static_cast<size_t>(k)], S,
+                {255, 255, 255}, false);
+    return full;
+  }
   return img;
 }
 

@@ -81,7 +81,13 @@ struct RenderOptions {
   View view = View::Front;
   bool draw_borders = true;      ///< darken pixels where the region label changes
   bool draw_point_names = true;  ///< write each feature point's name beside its dot
-  bool draw_legend = true;       ///< region colour legend (only without a heatmap, when names are given)
+  /// Region colour legend (only without a heatmap, when names are given), listing every region:
+  /// one column on the right when it fits, else columns below the picture, which then grows
+  /// taller than `height`.
+  bool draw_legend = true;
+  /// With the legend: each region's number on its visible part and before its name in the legend
+  /// (colours repeat between regions that do not touch; the numbers tell them apart).
+  bool draw_region_numbers = true;
   bool smooth_shading = true;    ///< interpolate vertex normals; false = flat per triangle
   std::string title;             ///< drawn at the top when not empty
   double margin = 0.05;          ///< fraction of the drawing area left empty around the mesh
@@ -113,11 +119,22 @@ struct RenderInfo {
   int points_drawn = 0;
   int points_hidden = 0;                  ///< behind the surface, or outside the picture
   int pixels_covered = 0;                 ///< pixels showing the mesh
+  int labels_placed = 0;                  ///< point names and region numbers drawn, none over another
+  int labels_unplaced = 0;                ///< left out: no free place within a third of the picture
+  int legend_entries = 0;                 ///< regions listed in the legend
+  /// The point names did not all fit beside their dots: the points carry numbers and their names
+  /// are listed below the picture.
+  bool point_names_numbered = false;
 };
 
 /// Draw `mesh.F` with positions `V` (#V by 3, e.g. an animation frame; must have the mesh's vertex
-/// count). Z-buffered, headlight Lambert shading, back faces shaded like front faces. Error on
-/// mismatched layer sizes, out-of-range indices, non-finite values or an unreasonable size.
+/// count). Z-buffered, headlight Lambert shading, back faces shaded like front faces. Regions are
+/// coloured so that no two neighbours (sharing a mesh edge, or touching in the picture) share a
+/// colour. Labels never overlap: a point's name goes beside its dot or, when that is taken, a
+/// little further out with a leader line; when some name finds no place, every point shows its
+/// number and the names are listed below the picture. Error on mismatched layer sizes, out-of-range indices,
+/// non-finite values or an unreasonable size. The image is `width` wide and `height` tall, taller
+/// when the legend goes below the picture.
 Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers& layers, const RenderOptions& options,
                   RenderInfo* info = nullptr);
 
@@ -129,7 +146,9 @@ Rgb colormap(double t);
 Rgb region_color(int label);
 
 /// One colour per region 0..num_regions-1 such that regions sharing a mesh edge get different
-/// colours where the palette allows. Labels are #V, -1 = none.
+/// colours where the 16-colour palette allows (graph colouring, most constrained region first,
+/// each taking the free colour furthest from those around it, the palette used evenly). Labels
+/// are #V, -1 = none.
 std::vector<Rgb> region_colors(const Eigen::MatrixXi& F, const Eigen::VectorXi& labels, int num_regions);
 
 /// Draw ASCII text (stb_easy_font, other bytes shown as '?') with its top-left at (x, y), each font
