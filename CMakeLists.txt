@@ -29,13 +29,14 @@ endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TinyGLTF REQUIRED)
-find_package(tinyobjloader REQUIRED)
 find_package(pugixml REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(TBB REQUIRED)
 find_package(Threads REQUIRED)
+# nanoflann (Debian libnanoflann-dev) is one header without a CMake package.
+find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
 
 # One library, one source per algorithm area; the folders follow the data flow.
 file(GLOB_RECURSE HANIMFACE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/hanimface/*.cpp)
@@ -48,7 +49,7 @@ add_custom_command(OUTPUT ${HANIMFACE_EMBEDDED_CPP}
   COMMENT "Embedding data/embedded")
 add_library(hanimface STATIC ${HANIMFACE_SOURCES} ${HANIMFACE_EMBEDDED_CPP})
 target_include_directories(hanimface PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_include_directories(hanimface SYSTEM PRIVATE /usr/include/stb)
+target_include_directories(hanimface SYSTEM PRIVATE /usr/include/stb ${NANOFLANN_INCLUDE_DIR})
 target_compile_definitions(hanimface PUBLIC HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(hanimface PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json TBB::tbb Threads::Threads
                       PRIVATE TinyGLTF::TinyGLTF pugixml::pugixml stb)
@@ -61,6 +62,7 @@ target_link_libraries(hanimface_cli PRIVATE hanimface CLI11::CLI11)
 if(HANIMFACE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
+  find_package(tinyobjloader REQUIRED)  # the tests and benchmarks compare against it
   file(GLOB HANIMFACE_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*.cpp)
   add_executable(hanimface_tests ${HANIMFACE_TEST_SOURCES})
   target_link_libraries(hanimface_tests PRIVATE hanimface GTest::gtest GTest::gtest_main tinyobjloader::tinyobjloader)
@@ -73,6 +75,7 @@ endif()
 
 if(HANIMFACE_BUILD_BENCH)
   find_package(benchmark REQUIRED)
+  find_package(tinyobjloader REQUIRED)
   file(GLOB HANIMFACE_BENCH_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/bench/*.cpp)
   foreach(src ${HANIMFACE_BENCH_SOURCES})
     get_filename_component(name ${src} NAME_WE)

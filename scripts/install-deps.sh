@@ -1,22 +1,37 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages hanimface builds and tests with. Idempotent: packages already
 # present are left alone, and apt-get runs only when something is missing.
+# Usage: scripts/install-deps.sh [--demo]   (--demo: only what building the CLI needs, for scripts/demo.sh)
 set -euo pipefail
 
+demo=0
+for arg in "$@"; do
+  case "$arg" in
+    --demo) demo=1 ;;
+    *) echo "usage: scripts/install-deps.sh [--demo]" >&2; exit 2 ;;
+  esac
+done
+
+# The library and the command-line tool.
 packages=(
   build-essential cmake ninja-build pkg-config
-  libeigen3-dev libspectra-dev libtinyobjloader-dev libtinygltf-dev libpugixml-dev
-  libcli11-dev libfmt-dev libspdlog-dev libtbb-dev nlohmann-json3-dev libstb-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
-  libxml2-utils jq
-  # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
-  # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
-  chromium
+  libeigen3-dev libspectra-dev libtinygltf-dev libpugixml-dev libnanoflann-dev
+  libcli11-dev libfmt-dev libtbb-dev nlohmann-json3-dev libstb-dev
 )
-# Node.js and npm: Debian's packages unless a node with npm is already installed (a NodeSource
-# nodejs, as on the CI machines, bundles npm and conflicts with Debian's npm package).
-if ! { command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; }; then
-  packages+=(nodejs npm)
+if [ "$demo" = 0 ]; then
+  packages+=(
+    # Tests and benchmarks.
+    libtinyobjloader-dev libgtest-dev libgmock-dev libbenchmark-dev libspdlog-dev
+    libxml2-utils jq
+    # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
+    # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
+    chromium
+  )
+  # Node.js and npm: Debian's packages unless a node with npm is already installed (a NodeSource
+  # nodejs, as on the CI machines, bundles npm and conflicts with Debian's npm package).
+  if ! { command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; }; then
+    packages+=(nodejs npm)
+  fi
 fi
 
 missing=()
