@@ -1,6 +1,7 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/landmarks/transfer.hpp"
@@ -10,43 +11,80 @@
 namespace hanimface::cli {
 
 void add_landmark_transfer_command(CLI::App& landmarks) {
-  auto* cmd = landmarks.add_subcommand("transfer", "Move feature points to a face mesh of other topology "
-                                                   "(similarity alignment, non-rigid fit, closest-point projection)");
+  auto* cmd = landmarks.add_subcommand("transfer", "Move feature points to a face mesh of other topology in any orientation "
+                                                   "(orientation search and similarity fit, non-rigid fit, closest-point "
+                                                   "projection), with a confidence per point and overall");
   struct Args {
-    std::string from, points, to, out, anchors;
-    double max_median = 2.0;
+    std::string from, points, to, out, anchors, up, front;
+    double max_median = 2.0, min_confidence = 0.5, absent = 6.0;
+    bool accept_poor = false, strict = false;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("--from", a->from, "source mesh the points are on")->required();
-  cmd->add_option("--points", a->points, "feature points JSON on the source")->required();
-  cmd->add_option("--to", a->to, "target mesh")->required();
+  cmd->add_option("--from", a->from, "source mesh the points are on (.obj .ply .gltf .glb .x3d)")->required();
+  cmd->add_option("--points", a->points, "feature points JSON on the source (any level; must include the pupils and the chin)")->required();
+  cmd->add_option("--to", a->to, "target mesh, in any orientation")->required();
   cmd->add_option("-o,--output", a->out, "feature points JSON to write for the target")->required();
   cmd->add_option("--anchors", a->anchors, "points JSON naming a few regions on the target (eye corners, nasal tip, "
                                            "mouth corners, chin, tragi) for the initial alignment");
-  cmd->add_option("--max-median-residual", a->max_median, "refuse when the median face-area residual exceeds this "
+  cmd->add_option("--up", a->up, "the target's up axis when known: +x, -x, +y, -y, +z or -z");
+  cmd->add_option("--front", a->front, "the target's front axis (where the face looks) when known");
+  cmd->add_option("--max-median-residual", a->max_median, "poor when the median face-area residual exceeds this "
                                                           "percentage of the target diagonal")->capture_default_str();
+  cmd->add_option("--min-confidence", a->min_confidence, "poor when the overall confidence is below this (0..1)")
+      ->capture_default_str();
+  cmd->add_option("--absent-distance", a->absent, "leave out a point of teeth, tongue, mouth lining, eyeballs, ears, scalp "
+                                                  "or neck whose fitted position is further than this percentage of the "
+                                                  "face size from the target surface")->capture_default_str();
+  cmd->add_flag("--accept-poor", a->accept_poor, "write the points even when the fit is poor (a warning instead of an error)");
+  cmd->add_flag("--strict", a->strict, "repairable defects of the input files are errors");
   cmd->callback([a] {
-    const Mesh source = read_mesh(a->from);
+    TransferOptions o;
+    if (!(a->max_median > 0)) throw Error(fmt::format("--max-median-residual {}: expected a positive percentage", a->max_median));
+    if (!(a->min_confidence >= 0 && a->min_confidence <= 1))
+      throw Error(fmt::format("--min-confidence {}: expected a number in 0..1", a->min_confidence));
+    if (!(a->absent > 0)) throw Error(fmt::format("--absent-distance {}: expected a positive percentage", a->absent));
+    if (!a->up.empty()) o.target_up = parse_axis(a->up, "--up");
+    if (!a->front.empty()) o.target_front = parse_axis(a->front, "--front");
+    if (o.target_up && o.target_front && std::abs(o.target_up->dot(*o.target_front)) > 0.5)
+      throw Error(fmt::format("--up {} and --front {}: the axes must be perpendicular", a->up, a->front));
+    o.max_median_residual = a->max_median / 100.0;
+    o.min_confidence = a->min_confidence;
+    o.absent_distance = a->absent / 100.0;
+    o.accept_poor = a->accept_poor;
+    MeshReadOptions ro;
+    ro.strict = a->strict;
+    const Mesh source = read_mesh(a->from, ro);
     const FeaturePoints points = read_points_json(a->points);
     check_points(points, source, a->points);
-    const Mesh target = read_mesh(a->to);
+    const Mesh target = read_mesh(a->to, ro);
     std::optional<FeaturePoints> anchors;
     if (!a->anchors.empty()) {
       anchors = read_points_json(a->anchors);
       check_points(*anchors, target, a->anchors);
     }
-    TransferOptions o;
-    o.max_median_residual = a->max_median / 100.0;
     const TransferResult r = transfer_points(source, points, target, anchors, o);
     const double diag = r.target_diagonal;
-    fmt::print("{:<40} {:>7} {:>10} {:>8}\n", "region", "vertex", "residual", "% diag");
+    fmt::print("{:<40} {:>7} {:>10} {:>8} {:>10}\n", "region", "vertex", "residual", "% diag", "confidence");
     for (const auto& p : r.report)
-      fmt::print("{:<40} {:>7} {:>10.4g} {:>7.2f}%{}\n", p.region, p.vertex, p.residual, 100 * p.residual / diag,
-                 !p.face_area ? "  (outside the face area)" : p.residual > o.poor_residual * diag ? "  POOR" : "");
-    fmt::print("alignment: {}, scale {:.4g}; face-area residual median {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%) of the "
-               "target diagonal {:.4g}\n",
-               r.used_anchors ? "anchors" : "nose tip and size", r.scale, r.median_face_residual,
-               100 * r.median_face_residual / diag, r.max_face_residual, 100 * r.max_face_residual / diag, diag);
+      fmt::print("{:<40} {:>7} {:>10.4g} {:>7.2f}% {:>10.2f}{}\n", p.region, p.vertex, p.residual, 100 * p.residual / diag,
+                 p.confidence, !p.face_area ? "  (outside the face area)" : p.residual > o.poor_residual * diag ? "  POOR" : "");
+    if (!r.left_out.empty()) {
+      std::string names;
+      for (const auto& l : r.left_out) names += (names.empty() ? "" : ", ") + l.region;
+      warn(fmt::format("{}: {} points left out: the target has no surface near them (anatomy it lacks): {}", a->to,
+                       r.left_out.size(), names));
+    }
+    if (r.flipped_winding)
+      warn(fmt::format("{}: its polygons face the other way from the source's (wound the other way, or inside out)", a->to));
+    fmt::print("alignment: {}, scale {:.4g}; {:.0f}% of the face on the target surface rigidly (best other orientation "
+               "{:.0f}%), {:.0f}% after the non-rigid fit; confidence {:.2f}\n",
+               r.used_anchors ? "anchors" : "orientation search", r.scale, 100 * r.coverage, 100 * r.runner_up_coverage,
+               100 * r.fitted_coverage, r.confidence);
+    fmt::print("face-area residual median {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%) of the target diagonal {:.4g}; {} points "
+               "written, {} left out\n",
+               r.median_face_residual, 100 * r.median_face_residual / diag, r.max_face_residual,
+               100 * r.max_face_residual / diag, diag, r.points.size(), r.left_out.size());
+    if (!r.poor.empty()) warn(fmt::format("poor fit, written because of --accept-poor: {}", r.poor));
     write_points_json(a->out, r.points);
     fmt::print("wrote {}\n", a->out);
   });

@@ -63,10 +63,10 @@ TEST(Cli, BlendshapeFolderToPointCache) {
   const CliRun info = run_cli("info " + (dir / "a.pc2").string());
   EXPECT_NE(info.out.find("frames:     3"), std::string::npos) << info.out;
   EXPECT_NE(info.out.find("max 1 at frame 2"), std::string::npos) << info.out;
-  // OBJ frames over the folder's own neutral polygons.
+  // OBJ frames over the folder's own neutral polygons, named after their shapes.
   ASSERT_EQ(run_cli("convert " + (dir / "shapes").string() + " " + (dir / "frames").string()).code, 0);
-  EXPECT_TRUE(std::filesystem::exists(dir / "frames" / "frame_0000.obj"));
-  EXPECT_EQ(read_obj(dir / "frames" / "frame_0000.obj").V(0, 2), 1.0);
+  EXPECT_TRUE(std::filesystem::exists(dir / "frames" / "frame_0000_up.obj"));
+  EXPECT_EQ(read_obj(dir / "frames" / "frame_0000_up.obj").V(0, 2), 1.0);
 }
 
 TEST(Cli, ErrorsAreOneLineAndNonZero) {
@@ -177,4 +177,63 @@ TEST(Cli, EncodeTracksDecodeRoundTrip) {
   r = run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json --variant x -o {0}/m2.hfm", d));
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("paper or region"), std::string::npos) << r.out;
+}
+
+TEST(Cli, EveryCommandReadsX3dAndRefusesEmptyOrAbsurdMeshes) {
+  TempDir dir;
+  const std::string x3d = R"(<?xml version="1.0" encoding="UTF-8"?>
+<X3D profile='Immersive' version='4.0'><Scene>
+<HAnimHumanoid name='h'><HAnimJoint name='humanoid_root' containerField='skeleton'>
+ <HAnimSegment name='Chin'><Shape><IndexedFaceSet coordIndex='0 1 2 3 -1'>
+  <Coordinate point='0 0 0 1 0 0 1 1 0 0 1 0'/></IndexedFaceSet></Shape></HAnimSegment>
+</HAnimJoint></HAnimHumanoid></Scene></X3D>
+)";
+  write_text(dir / "face.x3d", x3d);
+  CliRun r = run_cli(fmt::format("info '{}'", (dir / "face.x3d").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("vertices:   4"), std::string::npos) << r.out;
+  r = run_cli(fmt::format("render '{}' -o '{}'", (dir / "face.x3d").string(), (dir / "face.png").string()));
+  EXPECT_EQ(r.code, 0) << r.out;
+  r = run_cli(fmt::format("convert '{}' '{}'", (dir / "face.x3d").string(), (dir / "face.obj").string()));
+  EXPECT_EQ(r.code, 0) << r.out;
+
+  // Empty, point cloud, absurd: one line naming the file, no output written.
+  write_text(dir / "empty.obj", "# nothing\n");
+  write_text(dir / "cloud.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+  write_text(dir / "far.obj", "v 0 0 0\nv 1e12 0 0\nv 0 1 0\nf 1 2 3\n");
+  for (const auto& [file, what] : std::vector<std::pair<std::string, std::string>>{
+           {"empty.obj", "no vertices"}, {"far.obj", "within ±1e9"}}) {
+    for (const std::string& cmd : {std::string("info '{}'"), std::string("convert '{}' '{}.ply'"), std::string("render '{}' -o '{}.png'")}) {
+      const std::string path = (dir / file).string();
+      r = run_cli(fmt::vformat(cmd, fmt::make_format_args(path, path)));
+      EXPECT_EQ(r.code, 1) << cmd << ": " << r.out;
+      EXPECT_NE(r.out.find(file), std::string::npos) << r.out;
+      EXPECT_NE(r.out.find(what), std::string::npos) << r.out;
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / (file + ".ply")));
+    EXPECT_FALSE(std::filesystem::exists(dir / (file + ".png")));
+  }
+  // A point cloud has no surface to draw, but info and convert take it.
+  r = run_cli(fmt::format("render '{}' -o '{}'", (dir / "cloud.obj").string(), (dir / "cloud.png").string()));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("no polygons"), std::string::npos) << r.out;
+  EXPECT_EQ(run_cli(fmt::format("info '{}'", (dir / "cloud.obj").string())).code, 0);
+}
+
+TEST(Cli, OptionValuesAreChecked) {
+  TempDir dir;
+  write_text(dir / "m.obj", kTwoQuads);
+  const std::string m = (dir / "m.obj").string();
+  for (const auto& [args, what] : std::vector<std::pair<std::string, std::string>>{
+           {"import-x3d x.x3d -o out --weld-tolerance -1", "--weld-tolerance -1"},
+           {"render " + m + " -o o.png --width 0", "--width 0"},
+           {"partition " + m + " --points p.json -o l.json --basis 0", "--basis 0"},
+           {"eval --anim a --points p.json -o r.json --test-frames 0", "--test-frames 0"},
+           {"eval --anim a --points p.json -o r.json --train-fraction 1.5", "--train-fraction 1.5"},
+           {"export-x3d --mesh " + m + " --labels l.json -o f.x3d --fps 0", "--fps 0"},
+           {"landmarks transfer --from a --points p --to b -o o --min-confidence 2", "--min-confidence 2"}}) {
+    const CliRun r = run_cli(args);
+    EXPECT_EQ(r.code, 1) << args << ": " << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << args << ": " << r.out;
+  }
 }

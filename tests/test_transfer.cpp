@@ -1,12 +1,48 @@
+#include "hanimface/hanim/x3d_import.hpp"
+#include "hanimface/io/formats.hpp"
+#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/landmarks/transfer.hpp"
+#include "hanimface/io/obj.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"
 
 #include <Eigen/Geometry>
+#include <fmt/format.h>
+
+#include <map>
+#include <set>
 
 using namespace hanimface;
+using hanimface::test::TempDir;
+
+namespace {
+
+std::filesystem::path shipped_points(int loe) {
+  return std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / fmt::format("ict-facekit-loe{}.json", loe);
+}
+
+bool face_area(const std::string& region, int loe) {
+  static const std::set<std::string> areas = {"eye", "eyebrow", "nose", "mouth", "forehead", "cheek", "chin", "temple"};
+  const Region* r = find_region(loe, region);
+  return r && areas.count(r->area) > 0;
+}
+
+// The 24 rotations that take the axes onto the axes (signed permutation matrices, det +1).
+std::vector<Eigen::Matrix3d> axis_rotations() {
+  std::vector<Eigen::Matrix3d> out;
+  const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  for (const auto& p : perms)
+    for (int signs = 0; signs < 8; ++signs) {
+      Eigen::Matrix3d R = Eigen::Matrix3d::Zero();
+      for (int c = 0; c < 3; ++c) R(p[c], c) = (signs >> c) & 1 ? -1.0 : 1.0;
+      if (R.determinant() > 0) out.push_back(R);
+    }
+  return out;
+}
+
+}  // namespace
 
 TEST(Transfer, SimilarityRecoversScaleRotationTranslation) {
   const Eigen::MatrixXd A = Eigen::MatrixXd::Random(20, 3);
@@ -83,4 +119,226 @@ TEST(Transfer, RefusesAPoorFit) {
   TransferOptions o;
   o.max_median_residual = 0.001;
   EXPECT_THROW_MSG(transfer_points(a, pa, plate, std::nullopt, o), Error, "poor fit");
+  // Accepted, it comes back marked poor, with a low confidence.
+  o.accept_poor = true;
+  const TransferResult r = transfer_points(a, pa, plate, std::nullopt, o);
+  EXPECT_FALSE(r.poor.empty());
+  EXPECT_LT(r.confidence, 0.5);
+}
+
+TEST(Transfer, ParseAxis) {
+  EXPECT_EQ(parse_axis("+z", "--up"), Eigen::Vector3d::UnitZ());
+  EXPECT_EQ(parse_axis("-Y", "--up"), -Eigen::Vector3d::UnitY());
+  EXPECT_EQ(parse_axis("x", "--front"), Eigen::Vector3d::UnitX());
+  EXPECT_THROW_MSG(parse_axis("up", "--up"), Error, "--up 'up'", "+x");
+}
+
+// ICT-FaceKit onto copies of itself turned every axis-aligned way and three arbitrary ways: the
+// shipped points must come back, turned the same way (the bar: 90% of the face-area points within
+// 2% of the diagonal).
+class TransferTurnedIct : public ::testing::TestWithParam<int> {};
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+
+TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
+  const int k = GetParam();
+  // Each case takes seconds; under the sanitizers (ten times slower) a few of them run.
+  if (kSanitized && k < 24 && k % 6 != 0) GTEST_SKIP() << "sanitizer build: every sixth axis-aligned orientation (Release runs all 27)";
+  static const Mesh ict = read_mesh(data_path);
+  const FeaturePoints points = read_points_json(shipped_points(3));
+  Eigen::Matrix3d R;
+  if (k < 24) R = axis_rotations()[static_cast<size_t>(k)];
+  else {
+    const Eigen::Vector3d axes[3] = {{1, 2, 3}, {-2, 0.5, 1}, {0.3, -1, -0.2}};
+    const double angles[3] = {0.7, 2.4, -1.9};
+    R = Eigen::AngleAxisd(angles[k - 24], axes[k - 24].normalized()).toRotationMatrix();
+  }
+  Mesh turned = ict;
+  const Eigen::RowVector3d shift(3.0, -20.0, 7.5);
+  turned.V = (ict.V * R.transpose()).rowwise() + shift;
+  const TransferResult r = transfer_points(ict, points, turned);
+  const double diag = bounding_box(turned.V).diagonal();
+  int face = 0, near = 0;
+  for (int i = 0; i < r.points.size(); ++i) {
+    const std::string& name = r.points.names[static_cast<size_t>(i)];
+    if (!face_area(name, 3)) continue;
+    const auto it = std::find(points.names.begin(), points.names.end(), name);
+    ASSERT_NE(it, points.names.end());
+    const Eigen::RowVector3d expected = points.positions.row(it - points.names.begin()) * R.transpose() + shift;
+    ++face;
+    near += (r.points.positions.row(i) - expected).norm() <= 0.02 * diag;
+  }
+  ASSERT_GT(face, 60);
+  EXPECT_GE(near, 0.9 * face) << near << " of " << face << " face-area points within 2% of the diagonal";
+  EXPECT_NEAR(r.scale, 1.0, 0.01);
+  EXPECT_LT((r.rotation - R).norm(), 0.05);
+  EXPECT_GT(r.confidence, 0.5);
+  EXPECT_TRUE(r.left_out.empty()) << r.left_out.front().region;  // ICT has every part
+}
+
+INSTANTIATE_TEST_SUITE_P(Orientations, TransferTurnedIct, ::testing::Range(0, 27));
+
+// The alignment comes from the mesh, not the point set: the scale onto MediaPipe's canonical face
+// is the same at every level.
+TEST(Transfer, IctOntoMediaPipeHasOneScaleAtEveryLevel) {
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
+  const Mesh ict = read_mesh(data_path);
+  const std::filesystem::path mp = test::shared_data() / "mediapipe-canonical" / "canonical_face_model.obj";
+  if (!std::filesystem::exists(mp)) GTEST_SKIP() << "real data not found: mediapipe-canonical";
+  const Mesh target = read_mesh(mp);
+  std::vector<double> scales;
+  for (int loe = 1; loe <= 3; ++loe) {
+    SCOPED_TRACE(loe);
+    const FeaturePoints points = read_points_json(shipped_points(loe));
+    const TransferResult r = transfer_points(ict, points, target);
+    scales.push_back(r.scale);
+    EXPECT_GT(r.confidence, 0.5);
+    // The pupils land on the eyes, either side of the nose, level with each other: not on the
+    // nose bridge.
+    const auto at = [&](const char* name) {
+      const auto it = std::find(r.points.names.begin(), r.points.names.end(), name);
+      return it == r.points.names.end() ? std::optional<Eigen::Vector3d>()
+                                        : std::optional<Eigen::Vector3d>(r.points.positions.row(it - r.points.names.begin()).transpose());
+    };
+    const auto lb = at("Left_eyebrow") ? at("Left_eyebrow") : at("Left_medial_eyebrow");
+    const auto rb = at("Right_eyebrow") ? at("Right_eyebrow") : at("Right_medial_eyebrow");
+    ASSERT_TRUE(lb && rb);
+    EXPECT_GT((*lb - *rb).norm(), 0.2 * bounding_box(target.V).diagonal() / 3);
+    // No tooth or tongue point on this face without a mouth: they are left out.
+    for (const std::string& n : r.points.names) {
+      const Region* reg = find_region(loe, n);
+      ASSERT_NE(reg, nullptr);
+      EXPECT_TRUE(reg->area != "teeth" && reg->area != "tongue") << n << " placed on a face without teeth";
+    }
+    for (const auto& p : points.names) {
+      const Region* reg = find_region(loe, p);
+      if (reg->area == "teeth" || reg->area == "tongue") {
+        EXPECT_TRUE(std::any_of(r.left_out.begin(), r.left_out.end(), [&](const LeftOutPoint& l) { return l.region == p; })) << p;
+      }
+    }
+  }
+  const auto [lo, hi] = std::minmax_element(scales.begin(), scales.end());
+  EXPECT_LT(*hi / *lo, 1.05) << "LOE 1/2/3 scales " << scales[0] << " " << scales[1] << " " << scales[2];
+}
+
+TEST(Transfer, IctOntoTheJinFace) {
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
+  const Mesh ict = read_mesh(data_path);
+  const std::filesystem::path jin_file = test::shared_data() / "web3d-jin-loe1" / "JinJawDrop.x3d";
+  if (!std::filesystem::exists(jin_file)) GTEST_SKIP() << "real data not found: web3d-jin-loe1";
+  const X3dImport jin = import_x3d(jin_file);
+  // The independent answer: the shipped Jin points, one per Jin segment (its centroid rule).
+  const FeaturePoints own = read_points_json(std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "jin-loe1.json");
+  const auto own_at = [&](const std::string& name) {
+    const auto it = std::find(own.names.begin(), own.names.end(), name);
+    return Eigen::Vector3d(own.positions.row(it - own.names.begin()).transpose());
+  };
+  const double face = (0.5 * (own_at("Left_pupil") + own_at("Right_pupil")) - own_at("Chin")).norm();
+  for (int loe : {1, 3}) {
+    SCOPED_TRACE(loe);
+    const FeaturePoints points = read_points_json(shipped_points(loe));
+    const TransferResult r = transfer_points(ict, points, jin.mesh);
+    EXPECT_GT(r.confidence, 0.5);
+    // Per LOE 1 region, the mean of its transferred points against Jin's own point: within 15% of
+    // the face up or down on average (no longer a quarter of the face too high), the median point
+    // within a fifth of the face.
+    std::map<std::string, std::pair<Eigen::Vector3d, int>> groups;
+    for (int i = 0; i < r.points.size(); ++i) {
+      const std::string& name = r.points.names[static_cast<size_t>(i)];
+      if (!face_area(name, loe)) continue;
+      auto& g = groups[ancestor_at(*find_region(loe, name), 1).name];
+      if (g.second == 0) g.first.setZero();
+      g.first += r.points.positions.row(i).transpose();
+      ++g.second;
+    }
+    ASSERT_GT(groups.size(), 25u);
+    double rise = 0;
+    std::vector<double> dist;
+    for (const auto& [name, g] : groups) {
+      const Eigen::Vector3d d = g.first / g.second - own_at(name);
+      rise += d.y();
+      dist.push_back(d.norm());
+    }
+    std::sort(dist.begin(), dist.end());
+    EXPECT_LT(std::abs(rise / static_cast<double>(groups.size())), 0.15 * face);
+    EXPECT_LT(dist[dist.size() / 2], 0.2 * face);
+  }
+}
+
+TEST(Transfer, AMirroredTargetFaceStillGetsItsOwnLeftAndRight) {
+  // A mirror image of the head (x negated, polygons re-wound so they face outward): a face whose
+  // anatomical left is again +X. No reflection is tried, so the left points land on +X.
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& a = head.shapes.neutral;
+  const FeaturePoints pa = make_feature_points(a, 3, place_procedural_head_loe3(head));
+  Mesh m = a;
+  m.V.col(0) *= -1;
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f) std::swap(m.F(f, 1), m.F(f, 2));
+  const TransferResult r = transfer_points(a, pa, m);
+  for (int i = 0; i < r.points.size(); ++i) {
+    const Region* reg = find_region(3, r.points.names[static_cast<size_t>(i)]);
+    if (reg->side == Side::Left && face_area(reg->name, 3)) EXPECT_GT(r.points.positions(i, 0), 0.0) << reg->name;
+  }
+  EXPECT_FALSE(r.flipped_winding);
+  // The same mesh without re-winding faces inward: reported.
+  Mesh inward = a;
+  inward.V.col(0) *= -1;
+  EXPECT_TRUE(transfer_points(a, pa, inward).flipped_winding);
+}
+
+TEST(Transfer, KnownAxesRestrictTheSearch) {
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
+  const Mesh ict = read_mesh(data_path);
+  const FeaturePoints points = read_points_json(shipped_points(1));
+  // Z up, face toward -Y (a Blender export).
+  Eigen::Matrix3d R;
+  R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  Mesh turned = ict;
+  turned.V = ict.V * R.transpose();
+  TransferOptions o;
+  o.target_up = Eigen::Vector3d::UnitZ();
+  o.target_front = -Eigen::Vector3d::UnitY();
+  const TransferResult r = transfer_points(ict, points, turned, std::nullopt, o);
+  EXPECT_LT((r.rotation - R).norm(), 0.05);
+  // Axes that contradict the mesh (upside down) are obeyed, and the fit shows it.
+  o.target_up = -Eigen::Vector3d::UnitZ();
+  o.accept_poor = true;
+  const TransferResult wrong = transfer_points(ict, points, turned, std::nullopt, o);
+  EXPECT_GT((wrong.rotation * Eigen::Vector3d::UnitY()).dot(-Eigen::Vector3d::UnitZ()), std::cos(35.0 * M_PI / 180.0));
+  EXPECT_LT(wrong.coverage, r.coverage - 0.2);
+}
+
+TEST(Transfer, CommandLineExitsNonZeroOnAPoorFit) {
+  TempDir dir;
+  const ProceduralHead head = make_procedural_head();
+  write_obj(dir / "head.obj", head.shapes.neutral);
+  write_points_json(dir / "p.json", make_feature_points(head.shapes.neutral, 3, place_procedural_head_loe3(head)));
+  // A flat plate: nothing face-like to fit.
+  std::string plate;
+  for (int j = 0; j <= 30; ++j)
+    for (int i = 0; i <= 30; ++i) plate += fmt::format("v {} {} 0\n", i - 15, j - 15);
+  for (int j = 0; j < 30; ++j)
+    for (int i = 0; i < 30; ++i) plate += fmt::format("f {} {} {} {}\n", j * 31 + i + 1, j * 31 + i + 2, j * 31 + i + 33, j * 31 + i + 32);
+  test::write_text(dir / "plate.obj", plate);
+  const std::string base = fmt::format("landmarks transfer --from '{}' --points '{}' --to '{}' -o '{}'", (dir / "head.obj").string(),
+                                       (dir / "p.json").string(), (dir / "plate.obj").string(), (dir / "out.json").string());
+  auto r = test::run_cli(base);
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("poor fit"), std::string::npos) << r.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "out.json"));
+  r = test::run_cli(base + " --accept-poor");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("warning: poor fit"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "out.json"));
+  r = test::run_cli(base + " --up +q");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("--up '+q'"), std::string::npos) << r.out;
+  r = test::run_cli(base + " --up +y --front +y");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("perpendicular"), std::string::npos) << r.out;
 }

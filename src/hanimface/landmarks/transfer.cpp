@@ -2,15 +2,23 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/topology.hpp"
-#include "hanimface/partition/partition.hpp"
 
 #include <Eigen/Dense>
+#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <nanoflann.hpp>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <map>
+#include <optional>
+#include <queue>
 #include <set>
 
 namespace hanimface {
@@ -78,121 +86,491 @@ Eigen::Vector3d closest_point_on_mesh(const Mesh& mesh, const Eigen::Vector3d& p
   return out;
 }
 
-TransferResult transfer_points(const Mesh& source, const FeaturePoints& points, const Mesh& target,
+Eigen::Vector3d parse_axis(const std::string& text, const std::string& option) {
+  std::string t;
+  for (char c : text)
+    if (c != ' ') t += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  double sign = 1.0;
+  if (!t.empty() && (t[0] == '+' || t[0] == '-')) {
+    sign = t[0] == '-' ? -1.0 : 1.0;
+    t = t.substr(1);
+  }
+  if (t == "x") return sign * Eigen::Vector3d::UnitX();
+  if (t == "y") return sign * Eigen::Vector3d::UnitY();
+  if (t == "z") return sign * Eigen::Vector3d::UnitZ();
+  throw Error(fmt::format("{} '{}': expected an axis +x, -x, +y, -y, +z or -z", option, text));
+}
+
+namespace {
+
+using KdTree = nanoflann::KDTreeEigenMatrixAdaptor<Eigen::MatrixXd, 3, nanoflann::metric_L2_Simple>;
+
+// The target's vertices in a k-d tree and, per vertex, the triangles around it: nearest vertices
+// and closest surface points (over the triangles around the nearest few vertices) in microseconds.
+class SurfaceIndex {
+ public:
+  explicit SurfaceIndex(const Mesh& mesh) : mesh_(mesh), tree_(3, std::cref(mesh.V), 16) {
+    const Eigen::Index nv = mesh.V.rows();
+    offsets_.assign(static_cast<size_t>(nv) + 1, 0);
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) ++offsets_[static_cast<size_t>(mesh.F(f, k)) + 1];
+    for (Eigen::Index v = 0; v < nv; ++v) offsets_[static_cast<size_t>(v) + 1] += offsets_[static_cast<size_t>(v)];
+    triangles_.resize(static_cast<size_t>(offsets_.back()));
+    std::vector<int> fill(offsets_.begin(), offsets_.end() - 1);
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) triangles_[static_cast<size_t>(fill[static_cast<size_t>(mesh.F(f, k))]++)] = static_cast<int>(f);
+  }
+  /// The k nearest vertices (fewer when the mesh is smaller), nearest first.
+  int nearest(const Eigen::Vector3d& p, int k, Eigen::Index* out, double* d2) const {
+    const size_t n = std::min<size_t>(static_cast<size_t>(k), static_cast<size_t>(mesh_.V.rows()));
+    nanoflann::KNNResultSet<double, Eigen::Index> rs(n);
+    rs.init(out, d2);
+    tree_.index->findNeighbors(rs, p.data(), nanoflann::SearchParams());
+    return static_cast<int>(rs.size());
+  }
+  /// Closest point on the triangles around the 4 nearest vertices; `triangle` gets its index.
+  Eigen::Vector3d closest(const Eigen::Vector3d& p, int* triangle = nullptr) const {
+    Eigen::Index idx[4];
+    double d2[4];
+    const int n = nearest(p, 4, idx, d2);
+    double best = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d out = mesh_.V.row(idx[0]).transpose();
+    int best_f = -1;
+    for (int i = 0; i < n; ++i)
+      for (int k = offsets_[static_cast<size_t>(idx[i])]; k < offsets_[static_cast<size_t>(idx[i]) + 1]; ++k) {
+        const int f = triangles_[static_cast<size_t>(k)];
+        const Eigen::Vector3d q =
+            closest_on_triangle(p, mesh_.V.row(mesh_.F(f, 0)).transpose(), mesh_.V.row(mesh_.F(f, 1)).transpose(),
+                                mesh_.V.row(mesh_.F(f, 2)).transpose());
+        if (const double d = (q - p).squaredNorm(); d < best) best = d, out = q, best_f = f;
+      }
+    if (triangle) *triangle = best_f;
+    return out;
+  }
+  /// Unit normal of a triangle by its winding (zero for a degenerate one).
+  Eigen::Vector3d normal(int f) const {
+    if (f < 0) return Eigen::Vector3d::Zero();
+    const Eigen::Vector3d a = mesh_.V.row(mesh_.F(f, 0)), b = mesh_.V.row(mesh_.F(f, 1)), c = mesh_.V.row(mesh_.F(f, 2));
+    const Eigen::Vector3d n = (b - a).cross(c - a);
+    const double len = n.norm();
+    return len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
+  }
+
+ private:
+  const Mesh& mesh_;
+  KdTree tree_;
+  std::vector<int> offsets_, triangles_;
+};
+
+// Area-weighted vertex normals by winding.
+Eigen::MatrixXd vertex_normals(const Mesh& m) {
+  Eigen::MatrixXd N = Eigen::MatrixXd::Zero(m.V.rows(), 3);
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f) {
+    const Eigen::Vector3d a = m.V.row(m.F(f, 0)), b = m.V.row(m.F(f, 1)), c = m.V.row(m.F(f, 2));
+    const Eigen::RowVector3d n = (b - a).cross(c - a).transpose();
+    for (int k = 0; k < 3; ++k) N.row(m.F(f, k)) += n;
+  }
+  N.rowwise().normalize();
+  return N;
+}
+
+// The face of the source: located by the points (LOE 1 groups exist at every level), sized by it.
+struct FaceFrame {
+  Eigen::Vector3d centre, left, up, front;
+  double size = 0.0;  // mid-point of the pupils to the chin
+  Eigen::Matrix3d axes() const {
+    Eigen::Matrix3d A;
+    A << left, up, front;
+    return A;
+  }
+};
+
+std::optional<Eigen::Vector3d> group_mean(const FeaturePoints& points, const std::string& loe1_name) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (int i = 0; i < points.size(); ++i) {
+    const Region* r = find_region(points.loe, points.names[static_cast<size_t>(i)]);
+    if (r && ancestor_at(*r, 1).name == loe1_name) {
+      sum += points.positions.row(i).transpose();
+      ++n;
+    }
+  }
+  if (n == 0) return std::nullopt;
+  return sum / n;
+}
+
+// The points say roughly where the eyes, the nose tip and the chin are; the mesh says exactly,
+// the same whatever level the points are of: the eyes are the eyeball centres when the mesh has
+// eyeballs, the chin is the skin's vertex furthest down and forward near the points' chin, the
+// nose tip its frontmost vertex near the points' nose tip. The face size is 1.7 times the distance from the
+// eyes' midpoint to the nose tip (about the pupils to the chin).
+FaceFrame face_frame(const FeaturePoints& points, const Mesh& mesh, const Components& comps) {
+  auto l = group_mean(points, "Left_pupil"), r = group_mean(points, "Right_pupil");
+  const auto chin = group_mean(points, "Chin"), nose = group_mean(points, "Nasal_tip");
+  if (!l || !r || !chin || !nose)
+    throw Error("transfer: the source points need the pupils, the nasal tip and the chin (at any level) to locate the face");
+  const std::vector<Eyeball> eyes = find_eyeballs(mesh);
+  if (eyes.size() == 2) {
+    l = eyes[0].centre;
+    r = eyes[1].centre;
+  }
+  FaceFrame f;
+  const Eigen::Vector3d mid = 0.5 * (*l + *r);
+  if (!((*l - *r).norm() > 0)) throw Error("transfer: the source's pupils coincide: they cannot locate the face");
+  f.left = (*l - *r).normalized();
+  const double rough = (mid - *chin).norm();
+  // The extreme vertex along `dir` on the skin component of `near`, within a third of the rough
+  // face size of it: the nose tip (frontmost), the chin (lowest).
+  const auto extreme = [&](const Eigen::Vector3d& near, const Eigen::Vector3d& dir) {
+    Eigen::Index nearest = 0;
+    (mesh.V.rowwise() - near.transpose()).rowwise().squaredNorm().minCoeff(&nearest);
+    Eigen::Vector3d best = near;
+    double most = -std::numeric_limits<double>::infinity();
+    for (Eigen::Index v = 0; v < mesh.V.rows(); ++v) {
+      const Eigen::Vector3d p = mesh.V.row(v).transpose();
+      if (comps.label[v] != comps.label[nearest] || (p - near).norm() > rough / 3) continue;
+      if (const double along = p.dot(dir); along > most) most = along, best = p;
+    }
+    return best;
+  };
+  // The chin's point furthest down and forward (the neck below it is further back): found again
+  // with the axes it gives, until it stays.
+  Eigen::Vector3d low = *chin;
+  for (int round = 0; round < 4; ++round) {
+    f.up = mid - low;
+    f.up -= f.up.dot(f.left) * f.left;
+    if (!(f.up.norm() > 0)) throw Error("transfer: the source's pupils and chin are in line: they cannot locate the face");
+    f.up.normalize();
+    f.front = f.left.cross(f.up);
+    low = extreme(*chin, (f.front - f.up).normalized());
+  }
+  if ((*nose - mid).dot(f.front) < 0)
+    throw Error("transfer: the source's nose tip lies behind its face (the left points are on the face's right): the "
+                "source points are mirrored");
+  const Eigen::Vector3d tip = extreme(*nose, f.front);
+  f.size = 1.7 * (tip - mid).norm();
+  // Below the eyes, a third of the way to the chin: the middle of the eyes-to-mouth area.
+  f.centre = mid - 0.35 * f.size * f.up;
+  return f;
+}
+
+// Where a region lies: on the facial skin (every face has it), on the outer surface elsewhere
+// (the eyeballs, ears, scalp, neck: a face mask may lack them, or cover the eyes with skin), or
+// inside (teeth, tongue, the mouth's lining, and any area the catalog adds beyond these).
+enum class Placement { FaceSkin, OuterSkin, Interior };
+
+Placement placement_of(const Region& r) {
+  const Region& base = ancestor_at(r, 1);
+  if (base.name == "Left_pupil" || base.name == "Right_pupil" || base.name == "Left_bulbar_conjunctiva" ||
+      base.name == "Right_bulbar_conjunctiva")
+    return Placement::OuterSkin;  // the eyeball, seen in the eye opening
+  if (face_areas().count(r.area) > 0) return Placement::FaceSkin;
+  if (r.area == "ear" || r.area == "scalp" || r.area == "neck") return Placement::OuterSkin;
+  return Placement::Interior;
+}
+
+Eigen::Matrix3d axis_angle(const Eigen::Vector3d& axis, double angle) {
+  return Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+}
+
+double rotation_angle(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return std::acos(std::clamp(((a.transpose() * b).trace() - 1.0) / 2.0, -1.0, 1.0));
+}
+
+struct Fit {
+  Similarity T;
+  double coverage = 0.0;
+  bool plausible = true;  // the scale lies within the size hypotheses' range
+  int against = 0;  // inliers whose normals point against the target's
+};
+
+// Samples (#S by 3, source coordinates) and their normals; the similarity is fitted by trimmed
+// ICP on closest surface points, the coverage scored after.
+struct IcpProblem {
+  const Eigen::MatrixXd& S;
+  const Eigen::MatrixXd& N;
+  const SurfaceIndex& target;
+  double face_size;  // source units
+  bool with_scale = true;
+
+  Fit run(Similarity T, int iterations) const {
+    const Eigen::Index n = S.rows();
+    Eigen::MatrixXd Q(n, 3), C(n, 3);
+    Eigen::VectorXd d(n);
+    for (int it = 0; it < iterations; ++it) {
+      for (Eigen::Index i = 0; i < n; ++i) {
+        Q.row(i) = T.apply(S.row(i).transpose()).transpose();
+        C.row(i) = target.closest(Q.row(i).transpose()).transpose();
+        d[i] = (C.row(i) - Q.row(i)).norm();
+      }
+      std::vector<double> sorted(d.data(), d.data() + n);
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(n / 2), sorted.end());
+      const double cut = 2.5 * std::max(sorted[static_cast<size_t>(n / 2)], 1e-12 * T.s * face_size);
+      std::vector<Eigen::Index> keep;
+      for (Eigen::Index i = 0; i < n; ++i)
+        if (d[i] <= cut) keep.push_back(i);
+      if (keep.size() < 3) break;
+      Eigen::MatrixXd A(static_cast<Eigen::Index>(keep.size()), 3), B(static_cast<Eigen::Index>(keep.size()), 3);
+      for (size_t k = 0; k < keep.size(); ++k) {
+        A.row(static_cast<Eigen::Index>(k)) = S.row(keep[k]);
+        B.row(static_cast<Eigen::Index>(k)) = C.row(keep[k]);
+      }
+      Similarity next = fit_similarity(A * T.s, B, with_scale);
+      next.s *= T.s;
+      const bool settled = std::abs(next.s / T.s - 1.0) < 1e-5 && rotation_angle(next.R, T.R) < 1e-5 &&
+                           (next.t - T.t).norm() < 1e-5 * T.s * face_size;
+      T = next;
+      if (settled) break;
+    }
+    return score(T);
+  }
+
+  Fit score(const Similarity& T) const {
+    Fit f;
+    f.T = T;
+    int in = 0;
+    const double tol = 0.05 * T.s * face_size;
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      const Eigen::Vector3d q = T.apply(S.row(i).transpose());
+      int tri = -1;
+      const Eigen::Vector3d c = target.closest(q, &tri);
+      if ((c - q).norm() > tol) continue;
+      const double dot = (T.R * N.row(i).transpose()).dot(target.normal(tri));
+      if (std::abs(dot) < 0.5) continue;  // normals within 60 degrees, either winding
+      ++in;
+      if (dot < 0) ++f.against;
+    }
+    f.coverage = S.rows() ? static_cast<double>(in) / static_cast<double>(S.rows()) : 0.0;
+    return f;
+  }
+};
+
+struct Candidate {
+  Similarity T;
+  Fit fit;
+};
+
+}  // namespace
+
+TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& points, const Mesh& target_in,
                                const std::optional<FeaturePoints>& target_anchors, const TransferOptions& o) {
   if (points.size() == 0) throw Error("transfer: no feature points to transfer");
+  Mesh source = source_in, target = target_in;
+  if (source.F.rows() == 0) triangulate(source);
+  if (target.F.rows() == 0) triangulate(target);
   if (target.F.rows() == 0) throw Error("transfer: the target mesh has no triangles");
+  if (source.F.rows() == 0) throw Error("transfer: the source mesh has no triangles");
   const int loe = points.loe;
   if (loe < 1 || loe > 3) throw Error(fmt::format("transfer: the points' level of expression is {}, expected 1, 2 or 3", loe));
+  if (o.target_up && o.target_front && std::abs(o.target_up->normalized().dot(o.target_front->normalized())) > 1e-6)
+    throw Error("transfer: the target's up and front axes are not perpendicular");
   TransferResult result;
   result.target_diagonal = bounding_box(target.V).diagonal();
 
-  // Which source vertices are face surface: expansion from the points, keeping face-area regions
-  // on the component of the nose.
+  std::vector<const Region*> region(static_cast<size_t>(points.size()));
   std::vector<char> face_point(static_cast<size_t>(points.size()), 0);
   for (int i = 0; i < points.size(); ++i) {
-    const Region* r = find_region(loe, points.names[static_cast<size_t>(i)]);
-    if (!r) throw Error(fmt::format("transfer: '{}' is not a region of LOE {}", points.names[static_cast<size_t>(i)], loe));
-    face_point[static_cast<size_t>(i)] = face_areas().count(r->area) > 0;
+    region[static_cast<size_t>(i)] = find_region(loe, points.names[static_cast<size_t>(i)]);
+    if (!region[static_cast<size_t>(i)])
+      throw Error(fmt::format("transfer: '{}' is not a region of LOE {}", points.names[static_cast<size_t>(i)], loe));
+    face_point[static_cast<size_t>(i)] = face_areas().count(region[static_cast<size_t>(i)]->area) > 0;
   }
-  PartitionOptions po;
-  po.progress = false;
-  po.orphans = OrphanRule::Static;
-  const Partition part = partition_mesh(source, points.vertices, nullptr, po);
+  // 1. The source's face surface: what a camera in front of the face sees of the skin component
+  // holding most face-area points, within 1.1 face sizes of the face centre and not further behind
+  // it than 0.4 (the ears are further). Seen from the front, so that the pockets of the skin
+  // (ICT-FaceKit's mouth and eye sockets belong to its face) stay out: behind the lips, the teeth
+  // and the eyeballs hide them.
   const Components comps = connected_components(vertex_adjacency(source));
+  const FaceFrame frame = face_frame(points, source, comps);
   std::vector<int> face_vertices;
   {
-    // The face's component: the one holding most face-area feature points.
     std::vector<int> votes(static_cast<size_t>(comps.count()), 0);
     for (int i = 0; i < points.size(); ++i)
       if (face_point[static_cast<size_t>(i)]) ++votes[static_cast<size_t>(comps.label[points.vertices[static_cast<size_t>(i)]])];
     const int face_comp = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
-    for (int v = 0; v < source.num_vertices(); ++v)
-      if (comps.label[v] == face_comp && part.labels[v] >= 0 && face_point[static_cast<size_t>(part.labels[v])])
-        face_vertices.push_back(v);
+    // A depth buffer of cells 1/40 of the face size on the face's plane, filled with every vertex
+    // in the sphere (any component occludes).
+    const double cell = frame.size / 40.0;
+    const auto key = [&](const Eigen::Vector3d& d) {
+      return std::pair<long, long>(std::lround(std::floor(d.dot(frame.left) / cell)), std::lround(std::floor(d.dot(frame.up) / cell)));
+    };
+    std::map<std::pair<long, long>, double> nearest;
+    std::vector<int> candidates;
+    for (int v = 0; v < source.num_vertices(); ++v) {
+      const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
+      if (d.norm() >= 1.1 * frame.size || d.dot(frame.front) <= -0.4 * frame.size) continue;
+      auto [it, fresh] = nearest.emplace(key(d), d.dot(frame.front));
+      if (!fresh) it->second = std::max(it->second, d.dot(frame.front));
+      if (comps.label[v] == face_comp) candidates.push_back(v);
+    }
+    for (int v : candidates) {
+      const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
+      if (d.dot(frame.front) >= nearest.at(key(d)) - 0.03 * frame.size) face_vertices.push_back(v);
+    }
   }
-  if (face_vertices.size() < 10) throw Error("transfer: the source points cover no face area (eye, nose, mouth, forehead, cheek)");
-  std::vector<int> samples;
-  const size_t step = std::max<size_t>(1, face_vertices.size() / static_cast<size_t>(o.samples));
-  for (size_t i = 0; i < face_vertices.size(); i += step) samples.push_back(face_vertices[i]);
-  Eigen::MatrixXd S(static_cast<Eigen::Index>(samples.size()), 3);
-  for (size_t i = 0; i < samples.size(); ++i) S.row(static_cast<Eigen::Index>(i)) = source.V.row(samples[i]);
-  Eigen::MatrixXd P = points.positions;
+  if (face_vertices.size() < 30) throw Error("transfer: the source mesh has no face surface around its points");
+  const Eigen::MatrixXd source_normals = vertex_normals(source);
+  const auto sample = [&](size_t count, Eigen::MatrixXd& S, Eigen::MatrixXd& N) {
+    const size_t step = std::max<size_t>(1, face_vertices.size() / std::max<size_t>(count, 1));
+    std::vector<int> picked;
+    for (size_t i = 0; i < face_vertices.size(); i += step) picked.push_back(face_vertices[i]);
+    S.resize(static_cast<Eigen::Index>(picked.size()), 3);
+    N.resize(static_cast<Eigen::Index>(picked.size()), 3);
+    for (size_t i = 0; i < picked.size(); ++i) {
+      S.row(static_cast<Eigen::Index>(i)) = source.V.row(picked[i]);
+      N.row(static_cast<Eigen::Index>(i)) = source_normals.row(picked[i]);
+    }
+  };
+  Eigen::MatrixXd S, SN, Sc, ScN;
+  sample(static_cast<size_t>(std::max(o.samples, 30)), S, SN);
+  sample(300, Sc, ScN);
 
-  // 1. Initial similarity.
-  Similarity T;
+  const SurfaceIndex index(target);
+  const IcpProblem fine{S, SN, index, frame.size}, coarse{Sc, ScN, index, frame.size};
+  IcpProblem rigid_fine{S, SN, index, frame.size};
+  rigid_fine.with_scale = false;
+
+  // 2. The similarity.
+  std::vector<Candidate> refined;
+  double runner_up = 0.0;
   if (target_anchors && target_anchors->size() > 0) {
     std::vector<std::pair<int, int>> pairs;
     for (int j = 0; j < target_anchors->size(); ++j)
       for (int i = 0; i < points.size(); ++i)
-        if (find_region(loe, points.names[static_cast<size_t>(i)]) ==
-            find_region(loe, target_anchors->names[static_cast<size_t>(j)]))
+        if (region[static_cast<size_t>(i)] == find_region(loe, target_anchors->names[static_cast<size_t>(j)]))
           pairs.emplace_back(i, j);
     if (pairs.size() < 3)
       throw Error(fmt::format("transfer: {} anchor regions match the source points; at least 3 are needed", pairs.size()));
     Eigen::MatrixXd A(static_cast<Eigen::Index>(pairs.size()), 3), B(static_cast<Eigen::Index>(pairs.size()), 3);
     for (size_t k = 0; k < pairs.size(); ++k) {
-      A.row(static_cast<Eigen::Index>(k)) = P.row(pairs[k].first);
+      A.row(static_cast<Eigen::Index>(k)) = points.positions.row(pairs[k].first);
       B.row(static_cast<Eigen::Index>(k)) = target_anchors->positions.row(pairs[k].second);
     }
-    T = fit_similarity(A, B);
+    const Similarity T0 = fit_similarity(A, B);
+    refined.push_back({T0, fine.run(T0, o.icp_iterations)});
     result.used_anchors = true;
   } else {
-    // Same convention on both sides: match the nose tips (the frontmost vertices) and the heights
-    // of the face area and of the target (a face mask) or the whole heads.
-    Eigen::Index src_tip, dst_tip;
-    S.col(2).maxCoeff(&src_tip);
-    target.V.col(2).maxCoeff(&dst_tip);
-    const double src_h = S.col(1).maxCoeff() - S.col(1).minCoeff();
-    const BoundingBox sb = bounding_box(source.V), tb = bounding_box(target.V);
-    const double tgt_h = tb.max.y() - tb.min.y();
-    const bool target_is_mask = tgt_h < 0.8 * (sb.max.y() - sb.min.y()) * (tb.diagonal() / sb.diagonal()) ||
-                                bounding_box(target.V).diagonal() < 0.75 * sb.diagonal();
-    T.s = target_is_mask ? tgt_h / src_h : tb.diagonal() / sb.diagonal();
-    T.t = target.V.row(dst_tip).transpose() - T.s * S.row(src_tip).transpose();
+    // The target's principal axes (right-handed) and size; the source's size as a whole mesh and
+    // as a face.
+    const Eigen::RowVector3d ct = target.V.colwise().mean();
+    const Eigen::MatrixXd Xt = target.V.rowwise() - ct;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(Xt.transpose() * Xt);
+    Eigen::Matrix3d Et = eig.eigenvectors();
+    if (Et.determinant() < 0) Et.col(0) *= -1;
+    const double rt = std::sqrt(Xt.rowwise().squaredNorm().mean());
+    const Eigen::RowVector3d cs = source.V.colwise().mean(), cf = S.colwise().mean();
+    const double rs = std::sqrt((source.V.rowwise() - cs).rowwise().squaredNorm().mean());
+    const double rf = std::sqrt((S.rowwise() - cf).rowwise().squaredNorm().mean());
+    const Eigen::Matrix3d A = frame.axes();
+
+    // Two hypotheses: the target is a whole mesh like the source (its principal axes match the
+    // source mesh's; scale and centre from both meshes), or it is a face (its principal axes are
+    // the face's; scale and centre from the source's face surface).
+    const Eigen::MatrixXd Xs = source.V.rowwise() - cs;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_s(Xs.transpose() * Xs);
+    Eigen::Matrix3d Es = eig_s.eigenvectors();
+    if (Es.determinant() < 0) Es.col(0) *= -1;
+    struct Hypothesis { Eigen::Matrix3d axes; double scale; Eigen::RowVector3d centre; };
+    const Hypothesis hypotheses[2] = {{Es, rt / rs, cs}, {A, rt / rf, cf}};
+    std::vector<std::pair<Eigen::Matrix3d, const Hypothesis*>> rotations;
+    if (o.target_up && o.target_front) {
+      Eigen::Matrix3d B;
+      const Eigen::Vector3d up = o.target_up->normalized(), front = o.target_front->normalized();
+      B << up.cross(front), up, front;
+      for (const Hypothesis& h : hypotheses) rotations.emplace_back(B * A.transpose(), &h);
+    }
+    static const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+    for (const Hypothesis& h : hypotheses)
+      for (const auto& perm : perms)
+        for (int signs = 0; signs < 8; ++signs) {
+          Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
+          for (int c = 0; c < 3; ++c) P(perm[c], c) = (signs >> c) & 1 ? -1.0 : 1.0;
+          if (P.determinant() < 0) continue;
+          const Eigen::Matrix3d base = Et * P * h.axes.transpose();
+          rotations.emplace_back(base, &h);
+          // The left-right axis of a face is a principal axis (its symmetry plane's normal); the
+          // other two may lie anywhere in that plane: tilts about it.
+          for (double angle : {-M_PI / 6, -M_PI / 12, M_PI / 12, M_PI / 6})
+            rotations.emplace_back(base * axis_angle(frame.left, angle), &h);
+        }
+    const double agree = std::cos(35.0 * M_PI / 180.0);
+    std::vector<Candidate> tried;
+    for (const auto& [R, h] : rotations) {
+      if (o.target_up && (R * frame.up).dot(o.target_up->normalized()) < agree) continue;
+      if (o.target_front && (R * frame.front).dot(o.target_front->normalized()) < agree) continue;
+      Similarity T;
+      T.R = R;
+      T.s = h->scale;
+      T.t = ct.transpose() - h->scale * R * h->centre.transpose();
+      tried.push_back({T, {}});
+    }
+    if (tried.empty()) throw Error("transfer: no orientation agrees with the given --up and --front");
+    // A fit that shrinks the face far below both size hypotheses (or grows it far beyond) has
+    // settled into a corner of the target: not a candidate.
+    const double s_lo = 0.75 * std::min(hypotheses[0].scale, hypotheses[1].scale);
+    const double s_hi = 1.33 * std::max(hypotheses[0].scale, hypotheses[1].scale);
+    const auto plausible = [&](Fit f) {
+      f.plausible = f.T.s >= s_lo && f.T.s <= s_hi;
+      return f;
+    };
+    const auto better = [](const Candidate& a, const Candidate& b) {
+      return a.fit.plausible != b.fit.plausible ? a.fit.plausible : a.fit.coverage > b.fit.coverage;
+    };
+    tbb::parallel_for(size_t{0}, tried.size(), [&](size_t k) { tried[k].fit = plausible(coarse.run(tried[k].T, 12)); });
+    std::sort(tried.begin(), tried.end(), better);
+    // The best few distinct orientations are refined on all samples.
+    for (const Candidate& c : tried) {
+      if (refined.size() >= 4) break;
+      const bool seen = std::any_of(refined.begin(), refined.end(), [&](const Candidate& r) {
+        return rotation_angle(r.fit.T.R, c.fit.T.R) < 20.0 * M_PI / 180.0;
+      });
+      if (!seen) refined.push_back({c.fit.T, {}});
+    }
+    tbb::parallel_for(size_t{0}, refined.size(),
+                      [&](size_t k) { refined[k].fit = plausible(fine.run(refined[k].T, o.icp_iterations)); });
+    std::sort(refined.begin(), refined.end(), better);
+    const Eigen::Matrix3d& best_R = refined.front().fit.T.R;
+    for (size_t k = 1; k < refined.size(); ++k)
+      if (rotation_angle(refined[k].fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, refined[k].fit.coverage);
+    for (const Candidate& c : tried)
+      if (rotation_angle(c.fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, std::min(c.fit.coverage, refined.front().fit.coverage));
   }
+  // Trimmed ICP with a free scale settles early on faces of other proportions (it shrinks the
+  // face into the target's: ICT-FaceKit onto the Jin face stops at 1.09 where 1.3 covers more).
+  // A line search over the scale, each step a rigid fit, keeps the best-covering one.
+  {
+    Candidate& chosen = refined.front();
+    const Eigen::RowVector3d c = S.colwise().mean();
+    const Eigen::Vector3d centre = chosen.fit.T.apply(c.transpose());
+    const double s0 = chosen.fit.T.s;
+    std::vector<Fit> line(7);
+    tbb::parallel_for(size_t{0}, line.size(), [&](size_t k) {
+      Similarity T = chosen.fit.T;
+      T.s = s0 * (0.85 + 0.075 * static_cast<double>(k));
+      T.t = centre - T.s * T.R * c.transpose();
+      line[k] = rigid_fine.run(T, std::max(1, o.icp_iterations / 2));
+    });
+    for (const Fit& f : line) {
+      if (f.coverage > chosen.fit.coverage + 0.01) chosen.fit = f;
+    }
+  }
+  const Fit& best = refined.front().fit;
+  const Similarity total = best.T;
+  result.scale = total.s;
+  result.rotation = total.R;
+  result.coverage = best.coverage;
+  result.runner_up_coverage = runner_up;
+  result.flipped_winding = best.coverage > 0 && best.against > static_cast<int>(best.coverage * S.rows()) / 2;
+  // A runner-up at 3/4 of the best coverage or less leaves no doubt about the orientation.
+  const double margin = best.coverage > 0 ? std::clamp(4.0 * (1.0 - runner_up / best.coverage), 0.0, 1.0) : 0.0;
+
   const auto apply = [](const Similarity& X, Eigen::MatrixXd& M) {
     M = ((X.s * X.R * M.transpose()).colwise() + X.t).transpose();
   };
-  apply(T, S);
-  apply(T, P);
-  Similarity total = T;
-
-  // Nearest target vertex per row, brute force in parallel (meshes here have tens of thousands).
-  const auto nearest_vertices = [&](const Eigen::MatrixXd& Q) {
-    Eigen::MatrixXd C(Q.rows(), 3);
-    Eigen::VectorXd d(Q.rows());
-    tbb::parallel_for(Eigen::Index{0}, Q.rows(), [&](Eigen::Index i) {
-      Eigen::Index best;
-      d[i] = std::sqrt((target.V.rowwise() - Q.row(i)).rowwise().squaredNorm().minCoeff(&best));
-      C.row(i) = target.V.row(best);
-    });
-    return std::pair{C, d};
-  };
-
-  // 2. Trimmed similarity ICP on the face samples.
-  for (int it = 0; it < o.icp_iterations; ++it) {
-    auto [C, d] = nearest_vertices(S);
-    std::vector<double> sorted(d.data(), d.data() + d.size());
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
-    const double cut = 2.5 * std::max(sorted[sorted.size() / 2], 1e-12);
-    std::vector<Eigen::Index> keep;
-    for (Eigen::Index i = 0; i < d.size(); ++i)
-      if (d[i] <= cut) keep.push_back(i);
-    if (keep.size() < 3) break;
-    Eigen::MatrixXd A(static_cast<Eigen::Index>(keep.size()), 3), B(static_cast<Eigen::Index>(keep.size()), 3);
-    for (size_t k = 0; k < keep.size(); ++k) {
-      A.row(static_cast<Eigen::Index>(k)) = S.row(keep[k]);
-      B.row(static_cast<Eigen::Index>(k)) = C.row(keep[k]);
-    }
-    const Similarity step_t = fit_similarity(A, B);
-    apply(step_t, S);
-    apply(step_t, P);
-    total.s *= step_t.s;
-    total.R = step_t.R * total.R;
-    total.t = step_t.s * step_t.R * total.t + step_t.t;
-  }
-  result.scale = total.s;
+  Eigen::MatrixXd P = points.positions;
+  apply(total, S);
+  apply(total, P);
+  const double face = total.s * frame.size;  // the face size in target units
 
   // 3. Non-rigid: a Gaussian-smoothed field of the samples' offsets to the target surface, in
   // rounds with a shrinking radius, moves the samples and the points together.
@@ -200,7 +578,7 @@ TransferResult transfer_points(const Mesh& source, const FeaturePoints& points, 
     const double radius = o.smoothing * result.target_diagonal * std::pow(0.7, it);
     Eigen::MatrixXd R(S.rows(), 3);
     tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) {
-      R.row(i) = (closest_point_on_mesh(target, S.row(i).transpose()) - S.row(i).transpose()).transpose();
+      R.row(i) = (index.closest(S.row(i).transpose()) - S.row(i).transpose()).transpose();
     });
     const auto field = [&](const Eigen::RowVector3d& x) {
       const Eigen::VectorXd w = (-(S.rowwise() - x).rowwise().squaredNorm() / (2 * radius * radius)).array().exp();
@@ -213,46 +591,171 @@ TransferResult transfer_points(const Mesh& source, const FeaturePoints& points, 
     S += dS;
     P += dP;
   }
+  {
+    // How much of the face found the target surface once fitted: the same test as the orientation
+    // score, on the deformed samples.
+    Similarity none;
+    const Eigen::MatrixXd rotated = SN * total.R.transpose();
+    const IcpProblem fitted{S, rotated, index, face};
+    result.fitted_coverage = fitted.score(none).coverage;
+  }
+  // A rigid fit that puts less than 65% of the face on the target lowers the confidence in
+  // proportion: bending anything onto anything can cover it afterwards.
+  result.confidence = std::min({result.fitted_coverage, margin, best.coverage / 0.65});
+  if (!best.plausible) result.confidence = 0.0;
 
-  // 4. Project the points, each to its own target vertex.
+  // The target's skin: the surface within about one sample spacing (along the mesh) of where the
+  // fitted face samples land. Interior points (teeth, tongue, eyeballs) go to the rest only.
+  std::vector<char> skin(static_cast<size_t>(target.num_vertices()), 0);
+  {
+    std::vector<double> spacing(static_cast<size_t>(S.rows()));
+    const KdTree samples(3, std::cref(S), 16);
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      Eigen::Index idx[2];
+      double d2[2];
+      nanoflann::KNNResultSet<double, Eigen::Index> rs(2);
+      rs.init(idx, d2);
+      samples.index->findNeighbors(rs, S.row(i).data(), nanoflann::SearchParams());
+      spacing[static_cast<size_t>(i)] = rs.size() > 1 ? std::sqrt(d2[1]) : 0.0;
+    }
+    std::nth_element(spacing.begin(), spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2), spacing.end());
+    const double reach = 1.5 * spacing[spacing.size() / 2];
+    const Adjacency adj = vertex_adjacency(target.F, target.num_vertices());
+    std::vector<double> dist(static_cast<size_t>(target.num_vertices()), std::numeric_limits<double>::infinity());
+    using Item = std::pair<double, int>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      int tri = -1;
+      const Eigen::Vector3d c = index.closest(S.row(i).transpose(), &tri);
+      if (tri < 0) continue;
+      for (int k = 0; k < 3; ++k) {
+        const int v = target.F(tri, k);
+        const double d = (target.V.row(v).transpose() - c).norm();
+        if (d < dist[static_cast<size_t>(v)]) dist[static_cast<size_t>(v)] = d, queue.push({d, v});
+      }
+    }
+    while (!queue.empty()) {
+      const auto [d, v] = queue.top();
+      queue.pop();
+      if (d > dist[static_cast<size_t>(v)] || d > reach) continue;
+      skin[static_cast<size_t>(v)] = 1;
+      for (int w : adj.of(v)) {
+        const double nd = d + (target.V.row(v) - target.V.row(w)).norm();
+        if (nd < dist[static_cast<size_t>(w)]) dist[static_cast<size_t>(w)] = nd, queue.push({nd, w});
+      }
+    }
+  }
+  const auto closest_interior = [&](const Eigen::Vector3d& p) {
+    double best = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d out = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    for (Eigen::Index f = 0; f < target.F.rows(); ++f) {
+      if (skin[static_cast<size_t>(target.F(f, 0))] && skin[static_cast<size_t>(target.F(f, 1))] &&
+          skin[static_cast<size_t>(target.F(f, 2))])
+        continue;
+      const Eigen::Vector3d c = closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(),
+                                                    target.V.row(target.F(f, 1)).transpose(),
+                                                    target.V.row(target.F(f, 2)).transpose());
+      if (const double d = (c - p).squaredNorm(); d < best) best = d, out = c;
+    }
+    return out;
+  };
+
+  // 4. Project the points, each to its own target vertex; leave out those of anatomy the target
+  // lacks.
   result.points.loe = loe;
   result.points.mesh_vertices = target.num_vertices();
   result.points.mesh_hash = position_hash_hex(target.V);
-  result.points.positions.resize(points.size(), 3);
   std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
   std::vector<double> face_res;
+  std::vector<Eigen::RowVector3d> kept;
   for (int i = 0; i < points.size(); ++i) {
     const Eigen::Vector3d p = P.row(i).transpose();
-    const Eigen::Vector3d q = closest_point_on_mesh(target, p);
-    const Eigen::VectorXd d = (target.V.rowwise() - q.transpose()).rowwise().squaredNorm();
-    int best = -1;
-    for (Eigen::Index v = 0; v < d.size(); ++v)
-      if (!used[static_cast<size_t>(v)] && (best < 0 || d[v] < d[best])) best = static_cast<int>(v);
-    if (best < 0) throw Error("transfer: the target has fewer vertices than there are points");
-    used[static_cast<size_t>(best)] = 1;
+    const Placement where = placement_of(*region[static_cast<size_t>(i)]);
+    Eigen::Vector3d q = index.closest(p);
+    if (where == Placement::Interior) {
+      // Only surface the fitted face did not land on counts: on a face without a mouth cavity the
+      // nearest surface to a tooth is the lips, skin.
+      q = closest_interior(p);
+    }
+    const double residual = (p - q).norm();
+    if (where != Placement::FaceSkin && !(residual <= o.absent_distance * face)) {
+      result.left_out.push_back({points.names[static_cast<size_t>(i)], residual});
+      continue;
+    }
+    int best_v = -1;
+    {
+      Eigen::Index idx[32];
+      double d2[32];
+      const int n = index.nearest(q, 32, idx, d2);
+      for (int k = 0; k < n && best_v < 0; ++k)
+        if (!used[static_cast<size_t>(idx[k])]) best_v = static_cast<int>(idx[k]);
+    }
+    if (best_v < 0) {  // crowded: the nearest unused vertex anywhere
+      const Eigen::VectorXd d = (target.V.rowwise() - q.transpose()).rowwise().squaredNorm();
+      for (Eigen::Index v = 0; v < d.size(); ++v)
+        if (!used[static_cast<size_t>(v)] && (best_v < 0 || d[v] < d[best_v])) best_v = static_cast<int>(v);
+    }
+    if (best_v < 0) throw Error("transfer: the target has fewer vertices than there are points");
+    used[static_cast<size_t>(best_v)] = 1;
     TransferredPoint tp;
     tp.region = points.names[static_cast<size_t>(i)];
-    tp.vertex = best;
-    tp.residual = (p - q).norm();
+    tp.vertex = best_v;
+    tp.residual = residual;
     tp.face_area = face_point[static_cast<size_t>(i)] != 0;
+    tp.confidence = 1.0 / (1.0 + std::pow(residual / (0.03 * face), 2));
     if (tp.face_area) face_res.push_back(tp.residual);
     result.report.push_back(tp);
     result.points.names.push_back(tp.region);
-    result.points.vertices.push_back(best);
-    result.points.positions.row(i) = target.V.row(best);
+    result.points.vertices.push_back(best_v);
+    kept.push_back(target.V.row(best_v));
   }
+  result.points.positions.resize(static_cast<Eigen::Index>(kept.size()), 3);
+  for (size_t k = 0; k < kept.size(); ++k) result.points.positions.row(static_cast<Eigen::Index>(k)) = kept[k];
   if (!face_res.empty()) {
     std::vector<double> sorted = face_res;
     std::sort(sorted.begin(), sorted.end());
     result.median_face_residual = sorted[sorted.size() / 2];
     result.max_face_residual = sorted.back();
   }
+
+  // 5. Is it a fit? Mirror pairs must keep their sides along the fitted left axis.
+  std::vector<std::string> poor;
+  {
+    const Eigen::Vector3d left = total.R * frame.left;
+    int pairs = 0, swapped = 0;
+    for (int i = 0; i < result.points.size(); ++i) {
+      const Region* r = find_region(loe, result.points.names[static_cast<size_t>(i)]);
+      if (!r || r->side != Side::Left) continue;
+      for (int j = 0; j < result.points.size(); ++j)
+        if (find_region(loe, result.points.names[static_cast<size_t>(j)]) == mirror_of(*r)) {
+          ++pairs;
+          if ((result.points.positions.row(i) - result.points.positions.row(j)).dot(left) < 0) ++swapped;
+        }
+    }
+    if (pairs >= 3 && 2 * swapped > pairs)
+      poor.push_back(fmt::format("the result is mirrored: {} of {} left/right pairs have their left point on the face's right",
+                                 swapped, pairs));
+  }
   if (result.median_face_residual > o.max_median_residual * result.target_diagonal)
-    throw Error(fmt::format("transfer: poor fit: the median face-area residual is {:.3g} ({:.2f}% of the target diagonal, "
-                            "limit {:.2f}%); give anchor points on the target (--anchors)",
-                            result.median_face_residual, 100 * result.median_face_residual / result.target_diagonal,
-                            100 * o.max_median_residual));
+    poor.push_back(fmt::format("the median face-area residual is {:.3g} ({:.2f}% of the target diagonal, limit {:.2f}%)",
+                               result.median_face_residual, 100 * result.median_face_residual / result.target_diagonal,
+                               100 * o.max_median_residual));
+  if (result.confidence < o.min_confidence)
+    poor.push_back(fmt::format("the confidence is {:.2f} (limit {:.2f}): {:.0f}% of the fitted face lies on the target "
+                               "surface; rigidly {:.0f}%, the best other orientation {:.0f}%",
+                               result.confidence, o.min_confidence, 100 * result.fitted_coverage, 100 * result.coverage,
+                               100 * runner_up));
+  if (!poor.empty()) {
+    std::string why;
+    for (const auto& p : poor) why += (why.empty() ? "" : "; ") + p;
+    if (!o.accept_poor)
+      throw Error(fmt::format("transfer: poor fit: {}; give anchor points on the target (--anchors) or its axes (--up, "
+                              "--front), or accept it (--accept-poor)",
+                              why));
+    result.poor = why;
+  }
   return result;
 }
+
 
 }  // namespace hanimface

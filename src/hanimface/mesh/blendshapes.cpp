@@ -41,7 +41,9 @@ std::string lower(std::string s) {
 int eyeball_part_side(const PolygonPart& part) {
   for (const std::string& raw : {part.group, part.object, part.material}) {
     const std::string n = lower(raw);
-    if (n.find("eyeball") == std::string::npos) continue;
+    if (n.find("eyeball") == std::string::npos && n.find("sclera") == std::string::npos &&
+        n.find("iris") == std::string::npos && n.find("cornea") == std::string::npos)
+      continue;
     if (n.find("left") != std::string::npos || n.rfind("l_", 0) == 0 || n.find("_l") == n.size() - 2) return 1;
     if (n.find("right") != std::string::npos || n.rfind("r_", 0) == 0 || n.find("_r") == n.size() - 2) return -1;
   }

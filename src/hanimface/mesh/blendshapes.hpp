@@ -58,8 +58,9 @@ struct Eyeball {
   double radius = 0.0;
 };
 /// The left (+X) and right eyeballs, or an empty result when the mesh does not have exactly one on
-/// each side. An eyeball is a part named `*eyeball*` with `left`/`l_` or `right`/`r_` in its name
-/// (the procedural head), else a connected component whose vertices lie on a sphere (RMS within 5%
+/// each side. An eyeball is the parts named `*eyeball*`, `*sclera*`, `*iris*` or `*cornea*` with
+/// `left`/`l_`/`_l` or `right`/`r_`/`_r` in the name (the procedural head; ICT-FaceKit's
+/// `M_ScleraLeft`, `M_IrisLeft` materials), else a connected component whose vertices lie on a sphere (RMS within 5%
 /// of its radius, all around its centre, radius under 10% of the bounding-box diagonal) together
 /// with the components inside that sphere (an iris); the pair is the two largest such spheres of
 /// similar radius on either side of the midline.
