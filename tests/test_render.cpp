@@ -335,6 +335,22 @@ TEST(Render, CrowdedPointNamesDoNotOverlap) {
   EXPECT_EQ(info.labels_unplaced, 0);
 }
 
+TEST(Render, EveryGlyphOfALabelIsDrawn) {
+  // "88888888" takes more font quads per character than any other text: its last glyph must light
+  // as many pixels as its first.
+  Image img(400, 40);
+  draw_text(img, 0, 0, "88888888", 2, {255, 255, 255}, false);
+  const auto lit = [&](int x0, int x1) {
+    int n = 0;
+    for (int y = 0; y < 40; ++y)
+      for (int x = x0; x < x1; ++x) n += img.at(x, y)[0] == 255;
+    return n;
+  };
+  const int first = lit(0, text_size("8", 2)[0]);
+  EXPECT_GT(first, 10);
+  EXPECT_EQ(lit(text_size("8888888", 2)[0], text_size("88888888", 2)[0]), first);
+}
+
 TEST(Render, HeatmapEndsAreTheColourMapEnds) {
   EXPECT_EQ(colormap(0.0), (Rgb{0x44, 0x01, 0x54}));
   EXPECT_EQ(colormap(1.0), (Rgb{0xfd, 0xe7, 0x25}));

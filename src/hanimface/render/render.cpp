@@ -354,7 +354,9 @@ void draw_text(Image& image, int x, int y, const std::string& text, int scale, R
     const int pad = 2 * scale;
     fill_rect(image, x - pad, y - pad, x + w + pad, y + h + pad, {0, 0, 0}, 0.62);
   }
-  std::vector<char> vbuf(buf.size() * 300 + 64);
+  // Room for 16 quads (64 bytes each) per character: a digit such as 8 takes more than 4, and a
+  // short buffer silently drops the last glyphs.
+  std::vector<char> vbuf((buf.size() + 1) * 16 * 64);
   const int quads = stb_easy_font_print(0.f, 0.f, buf.data(), nullptr, vbuf.data(), static_cast<int>(vbuf.size()));
   for (int q = 0; q < quads; ++q) {
     // A quad is 4 vertices of 16 bytes (x, y, z floats, RGBA); corners 0 and 2 are opposite.
