@@ -37,4 +37,34 @@ for method in expand geodesic hybrid cpca; do
   "$cli" partition "$ict/generic_neutral_mesh.obj" --points "$here/data/landmarks/ict-facekit-loe1.json" "${anim[@]}" \
     --method $method -o "$tmp/$method-loe1.json" --png "$out/partition-ict-facekit-$method-loe1.png" >/dev/null
 done
+# The Jin face (Web3D LOE 1): its own 43 segments, its shipped points, and the ICT-FaceKit LOE 3
+# points transferred onto it with the partition they give.
+jin=$data/web3d-jin-loe1/JinJawDrop.x3d
+"$cli" import-x3d "$jin" -o "$tmp/jin" 2>/dev/null >/dev/null
+"$cli" render "$tmp/jin/mesh.obj" --labels "$tmp/jin/labels.json" --title "Jin (JinJawDrop.x3d): its 43 LOE 1 segments" \
+  -o "$out/partition-jin-segments-loe1.png"
+for view in front left; do
+  "$cli" render "$tmp/jin/mesh.obj" --points "$here/data/landmarks/jin-loe1.json" --view $view \
+    --title "Jin LOE 1 feature points ($view)" -o "$out/landmarks-jin-loe1-$view.png"
+done
+"$cli" landmarks transfer --from "$ict/generic_neutral_mesh.obj" --points "$here/data/landmarks/ict-facekit-loe3.json" \
+  --to "$tmp/jin/mesh.obj" -o "$tmp/jin-loe3.json" 2>/dev/null >/dev/null
+"$cli" render "$tmp/jin/mesh.obj" --points "$tmp/jin-loe3.json" --title "ICT-FaceKit LOE 3 points transferred onto Jin" \
+  -o "$out/transfer-ict-to-jin-loe3.png"
+"$cli" partition "$tmp/jin/mesh.obj" --points "$tmp/jin-loe3.json" --method expand -o "$tmp/jin-labels.json" \
+  --png "$out/partition-jin-transferred-loe3.png" >/dev/null
+
+# Transfers onto the MediaPipe canonical face and the procedural head.
+"$cli" landmarks transfer --from "$ict/generic_neutral_mesh.obj" --points "$here/data/landmarks/ict-facekit-loe3.json" \
+  --to "$data/mediapipe-canonical/canonical_face_model.obj" -o "$tmp/mp-loe3.json" 2>/dev/null >/dev/null
+"$cli" render "$data/mediapipe-canonical/canonical_face_model.obj" --points "$tmp/mp-loe3.json" \
+  --title "ICT-FaceKit LOE 3 points transferred onto MediaPipe's face" -o "$out/transfer-ict-to-mediapipe-loe3.png"
+"$cli" landmarks transfer --from "$ict/generic_neutral_mesh.obj" --points "$here/data/landmarks/ict-facekit-loe3.json" \
+  --to "$tmp/demo/head.obj" -o "$tmp/head-loe3.json" 2>/dev/null >/dev/null
+"$cli" render "$tmp/demo/head.obj" --points "$tmp/head-loe3.json" \
+  --title "ICT-FaceKit LOE 3 points transferred onto the procedural head" -o "$out/transfer-ict-to-procedural-head-loe3.png"
+
+# The walkthrough's recording frame: a Live Link Face-style CSV driving ICT-FaceKit, head turned.
+"$cli" render "$ict/generic_neutral_mesh.obj" --anim "$ict" --weights "$here/docs/examples/recording.csv" --frame 30 \
+  --title "ICT-FaceKit driven by recording.csv, frame 30" -o "$out/walkthrough-recording-frame30.png" 2>/dev/null >/dev/null
 echo "wrote $out"

@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 #include <fmt/format.h>
 
+#include <cstdio>
 #include <map>
 #include <set>
 
@@ -174,6 +175,9 @@ TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
     near += (r.points.positions.row(i) - expected).norm() <= 0.02 * diag;
   }
   ASSERT_GT(face, 60);
+  // docs/landmarks.md's table comes from these lines.
+  std::printf("orientation %d: %d of %d face-area points within 2%% of the diagonal, scale %.4f, confidence %.2f\n", k,
+              near, face, r.scale, r.confidence);
   EXPECT_GE(near, 0.9 * face) << near << " of " << face << " face-area points within 2% of the diagonal";
   EXPECT_NEAR(r.scale, 1.0, 0.01);
   EXPECT_LT((r.rotation - R).norm(), 0.05);
@@ -222,6 +226,7 @@ TEST(Transfer, IctOntoMediaPipeHasOneScaleAtEveryLevel) {
       }
     }
   }
+  std::printf("MediaPipe scales at LOE 1, 2, 3: %.4f %.4f %.4f\n", scales[0], scales[1], scales[2]);
   const auto [lo, hi] = std::minmax_element(scales.begin(), scales.end());
   EXPECT_LT(*hi / *lo, 1.05) << "LOE 1/2/3 scales " << scales[0] << " " << scales[1] << " " << scales[2];
 }

@@ -530,10 +530,10 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
                       [&](size_t k) { refined[k].fit = plausible(fine.run(refined[k].T, o.icp_iterations)); });
     std::sort(refined.begin(), refined.end(), better);
     const Eigen::Matrix3d& best_R = refined.front().fit.T.R;
+    // The runner-up among the refined fits only: a coarse start that had not settled yet is no
+    // rival orientation.
     for (size_t k = 1; k < refined.size(); ++k)
       if (rotation_angle(refined[k].fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, refined[k].fit.coverage);
-    for (const Candidate& c : tried)
-      if (rotation_angle(c.fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, std::min(c.fit.coverage, refined.front().fit.coverage));
   }
   // Trimmed ICP with a free scale settles early on faces of other proportions (it shrinks the
   // face into the target's: ICT-FaceKit onto the Jin face stops at 1.09 where 1.3 covers more).
