@@ -287,7 +287,9 @@ TEST(Transfer, AMirroredTargetFaceStillGetsItsOwnLeftAndRight) {
   const TransferResult r = transfer_points(a, pa, m);
   for (int i = 0; i < r.points.size(); ++i) {
     const Region* reg = find_region(3, r.points.names[static_cast<size_t>(i)]);
-    if (reg->side == Side::Left && face_area(reg->name, 3)) EXPECT_GT(r.points.positions(i, 0), 0.0) << reg->name;
+    if (reg->side == Side::Left && face_area(reg->name, 3)) {
+      EXPECT_GT(r.points.positions(i, 0), 0.0) << reg->name;
+    }
   }
   EXPECT_FALSE(r.flipped_winding);
   // The same mesh without re-winding faces inward: reported.

@@ -350,6 +350,235 @@ struct Candidate {
   Fit fit;
 };
 
+// What a camera in front of the face sees of the skin component holding most face-area points,
+// within 1.1 face sizes of the face centre and not further behind it than 0.4 (the ears are
+// further): a depth buffer of cells 1/40 of the face size on the face's plane, filled with every
+// vertex in the sphere (any component occludes: the lips hide the mouth's socket, the eyeballs
+// the eyes').
+std::vector<int> face_surface(const Mesh& source, const FaceFrame& frame, const Components& comps,
+                              const FeaturePoints& points, const std::vector<char>& face_point) {
+  std::vector<int> face_vertices;
+  std::vector<int> votes(static_cast<size_t>(comps.count()), 0);
+  for (int i = 0; i < points.size(); ++i)
+    if (face_point[static_cast<size_t>(i)]) ++votes[static_cast<size_t>(comps.label[points.vertices[static_cast<size_t>(i)]])];
+  const int face_comp = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
+  const double cell = frame.size / 40.0;
+  const auto key = [&](const Eigen::Vector3d& d) {
+    return std::pair<long, long>(std::lround(std::floor(d.dot(frame.left) / cell)), std::lround(std::floor(d.dot(frame.up) / cell)));
+  };
+  std::map<std::pair<long, long>, double> nearest;
+  std::vector<int> candidates;
+  for (int v = 0; v < source.num_vertices(); ++v) {
+    const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
+    if (d.norm() >= 1.1 * frame.size || d.dot(frame.front) <= -0.4 * frame.size) continue;
+    auto [it, fresh] = nearest.emplace(key(d), d.dot(frame.front));
+    if (!fresh) it->second = std::max(it->second, d.dot(frame.front));
+    if (comps.label[v] == face_comp) candidates.push_back(v);
+  }
+  for (int v : candidates) {
+    const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
+    if (d.dot(frame.front) >= nearest.at(key(d)) - 0.03 * frame.size) face_vertices.push_back(v);
+  }
+  return face_vertices;
+}
+
+// The target's skin: the surface within one and a half sample spacings (along the mesh) of where
+// the fitted face samples S land. Per target vertex.
+std::vector<char> skin_of(const Mesh& target, const SurfaceIndex& index, const Eigen::MatrixXd& S) {
+  std::vector<char> skin(static_cast<size_t>(target.num_vertices()), 0);
+  std::vector<double> spacing(static_cast<size_t>(S.rows()));
+  const KdTree samples(3, std::cref(S), 16);
+  for (Eigen::Index i = 0; i < S.rows(); ++i) {
+    Eigen::Index idx[2];
+    double d2[2];
+    nanoflann::KNNResultSet<double, Eigen::Index> rs(2);
+    rs.init(idx, d2);
+    samples.index->findNeighbors(rs, S.row(i).data(), nanoflann::SearchParams());
+    spacing[static_cast<size_t>(i)] = rs.size() > 1 ? std::sqrt(d2[1]) : 0.0;
+  }
+  std::nth_element(spacing.begin(), spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2), spacing.end());
+  const double reach = 1.5 * spacing[spacing.size() / 2];
+  const Adjacency adj = vertex_adjacency(target.F, target.num_vertices());
+  std::vector<double> dist(static_cast<size_t>(target.num_vertices()), std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  for (Eigen::Index i = 0; i < S.rows(); ++i) {
+    int tri = -1;
+    const Eigen::Vector3d c = index.closest(S.row(i).transpose(), &tri);
+    if (tri < 0) continue;
+    for (int k = 0; k < 3; ++k) {
+      const int v = target.F(tri, k);
+      const double d = (target.V.row(v).transpose() - c).norm();
+      if (d < dist[static_cast<size_t>(v)]) dist[static_cast<size_t>(v)] = d, queue.push({d, v});
+    }
+  }
+  while (!queue.empty()) {
+    const auto [d, v] = queue.top();
+    queue.pop();
+    if (d > dist[static_cast<size_t>(v)] || d > reach) continue;
+    skin[static_cast<size_t>(v)] = 1;
+    for (int w : adj.of(v)) {
+      const double nd = d + (target.V.row(v) - target.V.row(w)).norm();
+      if (nd < dist[static_cast<size_t>(w)]) dist[static_cast<size_t>(w)] = nd, queue.push({nd, w});
+    }
+  }
+  return skin;
+}
+
+// The closest point to p on target triangles not all of whose corners are skin; infinite
+// coordinates when there is none.
+Eigen::Vector3d closest_off_skin(const Mesh& target, const std::vector<char>& skin, const Eigen::Vector3d& p) {
+  double nearest = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d out = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  for (Eigen::Index f = 0; f < target.F.rows(); ++f) {
+    if (skin[static_cast<size_t>(target.F(f, 0))] && skin[static_cast<size_t>(target.F(f, 1))] &&
+        skin[static_cast<size_t>(target.F(f, 2))])
+      continue;
+    const Eigen::Vector3d c = closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(),
+                                                  target.V.row(target.F(f, 1)).transpose(),
+                                                  target.V.row(target.F(f, 2)).transpose());
+    if (const double d = (c - p).squaredNorm(); d < nearest) nearest = d, out = c;
+  }
+  return out;
+}
+
+// Non-rigid: a Gaussian-smoothed field of the samples' offsets to the target surface, in rounds
+// with a shrinking radius (from `smoothing` x `diagonal`), moves the samples S and the points P
+// together.
+void bend_onto(const SurfaceIndex& index, Eigen::MatrixXd& S, Eigen::MatrixXd& P, const TransferOptions& o, double diagonal) {
+  for (int it = 0; it < o.nonrigid_iterations; ++it) {
+    const double radius = o.smoothing * diagonal * std::pow(0.7, it);
+    Eigen::MatrixXd R(S.rows(), 3);
+    tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) {
+      R.row(i) = (index.closest(S.row(i).transpose()) - S.row(i).transpose()).transpose();
+    });
+    const auto field = [&](const Eigen::RowVector3d& x) {
+      const Eigen::VectorXd w = (-(S.rowwise() - x).rowwise().squaredNorm() / (2 * radius * radius)).array().exp();
+      const double sum = w.sum();
+      return sum > 1e-12 ? Eigen::RowVector3d((w.transpose() * R) / sum) : Eigen::RowVector3d::Zero();
+    };
+    Eigen::MatrixXd dS(S.rows(), 3), dP(P.rows(), 3);
+    tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) { dS.row(i) = field(S.row(i)); });
+    for (Eigen::Index i = 0; i < P.rows(); ++i) dP.row(i) = field(P.row(i));
+    S += dS;
+    P += dP;
+  }
+}
+
+// The orientation search (see the file comment): the best plausible fit and the coverage of the
+// best refined fit more than 30 degrees away from it (0 when none).
+std::pair<Fit, double> search_orientation(const Mesh& source, const Mesh& target, const FaceFrame& frame,
+                                          const Eigen::MatrixXd& S, const IcpProblem& coarse, const IcpProblem& fine,
+                                          const TransferOptions& o) {
+  std::vector<Candidate> refined;
+  double runner_up = 0.0;
+  // The target's principal axes (right-handed) and size; the source's size as a whole mesh and
+  // as a face.
+  const Eigen::RowVector3d ct = target.V.colwise().mean();
+  const Eigen::MatrixXd Xt = target.V.rowwise() - ct;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(Xt.transpose() * Xt);
+  Eigen::Matrix3d Et = eig.eigenvectors();
+  if (Et.determinant() < 0) Et.col(0) *= -1;
+  const double rt = std::sqrt(Xt.rowwise().squaredNorm().mean());
+  const Eigen::RowVector3d cs = source.V.colwise().mean(), cf = S.colwise().mean();
+  const double rs = std::sqrt((source.V.rowwise() - cs).rowwise().squaredNorm().mean());
+  const double rf = std::sqrt((S.rowwise() - cf).rowwise().squaredNorm().mean());
+  const Eigen::Matrix3d A = frame.axes();
+
+  // Two hypotheses: the target is a whole mesh like the source (its principal axes match the
+  // source mesh's; scale and centre from both meshes), or it is a face (its principal axes are
+  // the face's; scale and centre from the source's face surface).
+  const Eigen::MatrixXd Xs = source.V.rowwise() - cs;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_s(Xs.transpose() * Xs);
+  Eigen::Matrix3d Es = eig_s.eigenvectors();
+  if (Es.determinant() < 0) Es.col(0) *= -1;
+  struct Hypothesis { Eigen::Matrix3d axes; double scale; Eigen::RowVector3d centre; };
+  const Hypothesis hypotheses[2] = {{Es, rt / rs, cs}, {A, rt / rf, cf}};
+  std::vector<std::pair<Eigen::Matrix3d, const Hypothesis*>> rotations;
+  if (o.target_up && o.target_front) {
+    Eigen::Matrix3d B;
+    const Eigen::Vector3d up = o.target_up->normalized(), front = o.target_front->normalized();
+    B << up.cross(front), up, front;
+    for (const Hypothesis& h : hypotheses) rotations.emplace_back(B * A.transpose(), &h);
+  }
+  static const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  for (const Hypothesis& h : hypotheses)
+    for (const auto& perm : perms)
+      for (int signs = 0; signs < 8; ++signs) {
+        Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
+        for (int c = 0; c < 3; ++c) P(perm[c], c) = (signs >> c) & 1 ? -1.0 : 1.0;
+        if (P.determinant() < 0) continue;
+        const Eigen::Matrix3d base = Et * P * h.axes.transpose();
+        rotations.emplace_back(base, &h);
+        // The left-right axis of a face is a principal axis (its symmetry plane's normal); the
+        // other two may lie anywhere in that plane: tilts about it.
+        for (double angle : {-M_PI / 6, -M_PI / 12, M_PI / 12, M_PI / 6})
+          rotations.emplace_back(base * axis_angle(frame.left, angle), &h);
+      }
+  const double agree = std::cos(35.0 * M_PI / 180.0);
+  std::vector<Candidate> tried;
+  for (const auto& [R, h] : rotations) {
+    if (o.target_up && (R * frame.up).dot(o.target_up->normalized()) < agree) continue;
+    if (o.target_front && (R * frame.front).dot(o.target_front->normalized()) < agree) continue;
+    Similarity T;
+    T.R = R;
+    T.s = h->scale;
+    T.t = ct.transpose() - h->scale * R * h->centre.transpose();
+    tried.push_back({T, {}});
+  }
+  if (tried.empty()) throw Error("transfer: no orientation agrees with the given --up and --front");
+  // A fit that shrinks the face far below both size hypotheses (or grows it far beyond) has
+  // settled into a corner of the target: not a candidate.
+  const double s_lo = 0.75 * std::min(hypotheses[0].scale, hypotheses[1].scale);
+  const double s_hi = 1.33 * std::max(hypotheses[0].scale, hypotheses[1].scale);
+  const auto plausible = [&](Fit f) {
+    f.plausible = f.T.s >= s_lo && f.T.s <= s_hi;
+    return f;
+  };
+  const auto better = [](const Candidate& a, const Candidate& b) {
+    return a.fit.plausible != b.fit.plausible ? a.fit.plausible : a.fit.coverage > b.fit.coverage;
+  };
+  tbb::parallel_for(size_t{0}, tried.size(), [&](size_t k) { tried[k].fit = plausible(coarse.run(tried[k].T, 12)); });
+  std::sort(tried.begin(), tried.end(), better);
+  // The best few distinct orientations are refined on all samples.
+  for (const Candidate& c : tried) {
+    if (refined.size() >= 4) break;
+    const bool seen = std::any_of(refined.begin(), refined.end(), [&](const Candidate& r) {
+      return rotation_angle(r.fit.T.R, c.fit.T.R) < 20.0 * M_PI / 180.0;
+    });
+    if (!seen) refined.push_back({c.fit.T, {}});
+  }
+  tbb::parallel_for(size_t{0}, refined.size(),
+                    [&](size_t k) { refined[k].fit = plausible(fine.run(refined[k].T, o.icp_iterations)); });
+  std::sort(refined.begin(), refined.end(), better);
+  const Eigen::Matrix3d& best_R = refined.front().fit.T.R;
+  // The runner-up among the refined fits only: a coarse start that had not settled yet is no
+  // rival orientation.
+  for (size_t k = 1; k < refined.size(); ++k)
+    if (rotation_angle(refined[k].fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, refined[k].fit.coverage);
+  return {refined.front().fit, runner_up};
+}
+
+// Trimmed ICP with a free scale settles early on faces of other proportions (it shrinks the
+// face into the target's: ICT-FaceKit onto the Jin face stops at 1.09 where 1.3 covers more).
+// A line search over the scale, each step a rigid fit, keeps the best-covering one.
+Fit search_scale(Fit chosen, const Eigen::MatrixXd& S, const IcpProblem& rigid, const TransferOptions& o) {
+  const Eigen::RowVector3d c = S.colwise().mean();
+  const Eigen::Vector3d centre = chosen.T.apply(c.transpose());
+  const double s0 = chosen.T.s;
+  std::vector<Fit> line(7);
+  tbb::parallel_for(size_t{0}, line.size(), [&](size_t k) {
+    Similarity T = chosen.T;
+    T.s = s0 * (0.85 + 0.075 * static_cast<double>(k));
+    T.t = centre - T.s * T.R * c.transpose();
+    line[k] = rigid.run(T, std::max(1, o.icp_iterations / 2));
+    line[k].plausible = chosen.plausible;
+  });
+  for (const Fit& f : line)
+    if (f.coverage > chosen.coverage + 0.01) chosen = f;
+  return chosen;
+}
+
 }  // namespace
 
 TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& points, const Mesh& target_in,
@@ -382,32 +611,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   // and the eyeballs hide them.
   const Components comps = connected_components(vertex_adjacency(source));
   const FaceFrame frame = face_frame(points, source, comps);
-  std::vector<int> face_vertices;
-  {
-    std::vector<int> votes(static_cast<size_t>(comps.count()), 0);
-    for (int i = 0; i < points.size(); ++i)
-      if (face_point[static_cast<size_t>(i)]) ++votes[static_cast<size_t>(comps.label[points.vertices[static_cast<size_t>(i)]])];
-    const int face_comp = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
-    // A depth buffer of cells 1/40 of the face size on the face's plane, filled with every vertex
-    // in the sphere (any component occludes).
-    const double cell = frame.size / 40.0;
-    const auto key = [&](const Eigen::Vector3d& d) {
-      return std::pair<long, long>(std::lround(std::floor(d.dot(frame.left) / cell)), std::lround(std::floor(d.dot(frame.up) / cell)));
-    };
-    std::map<std::pair<long, long>, double> nearest;
-    std::vector<int> candidates;
-    for (int v = 0; v < source.num_vertices(); ++v) {
-      const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
-      if (d.norm() >= 1.1 * frame.size || d.dot(frame.front) <= -0.4 * frame.size) continue;
-      auto [it, fresh] = nearest.emplace(key(d), d.dot(frame.front));
-      if (!fresh) it->second = std::max(it->second, d.dot(frame.front));
-      if (comps.label[v] == face_comp) candidates.push_back(v);
-    }
-    for (int v : candidates) {
-      const Eigen::Vector3d d = source.V.row(v).transpose() - frame.centre;
-      if (d.dot(frame.front) >= nearest.at(key(d)) - 0.03 * frame.size) face_vertices.push_back(v);
-    }
-  }
+  const std::vector<int> face_vertices = face_surface(source, frame, comps, points, face_point);
   if (face_vertices.size() < 30) throw Error("transfer: the source mesh has no face surface around its points");
   const Eigen::MatrixXd source_normals = vertex_normals(source);
   const auto sample = [&](size_t count, Eigen::MatrixXd& S, Eigen::MatrixXd& N) {
@@ -430,8 +634,8 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   IcpProblem rigid_fine{S, SN, index, frame.size};
   rigid_fine.with_scale = false;
 
-  // 2. The similarity.
-  std::vector<Candidate> refined;
+  // 2. The similarity: fitted to the anchors, or searched over orientations.
+  Fit best_fit;
   double runner_up = 0.0;
   if (target_anchors && target_anchors->size() > 0) {
     std::vector<std::pair<int, int>> pairs;
@@ -446,115 +650,13 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
       A.row(static_cast<Eigen::Index>(k)) = points.positions.row(pairs[k].first);
       B.row(static_cast<Eigen::Index>(k)) = target_anchors->positions.row(pairs[k].second);
     }
-    const Similarity T0 = fit_similarity(A, B);
-    refined.push_back({T0, fine.run(T0, o.icp_iterations)});
+    best_fit = fine.run(fit_similarity(A, B), o.icp_iterations);
     result.used_anchors = true;
   } else {
-    // The target's principal axes (right-handed) and size; the source's size as a whole mesh and
-    // as a face.
-    const Eigen::RowVector3d ct = target.V.colwise().mean();
-    const Eigen::MatrixXd Xt = target.V.rowwise() - ct;
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(Xt.transpose() * Xt);
-    Eigen::Matrix3d Et = eig.eigenvectors();
-    if (Et.determinant() < 0) Et.col(0) *= -1;
-    const double rt = std::sqrt(Xt.rowwise().squaredNorm().mean());
-    const Eigen::RowVector3d cs = source.V.colwise().mean(), cf = S.colwise().mean();
-    const double rs = std::sqrt((source.V.rowwise() - cs).rowwise().squaredNorm().mean());
-    const double rf = std::sqrt((S.rowwise() - cf).rowwise().squaredNorm().mean());
-    const Eigen::Matrix3d A = frame.axes();
-
-    // Two hypotheses: the target is a whole mesh like the source (its principal axes match the
-    // source mesh's; scale and centre from both meshes), or it is a face (its principal axes are
-    // the face's; scale and centre from the source's face surface).
-    const Eigen::MatrixXd Xs = source.V.rowwise() - cs;
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_s(Xs.transpose() * Xs);
-    Eigen::Matrix3d Es = eig_s.eigenvectors();
-    if (Es.determinant() < 0) Es.col(0) *= -1;
-    struct Hypothesis { Eigen::Matrix3d axes; double scale; Eigen::RowVector3d centre; };
-    const Hypothesis hypotheses[2] = {{Es, rt / rs, cs}, {A, rt / rf, cf}};
-    std::vector<std::pair<Eigen::Matrix3d, const Hypothesis*>> rotations;
-    if (o.target_up && o.target_front) {
-      Eigen::Matrix3d B;
-      const Eigen::Vector3d up = o.target_up->normalized(), front = o.target_front->normalized();
-      B << up.cross(front), up, front;
-      for (const Hypothesis& h : hypotheses) rotations.emplace_back(B * A.transpose(), &h);
-    }
-    static const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
-    for (const Hypothesis& h : hypotheses)
-      for (const auto& perm : perms)
-        for (int signs = 0; signs < 8; ++signs) {
-          Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
-          for (int c = 0; c < 3; ++c) P(perm[c], c) = (signs >> c) & 1 ? -1.0 : 1.0;
-          if (P.determinant() < 0) continue;
-          const Eigen::Matrix3d base = Et * P * h.axes.transpose();
-          rotations.emplace_back(base, &h);
-          // The left-right axis of a face is a principal axis (its symmetry plane's normal); the
-          // other two may lie anywhere in that plane: tilts about it.
-          for (double angle : {-M_PI / 6, -M_PI / 12, M_PI / 12, M_PI / 6})
-            rotations.emplace_back(base * axis_angle(frame.left, angle), &h);
-        }
-    const double agree = std::cos(35.0 * M_PI / 180.0);
-    std::vector<Candidate> tried;
-    for (const auto& [R, h] : rotations) {
-      if (o.target_up && (R * frame.up).dot(o.target_up->normalized()) < agree) continue;
-      if (o.target_front && (R * frame.front).dot(o.target_front->normalized()) < agree) continue;
-      Similarity T;
-      T.R = R;
-      T.s = h->scale;
-      T.t = ct.transpose() - h->scale * R * h->centre.transpose();
-      tried.push_back({T, {}});
-    }
-    if (tried.empty()) throw Error("transfer: no orientation agrees with the given --up and --front");
-    // A fit that shrinks the face far below both size hypotheses (or grows it far beyond) has
-    // settled into a corner of the target: not a candidate.
-    const double s_lo = 0.75 * std::min(hypotheses[0].scale, hypotheses[1].scale);
-    const double s_hi = 1.33 * std::max(hypotheses[0].scale, hypotheses[1].scale);
-    const auto plausible = [&](Fit f) {
-      f.plausible = f.T.s >= s_lo && f.T.s <= s_hi;
-      return f;
-    };
-    const auto better = [](const Candidate& a, const Candidate& b) {
-      return a.fit.plausible != b.fit.plausible ? a.fit.plausible : a.fit.coverage > b.fit.coverage;
-    };
-    tbb::parallel_for(size_t{0}, tried.size(), [&](size_t k) { tried[k].fit = plausible(coarse.run(tried[k].T, 12)); });
-    std::sort(tried.begin(), tried.end(), better);
-    // The best few distinct orientations are refined on all samples.
-    for (const Candidate& c : tried) {
-      if (refined.size() >= 4) break;
-      const bool seen = std::any_of(refined.begin(), refined.end(), [&](const Candidate& r) {
-        return rotation_angle(r.fit.T.R, c.fit.T.R) < 20.0 * M_PI / 180.0;
-      });
-      if (!seen) refined.push_back({c.fit.T, {}});
-    }
-    tbb::parallel_for(size_t{0}, refined.size(),
-                      [&](size_t k) { refined[k].fit = plausible(fine.run(refined[k].T, o.icp_iterations)); });
-    std::sort(refined.begin(), refined.end(), better);
-    const Eigen::Matrix3d& best_R = refined.front().fit.T.R;
-    // The runner-up among the refined fits only: a coarse start that had not settled yet is no
-    // rival orientation.
-    for (size_t k = 1; k < refined.size(); ++k)
-      if (rotation_angle(refined[k].fit.T.R, best_R) > M_PI / 6) runner_up = std::max(runner_up, refined[k].fit.coverage);
+    std::tie(best_fit, runner_up) = search_orientation(source, target, frame, S, coarse, fine, o);
   }
-  // Trimmed ICP with a free scale settles early on faces of other proportions (it shrinks the
-  // face into the target's: ICT-FaceKit onto the Jin face stops at 1.09 where 1.3 covers more).
-  // A line search over the scale, each step a rigid fit, keeps the best-covering one.
-  {
-    Candidate& chosen = refined.front();
-    const Eigen::RowVector3d c = S.colwise().mean();
-    const Eigen::Vector3d centre = chosen.fit.T.apply(c.transpose());
-    const double s0 = chosen.fit.T.s;
-    std::vector<Fit> line(7);
-    tbb::parallel_for(size_t{0}, line.size(), [&](size_t k) {
-      Similarity T = chosen.fit.T;
-      T.s = s0 * (0.85 + 0.075 * static_cast<double>(k));
-      T.t = centre - T.s * T.R * c.transpose();
-      line[k] = rigid_fine.run(T, std::max(1, o.icp_iterations / 2));
-    });
-    for (const Fit& f : line) {
-      if (f.coverage > chosen.fit.coverage + 0.01) chosen.fit = f;
-    }
-  }
-  const Fit& best = refined.front().fit;
+  best_fit = search_scale(best_fit, S, rigid_fine, o);
+  const Fit& best = best_fit;
   const Similarity total = best.T;
   result.scale = total.s;
   result.rotation = total.R;
@@ -572,25 +674,8 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   apply(total, P);
   const double face = total.s * frame.size;  // the face size in target units
 
-  // 3. Non-rigid: a Gaussian-smoothed field of the samples' offsets to the target surface, in
-  // rounds with a shrinking radius, moves the samples and the points together.
-  for (int it = 0; it < o.nonrigid_iterations; ++it) {
-    const double radius = o.smoothing * result.target_diagonal * std::pow(0.7, it);
-    Eigen::MatrixXd R(S.rows(), 3);
-    tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) {
-      R.row(i) = (index.closest(S.row(i).transpose()) - S.row(i).transpose()).transpose();
-    });
-    const auto field = [&](const Eigen::RowVector3d& x) {
-      const Eigen::VectorXd w = (-(S.rowwise() - x).rowwise().squaredNorm() / (2 * radius * radius)).array().exp();
-      const double sum = w.sum();
-      return sum > 1e-12 ? Eigen::RowVector3d((w.transpose() * R) / sum) : Eigen::RowVector3d::Zero();
-    };
-    Eigen::MatrixXd dS(S.rows(), 3), dP(P.rows(), 3);
-    tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) { dS.row(i) = field(S.row(i)); });
-    for (Eigen::Index i = 0; i < P.rows(); ++i) dP.row(i) = field(P.row(i));
-    S += dS;
-    P += dP;
-  }
+  // 3. Non-rigid.
+  bend_onto(index, S, P, o, result.target_diagonal);
   {
     // How much of the face found the target surface once fitted: the same test as the orientation
     // score, on the deformed samples.
@@ -604,61 +689,8 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   result.confidence = std::min({result.fitted_coverage, margin, best.coverage / 0.65});
   if (!best.plausible) result.confidence = 0.0;
 
-  // The target's skin: the surface within about one sample spacing (along the mesh) of where the
-  // fitted face samples land. Interior points (teeth, tongue, eyeballs) go to the rest only.
-  std::vector<char> skin(static_cast<size_t>(target.num_vertices()), 0);
-  {
-    std::vector<double> spacing(static_cast<size_t>(S.rows()));
-    const KdTree samples(3, std::cref(S), 16);
-    for (Eigen::Index i = 0; i < S.rows(); ++i) {
-      Eigen::Index idx[2];
-      double d2[2];
-      nanoflann::KNNResultSet<double, Eigen::Index> rs(2);
-      rs.init(idx, d2);
-      samples.index->findNeighbors(rs, S.row(i).data(), nanoflann::SearchParams());
-      spacing[static_cast<size_t>(i)] = rs.size() > 1 ? std::sqrt(d2[1]) : 0.0;
-    }
-    std::nth_element(spacing.begin(), spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2), spacing.end());
-    const double reach = 1.5 * spacing[spacing.size() / 2];
-    const Adjacency adj = vertex_adjacency(target.F, target.num_vertices());
-    std::vector<double> dist(static_cast<size_t>(target.num_vertices()), std::numeric_limits<double>::infinity());
-    using Item = std::pair<double, int>;
-    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
-    for (Eigen::Index i = 0; i < S.rows(); ++i) {
-      int tri = -1;
-      const Eigen::Vector3d c = index.closest(S.row(i).transpose(), &tri);
-      if (tri < 0) continue;
-      for (int k = 0; k < 3; ++k) {
-        const int v = target.F(tri, k);
-        const double d = (target.V.row(v).transpose() - c).norm();
-        if (d < dist[static_cast<size_t>(v)]) dist[static_cast<size_t>(v)] = d, queue.push({d, v});
-      }
-    }
-    while (!queue.empty()) {
-      const auto [d, v] = queue.top();
-      queue.pop();
-      if (d > dist[static_cast<size_t>(v)] || d > reach) continue;
-      skin[static_cast<size_t>(v)] = 1;
-      for (int w : adj.of(v)) {
-        const double nd = d + (target.V.row(v) - target.V.row(w)).norm();
-        if (nd < dist[static_cast<size_t>(w)]) dist[static_cast<size_t>(w)] = nd, queue.push({nd, w});
-      }
-    }
-  }
-  const auto closest_interior = [&](const Eigen::Vector3d& p) {
-    double best = std::numeric_limits<double>::infinity();
-    Eigen::Vector3d out = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    for (Eigen::Index f = 0; f < target.F.rows(); ++f) {
-      if (skin[static_cast<size_t>(target.F(f, 0))] && skin[static_cast<size_t>(target.F(f, 1))] &&
-          skin[static_cast<size_t>(target.F(f, 2))])
-        continue;
-      const Eigen::Vector3d c = closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(),
-                                                    target.V.row(target.F(f, 1)).transpose(),
-                                                    target.V.row(target.F(f, 2)).transpose());
-      if (const double d = (c - p).squaredNorm(); d < best) best = d, out = c;
-    }
-    return out;
-  };
+  const std::vector<char> skin = skin_of(target, index, S);
+  const auto closest_interior = [&](const Eigen::Vector3d& p) { return closest_off_skin(target, skin, p); };
 
   // 4. Project the points, each to its own target vertex; leave out those of anatomy the target
   // lacks.
