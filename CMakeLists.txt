@@ -29,6 +29,7 @@ endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TinyGLTF REQUIRED)
+find_package(meshoptimizer REQUIRED)
 find_package(tinyobjloader REQUIRED)
 find_package(pugixml REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -51,19 +52,26 @@ target_include_directories(hanimface PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(hanimface SYSTEM PRIVATE /usr/include/stb)
 target_compile_definitions(hanimface PUBLIC HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(hanimface PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json TBB::tbb Threads::Threads
-                      PRIVATE TinyGLTF::TinyGLTF pugixml::pugixml stb)
+                      PRIVATE TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer pugixml::pugixml stb)
 
 file(GLOB HANIMFACE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/cli/*.cpp)
 add_executable(hanimface_cli ${HANIMFACE_CLI_SOURCES})
 set_target_properties(hanimface_cli PROPERTIES OUTPUT_NAME hanimface)
 target_link_libraries(hanimface_cli PRIVATE hanimface CLI11::CLI11)
+# The viewer `hanimface view` copies: viewer/ and its three.js (viewer/node_modules), beside the executable.
+add_custom_target(viewer_assets ALL
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR}/viewer -DDST=${PROJECT_BINARY_DIR}/viewer
+          -P ${PROJECT_SOURCE_DIR}/cmake/copy_viewer.cmake
+  COMMENT "Copying the viewer's files")
+add_dependencies(hanimface_cli viewer_assets)
 
 if(HANIMFACE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   file(GLOB HANIMFACE_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*.cpp)
   add_executable(hanimface_tests ${HANIMFACE_TEST_SOURCES})
-  target_link_libraries(hanimface_tests PRIVATE hanimface GTest::gtest GTest::gtest_main tinyobjloader::tinyobjloader)
+  target_link_libraries(hanimface_tests PRIVATE hanimface GTest::gtest GTest::gtest_main tinyobjloader::tinyobjloader
+                        TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer)
   include(GoogleTest)
   # CLI tests run the real executable; the path is compiled in so discovery does not need it.
   target_compile_definitions(hanimface_tests PRIVATE HANIMFACE_CLI="$<TARGET_FILE:hanimface_cli>")

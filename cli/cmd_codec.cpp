@@ -1,4 +1,5 @@
 #include "commands.hpp"
+#include "face_inputs.hpp"
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
@@ -136,7 +137,8 @@ void add_codec_commands(CLI::App& app) {
     auto* frames = cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
     tracks->excludes(frames);
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
-    cmd->add_option("-o,--output", a->out, "output: .pc2, or a folder of OBJ frames (no extension)")->required();
+    cmd->add_option("-o,--output", a->out, "output: .pc2, a folder of OBJ frames (no extension), or .glb/.gltf (the "
+                                           "decoder as morph targets driven by the tracks: any glTF player decodes)")->required();
     cmd->callback([a] {
       if (a->tracks.empty() == a->frames.empty()) throw Error("decode: give exactly one of --tracks and --from-frames");
       const FaceModel model = read_model(a->model);
@@ -155,7 +157,8 @@ void add_codec_commands(CLI::App& app) {
       const double secs = seconds_since(t0);
       if (t.frames.size() >= 2) out.frame_step = t.frames[1] - t.frames[0];
       if (!t.frames.empty()) out.start_frame = t.frames[0];
-      write_animation(a->out, out, &model.mesh);
+      if (is_gltf_output(a->out)) write_model_gltf(a->out, model, t, truth ? truth->fps : 30.0);
+      else write_animation(a->out, out, &model.mesh);
       fmt::print("decoded {} frames of {} vertices in {:.1f} ms\n", out.num_frames(), model.num_vertices(), 1e3 * secs);
       if (truth) {
         const double rmse = std::sqrt((out.frames - truth->frames).squaredNorm() / (static_cast<double>(out.frames.size()) / 3.0));

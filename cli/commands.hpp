@@ -15,6 +15,8 @@ void add_import_x3d_command(CLI::App& app);
 void add_codec_commands(CLI::App& app);
 void add_eval_command(CLI::App& app);
 void add_export_x3d_command(CLI::App& app);
+void add_export_gltf_command(CLI::App& app);
+void add_view_command(CLI::App& app);
 void add_landmarks_command(CLI::App& app);
 /// Adds `check` and `place` to the `landmarks` subcommand.
 void add_landmark_points_commands(CLI::App& landmarks);

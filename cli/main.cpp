@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   hanimface::cli::add_codec_commands(app);
   hanimface::cli::add_eval_command(app);
   hanimface::cli::add_export_x3d_command(app);
+  hanimface::cli::add_export_gltf_command(app);
+  hanimface::cli::add_view_command(app);
   hanimface::cli::add_demo_command(app);
   try {
     app.parse(argc, argv);

@@ -5,7 +5,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config
-  libeigen3-dev libspectra-dev libtinyobjloader-dev libtinygltf-dev libpugixml-dev
+  libeigen3-dev libspectra-dev libtinyobjloader-dev libtinygltf-dev libmeshoptimizer-dev libpugixml-dev
   libcli11-dev libfmt-dev libspdlog-dev libtbb-dev nlohmann-json3-dev libstb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libxml2-utils jq

@@ -8,6 +8,10 @@
 #include <tiny_gltf.h>
 
 #include <fmt/format.h>
+#include <meshoptimizer.h>
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <bit>
@@ -15,6 +19,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <set>
 
 namespace hanimface {
@@ -219,6 +224,12 @@ class Reader {
     if (index < 0 || static_cast<size_t>(index) >= m_.bufferViews.size())
       fail(where, fmt::format("{} refers to bufferView {}, but there are {}", what, index, m_.bufferViews.size()));
     const tinygltf::BufferView& bv = m_.bufferViews[static_cast<size_t>(index)];
+    if (bv.extensions.count("EXT_meshopt_compression")) {
+      const std::vector<unsigned char>& data = meshopt_view(index);
+      size_t stride = elem;
+      if (bv.byteStride != 0) stride = bv.byteStride;
+      return {data.data(), data.size(), stride};
+    }
     if (bv.buffer < 0 || static_cast<size_t>(bv.buffer) >= m_.buffers.size())
       fail(fmt::format("bufferView {}", index),
            fmt::format("refers to buffer {}, but there are {}", bv.buffer, m_.buffers.size()));
@@ -237,10 +248,175 @@ class Reader {
     return {buf.data() + bv.byteOffset, bv.byteLength, stride};
   }
 
+  /// The bytes of a bufferView compressed with EXT_meshopt_compression, decoded once.
+  const std::vector<unsigned char>& meshopt_view(int index) const {
+    auto cached = decoded_.find(index);
+    if (cached != decoded_.end()) return cached->second;
+    const std::string where = fmt::format("bufferView {} EXT_meshopt_compression", index);
+    const tinygltf::Value& ext = m_.bufferViews[static_cast<size_t>(index)].extensions.at("EXT_meshopt_compression");
+    auto number = [&](const char* name, bool required, double fallback) {
+      if (!ext.Has(name)) {
+        if (required) fail(where, fmt::format("has no \"{}\"", name));
+        return fallback;
+      }
+      const tinygltf::Value& v = ext.Get(name);
+      if (!v.IsNumber() || v.GetNumberAsDouble() < 0 || v.GetNumberAsDouble() > 1e15 ||
+          v.GetNumberAsDouble() != std::floor(v.GetNumberAsDouble()))
+        fail(where, fmt::format("\"{}\" must be a non-negative integer", name));
+      return v.GetNumberAsDouble();
+    };
+    auto text = [&](const char* name, const char* fallback) {
+      if (!ext.Has(name)) return std::string(fallback);
+      if (!ext.Get(name).IsString()) fail(where, fmt::format("\"{}\" must be a string", name));
+      return ext.Get(name).Get<std::string>();
+    };
+    const size_t buffer = static_cast<size_t>(number("buffer", true, 0));
+    const size_t offset = static_cast<size_t>(number("byteOffset", false, 0));
+    const size_t length = static_cast<size_t>(number("byteLength", true, 0));
+    const size_t stride = static_cast<size_t>(number("byteStride", true, 0));
+    const size_t count = static_cast<size_t>(number("count", true, 0));
+    const std::string mode = text("mode", ""), filter = text("filter", "NONE");
+    if (buffer >= m_.buffers.size()) fail(where, fmt::format("refers to buffer {}, but there are {}", buffer, m_.buffers.size()));
+    const std::vector<unsigned char>& src = m_.buffers[buffer].data;
+    if (offset > src.size() || length > src.size() - offset)
+      fail(where, fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)", offset, offset + length, buffer, src.size()));
+    // The decoders' own preconditions (they assert rather than fail).
+    if (mode == "ATTRIBUTES") {
+      if (stride == 0 || stride > 256 || stride % 4 != 0)
+        fail(where, fmt::format("byteStride {} must be a multiple of 4 up to 256 for ATTRIBUTES", stride));
+    } else if (mode == "TRIANGLES" || mode == "INDICES") {
+      if (stride != 2 && stride != 4) fail(where, fmt::format("byteStride {} must be 2 or 4 for {}", stride, mode));
+      if (mode == "TRIANGLES" && count % 3 != 0) fail(where, fmt::format("count {} is not a multiple of 3 for TRIANGLES", count));
+    } else {
+      fail(where, fmt::format("unknown mode '{}' (expected ATTRIBUTES, TRIANGLES or INDICES)", mode));
+    }
+    if (filter != "NONE" && mode != "ATTRIBUTES") fail(where, fmt::format("filter {} needs mode ATTRIBUTES", filter));
+    if ((filter == "OCTAHEDRAL" && stride != 4 && stride != 8) || (filter == "QUATERNION" && stride != 8))
+      fail(where, fmt::format("byteStride {} does not fit filter {}", stride, filter));
+    if (filter != "NONE" && filter != "OCTAHEDRAL" && filter != "QUATERNION" && filter != "EXPONENTIAL")
+      fail(where, fmt::format("unknown filter '{}'", filter));
+    // Each element takes at least a bit of the encoded stream plus a fixed overhead, so a count
+    // far beyond the encoded size is a lie: refuse it before allocating.
+    if (count > (size_t{1} << 28) || count * stride > (size_t{1} << 31) || (count > 0 && length == 0))
+      fail(where, fmt::format("count {} x byteStride {} is too large for {} encoded bytes", count, stride, length));
+    const size_t bv_length = m_.bufferViews[static_cast<size_t>(index)].byteLength;
+    if (count * stride != bv_length)
+      fail(where, fmt::format("decodes to {} bytes ({} x {}), but the bufferView's byteLength is {}", count * stride, count,
+                              stride, bv_length));
+    std::vector<unsigned char> out(count * stride);
+    const unsigned char* in = src.data() + offset;
+    int rc = 0;
+    if (mode == "ATTRIBUTES") rc = meshopt_decodeVertexBuffer(out.data(), count, stride, in, length);
+    else if (mode == "TRIANGLES") rc = meshopt_decodeIndexBuffer(out.data(), count, stride, in, length);
+    else rc = meshopt_decodeIndexSequence(out.data(), count, stride, in, length);
+    if (rc != 0) fail(where, fmt::format("the {} data does not decode (meshoptimizer error {})", mode, rc));
+    if (filter == "OCTAHEDRAL") meshopt_decodeFilterOct(out.data(), count, stride);
+    else if (filter == "QUATERNION") meshopt_decodeFilterQuat(out.data(), count, stride);
+    else if (filter == "EXPONENTIAL") meshopt_decodeFilterExp(out.data(), count, stride);
+    return decoded_.emplace(index, std::move(out)).first->second;
+  }
+
   const fs::path& path_;
   const tinygltf::Model& m_;
   std::string warn_;
+  mutable std::map<int, std::vector<unsigned char>> decoded_;
 };
+
+/// EXT_meshopt_compression files keep their compressed bytes in one buffer and declare the
+/// uncompressed layout in a "fallback" buffer with no data and no uri, which tinygltf 2.7 cannot
+/// load (it reads a uri-less buffer of a GLB from the BIN chunk and fails when the fallback is
+/// larger, and requires a uri in a .gltf). Such buffers get a 1-byte data URI before tinygltf
+/// parses the JSON; no accessor may read them (the bufferViews over them are decoded from their
+/// extension). Returns the bytes unchanged when there is nothing to patch.
+std::string patch_meshopt_fallback(const fs::path& path, const std::string& bytes, bool glb) {
+  if (bytes.find("EXT_meshopt_compression") == std::string::npos) return bytes;
+  std::string json_text;
+  size_t json_at = 0, json_len = 0;
+  if (glb) {
+    // 12-byte header, then the JSON chunk: u32 length, u32 type, data.
+    if (bytes.size() < 20) return bytes;  // tinygltf reports the broken header
+    auto u32 = [&](size_t at) {
+      std::uint32_t v;
+      std::memcpy(&v, bytes.data() + at, 4);
+      return static_cast<size_t>(v);
+    };
+    json_len = u32(12);
+    json_at = 20;
+    if (u32(16) != 0x4E4F534Au || json_len > bytes.size() - json_at) return bytes;
+    json_text = bytes.substr(json_at, json_len);
+  } else {
+    json_text = bytes;
+  }
+  nlohmann::json doc = nlohmann::json::parse(json_text, nullptr, false);
+  if (doc.is_discarded() || !doc.is_object() || !doc.contains("buffers") || !doc["buffers"].is_array()) return bytes;
+  bool patched = false;
+  for (auto& b : doc["buffers"]) {
+    if (!b.is_object() || b.contains("uri")) continue;
+    const auto ext = b.find("extensions");
+    if (ext == b.end() || !ext->is_object() || !ext->contains("EXT_meshopt_compression")) continue;
+    const auto& m = (*ext)["EXT_meshopt_compression"];
+    if (!m.is_object() || !m.contains("fallback") || m["fallback"] != true) continue;
+    b["uri"] = "data:application/octet-stream;base64,AA==";
+    b["byteLength"] = 1;
+    patched = true;
+  }
+  if (!patched) return bytes;
+  std::string text = doc.dump();
+  if (!glb) return text;
+  while (text.size() % 4) text += ' ';
+  std::string out = bytes.substr(0, 12);
+  const std::uint32_t len = static_cast<std::uint32_t>(text.size()), type = 0x4E4F534Au;
+  out.append(reinterpret_cast<const char*>(&len), 4);
+  out.append(reinterpret_cast<const char*>(&type), 4);
+  out += text;
+  out += bytes.substr(json_at + json_len);
+  const std::uint32_t total = static_cast<std::uint32_t>(out.size());
+  std::memcpy(out.data() + 8, &total, 4);
+  (void)path;
+  return out;
+}
+
+/// The world transform of node `index`: the product of its and its ancestors' local transforms
+/// (matrix, or translation * rotation * scale).
+Eigen::Matrix4d node_world(const Reader& r, int index) {
+  const auto& nodes = r.model().nodes;
+  std::vector<int> parent(nodes.size(), -1);
+  for (size_t n = 0; n < nodes.size(); ++n)
+    for (int c : nodes[n].children)
+      if (c >= 0 && static_cast<size_t>(c) < nodes.size()) {
+        if (parent[static_cast<size_t>(c)] >= 0 && parent[static_cast<size_t>(c)] != static_cast<int>(n))
+          r.fail(fmt::format("node {}", c), "has two parents");
+        parent[static_cast<size_t>(c)] = static_cast<int>(n);
+      }
+  Eigen::Matrix4d world = Eigen::Matrix4d::Identity();
+  size_t steps = 0;
+  for (int n = index; n >= 0; n = parent[static_cast<size_t>(n)]) {
+    if (++steps > nodes.size()) r.fail(fmt::format("node {}", index), "its ancestors form a cycle");
+    const tinygltf::Node& node = nodes[static_cast<size_t>(n)];
+    const std::string where = fmt::format("node {}", n);
+    Eigen::Matrix4d local = Eigen::Matrix4d::Identity();
+    if (!node.matrix.empty()) {
+      if (node.matrix.size() != 16) r.fail(where, fmt::format("matrix has {} numbers, expected 16", node.matrix.size()));
+      for (int i = 0; i < 16; ++i) local(i % 4, i / 4) = node.matrix[static_cast<size_t>(i)];  // column-major
+    } else {
+      if (!node.translation.empty() && node.translation.size() != 3) r.fail(where, "translation must have 3 numbers");
+      if (!node.rotation.empty() && node.rotation.size() != 4) r.fail(where, "rotation must have 4 numbers");
+      if (!node.scale.empty() && node.scale.size() != 3) r.fail(where, "scale must have 3 numbers");
+      Eigen::Affine3d t = Eigen::Affine3d::Identity();
+      if (!node.translation.empty()) t.translate(Eigen::Vector3d(node.translation[0], node.translation[1], node.translation[2]));
+      if (!node.rotation.empty()) {
+        Eigen::Quaterniond q(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);
+        if (!(q.norm() > 1e-6)) r.fail(where, "rotation is not a unit quaternion");
+        t.rotate(q.normalized());
+      }
+      if (!node.scale.empty()) t.scale(Eigen::Vector3d(node.scale[0], node.scale[1], node.scale[2]));
+      local = t.matrix();
+    }
+    if (!local.allFinite()) r.fail(where, "transform is not finite");
+    world = local * world;
+  }
+  return world;
+}
 
 /// Target names from extras.targetNames; empty, missing and duplicate names become target_<i>.
 std::vector<std::string> target_names(const tinygltf::Mesh& mesh, size_t n) {
@@ -284,11 +460,12 @@ GltfScene read_gltf(const fs::path& path) {
   const std::string base_dir = path.has_parent_path() ? path.parent_path().string() : std::string(".");
   bool ok = false;
   if (ext == ".glb") {
-    ok = loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
-                                     static_cast<unsigned int>(bytes.size()), base_dir);
+    const std::string input = patch_meshopt_fallback(path, bytes, true);
+    ok = loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(input.data()),
+                                     static_cast<unsigned int>(input.size()), base_dir);
   } else {
-    ok = loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), static_cast<unsigned int>(bytes.size()),
-                                    base_dir);
+    const std::string input = patch_meshopt_fallback(path, bytes, false);
+    ok = loader.LoadASCIIFromString(&model, &err, &warn, input.data(), static_cast<unsigned int>(input.size()), base_dir);
   }
   if (!ok) {
     std::string msg = "tinygltf cannot load the file: " + (trim(err).empty() ? std::string("unknown error") : trim(err));
@@ -296,6 +473,10 @@ GltfScene read_gltf(const fs::path& path) {
     throw ParseError(path, "", msg);
   }
   const Reader r(path, model, warn);
+  for (const std::string& e : model.extensionsRequired)
+    if (e == "KHR_draco_mesh_compression")
+      r.fail("extensionsRequired", "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
+                                   "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
 
   // ---- Which mesh ----------------------------------------------------------------------------
   if (model.meshes.empty()) r.fail("", "the file has no mesh");
@@ -456,14 +637,37 @@ GltfScene read_gltf(const fs::path& path) {
     mesh.UV.resize(nv, 2);
     for (Eigen::Index v = 0; v < nv; ++v)
       for (int c = 0; c < 2; ++c) mesh.UV(v, c) = uv[static_cast<size_t>(v) * 2 + c];
-    mesh.poly_uv = mesh.poly_vertices;
   }
-  triangulate(mesh);
-
   scene.shapes.names = target_names(gm, static_cast<size_t>(num_targets));
   scene.shapes.deltas.resize(num_targets, 3 * nv);
   for (int t = 0; t < num_targets; ++t)
     for (Eigen::Index i = 0; i < 3 * nv; ++i) scene.shapes.deltas(t, i) = deltas[static_cast<size_t>(t)][static_cast<size_t>(i)];
+
+  // The node's world transform, so the head comes in as its author placed it (quantized files
+  // keep their dequantization there). A skinned mesh ignores its node's transform (glTF 3.7.3.3).
+  if (node_index >= 0 && model.nodes[static_cast<size_t>(node_index)].skin < 0) {
+    const Eigen::Matrix4d world = node_world(r, node_index);
+    if (world != Eigen::Matrix4d::Identity()) {
+      const Eigen::Matrix3d L = world.topLeftCorner<3, 3>();
+      const Eigen::Vector3d t = world.topRightCorner<3, 1>();
+      if (!(std::abs(L.determinant()) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
+      for (Eigen::Index v = 0; v < nv; ++v) mesh.V.row(v) = (L * mesh.V.row(v).transpose() + t).transpose();
+      for (int k = 0; k < num_targets; ++k)
+        for (Eigen::Index v = 0; v < nv; ++v) {
+          auto d = scene.shapes.deltas.block(k, 3 * v, 1, 3);
+          d = (L * d.transpose().cast<double>()).transpose().cast<float>();
+        }
+      // A mirroring transform turns the triangles inside out: keep them facing outward.
+      if (L.determinant() < 0)
+        for (int p = 0; p < mesh.num_polygons(); ++p)
+          std::reverse(mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p)] + 1,
+                       mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p) + 1]);
+      if (!mesh.V.allFinite() || !scene.shapes.deltas.allFinite())
+        r.fail(fmt::format("node {}", node_index), "transform makes positions or deltas overflow");
+    }
+  }
+  if (any_uv) mesh.poly_uv = mesh.poly_vertices;
+  triangulate(mesh);
 
   // ---- Weight animation ----------------------------------------------------------------------
   if (node_index < 0 || num_targets == 0) return scene;

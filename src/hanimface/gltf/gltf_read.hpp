@@ -4,14 +4,18 @@
 ///
 /// Which mesh: the mesh of the first node (in node order) whose mesh has morph targets; when no
 /// such node exists, the mesh of the first node that has a mesh; when no node has a mesh, mesh 0
-/// (then there is no animation). Positions are in mesh space: node transforms are NOT applied.
+/// (then there is no animation). The node's world transform (its own and its ancestors' matrix or
+/// translation, rotation, scale) is applied to the positions and, without the translation, to the
+/// morph-target deltas, so the mesh comes in as its author saw it; a mirroring transform reverses
+/// the triangles' corner order. A skinned node's transform is not applied (as glTF says).
 ///
 /// Primitives: mode TRIANGLES (or unset), TRIANGLE_STRIP and TRIANGLE_FAN are merged, in order,
 /// by offsetting vertex indices (glTF vertices are per primitive, so no vertex is shared between
 /// primitives); points and lines are skipped. Each primitive becomes a PolygonPart with object =
 /// node name, group = mesh name, material = material name (equal parts are shared). POSITION
-/// (VEC3, float or normalized/quantized integer components, sparse accessors included) is
-/// required; TEXCOORD_0 becomes per-vertex UVs (poly_uv equals poly_vertices) converted to the
+/// (VEC3, float or normalized/quantized integer components as KHR_mesh_quantization allows, sparse
+/// accessors included) is required; bufferViews compressed with EXT_meshopt_compression (any mode
+/// and filter) are decoded with meshoptimizer; TEXCOORD_0 becomes per-vertex UVs (poly_uv equals poly_vertices) converted to the
 /// OBJ convention v' = 1 - v (glTF has its origin at the top left); primitives without TEXCOORD_0
 /// get UV (0, 0) when another primitive has UVs. NORMAL and other attributes are ignored.
 ///
@@ -27,6 +31,8 @@
 ///
 /// Errors: IoError when the file cannot be read; ParseError naming the file (with tinygltf's error
 /// and warning text when tinygltf rejects the file) for an unknown extension, invalid JSON or GLB,
+/// a required KHR_draco_mesh_compression, meshopt data that does not decode or whose sizes disagree,
+/// a node transform that is singular, not finite or part of a cycle of ancestors,
 /// no mesh, no triangle primitive, accessors or buffer views out of range of their buffers,
 /// wrong accessor types, index out of range, index counts not a multiple of 3, morph-target count
 /// or size mismatches, non-finite positions, deltas, UVs, times or weights, times that decrease,

@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>
 #include <pugixml.hpp>
@@ -263,46 +264,14 @@ class Writer {
 };
 
 void Writer::build_segments() {
-  const Mesh& m = face_.mesh;
-  const Eigen::VectorXi& labels = face_.labels.labels;
-  const int nr = face_.labels.num_regions();
-  // label -> segment; the unlabelled vertices get a segment of their own at the end.
-  std::vector<int> seg_of_label(static_cast<size_t>(nr) + 1, -1);
-  auto seg_for = [&](int label) {
-    int& s = seg_of_label[static_cast<size_t>(label + 1 == 0 ? nr : label)];
-    if (s < 0) {
-      s = static_cast<int>(segments_.size());
-      Segment seg;
-      seg.label = label;
-      seg.name = label >= 0 ? c_.regions[static_cast<size_t>(label)]->hanim_name : std::string("unlabelled");
-      segments_.push_back(std::move(seg));
-    }
-    return s;
-  };
-  // Segments in label order, so the file lists regions as the labels do.
-  std::vector<char> present(static_cast<size_t>(nr) + 1, 0);
-  for (Eigen::Index v = 0; v < labels.size(); ++v) present[static_cast<size_t>(labels[v] < 0 ? nr : labels[v])] = 1;
-  for (int r = 0; r < nr; ++r)
-    if (present[static_cast<size_t>(r)]) seg_for(r);
-  if (present[static_cast<size_t>(nr)]) seg_for(-1);
-  for (int v = 0; v < nv_; ++v) segments_[static_cast<size_t>(seg_for(labels[v]))].points.push_back(v);
-  for (Segment& s : segments_) s.owned = static_cast<int>(s.points.size());
-  // A polygon goes to the region most of its corners belong to (ties: the earliest corner's);
-  // corners of other regions are copied into that segment.
-  std::vector<int> count(static_cast<size_t>(nr) + 1, 0);
-  for (int p = 0; p < m.num_polygons(); ++p) {
-    const auto poly = m.polygon(p);
-    int best = -2, best_count = 0;
-    for (int v : poly) ++count[static_cast<size_t>(labels[v] < 0 ? nr : labels[v])];
-    for (int v : poly) {
-      const int k = count[static_cast<size_t>(labels[v] < 0 ? nr : labels[v])];
-      if (k > best_count) {
-        best_count = k;
-        best = labels[v];
-      }
-    }
-    for (int v : poly) count[static_cast<size_t>(labels[v] < 0 ? nr : labels[v])] = 0;
-    segments_[static_cast<size_t>(seg_for(best))].polygons.push_back(p);
+  for (LabelPiece& piece : split_by_labels(face_.mesh, face_.labels.labels, face_.labels.num_regions())) {
+    Segment seg;
+    seg.label = piece.label;
+    seg.name = piece.label >= 0 ? c_.regions[static_cast<size_t>(piece.label)]->hanim_name : std::string("unlabelled");
+    seg.points = std::move(piece.vertices);
+    seg.owned = piece.owned;
+    seg.polygons = std::move(piece.polygons);
+    segments_.push_back(std::move(seg));
   }
 }
 
@@ -524,12 +493,6 @@ std::string Writer::run(X3dExportStats& stats) {
       Segment& seg = segments_[s];
       std::vector<int> local(static_cast<size_t>(nv_), -1);
       for (size_t k = 0; k < seg.points.size(); ++k) local[static_cast<size_t>(seg.points[k])] = static_cast<int>(k);
-      for (int p : seg.polygons)
-        for (int v : m.polygon(p))
-          if (local[static_cast<size_t>(v)] < 0) {
-            local[static_cast<size_t>(v)] = static_cast<int>(seg.points.size());
-            seg.points.push_back(v);
-          }
       for (int v : seg.points) ++copy_offsets[static_cast<size_t>(v) + 1];
       seg.def = defs_.make("hanim_" + seg.name);
       seg.coord_def = defs_.make(seg.name + "_coord");

@@ -1,5 +1,7 @@
 #include "hanimface/mesh/mesh.hpp"
 
+#include <Eigen/Geometry>
+
 #include <cmath>
 #include <cstring>
 
@@ -63,6 +65,20 @@ std::uint64_t position_hash(const Eigen::MatrixXd& V) {
   for (Eigen::Index i = 0; i < V.rows(); ++i)
     for (int c = 0; c < 3; ++c) mix(static_cast<std::int64_t>(std::llround(V(i, c) / step)));
   return h;
+}
+
+Eigen::MatrixXd vertex_normals(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F) {
+  Eigen::MatrixXd N = Eigen::MatrixXd::Zero(V.rows(), 3);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    const Eigen::RowVector3d n = (b - a).cross(c - a).transpose();  // length = 2 * area: area weighting
+    for (int k = 0; k < 3; ++k) N.row(F(f, k)) += n;
+  }
+  for (Eigen::Index v = 0; v < N.rows(); ++v) {
+    const double len = N.row(v).norm();
+    if (len > 0) N.row(v) /= len;
+  }
+  return N;
 }
 
 }  // namespace hanimface

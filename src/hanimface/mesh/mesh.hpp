@@ -60,6 +60,10 @@ void triangulate(Mesh& mesh);
 /// A mesh built from positions and triangles only.
 Mesh mesh_from_triangles(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F);
 
+/// Area-weighted unit vertex normals of triangles F (#F by 3) at positions V (#V by 3); zero rows
+/// for vertices that no triangle with area touches.
+Eigen::MatrixXd vertex_normals(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F);
+
 /// Axis-aligned bounding box of V (#V by 3): min and max corners.
 struct BoundingBox {
   Eigen::Vector3d min = Eigen::Vector3d::Zero();

@@ -135,4 +135,47 @@ std::vector<std::vector<int>> boundary_loops(const Eigen::MatrixXi& F, int num_v
   return loops;
 }
 
+std::vector<LabelPiece> split_by_labels(const Mesh& mesh, const Eigen::VectorXi& labels, int num_labels) {
+  const int nr = num_labels;
+  auto slot = [&](int label) { return static_cast<size_t>(label < 0 ? nr : label); };
+  std::vector<int> piece_of(static_cast<size_t>(nr) + 1, -1);
+  std::vector<LabelPiece> pieces;
+  std::vector<char> present(static_cast<size_t>(nr) + 1, 0);
+  for (Eigen::Index v = 0; v < labels.size(); ++v) present[slot(labels[v])] = 1;
+  for (int l = 0; l <= nr; ++l)
+    if (present[static_cast<size_t>(l)]) {
+      piece_of[static_cast<size_t>(l)] = static_cast<int>(pieces.size());
+      pieces.push_back({l < nr ? l : -1, {}, 0, {}});
+    }
+  for (int v = 0; v < static_cast<int>(labels.size()); ++v) pieces[static_cast<size_t>(piece_of[slot(labels[v])])].vertices.push_back(v);
+  for (LabelPiece& p : pieces) p.owned = static_cast<int>(p.vertices.size());
+  std::vector<int> count(static_cast<size_t>(nr) + 1, 0);
+  for (int p = 0; p < mesh.num_polygons(); ++p) {
+    const auto poly = mesh.polygon(p);
+    int best = -2, best_count = 0;
+    for (int v : poly) ++count[slot(labels[v])];
+    for (int v : poly) {
+      const int k = count[slot(labels[v])];
+      if (k > best_count) {
+        best_count = k;
+        best = labels[v];
+      }
+    }
+    for (int v : poly) count[slot(labels[v])] = 0;
+    pieces[static_cast<size_t>(piece_of[slot(best)])].polygons.push_back(p);
+  }
+  std::vector<int> local(labels.size(), -1);
+  for (LabelPiece& piece : pieces) {
+    for (int v : piece.vertices) local[static_cast<size_t>(v)] = 1;
+    for (int p : piece.polygons)
+      for (int v : mesh.polygon(p))
+        if (local[static_cast<size_t>(v)] < 0) {
+          local[static_cast<size_t>(v)] = 1;
+          piece.vertices.push_back(v);
+        }
+    for (int v : piece.vertices) local[static_cast<size_t>(v)] = -1;
+  }
+  return pieces;
+}
+
 }  // namespace hanimface

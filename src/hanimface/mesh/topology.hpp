@@ -34,6 +34,21 @@ struct Components {
 };
 Components connected_components(const Adjacency& adjacency);
 
+/// One piece of a mesh cut along region labels (see split_by_labels).
+struct LabelPiece {
+  int label = -1;             ///< -1: the unlabelled vertices
+  std::vector<int> vertices;  ///< mesh vertex per local vertex: the `owned` ones carrying `label` first, then copies
+  int owned = 0;
+  std::vector<int> polygons;  ///< mesh polygons drawn by this piece
+};
+
+/// The mesh cut into one piece per label (the Web3D LOE 1 layout: a segment per region): pieces
+/// in label order, then the unlabelled vertices (-1), each only when it has vertices. A polygon
+/// goes to the label most of its corners carry (ties: the earliest such corner's); its corners of
+/// other labels are copied into that piece, in polygon order, after the piece's own vertices.
+/// `labels` #V in -1..num_labels-1.
+std::vector<LabelPiece> split_by_labels(const Mesh& mesh, const Eigen::VectorXi& labels, int num_labels);
+
 /// Boundary loops of the triangulation: each loop is the ordered vertex cycle along edges used by
 /// exactly one triangle. Non-manifold boundary vertices are walked deterministically.
 std::vector<std::vector<int>> boundary_loops(const Eigen::MatrixXi& F, int num_vertices);

@@ -154,20 +154,6 @@ Projection fit_projection(const BoundingBox& box, View view, const Rect& area, d
   return proj;
 }
 
-Eigen::MatrixXd vertex_normals(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F) {
-  Eigen::MatrixXd N = Eigen::MatrixXd::Zero(V.rows(), 3);
-  for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-    const Eigen::RowVector3d n = (b - a).cross(c - a).transpose();  // length = 2 * area: area weighting
-    for (int k = 0; k < 3; ++k) N.row(F(f, k)) += n;
-  }
-  for (Eigen::Index v = 0; v < N.rows(); ++v) {
-    const double len = N.row(v).norm();
-    if (len > 0) N.row(v) /= len;
-  }
-  return N;
-}
-
 void validate(const Mesh& mesh, const Eigen::MatrixXi& F, const Eigen::MatrixXd& V, const RenderLayers& layers,
               const RenderOptions& options) {
   if (options.width < 16 || options.height < 16 || options.width > kMaxImageSide || options.height > kMaxImageSide)

@@ -1,0 +1,154 @@
+#include "face_inputs.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/formats.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Without a weights CSV every shape plays once, in turn: one second each, weight 0 -> 1 -> 0, so
+// that a player shows all of them.
+WeightCurves each_shape_in_turn(const BlendshapeSet& set, double fps) {
+  WeightCurves c;
+  c.names = set.names;
+  c.fps = fps;
+  const int per_shape = std::max(2, static_cast<int>(std::lround(fps)));
+  const int frames = per_shape * set.num_shapes() + 1;
+  c.W = MatrixXfR::Zero(frames, set.num_shapes());
+  for (int k = 0; k < frames; ++k) {
+    c.times.push_back(k / fps);
+    const int s = k / per_shape;
+    if (s >= set.num_shapes()) continue;
+    const double u = static_cast<double>(k % per_shape) / per_shape;
+    c.W(k, s) = static_cast<float>(u < 0.5 ? 2.0 * u : 2.0 - 2.0 * u);
+  }
+  return c;
+}
+
+// An animation of absolute frames (.pc2, glTF) as one shape per frame (frame minus rest), each at
+// weight 1 at its own time and 0 at the others: a player's linear interpolation of the weights
+// then blends neighbouring frames exactly as linear interpolation of the positions would.
+std::pair<BlendshapeSet, WeightCurves> frames_as_shapes(const Animation& anim, const Mesh& mesh) {
+  BlendshapeSet set;
+  set.neutral = mesh;
+  const int nf = anim.num_frames(), nv = anim.num_vertices();
+  set.deltas.resize(nf, 3 * nv);
+  WeightCurves c;
+  c.fps = anim.fps;
+  c.W = MatrixXfR::Zero(nf, nf);
+  for (int k = 0; k < nf; ++k) {
+    set.names.push_back(fmt::format("frame_{:04d}", k));
+    for (int v = 0; v < nv; ++v)
+      for (int j = 0; j < 3; ++j)
+        set.deltas(k, 3 * v + j) = anim.frames(k, 3 * v + j) - static_cast<float>(anim.rest(v, j));
+    c.times.push_back((anim.start_frame + k * anim.frame_step) / anim.fps);
+    c.W(k, k) = 1.0f;
+  }
+  c.names = set.names;
+  return {std::move(set), std::move(c)};
+}
+
+}  // namespace
+
+void add_face_options(CLI::App* cmd, FaceArgs& a) {
+  cmd->add_option("--from", a.from, "a folder written by import-x3d (mesh.obj, labels.json, points.json, "
+                                    "expressions/, weights.csv): export it");
+  cmd->add_option("--mesh", a.mesh, "mesh (.obj .ply .gltf .glb); default: the neutral of --anim, or the model's");
+  cmd->add_option("--labels", a.labels, "region labels JSON (catalog region names)");
+  cmd->add_option("--points", a.points, "feature points JSON");
+  cmd->add_option("--anim", a.anim, "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
+                                    "(.pc2, .gltf/.glb): one shape per frame, each frame's weight 1 at its time");
+  cmd->add_option("--model", a.model, "an encoded model (.hfm): its decoder as one shape per feature point and axis");
+  cmd->add_option("--tracks", a.tracks, "tracks CSV driving --model (hanimface tracks)");
+  cmd->add_option("--weights", a.weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
+  cmd->add_option("--fps", a.fps, "frame rate of the default animation and of the tracks")->capture_default_str();
+}
+
+FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_required) {
+  if (a.fps <= 0.0) throw Error(fmt::format("--fps {}: expected a positive frame rate", a.fps));
+  if (!a.from.empty()) {
+    const fs::path dir(a.from);
+    if (!fs::is_directory(dir)) throw Error(fmt::format("--from {}: not a folder", a.from));
+    auto in_dir = [&](std::string& field, const char* name) {
+      if (field.empty() && fs::exists(dir / name)) field = (dir / name).string();
+    };
+    in_dir(a.mesh, "mesh.obj");
+    in_dir(a.labels, "labels.json");
+    in_dir(a.points, "points.json");
+    if (a.anim.empty() && fs::exists(dir / "expressions" / "neutral.obj") &&
+        std::distance(fs::directory_iterator(dir / "expressions"), fs::directory_iterator{}) > 1)
+      a.anim = (dir / "expressions").string();
+    if (!a.anim.empty()) in_dir(a.weights, "weights.csv");
+    if (a.mesh.empty()) throw Error(fmt::format("--from {}: no mesh.obj (expected a folder written by import-x3d)", a.from));
+  }
+  if (labels_required && a.labels.empty())
+    throw Error(fmt::format("{}: --labels is required (or --from a folder with labels.json)", command));
+  FaceInputs in;
+  in.fps = a.fps;
+  if (!a.model.empty()) {
+    if (!a.anim.empty()) throw Error(fmt::format("{}: give --anim or --model, not both", command));
+    if (a.tracks.empty()) throw Error(fmt::format("{}: --model needs --tracks (the feature tracks that drive it)", command));
+    in.model = read_model(a.model);
+  } else if (!a.tracks.empty()) {
+    throw Error(fmt::format("{}: --tracks needs --model", command));
+  }
+  const bool frames = !a.anim.empty() && !fs::is_directory(a.anim);
+  if (!a.anim.empty() && !frames) in.expressions = read_blendshape_folder(a.anim);
+  if (!a.mesh.empty()) in.mesh = read_mesh(a.mesh);
+  else if (in.expressions) in.mesh = in.expressions->neutral;
+  else if (in.model) in.mesh = in.model->mesh;
+  else
+    throw Error(fmt::format("{}: --mesh is required (or --anim with a blendshape folder, whose neutral mesh is used, or --model)",
+                            command));
+  if (frames) {
+    const Animation anim = read_animation(a.anim, a.weights, &in.mesh);
+    auto [set, curves] = frames_as_shapes(anim, in.mesh);
+    in.expressions = std::move(set);
+    in.curves = std::move(curves);
+    a.weights.clear();  // used by read_animation
+  }
+  if (in.model) {
+    if (in.mesh.num_vertices() != in.model->num_vertices())
+      throw Error(fmt::format("--model {}: {} vertices, but the mesh has {}", a.model, in.model->num_vertices(), in.mesh.num_vertices()));
+    in.tracks = read_tracks_csv(a.tracks, in.model->region_names);
+  }
+  if (!a.labels.empty()) {
+    in.labels = read_labels_json(a.labels);
+    check_labels(*in.labels, in.mesh, a.labels);
+  }
+  if (!a.points.empty()) {
+    FeaturePoints points = read_points_json(a.points);
+    check_points(points, in.mesh, a.points);
+    if (!points_hash_matches(points, in.mesh))
+      fmt::print(stderr, "warning: {}: the points were placed on a mesh with other positions than the one exported\n", a.points);
+    in.points = std::move(points);
+  }
+  if (in.expressions) {
+    if (in.expressions->neutral.num_vertices() != in.mesh.num_vertices())
+      throw Error(fmt::format("--anim {}: {} vertices, but the mesh has {}", a.anim, in.expressions->neutral.num_vertices(),
+                              in.mesh.num_vertices()));
+    if (in.curves) {
+      // frames of an animation, already timed
+    } else if (!a.weights.empty()) {
+      in.curves = match_weights_to_shapes(read_weights_csv(a.weights, a.fps), *in.expressions, a.weights);
+    } else if (in.expressions->num_shapes() > 0) {
+      in.curves = each_shape_in_turn(*in.expressions, a.fps);
+    }
+  } else if (!a.weights.empty()) {
+    throw Error("--weights needs --anim (the expression set they drive)");
+  }
+  return in;
+}
+
+}  // namespace hanimface::cli

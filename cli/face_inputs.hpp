@@ -1,0 +1,53 @@
+#pragma once
+// The inputs export-x3d, export-gltf and view share: a mesh, its labels and points, and either an
+// expression set with weights, an animation, or an encoded model with its tracks (or a folder
+// written by import-x3d).
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/gltf/gltf_write.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <optional>
+#include <string>
+
+namespace hanimface::cli {
+
+struct FaceArgs {
+  std::string from, mesh, labels, points, anim, weights, model, tracks;
+  double fps = 30.0;
+};
+
+/// --from --mesh --labels --points --anim --weights --model --tracks --fps.
+void add_face_options(CLI::App* cmd, FaceArgs& args);
+
+struct FaceInputs {
+  Mesh mesh;
+  std::optional<RegionLabels> labels;
+  std::optional<FeaturePoints> points;
+  std::optional<BlendshapeSet> expressions;  ///< a folder's shapes, or an animation's frames as shapes
+  std::optional<WeightCurves> curves;        ///< their weights (a CSV, the animation's frames, or each shape in turn)
+  std::optional<FaceModel> model;            ///< with `tracks`; expressions and curves are then empty
+  std::optional<Tracks> tracks;
+  double fps = 30.0;  ///< --fps: the tracks' frame rate
+};
+
+/// Reads and checks what `args` names; Error naming `command` and the option otherwise.
+FaceInputs load_face_inputs(FaceArgs args, const std::string& command, bool labels_required);
+
+/// The inputs as a glTF face: a model as its decoder's columns driven by the tracks
+/// (gltf_face_of_model), with the given labels and points instead of the model's when given.
+GltfFace gltf_face_of_inputs(FaceInputs inputs);
+
+/// True for a .glb or .gltf file name.
+bool is_gltf_output(const std::string& path);
+
+/// decode -o OUT.glb: the model and its tracks as glTF (gltf_face_of_model), with a line of stats.
+void write_model_gltf(const std::string& path, const FaceModel& model, const Tracks& tracks, double fps);
+
+/// One line of what export_gltf wrote.
+void print_gltf_stats(const std::string& path, const GltfExportStats& stats, double seconds);
+
+}  // namespace hanimface::cli

@@ -1,0 +1,105 @@
+#pragma once
+/// \file Writing a facial model as glTF 2.0 (.gltf with embedded buffers, or .glb) through tinygltf:
+/// the mesh (one primitive, or one per region), its normals, expressions as morph targets named in
+/// `mesh.extras.targetNames`, their weight curves as one animation (a LINEAR `weights` channel,
+/// times in seconds), the head pose as `rotation` and `translation` channels of the same node, the
+/// region of every vertex as the application attribute `_REGION` (unsigned short; 65535 = no
+/// region), the region names, colours and coarser levels in `mesh.extras.hanimface`, and the
+/// feature points as child nodes named after their catalog regions (docs/gltf.md).
+///
+/// Morph-target deltas are written as sparse accessors (no bufferView, only the moved vertices)
+/// where that is smaller than the dense array, which it is for the columns of a decoder: a column
+/// touches the few vertices its feature point drives.
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/rigid.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/mesh/mesh.hpp"
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace hanimface {
+
+enum class GltfLayout {
+  Single,    ///< one primitive with every vertex
+  Segments,  ///< one primitive per region (and one for unlabelled vertices), border vertices copied
+};
+
+/// "single" or "segments"; Error listing both otherwise.
+GltfLayout parse_gltf_layout(const std::string& name);
+
+/// `_REGION` value of a vertex without a region.
+inline constexpr std::uint16_t kGltfNoRegion = 65535;
+
+struct GltfExportOptions {
+  GltfLayout layout = GltfLayout::Single;
+  std::string name = "face";  ///< name of the mesh node (and of the mesh)
+  /// Morph targets: sparse accessors where they are smaller than dense ones; false: always dense.
+  bool sparse = true;
+  /// Deltas whose three components are all at most this in magnitude are left out (0: every
+  /// vertex a shape moves at all, so the file reproduces the shapes exactly).
+  float min_displacement = 0.0f;
+  bool normals = true;  ///< per-vertex normals of the rest mesh (area-weighted)
+  /// .gltf only: indented JSON (buffers are embedded as a data URI either way).
+  bool pretty = false;
+  std::string generator = "hanimface";
+};
+
+/// What is exported: only `mesh` is required.
+struct GltfFace {
+  Mesh mesh;
+  /// #V labels into region_names, or empty (no `_REGION`, no region extras). Region names that are
+  /// catalog names of level `labels.loe` (or of the finest level holding all of them) also get the
+  /// coarser levels in the extras, for an LOE switch.
+  RegionLabels labels;
+  std::optional<FeaturePoints> points;
+  /// Shapes over `mesh` (deltas #shapes by 3#V).
+  std::optional<BlendshapeSet> expressions;
+  /// Weights over time for (some of) the expressions; shapes without a curve stay at 0.
+  std::optional<WeightCurves> curves;
+  /// Head pose per key of `curves` (world = R x + t), or empty: no pose channels.
+  std::vector<RigidPose> poses;
+};
+
+struct GltfExportStats {
+  int primitives = 0;
+  int vertices = 0;        ///< over all primitives (border copies counted)
+  int triangles = 0;
+  int targets = 0;
+  int sparse_targets = 0;  ///< target accessors written sparse (per primitive)
+  int dense_targets = 0;
+  int empty_targets = 0;   ///< target accessors that move nothing (no data at all)
+  long long target_entries = 0;  ///< vertex deltas stored over all targets and primitives
+  int nodes = 0;
+  int keys = 0;
+  std::size_t bytes = 0;   ///< size of the written file
+};
+
+/// Write `face` to `path` (.glb or .gltf, by extension) atomically. Throws Error naming what is
+/// wrong for: an unknown extension, no vertices, a non-finite position, a corner out of range,
+/// labels not #V or out of range, more than 65534 regions, points out of range, shapes whose
+/// delta width is not 3#V, non-finite deltas or weights, curves naming an unknown shape, curve
+/// weights not #times by #names, times that are not finite or decrease, poses not one per time,
+/// the segments layout without labels.
+GltfExportStats export_gltf(const std::filesystem::path& path, const GltfFace& face, const GltfExportOptions& options = {});
+
+/// An encoded model as a glTF face: the rest mesh, the region of every vertex (from the decoder's
+/// blocks; -1 for the vertices no block holds), the feature points, decoder_columns() as the
+/// morph targets and tracks_as_weights() of the tracks as their curves (time = frame / fps). Head
+/// motion in the tracks becomes `poses` (the weights are taken in the head frame), so a player
+/// reproduces decode() exactly.
+GltfFace gltf_face_of_model(const FaceModel& model, const Tracks& tracks, double fps);
+
+/// The regions of the decoder's blocks as labels (LOE and names of the model).
+RegionLabels model_region_labels(const FaceModel& model);
+
+/// The model's feature points (vertex and rest position per region).
+FeaturePoints model_feature_points(const FaceModel& model);
+
+}  // namespace hanimface

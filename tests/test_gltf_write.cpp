@@ -1,0 +1,348 @@
+// glTF export: round trips through our reader, what the file holds (tinygltf's view of it), an
+// encoded model played as morph targets, malformed input, and the Khronos validator.
+
+#include "hanimface/gltf/gltf_write.hpp"
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/gltf/gltf_read.hpp"
+#include "hanimface/hanim/x3d_import.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/obj.hpp"
+#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/landmarks/placement.hpp"
+#include "hanimface/mesh/topology.hpp"
+#include "hanimface/partition/partition.hpp"
+#include "hanimface/procedural/head.hpp"
+#include "gltf_test_support.hpp"
+#include "test_support.hpp"
+
+#include <tiny_gltf.h>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <limits>
+#include <set>
+
+namespace hanimface {
+namespace {
+
+namespace fs = std::filesystem;
+using test::TempDir;
+
+tinygltf::Model load(const fs::path& p) {
+  tinygltf::TinyGLTF loader;
+  tinygltf::Model m;
+  std::string err, warn;
+  const bool ok = p.extension() == ".glb" ? loader.LoadBinaryFromFile(&m, &err, &warn, p.string())
+                                          : loader.LoadASCIIFromFile(&m, &err, &warn, p.string());
+  EXPECT_TRUE(ok) << err << warn;
+  return m;
+}
+
+// Accessor as doubles (plain float or unsigned short data, no sparse), with its bufferView's stride.
+std::vector<double> plain(const tinygltf::Model& m, int index) {
+  const tinygltf::Accessor& a = m.accessors[static_cast<size_t>(index)];
+  const tinygltf::BufferView& bv = m.bufferViews[static_cast<size_t>(a.bufferView)];
+  const unsigned char* p = m.buffers[0].data.data() + bv.byteOffset + a.byteOffset;
+  const size_t nc = a.type == TINYGLTF_TYPE_SCALAR ? 1 : a.type == TINYGLTF_TYPE_VEC3 ? 3 : 4;
+  const size_t cs = a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT ? 4 : 2;
+  const size_t stride = bv.byteStride ? bv.byteStride : nc * cs;
+  std::vector<double> out;
+  for (size_t i = 0; i < a.count; ++i)
+    for (size_t c = 0; c < nc; ++c) {
+      const unsigned char* q = p + i * stride + c * cs;
+      if (cs == 4) {
+        float f;
+        std::memcpy(&f, q, 4);
+        out.push_back(f);
+      } else {
+        std::uint16_t u;
+        std::memcpy(&u, q, 2);
+        out.push_back(u);
+      }
+    }
+  return out;
+}
+
+Eigen::MatrixXd triangle_corners(const Mesh& m) {
+  Eigen::MatrixXd out(3 * m.num_triangles(), 3);
+  for (int t = 0; t < m.num_triangles(); ++t)
+    for (int k = 0; k < 3; ++k) out.row(3 * t + k) = m.V.row(m.F(t, k));
+  return out;
+}
+
+}  // namespace
+
+TEST(GltfWrite, ProceduralHeadRoundTripsThroughTheReader) {
+  const GltfFace& face = test::procedural_gltf_face();
+  TempDir dir;
+  for (const char* name : {"head.glb", "head.gltf"}) {
+    SCOPED_TRACE(name);
+    const GltfExportStats s = export_gltf(dir / name, face);
+    EXPECT_EQ(s.primitives, 1);
+    EXPECT_EQ(s.vertices, face.mesh.num_vertices());
+    EXPECT_EQ(s.nodes, 1 + 122);
+    EXPECT_EQ(s.bytes, fs::file_size(dir / name));
+    const GltfScene back = read_gltf(dir / name);
+    const Mesh& m = back.shapes.neutral;
+    ASSERT_EQ(m.num_vertices(), face.mesh.num_vertices());
+    EXPECT_TRUE(m.V.cast<float>() == face.mesh.V.cast<float>()) << "positions differ from float(V)";
+    ASSERT_EQ(m.num_triangles(), face.mesh.num_triangles());
+    EXPECT_TRUE(m.F == face.mesh.F) << "triangles differ";
+    EXPECT_EQ(back.shapes.names, face.expressions->names);
+    EXPECT_TRUE(back.shapes.deltas == face.expressions->deltas) << "morph targets differ from the shapes";
+    ASSERT_TRUE(back.curves.has_value());
+    EXPECT_TRUE(back.curves->W == face.curves->W) << "weights differ";
+    ASSERT_EQ(back.curves->times.size(), face.curves->times.size());
+    for (size_t k = 0; k < back.curves->times.size(); ++k)
+      EXPECT_FLOAT_EQ(static_cast<float>(back.curves->times[k]), static_cast<float>(face.curves->times[k] - face.curves->times[0]));
+  }
+}
+
+TEST(GltfWrite, TheFileHoldsRegionsPointsBoundsAndSparseTargets) {
+  const GltfFace& face = test::procedural_gltf_face();
+  TempDir dir;
+  export_gltf(dir / "head.glb", face);
+  const tinygltf::Model m = load(dir / "head.glb");
+  ASSERT_EQ(m.meshes.size(), 1u);
+  const tinygltf::Primitive& prim = m.meshes[0].primitives.at(0);
+  EXPECT_EQ(prim.mode, TINYGLTF_MODE_TRIANGLES);
+  ASSERT_TRUE(prim.attributes.count("NORMAL"));
+  ASSERT_TRUE(prim.attributes.count("COLOR_0"));  // the head's vertex colours
+  // _REGION: the labels, 65535 where there is none.
+  ASSERT_TRUE(prim.attributes.count("_REGION"));
+  const tinygltf::Accessor& reg = m.accessors[static_cast<size_t>(prim.attributes.at("_REGION"))];
+  EXPECT_EQ(reg.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+  const std::vector<double> regions = plain(m, prim.attributes.at("_REGION"));
+  ASSERT_EQ(regions.size(), static_cast<size_t>(face.mesh.num_vertices()));
+  for (int v = 0; v < face.mesh.num_vertices(); ++v)
+    ASSERT_EQ(regions[static_cast<size_t>(v)], face.labels.labels[v] < 0 ? kGltfNoRegion : face.labels.labels[v]) << v;
+  // min/max on POSITION, every morph target and the animation input.
+  const tinygltf::Accessor& pos = m.accessors[static_cast<size_t>(prim.attributes.at("POSITION"))];
+  ASSERT_EQ(pos.minValues.size(), 3u);
+  const BoundingBox box = bounding_box(face.mesh.V);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_EQ(pos.minValues[static_cast<size_t>(c)], static_cast<float>(box.min[c]));
+    EXPECT_EQ(pos.maxValues[static_cast<size_t>(c)], static_cast<float>(box.max[c]));
+  }
+  ASSERT_EQ(prim.targets.size(), static_cast<size_t>(face.expressions->num_shapes()));
+  int sparse = 0;
+  for (const auto& t : prim.targets) {
+    const tinygltf::Accessor& a = m.accessors[static_cast<size_t>(t.at("POSITION"))];
+    EXPECT_EQ(a.minValues.size(), 3u);
+    EXPECT_EQ(a.maxValues.size(), 3u);
+    sparse += a.sparse.isSparse;
+  }
+  EXPECT_GT(sparse, 0) << "local expressions should be sparse";
+  ASSERT_EQ(m.animations.size(), 1u);
+  const tinygltf::Accessor& input = m.accessors[static_cast<size_t>(m.animations[0].samplers[0].input)];
+  EXPECT_EQ(input.minValues, std::vector<double>{0.0});
+  EXPECT_EQ(input.maxValues.size(), 1u);
+  EXPECT_EQ(m.animations[0].channels[0].target_path, "weights");
+  EXPECT_EQ(m.animations[0].samplers[0].interpolation, "LINEAR");
+  // Region extras with the three levels, coarser levels naming the ancestors.
+  const tinygltf::Value& h = m.meshes[0].extras.Get("hanimface");
+  ASSERT_TRUE(h.IsObject());
+  EXPECT_EQ(h.Get("loe").GetNumberAsInt(), 3);
+  EXPECT_EQ(h.Get("catalog_version").GetNumberAsInt(), kCatalogVersion);
+  const tinygltf::Value& levels = h.Get("levels");
+  ASSERT_EQ(levels.ArrayLen(), 3u);
+  EXPECT_EQ(levels.Get(0).Get("regions").ArrayLen(), 43u);
+  EXPECT_EQ(levels.Get(1).Get("regions").ArrayLen(), 70u);
+  EXPECT_EQ(levels.Get(2).Get("regions").ArrayLen(), 122u);
+  const tinygltf::Value& of = levels.Get(0).Get("of_region");
+  for (int r = 0; r < face.labels.num_regions(); ++r) {
+    const Region* fine = find_region(3, face.labels.region_names[static_cast<size_t>(r)]);
+    const std::string coarse = levels.Get(0).Get("regions").Get(of.Get(r).GetNumberAsInt()).Get<std::string>();
+    EXPECT_EQ(coarse, ancestor_at(*fine, 1).name) << fine->name;
+  }
+  // Feature points: child nodes named after their regions, at their positions.
+  ASSERT_EQ(m.nodes.size(), 123u);
+  EXPECT_EQ(m.nodes[0].children.size(), 122u);
+  for (int i = 0; i < 122; ++i) {
+    const tinygltf::Node& n = m.nodes[static_cast<size_t>(i + 1)];
+    EXPECT_EQ(n.name, face.points->names[static_cast<size_t>(i)]);
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(n.translation[static_cast<size_t>(c)], static_cast<float>(face.points->positions(i, c)));
+    EXPECT_EQ(n.extras.Get("vertex").GetNumberAsInt(), face.points->vertices[static_cast<size_t>(i)]);
+  }
+}
+
+TEST(GltfWrite, SegmentsLayoutHasOnePrimitivePerRegionAndTheSameSurface) {
+  const GltfFace& face = test::procedural_gltf_face();
+  GltfExportOptions o;
+  o.layout = GltfLayout::Segments;
+  TempDir dir;
+  const GltfExportStats s = export_gltf(dir / "segments.glb", face, o);
+  EXPECT_EQ(s.primitives, face.labels.num_regions());
+  EXPECT_GT(s.vertices, face.mesh.num_vertices());  // border vertices are copied
+  const GltfScene back = read_gltf(dir / "segments.glb");
+  // The same triangles in region order: compare corner positions as sets of triangles.
+  ASSERT_EQ(back.shapes.neutral.num_triangles(), face.mesh.num_triangles());
+  std::multiset<std::vector<float>> a, b;
+  const Eigen::MatrixXd ca = triangle_corners(face.mesh), cb = triangle_corners(back.shapes.neutral);
+  for (int t = 0; t < face.mesh.num_triangles(); ++t) {
+    std::vector<float> ta, tb;
+    for (int k = 0; k < 3; ++k)
+      for (int c = 0; c < 3; ++c) {
+        ta.push_back(static_cast<float>(ca(3 * t + k, c)));
+        tb.push_back(static_cast<float>(cb(3 * t + k, c)));
+      }
+    a.insert(ta);
+    b.insert(tb);
+  }
+  EXPECT_TRUE(a == b) << "the segments do not draw the mesh's triangles";
+  // Every copy of a vertex moves with it.
+  const tinygltf::Model m = load(dir / "segments.glb");
+  const auto pieces = split_by_labels(face.mesh, face.labels.labels, face.labels.num_regions());
+  ASSERT_EQ(pieces.size(), m.meshes[0].primitives.size());
+  int offset = 0;
+  const int jaw = face.expressions->find("jawOpen");
+  for (const LabelPiece& p : pieces) {
+    for (size_t i = 0; i < p.vertices.size(); ++i)
+      for (int c = 0; c < 3; ++c)
+        ASSERT_EQ(back.shapes.deltas(jaw, 3 * (offset + static_cast<int>(i)) + c), face.expressions->deltas(jaw, 3 * p.vertices[i] + c));
+    offset += static_cast<int>(p.vertices.size());
+  }
+  EXPECT_EQ(m.meshes[0].primitives[0].extras.Get("region").Get<std::string>(), face.labels.region_names[static_cast<size_t>(pieces[0].label)]);
+}
+
+TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
+  PartitionOptions po;
+  po.progress = false;
+  const Partition part = partition_mesh(mesh, points.vertices, nullptr, po);
+  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
+  const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
+  Tracks tracks = tracks_from_frames(model, anim.frames.topRows(10));
+  // A head that turns and moves: the decode applies it, so the file must too.
+  tracks.poses.assign(10, RigidPose{});
+  for (int k = 0; k < 10; ++k) {
+    tracks.poses[static_cast<size_t>(k)].rotation = Eigen::AngleAxisd(0.03 * k, Eigen::Vector3d(0.2, 1, 0).normalized());
+    tracks.poses[static_cast<size_t>(k)].translation = Eigen::Vector3d(0.1 * k, 0, -0.05 * k);
+    for (int j = 0; j < model.num_features(); ++j) {
+      const Eigen::Vector3d p = tracks.positions.block(k, 3 * j, 1, 3).transpose().cast<double>();
+      tracks.positions.block(k, 3 * j, 1, 3) = tracks.poses[static_cast<size_t>(k)].apply(p).transpose().cast<float>();
+    }
+  }
+  const MatrixXfR decoded = decode(model, tracks);
+  const GltfFace face = gltf_face_of_model(model, tracks, 30.0);
+  EXPECT_EQ(face.expressions->num_shapes(), 3 * model.num_features());
+  ASSERT_EQ(face.poses.size(), 10u);
+  TempDir dir;
+  GltfExportOptions o;
+  const GltfExportStats sparse = export_gltf(dir / "codec.glb", face, o);
+  o.sparse = false;
+  const GltfExportStats dense = export_gltf(dir / "dense.glb", face, o);
+  EXPECT_LT(sparse.bytes * 3, dense.bytes) << "decoder columns touch few vertices: sparse should be far smaller";
+  EXPECT_GT(sparse.sparse_targets, 0);
+  const GltfScene back = read_gltf(dir / "codec.glb");
+  EXPECT_TRUE(back.shapes.deltas == read_gltf(dir / "dense.glb").shapes.deltas);
+  ASSERT_TRUE(back.curves.has_value());
+  const Animation played = gltf_animation(back);  // in the node's frame
+  ASSERT_EQ(played.num_frames(), 10);
+  // The node's animation: rotation and translation keys equal to the poses.
+  const tinygltf::Model m = load(dir / "codec.glb");
+  std::vector<double> rot, tr;
+  for (const auto& ch : m.animations[0].channels) {
+    const std::vector<double> values = plain(m, m.animations[0].samplers[static_cast<size_t>(ch.sampler)].output);
+    if (ch.target_path == "rotation") rot = values;
+    if (ch.target_path == "translation") tr = values;
+  }
+  ASSERT_EQ(rot.size(), 40u);
+  ASSERT_EQ(tr.size(), 30u);
+  const double diag = bounding_box(mesh.V).diagonal();
+  double worst = 0;
+  for (int k = 0; k < 10; ++k) {
+    const Eigen::Quaterniond q(rot[4 * k + 3], rot[4 * k], rot[4 * k + 1], rot[4 * k + 2]);
+    const Eigen::Vector3d t(tr[3 * k], tr[3 * k + 1], tr[3 * k + 2]);
+    for (int v = 0; v < mesh.num_vertices(); ++v) {
+      const Eigen::Vector3d local = played.frames.block(k, 3 * v, 1, 3).transpose().cast<double>();
+      const Eigen::Vector3d world = q.normalized() * local + t;
+      worst = std::max(worst, (world - decoded.block(k, 3 * v, 1, 3).transpose().cast<double>()).norm());
+    }
+  }
+  EXPECT_LT(worst, 1e-5 * diag) << "the player's positions differ from decode()";
+}
+
+TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
+  const GltfFace& good = test::procedural_gltf_face();
+  TempDir dir;
+  const fs::path out = dir / "bad.glb";
+  auto expect_error = [&](const GltfFace& f, const char* expected, GltfExportOptions o = {}) {
+    EXPECT_THROW_MSG(export_gltf(out, f, o), Error, expected);
+    EXPECT_FALSE(fs::exists(out)) << "an output file was left after: " << expected;
+  };
+  {
+    GltfFace f = good;
+    f.labels.labels.conservativeResize(f.labels.labels.size() - 1);
+    expect_error(f, "region labels for a mesh of");
+  }
+  {
+    GltfFace f = good;
+    f.labels.labels[3] = f.labels.num_regions();
+    expect_error(f, "label 122 of vertex 3 out of range");
+  }
+  {
+    GltfFace f = good;
+    f.points->vertices[0] = f.mesh.num_vertices();
+    expect_error(f, "out of range");
+  }
+  {
+    GltfFace f = good;
+    f.expressions->deltas.conservativeResize(Eigen::NoChange, f.expressions->deltas.cols() - 3);
+    expect_error(f, "expression deltas are");
+  }
+  {
+    GltfFace f = good;
+    f.expressions->deltas(2, 5) = std::numeric_limits<float>::quiet_NaN();
+    expect_error(f, "expression delta is NaN");
+  }
+  {
+    GltfFace f = good;
+    f.curves->names[0] = "smile_that_is_not_there";
+    expect_error(f, "weight curve 'smile_that_is_not_there' names no expression");
+  }
+  {
+    GltfFace f = good;
+    f.curves->times[2] = f.curves->times[1];
+    expect_error(f, "times do not increase at frame 2");
+  }
+  {
+    GltfFace f = good;
+    f.curves->W(0, 0) = std::nanf("");
+    expect_error(f, "weight is NaN");
+  }
+  {
+    GltfFace f = good;
+    f.mesh.V(0, 0) = std::numeric_limits<double>::infinity();
+    expect_error(f, "NaN or infinite position");
+  }
+  {
+    GltfFace f = good;
+    f.poses.resize(3);
+    expect_error(f, "3 head poses for");
+  }
+  {
+    GltfFace f = good;
+    f.labels = RegionLabels{};
+    GltfExportOptions o;
+    o.layout = GltfLayout::Segments;
+    expect_error(f, "segments layout needs region labels", o);
+  }
+  EXPECT_THROW_MSG(export_gltf(dir / "head.obj", good), Error, "expected a .glb or .gltf");
+  EXPECT_THROW_MSG(parse_gltf_layout("layers"), Error, "unknown glTF layout 'layers'", "single or segments");
+  // A mesh alone is a valid export.
+  GltfFace plain_mesh;
+  plain_mesh.mesh = good.mesh;
+  const GltfExportStats s = export_gltf(dir / "plain.glb", plain_mesh);
+  EXPECT_EQ(s.targets, 0);
+  EXPECT_EQ(read_gltf(dir / "plain.glb").shapes.neutral.num_vertices(), good.mesh.num_vertices());
+}
+
+}  // namespace hanimface
