@@ -328,7 +328,7 @@ class Reader {
 /// larger, and requires a uri in a .gltf). Such buffers get a 1-byte data URI before tinygltf
 /// parses the JSON; no accessor may read them (the bufferViews over them are decoded from their
 /// extension). Returns the bytes unchanged when there is nothing to patch.
-std::string patch_meshopt_fallback(const fs::path& path, const std::string& bytes, bool glb) {
+std::string patch_meshopt_fallback(const std::string& bytes, bool glb) {
   if (bytes.find("EXT_meshopt_compression") == std::string::npos) return bytes;
   std::string json_text;
   size_t json_at = 0, json_len = 0;
@@ -370,9 +370,11 @@ std::string patch_meshopt_fallback(const fs::path& path, const std::string& byte
   out.append(reinterpret_cast<const char*>(&type), 4);
   out += text;
   out += bytes.substr(json_at + json_len);
-  const std::uint32_t total = static_cast<std::uint32_t>(out.size());
+  // The header's total keeps its difference from the real size, so a truncated file stays one.
+  std::uint32_t total;
+  std::memcpy(&total, bytes.data() + 8, 4);
+  total = static_cast<std::uint32_t>(total + text.size() - json_len);
   std::memcpy(out.data() + 8, &total, 4);
-  (void)path;
   return out;
 }
 
@@ -460,11 +462,11 @@ GltfScene read_gltf(const fs::path& path) {
   const std::string base_dir = path.has_parent_path() ? path.parent_path().string() : std::string(".");
   bool ok = false;
   if (ext == ".glb") {
-    const std::string input = patch_meshopt_fallback(path, bytes, true);
+    const std::string input = patch_meshopt_fallback(bytes, true);
     ok = loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(input.data()),
                                      static_cast<unsigned int>(input.size()), base_dir);
   } else {
-    const std::string input = patch_meshopt_fallback(path, bytes, false);
+    const std::string input = patch_meshopt_fallback(bytes, false);
     ok = loader.LoadASCIIFromString(&model, &err, &warn, input.data(), static_cast<unsigned int>(input.size()), base_dir);
   }
   if (!ok) {
