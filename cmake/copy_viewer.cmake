@@ -11,6 +11,7 @@ set(three
   "examples/jsm/controls/OrbitControls.js|addons/controls/OrbitControls.js"
   "examples/jsm/loaders/GLTFLoader.js|addons/loaders/GLTFLoader.js"
   "examples/jsm/utils/BufferGeometryUtils.js|addons/utils/BufferGeometryUtils.js"
+  "examples/jsm/utils/SkeletonUtils.js|addons/utils/SkeletonUtils.js"
   "examples/jsm/renderers/CSS2DRenderer.js|addons/renderers/CSS2DRenderer.js"
   "LICENSE|three-LICENSE.txt")
 foreach(f ${ours})

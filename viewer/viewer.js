@@ -32,6 +32,10 @@ camera.add(key);
 key.position.set(0.3, 0.6, 1);
 scene.add(camera);
 const controls = new OrbitControls(camera, renderer.domElement);
+// Drawn only when something changed: a still page costs nothing (and answers scripts at once).
+let dirty = true;
+const redraw = () => { dirty = true; };
+controls.addEventListener("change", redraw);
 
 // ---- the models ------------------------------------------------------------------------------
 const srgb = (rgb) => new THREE.Color().setRGB(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, THREE.SRGBColorSpace);
@@ -74,7 +78,7 @@ for (const m of config.models) {
 const box = new THREE.Box3().setFromObject(models[0].root);
 const size = box.getSize(new THREE.Vector3());
 models.forEach((m, i) => {
-  m.root.position.x = (i - (models.length - 1) / 2) * size.x * 1.15;
+  m.root.position.x = (i - (models.length - 1) / 2) * size.x * 1.25;
   if (m.label) {
     const div = document.createElement("div");
     div.className = "label model";
@@ -87,7 +91,7 @@ models.forEach((m, i) => {
 const all = new THREE.Box3();
 models.forEach((m) => all.expandByObject(m.root));
 const centre = all.getCenter(new THREE.Vector3()), extent = all.getSize(new THREE.Vector3());
-const fit = Math.max(extent.y, extent.x / camera.aspect) * 0.55 / Math.tan(THREE.MathUtils.degToRad(camera.fov / 2));
+const fit = Math.max(extent.y, extent.x / camera.aspect) * 0.62 / Math.tan(THREE.MathUtils.degToRad(camera.fov / 2));
 camera.position.set(centre.x, centre.y, centre.z + extent.z / 2 + fit);
 controls.target.copy(centre);
 controls.update();
@@ -144,6 +148,7 @@ function setMode(next) {
   if (next === "regions" && !levels.length) return;
   if (next === "error" && !error) return;
   mode = next;
+  redraw();
   for (const b of document.querySelectorAll("#modes button")) b.classList.toggle("on", b.dataset.mode === mode);
   for (const m of models) for (const mesh of m.meshes) mesh.material = mode === "skin" ? mesh.userData.skin : mesh.userData.painted;
   if (mode === "regions") paintRegions();
@@ -191,6 +196,7 @@ for (const m of models) {
 }
 const _v = new THREE.Vector3();
 function updatePoints() {
+  redraw();
   for (const k of markers) {
     k.dot.visible = showPoints;
     k.tag.visible = showPoints && showNames;
@@ -219,6 +225,7 @@ function currentKey() {
 }
 function setTime(t) {
   time = t;
+  redraw();
   for (const m of models) m.mixer.setTime(t);
   const k = currentKey();
   $("frame").value = String(k);
@@ -227,7 +234,11 @@ function setTime(t) {
   updatePoints();
 }
 $("frame").oninput = () => { playing = false; $("play").textContent = "play"; setTime(times[Number($("frame").value)]); };
-$("play").onclick = () => { playing = !playing; $("play").textContent = playing ? "pause" : "play"; };
+$("play").onclick = () => {
+  playing = !playing;
+  $("play").textContent = playing ? "pause" : "play";
+  timer.reset();
+};
 if (!models[0].clip) $("anim").style.display = "none";
 
 // ---- the region under the pointer ------------------------------------------------------------
@@ -264,15 +275,19 @@ window.addEventListener("resize", () => {
   camera.updateProjectionMatrix();
   renderer.setSize(container.clientWidth, container.clientHeight);
   labels.setSize(container.clientWidth, container.clientHeight);
+  redraw();
 });
-const clock = new THREE.Clock();
+const timer = new THREE.Timer();
 renderer.setAnimationLoop(() => {
-  const dt = clock.getDelta();
+  timer.update();
+  // A slow machine plays slower rather than jumping: at most a tenth of a second per drawn frame.
+  const dt = Math.min(timer.getDelta(), 0.1);
   if (playing && models[0].clip) {
     const d = models[0].clip.duration;
     setTime(d > 0 ? (time + dt) % d : 0);
   }
-  controls.update();
+  if (!dirty) return;
+  dirty = false;
   renderer.render(scene, camera);
   labels.render(scene, camera);
 });

@@ -5,6 +5,7 @@ import { chromium } from "playwright-core";
 import http from "node:http";
 import fs from "node:fs";
 import path from "node:path";
+import zlib from "node:zlib";
 
 const MIME = {
   ".html": "text/html", ".js": "text/javascript", ".mjs": "text/javascript", ".css": "text/css", ".json": "application/json",
@@ -34,6 +35,8 @@ export function serve(mounts, pages = {}) {
     res.writeHead(404, { "Content-Type": "text/plain" });
     res.end("not found");
   });
+  // No keep-alive, so close() does not wait for the browser's idle connections.
+  server.keepAliveTimeout = 1;
   return new Promise((resolve) => server.listen(0, "127.0.0.1", () => resolve({ server, url: `http://127.0.0.1:${server.address().port}` })));
 }
 
@@ -59,18 +62,44 @@ export async function open(browser, W, H) {
   return { page, errors };
 }
 
-// RGBA pixels of a PNG, decoded in the page (it has the decoder).
-export async function pixels(page, png) {
-  return page.evaluate(async (b64) => {
-    const img = new Image();
-    await new Promise((r) => { img.onload = r; img.src = "data:image/png;base64," + b64; });
-    const c = document.createElement("canvas");
-    c.width = img.width;
-    c.height = img.height;
-    const g = c.getContext("2d");
-    g.drawImage(img, 0, 0);
-    return { w: img.width, h: img.height, data: Array.from(g.getImageData(0, 0, img.width, img.height).data) };
-  }, png.toString("base64"));
+// RGBA pixels of a PNG as chromium writes them (8-bit RGB or RGBA, not interlaced), decoded here
+// rather than in a page that may be busy drawing.
+export function pixels(png) {
+  let at = 8, w = 0, h = 0, type = 0;
+  const idat = [];
+  while (at < png.length) {
+    const len = png.readUInt32BE(at), kind = png.toString("latin1", at + 4, at + 8), body = png.subarray(at + 8, at + 8 + len);
+    if (kind === "IHDR") {
+      w = body.readUInt32BE(0);
+      h = body.readUInt32BE(4);
+      type = body[9];
+      if (body[8] !== 8 || (type !== 2 && type !== 6) || body[12] !== 0) throw new Error("unsupported PNG layout");
+    } else if (kind === "IDAT") idat.push(body);
+    at += 12 + len;
+  }
+  const raw = zlib.inflateSync(Buffer.concat(idat)), bpp = type === 6 ? 4 : 3, stride = w * bpp;
+  const out = new Uint8Array(4 * w * h), prev = new Uint8Array(stride), row = new Uint8Array(stride);
+  for (let y = 0; y < h; ++y) {
+    const f = raw[y * (stride + 1)], src = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    for (let i = 0; i < stride; ++i) {
+      const left = i >= bpp ? row[i - bpp] : 0, up = prev[i], ul = i >= bpp ? prev[i - bpp] : 0;
+      let pred = 0;
+      if (f === 1) pred = left;
+      else if (f === 2) pred = up;
+      else if (f === 3) pred = (left + up) >> 1;
+      else if (f === 4) {
+        const p = left + up - ul, pa = Math.abs(p - left), pb = Math.abs(p - up), pc = Math.abs(p - ul);
+        pred = pa <= pb && pa <= pc ? left : pb <= pc ? up : ul;
+      }
+      row[i] = (src[i] + pred) & 255;
+    }
+    for (let x = 0; x < w; ++x) {
+      out.set(row.subarray(x * bpp, x * bpp + 3), 4 * (y * w + x));
+      out[4 * (y * w + x) + 3] = bpp === 4 ? row[x * bpp + 3] : 255;
+    }
+    prev.set(row);
+  }
+  return { w, h, data: out };
 }
 
 // Pixel statistics of two pictures of one size: pixels that are not background in either, and over

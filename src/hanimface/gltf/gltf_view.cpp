@@ -19,7 +19,8 @@ namespace {
 
 const char* kNeeded[] = {"index.html", "viewer.js", "lib/three.module.js", "lib/three.core.js",
                          "lib/addons/loaders/GLTFLoader.js", "lib/addons/controls/OrbitControls.js",
-                         "lib/addons/renderers/CSS2DRenderer.js", "lib/addons/utils/BufferGeometryUtils.js"};
+                         "lib/addons/renderers/CSS2DRenderer.js", "lib/addons/utils/BufferGeometryUtils.js",
+                         "lib/addons/utils/SkeletonUtils.js"};
 
 std::string missing_in(const fs::path& dir) {
   for (const char* f : kNeeded)

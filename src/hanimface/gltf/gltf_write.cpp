@@ -74,6 +74,7 @@ Checked check(const GltfFace& face, const GltfExportOptions& o) {
   const int nv = m.num_vertices();
   if (nv == 0) fail("the mesh has no vertices");
   if (!m.V.allFinite()) fail("the mesh has a NaN or infinite position");
+  if (m.num_polygons() == 0) fail("the mesh has no polygons");
   for (int p = 0; p < m.num_polygons(); ++p)
     for (int v : m.polygon(p))
       if (v < 0 || v >= nv) fail(fmt::format("polygon {} has corner {} out of range (the mesh has {} vertices)", p, v, nv));
@@ -319,7 +320,10 @@ tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Ch
   // The pieces: one with every vertex, or one per region.
   std::vector<LabelPiece> pieces;
   if (o.layout == GltfLayout::Segments) {
-    pieces = split_by_labels(m, face.labels.labels, face.labels.num_regions());
+    // A region whose polygons all went to its neighbours draws nothing (glTF has no empty
+    // primitives); its vertices are in those neighbours' primitives.
+    for (LabelPiece& p : split_by_labels(m, face.labels.labels, face.labels.num_regions()))
+      if (!p.polygons.empty()) pieces.push_back(std::move(p));
   } else {
     LabelPiece all;
     all.vertices.resize(static_cast<size_t>(nv));

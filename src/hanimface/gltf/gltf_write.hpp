@@ -28,7 +28,9 @@ namespace hanimface {
 
 enum class GltfLayout {
   Single,    ///< one primitive with every vertex
-  Segments,  ///< one primitive per region (and one for unlabelled vertices), border vertices copied
+  /// One primitive per region (and one for unlabelled vertices), border vertices copied; a region
+  /// none of whose polygons it holds most corners of has no primitive.
+  Segments,
 };
 
 /// "single" or "segments"; Error listing both otherwise.
@@ -82,7 +84,7 @@ struct GltfExportStats {
 };
 
 /// Write `face` to `path` (.glb or .gltf, by extension) atomically. Throws Error naming what is
-/// wrong for: an unknown extension, no vertices, a non-finite position, a corner out of range,
+/// wrong for: an unknown extension, no vertices or no polygons, a non-finite position, a corner out of range,
 /// labels not #V or out of range, more than 65534 regions, points out of range, shapes whose
 /// delta width is not 3#V, non-finite deltas or weights, curves naming an unknown shape, curve
 /// weights not #times by #names, times that are not finite or decrease, poses not one per time,
