@@ -14,6 +14,12 @@ import sys
 import bpy
 import numpy as np
 
+# Debian 12's Blender 3.4 glTF importer uses np.bool, which numpy 1.24 (Debian 12's) removed: the
+# import fails with an AttributeError. The alias is the builtin, so it is put back.
+for name, builtin in (("bool", bool), ("int", int), ("float", float), ("object", object)):
+    if name not in np.__dict__:
+        setattr(np, name, builtin)
+
 argv = sys.argv[sys.argv.index("--") + 1:]
 path, out, fps, frame = argv[0], argv[1], int(argv[2]), int(argv[3])
 scene = bpy.context.scene

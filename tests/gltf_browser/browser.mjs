@@ -19,6 +19,11 @@ const MIME = {
 export function serve(mounts, pages = {}) {
   const server = http.createServer((req, res) => {
     const url = decodeURIComponent(new URL(req.url, "http://127.0.0.1").pathname);
+    if (url === "/favicon.ico") {  // asked for by every page without an icon
+      res.writeHead(204);
+      res.end();
+      return;
+    }
     if (url in pages) {
       res.writeHead(200, { "Content-Type": MIME[path.extname(url)] ?? "text/html" });
       res.end(pages[url]);
