@@ -12,6 +12,9 @@ packages=(
   # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
   # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
   chromium
+  # glTF export tests: Blender's glTF importer, run headless (tests/blender). About 135 s to
+  # install on this project's machine, most of it downloading.
+  blender
 )
 # Node.js and npm: Debian's packages unless a node with npm is already installed (a NodeSource
 # nodejs, as on the CI machines, bundles npm and conflicts with Debian's npm package).
@@ -25,11 +28,20 @@ for p in "${packages[@]}"; do
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages present"
-  exit 0
+else
+  echo "install-deps: installing ${missing[*]}"
+  sudo_cmd=()
+  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
+  export DEBIAN_FRONTEND=noninteractive
+  "${sudo_cmd[@]}" apt-get update -qq
+  "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-echo "install-deps: installing ${missing[*]}"
-sudo_cmd=()
-[ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
-export DEBIAN_FRONTEND=noninteractive
-"${sudo_cmd[@]}" apt-get update -qq
-"${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# The viewer's JavaScript (three.js, pinned by viewer/package-lock.json), which the build copies
+# beside the executable for `hanimface view`: installed when missing or not the pinned version.
+viewer=$(cd "$(dirname "$0")/.." && pwd)/viewer
+pinned=$(node -p "require('$viewer/package-lock.json').packages['node_modules/three'].version")
+present=$(node -p "try { require('$viewer/node_modules/three/package.json').version } catch (e) { '' }")
+if [ "$pinned" != "$present" ]; then
+  (cd "$viewer" && npm ci --no-audit --no-fund --loglevel=error)
+fi

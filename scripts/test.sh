@@ -16,11 +16,13 @@ if [ ! -d "$here/../shared/data" ]; then
   echo "test: ../shared/data not found: tests on real data will be skipped"
 fi
 
-# The X_ITE browser test's node packages (pinned by the committed package-lock.json).
+# The browser and validator tests' node packages (pinned by the committed package-lock.json files).
 if command -v npm >/dev/null 2>&1; then
-  (cd "$here/tests/x3d_browser" && npm ci --no-audit --no-fund --loglevel=error)
+  for d in tests/x3d_browser tests/gltf_browser; do
+    (cd "$here/$d" && npm ci --no-audit --no-fund --loglevel=error)
+  done
 else
-  echo "test: npm not found: the X_ITE browser test will be skipped"
+  echo "test: npm not found: the X_ITE, three.js and glTF-Validator tests will be skipped"
 fi
 
 echo "== Release build"
