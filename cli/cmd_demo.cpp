@@ -1,10 +1,12 @@
 #include "commands.hpp"
 
+#include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/gltf/gltf_view.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
@@ -130,6 +132,26 @@ void add_demo_command(CLI::App& app) {
         decoded_anim.frames = decoded;
         write_pc2(dir / "decoded.pc2", decoded_anim);
         region_error = (per_vertex / static_cast<double>(diff.rows())).cwiseSqrt();
+        // The page that shows the head, its regions and the decode beside the original (view/).
+        ViewFolder view;
+        view.title = "hanimface demo: the procedural head, original and decoded (LOE 3)";
+        view.face.mesh = mesh;
+        view.face.labels = {3, "hybrid", hybrid.labels, points.names, hybrid.feature_vertices};
+        view.face.points = points;
+        view.face.expressions = head.shapes;
+        view.face.curves = curves;
+        view.decoded = gltf_face_of_model(model, tracks, anim.fps);
+        view.decoded->labels = view.face.labels;
+        view.decoded->points = points;
+        view.error = MatrixXfR(diff.rows(), mesh.num_vertices());
+        for (int k = 0; k < diff.rows(); ++k)
+          for (int v = 0; v < mesh.num_vertices(); ++v) (*view.error)(k, v) = diff.block(k, 3 * v, 1, 3).norm();
+        view.units = "cm";
+        try {
+          write_view_folder(dir / "view", view, viewer_assets_dir());
+        } catch (const Error& e) {
+          fmt::print(stderr, "warning: demo: no view/ folder: {}\n", e.what());
+        }
       }
     }
     progress.tick();
@@ -175,7 +197,7 @@ void add_demo_command(CLI::App& app) {
       else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
                "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
-               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png) in {:.2f} s\n",
+               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, view/) in {:.2f} s\n",
                dir.string(), secs);
   });
 }

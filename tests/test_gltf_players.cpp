@@ -39,7 +39,16 @@ bool long_run() {
   return v && std::string(v) == "1";
 }
 
+// These check the files with other programs; the sanitizer build has already run the code that
+// writes them (test_gltf_write.cpp), so it skips them and keeps CI short.
+#if defined(__SANITIZE_ADDRESS__)
+#define SKIP_UNDER_SANITIZER() GTEST_SKIP() << "the players' checks run in the Release build"
+#else
+#define SKIP_UNDER_SANITIZER() (void)0
+#endif
+
 #define REQUIRE_NODE(browser)                                                          \
+  SKIP_UNDER_SANITIZER();                                                              \
   if (const std::string why = test::node_missing(browser); !why.empty()) GTEST_SKIP() << why
 
 // ---- encoded faces ----------------------------------------------------------------------------
@@ -275,6 +284,7 @@ INSTANTIATE_TEST_SUITE_P(Faces, GltfPlayers, ::testing::Values("ict", "jin"));
 // ---- Blender ---------------------------------------------------------------------------------------
 
 TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
+  SKIP_UNDER_SANITIZER();
   if (test::run_command("blender --version").code != 0) GTEST_SKIP() << "blender not installed (Debian blender; scripts/install-deps.sh)";
   Encoded e;
   if (!test::shared_data().empty() && fs::exists(test::shared_data() / "ict-facekit" / "FaceXModel")) {

@@ -8,6 +8,8 @@
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
@@ -343,6 +345,71 @@ TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
   const GltfExportStats s = export_gltf(dir / "plain.glb", plain_mesh);
   EXPECT_EQ(s.targets, 0);
   EXPECT_EQ(read_gltf(dir / "plain.glb").shapes.neutral.num_vertices(), good.mesh.num_vertices());
+}
+
+}  // namespace hanimface
+
+namespace hanimface {
+
+TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
+  const GltfFace& face = test::procedural_gltf_face();
+  test::TempDir dir;
+  const std::string d = dir.path().string();
+  write_obj(dir / "head.obj", face.mesh);
+  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names, face.labels.feature_vertices, 3,
+                    "expand");
+  write_points_json(dir / "points.json", *face.points);
+  write_blendshape_folder(dir / "shapes", *face.expressions);
+  write_weights_csv(dir / "weights.csv", *face.curves);
+  const auto r = test::run_cli(fmt::format("export-gltf --mesh {0}/head.obj --labels {0}/labels.json --points {0}/points.json "
+                                           "--anim {0}/shapes --weights {0}/weights.csv -o {0}/head.glb", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("11 morph targets"), std::string::npos) << r.out;
+  const GltfScene back = read_gltf(dir / "head.glb");
+  EXPECT_EQ(back.shapes.neutral.num_vertices(), face.mesh.num_vertices());
+  ASSERT_TRUE(back.curves.has_value());
+  EXPECT_EQ(back.curves->W.rows(), face.curves->W.rows());
+
+  // encode, tracks, decode to .pc2 and to .glb: the glb's morph targets play the pc2's frames.
+  ASSERT_EQ(test::run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/shapes --labels {0}/labels.json "
+                                      "--points {0}/points.json -o {0}/face.hfm", d)).code, 0);
+  ASSERT_EQ(test::run_cli(fmt::format("tracks {0}/face.hfm --from-frames {0}/shapes --weights {0}/weights.csv -o {0}/t.csv", d)).code, 0);
+  ASSERT_EQ(test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.pc2", d)).code, 0);
+  const auto dec = test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.glb", d));
+  ASSERT_EQ(dec.code, 0) << dec.out;
+  EXPECT_NE(dec.out.find("366 morph targets"), std::string::npos) << dec.out;
+  const Animation pc2 = read_animation(dir / "decoded.pc2", {}, &face.mesh);
+  const Animation played = gltf_animation(read_gltf(dir / "decoded.glb"));  // the node's frame: poses are ~identity here
+  ASSERT_EQ(played.num_frames(), pc2.num_frames());
+  EXPECT_LT((played.frames - pc2.frames).cwiseAbs().maxCoeff(), 1e-4 * bounding_box(face.mesh.V).diagonal());
+
+  // view: a folder with both faces and the error, or a clear message without the viewer's files.
+  const auto v = test::run_cli(fmt::format("view --mesh {0}/head.obj --labels {0}/labels.json --anim {0}/shapes --weights "
+                                           "{0}/weights.csv --model {0}/face.hfm -o {0}/view", d));
+  if (v.code == 0) {
+    for (const char* f : {"index.html", "viewer.js", "view.json", "face.glb", "decoded.glb", "error.bin", "lib/three.module.js"})
+      EXPECT_TRUE(fs::exists(dir / "view" / f)) << f;
+    const nlohmann::json j = nlohmann::json::parse(read_file_bytes(dir / "view" / "view.json"));
+    EXPECT_EQ(j["models"].size(), 2u);
+    EXPECT_EQ(j["error"]["keys"].get<int>(), face.curves->W.rows());
+    EXPECT_EQ(fs::file_size(dir / "view" / "error.bin"), static_cast<std::uintmax_t>(face.curves->W.rows()) * face.mesh.num_vertices() * 4);
+  } else {
+    EXPECT_NE(v.out.find("the viewer's files are not in"), std::string::npos) << v.out;
+  }
+  EXPECT_FALSE(fs::exists(dir / ".view.view")) << "a temporary folder was left";
+
+  // Bad input: one line naming the problem, non-zero exit, no output file.
+  for (const auto& [args, expected] : std::vector<std::pair<std::string, std::string>>{
+           {fmt::format("export-gltf --mesh {0}/head.obj --layout layers -o {0}/bad.glb", d), "single or segments"},
+           {fmt::format("export-gltf --mesh {0}/head.obj -o {0}/bad.obj", d), "expected a .glb or .gltf"},
+           {fmt::format("export-gltf --mesh {0}/head.obj --tracks {0}/t.csv -o {0}/bad.glb", d), "--tracks needs --model"},
+           {fmt::format("export-gltf --mesh {0}/head.obj --layout segments -o {0}/bad.glb", d), "segments layout needs region labels"},
+           {fmt::format("export-gltf --mesh {0}/nothing.obj -o {0}/bad.glb", d), "nothing.obj"}}) {
+    const auto e = test::run_cli(args);
+    EXPECT_NE(e.code, 0) << args;
+    EXPECT_NE(e.out.find(expected), std::string::npos) << e.out;
+    EXPECT_FALSE(fs::exists(dir / "bad.glb"));
+  }
 }
 
 }  // namespace hanimface
