@@ -273,8 +273,10 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
     EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
     EXPECT_GT(face, 20000) << "the face is not drawn";
     EXPECT_GT(moved, 1000) << "the frame does not differ from the rest pose: the check would see nothing";
-    // The stated threshold: under 0.2% of the face pixels and a mean difference under 0.5 levels.
-    EXPECT_LT(differing, face / 500) << "the player's frame differs from our decode";
+    // The stated threshold: at most 20 pixels, or 0.5% of the pixels the motion changes if that is
+    // more, differ by more than 8 levels, and the mean difference is under 0.5 levels. (Weights 3%
+    // too small already give 4,229 such pixels on ICT-FaceKit and 34 on Jin's small jaw drop.)
+    EXPECT_LE(differing, std::max(20, moved / 200)) << "the player's frame differs from our decode";
     EXPECT_LT(rep["meanDiff"].get<double>(), 0.5);
   }
 }
