@@ -151,6 +151,7 @@ function setMode(next) {
   redraw();
   for (const b of document.querySelectorAll("#modes button")) b.classList.toggle("on", b.dataset.mode === mode);
   for (const m of models) for (const mesh of m.meshes) mesh.material = mode === "skin" ? mesh.userData.skin : mesh.userData.painted;
+  $("colorbar").style.display = mode === "error" ? "block" : "none";
   if (mode === "regions") paintRegions();
   if (mode === "error") paintError(currentKey());
 }
@@ -202,6 +203,18 @@ function updatePoints() {
     k.tag.visible = showPoints && showNames;
     // Follow the vertex through the morph targets (one mesh: the points' vertices are its own).
     if (k.mesh && showPoints) k.dot.position.copy(k.mesh.getVertexPosition(k.vertex, _v));
+  }
+}
+// Names of points on the far side would be drawn through the head: show those facing the camera
+// (by the rest-pose normal of their vertex).
+const _n = new THREE.Vector3(), _w = new THREE.Vector3(), _m = new THREE.Matrix3();
+function hideBackFacingNames() {
+  for (const k of markers) {
+    const normals = k.mesh?.geometry.attributes.normal;
+    if (!normals || !k.tag.visible) continue;
+    _n.fromBufferAttribute(normals, k.vertex).applyMatrix3(_m.getNormalMatrix(k.mesh.matrixWorld));
+    k.dot.getWorldPosition(_w);
+    k.tag.visible = _n.dot(camera.position.clone().sub(_w)) > 0;
   }
 }
 $("points").onclick = () => { showPoints = !showPoints; $("points").classList.toggle("on", showPoints); updatePoints(); };
@@ -288,6 +301,7 @@ renderer.setAnimationLoop(() => {
   }
   if (!dirty) return;
   dirty = false;
+  if (showNames) hideBackFacingNames();
   renderer.render(scene, camera);
   labels.render(scene, camera);
 });

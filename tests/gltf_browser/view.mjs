@@ -7,7 +7,8 @@
 // change from the finest LOE to LOE 1), legend (the text under the pointer at the mouth point),
 // playMouth / playElsewhere (pixels that change while playing, within 70 px of the mouth point of
 // each face and elsewhere), errorChanged (pixels that change from skin to the error heatmap).
-// Writes DIR/view_regions.png, view_loe1.png, view_play.png, view_error.png.
+// Writes DIR/view_regions.png, view_loe1.png, view_skin.png, view_play.png, view_error.png,
+// view_points.png (regions with the feature points and their names).
 import path from "node:path";
 import { serve, launch, open, pixels, compare, parseArgs, report, writePng } from "./browser.mjs";
 
@@ -67,6 +68,9 @@ async function main() {
       await page.click("#mode-error");
       errorChanged = compare(played, await shot("view_error.png")).differing;
     }
+    await page.click("#mode-regions");
+    await page.click("#names");
+    await shot("view_points.png");
     const face = compare(regions, regions).facePixels;
     report({ errors, facePixels: face, loeChanged: compare(regions, loe1).differing, legend, playMouth, playElsewhere,
       errorChanged, mouths });
