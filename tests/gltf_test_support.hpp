@@ -16,20 +16,6 @@
 
 namespace hanimface::test {
 
-/// Labels by expansion from the points (catalog names, the points' level).
-inline RegionLabels expansion_labels(const Mesh& mesh, const FeaturePoints& points) {
-  PartitionOptions o;
-  o.progress = false;
-  const Partition p = partition_mesh(mesh, points.vertices, nullptr, o);
-  RegionLabels L;
-  L.loe = points.loe;
-  L.method = "expand";
-  L.labels = p.labels;
-  L.region_names = points.names;
-  L.feature_vertices = p.feature_vertices;
-  return L;
-}
-
 /// The embedded head with LOE 3 points, expansion regions, its 11 expressions and 24 frames of
 /// their animation.
 inline const GltfFace& procedural_gltf_face() {

@@ -168,15 +168,7 @@ TEST(GltfValidator, IctFaceKitShapesAnimationAndEncodedModel) {
   face.points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
   face.labels = test::expansion_labels(face.mesh, *face.points);
   face.expressions = set;
-  WeightCurves c;
-  c.names = set.names;
-  c.W = MatrixXfR::Zero(61, set.num_shapes());
-  for (int k = 0; k <= 60; ++k) {
-    c.times.push_back(k / 30.0);
-    for (int s = 0; s < set.num_shapes(); ++s)
-      c.W(k, s) = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * (k / 60.0 + s / 53.0)));
-  }
-  face.curves = c;
+  face.curves = test::every_shape_blended(set);
   const GltfExportStats s = export_gltf(dir / "ict.glb", face);
   EXPECT_EQ(s.targets, 53);
   EXPECT_GLTF_VALID(dir / "ict.glb");

@@ -3,7 +3,10 @@
 
 #include "hanimface/core/error.hpp"
 
+#include "hanimface/io/annotations.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/partition/partition.hpp"
 
 #include <gtest/gtest.h>
 
@@ -11,6 +14,7 @@
 #include <ostream>
 #include <sys/wait.h>
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <unistd.h>
@@ -68,6 +72,34 @@ inline CliRun run_cli(const std::string& args) { return run_command(std::string(
 
 inline void write_text(const std::filesystem::path& p, const std::string& text) {
   write_file_atomic(p, [&](std::ostream& os) { os << text; });
+}
+
+/// Labels by expansion from the points (catalog names, the points' level).
+inline RegionLabels expansion_labels(const Mesh& mesh, const FeaturePoints& points) {
+  PartitionOptions o;
+  o.progress = false;
+  const Partition p = partition_mesh(mesh, points.vertices, nullptr, o);
+  RegionLabels L;
+  L.loe = points.loe;
+  L.method = "expand";
+  L.labels = p.labels;
+  L.region_names = points.names;
+  L.feature_vertices = p.feature_vertices;
+  return L;
+}
+
+/// Two seconds at 30 fps (61 keys) in which every shape of `set` rises and falls once, each at
+/// its own phase: every shape moves, many at once.
+inline WeightCurves every_shape_blended(const BlendshapeSet& set) {
+  WeightCurves c;
+  c.names = set.names;
+  c.W = MatrixXfR::Zero(61, set.num_shapes());
+  for (int k = 0; k <= 60; ++k) {
+    c.times.push_back(k / 30.0);
+    for (int s = 0; s < set.num_shapes(); ++s)
+      c.W(k, s) = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * (k / 60.0 + static_cast<double>(s) / set.num_shapes())));
+  }
+  return c;
 }
 
 }  // namespace hanimface::test

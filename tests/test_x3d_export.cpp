@@ -34,19 +34,6 @@ using test::TempDir;
 
 // ---- faces to export --------------------------------------------------------------------------
 
-RegionLabels expand_labels(const Mesh& mesh, const FeaturePoints& points) {
-  PartitionOptions o;
-  o.progress = false;
-  const Partition p = partition_mesh(mesh, points.vertices, nullptr, o);
-  RegionLabels L;
-  L.loe = points.loe;
-  L.method = "expand";
-  L.labels = p.labels;
-  L.region_names = points.names;
-  L.feature_vertices = p.feature_vertices;
-  return L;
-}
-
 FeaturePoints points_at(const Mesh& mesh, const std::vector<int>& vertices, int loe) {
   FeaturePoints P;
   P.loe = loe;
@@ -67,7 +54,7 @@ X3dFace procedural_face(int resolution = 112, int frames = 24) {
   X3dFace face;
   face.mesh = head.shapes.neutral;
   face.points = points_at(face.mesh, place_procedural_head_loe3(head), 3);
-  face.labels = expand_labels(face.mesh, *face.points);
+  face.labels = test::expansion_labels(face.mesh, *face.points);
   face.expressions = head.shapes;
   face.curves = procedural_head_curves(head, frames, 24.0);
   return face;
@@ -335,17 +322,9 @@ TEST(X3dExport, IctFaceKitLoe3WithItsExpressionsRoundTrips) {
   X3dFace face;
   face.mesh = set.neutral;
   face.points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
-  face.labels = expand_labels(face.mesh, *face.points);
+  face.labels = test::expansion_labels(face.mesh, *face.points);
   face.expressions = set;
-  WeightCurves c;
-  c.names = set.names;
-  c.W = MatrixXfR::Zero(61, set.num_shapes());
-  for (int k = 0; k <= 60; ++k) {
-    c.times.push_back(k / 30.0);
-    for (int s = 0; s < set.num_shapes(); ++s)
-      c.W(k, s) = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * (k / 60.0 + s / 53.0)));
-  }
-  face.curves = c;
+  face.curves = test::every_shape_blended(set);
   TempDir dir;
   for (X3dLayout layout : {X3dLayout::Segments, X3dLayout::Skin}) {
     SCOPED_TRACE(layout == X3dLayout::Skin ? "skin" : "segments");
@@ -614,7 +593,7 @@ TEST_P(X3dBrowser, XiteShowsTheAnimationMovingOnlyTheMovingPart) {
     const BlendshapeSet set = read_blendshape_folder(data_path);
     face.mesh = set.neutral;
     face.points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
-    face.labels = expand_labels(face.mesh, *face.points);
+    face.labels = test::expansion_labels(face.mesh, *face.points);
     face.expressions = set;
     o.layout = X3dLayout::Skin;
   } else {

@@ -145,3 +145,21 @@ export function writePng(file, png) {
   fs.mkdirSync(path.dirname(file), { recursive: true });
   fs.writeFileSync(file, png);
 }
+
+// Runs a script's main with a browser and a server, closing both however it ends; an exception is
+// printed and exits 1.
+export function run(mounts, pages, main) {
+  (async () => {
+    const { server, url } = await serve(mounts, pages);
+    const browser = await launch();
+    try {
+      await main(browser, url);
+    } finally {
+      await browser.close();
+      server.close();
+    }
+  })().catch((e) => {
+    process.stderr.write(String(e?.stack ?? e) + "\n");
+    process.exit(1);
+  });
+}

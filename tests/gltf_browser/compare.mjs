@@ -12,7 +12,7 @@
 import path from "node:path";
 import fs from "node:fs";
 import { fileURLToPath } from "node:url";
-import { serve, launch, open, pixels, compare, parseArgs, report, writePng } from "./browser.mjs";
+import { run, open, pixels, compare, parseArgs, report, writePng } from "./browser.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const a = parseArgs(process.argv, { three: [], time: 0, x3d: [], fraction: 0, out: "", size: ["640", "480"] });
@@ -103,22 +103,10 @@ async function finish(page, errors, player, rest, anim, decoded) {
   return { player, errors, ...compare(A, C), motion: compare(R, A) };
 }
 
-async function main() {
-  fs.mkdirSync(a.out, { recursive: true });
-  const dir = path.dirname(path.resolve(a.three[0] ?? a.x3d[0]));
-  const { server, url } = await serve({ "/three/": threeDir, "/x_ite/": xiteDir, "/files/": dir },
-    { "/three.html": threePage, "/xite.html": xitePage });
-  const browser = await launch();
-  try {
+fs.mkdirSync(a.out, { recursive: true });
+const files = path.dirname(path.resolve(a.three[0] ?? a.x3d[0]));
+run({ "/three/": threeDir, "/x_ite/": xiteDir, "/files/": files }, { "/three.html": threePage, "/xite.html": xitePage },
+  async (browser, url) => {
     if (a.three.length === 2) report(await threeRun(browser, url));
     if (a.x3d.length === 2) report(await xiteRun(browser, url));
-  } finally {
-    await browser.close();
-    server.close();
-  }
-}
-
-main().catch((e) => {
-  process.stderr.write(String(e?.stack ?? e) + "\n");
-  process.exit(1);
-});
+  });

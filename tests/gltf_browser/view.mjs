@@ -10,7 +10,7 @@
 // Writes DIR/view_regions.png, view_loe1.png, view_skin.png, view_play.png, view_error.png,
 // view_points.png (regions with the feature points and their names).
 import path from "node:path";
-import { serve, launch, open, pixels, compare, parseArgs, report, writePng } from "./browser.mjs";
+import { run, open, pixels, compare, parseArgs, report, writePng } from "./browser.mjs";
 
 const a = parseArgs(process.argv, { dir: "", out: "", mouth: "Center_lower_vermillion_lip", until: 1.0, size: ["1200", "700"] });
 const [W, H] = a.size.map(Number);
@@ -18,69 +18,57 @@ const [W, H] = a.size.map(Number);
 const t0 = Date.now();
 const log = (what) => process.stderr.write(`view.mjs ${((Date.now() - t0) / 1000).toFixed(1)} s: ${what}\n`);
 
-async function main() {
-  const { server, url } = await serve({ "/": path.resolve(a.dir) });
-  const browser = await launch();
-  try {
-    const { page, errors } = await open(browser, W, H);
-    await page.goto(`${url}/index.html`);
-    await page.waitForFunction(() => window.hanimfaceView?.ready === true, null, { timeout: 180000 });
-    const frames = (n) => page.evaluate((n) => new Promise((r) => {
-      let k = 0;
-      const tick = () => (++k >= n ? r() : requestAnimationFrame(tick));
-      requestAnimationFrame(tick);
-    }), n);
-    const shot = async (name) => {
-      await frames(3);
-      const png = await page.screenshot({ type: "png" });
-      writePng(path.join(a.out, name), png);
-      return pixels(png);
-    };
-    log("ready");
-    const regions = await shot("view_regions.png");
-    log("regions");
-    const levels = await page.evaluate(() => window.hanimfaceView.levels);
-    await page.click(`#loe-${levels[0]}`);
-    const loe1 = await shot("view_loe1.png");
-    log("loe 1");
-    const mouths = await page.evaluate((m) => [window.hanimfaceView.screenOf(m, 0), window.hanimfaceView.screenOf(m, 1)], a.mouth);
-    let legend = "";
-    if (mouths[0]) {
-      await page.mouse.move(mouths[0][0], mouths[0][1] - 4);
-      await frames(2);
-      legend = (await page.textContent("#under")).trim();
-    }
-    await page.click("#mode-skin");
-    const still = await shot("view_skin.png");
-    log("skin");
-    await page.click("#play");
-    await page.waitForFunction((t) => parseFloat(document.getElementById("frame-text").textContent.split(", ")[1]) >= t,
-      a.until, { timeout: 120000 });
-    await page.click("#play");
-    const played = await shot("view_play.png");
-    log("played");
-    const boxes = mouths.filter(Boolean).map(([x, y]) => [x - 70, y - 70, x + 70, y + 70]);
-    let playMouth = 0;
-    for (const box of boxes) playMouth += compare(still, played, { box }).differing;
-    const playElsewhere = compare(still, played).differing - playMouth;
-    let errorChanged = 0;
-    if (!(await page.isDisabled("#mode-error"))) {
-      await page.click("#mode-error");
-      errorChanged = compare(played, await shot("view_error.png")).differing;
-    }
-    await page.click("#mode-regions");
-    await page.click("#names");
-    await shot("view_points.png");
-    const face = compare(regions, regions).facePixels;
-    report({ errors, facePixels: face, loeChanged: compare(regions, loe1).differing, legend, playMouth, playElsewhere,
-      errorChanged, mouths });
-  } finally {
-    await browser.close();
-    server.close();
+run({ "/": path.resolve(a.dir) }, {}, async (browser, url) => {
+  const { page, errors } = await open(browser, W, H);
+  await page.goto(`${url}/index.html`);
+  await page.waitForFunction(() => window.hanimfaceView?.ready === true, null, { timeout: 180000 });
+  const frames = (n) => page.evaluate((n) => new Promise((r) => {
+    let k = 0;
+    const tick = () => (++k >= n ? r() : requestAnimationFrame(tick));
+    requestAnimationFrame(tick);
+  }), n);
+  const shot = async (name) => {
+    await frames(3);
+    const png = await page.screenshot({ type: "png" });
+    writePng(path.join(a.out, name), png);
+    return pixels(png);
+  };
+  log("ready");
+  const regions = await shot("view_regions.png");
+  log("regions");
+  const levels = await page.evaluate(() => window.hanimfaceView.levels);
+  await page.click(`#loe-${levels[0]}`);
+  const loe1 = await shot("view_loe1.png");
+  log("loe 1");
+  const mouths = await page.evaluate((m) => [window.hanimfaceView.screenOf(m, 0), window.hanimfaceView.screenOf(m, 1)], a.mouth);
+  let legend = "";
+  if (mouths[0]) {
+    await page.mouse.move(mouths[0][0], mouths[0][1] - 4);
+    await frames(2);
+    legend = (await page.textContent("#under")).trim();
   }
-}
-
-main().catch((e) => {
-  process.stderr.write(String(e?.stack ?? e) + "\n");
-  process.exit(1);
+  await page.click("#mode-skin");
+  const still = await shot("view_skin.png");
+  log("skin");
+  await page.click("#play");
+  await page.waitForFunction((t) => parseFloat(document.getElementById("frame-text").textContent.split(", ")[1]) >= t,
+    a.until, { timeout: 120000 });
+  await page.click("#play");
+  const played = await shot("view_play.png");
+  log("played");
+  const boxes = mouths.filter(Boolean).map(([x, y]) => [x - 70, y - 70, x + 70, y + 70]);
+  let playMouth = 0;
+  for (const box of boxes) playMouth += compare(still, played, { box }).differing;
+  const playElsewhere = compare(still, played).differing - playMouth;
+  let errorChanged = 0;
+  if (!(await page.isDisabled("#mode-error"))) {
+    await page.click("#mode-error");
+    errorChanged = compare(played, await shot("view_error.png")).differing;
+  }
+  await page.click("#mode-regions");
+  await page.click("#names");
+  await shot("view_points.png");
+  const face = compare(regions, regions).facePixels;
+  report({ errors, facePixels: face, loeChanged: compare(regions, loe1).differing, legend, playMouth, playElsewhere,
+    errorChanged, mouths });
 });
