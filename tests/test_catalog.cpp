@@ -252,8 +252,10 @@ TEST(Catalog, AncestorAtWalksDownTheLevels) {
   EXPECT_EQ(ancestor_at(commissure, 1).name, "Right_upper_vermillion_lip");
   EXPECT_EQ(ancestor_at(*find_region(3, "Left_modiolus"), 2).name, "Left_buccal_cheek");
   EXPECT_EQ(ancestor_at(*find_region(3, "Left_modiolus"), 1).name, "Left_cheek");
-  EXPECT_EQ(ancestor_at(*find_region(3, "Left_helix"), 1).name, "Left_ear");
-  EXPECT_EQ(ancestor_at(*find_region(3, "Right_upper_molars"), 1).name, "Upper_teeth");
+  EXPECT_EQ(ancestor_at(*find_region(3, "Left_auricle"), 1).name, "Left_ear");
+  EXPECT_EQ(ancestor_at(*find_region(3, "Right_upper_posterior_teeth"), 1).name, "Upper_teeth");
+  EXPECT_EQ(ancestor_at(*find_region(3, "Left_posterior_buccal_mucosa"), 2).name, "Left_buccal_cheek");
+  EXPECT_EQ(ancestor_at(*find_region(3, "Mid_upper_labial_mucosa"), 2).name, "Mid_upper_vermillion_lip");
   EXPECT_EQ(ancestor_at(*find_region(3, "Frontal_scalp"), 1).name, "Occipital_scalp");
   EXPECT_EQ(ancestor_at(*find_region(2, "Nasal_root"), 1).name, "Glabella");
   // A caller's copy of a region is found in the catalog.
@@ -287,7 +289,8 @@ TEST(Catalog, CoarseningMapsComposeAndDescendantsPartition) {
       }
     for (size_t i = 0; i < seen.size(); ++i) EXPECT_EQ(seen[i], 1) << regions_at_loe(loe)[i].name;
   }
-  EXPECT_EQ(descendants_at(*find_region(1, "Left_ear"), 3).size(), 5u);
+  // The ear takes no part in expression: two regions (the auricle, and the tragus before the cheek).
+  EXPECT_EQ(descendants_at(*find_region(1, "Left_ear"), 3).size(), 2u);
   EXPECT_EQ(descendants_at(*find_region(1, "Left_cheek"), 2).size(), 6u);
   EXPECT_EQ(descendants_at(*find_region(2, "Neck"), 2).size(), 1u);
   EXPECT_THROW(descendants_at(*find_region(2, "Neck"), 1), Error);
@@ -296,15 +299,13 @@ TEST(Catalog, CoarseningMapsComposeAndDescendantsPartition) {
 TEST(Catalog, Loe3CoversTheWholeHead) {
   // The parts the method's LOE 3 names: head (scalp), ears, teeth, tongue, neck, besides the face.
   for (const char* side : {"Left", "Right"}) {
-    for (const char* part : {"helix", "antihelix", "concha", "tragus", "lobule"})
+    for (const char* part : {"auricle", "tragus", "upper_posterior_teeth", "lower_posterior_teeth", "upper_labial_mucosa",
+                             "lower_labial_mucosa", "anterior_buccal_mucosa", "posterior_buccal_mucosa", "submandibular", "jowl"})
       EXPECT_NE(find_region(3, std::string(side) + "_" + part), nullptr) << side << " " << part;
-    for (const char* jaw : {"upper", "lower"})
-      for (const char* tooth : {"canine", "premolars", "molars"})
-        EXPECT_NE(find_region(3, std::string(side) + "_" + jaw + "_" + tooth), nullptr) << side << jaw << tooth;
     EXPECT_NE(find_region(3, std::string(side) + "_temporal_scalp"), nullptr);
     EXPECT_NE(find_region(3, std::string(side) + "_tongue_border"), nullptr);
   }
-  for (const char* name : {"Upper_incisors", "Lower_incisors", "Frontal_scalp", "Parietal_scalp", "Occipital_scalp", "Tongue_tip",
+  for (const char* name : {"Upper_anterior_teeth", "Lower_anterior_teeth", "Mid_upper_labial_mucosa", "Center_lower_labial_mucosa", "Frontal_scalp", "Parietal_scalp", "Occipital_scalp", "Tongue_tip",
                            "Tongue_dorsum", "Anterior_neck", "Posterior_neck", "Submental", "Mentolabial_sulcus", "Columella"})
     EXPECT_NE(find_region(3, name), nullptr) << name;
   std::map<std::string, int> per_area;
@@ -358,7 +359,7 @@ TEST(Catalog, EmbeddedCatalogParsesAndEditsAreRejected) {
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["source"] = "hanimface"; }), "expected \"web3d-loe1\"");
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin").erase("area"); }), "field \"area\" is missing");
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["loe"] = 4; }), "\"loe\" is 4");
-  expect(parse_error_after([](nlohmann::json& d) { d["version"] = 2; }), "\"version\" must be 1");
+  expect(parse_error_after([](nlohmann::json& d) { d["version"] = 1; }), "\"version\" must be 2");
   // Not JSON at all, and a truncated file.
   EXPECT_THROW(parse_region_catalog("{\"format\": ", "cut.json"), ParseError);
   EXPECT_THROW(parse_region_catalog(text.substr(0, text.size() / 2), "half.json"), ParseError);

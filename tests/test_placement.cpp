@@ -1,3 +1,4 @@
+#include <algorithm>
 #include "hanimface/landmarks/placement.hpp"
 
 #include "hanimface/hanim/x3d_import.hpp"
@@ -32,11 +33,13 @@ std::string where(const std::vector<std::pair<std::string, std::pair<int, int>>>
   return "?";
 }
 
-// The part a region's point must be on: teeth, tongue, eyeball (pupil, conjunctiva) or skin.
+// The part a region's point must be on: teeth, tongue, eyeball (pupil, conjunctiva), the mouth's
+// lining (labial and buccal mucosa) or skin.
 std::string expected_part(const Region& r) {
   const std::string n = r.hanim_name;
   if (r.area == "teeth") return n.find("upper") != std::string::npos ? "teeth_upper" : "teeth_lower";
   if (r.area == "tongue") return "tongue";
+  if (n.find("mucosa") != std::string::npos) return "lining";
   if (n.find("pupil") != std::string::npos || n.find("conjunctiva") != std::string::npos)
     return r.side == Side::Left ? "eyeball_left" : "eyeball_right";
   return "skin";
@@ -55,7 +58,11 @@ void check_set(const Mesh& mesh, const FeaturePoints& p, int loe,
   const FeaturePoints ordered = to_catalog_order(p, loe, "placed");
   for (const Region& r : regions) {
     const int v = ordered.vertices[static_cast<size_t>(r.index)];
-    EXPECT_EQ(where(parts, v), expected_part(r)) << r.name << " on vertex " << v;
+    std::string expected = expected_part(r);
+    // A mesh whose lining is one surface with the skin (the procedural head) lists no lining part.
+    if (expected == "lining" && std::none_of(parts.begin(), parts.end(), [](const auto& q) { return q.first == "lining"; }))
+      expected = "skin";
+    EXPECT_EQ(where(parts, v), expected) << r.name << " on vertex " << v;
     const Eigen::Vector3d x = mesh.V.row(v);
     if (r.side == Side::Mid) {
       EXPECT_LT(std::abs(x.x()), mirror_tol) << r.name << " is off the midline: x = " << x.x();
@@ -104,9 +111,10 @@ std::vector<std::pair<std::string, std::pair<int, int>>> head_parts() {
   return parts;
 }
 
-// ICT-FaceKit README ranges (0-based, inclusive); the skin is Face + Head and Neck.
+// ICT-FaceKit README ranges (0-based, inclusive); the skin is Face + Head and Neck, the lining the
+// mouth socket.
 std::vector<std::pair<std::string, std::pair<int, int>>> ict_parts() {
-  return {{"skin", {0, 11247}},          {"tongue", {14062, 17038}},        {"teeth_upper", {17039, 19246}},
+  return {{"skin", {0, 11247}},          {"lining", {11248, 13293}},          {"tongue", {14062, 17038}},        {"teeth_upper", {17039, 19246}},
           {"teeth_lower", {19247, 21450}}, {"eyeball_left", {21451, 23020}}, {"eyeball_right", {23021, 24590}}};
 }
 
@@ -137,8 +145,11 @@ TEST(Placement, ProceduralHeadLoe3Anatomy) {
   EXPECT_GT(y("Nasal_tip"), y("Philtrum"));
   EXPECT_GT(y("Mid_upper_vermillion_lip"), y("Center_lower_vermillion_lip"));
   EXPECT_GT(y("Center_lower_vermillion_lip"), y("Mental_protuberance"));
-  EXPECT_GT(y("Left_helix"), y("Left_lobule"));
-  EXPECT_GT(y("Upper_incisors"), y("Lower_incisors"));
+  EXPECT_GT(y("Upper_anterior_teeth"), y("Lower_anterior_teeth"));
+  // the labial mucosa lies behind the vermilion it belongs to
+  auto z = [&](const char* r) { return mesh.V(vertex_of(r), 2); };
+  EXPECT_LT(z("Mid_upper_labial_mucosa"), z("Mid_upper_vermillion_lip"));
+  EXPECT_LT(z("Center_lower_labial_mucosa"), z("Center_lower_vermillion_lip"));
   // the tongue tip is its front-most point
   EXPECT_GT(mesh.V(vertex_of("Tongue_tip"), 2), mesh.V(vertex_of("Tongue_dorsum"), 2));
 }
@@ -176,13 +187,14 @@ TEST(Placement, IctFaceKitCommittedFiles) {
     const int v = p.vertices[static_cast<size_t>(find_region(3, region)->index)];
     EXPECT_TRUE(v >= first && v <= last) << region << " on vertex " << v << ", expected " << first << ".." << last;
   };
-  on("Upper_incisors", 17991, 18294);       // #6..#9
-  on("Left_upper_canine", 17895, 17990);    // #5
-  on("Right_upper_canine", 18295, 18390);   // #10
-  on("Left_upper_premolars", 17607, 17894); // #3, #4
-  on("Left_upper_molars", 17039, 17606);    // #0..#2
-  on("Lower_incisors", 20169, 20528);       // #22..#25
-  on("Right_lower_molars", 20884, 21450);   // #29..#31
+  on("Upper_anterior_teeth", 17895, 18390);        // #5..#10 (canines and incisors)
+  on("Left_upper_posterior_teeth", 17039, 17894);  // #0..#4 (molars and premolars)
+  on("Right_upper_posterior_teeth", 18391, 19246); // #11..#15
+  on("Lower_anterior_teeth", 20073, 20624);        // #21..#26
+  on("Left_lower_posterior_teeth", 19247, 20072);  // #16..#20
+  on("Right_lower_posterior_teeth", 20625, 21450); // #27..#31
+  on("Left_upper_labial_mucosa", 11248, 13293);    // the mouth socket
+  on("Right_posterior_buccal_mucosa", 11248, 13293);
   on("Left_pupil", 22221, 23020);           // iris left
   on("Right_pupil", 23791, 24590);          // iris right
   on("Left_bulbar_conjunctiva", 21451, 22220);  // sclera left

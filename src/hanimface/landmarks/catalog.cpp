@@ -139,8 +139,8 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
   if (!doc.is_object()) throw ParseError(source_name, "", "expected a JSON object at the top level");
   if (doc.value("format", std::string()) != "hanimface-region-catalog")
     throw ParseError(source_name, "", "\"format\" must be \"hanimface-region-catalog\"");
-  if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"].get<int>() != 1)
-    throw ParseError(source_name, "", "\"version\" must be 1 (the only catalog version this library reads)");
+  if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"].get<int>() != kCatalogVersion)
+    throw ParseError(source_name, "", fmt::format("\"version\" must be {} (the only catalog version this library reads)", kCatalogVersion));
   if (!doc.contains("regions") || !doc["regions"].is_array())
     throw ParseError(source_name, "", "\"regions\" must be an array of region objects");
 

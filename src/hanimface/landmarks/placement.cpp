@@ -62,6 +62,8 @@ struct Model {
     if (it == anchors.end()) throw Error(fmt::format("feature placement: no anchor '{}'", name));
     return it->second;
   }
+  /// Anchors of the tooth groups' biting surfaces ("occ:<set>"), once the teeth sets are in.
+  void add_occlusal_anchors();
   const std::vector<int>& set(const std::string& name) const {
     auto it = sets.find(name);
     if (it == sets.end() || it->second.empty()) throw Error(fmt::format("feature placement: no vertex set '{}'", name));
@@ -158,25 +160,19 @@ const Recipe kRecipes[] = {
   {"Mentolabial_sulcus",                 "skin", Op::Front,   "labiale_inferius", "pogonion", 0.45},
   {"Mental_protuberance",                "skin", Op::Vertex,  "pogonion"},
   {"Submental",                          "skin", Op::Nearest, "menton", "throat", 0.5},
-  // teeth: rigid groups, each point on the biting edge/surface of its group
-  {"Upper_incisors",                     "upper_incisors",    Op::Occlusal},
-  {"Left_upper_canine",                  "upper_canine_l",    Op::Occlusal},
-  {"Left_upper_premolars",               "upper_premolars_l", Op::Occlusal},
-  {"Left_upper_molars",                  "upper_molars_l",    Op::Occlusal},
-  {"Lower_incisors",                     "lower_incisors",    Op::Occlusal},
-  {"Left_lower_canine",                  "lower_canine_l",    Op::Occlusal},
-  {"Left_lower_premolars",               "lower_premolars_l", Op::Occlusal},
-  {"Left_lower_molars",                  "lower_molars_l",    Op::Occlusal},
+  // teeth: the incisors and the molars of each arch, each point on the biting edge/surface of its
+  // group (the anterior teeth are the incisors and canines, the posterior the premolars and molars)
+  {"Upper_anterior_teeth",               "upper_incisors",    Op::Occlusal},
+  {"Left_upper_posterior_teeth",         "upper_molars_l",    Op::Occlusal},
+  {"Lower_anterior_teeth",               "lower_incisors",    Op::Occlusal},
+  {"Left_lower_posterior_teeth",         "lower_molars_l",    Op::Occlusal},
   // tongue
   {"Tongue_tip",                         "tongue", Op::Vertex,  "tongue_tip"},
   {"Tongue_dorsum",                      "tongue", Op::Up,      "tongue_tip", "tongue_back", 0.4},
   {"Left_tongue_border",                 "tongue", Op::Lateral, "tongue_tip", "tongue_back", 0.4},
   // ear
-  {"Left_helix",                         "ear_l", Op::Vertex,  "ear_top_l"},
-  {"Left_antihelix",                     "ear_l", Op::Lateral, "concha_l", "ear_back_l", 0.45, {0, 0.5, 0}},
-  {"Left_concha",                        "ear_l", Op::Lateral, "concha_l"},
+  {"Left_auricle",                       "ear_l", Op::Lateral, "concha_l"},
   {"Left_tragus",                        "skin",  Op::Lateral, "tragion_l"},
-  {"Left_lobule",                        "ear_l", Op::Extreme, nullptr, nullptr, 0, {0, -1, 0}},
   // scalp
   {"Frontal_scalp",                      "skin", Op::Radial,  "trichion", "vertex_top", 0.45},
   {"Parietal_scalp",                     "skin", Op::Radial,  "vertex_top", "occiput", 0.25},
@@ -186,12 +182,39 @@ const Recipe kRecipes[] = {
   {"Anterior_neck",                      "skin", Op::Front,   "neck_front"},
   {"Left_lateral_neck",                  "skin", Op::Lateral, "neck_centre"},
   {"Posterior_neck",                     "skin", Op::Back,    "neck_back"},
+  // The mouth's lining, halfway between a tooth group's biting surface ("occ:") and the point of
+  // the lip before it ("@": a region placed above), or 0.6 units outward of the teeth for the cheek.
+  {"Mid_upper_labial_mucosa",            "mouth_lining", Op::Nearest, "occ:upper_incisors", "@Mid_upper_vermillion_lip", 0.5},
+  {"Left_upper_labial_mucosa",           "mouth_lining", Op::Nearest, "occ:upper_canine_l", "@Left_upper_medial_vermillion_lip", 0.5},
+  {"Center_lower_labial_mucosa",         "mouth_lining", Op::Nearest, "occ:lower_incisors", "@Center_lower_vermillion_lip", 0.5},
+  {"Left_lower_labial_mucosa",           "mouth_lining", Op::Nearest, "occ:lower_canine_l", "@Left_lower_medial_vermillion_lip", 0.5},
+  {"Left_anterior_buccal_mucosa",        "mouth_lining", Op::Nearest, "occ:lower_premolars_l", "occ:upper_premolars_l", 0.5, {0.6, 0, 0}},
+  {"Left_posterior_buccal_mucosa",       "mouth_lining", Op::Nearest, "occ:lower_molars_l", "occ:upper_molars_l", 0.5, {0.6, 0, 0}},
+  // Skin between the jaw's regions: halfway between their points.
+  {"Left_submandibular",                 "skin", Op::Nearest, "@Submental", "@Left_mandibular_cheek", 0.5},
+  {"Left_jowl",                          "skin", Op::Nearest, "@Left_buccal_cheek", "@Left_mandibular_cheek", 0.5},
 };
 // clang-format on
 
 std::string mirror_name(const std::string& name) {
+  if (name.rfind("@Left_", 0) == 0) return "@Right_" + name.substr(6);
   if (name.size() > 2 && name.compare(name.size() - 2, 2, "_l") == 0) return name.substr(0, name.size() - 2) + "_r";
   return name;
+}
+
+// A tooth group's centroid moved to its biting extreme: upper teeth bite downward, lower upward.
+Vec3 occlusal_target(const Model& m, const std::string& set_name) {
+  const auto& set = m.set(set_name);
+  Vec3 c = Vec3::Zero();
+  double lo = kInf, hi = -kInf;
+  for (int v : set) {
+    c += m.pos(v);
+    lo = std::min(lo, m.pos(v).y());
+    hi = std::max(hi, m.pos(v).y());
+  }
+  c /= static_cast<double>(set.size());
+  c.y() = set_name.rfind("upper", 0) == 0 ? lo : hi;
+  return c;
 }
 
 // Ranked candidates of a recipe (best first), so that a vertex already taken can yield to the next.
@@ -230,17 +253,7 @@ std::vector<int> candidates(const Model& m, const Recipe& r, double side, bool m
       for (int v : set) scored.push_back({-m.pos(v).dot(off), v});
       return ranked();
     case Op::Occlusal: {
-      Vec3 c = Vec3::Zero();
-      double lo = kInf, hi = -kInf;
-      for (int v : set) {
-        c += m.pos(v);
-        lo = std::min(lo, m.pos(v).y());
-        hi = std::max(hi, m.pos(v).y());
-      }
-      c /= static_cast<double>(set.size());
-      // upper teeth bite downward, lower teeth upward: the group is upper when above the mouth centre
-      const bool upper = name(r.set).rfind("upper", 0) == 0;
-      c.y() = upper ? lo : hi;
+      const Vec3 c = occlusal_target(m, name(r.set));
       for (int v : set) scored.push_back({(m.pos(v) - c).squaredNorm(), v});
       return ranked();
     }
@@ -275,7 +288,22 @@ std::vector<int> candidates(const Model& m, const Recipe& r, double side, bool m
   return ranked();
 }
 
-std::vector<int> run_recipes(const Model& m) {
+void Model::add_occlusal_anchors() {
+  std::vector<std::string> teeth;
+  for (const auto& [name, verts] : sets)
+    if ((name.rfind("upper_", 0) == 0 || name.rfind("lower_", 0) == 0) && !verts.empty()) teeth.push_back(name);
+  for (const auto& name : teeth) {
+    const Vec3 c = occlusal_target(*this, name);
+    int best = -1;
+    double bd = kInf;
+    for (int v : set(name))
+      if ((pos(v) - c).squaredNorm() < bd) bd = (pos(v) - c).squaredNorm(), best = v;
+    at("occ:" + name, best);
+  }
+}
+
+std::vector<int> run_recipes(Model m) {
+  m.add_occlusal_anchors();
   const auto& regions = regions_at_loe(3);
   std::vector<int> out(regions.size(), -1);
   std::set<int> used;
@@ -287,6 +315,7 @@ std::vector<int> run_recipes(const Model& m) {
     for (int v : candidates(m, r, side, mirrored))
       if (used.insert(v).second) {
         out[static_cast<size_t>(reg->index)] = v;
+        m.at("@" + region, v);  // later recipes may start from this region's point
         return;
       }
     throw Error(fmt::format("feature placement: no free vertex for region '{}'", region));
@@ -513,6 +542,7 @@ Model ict_model(const Mesh& mesh) {
   auto mid = [&](int i, int j) { return Vec3(0.5 * (L(i) + L(j))); };
   m.unit = (L(45) - L(36)).norm() / 9.0;
   m.sets["skin"] = join({range(0, 9408), range(9409, 11247)});
+  m.sets["mouth_lining"] = range(11248, 13293);  // README: Mouth socket [11248:13293]
   m.sets["sclera_l"] = range(21451, 22220);
   m.sets["iris_l"] = range(22221, 23020);
   m.sets["sclera_r"] = range(23021, 23790);
@@ -618,6 +648,14 @@ Model procedural_model(const ProceduralHead& head) {
     return v;
   };
   m.sets["skin"] = part("skin");
+  {  // the mouth's lining: the polygons of material mouth_inner (head.cpp's cavity behind the lips)
+    std::set<int> lining;
+    for (int p = 0; p < mesh.num_polygons(); ++p)
+      if (static_cast<int>(mesh.poly_part.size()) == mesh.num_polygons() &&
+          mesh.parts[static_cast<size_t>(mesh.poly_part[static_cast<size_t>(p)])].material == "mouth_inner")
+        for (int v : mesh.polygon(p)) lining.insert(v);
+    m.sets["mouth_lining"] = {lining.begin(), lining.end()};
+  }
   const auto& skin = m.sets["skin"];
   m.unit = (m.pos(lm("l_exocanthion")) - m.pos(lm("r_exocanthion"))).norm() / 9.0;
   for (const char* n : {"sellion", "pronasale", "subnasale", "labiale_superius", "stomion", "labiale_inferius", "pogonion",
@@ -739,13 +777,22 @@ std::vector<int> coarsen_feature_vertices(const Mesh& mesh, const std::vector<in
   opt.method = PartitionMethod::Expand;
   opt.orphans = OrphanRule::NearestFeature;
   opt.progress = false;
-  const Partition part = partition_mesh(mesh, loe3, nullptr, opt);
+  // Points on vertices that may not carry a coarse point (the mouth's lining of ICT-FaceKit) do
+  // not seed the partition either: their regions would take lip and cheek skin that a coarse
+  // region's centroid should keep.
+  std::vector<int> seeds, seed_region;
+  for (size_t r = 0; r < loe3.size(); ++r)
+    if (eligible.empty() || eligible[static_cast<size_t>(loe3[r])]) {
+      seeds.push_back(loe3[r]);
+      seed_region.push_back(static_cast<int>(r));
+    }
+  const Partition part = partition_mesh(mesh, seeds, nullptr, opt);
   const std::vector<int> map = coarsening_map(3, loe);
   Eigen::VectorXi coarse(part.labels.size());
   for (Eigen::Index v = 0; v < part.labels.size(); ++v)
     coarse[v] = part.labels[v] < 0 || (!eligible.empty() && !eligible[static_cast<size_t>(v)])
                     ? -1
-                    : map[static_cast<size_t>(part.labels[v])];
+                    : map[static_cast<size_t>(seed_region[static_cast<size_t>(part.labels[v])])];
   return points_from_labels(mesh, coarse, static_cast<int>(regions_at_loe(loe).size()));
 }
 
