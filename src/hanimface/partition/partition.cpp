@@ -14,6 +14,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cstdint>
@@ -359,16 +360,62 @@ void label_orphans(const Mesh& mesh, const Adjacency& adj, const std::vector<int
   if (rule == OrphanRule::Static) return;  // unreached vertices keep -1
   std::vector<std::vector<int>> verts(static_cast<size_t>(comps.count()));
   for (int v = 0; v < mesh.num_vertices(); ++v) verts[static_cast<size_t>(comps.label[v])].push_back(v);
+  // The part a component lies in wholly, or -1 (no parts, or polygons of several parts).
+  std::vector<int> comp_part(static_cast<size_t>(comps.count()), -2);
+  if (static_cast<int>(mesh.poly_part.size()) == mesh.num_polygons())
+    for (int p = 0; p < mesh.num_polygons(); ++p) {
+      auto poly = mesh.polygon(p);
+      if (poly.empty()) continue;
+      int& cp = comp_part[static_cast<size_t>(comps.label[poly[0]])];
+      const int pp = mesh.poly_part[static_cast<size_t>(p)];
+      cp = cp == -2 || cp == pp ? pp : -1;
+    }
+  // Two seeded teeth cannot tell the arches or sides apart (the coarse levels have one point per
+  // arch): the part rule needs at least three seeded components of the part.
+  constexpr int kMinSeededComponents = 3;
+  std::vector<int> seeded_in_part(mesh.parts.size(), 0);
+  for (int c = 0; c < comps.count(); ++c)
+    if (has_seed[static_cast<size_t>(c)] && comp_part[static_cast<size_t>(c)] >= 0) ++seeded_in_part[static_cast<size_t>(comp_part[static_cast<size_t>(c)])];
+  std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(comps.count()), Eigen::Vector3d::Zero());
+  for (int c = 0; c < comps.count(); ++c) {
+    for (int v : verts[static_cast<size_t>(c)]) centroid[static_cast<size_t>(c)] += mesh.V.row(v).transpose();
+    centroid[static_cast<size_t>(c)] /= static_cast<double>(std::max<size_t>(1, verts[static_cast<size_t>(c)].size()));
+  }
   for (int c = 0; c < comps.count(); ++c) {
     if (has_seed[static_cast<size_t>(c)]) continue;
+    const auto& vc = verts[static_cast<size_t>(c)];
+    // A component lying wholly in a part (OBJ object, group and material) whose other components
+    // hold feature points and lie wholly in it too, such as a tooth without a point of its own among
+    // the teeth, joins the seeded component of that part whose centroid is nearest to its own (so a lower tooth stays with the
+    // lower teeth however few points the teeth have), and there the seed nearest to its centroid.
+    // Nearness to any feature point alone puts such teeth in lip or gum regions: they sit in the
+    // gums and almost touch the lips.
+    const int own = comp_part[static_cast<size_t>(c)];
+    int best_comp = -1;
     double best = std::numeric_limits<double>::infinity();
+    if (own >= 0 && seeded_in_part[static_cast<size_t>(own)] >= kMinSeededComponents)
+      for (int s : seeds)
+        if (comp_part[static_cast<size_t>(comps.label[s])] == own) {
+          const int sc = comps.label[s];
+          const double d = (centroid[static_cast<size_t>(sc)] - centroid[static_cast<size_t>(c)]).squaredNorm();
+          if (d < best) best = d, best_comp = sc;
+        }
     int region = 0;
-    for (int v : verts[static_cast<size_t>(c)])
-      for (size_t r = 0; r < seeds.size(); ++r) {
-        const double d = (mesh.V.row(v) - mesh.V.row(seeds[r])).squaredNorm();
-        if (d < best) best = d, region = static_cast<int>(r);
-      }
-    for (int v : verts[static_cast<size_t>(c)]) label[v] = region;
+    best = std::numeric_limits<double>::infinity();
+    if (best_comp >= 0) {
+      for (size_t r = 0; r < seeds.size(); ++r)
+        if (comps.label[seeds[r]] == best_comp) {
+          const double d = (mesh.V.row(seeds[r]).transpose() - centroid[static_cast<size_t>(c)]).squaredNorm();
+          if (d < best) best = d, region = static_cast<int>(r);
+        }
+    } else {
+      for (int v : vc)
+        for (size_t r = 0; r < seeds.size(); ++r) {
+          const double d = (mesh.V.row(v) - mesh.V.row(seeds[r])).squaredNorm();
+          if (d < best) best = d, region = static_cast<int>(r);
+        }
+    }
+    for (int v : vc) label[v] = region;
   }
 }
 

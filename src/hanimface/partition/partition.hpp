@@ -25,7 +25,10 @@ std::string method_name(PartitionMethod method);
 /// What happens to a connected component that holds no feature point (ICT-FaceKit has 32 teeth,
 /// eyelashes, lacrimal fluid ... as separate components).
 enum class OrphanRule {
-  NearestFeature,  ///< the whole component joins the region of the feature point nearest to it in space
+  /// The whole component joins the region of the feature point nearest to it in space; where its
+  /// part (OBJ object, group and material) holds feature points on other components, the region of
+  /// the seeded component of that part whose centroid is nearest (a tooth joins a tooth).
+  NearestFeature,
   Static,          ///< the component gets label -1 ("static") and takes no part in the motion model
 };
 
