@@ -51,10 +51,12 @@ Mouth make_mouth() {
     }
     return base;
   };
-  const char* kinds[7] = {"Lower_incisors", "Left_lower_canine", "Right_lower_canine", "Left_lower_premolars",
-                          "Right_lower_premolars", "Left_lower_molars", "Right_lower_molars"};
-  const char* upper_kinds[7] = {"Upper_incisors", "Left_upper_canine", "Right_upper_canine", "Left_upper_premolars",
-                                "Right_upper_premolars", "Left_upper_molars", "Right_upper_molars"};
+  // One box per tooth kind, each its own region; the catalog's LOE 3 names them by arch and side
+  // only, so several boxes share a name.
+  const char* kinds[7] = {"Lower_anterior_teeth", "Lower_anterior_teeth", "Lower_anterior_teeth", "Left_lower_posterior_teeth",
+                          "Right_lower_posterior_teeth", "Left_lower_posterior_teeth", "Right_lower_posterior_teeth"};
+  const char* upper_kinds[7] = {"Upper_anterior_teeth", "Upper_anterior_teeth", "Upper_anterior_teeth", "Left_upper_posterior_teeth",
+                                "Right_upper_posterior_teeth", "Left_upper_posterior_teeth", "Right_upper_posterior_teeth"};
   const double arch[7][2] = {{0, 3}, {1, 2.6}, {-1, 2.6}, {1.5, 1.8}, {-1.5, 1.8}, {2, 0.8}, {-2, 0.8}};
   for (int i = 0; i < 7; ++i) {
     const int r = add_name(upper_kinds[i]);
@@ -66,7 +68,7 @@ Mouth make_mouth() {
     const int b = box({arch[i][0], -0.35, arch[i][1]}, 0.3, r, m.lower);
     m.features.push_back(b + 2);  // top corner
   }
-  // A lower tooth behind the left molars, labelled Left_upper_molars.
+  // A lower tooth behind the left molars, labelled Left_upper_posterior_teeth (region 5).
   box({2.3, -0.35, 0.1}, 0.25, 5, m.stray);
   // Tongue: a curved sheet under the arch, 4 tongue regions by quadrant.
   const int tongue_regions[4] = {add_name("Tongue_tip"), add_name("Tongue_dorsum"), add_name("Left_tongue_border"),
@@ -158,7 +160,10 @@ TEST(Jaw, BindsTeethByTheirSideOfTheOcclusalPlaneAndTheRestByTheNearestTooth) {
   for (int v : m.stray) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Jaw) << "lower tooth in an upper region, " << v;
   for (int v : m.tongue) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Jaw) << v;
   for (int v : m.gum) EXPECT_EQ(b.bone[static_cast<size_t>(v)], Bone::Skull) << "gum in a tongue region, " << v;
-  // The lip is on no bone; its vertices nearer to a tooth than to the lip's point line the mouth.
+  // The lip is on no bone; its vertices nearer to a tooth than lining_factor times their distance
+  // to the lip's point line the mouth.
+  const double factor = JawBindingOptions{}.lining_factor;
+  ASSERT_GT(factor, 0.0);
   const Eigen::RowVector3d rep = m.mesh.V.row(m.features.back());
   int lining = 0;
   for (int v : m.lip) {
@@ -166,7 +171,7 @@ TEST(Jaw, BindsTeethByTheirSideOfTheOcclusalPlaneAndTheRestByTheNearestTooth) {
     double to_tooth = 1e9;
     for (const auto* part : {&m.upper, &m.lower, &m.stray, &m.tongue, &m.gum})
       for (int u : *part) to_tooth = std::min(to_tooth, (m.mesh.V.row(u) - m.mesh.V.row(v)).norm());
-    EXPECT_EQ(b.lining[static_cast<size_t>(v)] != 0, to_tooth < (m.mesh.V.row(v) - rep).norm()) << v;
+    EXPECT_EQ(b.lining[static_cast<size_t>(v)] != 0, to_tooth < factor * (m.mesh.V.row(v) - rep).norm()) << v;
     lining += b.lining[static_cast<size_t>(v)];
   }
   EXPECT_GT(lining, 5);

@@ -133,7 +133,8 @@ JawBinding bind_jaw(const Mesh& mesh, const Adjacency& adjacency, const Eigen::V
   for (int u : bound) box.extend(mesh.V.row(u).transpose());
   for (int v = 0; v < nv; ++v) {
     if (labels[v] < 0 || out.bone[static_cast<size_t>(v)] != Bone::None) continue;
-    const double to_rep = (mesh.V.row(v) - mesh.V.row(feature_vertices[static_cast<size_t>(labels[v])])).squaredNorm();
+    const double to_rep = options.lining_factor * options.lining_factor *
+                          (mesh.V.row(v) - mesh.V.row(feature_vertices[static_cast<size_t>(labels[v])])).squaredNorm();
     if (box.squaredExteriorDistance(mesh.V.row(v).transpose()) >= to_rep) continue;  // no bound vertex is nearer
     out.lining[static_cast<size_t>(v)] = std::any_of(bound.begin(), bound.end(), [&](int u) {
       return (mesh.V.row(u) - mesh.V.row(v)).squaredNorm() < to_rep;

@@ -35,8 +35,8 @@ enum class Bone : signed char { None = -1, Skull = 0, Jaw = 1 };
 struct JawBinding {
   std::vector<Bone> bone;        ///< per vertex; None outside teeth and tongue regions
   std::vector<int> jaw_features; ///< feature point (region) indices on the mandible
-  /// Per vertex: lines the mouth (not on a bone, and nearer to a bone-bound vertex than to its
-  /// region's representative: the mouth socket behind the lips, the inner lips).
+  /// Per vertex: lines the mouth (not on a bone, and much nearer to a bone-bound vertex than to its
+  /// region's representative: the mouth socket behind the lips, the inner lips; lining_factor).
   std::vector<char> lining;
   /// 4 by #jaw_features: the affine fit's coefficients [a0; A] from the jaw features' displacements.
   Eigen::MatrixXd affine;
@@ -50,6 +50,11 @@ struct JawBindingOptions {
   /// The jaw feature points must span 3D: the smallest singular value of their centred positions
   /// at least this fraction of the largest, otherwise no binding (an affine fit would extrapolate).
   double min_spread = 0.05;
+  /// A vertex on no bone lines the mouth when a bone-bound vertex is nearer than this fraction of
+  /// the distance to its region's representative. At 1 the lip skin of a face with thin lips over
+  /// its teeth counts as lining (the procedural head: 1,424 skin vertices); at 0.5 none does there,
+  /// and ICT-FaceKit's mouth socket stays lining (1,996 of its 2,046 vertices).
+  double lining_factor = 0.5;
 };
 
 /// The binding for a labelled mesh whose regions are named as in the catalog at `loe`. Inactive
