@@ -218,9 +218,14 @@ TEST(Codec, RigidlyMovedFaceDecodesExactly) {
 TEST(Codec, OperatorAndRegionBlocksAgree) {
   const Fixture fx = make_fixture();
   const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
-  const auto D = decoder_operator(model);
+  const Eigen::SparseMatrix<float, Eigen::RowMajor> D = decoder_operator(model);
   ASSERT_EQ(D.rows(), 3 * fx.mesh.num_vertices());
   ASSERT_EQ(D.cols(), 3 * model.num_features());
+  // The decode is the region operator plus the in-span correction's modes driven by G dr.
+  ASSERT_FALSE(model.correction.modes.empty());
+  const Eigen::SparseMatrix<float, Eigen::RowMajor> M = correction_operator(model);
+  const Eigen::MatrixXf G = model.correction.G;
+  ASSERT_EQ(M.cols(), G.rows());
   std::mt19937 rng(9);
   std::uniform_real_distribution<float> U(-0.05f, 0.05f);
   MatrixXfR dr(70, D.cols());  // more than one batch
@@ -233,7 +238,7 @@ TEST(Codec, OperatorAndRegionBlocksAgree) {
   MatrixXfR small_batches;
   one.batch = 7;
   decode_displacements(model, dr, small_batches, one);
-  const MatrixXfR sparse = (D * dr.transpose()).transpose();
+  const MatrixXfR sparse = (D * dr.transpose() + M * (G * dr.transpose())).transpose();
   EXPECT_LT(max_abs(blocks, sparse), 1e-6);
   EXPECT_EQ(max_abs(blocks, serial), 0.0);  // threads own disjoint rows: the same sums
   EXPECT_LT(max_abs(blocks, small_batches), 1e-6);
@@ -258,8 +263,10 @@ TEST(Codec, ChunkedDecodeKeepsStaticVerticesStillAndHandlesThePartialChunk) {
   DecodeOptions one;
   one.parallel = false;
   decode_displacements(model, dr, out, one);
-  const MatrixXfR sparse = (decoder_operator(model) * dr.transpose()).transpose();
+  const Eigen::MatrixXf G = model.correction.G;
+  const MatrixXfR sparse = (decoder_operator(model) * dr.transpose() + correction_operator(model) * (G * dr.transpose())).transpose();
   EXPECT_LT(max_abs(out, sparse), 1e-6);
+  // The fixture's training moves the static rows too: neither the operator nor the correction may.
   for (int v = nv - 21 + 3; v < nv; ++v) EXPECT_EQ(out.block(0, 3 * v, 5, 3).cwiseAbs().maxCoeff(), 0.0f) << v;
   EXPECT_GT(out.leftCols(3 * (nv - 21)).cwiseAbs().maxCoeff(), 0.0f);
 }
@@ -333,9 +340,9 @@ TEST(ModelFile, RejectsEveryTruncationAndByteFlip) {
     EXPECT_THROW(parse_model(b, "m.hfm"), ParseError) << at;
   }
   EXPECT_THROW_MSG(parse_model(bytes + "x", "m.hfm"), ParseError, "unexpected bytes after the checksum");
-  std::string v2 = bytes;
-  v2[8] = 2;
-  EXPECT_THROW_MSG(parse_model(v2, "m.hfm"), ParseError, "version 2 is not supported");
+  std::string v3 = bytes;
+  v3[8] = 3;
+  EXPECT_THROW_MSG(parse_model(v3, "m.hfm"), ParseError, "version 3 is not supported");
   EXPECT_THROW_MSG(parse_model("hello", "m.hfm"), ParseError, "not a hanimface model");
 }
 
@@ -392,7 +399,8 @@ TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {
   face.labels.region_names = points.names;
   face.expressions = decoder_columns(model);
   face.curves = tracks_as_weights(model, tracks, 30.0);
-  ASSERT_EQ(face.expressions->num_shapes(), 3 * model.num_features());
+  ASSERT_EQ(face.expressions->num_shapes(), 3 * model.num_features() + static_cast<int>(model.correction.modes.size()));
+  EXPECT_FALSE(model.correction.modes.empty());
   TempDir dir;
   X3dExportOptions xo;
   xo.layout = X3dLayout::Skin;

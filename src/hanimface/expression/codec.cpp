@@ -8,6 +8,7 @@
 #include "hanimface/mesh/topology.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -58,6 +59,7 @@ struct RegionInput {
   const Eigen::MatrixXd& X;      ///< #F by 3#K feature displacements (head frame)
   const MatrixXfR& D;            ///< #F by 3#V vertex displacements (head frame)
   const std::vector<std::vector<int>>& region_neighbors;
+  const std::vector<std::vector<int>>& mesh_neighbors;  ///< regions sharing a mesh edge (the local RBF's centres)
   const std::vector<std::vector<int>>& region_triangles;
   const CodecOptions& options;
   double floor;                  ///< absolute ridge floor (units: squared length times frames)
@@ -76,6 +78,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   std::vector<int> slot_of(in.features.size(), -1);
   for (int j = 0; j < d; ++j) slot_of[static_cast<size_t>(block.drivers[static_cast<size_t>(j)])] = j;
   const bool improved = in.options.variant == CodecVariant::Region;
+  const bool local_rbf = improved && in.options.skin_prior == CodecOptions::SkinPrior::LocalRbf;
 
   // Cage loops: the border of the triangles lying wholly inside the region (region borders and
   // mesh openings such as the eyes and the mouth alike).
@@ -113,7 +116,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     if (v == rep) continue;
     // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
     // priors (below) instead of the cage's interpolation.
-    bool is_boundary = loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
+    bool is_boundary = local_rbf || loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
     if (!is_boundary)
       for (int u : in.adj.of(v))
         if (in.labels[u] != r) {
@@ -162,8 +165,29 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   // The representative vertex moves with its feature point by definition.
   A.block(0, 0, 3, 3).setIdentity();
 
+  // The local RBF through the representatives of this region and its mesh neighbours: the (c+1)
+  // system [Phi 1; 1^T 0] is factored once per region.
+  std::vector<int> rbf_slots;
+  Eigen::MatrixXd rbf_centres;
+  Eigen::PartialPivLU<Eigen::MatrixXd> rbf_lu;
+  if (local_rbf) {
+    rbf_slots.push_back(0);
+    for (int nb : in.mesh_neighbors[static_cast<size_t>(r)])
+      if (slot_of[static_cast<size_t>(nb)] >= 0) rbf_slots.push_back(slot_of[static_cast<size_t>(nb)]);
+    const int c = static_cast<int>(rbf_slots.size());
+    rbf_centres.resize(c, 3);
+    for (int a = 0; a < c; ++a)
+      rbf_centres.row(a) = V.row(in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(rbf_slots[static_cast<size_t>(a)])])]);
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(c + 1, c + 1);
+    for (int a = 0; a < c; ++a) {
+      for (int b = 0; b < c; ++b) M(a, b) = (rbf_centres.row(a) - rbf_centres.row(b)).norm();
+      M(a, c) = M(c, a) = 1.0;
+    }
+    rbf_lu.compute(M);
+  }
+
   // Boundary vertices: ridge regression onto their drivers, shrunk towards an inverse-distance blend
-  // of the touched regions' representative motion.
+  // of the touched regions' representative motion (LocalRbf: every vertex, towards the local RBF).
   for (int i = 1; i < block.num_boundary; ++i) {
     const int v = block.vertices[static_cast<size_t>(i)];
     std::vector<int> touched{0};
@@ -197,6 +221,16 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
           prior.block(3 * pos, 0, 3, 3) += Eigen::Matrix3d::Identity() * w[static_cast<Eigen::Index>(j)];
         }
       }
+    } else if (local_rbf) {
+      const int c = static_cast<int>(rbf_slots.size());
+      Eigen::VectorXd rhs(c + 1);
+      for (int a = 0; a < c; ++a) rhs[a] = (V.row(v) - rbf_centres.row(a)).norm();
+      rhs[c] = 1.0;
+      const Eigen::VectorXd w = rbf_lu.solve(rhs);
+      for (int a = 0; a < c; ++a) {
+        const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), rbf_slots[static_cast<size_t>(a)]) - slots.begin());
+        prior.block(3 * pos, 0, 3, 3) += Eigen::Matrix3d::Identity() * w[a];
+      }
     } else {
       double wsum = 0.0;
       std::vector<double> w(touched.size());
@@ -218,7 +252,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
         p[a] = prior(3 * a, 0);
         for (int b = 0; b < s; ++b) Gs(a, b) = Gi(slots[static_cast<size_t>(a)], slots[static_cast<size_t>(b)]);
       }
-      const double lambda = in.options.boundary_ridge * Gs.trace() / s + in.floor;
+      const bool skin = local_rbf && !lines_mouth(v) && bone_of(v) == Bone::None;
+      const double lambda = (skin ? in.options.skin_ridge : in.options.boundary_ridge) * Gs.trace() / s + in.floor;
       const Eigen::VectorXd m = ridge_solve(Gs, lambda, Xs.transpose() * stacked(targets(v)) + lambda * p);
       for (int a = 0; a < s; ++a) A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = m[a] * Eigen::Matrix3d::Identity();
       continue;
@@ -317,6 +352,86 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
   return block;
 }
 
+
+/// The in-span correction from the training frames: X #F by 3K feature and Y #F by 3#V vertex
+/// displacements (head frame), the region operator already fitted.
+SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd& X, const MatrixXfR& Y,
+                                   const CodecOptions& options) {
+  SpanCorrection out;
+  const int F = static_cast<int>(X.rows()), nv = model.num_vertices(), K3 = static_cast<int>(X.cols());
+  out.G.resize(0, K3);
+  if (F == 0) return out;
+  const double diag = bounding_box(model.mesh.V).diagonal();
+  const double tol = options.correction_tolerance * diag;
+  // What the region operator misses on every training frame.
+  MatrixXfR E;
+  decode_displacements(model, X.cast<float>(), E, DecodeOptions{options.parallel, 8});
+  E = Y - E;
+  // Frames that move fewest vertices first, so that a single shape comes before the mixes that
+  // contain it. "Vertices moved" is the participation ratio (sum |d|)^2 / sum |d|^2 of the vertex
+  // displacements: a count that tiny motion spread over the whole mesh does not inflate.
+  std::vector<std::pair<double, int>> order;
+  for (int f = 0; f < F; ++f) {
+    double l1 = 0.0, l2 = 0.0;
+    for (int v = 0; v < nv; ++v) {
+      const double d = Eigen::Vector3d(Y(f, 3 * v), Y(f, 3 * v + 1), Y(f, 3 * v + 2)).norm();
+      l1 += d;
+      l2 += d * d;
+    }
+    order.emplace_back(l2 > 0.0 ? l1 * l1 / l2 : 0.0, f);
+  }
+  std::stable_sort(order.begin(), order.end());
+  // Greedy basis: a frame's feature displacements join the basis when the basis does not explain
+  // them. With a shape set among the frames this gives one mode per shape.
+  std::vector<int> source;
+  Eigen::MatrixXd Xb(0, K3);
+  for (const auto& [moved, f] : order) {
+    (void)moved;
+    const Eigen::VectorXd x = X.row(f).transpose();
+    const double nx = x.norm();
+    if (!(nx > 0.0)) continue;
+    Eigen::VectorXd c = Eigen::VectorXd::Zero(Xb.rows());
+    if (Xb.rows() > 0) c = (Xb * Xb.transpose()).ldlt().solve(Xb * x);
+    const Eigen::VectorXd r = x - Xb.transpose() * c;
+    if (r.norm() <= options.correction_basis_tolerance * nx) continue;
+    source.push_back(f);
+    Xb.conservativeResize(Xb.rows() + 1, K3);
+    Xb.bottomRows(1) = r.transpose();
+    if (Xb.rows() >= K3) break;
+  }
+  const int m = static_cast<int>(Xb.rows());
+  if (m == 0) return out;
+  // Weights: ridge least squares of the feature displacements on the basis.
+  Eigen::MatrixXd Gram = Xb * Xb.transpose();
+  Gram.diagonal().array() += options.correction_ridge * Gram.trace() / m;
+  const Eigen::MatrixXd G = Gram.ldlt().solve(Xb);
+  out.G = G.cast<float>();
+  // Modes: least squares of every training frame's residual on its weights. For frames that are
+  // exact mixes of the basis frames these are the basis frames' residuals; where frames disagree
+  // (two shapes that move the feature points alike) they are the compromise a ridge fit would make.
+  const Eigen::MatrixXd W = X * G.transpose();  // #F by m
+  Eigen::MatrixXd WtW = W.transpose() * W;
+  WtW.diagonal().array() += options.correction_ridge * WtW.trace() / m + 1e-12;
+  const Eigen::MatrixXf B = WtW.ldlt().solve(W.transpose() * E.cast<double>()).cast<float>();  // m by 3#V
+  const bool named = options.frame_names && static_cast<int>(options.frame_names->size()) == F;
+  // Vertices in no region stay still whatever the training did, as the region operator keeps them.
+  std::vector<bool> in_region(static_cast<size_t>(nv), false);
+  for (const RegionBlock& b : model.blocks)
+    for (int v : b.vertices) in_region[static_cast<size_t>(v)] = true;
+  for (int j = 0; j < m; ++j) {
+    CorrectionMode mode;
+    const int f = source[static_cast<size_t>(j)];
+    mode.name = "correction_" + (named ? (*options.frame_names)[static_cast<size_t>(f)] : fmt::format("frame{}", f));
+    for (int v = 0; v < nv; ++v)
+      if (in_region[static_cast<size_t>(v)] && B.row(j).segment(3 * v, 3).norm() > tol) mode.vertices.push_back(v);
+    mode.displacements.resize(static_cast<Eigen::Index>(mode.vertices.size()), 3);
+    for (size_t i = 0; i < mode.vertices.size(); ++i)
+      mode.displacements.row(static_cast<Eigen::Index>(i)) = B.row(j).segment(3 * mode.vertices[i], 3);
+    out.modes.push_back(std::move(mode));
+  }
+  return out;
+}
+
 }  // namespace
 
 FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
@@ -384,10 +499,11 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     const int l = labels[tri.F(t, 0)];
     if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l) region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
   }
-  std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K));
+  std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K)), mesh_neighbors(static_cast<size_t>(K));
   for (int k = 0; k < K; ++k) {
     auto& nb = region_neighbors[static_cast<size_t>(k)];
     nb.assign(neighbor_sets[static_cast<size_t>(k)].begin(), neighbor_sets[static_cast<size_t>(k)].end());
+    mesh_neighbors[static_cast<size_t>(k)] = nb;
     // Regions with few mesh neighbours (a tooth, an eyeball) also take the nearest representative
     // vertices in space, so that their motion can follow a rotation.
     if (options.variant == CodecVariant::Region && static_cast<int>(nb.size()) + 1 < options.min_drivers) {
@@ -427,7 +543,7 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
 
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
-  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, region_triangles, options, floor, jaw, rbf ? &*rbf : nullptr};
+  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, mesh_neighbors, region_triangles, options, floor, jaw, rbf ? &*rbf : nullptr};
 
   model.blocks.resize(static_cast<size_t>(K));
   std::mutex progress_mutex;
@@ -443,6 +559,10 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
   else
     for (int k = 0; k < K; ++k) one(k);
   index_blocks(model);
+  if (options.variant == CodecVariant::Region && options.span_correction && D.rows() > 0) {
+    model.correction = fit_span_correction(model, X, D, options);
+    index_blocks(model);
+  }
   return model;
 }
 
@@ -451,6 +571,9 @@ void index_blocks(FaceModel& model) {
   model.chunk_begin.clear();
   model.entry_driver.clear();
   model.entry_weights.clear();
+  model.mode_begin.clear();
+  model.mode_entry.clear();
+  model.mode_weights.clear();
   if (!std::all_of(model.blocks.begin(), model.blocks.end(), [](const RegionBlock& b) { return b.isotropic; })) return;
   const int nv = model.num_vertices();
   // Each vertex's block and row in it (-1: static).
@@ -499,6 +622,31 @@ void index_blocks(FaceModel& model) {
   model.chunk_begin.push_back(static_cast<int>(model.entry_driver.size()));
   // The drivers as their first column in a displacement row.
   for (int& d : model.entry_driver) d *= 3;
+
+  // The correction's modes in the same chunks: one entry per chunk and mode that moves any of the
+  // chunk's vertices, its 8 x, 8 y and 8 z displacements (zero for the vertices it does not move).
+  const int chunks = static_cast<int>(model.chunk_begin.size()) - 1;
+  std::vector<std::vector<std::pair<int, int>>> in_chunk(static_cast<size_t>(chunks));  // (mode, row)
+  for (int m = 0; m < model.correction.num_modes(); ++m) {
+    const auto& verts = model.correction.modes[static_cast<size_t>(m)].vertices;
+    for (size_t i = 0; i < verts.size(); ++i) in_chunk[static_cast<size_t>(verts[i] / L)].emplace_back(m, static_cast<int>(i));
+  }
+  for (int c = 0; c < chunks; ++c) {
+    model.mode_begin.push_back(static_cast<int>(model.mode_entry.size()));
+    int last = -1;
+    for (const auto& [m, i] : in_chunk[static_cast<size_t>(c)]) {
+      if (m != last) {
+        model.mode_entry.push_back(m);
+        model.mode_weights.resize(model.mode_weights.size() + 3 * L, 0.0f);
+        last = m;
+      }
+      const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
+      const int lane = mode.vertices[static_cast<size_t>(i)] - c * L;
+      float* w = model.mode_weights.data() + model.mode_weights.size() - 3 * L;
+      for (int k = 0; k < 3; ++k) w[k * L + lane] = mode.displacements(i, k);
+    }
+  }
+  model.mode_begin.push_back(static_cast<int>(model.mode_entry.size()));
 }
 
 Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame, double frame_step) {
@@ -632,13 +780,17 @@ inline void store_xyz8(float* p, __m256 x, __m256 y, __m256 z) {
 /// of consecutive vertices, the chunk's sums in registers and written already interleaved.
 /// Measured on ICT-FaceKit (bench_decode): passing several frames over the weights at once was
 /// slower, not faster (the decode is bound by the FMA chains, not by reading the weights).
-void decode_chunks(const FaceModel& model, const float* x, float* y) {
+void decode_chunks(const FaceModel& model, const float* x, const float* mw, float* y) {
   constexpr int L = kDecodeLanes;
   const int nv = model.num_vertices();
   const int chunks = static_cast<int>(model.chunk_begin.size()) - 1;
   const float* weights = model.entry_weights.data();
   const int* column = model.entry_driver.data();
   const int* begin = model.chunk_begin.data();
+  const bool modes = !model.mode_entry.empty();
+  const float* mdisp = model.mode_weights.data();
+  const int* mode = model.mode_entry.data();
+  const int* mbegin = model.mode_begin.data();
   for (int c = 0; c < chunks; ++c) {
     const int v0 = c * L;
     const int e1 = begin[c + 1];
@@ -672,6 +824,14 @@ void decode_chunks(const FaceModel& model, const float* x, float* y) {
       y0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 1), y0);
       z0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 2), z0);
     }
+    if (modes)
+      for (int k = mbegin[c]; k < mbegin[c + 1]; ++k) {
+        const __m256 w = _mm256_broadcast_ss(mw + mode[k]);
+        const float* d = mdisp + static_cast<ptrdiff_t>(k) * 3 * L;
+        x1 = _mm256_fmadd_ps(_mm256_loadu_ps(d), w, x1);
+        y1 = _mm256_fmadd_ps(_mm256_loadu_ps(d + L), w, y1);
+        z1 = _mm256_fmadd_ps(_mm256_loadu_ps(d + 2 * L), w, z1);
+      }
     x0 = _mm256_add_ps(x0, x1);
     y0 = _mm256_add_ps(y0, y1);
     z0 = _mm256_add_ps(z0, z1);
@@ -693,6 +853,10 @@ void decode_chunks(const FaceModel& model, const float* x, float* y) {
       const Lanes a = Eigen::Map<const Lanes>(weights + static_cast<ptrdiff_t>(e) * L);
       for (int k = 0; k < 3; ++k) acc[k] += a * x[column[e] + k];
     }
+    if (modes)
+      for (int j = mbegin[c]; j < mbegin[c + 1]; ++j)
+        for (int k = 0; k < 3; ++k)
+          acc[k] += Eigen::Map<const Lanes>(mdisp + (static_cast<ptrdiff_t>(j) * 3 + k) * L) * mw[mode[j]];
     for (int i = 0; i < std::min(L, nv - v0); ++i)
       for (int k = 0; k < 3; ++k) y[3 * (v0 + i) + k] = acc[k][i];
 #endif
@@ -700,7 +864,26 @@ void decode_chunks(const FaceModel& model, const float* x, float* y) {
 }
 
 void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index f1, MatrixXfR& out) {
-  for (Eigen::Index k = f0; k < f1; ++k) decode_chunks(model, dr.row(k).data(), out.row(k).data());
+  Eigen::VectorXf w(model.correction.num_modes());
+  for (Eigen::Index k = f0; k < f1; ++k) {
+    if (w.size()) w.noalias() = model.correction.G * dr.row(k).transpose();
+    decode_chunks(model, dr.row(k).data(), w.data(), out.row(k).data());
+  }
+}
+
+/// out += M (G dr) for the models without the chunk layout.
+void add_correction(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out) {
+  if (model.correction.empty()) return;
+  const MatrixXfR W = dr * model.correction.G.transpose();  // #F by #modes
+  for (int m = 0; m < model.correction.num_modes(); ++m) {
+    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
+    for (Eigen::Index k = 0; k < out.rows(); ++k) {
+      const float w = W(k, m);
+      if (w == 0.0f) continue;
+      for (size_t i = 0; i < mode.vertices.size(); ++i)
+        for (int c = 0; c < 3; ++c) out(k, 3 * mode.vertices[i] + c) += w * mode.displacements(static_cast<Eigen::Index>(i), c);
+    }
+  }
 }
 
 }  // namespace
@@ -750,6 +933,7 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
         decode_block(model.blocks[static_cast<size_t>(b)], dr, b0, std::min(batch, F - b0), out, X, Y);
     });
   }
+  add_correction(model, dr, out);
 }
 
 MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options) {
@@ -795,16 +979,36 @@ Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& mo
   return D;
 }
 
+Eigen::SparseMatrix<float, Eigen::RowMajor> correction_operator(const FaceModel& model) {
+  std::vector<Eigen::Triplet<float>> entries;
+  for (int m = 0; m < model.correction.num_modes(); ++m) {
+    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
+    for (size_t i = 0; i < mode.vertices.size(); ++i)
+      for (int c = 0; c < 3; ++c)
+        if (const float a = mode.displacements(static_cast<Eigen::Index>(i), c); a != 0.0f)
+          entries.emplace_back(3 * mode.vertices[i] + c, m, a);
+  }
+  Eigen::SparseMatrix<float, Eigen::RowMajor> M(3 * model.num_vertices(), model.correction.num_modes());
+  M.setFromTriplets(entries.begin(), entries.end());
+  return M;
+}
+
 BlendshapeSet decoder_columns(const FaceModel& model) {
   BlendshapeSet set;
   set.neutral = model.mesh;
   const auto D = decoder_operator(model);
-  const int K = model.num_features();
-  set.deltas = MatrixXfR::Zero(3 * K, 3 * model.num_vertices());
+  const int K = model.num_features(), M = model.correction.num_modes();
+  set.deltas = MatrixXfR::Zero(3 * K + M, 3 * model.num_vertices());
   for (int r = 0; r < D.outerSize(); ++r)
     for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it) set.deltas(it.col(), r) = it.value();
   for (int k = 0; k < K; ++k)
     for (const char* axis : {"_x", "_y", "_z"}) set.names.push_back(model.region_names[static_cast<size_t>(k)] + axis);
+  for (int m = 0; m < M; ++m) {
+    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
+    for (size_t i = 0; i < mode.vertices.size(); ++i)
+      for (int c = 0; c < 3; ++c) set.deltas(3 * K + m, 3 * mode.vertices[i] + c) = mode.displacements(static_cast<Eigen::Index>(i), c);
+    set.names.push_back(mode.name);
+  }
   return set;
 }
 
@@ -820,9 +1024,14 @@ WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, dou
   }
   WeightCurves c;
   c.fps = fps;
-  c.W = feature_displacements(model, tracks);
+  const MatrixXfR dr = feature_displacements(model, tracks);
+  const int K3 = static_cast<int>(dr.cols()), M = model.correction.num_modes();
+  c.W.resize(dr.rows(), K3 + M);
+  c.W.leftCols(K3) = dr;
+  if (M) c.W.rightCols(M) = dr * model.correction.G.transpose();
   for (int k = 0; k < model.num_features(); ++k)
     for (const char* axis : {"_x", "_y", "_z"}) c.names.push_back(model.region_names[static_cast<size_t>(k)] + axis);
+  for (const auto& mode : model.correction.modes) c.names.push_back(mode.name);
   const double t0 = tracks.frames.empty() ? 0.0 : tracks.frames.front();
   for (int k = 0; k < tracks.num_frames(); ++k)
     c.times.push_back(((k < static_cast<int>(tracks.frames.size()) ? tracks.frames[static_cast<size_t>(k)] : k) - t0) / fps);

@@ -55,10 +55,40 @@ struct CodecOptions {
   double mvc_bound = 3.0;
   /// Improved variant: regions with fewer drivers than this take the nearest other representatives.
   int min_drivers = 6;
+  /// Improved variant: how the rows of skin vertices (on no bone and not lining the mouth) are
+  /// interpolated where training shows nothing. LocalRbf: every such vertex gets its own ridge row
+  /// over the region's drivers, shrunk towards a radial basis interpolation (phi = r, constant
+  /// term) through the representative vertices of its region and the regions it borders, which
+  /// respects the surface (the lips are not neighbours across the mouth) and generalises to
+  /// motion the training never showed. Cage: the boundary rows shrunk towards an inverse-distance
+  /// blend and the interior by mean value coordinates on the region's closed cage, plus a
+  /// correction (docs/codec.md compares them).
+  enum class SkinPrior { LocalRbf, Cage };
+  SkinPrior skin_prior = SkinPrior::LocalRbf;
+  /// Ridge weight of the skin rows (LocalRbf) relative to the mean training energy of their drivers:
+  /// large, so that training refines the prior instead of replacing it (the in-span correction
+  /// below restores what training showed).
+  double skin_ridge = 10.0;
   /// Improved variant: teeth, gums and tongue fall back to the motion of the bone they ride on
   /// (expression/jaw.hpp) where the training shows nothing: the mandible's fitted rigid motion, or
   /// none for the skull. Needs the catalog's region names and at least 4 jaw feature points.
   bool jaw_prior = true;
+  /// Improved variant: the in-span correction (docs/codec.md): the training motion the region
+  /// operator misses, kept as sparse displacement modes whose weights are solved from the feature
+  /// displacements, so that motion inside the span of the training frames decodes as training
+  /// showed it while other motion falls back to the region operator.
+  bool span_correction = true;
+  /// A training frame joins the correction's basis when more than this share of its feature
+  /// displacements is not explained by the frames already in it (the frames moving fewest vertices
+  /// are tried first, so that a shape set yields one mode per shape).
+  double correction_basis_tolerance = 0.01;
+  /// Ridge weight of the mode weights' solve relative to the mean feature energy of the modes.
+  double correction_ridge = 1e-5;
+  /// Entries of a mode displacing a vertex by less than this fraction of the bounding-box diagonal
+  /// are dropped.
+  double correction_tolerance = 1e-4;
+  /// Names of the training frames (optional, #F): the modes are named after the frames they came from.
+  const std::vector<std::string>* frame_names = nullptr;
   /// Remove rigid head motion before fitting (Kabsch on the vertices that move least).
   bool remove_rigid = true;
   RigidVertexOptions rigid;
@@ -84,6 +114,23 @@ struct RegionBlock {
   int mvc_fallbacks = 0;  ///< fit diagnostics (not stored): interior vertices not given mean value coordinates
 };
 
+/// One mode of the in-span correction: a sparse displacement field over the rest mesh (head frame).
+struct CorrectionMode {
+  std::string name;           ///< "correction_" + the training frame it was made from
+  std::vector<int> vertices;  ///< ascending, the vertices it moves
+  MatrixXfR displacements;    ///< #vertices by 3
+};
+
+/// The in-span correction: mode weights w = G dr (G #modes by 3#K), added displacement
+/// sum_m w_m mode_m. Linear in dr like the region operator, so the whole decoder stays one linear
+/// map: x = rest + D dr + M G dr (M the modes as columns).
+struct SpanCorrection {
+  Eigen::MatrixXf G;
+  std::vector<CorrectionMode> modes;
+  int num_modes() const { return static_cast<int>(modes.size()); }
+  bool empty() const { return modes.empty(); }
+};
+
 /// A fitted model: everything `decode` needs, and what a `.hfm` file holds.
 struct FaceModel {
   int loe = 0;
@@ -102,6 +149,13 @@ struct FaceModel {
   std::vector<int> chunk_begin;
   std::vector<int> entry_driver;
   std::vector<float> entry_weights;
+  SpanCorrection correction;               ///< empty for the paper variant or without training
+  /// Derived (index_blocks), with the chunk layout above: the correction's modes in the same chunks,
+  /// chunk c's entries mode_begin[c] .. mode_begin[c+1], each a mode (mode_entry) and 3 kDecodeLanes
+  /// displacements (mode_weights: the chunk's x, then y, then z).
+  std::vector<int> mode_begin;
+  std::vector<int> mode_entry;
+  std::vector<float> mode_weights;
   int num_vertices() const { return static_cast<int>(mesh.V.rows()); }
   int num_features() const { return static_cast<int>(feature_vertices.size()); }
 };
@@ -144,15 +198,21 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
 /// Absolute positions of every frame of the tracks (rest + D dr, then the head pose).
 MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options = {});
 
-/// D as one sparse matrix (3#V by 3#K) of the same numbers the blocks hold.
+/// D as one sparse matrix (3#V by 3#K) of the same numbers the blocks hold: the region operator,
+/// without the in-span correction.
 Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& model);
 
-/// The operator's columns as shapes over the rest mesh, one per feature point and axis, named
-/// `<region>_x`, `<region>_y`, `<region>_z`: weighting each by that coordinate's displacement and
+/// The correction's modes as one sparse matrix M (3#V by #modes): the decode is D dr + M (G dr).
+Eigen::SparseMatrix<float, Eigen::RowMajor> correction_operator(const FaceModel& model);
+
+/// The decoder as shapes over the rest mesh: the region operator's columns, one per feature point
+/// and axis, named `<region>_x`, `<region>_y`, `<region>_z`, then the correction's modes by their
+/// names. Weighting the columns by the feature displacements, the modes by their weights G dr, and
 /// summing is the decode (what the X3D exporter writes as HAnimDisplacers).
 BlendshapeSet decoder_columns(const FaceModel& model);
 
-/// The tracks' feature displacements as weight curves for decoder_columns (time = frame / fps).
+/// The weights of decoder_columns for the tracks (time = frame / fps): each feature coordinate's
+/// displacement, then each mode's weight.
 /// The head pose is not part of it: Error when the tracks carry a pose other than the identity.
 WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, double fps);
 

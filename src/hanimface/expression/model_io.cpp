@@ -19,7 +19,8 @@ static_assert(std::endian::native == std::endian::little, "the .hfm writer assum
 namespace {
 
 constexpr char kMagic[8] = {'H', 'A', 'N', 'I', 'M', 'F', 'M', '\x1a'};
-constexpr std::uint32_t kVersion = 1;
+// Version 2 adds the in-span correction after the blocks; version 1 files (without it) still read.
+constexpr std::uint32_t kVersion = 2;
 
 std::uint64_t fnv1a(std::string_view bytes) {
   std::uint64_t h = 1469598103934665603ull;
@@ -123,6 +124,19 @@ std::string model_bytes(const FaceModel& model) {
     const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A = b.A;
     w.raw(A.data(), sizeof(float) * static_cast<size_t>(A.size()));
   }
+  const SpanCorrection& corr = model.correction;
+  w.put_u32(corr.num_modes());
+  if (!corr.empty()) {
+    const MatrixXfR G = corr.G;
+    w.raw(G.data(), sizeof(float) * static_cast<size_t>(G.size()));
+    for (const CorrectionMode& mode : corr.modes) {
+      w.put_u32(mode.name.size());
+      w.raw(mode.name.data(), mode.name.size());
+      w.put_u32(mode.vertices.size());
+      for (int v : mode.vertices) w.put_u32(v);
+      w.raw(mode.displacements.data(), sizeof(float) * static_cast<size_t>(mode.displacements.size()));
+    }
+  }
   const std::string payload = std::move(w.str());
   Writer file;
   file.raw(kMagic, sizeof kMagic);
@@ -141,8 +155,8 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
   char magic[8];
   head.bytes(magic, 8, "the magic");
   const std::uint32_t version = head.u32("the version");
-  if (version != kVersion)
-    throw ParseError(name, at_byte(8), fmt::format("model version {} is not supported (this build reads version {})", version, kVersion));
+  if (version < 1 || version > kVersion)
+    throw ParseError(name, at_byte(8), fmt::format("model version {} is not supported (this build reads versions 1 to {})", version, kVersion));
   const std::uint64_t size = head.get<std::uint64_t>("the payload size");
   if (bytes.size() - header < size || bytes.size() - header - size < 8)
     throw ParseError(name, at_byte(static_cast<std::int64_t>(bytes.size())),
@@ -225,6 +239,35 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     blk.A = A;
     m.blocks.push_back(std::move(blk));
   }
+  m.correction.G.resize(0, 3 * nk);
+  if (version >= 2) {
+    const std::uint32_t modes = r.count("the correction mode count", 16);
+    if (modes > 0) {
+      if (static_cast<std::uint64_t>(modes) * 3 * nk * 4 > payload.size() - r.pos())
+        r.fail(fmt::format("the correction's weight matrix ({} by {}) does not fit", modes, 3 * nk));
+      MatrixXfR G(modes, 3 * nk);
+      r.bytes(G.data(), static_cast<size_t>(G.size()) * 4, "the correction's weight matrix");
+      if (!G.allFinite()) r.fail("the correction's weight matrix has a non-finite entry");
+      m.correction.G = G;
+    }
+    for (std::uint32_t j = 0; j < modes; ++j) {
+      CorrectionMode mode;
+      const std::uint32_t len = r.count("a correction mode name length", 1);
+      mode.name.assign(len, '\0');
+      r.bytes(mode.name.data(), len, "a correction mode name");
+      const std::uint32_t n = r.count("a correction mode's vertex count", 16);
+      int last = -1;
+      for (std::uint32_t i = 0; i < n; ++i) {
+        const int v = static_cast<int>(r.index("a correction mode vertex", nv));
+        if (v <= last) r.fail(fmt::format("correction mode {} lists vertex {} after {} (expected ascending)", j, v, last));
+        mode.vertices.push_back(last = v);
+      }
+      mode.displacements.resize(n, 3);
+      r.bytes(mode.displacements.data(), static_cast<size_t>(n) * 12, "a correction mode's displacements");
+      if (!mode.displacements.allFinite()) r.fail(fmt::format("correction mode {} has a non-finite displacement", j));
+      m.correction.modes.push_back(std::move(mode));
+    }
+  }
   if (!r.at_end()) r.fail("unexpected bytes at the end of the payload");
   index_blocks(m);
   return m;
@@ -251,6 +294,10 @@ std::string model_summary_json(const FaceModel& model, std::uintmax_t file_bytes
   size_t entries = 0;
   for (const auto& b : model.blocks) entries += static_cast<size_t>(b.A.size());
   j["operator_floats"] = entries;
+  size_t mode_entries = 0;
+  for (const auto& mode : model.correction.modes) mode_entries += mode.vertices.size();
+  j["correction_modes"] = model.correction.num_modes();
+  j["correction_vertex_entries"] = mode_entries;
   if (file_bytes) j["file_bytes"] = file_bytes;
   auto& regions = j["regions"] = nlohmann::ordered_json::array();
   for (const auto& b : model.blocks) {
