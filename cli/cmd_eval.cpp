@@ -26,7 +26,7 @@ namespace {
 
 struct EvalArgs {
   std::string mesh, anim, weights, points, labels, partition = "expand", split = "combos", out, md, heatmap;
-  std::string dataset, budget_like, heatmap_rows;
+  std::string dataset, budget_like, heatmap_rows, mask = "auto";
   double budget_bytes = 0, train_fraction = 0.5, moving_threshold = 1e-4;
   unsigned seed = 1;
   int test_frames = 40, train_mixes = 100, max_active = 4;
@@ -92,6 +92,10 @@ void add_eval_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--budget-bytes", a->budget_bytes, "total bytes for the compression rows (default: equal stream)");
   cmd->add_option("--budget-like", a->budget_like, "size the compression rows like this feature-driven row's total");
+  cmd->add_option("--mask", a->mask,
+                  "the visible skin for the skin RMSE: auto (the mesh parts whose material or group is named "
+                  "face or skin), none (every vertex), or a values file with one number per vertex (nonzero = skin)")
+      ->capture_default_str();
   cmd->add_flag("--thin-plate", a->thin_plate, "also a thin-plate RBF row");
   cmd->add_flag("--cpca-labels", a->cpca_labels, "clustered PCA on the labels instead of Sattler's clusters");
   cmd->add_option("--dataset", a->dataset, "name shown in the tables (default: the animation's file name)");
@@ -198,8 +202,18 @@ void add_eval_command(CLI::App& app) {
       label_source = a->partition + " partition of the training frames";
     }
 
-    EvalInput in{*mesh, points.vertices, points.names, labels, points.size(), points.loe};
+    EvalInput in{*mesh, points.vertices, points.names, labels, points.size(), points.loe, split.train_names};
     EvalOptions eo;
+    if (a->mask == "auto") {
+      eo.metrics.mask = visible_skin_mask(*mesh);
+      eo.skin_mask_name = "the parts named face or skin";
+    } else if (a->mask != "none") {
+      const Eigen::VectorXd values = read_values_text(a->mask);
+      check_values(values, *mesh, a->mask);
+      eo.metrics.mask.resize(static_cast<size_t>(values.size()));
+      for (Eigen::Index v = 0; v < values.size(); ++v) eo.metrics.mask[static_cast<size_t>(v)] = values[v] != 0.0;
+      eo.skin_mask_name = a->mask;
+    }
     eo.metrics.moving_threshold = a->moving_threshold;
     eo.budget_bytes = a->budget_bytes;
     eo.budget_like = a->budget_like;

@@ -13,7 +13,9 @@ RegionCodecMethod::RegionCodecMethod(std::string name, CodecOptions options) : n
 void RegionCodecMethod::fit(const EvalInput& input, const MatrixXfR& train_frames) {
   if (input.labels.size() != input.mesh.num_vertices())
     throw Error(fmt::format("{}: the region codec needs region labels for every vertex", name_));
-  model_ = fit_face_model(input.mesh, train_frames, input.feature_vertices, input.labels, input.feature_names, input.loe, options_);
+  CodecOptions o = options_;
+  o.frame_names = &input.train_names;
+  model_ = fit_face_model(input.mesh, train_frames, input.feature_vertices, input.labels, input.feature_names, input.loe, o);
 }
 
 MatrixXfR RegionCodecMethod::reconstruct(const MatrixXfR& test_frames) {
@@ -31,6 +33,9 @@ std::size_t RegionCodecMethod::model_bytes() const {
   std::size_t bytes = 4 * static_cast<std::size_t>(model_->num_features());
   for (const RegionBlock& b : model_->blocks)
     bytes += 16 + 4 * (b.vertices.size() + b.drivers.size() + static_cast<std::size_t>(b.A.size()));
+  // The correction: its weight matrix, and per mode its vertices and their displacements.
+  bytes += 4 * static_cast<std::size_t>(model_->correction.G.size());
+  for (const CorrectionMode& m : model_->correction.modes) bytes += 8 + 16 * m.vertices.size();
   return bytes;
 }
 
@@ -46,12 +51,20 @@ std::string RegionCodecMethod::details() const {
     fallbacks += static_cast<std::size_t>(b.mvc_fallbacks);
     drivers += b.drivers.size();
   }
-  return fmt::format("{} variant, {}, {} regions, {:.1f} drivers per region, {} operator floats, apex lift {}, "
-                     "{} interior vertices by distance instead of mean value coordinates",
-                     variant_name(options_.variant),
-                     options_.variant == CodecVariant::Region && options_.isotropic ? "isotropic weights" : "3x3 matrices",
-                     model_->blocks.size(), model_->blocks.empty() ? 0.0 : static_cast<double>(drivers) / model_->blocks.size(),
-                     floats, options_.apex_lift, fallbacks);
+  std::size_t mode_entries = 0;
+  for (const CorrectionMode& m : model_->correction.modes) mode_entries += m.vertices.size();
+  const bool improved = options_.variant == CodecVariant::Region;
+  const bool cage = !improved || options_.skin_prior == CodecOptions::SkinPrior::Cage;
+  std::string s = fmt::format("{} variant, {}, {} regions, {:.1f} drivers per region, {} operator floats, ",
+                              variant_name(options_.variant), improved && options_.isotropic ? "isotropic weights" : "3x3 matrices",
+                              model_->blocks.size(), model_->blocks.empty() ? 0.0 : static_cast<double>(drivers) / model_->blocks.size(),
+                              floats);
+  s += cage ? fmt::format("cage interior (apex lift {}, {} vertices by distance instead of mean value coordinates)", options_.apex_lift, fallbacks)
+            : std::string("skin rows towards a local RBF");
+  if (improved)
+    s += model_->correction.empty() ? ", no in-span correction"
+                                    : fmt::format(", in-span correction: {} modes, {} vertex entries", model_->correction.num_modes(), mode_entries);
+  return s;
 }
 
 std::vector<std::unique_ptr<EvalMethod>> codec_methods() {

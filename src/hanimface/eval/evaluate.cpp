@@ -32,6 +32,7 @@ MatrixXfR rest_frames(const Eigen::MatrixXd& rest, Eigen::Index frames) {
 class NoMotion final : public EvalMethod {
  public:
   std::string name() const override { return "no motion"; }
+  bool needs_training() const override { return false; }
   bool feature_driven() const override { return true; }
   void fit(const EvalInput& in, const MatrixXfR&) override { rest_ = in.mesh.V; }
   MatrixXfR reconstruct(const MatrixXfR& test) override { return rest_frames(rest_, test.rows()); }
@@ -47,6 +48,7 @@ class NoMotion final : public EvalMethod {
 class RawFloat32 final : public EvalMethod {
  public:
   std::string name() const override { return "raw float32"; }
+  bool needs_training() const override { return false; }
   bool feature_driven() const override { return false; }
   void fit(const EvalInput& in, const MatrixXfR&) override { vertices_ = in.mesh.num_vertices(); }
   MatrixXfR reconstruct(const MatrixXfR& test) override { return test; }
@@ -91,6 +93,7 @@ class RidgeMethod final : public EvalMethod {
 class RbfMethod final : public EvalMethod {
  public:
   explicit RbfMethod(RbfOptions o) : o_(o) {}
+  bool needs_training() const override { return false; }
   std::string name() const override {
     return o_.kernel == RbfKernel::Biharmonic ? "rbf-biharmonic" : "rbf-thin-plate";
   }
@@ -124,6 +127,7 @@ class RbfMethod final : public EvalMethod {
 class SurfaceBiharmonicMethod final : public EvalMethod {
  public:
   std::string name() const override { return "surface-biharmonic"; }
+  bool needs_training() const override { return false; }
   bool feature_driven() const override { return true; }
   void fit(const EvalInput& in, const MatrixXfR&) override {
     rest_ = in.mesh.V;
@@ -290,6 +294,7 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
   r.budget.stream_bytes_per_frame = 12.0 * in.feature_vertices.size();
   r.budget.frames = r.test_frames;
   r.rows.resize(methods.size());
+  r.skin_mask = o.skin_mask_name;
 
   const MatrixXfR masked = mask_to_features(test, in.feature_vertices);
   auto run = [&](size_t i) {
@@ -297,6 +302,7 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
     MethodResult& row = r.rows[i];
     row.name = m.name();
     row.feature_driven = m.feature_driven();
+    row.trains = m.needs_training();
     try {
       auto t0 = Clock::now();
       m.fit(in, train);
@@ -314,6 +320,7 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
       row.size = size_metrics(double(m.model_bytes()), m.stream_bytes_per_frame(), V, r.test_frames);
       r.moving_threshold = row.error.moving_threshold;
       r.moving_vertices = row.error.moving_vertices;
+      r.skin_vertices = row.error.mask_vertices;
     } catch (const std::exception& e) {
       row.failure = e.what();
     }
@@ -354,6 +361,8 @@ nlohmann::json report_json(const EvalReport& r) {
   j["diagonal"] = r.diagonal;
   j["moving_threshold"] = r.moving_threshold;
   j["moving_vertices"] = r.moving_vertices;
+  j["skin_vertices"] = r.skin_vertices;
+  j["skin_mask"] = r.skin_mask;
   j["budget"] = {{"total_bytes", r.budget.total_bytes},
                  {"stream_bytes_per_frame", r.budget.stream_bytes_per_frame},
                  {"frames", r.budget.frames}};
@@ -376,6 +385,8 @@ nlohmann::json report_json(const EvalReport& r) {
     row["moving_max"] = e.moving_max;
     row["moving_rmse_pct_diagonal"] = e.moving_rmse_pct;
     row["moving_max_pct_diagonal"] = e.moving_max_pct;
+    row["skin_rmse"] = e.mask_vertices > 0 ? e.mask_rmse : e.moving_rmse;
+    row["skin_max"] = e.mask_vertices > 0 ? e.mask_max : e.moving_max;
     row["model_bytes"] = m.size.model_bytes;
     row["stream_bytes_per_frame"] = m.size.stream_bytes_per_frame;
     row["stream_bpvf"] = m.size.stream_bpvf;
@@ -408,21 +419,24 @@ std::string report_markdown(const EvalReport& r) {
   else
     s += fmt::format("Compression rows sized to the feature stream ({:.0f} bytes per frame).\n\n",
                      r.budget.stream_bytes_per_frame);
-  s += "| method | regime | RMSE | max | RMSE % diag | max % diag | KG | moving RMSE | moving max | model bytes | "
+  s += fmt::format("Skin: {}.\n\n", r.skin_vertices > 0 ? fmt::format("{} moving vertices of {}", r.skin_vertices, r.skin_mask)
+                                                            : std::string("no skin mask, every moving vertex"));
+  s += "| method | regime | trains | RMSE | max | RMSE % diag | max % diag | KG | moving RMSE | moving max | skin RMSE | model bytes | "
        "stream bpvf | total bpvf | fit ms | decode ms/frame |\n";
-  s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::string notes;
   for (const auto& m : r.rows) {
     const char* regime = m.feature_driven ? "feature" : "compression";
     if (!m.failure.empty()) {
-      s += fmt::format("| {} | {} | failed: {} ||||||||||||\n", m.name, regime, m.failure);
+      s += fmt::format("| {} | {} | {} | failed: {} |||||||||||||\n", m.name, regime, m.trains ? "yes" : "no", m.failure);
       continue;
     }
     const ErrorMetrics& e = m.error;
-    s += fmt::format("| {} | {} | {:.4g} | {:.4g} | {:.3g} | {:.3g} | {:.4g} | {:.4g} | {:.4g} | {:.0f} | {:.3g} | "
+    s += fmt::format("| {} | {} | {} | {:.4g} | {:.4g} | {:.3g} | {:.3g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.0f} | {:.3g} | "
                      "{:.3g} | {:.3g} | {:.3g} |\n",
-                     m.name, regime, e.rmse, e.max_error, e.rmse_pct, e.max_pct, e.kg, e.moving_rmse, e.moving_max,
-                     m.size.model_bytes, m.size.stream_bpvf, m.size.total_bpvf, m.fit_ms, m.decode_ms_per_frame);
+                     m.name, regime, m.trains ? "yes" : "no", e.rmse, e.max_error, e.rmse_pct, e.max_pct, e.kg, e.moving_rmse,
+                     e.moving_max, e.mask_vertices > 0 ? e.mask_rmse : e.moving_rmse, m.size.model_bytes, m.size.stream_bpvf,
+                     m.size.total_bpvf, m.fit_ms, m.decode_ms_per_frame);
     if (!m.details.empty()) notes += fmt::format("- {}: {}\n", m.name, m.details);
   }
   if (!notes.empty()) s += "\n" + notes;

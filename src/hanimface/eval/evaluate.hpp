@@ -35,6 +35,7 @@ struct EvalInput {
   Eigen::VectorXi labels;
   int num_regions = 0;
   int loe = 0;
+  std::vector<std::string> train_names;  ///< one per training frame, or empty
 };
 
 /// The size a compression row must meet.
@@ -53,6 +54,8 @@ class EvalMethod {
   virtual std::string name() const = 0;
   /// True: reconstruct() may read only the feature vertices' positions of the test frames.
   virtual bool feature_driven() const = 0;
+  /// False for the rows that use no training frames (the table marks which rows learn from them).
+  virtual bool needs_training() const { return true; }
   /// Called before fit() on compression rows; feature-driven rows ignore it.
   virtual void set_budget(const SizeBudget&) {}
   /// `train_frames` #F by 3#V absolute positions.
@@ -68,6 +71,7 @@ class EvalMethod {
 struct MethodResult {
   std::string name;
   bool feature_driven = true;
+  bool trains = true;  ///< fitted on the training frames (EvalMethod::needs_training)
   std::string details;
   ErrorMetrics error;
   SizeMetrics size;
@@ -90,6 +94,8 @@ struct EvalReport {
   double diagonal = 0.0;
   double moving_threshold = 0.0;
   int moving_vertices = 0;
+  int skin_vertices = 0;   ///< moving vertices in the skin mask (0: no mask)
+  std::string skin_mask;   ///< what the mask is, for the report
   SizeBudget budget;
   std::vector<std::string> region_names;
   std::vector<MethodResult> rows;
@@ -103,6 +109,7 @@ struct EvalOptions {
   std::string budget_like;
   std::string dataset;  ///< label for the report
   std::string split;    ///< label for the report
+  std::string skin_mask_name;  ///< how metrics.mask was made, for the report
 };
 
 /// Fit and judge every method. A method that throws gets a row with `failure` set (the run goes

@@ -1,3 +1,4 @@
+#include <cctype>
 #include "hanimface/eval/metrics.hpp"
 
 #include "hanimface/core/error.hpp"
@@ -74,8 +75,14 @@ ErrorMetrics compare_frames(const MatrixXfR& truth, const MatrixXfR& approx, con
     }
   }
   m.moving_vertices = static_cast<int>(std::count(moving.begin(), moving.end(), 1));
+  const bool masked = !options.mask.empty();
+  if (masked && static_cast<Eigen::Index>(options.mask.size()) != nv)
+    throw Error(fmt::format("compare_frames: the vertex mask has {} entries for {} vertices", options.mask.size(), nv));
+  std::vector<char> in_mask(static_cast<size_t>(nv), 0);
+  for (Eigen::Index v = 0; v < nv; ++v) in_mask[static_cast<size_t>(v)] = moving[static_cast<size_t>(v)] && (!masked || options.mask[static_cast<size_t>(v)]);
+  m.mask_vertices = masked ? static_cast<int>(std::count(in_mask.begin(), in_mask.end(), 1)) : 0;
 
-  double sum = 0.0, sum_moving = 0.0, max2 = 0.0, max2_moving = 0.0;
+  double sum = 0.0, sum_moving = 0.0, max2 = 0.0, max2_moving = 0.0, sum_mask = 0.0, max2_mask = 0.0;
   bool finite = true;
   for (Eigen::Index f = 0; f < truth.rows(); ++f) {
     const float* t = truth.row(f).data();
@@ -88,6 +95,10 @@ ErrorMetrics compare_frames(const MatrixXfR& truth, const MatrixXfR& approx, con
       if (moving[v]) {
         sum_moving += e;
         max2_moving = std::max(max2_moving, e);
+      }
+      if (in_mask[static_cast<size_t>(v)]) {
+        sum_mask += e;
+        max2_mask = std::max(max2_mask, e);
       }
     }
   }
@@ -103,8 +114,34 @@ ErrorMetrics compare_frames(const MatrixXfR& truth, const MatrixXfR& approx, con
   m.max_pct = m.max_error * pct;
   m.moving_rmse_pct = m.moving_rmse * pct;
   m.moving_max_pct = m.moving_max * pct;
+  const double nk = double(std::count(in_mask.begin(), in_mask.end(), 1)) * double(truth.rows());
+  m.mask_rmse = finite ? (nk > 0 ? std::sqrt(sum_mask / nk) : 0.0) : inf;
+  m.mask_max = finite ? std::sqrt(max2_mask) : inf;
+  m.mask_rmse_pct = m.mask_rmse * pct;
   m.kg = finite ? kg_error(truth, approx) : inf;
   return m;
+}
+
+std::vector<char> visible_skin_mask(const Mesh& mesh) {
+  auto named = [](const std::string& s) {
+    std::string l(s);
+    for (char& c : l) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return l.find("face") != std::string::npos || l.find("skin") != std::string::npos;
+  };
+  if (static_cast<int>(mesh.poly_part.size()) != mesh.num_polygons()) return {};
+  for (const bool by_material : {true, false}) {
+    std::vector<char> part_in(mesh.parts.size(), 0);
+    bool any = false;
+    for (size_t k = 0; k < mesh.parts.size(); ++k)
+      any |= (part_in[k] = named(by_material ? mesh.parts[k].material : mesh.parts[k].group)) != 0;
+    if (!any) continue;
+    std::vector<char> mask(static_cast<size_t>(mesh.num_vertices()), 0);
+    for (int p = 0; p < mesh.num_polygons(); ++p)
+      if (part_in[static_cast<size_t>(mesh.poly_part[static_cast<size_t>(p)])])
+        for (int v : mesh.polygon(p)) mask[static_cast<size_t>(v)] = 1;
+    return mask;
+  }
+  return {};
 }
 
 Eigen::VectorXd vertex_rms_error(const MatrixXfR& truth, const MatrixXfR& approx) {

@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include <cstddef>
+#include <vector>
 
 namespace hanimface {
 
@@ -19,7 +20,16 @@ struct MetricsOptions {
   /// A vertex "moves" when its displacement from the rest position exceeds this fraction of the
   /// rest bounding-box diagonal in at least one truth frame (1e-4: 0.05 mm on a 47.5 cm head).
   double moving_threshold = 1e-4;
+  /// #V or empty: the vertices a viewer sees (the visible skin; visible_skin_mask). The mask
+  /// figures are over the vertices that are both in it and moving.
+  std::vector<char> mask;
 };
+
+/// The visible skin of a mesh: the vertices of the polygons whose material (else group) name
+/// contains "face" or "skin", case-insensitive (ICT-FaceKit: M_Face, vertices 0-9408; the
+/// procedural head: material skin, without the eye sockets, the mouth's lining and the nostrils).
+/// Empty when no part is so named (every vertex then counts as skin).
+std::vector<char> visible_skin_mask(const Mesh& mesh);
 
 /// Errors of one approximation. The per-vertex error of a frame is the Euclidean distance between
 /// the true and the approximated position; RMSE is the root of its square averaged over vertices
@@ -37,6 +47,10 @@ struct ErrorMetrics {
   double moving_max = 0.0;
   double moving_rmse_pct = 0.0;
   double moving_max_pct = 0.0;
+  int mask_vertices = 0;          ///< vertices in MetricsOptions::mask and moving (0: no mask given)
+  double mask_rmse = 0.0;         ///< over those vertices ("skin RMSE"); the moving RMSE without a mask
+  double mask_max = 0.0;
+  double mask_rmse_pct = 0.0;
 };
 
 /// Compare `approx` with `truth` (both #F by 3#V, same shape; Error otherwise). `rest` (#V by 3)
