@@ -327,6 +327,77 @@ TEST(Codec, TrainingFramesAreReproducedAndTheImprovedVariantIsCloser) {
   EXPECT_LT(err[1], 0.5 * err[0]);  // the interior correction removes most of the rest
 }
 
+TEST(Codec, SpanCorrectionReproducesTheTrainingSpanAndVanishesWithoutIt) {
+  const Fixture fx = make_fixture();
+  const double diag = bounding_box(fx.mesh.V).diagonal();
+  // Frames the training never saw, mixed from the same three motions (inside the training span).
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> U(-1, 1);
+  Eigen::MatrixXd W(6, 3);
+  for (int i = 0; i < W.size(); ++i) W.data()[i] = U(rng);
+  const MatrixXfR test = frames_from(fx.mesh, W);
+  auto worst_error = [&](const CodecOptions& o) {
+    const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, o);
+    const MatrixXfR out = decode(model, tracks_from_frames(model, test));
+    double worst = 0.0;
+    for (int v = 0; v < fx.mesh.num_vertices(); ++v)
+      worst = std::max(worst, static_cast<double>((out.block(0, 3 * v, out.rows(), 3) - test.block(0, 3 * v, test.rows(), 3))
+                                                      .rowwise().norm().maxCoeff()));
+    return std::pair{worst, model.correction.modes.size()};
+  };
+  CodecOptions exact;
+  exact.correction_tolerance = 1e-7;  // keep every entry: only the weights' ridge remains
+  exact.remove_rigid = false;         // the frames are then linear in the three motions
+  const auto [with, modes] = worst_error(exact);
+  EXPECT_EQ(modes, 3u);  // one mode per independent motion of the training
+  EXPECT_LT(with, 1e-4 * diag);
+  CodecOptions off = exact;
+  off.span_correction = false;
+  const auto [without, no_modes] = worst_error(off);
+  EXPECT_EQ(no_modes, 0u);
+  EXPECT_GT(without, 10 * with);  // what the region operator alone misses
+  // Training that shows no motion leaves nothing to correct.
+  MatrixXfR rest(2, 3 * fx.mesh.num_vertices());
+  for (int v = 0; v < fx.mesh.num_vertices(); ++v)
+    for (int f = 0; f < 2; ++f) rest.block(f, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  const FaceModel still = fit_face_model(fx.mesh, rest, fx.features, fx.labels, fx.names, 1);
+  EXPECT_TRUE(still.correction.modes.empty());
+  EXPECT_EQ(still.correction.G.rows(), 0);
+}
+
+TEST(Codec, SpanCorrectionStaysBoundedOnMotionTheTrainingNeverShowed) {
+  Fixture fx = make_fixture();
+  // Train on the puff and the lift only; test on the shear alone.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> U(-1, 1);
+  Eigen::MatrixXd W = Eigen::MatrixXd::Zero(24, 3);
+  for (int f = 0; f < 24; ++f) W(f, 0) = U(rng), W(f, 1) = U(rng);
+  fx.train = frames_from(fx.mesh, W);
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(3, 3);
+  S(0, 2) = 1.0, S(1, 2) = -1.0, S(2, 2) = 0.5;
+  const MatrixXfR test = frames_from(fx.mesh, S);
+  MatrixXfR rest(1, 3 * fx.mesh.num_vertices());
+  for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  auto max_motion = [&](const MatrixXfR& frames) {
+    double m = 0.0;
+    for (int v = 0; v < fx.mesh.num_vertices(); ++v)
+      m = std::max(m, static_cast<double>((frames.block(0, 3 * v, frames.rows(), 3).rowwise() - Eigen::RowVector3f(rest.block(0, 3 * v, 1, 3)))
+                                              .rowwise().norm().maxCoeff()));
+    return m;
+  };
+  CodecOptions on;
+  on.remove_rigid = false;
+  CodecOptions off = on;
+  off.span_correction = false;
+  const FaceModel with = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, on);
+  const FaceModel without = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, off);
+  ASSERT_FALSE(with.correction.modes.empty());
+  const MatrixXfR a = decode(with, tracks_from_frames(with, test)), b = decode(without, tracks_from_frames(without, test));
+  // The decode moves no vertex much further than the truth does, and the correction's share is small.
+  EXPECT_LT(max_motion(a), 1.5 * max_motion(test));
+  EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 0.25 * max_motion(test));
+}
+
 TEST(Codec, BadInputs) {
   const Fixture fx = make_fixture();
   Eigen::VectorXi bad = fx.labels;

@@ -303,7 +303,8 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
   const auto reports = test::node_reports(r.out);
   ASSERT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
   const json& rep = reports[0];
-  EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features());
+  // The decoder's columns and the in-span correction's modes.
+  EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features() + static_cast<int>(e.model.correction.modes.size()));
   // Blender keeps the vertices the triangles use, in index order.
   std::set<int> used;
   for (int t = 0; t < e.model.mesh.num_triangles(); ++t)

@@ -234,7 +234,7 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
   }
   const MatrixXfR decoded = decode(model, tracks);
   const GltfFace face = gltf_face_of_model(model, tracks, 30.0);
-  EXPECT_EQ(face.expressions->num_shapes(), 3 * model.num_features());
+  EXPECT_EQ(face.expressions->num_shapes(), 3 * model.num_features() + static_cast<int>(model.correction.modes.size()));
   ASSERT_EQ(face.poses.size(), 10u);
   TempDir dir;
   GltfExportOptions o;

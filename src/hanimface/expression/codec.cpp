@@ -384,19 +384,30 @@ SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd
   // Greedy basis: a frame's feature displacements join the basis when the basis does not explain
   // them. With a shape set among the frames this gives one mode per shape.
   std::vector<int> source;
-  Eigen::MatrixXd Xb(0, K3);
+  Eigen::MatrixXd Xb(0, K3), L(0, 0);
   for (const auto& [moved, f] : order) {
     (void)moved;
     const Eigen::VectorXd x = X.row(f).transpose();
     const double nx = x.norm();
-    if (!(nx > 0.0)) continue;
+    // Frames whose feature points stay within a millionth of the diagonal (the rest pose, noise of
+    // the rigid fit) carry no direction to correct.
+    if (!(nx > 1e-6 * diag)) continue;
     Eigen::VectorXd c = Eigen::VectorXd::Zero(Xb.rows());
     if (Xb.rows() > 0) c = (Xb * Xb.transpose()).ldlt().solve(Xb * x);
     const Eigen::VectorXd r = x - Xb.transpose() * c;
     if (r.norm() <= options.correction_basis_tolerance * nx) continue;
     source.push_back(f);
-    Xb.conservativeResize(Xb.rows() + 1, K3);
+    // Xb keeps each frame's part orthogonal to the frames before it (the ridge below then damps
+    // directions that only small differences between frames show); L records the frame in that
+    // basis (x = r + sum c_i r_i), to turn the weights back into the frames' own at the end.
+    const int j = static_cast<int>(Xb.rows());
+    Xb.conservativeResize(j + 1, K3);
     Xb.bottomRows(1) = r.transpose();
+    L.conservativeResize(j + 1, j + 1);
+    L.row(j).setZero();
+    L.col(j).setZero();
+    L.block(j, 0, 1, j) = c.transpose();
+    L(j, j) = 1.0;
     if (Xb.rows() >= K3) break;
   }
   const int m = static_cast<int>(Xb.rows());
@@ -405,14 +416,24 @@ SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd
   Eigen::MatrixXd Gram = Xb * Xb.transpose();
   Gram.diagonal().array() += options.correction_ridge * Gram.trace() / m;
   const Eigen::MatrixXd G = Gram.ldlt().solve(Xb);
-  out.G = G.cast<float>();
   // Modes: least squares of every training frame's residual on its weights. For frames that are
   // exact mixes of the basis frames these are the basis frames' residuals; where frames disagree
   // (two shapes that move the feature points alike) they are the compromise a ridge fit would make.
   const Eigen::MatrixXd W = X * G.transpose();  // #F by m
   Eigen::MatrixXd WtW = W.transpose() * W;
   WtW.diagonal().array() += options.correction_ridge * WtW.trace() / m + 1e-12;
-  const Eigen::MatrixXf B = WtW.ldlt().solve(W.transpose() * E.cast<double>()).cast<float>();  // m by 3#V
+  const Eigen::MatrixXd Bo = WtW.ldlt().solve(W.transpose() * E.cast<double>());  // m by 3#V
+  // The same correction, Bo^T G x = (L Bo)^T (L^-T G) x, with the weights of the basis frames
+  // themselves: a frame of a shape set gets its shape weights (near [0, 1]), which players keep
+  // (Blender clamps shape keys at +-10); orthogonalised weights of a shape close to an earlier one
+  // would be large.
+  // Only where those weights stay moderate on the training frames: for frames that are mixes of
+  // one another (a performance) the frames' own weights cancel in large sums, which float32 and
+  // the sparsification below cannot carry; the orthogonalised weights are kept then.
+  const Eigen::MatrixXd Gf = L.transpose().triangularView<Eigen::Upper>().solve(G);
+  const bool frame_weights = (X * Gf.transpose()).cwiseAbs().maxCoeff() <= 10.0;
+  out.G = (frame_weights ? Gf : G).cast<float>();
+  const Eigen::MatrixXf B = (frame_weights ? Eigen::MatrixXd(L * Bo) : Bo).cast<float>();
   const bool named = options.frame_names && static_cast<int>(options.frame_names->size()) == F;
   // Vertices in no region stay still whatever the training did, as the region operator keeps them.
   std::vector<bool> in_region(static_cast<size_t>(nv), false);

@@ -86,7 +86,7 @@ struct CodecOptions {
   double correction_ridge = 1e-5;
   /// Entries of a mode displacing a vertex by less than this fraction of the bounding-box diagonal
   /// are dropped.
-  double correction_tolerance = 1e-4;
+  double correction_tolerance = 1e-5;
   /// Names of the training frames (optional, #F): the modes are named after the frames they came from.
   const std::vector<std::string>* frame_names = nullptr;
   /// Remove rigid head motion before fitting (Kabsch on the vertices that move least).
