@@ -180,7 +180,8 @@ TEST_F(DemoCommands, ExportX3dOfAModelWithTracksPlaysTheDecode) {
   ASSERT_EQ(r.code, 0) << r.out;
   const X3dImport x = import_x3d(out("model.x3d"));
   const FaceModel m = read_model(d("model_loe3.hfm"));
-  EXPECT_EQ(x.expressions.num_shapes(), 3 * m.num_features());
+  EXPECT_EQ(x.expressions.num_shapes(), 3 * m.num_features() + static_cast<int>(m.correction.modes.size()));
+  EXPECT_FALSE(m.correction.modes.empty());  // the demo model carries the in-span correction
   ASSERT_TRUE(x.curves.has_value());
   // The displacers at the curves' weights are the decode of the tracks.
   r = run_cli(fmt::format("decode {} --tracks {} -o {}", d("model_loe3.hfm"), d("tracks_loe3.csv"), out("ref.pc2")));
@@ -191,6 +192,47 @@ TEST_F(DemoCommands, ExportX3dOfAModelWithTracksPlaysTheDecode) {
   ASSERT_EQ(played.num_frames(), ref.num_frames());
   const double diag = bounding_box(head.V).diagonal();
   EXPECT_LT((played.frames - ref.frames).cwiseAbs().maxCoeff(), 1e-4 * diag);
+}
+
+TEST_F(DemoCommands, PointsWithRegionsTheMeshLacksGoThroughEveryCommand) {
+  // The head's LOE 3 points without teeth, tongue and mouth lining (a face mask, a scanned face).
+  nlohmann::json p = nlohmann::json::parse(read_file_bytes(d("points_loe3.json")));
+  nlohmann::json kept = nlohmann::json::array();
+  int dropped = 0;
+  for (const auto& q : p["points"]) {
+    const std::string name = q["region"];
+    const bool absent = name.find("teeth") != std::string::npos || name.find("ongue") != std::string::npos ||
+                        name.find("mucosa") != std::string::npos;
+    if (absent) ++dropped;
+    else kept.push_back(q);
+  }
+  ASSERT_GT(dropped, 10);
+  p["points"] = kept;
+  write_text(out("absent.json"), p.dump(1));
+  CliRun r = run_cli(fmt::format("landmarks check {} {}", d("head.obj"), out("absent.json")));
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("has no point (left out)"), std::string::npos) << r.out;
+  r = run_cli(fmt::format("partition {} --points {} -o {}", d("head.obj"), out("absent.json"), out("absent_labels.json")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const RegionLabels labels = read_labels_json(out("absent_labels.json"));
+  EXPECT_EQ(labels.region_names.size(), kept.size());
+  r = run_cli(fmt::format("encode --mesh {} --anim {} --labels {} --points {} -o {}", d("head.obj"), d("expressions"),
+                          out("absent_labels.json"), out("absent.json"), out("absent.hfm")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = run_cli(fmt::format("tracks {} --from-frames {} -o {}", out("absent.hfm"), d("animation.pc2"), out("absent.csv")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = run_cli(fmt::format("decode {} --tracks {} -o {}", out("absent.hfm"), out("absent.csv"), out("absent.pc2")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const Mesh head = read_obj(d("head.obj"));
+  const auto [err, still] = decode_error(out("absent.pc2"), d("animation.pc2"), head);
+  EXPECT_LT(err, 0.5 * still) << "decode RMSE " << err << ", no motion " << still;
+  r = run_cli(fmt::format("export-x3d --mesh {} --labels {} --points {} --model {} --tracks {} -o {}", d("head.obj"),
+                          out("absent_labels.json"), out("absent.json"), out("absent.hfm"), out("absent.csv"), out("absent.x3d")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const X3dImport x = import_x3d(out("absent.x3d"));
+  EXPECT_EQ(x.sites.size(), kept.size());
+  r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", d("expressions"), out("absent.json"), out("absent_eval.json")));
+  ASSERT_EQ(r.code, 0) << r.out;
 }
 
 TEST_F(DemoCommands, InfoAndConvertOnGltf) {

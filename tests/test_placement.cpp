@@ -272,7 +272,7 @@ TEST(Placement, CheckMalformedFiles) {
   {
     const auto r = check([](FeaturePoints& p) { p.names[1] = p.names[0]; });
     EXPECT_TRUE(has(r.errors, "appears again (first at points[0])"));
-    EXPECT_TRUE(has(r.errors, "has no point"));
+    EXPECT_TRUE(has(r.warnings, "has no point (left out)"));
   }
   EXPECT_TRUE(has(check([](FeaturePoints& p) { p.names[2] = "Left_antler"; }).errors, "'Left_antler' is not a region of LOE 1"));
   {

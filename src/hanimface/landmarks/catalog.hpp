@@ -26,8 +26,6 @@ enum class Side { Left, Right, Mid };
 /// Number of regions per level: index 0 is LOE 1.
 inline constexpr int kRegionsPerLoe[3] = {43, 70, 122};
 inline constexpr int kMaxLoe = 3;
-/// The catalog format version (regions.json "version") this library reads and embeds.
-inline constexpr int kCatalogVersion = 1;
 
 struct Region {
   std::string name;         ///< catalog name: the LOE 1 original spelling (`Left_upper_eyelid`) or our term

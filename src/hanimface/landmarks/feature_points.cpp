@@ -52,7 +52,10 @@ FeaturePointReport check_feature_points(const FeaturePoints& points, const Mesh&
                                           region, v, (points.positions.row(i) - mesh.V.row(v)).norm()));
   }
   for (size_t r = 0; r < regions.size(); ++r)
-    if (seen[r] < 0) report.errors.push_back(fmt::format("{}: region '{}' of LOE {} has no point", name, regions[r].name, level));
+    // A region the mesh lacks (teeth, the mouth's lining, ears on a face mask) may be left out:
+    // partition, encode, decode and export work with the points given.
+    if (seen[r] < 0)
+      report.warnings.push_back(fmt::format("{}: region '{}' of LOE {} has no point (left out)", name, regions[r].name, level));
   if (points.mesh_vertices >= 0 && points.mesh_vertices != mesh.num_vertices())
     report.errors.push_back(fmt::format("{}: made for a mesh of {} vertices, this mesh has {}", name, points.mesh_vertices,
                                         mesh.num_vertices()));
