@@ -1,6 +1,7 @@
 // Decoding ICT-FaceKit frames (26,719 vertices, LOE 3 feature points, expansion regions, region
-// variant) against copying a frame (memcpy: the limit) and against dense evaluation of the 53
-// blendshapes (what a user would run instead), single thread, ratios from the same run.
+// variant with its in-span correction, and the region operator alone) against copying a frame
+// (memcpy: the limit), dense evaluation of the 53 blendshapes, and sparse evaluation (each shape
+// applied only to the vertices it moves, what engines do), single thread, ratios from the same run.
 // Run: build/bench_decode   (prints the Google Benchmark table, then the ratios)
 #include "bench_support.hpp"
 #include "hanimface/expression/codec.hpp"
@@ -33,7 +34,12 @@ struct Setup {
   Mesh mesh;
   MatrixXfR deltas;   // 53 by 3#V
   FaceModel model;
+  FaceModel operator_only;  // the same model without the in-span correction
   MatrixXfR weights;  // frames by 53
+  // Sparse shapes: per shape the vertices it moves by more than 1e-4 of the diagonal, and by how much.
+  std::vector<std::vector<int>> sparse_vertices;
+  std::vector<std::vector<float>> sparse_deltas;
+  size_t sparse_entries = 0;
   MatrixXfR dr;       // frames by 3#K feature displacements of the same frames
 };
 
@@ -69,6 +75,28 @@ const Setup* setup() {
     for (int v = 0; v < nv; ++v)
       for (int c = 0; c < 3; ++c) frames(k, 3 * v + c) += static_cast<float>(out->mesh.V(v, c));
   out->dr = feature_displacements(out->model, tracks_from_frames(out->model, frames));
+  out->operator_only = out->model;
+  out->operator_only.correction = SpanCorrection{};
+  index_blocks(out->operator_only);
+  const double tol = 1e-4 * bounding_box(out->mesh.V).diagonal();
+  for (int k = 0; k < shapes.num_frames(); ++k) {
+    std::vector<int> verts;
+    std::vector<float> d;
+    for (int v = 0; v < nv; ++v) {
+      const Eigen::Vector3f x = out->deltas.block(k, 3 * v, 1, 3).transpose();
+      if (x.norm() <= tol) continue;
+      verts.push_back(v);
+      d.insert(d.end(), {x.x(), x.y(), x.z()});
+    }
+    out->sparse_entries += verts.size();
+    out->sparse_vertices.push_back(std::move(verts));
+    out->sparse_deltas.push_back(std::move(d));
+  }
+  size_t mode_entries = 0;
+  for (const CorrectionMode& m : out->model.correction.modes) mode_entries += m.vertices.size();
+  fmt::print("sparse blendshapes: {} vertex entries above 1e-4 of the diagonal; in-span correction: {} modes, {} vertex "
+             "entries, {} mode entries of {} vertices in the chunks\n",
+             out->sparse_entries, out->model.correction.modes.size(), mode_entries, out->model.mode_entry.size(), kDecodeLanes);
   size_t weights = 0, decoded = 0;
   for (const RegionBlock& b : out->model.blocks) {
     weights += b.vertices.size() * b.drivers.size();
@@ -123,6 +151,37 @@ void BM_DenseBlendshapesFrame(benchmark::State& state) {
   state.counters["frames"] = 1;
 }
 
+/// Sparse blendshapes: the neutral, then each shape with a non-zero weight added on the vertices it
+/// moves. Arg 0: the frames' own weights (4 shapes active); arg 1: every shape active.
+void BM_SparseBlendshapesFrame(benchmark::State& state) {
+  REQUIRE_SETUP(state);
+  const bool all = state.range(0) != 0;
+  MatrixXfR weights = S->weights;
+  if (all) weights = (weights.array() + 0.05f).matrix();
+  const size_t n = 3 * static_cast<size_t>(S->mesh.num_vertices());
+  std::vector<float> neutral(n, 0.0f), out(n);
+  int k = 0;
+  for (auto _ : state) {
+    std::memcpy(out.data(), neutral.data(), n * sizeof(float));
+    for (size_t s = 0; s < S->sparse_vertices.size(); ++s) {
+      const float w = weights(k, static_cast<Eigen::Index>(s));
+      if (w == 0.0f) continue;
+      const std::vector<int>& verts = S->sparse_vertices[s];
+      const float* d = S->sparse_deltas[s].data();
+      for (size_t i = 0; i < verts.size(); ++i) {
+        float* o = out.data() + 3 * static_cast<size_t>(verts[i]);
+        o[0] += w * d[3 * i];
+        o[1] += w * d[3 * i + 1];
+        o[2] += w * d[3 * i + 2];
+      }
+    }
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+    k = (k + 1) % kFrames;
+  }
+  state.counters["frames"] = 1;
+}
+
 /// The same, batched over 64 frames as one matrix product (per-frame time reported).
 void BM_DenseBlendshapesBatched(benchmark::State& state) {
   REQUIRE_SETUP(state);
@@ -135,15 +194,16 @@ void BM_DenseBlendshapesBatched(benchmark::State& state) {
   state.counters["frames"] = 64;
 }
 
-void decode_bench(benchmark::State& state, int frames, int batch, bool parallel) {
+void decode_bench(benchmark::State& state, int frames, int batch, bool parallel, bool correction = true) {
   REQUIRE_SETUP(state);
+  const FaceModel& model = correction ? S->model : S->operator_only;
   DecodeOptions o;
   o.parallel = parallel;
   o.batch = batch;
   MatrixXfR out;
   const MatrixXfR dr = S->dr.topRows(frames);
   for (auto _ : state) {
-    decode_displacements(S->model, dr, out, o);
+    decode_displacements(model, dr, out, o);
     benchmark::DoNotOptimize(out.data());
   }
   state.SetItemsProcessed(state.iterations() * frames);
@@ -151,6 +211,7 @@ void decode_bench(benchmark::State& state, int frames, int batch, bool parallel)
 }
 
 void BM_DecodeFrame(benchmark::State& state) { decode_bench(state, 1, 1, false); }
+void BM_DecodeFrameOperatorOnly(benchmark::State& state) { decode_bench(state, 1, 1, false, false); }
 void BM_DecodeBatched(benchmark::State& state) { decode_bench(state, 64, static_cast<int>(state.range(0)), false); }
 void BM_DecodeBatchedThreads(benchmark::State& state) {
   cpu_set_t cpus;
@@ -169,18 +230,19 @@ void BM_DecodeBatchedThreads(benchmark::State& state) {
 void BM_DecodeFrameFixedEntries(benchmark::State& state) {
   REQUIRE_SETUP(state);
   const int N = static_cast<int>(state.range(0));
-  FaceModel m = S->model;
+  FaceModel m = S->operator_only;
   m.chunk_begin.clear();
   m.entry_driver.clear();
   m.entry_weights.clear();
-  for (size_t c = 0; c + 1 < S->model.chunk_begin.size(); ++c) {
+  const FaceModel& src = S->operator_only;
+  for (size_t c = 0; c + 1 < src.chunk_begin.size(); ++c) {
     m.chunk_begin.push_back(static_cast<int>(m.entry_driver.size()));
-    const int b = S->model.chunk_begin[c], e = S->model.chunk_begin[c + 1];
+    const int b = src.chunk_begin[c], e = src.chunk_begin[c + 1];
     for (int i = 0; i < N; ++i) {
       const bool real = b + i < e;
-      m.entry_driver.push_back(real ? S->model.entry_driver[static_cast<size_t>(b + i)] : 0);
+      m.entry_driver.push_back(real ? src.entry_driver[static_cast<size_t>(b + i)] : 0);
       for (int l = 0; l < kDecodeLanes; ++l)
-        m.entry_weights.push_back(real ? S->model.entry_weights[static_cast<size_t>((b + i) * kDecodeLanes + l)] : 0.0f);
+        m.entry_weights.push_back(real ? src.entry_weights[static_cast<size_t>((b + i) * kDecodeLanes + l)] : 0.0f);
     }
   }
   m.chunk_begin.push_back(static_cast<int>(m.entry_driver.size()));
@@ -304,12 +366,12 @@ void BM_DecodeFrameAvx512x16(benchmark::State& state) {
     state.SkipWithError("no AVX-512 on this processor");
     return;
   }
-  const Chunks16 ch = chunks16(S->model);
+  const Chunks16 ch = chunks16(S->operator_only);
   const int nv = S->mesh.num_vertices();
   MatrixXfR out(1, 3 * nv), library;
   DecodeOptions o;
   o.parallel = false;
-  decode_displacements(S->model, S->dr.topRows(1), library, o);
+  decode_displacements(S->operator_only, S->dr.topRows(1), library, o);
   decode16(ch, nv, S->dr.row(0).data(), out.data());
   if (!out.isApprox(library, 1e-5f)) {
     state.SkipWithError("the 16-lane kernel disagrees with the library's decoder");
@@ -330,7 +392,9 @@ BENCHMARK(BM_DecodeFrameFixedEntries)->Unit(benchmark::kMicrosecond)->Arg(8)->Ar
 BENCHMARK(BM_CopyFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DenseBlendshapesFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DenseBlendshapesBatched)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_SparseBlendshapesFrame)->Unit(benchmark::kMicrosecond)->Arg(0)->Arg(1);
 BENCHMARK(BM_DecodeFrame)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_DecodeFrameOperatorOnly)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DecodeBatched)->Unit(benchmark::kMicrosecond)->Arg(4)->Arg(8)->Arg(16)->Arg(64);
 BENCHMARK(BM_DecodeBatchedThreads)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
@@ -361,7 +425,7 @@ int main(int argc, char** argv) {
   RatioReporter reporter;
   {
     tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
-    benchmark::RunSpecifiedBenchmarks(&reporter, nullptr, "^BM_(Copy|Dense|DecodeFrame|DecodeBatched/)");
+    benchmark::RunSpecifiedBenchmarks(&reporter, nullptr, "^BM_(Copy|Dense|Sparse|DecodeFrame|DecodeBatched/)");
   }
   benchmark::RunSpecifiedBenchmarks(&reporter, nullptr, "^BM_DecodeBatchedThreads");
   const auto& t = reporter.per_frame_us;
@@ -372,7 +436,9 @@ int main(int argc, char** argv) {
   const double copy = get("BM_CopyFrame"), dense = get("BM_DenseBlendshapesFrame");
   if (copy > 0 && dense > 0) {
     fmt::print("\nper frame (us), single thread unless noted; ratio to memcpy / speed-up over dense blendshapes:\n");
-    for (const char* name : {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched", "BM_DecodeFrame",
+    for (const char* name : {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched",
+                             "BM_SparseBlendshapesFrame/0", "BM_SparseBlendshapesFrame/1", "BM_DecodeFrame",
+                             "BM_DecodeFrameOperatorOnly",
                              "BM_DecodeBatched/4", "BM_DecodeBatched/8", "BM_DecodeBatched/16", "BM_DecodeBatched/64",
                              "BM_DecodeFrameAvx512x16", "BM_DecodeFrameFixedEntries/8", "BM_DecodeFrameFixedEntries/12",
                              "BM_DecodeBatchedThreads/real_time"}) {

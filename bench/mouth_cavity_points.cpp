@@ -36,14 +36,14 @@ struct Spot {
   double offset_x;
 };
 constexpr Spot kSpots[] = {
-    {"Lower_vestibule", "Lower_incisors", "Center_lower_vermillion_lip", 0.0},
-    {"Upper_vestibule", "Upper_incisors", "Mid_upper_vermillion_lip", 0.0},
-    {"Left_cheek_lining", "Left_lower_premolars", "Left_upper_premolars", 0.6},
-    {"Right_cheek_lining", "Right_lower_premolars", "Right_upper_premolars", -0.6},
-    {"Left_molar_lining", "Left_lower_molars", "Left_upper_molars", 0.6},
-    {"Right_molar_lining", "Right_lower_molars", "Right_upper_molars", -0.6},
-    {"Left_lower_vestibule", "Left_lower_canine", "Left_lower_medial_vermillion_lip", 0.0},
-    {"Right_lower_vestibule", "Right_lower_canine", "Right_lower_medial_vermillion_lip", 0.0},
+    {"Lower_vestibule", "Lower_anterior_teeth", "Center_lower_vermillion_lip", 0.0},
+    {"Upper_vestibule", "Upper_anterior_teeth", "Mid_upper_vermillion_lip", 0.0},
+    {"Left_cheek_lining", "Left_lower_posterior_teeth", "Left_upper_posterior_teeth", 0.6},
+    {"Right_cheek_lining", "Right_lower_posterior_teeth", "Right_upper_posterior_teeth", -0.6},
+    {"Left_molar_lining", "Left_lower_posterior_teeth", "Left_upper_posterior_teeth", 0.6},
+    {"Right_molar_lining", "Right_lower_posterior_teeth", "Right_upper_posterior_teeth", -0.6},
+    {"Left_lower_vestibule", "Lower_anterior_teeth", "Left_lower_medial_vermillion_lip", 0.0},
+    {"Right_lower_vestibule", "Lower_anterior_teeth", "Right_lower_medial_vermillion_lip", 0.0},
 };
 
 FeaturePoints with_spots(const Mesh& mesh, FeaturePoints points, const std::vector<int>& spots) {

@@ -56,7 +56,7 @@ Animation model_frames(const FaceModel& model, const std::string& anim, const st
 
 void add_codec_commands(CLI::App& app) {
   {
-    auto* cmd = app.add_subcommand("encode", "Fit the region model (paper §3): boundary matrices, mean value coordinates, interior correction");
+    auto* cmd = app.add_subcommand("encode", "Fit the region model (paper §3): boundary rows, mean value coordinates, the mouth on its bones, the in-span correction");
     struct Args {
       std::string mesh, anim, weights, points, labels, out, variant = "region", weights_kind = "isotropic";
       double lift = 0.25;
@@ -68,7 +68,7 @@ void add_codec_commands(CLI::App& app) {
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
     cmd->add_option("--points", a->points, "feature points JSON (one per region)");
     cmd->add_option("--labels", a->labels, "region labels JSON (hanimface partition)")->required();
-    cmd->add_option("--variant", a->variant, "region (boundary by own + neighbour regions, interior correction) | paper")->capture_default_str();
+    cmd->add_option("--variant", a->variant, "region (rows over own + neighbour regions, the in-span correction) | paper")->capture_default_str();
     cmd->add_option("--region-weights", a->weights_kind, "region variant: isotropic (one weight per driver) | matrices (3x3 per driver)")->capture_default_str();
     cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")->capture_default_str();
     cmd->add_flag("--no-rigid", a->no_rigid, "do not remove rigid head motion");
@@ -95,6 +95,8 @@ void add_codec_commands(CLI::App& app) {
         throw Error(fmt::format("--region-weights '{}': expected isotropic or matrices", a->weights_kind));
       o.isotropic = a->weights_kind == "isotropic";
       o.remove_rigid = !a->no_rigid;
+      // The correction's modes are named after the frames they came from (a shape folder's shapes).
+      o.frame_names = anim.frame_names.empty() ? &anim.shape_names : &anim.frame_names;
       Progress progress("fitting regions", static_cast<std::int64_t>(features.size()));
       o.progress = &progress;
       const auto t0 = std::chrono::steady_clock::now();

@@ -165,11 +165,51 @@ void add_demo_command(CLI::App& app) {
     // the same regions and feature points: one table, as Markdown and JSON.
     auto methods = baseline_methods();
     for (auto& m : codec_methods()) methods.push_back(std::move(m));
-    const EvalInput eval_in{mesh, hybrid.feature_vertices, points.names, hybrid.labels, points.size(), 3};
+    const EvalInput eval_in{mesh, hybrid.feature_vertices, points.names, hybrid.labels, points.size(), 3, head.shapes.names};
     EvalOptions eo;
     eo.dataset = "procedural head LOE 3 (demo)";
     eo.split = "the 120 animation frames, trained on the 11 shapes";
+    eo.metrics.mask = visible_skin_mask(mesh);
+    eo.skin_mask_name = "the parts named face or skin";
     const EvalReport report = evaluate(eval_in, shapes.frames, anim.frames, methods, eo);
+    // The codec's error beside RBF's (needs no training) and ridge's (trained on the same shapes),
+    // per vertex on one colour range: where each one is wrong, at a glance.
+    {
+      std::vector<const MethodResult*> shown;
+      for (const char* name : {"region codec (improved)", "rbf-biharmonic", "ridge"})
+        for (const MethodResult& row : report.rows)
+          if (row.name == name && row.failure.empty() && row.vertex_rms.size() == mesh.num_vertices()) shown.push_back(&row);
+      double top = 1e-12;
+      for (const MethodResult* r : shown) {
+        std::vector<double> v(r->vertex_rms.data(), r->vertex_rms.data() + r->vertex_rms.size());
+        const size_t k = (v.size() * 99) / 100;
+        std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+        top = std::max(top, v[k]);
+      }
+      std::vector<Image> panels;
+      for (const MethodResult* r : shown) {
+        RenderLayers panel_layers;
+        panel_layers.values = r->vertex_rms;
+        RenderOptions po_panel;
+        po_panel.width = po_panel.height = 512;
+        po_panel.value_min = 0.0;
+        po_panel.value_max = top;
+        po_panel.title = fmt::format("{}{}: {:.4f} cm", r->name, r->trains ? " (trained)" : "", r->error.moving_rmse);
+        panels.push_back(render_mesh(mesh, mesh.V, panel_layers, po_panel));
+      }
+      if (!panels.empty()) {
+        int width = 0, height = 0;
+        for (const Image& im : panels) width += im.width, height = std::max(height, im.height);
+        Image sheet(width, height);
+        int x0 = 0;
+        for (const Image& im : panels) {
+          for (int y = 0; y < im.height; ++y)
+            for (int x = 0; x < im.width; ++x) sheet.set(x0 + x, y, im.at(x, y));
+          x0 += im.width;
+        }
+        write_png(dir / "error_codec_rbf_ridge.png", sheet);
+      }
+    }
     write_file_atomic(dir / "eval_loe3.md", [&](std::ostream& os) { os << report_markdown(report); });
     write_file_atomic(dir / "eval_loe3.json", [&](std::ostream& os) { os << report_json(report).dump(2) << "\n"; });
     progress.tick();
@@ -189,15 +229,19 @@ void add_demo_command(CLI::App& app) {
     for (const auto& run : runs)
       fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n",
                  run.name, run.rmse, 100 * run.rmse / diag, run.max, run.bytes);
-    fmt::print("against the baselines on the same frames (RMSE over the moving vertices, cm; eval_loe3.md):\n");
+    fmt::print("against the baselines on the same frames (RMSE in cm over the moving vertices and over the moving skin; "
+               "\"trained\": fitted on the 11 shapes; eval_loe3.md, error_codec_rbf_ridge.png):\n");
     size_t width = 0;
     for (const MethodResult& row : report.rows) width = std::max(width, row.name.size());
+    fmt::print("  {:{}} {:>7}  {:>8}  {:>8}\n", "", width, "", "moving", "skin");
     for (const MethodResult& row : report.rows)
-      if (row.failure.empty()) fmt::print("  {:{}} {:.4f}\n", row.name, width, row.error.moving_rmse);
+      if (row.failure.empty())
+        fmt::print("  {:{}} {:>7}  {:8.4f}  {:8.4f}\n", row.name, width, row.trains ? "trained" : "", row.error.moving_rmse,
+                   row.error.mask_rmse);
       else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
                "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
-               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, view/) in {:.2f} s\n",
+               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, error_codec_rbf_ridge.png, view/) in {:.2f} s\n",
                dir.string(), secs);
   });
 }

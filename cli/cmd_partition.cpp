@@ -113,11 +113,11 @@ void add_partition_command(CLI::App& app) {
       layers.labels = labels;
       layers.region_names = names;
       for (int f : features) layers.points.push_back({f, ""});
-      RenderOptions ro;
-      ro.title = fmt::format("{} ({}, LOE {}, {} regions)", fs::path(a->mesh).filename().string(), a->method, loe,
+      RenderOptions picture;
+      picture.title = fmt::format("{} ({}, LOE {}, {} regions)", fs::path(a->mesh).filename().string(), a->method, loe,
                              names.size());
-      ro.draw_point_names = false;
-      write_png(a->png, render_mesh(mesh, mesh.V, layers, ro));
+      picture.draw_point_names = false;
+      write_png(a->png, render_mesh(mesh, mesh.V, layers, picture));
       fmt::print("wrote {}\n", a->png);
     }
   });
