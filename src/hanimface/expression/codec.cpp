@@ -383,8 +383,16 @@ SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd
   std::stable_sort(order.begin(), order.end());
   // Greedy basis: a frame's feature displacements join the basis when the basis does not explain
   // them. With a shape set among the frames this gives one mode per shape.
+  // Xb keeps each chosen frame's part orthogonal to the frames before it (the ridge below then
+  // damps directions that only small differences between frames show); L records the frame in
+  // that basis (x = r + sum c_i r_i), to turn the weights back into the frames' own at the end.
+  // The rows are orthogonal, so projecting on them is a dot product per row (modified
+  // Gram-Schmidt), not a solve.
   std::vector<int> source;
-  Eigen::MatrixXd Xb(0, K3), L(0, 0);
+  const int cap = std::min(F, K3);
+  Eigen::MatrixXd Xb(cap, K3), L = Eigen::MatrixXd::Zero(cap, cap);
+  Eigen::VectorXd norm2(cap);
+  int m = 0;
   for (const auto& [moved, f] : order) {
     (void)moved;
     const Eigen::VectorXd x = X.row(f).transpose();
@@ -392,26 +400,22 @@ SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd
     // Frames whose feature points stay within a millionth of the diagonal (the rest pose, noise of
     // the rigid fit) carry no direction to correct.
     if (!(nx > 1e-6 * diag)) continue;
-    Eigen::VectorXd c = Eigen::VectorXd::Zero(Xb.rows());
-    if (Xb.rows() > 0) c = (Xb * Xb.transpose()).ldlt().solve(Xb * x);
-    const Eigen::VectorXd r = x - Xb.transpose() * c;
+    Eigen::VectorXd r = x, c(m);
+    for (int i = 0; i < m; ++i) {
+      c[i] = Xb.row(i).dot(r) / norm2[i];
+      r -= c[i] * Xb.row(i).transpose();
+    }
     if (r.norm() <= options.correction_basis_tolerance * nx) continue;
     source.push_back(f);
-    // Xb keeps each frame's part orthogonal to the frames before it (the ridge below then damps
-    // directions that only small differences between frames show); L records the frame in that
-    // basis (x = r + sum c_i r_i), to turn the weights back into the frames' own at the end.
-    const int j = static_cast<int>(Xb.rows());
-    Xb.conservativeResize(j + 1, K3);
-    Xb.bottomRows(1) = r.transpose();
-    L.conservativeResize(j + 1, j + 1);
-    L.row(j).setZero();
-    L.col(j).setZero();
-    L.block(j, 0, 1, j) = c.transpose();
-    L(j, j) = 1.0;
-    if (Xb.rows() >= K3) break;
+    Xb.row(m) = r.transpose();
+    norm2[m] = r.squaredNorm();
+    L.block(m, 0, 1, m) = c.transpose();
+    L(m, m) = 1.0;
+    if (++m >= cap) break;
   }
-  const int m = static_cast<int>(Xb.rows());
   if (m == 0) return out;
+  Xb.conservativeResize(m, K3);
+  L.conservativeResize(m, m);
   // Weights: ridge least squares of the feature displacements on the basis.
   Eigen::MatrixXd Gram = Xb * Xb.transpose();
   Gram.diagonal().array() += options.correction_ridge * Gram.trace() / m;
