@@ -179,13 +179,7 @@ void add_demo_command(CLI::App& app) {
       for (const char* name : {"region codec (improved)", "rbf-biharmonic", "ridge"})
         for (const MethodResult& row : report.rows)
           if (row.name == name && row.failure.empty() && row.vertex_rms.size() == mesh.num_vertices()) shown.push_back(&row);
-      double top = 1e-12;
-      for (const MethodResult* r : shown) {
-        std::vector<double> v(r->vertex_rms.data(), r->vertex_rms.data() + r->vertex_rms.size());
-        const size_t k = (v.size() * 99) / 100;
-        std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-        top = std::max(top, v[k]);
-      }
+      const double top = std::max(shared_heatmap_max(shown), 1e-12);
       std::vector<Image> panels;
       for (const MethodResult* r : shown) {
         RenderLayers panel_layers;

@@ -240,16 +240,7 @@ void add_eval_command(CLI::App& app) {
       std::vector<const MethodResult*> rows;
       for (const auto& row : report.rows)
         if (wanted.empty() || std::find(wanted.begin(), wanted.end(), row.name) != wanted.end()) rows.push_back(&row);
-      // One colour range for every picture, so that they compare; the 99th percentile rather than
-      // the maximum, or a few teeth or lip-seam vertices leave the face one dark colour.
-      double top = 0;
-      for (const MethodResult* r : rows)
-        if (r->failure.empty() && r->vertex_rms.size()) {
-          std::vector<double> v(r->vertex_rms.data(), r->vertex_rms.data() + r->vertex_rms.size());
-          const size_t k = (v.size() * 99) / 100;
-          std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-          top = std::max(top, v[k]);
-        }
+      const double top = shared_heatmap_max(rows);
       const std::string prefix = safe_prefix(eo.dataset + "-" + split.name + "-");
       for (const MethodResult* r : rows)
         for (const auto& p : write_error_heatmaps(a->heatmap, prefix, *mesh, report, *r, labels, top))

@@ -444,6 +444,18 @@ std::string report_markdown(const EvalReport& r) {
   return s + "\n";
 }
 
+double shared_heatmap_max(const std::vector<const MethodResult*>& rows) {
+  double top = 0.0;
+  for (const MethodResult* r : rows)
+    if (r->failure.empty() && r->vertex_rms.size()) {
+      std::vector<double> v(r->vertex_rms.data(), r->vertex_rms.data() + r->vertex_rms.size());
+      const size_t k = (v.size() * 99) / 100;
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+      top = std::max(top, v[k]);
+    }
+  return top;
+}
+
 std::vector<fs::path> write_error_heatmaps(const fs::path& dir, const std::string& prefix, const Mesh& mesh,
                                            const EvalReport& report, const MethodResult& row,
                                            const Eigen::VectorXi& labels, double value_max) {

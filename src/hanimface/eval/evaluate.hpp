@@ -142,6 +142,12 @@ nlohmann::json report_json(const EvalReport& report);
 /// One Markdown table with a heading and a line of setup.
 std::string report_markdown(const EvalReport& report);
 
+/// One colour range for the heatmaps of several rows, so that they compare: the largest 99th
+/// percentile of their per-vertex RMS errors (rather than the maximum, or a few teeth or lip-seam
+/// vertices leave the face one dark colour). Failed rows and rows without per-vertex errors are
+/// skipped; 0 when none is left.
+double shared_heatmap_max(const std::vector<const MethodResult*>& rows);
+
 /// Per-vertex heatmap pictures of one row: `<dir>/<prefix><row>-regions.png` (each vertex coloured
 /// by its region's RMSE) and `-vertices.png` (its own RMS error), all with the range
 /// [0, value_max] (value_max <= 0: the row's own maximum). Returns the files written.
