@@ -94,6 +94,14 @@ Fixture make_fixture(int n = 21) {
 
 double max_abs(const MatrixXfR& a, const MatrixXfR& b) { return (a - b).cwiseAbs().maxCoeff(); }
 
+/// `n` frames of the mesh at rest (#V positions per row).
+MatrixXfR rest_frames(const Mesh& mesh, int n) {
+  MatrixXfR rest(n, 3 * mesh.num_vertices());
+  for (int f = 0; f < n; ++f)
+    for (int v = 0; v < mesh.num_vertices(); ++v) rest.block(f, 3 * v, 1, 3) = mesh.V.row(v).cast<float>();
+  return rest;
+}
+
 }  // namespace
 
 TEST(Mvc, ReproduceLinearFunctionsInsideAndOutsideAClosedCage) {
@@ -173,8 +181,7 @@ TEST(Codec, RestPoseAndFeaturePointsDecodeExactly) {
     CodecOptions opt;
     opt.variant = variant;
     const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, opt);
-    MatrixXfR rest(1, 3 * fx.mesh.num_vertices());
-    for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+    const MatrixXfR rest = rest_frames(fx.mesh, 1);
     const MatrixXfR out = decode(model, tracks_from_frames(model, rest));
     const double diag = bounding_box(fx.mesh.V).diagonal();
     EXPECT_LE(max_abs(out, rest), 1e-5 * diag) << variant_name(variant);
@@ -319,8 +326,7 @@ TEST(Codec, TrainingFramesAreReproducedAndTheImprovedVariantIsCloser) {
     const MatrixXfR out = decode(model, tracks_from_frames(model, fx.train));
     err[i] = std::sqrt((out - fx.train).squaredNorm() / static_cast<double>(out.size()));
   }
-  MatrixXfR rest(1, fx.train.cols());
-  for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  const MatrixXfR rest = rest_frames(fx.mesh, 1);
   const double motion = std::sqrt((fx.train.rowwise() - rest.row(0)).squaredNorm() / static_cast<double>(fx.train.size()));
   std::printf("training RMSE: motion %.5f, paper %.5f, region %.5f\n", motion, err[0], err[1]);
   EXPECT_LT(err[0], 0.5 * motion);  // the paper's method explains most of the motion
@@ -357,10 +363,7 @@ TEST(Codec, SpanCorrectionReproducesTheTrainingSpanAndVanishesWithoutIt) {
   EXPECT_EQ(no_modes, 0u);
   EXPECT_GT(without, 10 * with);  // what the region operator alone misses
   // Training that shows no motion leaves nothing to correct.
-  MatrixXfR rest(2, 3 * fx.mesh.num_vertices());
-  for (int v = 0; v < fx.mesh.num_vertices(); ++v)
-    for (int f = 0; f < 2; ++f) rest.block(f, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
-  const FaceModel still = fit_face_model(fx.mesh, rest, fx.features, fx.labels, fx.names, 1);
+  const FaceModel still = fit_face_model(fx.mesh, rest_frames(fx.mesh, 2), fx.features, fx.labels, fx.names, 1);
   EXPECT_TRUE(still.correction.modes.empty());
   EXPECT_EQ(still.correction.G.rows(), 0);
 }
@@ -376,8 +379,7 @@ TEST(Codec, SpanCorrectionStaysBoundedOnMotionTheTrainingNeverShowed) {
   Eigen::MatrixXd S = Eigen::MatrixXd::Zero(3, 3);
   S(0, 2) = 1.0, S(1, 2) = -1.0, S(2, 2) = 0.5;
   const MatrixXfR test = frames_from(fx.mesh, S);
-  MatrixXfR rest(1, 3 * fx.mesh.num_vertices());
-  for (int v = 0; v < fx.mesh.num_vertices(); ++v) rest.block(0, 3 * v, 1, 3) = fx.mesh.V.row(v).cast<float>();
+  const MatrixXfR rest = rest_frames(fx.mesh, 1);
   auto max_motion = [&](const MatrixXfR& frames) {
     double m = 0.0;
     for (int v = 0; v < fx.mesh.num_vertices(); ++v)
@@ -582,9 +584,7 @@ TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {
   const ProceduralHead head = make_procedural_head();
   const Mesh& mesh = head.shapes.neutral;
   const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
-  PartitionOptions po;
-  po.progress = false;
-  const Partition part = partition_mesh(mesh, points.vertices, nullptr, po);
+  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
   const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
   const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
   const MatrixXfR some = anim.frames.topRows(12);

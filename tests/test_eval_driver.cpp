@@ -38,7 +38,7 @@ struct SmallHead {
     labels = partition_mesh(head.shapes.neutral, features, nullptr, po).labels;
   }
   EvalInput input() const {
-    return EvalInput{head.shapes.neutral, features, names, labels, static_cast<int>(features.size()), 0};
+    return EvalInput{head.shapes.neutral, features, names, labels, static_cast<int>(features.size()), 0, {}};
   }
 };
 

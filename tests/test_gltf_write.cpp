@@ -216,9 +216,7 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
   const ProceduralHead head = make_procedural_head();
   const Mesh& mesh = head.shapes.neutral;
   const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
-  PartitionOptions po;
-  po.progress = false;
-  const Partition part = partition_mesh(mesh, points.vertices, nullptr, po);
+  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
   const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
   const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
   Tracks tracks = tracks_from_frames(model, anim.frames.topRows(10));

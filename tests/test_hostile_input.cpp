@@ -78,7 +78,9 @@ TEST(HostileInput, WeldedFarFromTheOriginOrOverAHugeRange) {
     EXPECT_TRUE(x.mesh.V.allFinite());
     EXPECT_GE(x.mesh.num_vertices(), 3);
     EXPECT_LE(x.mesh.num_vertices(), 8);
-    if (h.name.find("1e12") != std::string::npos) EXPECT_EQ(x.mesh.num_vertices(), 6);
+    if (h.name.find("1e12") != std::string::npos) {
+      EXPECT_EQ(x.mesh.num_vertices(), 6);
+    }
   }
 }
 

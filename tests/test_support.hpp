@@ -134,8 +134,8 @@ inline WeightCurves every_shape_blended(const BlendshapeSet& set) {
       stmt;                                                                                      \
       ADD_FAILURE() << "expected " #type " from " #stmt;                                       \
     } catch (const type& e) {                                                                    \
-      for (const char* part : {__VA_ARGS__})                                                     \
-        EXPECT_NE(std::string(e.what()).find(part), std::string::npos)                           \
-            << "message '" << e.what() << "' lacks '" << part << "'";                          \
+      for (const char* msg_part_ : {__VA_ARGS__})                                                \
+        EXPECT_NE(std::string(e.what()).find(msg_part_), std::string::npos)                      \
+            << "message '" << e.what() << "' lacks '" << msg_part_ << "'";                     \
     }                                                                                            \
   } while (0)

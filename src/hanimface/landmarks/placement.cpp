@@ -650,10 +650,10 @@ Model procedural_model(const ProceduralHead& head) {
   m.sets["skin"] = part("skin");
   {  // the mouth's lining: the polygons of material mouth_inner (head.cpp's cavity behind the lips)
     std::set<int> lining;
-    for (int p = 0; p < mesh.num_polygons(); ++p)
-      if (static_cast<int>(mesh.poly_part.size()) == mesh.num_polygons() &&
-          mesh.parts[static_cast<size_t>(mesh.poly_part[static_cast<size_t>(p)])].material == "mouth_inner")
-        for (int v : mesh.polygon(p)) lining.insert(v);
+    if (static_cast<int>(mesh.poly_part.size()) == mesh.num_polygons())
+      for (int p = 0; p < mesh.num_polygons(); ++p)
+        if (mesh.parts[static_cast<size_t>(mesh.poly_part[static_cast<size_t>(p)])].material == "mouth_inner")
+          for (int v : mesh.polygon(p)) lining.insert(v);
     m.sets["mouth_lining"] = {lining.begin(), lining.end()};
   }
   const auto& skin = m.sets["skin"];

@@ -14,7 +14,6 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cstdint>
@@ -385,9 +384,10 @@ void label_orphans(const Mesh& mesh, const Adjacency& adj, const std::vector<int
     if (has_seed[static_cast<size_t>(c)]) continue;
     const auto& vc = verts[static_cast<size_t>(c)];
     // A component lying wholly in a part (OBJ object, group and material) whose other components
-    // hold feature points and lie wholly in it too, such as a tooth without a point of its own among
-    // the teeth, joins the seeded component of that part whose centroid is nearest to its own (so a lower tooth stays with the
-    // lower teeth however few points the teeth have), and there the seed nearest to its centroid.
+    // hold feature points and lie wholly in it too, such as a tooth without a point of its own
+    // among the teeth, joins the seeded component of that part whose centroid is nearest to its
+    // own (so a lower tooth stays with the lower teeth however few points the teeth have), and
+    // there the seed nearest to its centroid.
     // Nearness to any feature point alone puts such teeth in lip or gum regions: they sit in the
     // gums and almost touch the lips.
     const int own = comp_part[static_cast<size_t>(c)];
