@@ -27,17 +27,19 @@ else
 fi
 
 echo "== Release build"
-bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release
-(cd "$here/build" && ctest --output-on-failure -j "$(nproc)")
+# Tests and benchmarks named explicitly: scripts/demo.sh configures the same folder without them,
+# and CMake would keep that choice.
+bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release -DHANIMFACE_BUILD_TESTS=ON -DHANIMFACE_BUILD_BENCH=ON
+(cd "$here/build" && ctest --output-on-failure --no-tests=error -j "$(nproc)")
 
 if [ "$sanitize" = 1 ]; then
   echo "== ASan + UBSan build (clang; also the fuzz targets)"
   # Generic x86-64 here (NATIVE=OFF): the decoder's portable kernel is tested too, not only AVX2.
   # One build serves the tests and the fuzz targets (HANIMFACE_FUZZ adds coverage instrumentation).
   bash "$here/scripts/build.sh" "$here/build-sanitize" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DHANIMFACE_SANITIZE=ON -DHANIMFACE_FUZZ=ON -DHANIMFACE_BUILD_BENCH=OFF -DHANIMFACE_NATIVE=OFF
+    -DHANIMFACE_SANITIZE=ON -DHANIMFACE_FUZZ=ON -DHANIMFACE_BUILD_TESTS=ON -DHANIMFACE_BUILD_BENCH=OFF -DHANIMFACE_NATIVE=OFF
   (cd "$here/build-sanitize" && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-    ctest --output-on-failure -j "$(nproc)")
+    ctest --output-on-failure --no-tests=error -j "$(nproc)")
   echo "== Fuzz targets: replay every seed and regression input, then 10 s of fuzzing each"
   bash "$here/scripts/fuzz.sh" --build "$here/build-sanitize" --time 10
 fi
