@@ -762,7 +762,10 @@ std::vector<int> points_from_labels(const Mesh& mesh, const Eigen::VectorXi& lab
     if (labels[v] < 0) continue;
     const size_t r = static_cast<size_t>(labels[v]);
     const double d = (mesh.V.row(v).transpose() - centroid[r]).squaredNorm();
-    if (d < bd[r]) bd[r] = d, best[r] = v;
+    // A later vertex must be nearer by more than rounding: on a mirror-symmetric mesh a centroid on
+    // the midline is equally far from a left and a right vertex, and which one wins must not
+    // depend on the compiler's floating-point contraction.
+    if (d < bd[r] * (1.0 - 1e-9)) bd[r] = d, best[r] = v;
   }
   return best;
 }
