@@ -41,11 +41,7 @@ bool long_run() {
 
 // These check the files with other programs; the sanitizer build has already run the code that
 // writes them (test_gltf_write.cpp), so it skips them and keeps CI short.
-#if defined(__SANITIZE_ADDRESS__)
-#define SKIP_UNDER_SANITIZER() GTEST_SKIP() << "the players' checks run in the Release build"
-#else
-#define SKIP_UNDER_SANITIZER() (void)0
-#endif
+#define SKIP_UNDER_SANITIZER() HANIMFACE_SKIP_WHEN_SANITIZED("the players' checks run in the Release build")
 
 #define REQUIRE_NODE(browser)                                                          \
   SKIP_UNDER_SANITIZER();                                                              \

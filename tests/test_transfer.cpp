@@ -139,17 +139,11 @@ TEST(Transfer, ParseAxis) {
 // 2% of the diagonal).
 class TransferTurnedIct : public ::testing::TestWithParam<int> {};
 
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
-
 TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
   const int k = GetParam();
   // Each case takes seconds; under the sanitizers (ten times slower) a few of them run.
-  if (kSanitized && k < 24 && k % 6 != 0) GTEST_SKIP() << "sanitizer build: every sixth axis-aligned orientation (Release runs all 27)";
+  if (HANIMFACE_SANITIZED && k < 24 && k % 6 != 0) GTEST_SKIP() << "sanitizer build: every sixth axis-aligned orientation (Release runs all 27)";
   static const Mesh ict = read_mesh(data_path);
   const FeaturePoints points = read_points_json(shipped_points(3));
   Eigen::Matrix3d R;
