@@ -375,7 +375,10 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
   ASSERT_EQ(test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.pc2", d)).code, 0);
   const auto dec = test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.glb", d));
   ASSERT_EQ(dec.code, 0) << dec.out;
-  EXPECT_NE(dec.out.find("366 morph targets"), std::string::npos) << dec.out;
+  // The decoder's 3 x 122 columns and one correction mode per trained shape.
+  const FaceModel encoded = read_model(dir / "face.hfm");
+  EXPECT_EQ(encoded.correction.modes.size(), 11u);
+  EXPECT_NE(dec.out.find(fmt::format("{} morph targets", 366 + encoded.correction.modes.size())), std::string::npos) << dec.out;
   const Animation pc2 = read_animation(dir / "decoded.pc2", {}, &face.mesh);
   const Animation played = gltf_animation(read_gltf(dir / "decoded.glb"));  // the node's frame: poses are ~identity here
   ASSERT_EQ(played.num_frames(), pc2.num_frames());
