@@ -188,7 +188,7 @@ void add_demo_command(CLI::App& app) {
         po_panel.width = po_panel.height = 512;
         po_panel.value_min = 0.0;
         po_panel.value_max = top;
-        po_panel.title = fmt::format("{}{}: {:.4f} cm", r->name, r->trains ? " (trained)" : "", r->error.moving_rmse);
+        po_panel.title = fmt::format("{}{}: {:.3g} cm", r->name, r->trains ? " (trained)" : "", r->error.moving_rmse);
         panels.push_back(render_mesh(mesh, mesh.V, panel_layers, po_panel));
       }
       if (!panels.empty()) {
@@ -230,7 +230,7 @@ void add_demo_command(CLI::App& app) {
     fmt::print("  {:{}} {:>7}  {:>8}  {:>8}\n", "", width, "", "moving", "skin");
     for (const MethodResult& row : report.rows)
       if (row.failure.empty())
-        fmt::print("  {:{}} {:>7}  {:8.4f}  {:8.4f}\n", row.name, width, row.trains ? "trained" : "", row.error.moving_rmse,
+        fmt::print("  {:{}} {:>7}  {:8.3g}  {:8.3g}\n", row.name, width, row.trains ? "trained" : "", row.error.moving_rmse,
                    row.error.mask_rmse);
       else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
     fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
