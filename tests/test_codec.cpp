@@ -413,6 +413,22 @@ TEST(Codec, BadInputs) {
   EXPECT_THROW_MSG(parse_codec_variant("fancy"), Error, "paper or region");
 }
 
+TEST(ModelFile, ACorrectionModeOverNoVertexRoundTrips) {
+  // Every entry of a mode can fall under the tolerance: the file then holds a mode of 0 vertices.
+  const Fixture fx = make_fixture();
+  FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  ASSERT_GE(model.correction.modes.size(), 2u);
+  model.correction.modes[0].vertices.clear();
+  model.correction.modes[0].displacements.resize(0, 3);
+  index_blocks(model);
+  const FaceModel back = parse_model(model_bytes(model), "m.hfm");
+  ASSERT_EQ(back.correction.modes.size(), model.correction.modes.size());
+  EXPECT_TRUE(back.correction.modes[0].vertices.empty());
+  EXPECT_EQ(back.correction.modes[1].vertices, model.correction.modes[1].vertices);
+  const MatrixXfR a = decode(model, tracks_from_frames(model, fx.train)), b = decode(back, tracks_from_frames(back, fx.train));
+  EXPECT_EQ(max_abs(a, b), 0.0f);
+}
+
 TEST(ModelFile, RoundTripsExactly) {
   const Fixture fx = make_fixture();
   const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 2);

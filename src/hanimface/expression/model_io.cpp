@@ -41,7 +41,9 @@ class Writer {
     out_.append(b, sizeof(T));
   }
   void put_u32(size_t v) { put(static_cast<std::uint32_t>(v)); }
-  void raw(const void* p, size_t n) { out_.append(static_cast<const char*>(p), n); }
+  void raw(const void* p, size_t n) {
+    if (n > 0) out_.append(static_cast<const char*>(p), n);  // an empty field may have no storage
+  }
   std::string& str() { return out_; }
 
  private:
@@ -73,6 +75,9 @@ class Reader {
   }
   void bytes(void* dst, size_t n, const char* what) {
     need(n, what);
+    // An empty field (a correction mode over no vertex, an empty name) has no storage: memcpy
+    // must not see its null pointer.
+    if (n == 0) return;
     std::memcpy(dst, b_.data() + pos_, n);
     pos_ += n;
   }
