@@ -21,5 +21,7 @@ void add_landmarks_command(CLI::App& app);
 /// Adds `check` and `place` to the `landmarks` subcommand.
 void add_landmark_points_commands(CLI::App& landmarks);
 void add_landmark_transfer_command(CLI::App& landmarks);
+/// track, landmark-map, landmark-tracks and track-eval (faces driven from video, docs/tracking.md).
+void add_track_commands(CLI::App& app);
 
 }  // namespace hanimface::cli

@@ -502,6 +502,12 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
 
   const BoundingBox box = options.fit_box ? *options.fit_box : bounding_box(V);
   const Projection proj = fit_projection(box, options.view, area, options.margin);
+  out.camera.axes = proj.axes;
+  out.camera.scale = proj.scale;
+  out.camera.u_centre = proj.u_centre;
+  out.camera.v_centre = proj.v_centre;
+  out.camera.x_centre = proj.x_centre;
+  out.camera.y_centre = proj.y_centre;
   const Eigen::Index n = V.rows();
   Eigen::MatrixXd P(n, 3);  // x, y in pixels, depth (larger = nearer)
   for (Eigen::Index v = 0; v < n; ++v) P.row(v) = proj.screen(V.row(v).transpose()).transpose();

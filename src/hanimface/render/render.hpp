@@ -113,8 +113,27 @@ struct ValueRange {
 /// values' extremes. Error when the values are empty.
 ValueRange heatmap_range(const Eigen::VectorXd& values, const RenderOptions& options);
 
+/// The orthographic camera of a render: a point p lands at the continuous pixel position
+/// (x_centre + scale (p.right - u_centre), y_centre - scale (p.up - v_centre)), pixel (i, j)
+/// covering [i, i+1) x [j, j+1); `toward` is the depth (larger = nearer the camera).
+struct RenderCamera {
+  ViewAxes axes{Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()};
+  double scale = 1.0;
+  double u_centre = 0.0, v_centre = 0.0;
+  double x_centre = 0.0, y_centre = 0.0;
+  Eigen::Vector2d pixel(const Eigen::Vector3d& p) const {
+    return {x_centre + scale * (p.dot(axes.right) - u_centre), y_centre - scale * (p.dot(axes.up) - v_centre)};
+  }
+  /// The point at pixel position (x, y) and depth `depth` along `toward`.
+  Eigen::Vector3d unproject(double x, double y, double depth) const {
+    return axes.right * ((x - x_centre) / scale + u_centre) + axes.up * ((y_centre - y) / scale + v_centre) +
+           axes.toward * depth;
+  }
+};
+
 /// What render_mesh found out while drawing.
 struct RenderInfo {
+  RenderCamera camera;                    ///< how mesh positions map to the picture's pixels
   std::optional<ValueRange> value_range;  ///< set when a heatmap was drawn
   int points_drawn = 0;
   int points_hidden = 0;                  ///< behind the surface, or outside the picture

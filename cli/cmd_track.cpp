@@ -1,0 +1,218 @@
+#include "commands.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/core/progress.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/io/formats.hpp"
+#include "hanimface/tracking/face_tracker.hpp"
+#include "hanimface/tracking/landmark_map.hpp"
+#include "hanimface/tracking/landmark_tracks.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <unistd.h>
+
+namespace hanimface::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct TrackArgs {
+  std::string input, output;
+  bool reset_each = false, webgl = false;
+};
+
+void run_track(const TrackArgs& a) {
+  std::vector<fs::path> images;
+  fs::path temp;
+  struct Cleanup {
+    fs::path* p;
+    ~Cleanup() {
+      std::error_code ec;
+      if (!p->empty()) fs::remove_all(*p, ec);
+    }
+  } cleanup{&temp};
+  std::error_code ec;
+  if (fs::is_directory(a.input, ec)) {
+    images = frame_files(a.input);
+  } else if (fs::exists(a.input, ec)) {
+    const std::string ext = lower_extension(a.input);
+    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") {
+      images = {a.input};
+    } else {
+      temp = fs::temp_directory_path() / fmt::format("hanimface_video_{}", ::getpid());
+      images = extract_video_frames(a.input, temp);
+    }
+  } else {
+    throw Error(fmt::format("{}: no such folder, image or video", a.input));
+  }
+  TrackerOptions options;
+  options.reset_each = a.reset_each;
+  options.webgl = a.webgl;
+  Progress progress("track", static_cast<std::int64_t>(images.size()));
+  options.progress = &progress;
+  const auto t0 = std::chrono::steady_clock::now();
+  const LandmarkFrames lm = track_images(images, options);
+  progress.done();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  write_landmarks_csv(a.output, lm);
+  std::string missing;
+  for (int f = 0; f < lm.num_frames(); ++f)
+    if (!lm.found[f]) missing += (missing.empty() ? "" : ", ") + images[static_cast<size_t>(f)].filename().string();
+  fmt::print("wrote {}: {} frames, a face in {} ({} landmarks each), {:.1f} s ({:.2f} s per frame)\n", a.output,
+             lm.num_frames(), lm.num_found(), lm.num_landmarks, s, s / lm.num_frames());
+  if (!missing.empty()) fmt::print(stderr, "hanimface: warning: no face found in {}\n", excerpt(missing, 400));
+}
+
+struct MapArgs {
+  std::string mesh, points, output, png, landmarks;
+  int size = 640;
+  double radius = 0.03;
+  bool strict = false;
+};
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(std::lround(q * static_cast<double>(v.size() - 1)))];
+}
+
+void run_map(const MapArgs& a) {
+  MeshReadOptions ro;
+  ro.strict = a.strict;
+  const Mesh mesh = read_mesh(a.mesh, ro);
+  FeaturePoints points;
+  if (!a.points.empty()) {
+    points = read_points_json(a.points);
+    check_points(points, mesh, a.points);
+  }
+  if (a.size < 64 || a.size > 4096) throw Error(fmt::format("landmark-map: --size {}: expected 64..4096 pixels", a.size));
+  RenderCamera camera;
+  const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), a.size, &camera);
+  LandmarkFrames lm;
+  if (!a.landmarks.empty()) {
+    lm = read_landmarks_csv(a.landmarks);
+  } else {
+    const fs::path tmp = fs::temp_directory_path() / fmt::format("hanimface_map_{}.png", ::getpid());
+    write_png(tmp, image);
+    struct Cleanup {
+      fs::path p;
+      ~Cleanup() {
+        std::error_code ec;
+        fs::remove(p, ec);
+      }
+    } cleanup{tmp};
+    TrackerOptions to;
+    to.reset_each = true;
+    lm = track_images({tmp}, to);
+  }
+  if (!a.png.empty()) write_png(a.png, image);
+  if (!lm.found[0])
+    throw Error(fmt::format("landmark-map: MediaPipe found no face in the front render of {} ({}x{}); a face looking toward +Z, "
+                            "Y up, is expected", a.mesh, a.size, a.size));
+  if (lm.widths[0] != a.size || lm.heights[0] != a.size)
+    throw Error(fmt::format("landmark-map: {} is {}x{}, the render {}x{} (give the landmarks of this command's --png render)",
+                            a.landmarks, lm.widths[0], lm.heights[0], a.size, a.size));
+  LandmarkMap map = map_landmarks(mesh, lm.frame(0), camera, a.size, a.size);
+  ObserveOptions oo;
+  oo.radius = a.radius;
+  if (points.size() > 0) observe_features(map, mesh, points.names, points.vertices, oo);
+  write_landmark_map(a.output, map);
+  std::vector<double> res(map.residual.data(), map.residual.data() + map.residual.size());
+  const int hits = static_cast<int>(std::count(map.hit.begin(), map.hit.end(), true));
+  fmt::print("wrote {}: {} landmarks ({} on the surface by their ray, the rest by closest point), residual median {:.4g} "
+             "({:.2f}% of the diagonal {:.4g}), 90% {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%); {} rigid landmarks",
+             a.output, map.num_landmarks(), hits, quantile(res, 0.5), 100 * quantile(res, 0.5) / map.diagonal, map.diagonal,
+             quantile(res, 0.9), 100 * quantile(res, 0.9) / map.diagonal, quantile(res, 1.0),
+             100 * quantile(res, 1.0) / map.diagonal, map.rigid.size());
+  if (points.size() > 0) fmt::print("; {} of {} feature points observed", map.features.size(), points.size());
+  fmt::print("\n");
+}
+
+struct TracksArgs {
+  std::string landmarks, map, mesh, output;
+  double fps = 30.0, min_cutoff = 1.0, beta = 0.0;
+  bool no_filter = false, strict = false;
+};
+
+void run_tracks(const TracksArgs& a) {
+  const LandmarkFrames lm = read_landmarks_csv(a.landmarks);
+  const LandmarkMap map = read_landmark_map(a.map);
+  MeshReadOptions ro;
+  ro.strict = a.strict;
+  const Mesh mesh = read_mesh(a.mesh, ro);
+  if (mesh.num_vertices() != map.num_vertices || position_hash_hex(mesh.V) != map.mesh_hash)
+    throw Error(fmt::format("landmark-tracks: {} is not the mesh {} was made on ({} vertices, hash {}; the map's {}, {})",
+                            a.mesh, a.map, mesh.num_vertices(), position_hash_hex(mesh.V), map.num_vertices, map.mesh_hash));
+  LandmarkTrackOptions o;
+  o.fps = a.fps;
+  o.filter.enabled = !a.no_filter;
+  o.filter.min_cutoff = a.min_cutoff;
+  o.filter.beta = a.beta;
+  LandmarkTrackInfo info;
+  const Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
+  write_tracks_csv(a.output, t);
+  fmt::print("wrote {}: {} frames of {} observed feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})\n",
+             a.output, t.num_frames(), t.names.size(), quantile(info.scale, 0.5), quantile(info.pose_rms, 0.5));
+  if (!info.skipped.empty())
+    fmt::print(stderr, "hanimface: warning: {}: {} frames without a face left out\n", a.landmarks, info.skipped.size());
+}
+
+}  // namespace
+
+void add_track_commands(CLI::App& app) {
+  {
+    auto* cmd = app.add_subcommand(
+        "track",
+        "Face landmarks of every frame: MediaPipe Face Mesh (npm, in headless chromium) over a folder of PNG/JPEG frames "
+        "(name order), one image, or a video (ffmpeg) -> landmark CSV (docs/tracking.md)");
+    auto a = std::make_shared<TrackArgs>();
+    cmd->add_option("FRAMES", a->input, "folder of .png/.jpg frames, an image, or a video file (needs ffmpeg)")->required();
+    cmd->add_option("-o,--output", a->output, "landmark CSV to write")->required();
+    cmd->add_flag("--reset-each", a->reset_each, "detect the face afresh in every image (unrelated images, not a sequence)");
+    cmd->add_flag("--webgl", a->webgl, "WebGL inference (SwiftShader here) instead of the faster CPU path");
+    cmd->callback([a] { run_track(*a); });
+  }
+  {
+    auto* cmd = app.add_subcommand(
+        "landmark-map",
+        "Cast MediaPipe's landmarks, found on a front render of the mesh, back onto its surface: a surface point and a "
+        "residual per landmark, the rigid landmarks for the head pose, and the feature points they observe (docs/tracking.md)");
+    auto a = std::make_shared<MapArgs>();
+    cmd->add_option("MESH", a->mesh, "the face mesh (Y up, looking toward +Z)")->required();
+    cmd->add_option("-o,--output", a->output, "landmark map JSON to write")->required();
+    cmd->add_option("--points", a->points, "feature points JSON: which of them the landmarks observe");
+    cmd->add_option("--png", a->png, "also write the front render the landmarks are found on");
+    cmd->add_option("--landmarks", a->landmarks, "landmark CSV of that render (from `track`) instead of running the tracker");
+    cmd->add_option("--size", a->size, "render size in pixels")->capture_default_str();
+    cmd->add_option("--radius", a->radius, "a feature point is observed when a landmark lies this fraction of the diagonal from it")
+        ->capture_default_str();
+    cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
+    cmd->callback([a] { run_map(*a); });
+  }
+  {
+    auto* cmd = app.add_subcommand(
+        "landmark-tracks",
+        "Landmark CSV -> the codec's tracks CSV of the observed feature points: head pose by a similarity fit of the rigid "
+        "landmarks, displacements in the head frame, a One Euro filter (docs/tracking.md)");
+    auto a = std::make_shared<TracksArgs>();
+    cmd->add_option("LANDMARKS", a->landmarks, "landmark CSV from `track`")->required();
+    cmd->add_option("--map", a->map, "landmark map JSON from `landmark-map`")->required();
+    cmd->add_option("--mesh", a->mesh, "the mesh the map was made on")->required();
+    cmd->add_option("-o,--output", a->output, "tracks CSV to write")->required();
+    cmd->add_option("--fps", a->fps, "frames per second of the landmarks")->capture_default_str();
+    cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
+    cmd->add_option("--beta", a->beta, "One Euro filter: cutoff increase per image width per second of speed")->capture_default_str();
+    cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
+    cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
+    cmd->callback([a] { run_tracks(*a); });
+  }
+}
+
+}  // namespace hanimface::cli

@@ -1,0 +1,53 @@
+#pragma once
+/// \file Landmarks -> the codec's feature tracks: per frame the head pose by a similarity
+/// Procrustes fit (Umeyama) of the rigid landmarks to the rest map's, then the observed feature
+/// points' displacements in the head frame, smoothed over time by a One Euro filter (Casiez,
+/// Roussel, Vogel, CHI 2012).
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/tracking/face_tracker.hpp"
+#include "hanimface/tracking/landmark_map.hpp"
+
+#include <Eigen/Core>
+
+#include <vector>
+
+namespace hanimface {
+
+/// One Euro filter: a low-pass whose cutoff rises with speed, cutoff = min_cutoff + beta |dx/dt|
+/// (dx/dt itself low-passed at d_cutoff), so slow motion loses its jitter and fast motion its lag
+/// stays small. Frequencies in Hz, the signal's units per second for beta.
+struct OneEuroOptions {
+  bool enabled = true;
+  double min_cutoff = 1.0;
+  double beta = 0.0;
+  double d_cutoff = 1.0;
+};
+
+/// Each column of X (#F by D) filtered over the rows, `fps` rows per second. A row with a
+/// non-finite value in a column restarts that column's filter (a frame without a face).
+Eigen::MatrixXd one_euro_filter(const Eigen::MatrixXd& X, double fps, const OneEuroOptions& options);
+
+struct LandmarkTrackOptions {
+  double fps = 30.0;
+  /// Filters the landmarks (normalised image coordinates, so beta is per image width per second).
+  OneEuroOptions filter;
+  /// The pose fit is refitted on this share of the rigid landmarks that fit best.
+  double rigid_keep = 0.8;
+};
+
+/// What landmark_tracks found per frame (frames without a face are left out of the tracks).
+struct LandmarkTrackInfo {
+  std::vector<double> scale;     ///< per kept frame, the similarity's scale (1: the rest render's size)
+  std::vector<double> pose_rms;  ///< RMS residual of the rigid landmarks after the fit, mesh units
+  std::vector<int> skipped;      ///< frame indices without a face
+};
+
+/// Tracks (in world coordinates, with the head pose; the scale removed) of the map's observed
+/// feature points, positions = R (rest + displacement) + t with the feature's rest position from
+/// `rest` (the map's mesh positions, #V by 3). Error when no frame has a face, the map observes no
+/// feature point, or the landmarks' count differs from the map's.
+Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, const LandmarkFrames& frames,
+                       const LandmarkTrackOptions& options = {}, LandmarkTrackInfo* info = nullptr);
+
+}  // namespace hanimface

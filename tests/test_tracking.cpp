@@ -1,0 +1,366 @@
+// Face tracking: the landmark CSV, MediaPipe in chromium, the landmark->mesh map, the One Euro
+// filter and landmarks -> tracks.
+#include "test_support.hpp"
+
+#include "hanimface/io/formats.hpp"
+#include "hanimface/procedural/head.hpp"
+#include "hanimface/tracking/face_tracker.hpp"
+#include "hanimface/tracking/landmark_map.hpp"
+#include "hanimface/tracking/landmark_tracks.hpp"
+
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+
+using namespace hanimface;
+namespace fs = std::filesystem;
+
+namespace {
+
+LandmarkFrames small_frames() {
+  LandmarkFrames lm;
+  lm.num_landmarks = 2;
+  lm.frames = {0, 1, 3};
+  lm.widths = {64, 64, 64};
+  lm.heights = {48, 48, 48};
+  lm.found = {true, false, true};
+  const double nan = std::nan("");
+  lm.coords.resize(3, 6);
+  lm.coords << 0.25, 0.5, -0.01, 0.75, 0.5, 0.02, nan, nan, nan, nan, nan, nan, 0.125, 0.375, 0.0, 0.5, 0.625, -0.03125;
+  return lm;
+}
+
+const char* kHeader = "frame,width,height,face,lm0_x,lm0_y,lm0_z,lm1_x,lm1_y,lm1_z\n";
+
+}  // namespace
+
+TEST(TrackLandmarkCsv, RoundTripKeepsFramesWithoutAFace) {
+  test::TempDir dir;
+  const LandmarkFrames a = small_frames();
+  write_landmarks_csv(dir / "l.csv", a);
+  const LandmarkFrames b = read_landmarks_csv(dir / "l.csv");
+  EXPECT_EQ(b.num_landmarks, 2);
+  EXPECT_EQ(b.frames, a.frames);
+  EXPECT_EQ(b.widths, a.widths);
+  EXPECT_EQ(b.heights, a.heights);
+  EXPECT_EQ(b.found, a.found);
+  EXPECT_EQ(b.num_found(), 2);
+  EXPECT_TRUE(b.coords.row(1).array().isNaN().all());
+  for (int r : {0, 2}) EXPECT_LT((b.coords.row(r) - a.coords.row(r)).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_DOUBLE_EQ(b.frame(2)(1, 2), -0.03125);
+}
+
+TEST(TrackLandmarkCsv, MalformedFilesGiveOneLineErrorsWithTheLine) {
+  test::TempDir dir;
+  struct Case {
+    std::string text, where, what;
+  };
+  const std::string ok = "0,64,48,1,0.1,0.2,0.3,0.4,0.5,0.6\n";
+  const std::vector<Case> cases = {
+      {"", "line 1", "empty file"},
+      {"frame,w,height,face,lm0_x,lm0_y,lm0_z\n" + ok, "line 1", "'width'"},
+      {"frame,width,height,face\n0,1,1,0\n", "line 1", "0 landmark columns"},
+      {"frame,width,height,face,lm0_x,lm0_y\n", "line 1", "triples"},
+      {"frame,width,height,face,lm0_x,lm0_y,lm1_z\n", "line 1", "'lm0_z'"},
+      {kHeader, "line 2", "no frames"},
+      {std::string(kHeader) + "0,64,48,1,0.1,0.2,0.3,0.4,0.5\n", "line 2", "9 fields, the header has 10"},
+      {std::string(kHeader) + ok + "1,64,48,1,0.1,x,0.3,0.4,0.5,0.6\n", "line 3", "'lm0_y'"},
+      {std::string(kHeader) + "0,64,48,1,0.1,0.2,nan,0.4,0.5,0.6\n", "line 2", "finite"},
+      {std::string(kHeader) + "0,64,48,2,0.1,0.2,0.3,0.4,0.5,0.6\n", "line 2", "column 4 (face)"},
+      {std::string(kHeader) + "0,64,48,0,0.1,,,,,\n", "line 2", "empty landmark fields"},
+      {std::string(kHeader) + "0,64,48,1,0.1,,0.3,0.4,0.5,0.6\n", "line 2", "'lm0_y'"},
+      {std::string(kHeader) + "0,0,48,1,0.1,0.2,0.3,0.4,0.5,0.6\n", "line 2", "image size"},
+      {std::string(kHeader) + "-1,64,48,1,0.1,0.2,0.3,0.4,0.5,0.6\n", "line 2", "frame index"},
+      {std::string(kHeader) + ok + ok, "line 3", "frames must increase"},
+      {std::string(kHeader) + "0,64,48,1,0.1,0.2,0.3,0.4,0.5,0.6\r\r\n", "line", "carriage return"},
+  };
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const fs::path p = dir / ("bad" + std::to_string(i) + ".csv");
+    test::write_text(p, cases[i].text);
+    const std::string name = p.string(), where = cases[i].where, what = cases[i].what;
+    EXPECT_THROW_MSG(read_landmarks_csv(p), ParseError, name.c_str(), where.c_str(), what.c_str());
+  }
+  EXPECT_THROW(read_landmarks_csv(dir / "missing.csv"), IoError);
+}
+
+TEST(TrackLandmarkCsv, CliReportsAMalformedFileInOneLine) {
+  test::TempDir dir;
+  test::write_text(dir / "bad.csv", std::string(kHeader) + "0,64,48,1,0.1,0.2,0.3,0.4,0.5\n");
+  const auto r = test::run_cli(fmt::format("landmark-tracks '{}' --map '{}' --mesh '{}' -o '{}'", (dir / "bad.csv").string(),
+                                           (dir / "map.json").string(), (dir / "m.obj").string(), (dir / "t.csv").string()));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("hanimface: error: " + (dir / "bad.csv").string() + ":line 2: 9 fields"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "t.csv"));
+}
+
+TEST(TrackFrames, FolderListsImagesInNameOrderAndRejectsAnEmptyOne) {
+  test::TempDir dir;
+  for (const char* n : {"b.png", "a.JPG", "c.jpeg", "notes.txt"}) test::write_text(dir / n, "x");
+  const auto files = frame_files(dir.path());
+  ASSERT_EQ(files.size(), 3u);
+  EXPECT_EQ(files[0].filename(), "a.JPG");
+  EXPECT_EQ(files[1].filename(), "b.png");
+  EXPECT_EQ(files[2].filename(), "c.jpeg");
+  fs::create_directories(dir / "empty");
+  EXPECT_THROW_MSG(frame_files(dir / "empty"), Error, "no .png");
+  EXPECT_THROW_MSG(frame_files(dir / "none"), Error, "not a folder");
+}
+
+// MediaPipe in headless chromium on the procedural head's front render: a face with 478 points,
+// its nose tip landmark (1) on the head's nose and the eye corners on the right sides.
+TEST(TrackMediaPipe, FindsTheProceduralHeadsFaceInItsFrontRender) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  test::TempDir dir;
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  RenderCamera camera;
+  const Image img = tracking_render(mesh, mesh.V, bounding_box(mesh.V), 512, &camera);
+  write_png(dir / "front.png", img);
+  const LandmarkFrames lm = track_images({dir / "front.png"}, {});
+  ASSERT_EQ(lm.num_frames(), 1);
+  ASSERT_TRUE(lm.found[0]) << "no face found in the procedural head's front render";
+  EXPECT_EQ(lm.num_landmarks, 478);
+  EXPECT_EQ(lm.widths[0], 512);
+  const Eigen::MatrixXd L = lm.frame(0);
+  const Eigen::Vector2d nose = camera.pixel(mesh.V.row(head.landmark("pronasale")).transpose()) / 512.0;
+  EXPECT_LT((L.row(1).head<2>().transpose() - nose).norm(), 0.05) << "nose tip " << L.row(1) << " vs " << nose.transpose();
+  // 33: the subject's right eye's outer corner, on the image's left (the render is not mirrored).
+  EXPECT_LT(L(33, 0), 0.5);
+  EXPECT_GT(L(263, 0), 0.5);
+  // The CLI on a folder: the CSV reads back with the same face.
+  const auto r = test::run_cli(fmt::format("track '{}' -o '{}'", dir.path().string(), (dir / "l.csv").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const LandmarkFrames back = read_landmarks_csv(dir / "l.csv");
+  ASSERT_EQ(back.num_found(), 1);
+  EXPECT_LT((back.frame(0).row(1) - L.row(1)).norm(), 0.01);
+}
+
+TEST(TrackMediaPipe, ErrorNamesAnImageItCannotRead) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  test::TempDir dir;
+  test::write_text(dir / "broken.png", "not a png");
+  EXPECT_THROW_MSG(track_images({dir / "broken.png"}, {}), Error, "track:");
+}
+
+namespace {
+
+// A bumpy height field facing +Z: z = f(x, y), a grid of (n+1)^2 vertices over [-1, 1]^2.
+Mesh bump_mesh(int n = 40) {
+  Mesh m;
+  m.V.resize((n + 1) * (n + 1), 3);
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) {
+      const double x = -1.0 + 2.0 * i / n, y = -1.0 + 2.0 * j / n;
+      m.V.row(j * (n + 1) + i) << x, y, 0.3 * std::exp(-2.0 * (x * x + y * y));
+    }
+  m.F.resize(2 * n * n, 3);
+  int f = 0;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const int a = j * (n + 1) + i, b = a + 1, c = a + n + 1, d = c + 1;
+      m.F.row(f++) << a, b, d;
+      m.F.row(f++) << a, d, c;
+    }
+  return m;
+}
+
+// MediaPipe-style landmarks of surface points under `camera`: x, y normalised, z = -depth in x's
+// units scaled by `zs` and shifted by `z0`.
+Eigen::MatrixXd fake_landmarks(const Eigen::MatrixXd& P, const RenderCamera& camera, int size, double zs, double z0) {
+  Eigen::MatrixXd L(P.rows(), 3);
+  for (Eigen::Index i = 0; i < P.rows(); ++i) {
+    const Eigen::Vector3d p = P.row(i).transpose();
+    const Eigen::Vector2d px = camera.pixel(p);
+    L.row(i) << px.x() / size, px.y() / size, z0 - zs * p.dot(camera.axes.toward) * camera.scale / size;
+  }
+  return L;
+}
+
+}  // namespace
+
+TEST(TrackLandmarkMap, CastsLandmarksOntoTheSurfacePointsTheyCameFrom) {
+  const Mesh mesh = bump_mesh();
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 256, &camera);
+  // Surface points inside triangles, not vertices: the barycentrics must be found.
+  std::vector<int> tris = {10, 500, 1601, 2222, 3001, 1234, 77, 2900};
+  Eigen::MatrixXd P(static_cast<Eigen::Index>(tris.size()), 3);
+  const Eigen::Vector3d w(0.2, 0.3, 0.5);
+  for (size_t i = 0; i < tris.size(); ++i) {
+    P.row(static_cast<Eigen::Index>(i)).setZero();
+    for (int k = 0; k < 3; ++k) P.row(static_cast<Eigen::Index>(i)) += w[k] * mesh.V.row(mesh.F(tris[i], k));
+  }
+  const Eigen::MatrixXd L = fake_landmarks(P, camera, 256, 0.5, 0.1);
+  const LandmarkMap map = map_landmarks(mesh, L, camera, 256, 256);
+  ASSERT_EQ(map.num_landmarks(), static_cast<int>(tris.size()));
+  EXPECT_NEAR(map.depth_scale, 2.0, 1e-9);  // z was halved: the fit scales it back
+  for (size_t i = 0; i < tris.size(); ++i) {
+    EXPECT_TRUE(map.hit[i]);
+    EXPECT_EQ(map.triangle[i], tris[i]);
+    EXPECT_LT((map.barycentric.row(static_cast<Eigen::Index>(i)).transpose() - w).norm(), 1e-9);
+    EXPECT_LT(map.residual[static_cast<Eigen::Index>(i)], 1e-9);
+    EXPECT_LT((map.rest.row(static_cast<Eigen::Index>(i)) - P.row(static_cast<Eigen::Index>(i))).norm(), 1e-9);
+  }
+}
+
+TEST(TrackLandmarkMap, ALandmarkBesideTheMeshGetsItsClosestPointAndAResidual) {
+  const Mesh mesh = bump_mesh(10);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 128, &camera);
+  Eigen::MatrixXd P(4, 3);
+  P << 0, 0, 0.3, 0.5, 0.5, 0.3 * std::exp(-1.0), -0.5, 0.2, 0.3 * std::exp(-2.0 * 0.29), 1.2, 0, 0;  // the last beside the grid
+  const LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 128, 1.0, 0.0), camera, 128, 128);
+  EXPECT_TRUE(map.hit[0]);
+  EXPECT_FALSE(map.hit[3]);
+  EXPECT_NEAR(map.surface(3, 0), 1.0, 1e-9);  // the grid's edge x = 1
+  EXPECT_NEAR(map.residual[3], 0.2, 0.02);
+}
+
+TEST(TrackLandmarkMap, ObservesVisibleFeaturePointsNearLandmarksOnly) {
+  const Mesh mesh = bump_mesh(20);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 128, &camera);
+  Eigen::MatrixXd P(3, 3);
+  for (int i = 0; i < 3; ++i) P.row(i) = mesh.V.row(220 + i);
+  LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 128, 1.0, 0.0), camera, 128, 128);
+  // Vertex 221 is landmark 1 itself; vertex 0 is a corner far from every landmark.
+  observe_features(map, mesh, {"near", "far"}, {221, 0}, {});
+  ASSERT_EQ(map.features.size(), 1u);
+  EXPECT_EQ(map.features[0].name, "near");
+  EXPECT_EQ(map.features[0].landmarks[0], 1);
+  EXPECT_GT(map.features[0].weights[0], 0.999);
+}
+
+TEST(TrackLandmarkMap, JsonRoundTripAndMalformedFiles) {
+  test::TempDir dir;
+  const Mesh mesh = bump_mesh(10);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 128, &camera);
+  Eigen::MatrixXd P = mesh.V.topRows(30);
+  LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 128, 1.0, 0.0), camera, 128, 128);
+  map.rigid = {0, 1, 2};
+  observe_features(map, mesh, {"a"}, {5}, {});
+  write_landmark_map(dir / "m.json", map);
+  const LandmarkMap b = read_landmark_map(dir / "m.json");
+  EXPECT_EQ(b.triangle, map.triangle);
+  EXPECT_EQ(b.rigid, map.rigid);
+  EXPECT_EQ(b.features.size(), 1u);
+  EXPECT_LT((b.surface - map.surface).norm(), 1e-12);
+  EXPECT_DOUBLE_EQ(b.camera.scale, map.camera.scale);
+  nlohmann::json j = nlohmann::json::parse(read_file_bytes(dir / "m.json"));
+  j["rigid"] = {0, 999};
+  test::write_text(dir / "bad1.json", j.dump());
+  EXPECT_THROW_MSG(read_landmark_map(dir / "bad1.json"), ParseError, "bad1.json", "rigid", "999");
+  test::write_text(dir / "bad2.json", "{\"format\": \"other\"}");
+  EXPECT_THROW_MSG(read_landmark_map(dir / "bad2.json"), ParseError, "not a landmark map");
+  test::write_text(dir / "bad3.json", "{");
+  EXPECT_THROW(read_landmark_map(dir / "bad3.json"), ParseError);
+}
+
+TEST(TrackOneEuro, ConstantPassesStepIsSmoothedAndTheFirstStepMatchesTheFormula) {
+  Eigen::MatrixXd X = Eigen::MatrixXd::Constant(10, 2, 3.0);
+  OneEuroOptions o;
+  EXPECT_LT((one_euro_filter(X, 30, o) - X).cwiseAbs().maxCoeff(), 1e-12);
+  X.col(1).tail(9).setConstant(4.0);
+  const Eigen::MatrixXd Y = one_euro_filter(X, 30, o);
+  // beta = 0: exponential smoothing, alpha = 1 / (1 + tau / dt), tau = 1 / (2 pi min_cutoff).
+  const double a = 1.0 / (1.0 + (1.0 / (2 * M_PI)) * 30.0);
+  EXPECT_NEAR(Y(1, 1), 3.0 + a, 1e-12);
+  for (int r = 2; r < 10; ++r) EXPECT_GT(Y(r, 1), Y(r - 1, 1));
+  EXPECT_LT(Y(9, 1), 4.0);
+  // A higher beta follows fast motion more closely.
+  o.beta = 10.0;
+  EXPECT_GT(one_euro_filter(X, 30, o)(1, 1), Y(1, 1));
+  o.enabled = false;
+  EXPECT_EQ(one_euro_filter(X, 30, o), X);
+  // A gap (no face) restarts the filter at the next value.
+  X(4, 1) = std::nan("");
+  X(5, 1) = 10.0;
+  o.enabled = true;
+  EXPECT_DOUBLE_EQ(one_euro_filter(X, 30, o)(5, 1), 10.0);
+  o.min_cutoff = 0;
+  EXPECT_THROW(one_euro_filter(X, 30, o), Error);
+}
+
+// A head moved by a known similarity, one landmark displaced in the head frame: the pose comes
+// back and the feature point on that landmark moves by that displacement.
+TEST(TrackLandmarkTracks, RecoversThePoseAndTheHeadFrameDisplacement) {
+  const Mesh mesh = bump_mesh(20);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 256, &camera);
+  // Landmarks on vertices: 6 rigid (ids 0..5), one moving (6).
+  const std::vector<int> verts = {0, 20, 420, 440, 210, 105, 221};
+  Eigen::MatrixXd P(7, 3);
+  for (int i = 0; i < 7; ++i) P.row(i) = mesh.V.row(verts[static_cast<size_t>(i)]);
+  LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 256, 1.0, 0.0), camera, 256, 256);
+  map.rigid = {0, 1, 2, 3, 4, 5};
+  observe_features(map, mesh, {"mover"}, {221}, {});
+  ASSERT_EQ(map.features.size(), 1u);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.2, Eigen::Vector3d(0.3, 1, 0.1).normalized()).toRotationMatrix();
+  const Eigen::Vector3d t(0.1, -0.05, 0.02), d(0.03, -0.02, 0.01);
+  const double s = 1.1;
+  LandmarkFrames frames;
+  frames.num_landmarks = 7;
+  frames.frames = {0, 1};
+  frames.widths = {256, 256};
+  frames.heights = {256, 256};
+  frames.found = {true, true};
+  frames.coords.resize(2, 21);
+  for (int f = 0; f < 2; ++f) {
+    Eigen::MatrixXd Q(7, 3);
+    for (int i = 0; i < 7; ++i) {
+      Eigen::Vector3d p = P.row(i).transpose();
+      if (f == 1 && i == 6) p += d;
+      Q.row(i) = (f == 0 ? p : Eigen::Vector3d(s * R * p + t)).transpose();
+    }
+    const Eigen::MatrixXd L = fake_landmarks(Q, camera, 256, 1.0, 0.0);
+    for (int i = 0; i < 7; ++i) frames.coords.block(f, 3 * i, 1, 3) = L.row(i);
+  }
+  LandmarkTrackOptions o;
+  o.filter.enabled = false;
+  o.rigid_keep = 1.0;
+  LandmarkTrackInfo info;
+  const Tracks tr = landmark_tracks(map, mesh.V, frames, o, &info);
+  ASSERT_EQ(tr.num_frames(), 2);
+  EXPECT_NEAR(info.scale[1], s, 1e-9);
+  EXPECT_LT(info.pose_rms[1], 1e-9);
+  EXPECT_LT((tr.poses[1].rotation.toRotationMatrix() - R).norm(), 1e-9);
+  EXPECT_LT((tr.poses[1].translation - t / s).norm(), 1e-9);
+  // Undo the pose: the rest position plus the displacement.
+  const Eigen::Vector3d x(tr.positions(1, 0), tr.positions(1, 1), tr.positions(1, 2));
+  const Eigen::Vector3d head = tr.poses[1].unapply(x);
+  EXPECT_LT((head - (mesh.V.row(221).transpose() + d)).norm(), 1e-5);
+  const Eigen::Vector3d x0(tr.positions(0, 0), tr.positions(0, 1), tr.positions(0, 2));
+  EXPECT_LT((x0 - mesh.V.row(221).transpose()).norm(), 1e-5);
+}
+
+// ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual
+// under 1% of the diagonal, and landmarks of known anatomy near ICT's own 68 landmarks
+// (Multi-PIE order): the eyes' inner corners, the lips' midline and the mouth corners.
+TEST(TrackLandmarkMap, IctFaceKitMapHasASmallResidualAndLandsOnItsAnatomy) {
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  test::TempDir dir;
+  const Mesh mesh = read_mesh(data_path);
+  RenderCamera camera;
+  write_png(dir / "rest.png", tracking_render(mesh, mesh.V, bounding_box(mesh.V), 640, &camera));
+  TrackerOptions to;
+  to.reset_each = true;
+  const LandmarkFrames lm = track_images({dir / "rest.png"}, to);
+  ASSERT_TRUE(lm.found[0]);
+  const LandmarkMap map = map_landmarks(mesh, lm.frame(0), camera, 640, 640);
+  std::vector<double> r(map.residual.data(), map.residual.data() + map.residual.size());
+  std::nth_element(r.begin(), r.begin() + static_cast<std::ptrdiff_t>(r.size() / 2), r.end());
+  EXPECT_LT(r[r.size() / 2], 0.01 * map.diagonal);
+  const auto vi = nlohmann::json::parse(read_file_bytes(data_path.parent_path() / "vertex_indices.json"));
+  const std::vector<int> ict68 = vi.at("idx_to_landmark_verts").get<std::vector<int>>();
+  // MediaPipe landmark -> Multi-PIE index.
+  const std::vector<std::pair<int, int>> pairs = {{133, 39}, {362, 42}, {0, 51}, {17, 57}, {61, 48}, {291, 54}};
+  for (const auto& [mp, pie] : pairs)
+    EXPECT_LT((map.surface.row(mp) - mesh.V.row(ict68[static_cast<size_t>(pie)])).norm(), 0.01 * map.diagonal)
+        << "MediaPipe " << mp << " vs Multi-PIE " << pie;
+  EXPECT_GE(map.rigid.size(), 15u);
+}
