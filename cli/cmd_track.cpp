@@ -6,11 +6,14 @@
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
+#include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/tracking/closed_loop.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -108,9 +111,7 @@ void run_map(const MapArgs& a) {
         fs::remove(p, ec);
       }
     } cleanup{tmp};
-    TrackerOptions to;
-    to.reset_each = true;
-    lm = track_images({tmp}, to);
+    lm = track_still(tmp);
   }
   if (!a.png.empty()) write_png(a.png, image);
   if (!lm.found[0])
@@ -164,6 +165,95 @@ void run_tracks(const TracksArgs& a) {
     fmt::print(stderr, "hanimface: warning: {}: {} frames without a face left out\n", a.landmarks, info.skipped.size());
 }
 
+struct EvalArgs {
+  std::string anim, points, labels, out, split = "combos";
+  int frames = 60, size = 640;
+  unsigned seed = 1;
+  double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03;
+  bool no_filter = false, keep = false;
+};
+
+/// The pictures side by side, each with its caption above.
+Image side_by_side(const std::vector<std::pair<std::string, Image>>& pictures) {
+  int w = 0, h = 0;
+  for (const auto& [caption, img] : pictures) w += img.width, h = std::max(h, img.height);
+  const int strip = 28;
+  Image out(w, h + strip, {34, 38, 46});
+  int x0 = 0;
+  for (const auto& [caption, img] : pictures) {
+    for (int y = 0; y < img.height; ++y)
+      for (int x = 0; x < img.width; ++x) out.set(x0 + x, strip + y, img.at(x, y));
+    draw_text(out, x0 + 6, 6, caption, 2, {255, 255, 255}, false);
+    x0 += img.width;
+  }
+  return out;
+}
+
+void run_eval(const EvalArgs& a) {
+  const BlendshapeSet set = read_blendshape_folder(a.anim);
+  Mesh mesh = set.neutral;
+  const FeaturePoints points = read_points_json(a.points);
+  check_points(points, mesh, a.points);
+  Eigen::VectorXi labels;
+  if (!a.labels.empty()) {
+    const RegionLabels rl = read_labels_json(a.labels);
+    check_labels(rl, mesh, a.labels);
+    if (rl.region_names != points.names)
+      throw Error(fmt::format("{}: the regions must be the feature points of {}, in their order", a.labels, a.points));
+    labels = rl.labels;
+  }
+  ClosedLoopOptions o;
+  o.split = a.split;
+  o.performance.frames = a.frames;
+  o.performance.seed = a.seed;
+  o.performance.head_degrees = a.head_degrees;
+  o.image_size = a.size;
+  o.tracks.filter.enabled = !a.no_filter;
+  o.tracks.filter.min_cutoff = a.min_cutoff;
+  o.tracks.filter.beta = a.beta;
+  o.tracks.depth_weight = a.depth_weight;
+  o.observe.radius = a.radius;
+  if (a.keep) o.work_dir = fs::path(a.out) / "work";
+  Progress progress("track", a.frames);
+  o.progress = &progress;
+  const ClosedLoopResult r = run_closed_loop(set, points.vertices, points.names, labels, points.loe, o);
+  progress.done();
+  const std::string md = closed_loop_markdown(r);
+  fs::create_directories(a.out);
+  write_file_atomic(fs::path(a.out) / "tracking.md", [&](std::ostream& os) { os << md; });
+  nlohmann::json j;
+  j["split"] = r.split;
+  j["frames"] = r.frames;
+  j["frames_with_face"] = r.frames_with_face;
+  j["features"] = r.features;
+  j["observed"] = r.observed;
+  j["track_seconds"] = r.track_seconds;
+  j["observed_motion_rms"] = r.observed_motion_rms;
+  j["observed_error_rms"] = r.observed_error_rms;
+  for (const auto& row : r.rows)
+    j["rows"].push_back({{"method", row.method},
+                         {"skin_rmse", row.error.mask_rmse},
+                         {"skin_max", row.error.mask_max},
+                         {"moving_rmse", row.error.moving_rmse},
+                         {"moving_max", row.error.moving_max},
+                         {"diagonal", row.error.diagonal}});
+  write_file_atomic(fs::path(a.out) / "tracking.json", [&](std::ostream& os) { os << j.dump(1) << '\n'; });
+  // The frame that moves most: truth, the codec (trained fill), RBF, the rig solve.
+  const BoundingBox box = bounding_box(mesh.V);
+  const int f = r.showcase_frame;
+  auto frame_of = [&](const MatrixXfR& frames) {
+    Eigen::MatrixXd V(mesh.num_vertices(), 3);
+    for (int v = 0; v < mesh.num_vertices(); ++v) V.row(v) = frames.block(f, 3 * v, 1, 3).cast<double>();
+    return tracking_render(mesh, V, box, 400);
+  };
+  std::vector<std::pair<std::string, Image>> pics = {{"truth", frame_of(r.truth)}};
+  const char* shown[3] = {"codec (trained)", "RBF", "rig solve"};
+  const size_t rows[3] = {2, 3, 4};
+  for (int i = 0; i < 3; ++i) pics.emplace_back(shown[i], frame_of(r.decoded[rows[i]]));
+  write_png(fs::path(a.out) / "tracking-frame.png", side_by_side(pics));
+  fmt::print("{}\nwrote {}/tracking.md, tracking.json, tracking-frame.png (frame {})\n", md, a.out, f);
+}
+
 }  // namespace
 
 void add_track_commands(CLI::App& app) {
@@ -212,6 +302,31 @@ void add_track_commands(CLI::App& app) {
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
     cmd->callback([a] { run_tracks(*a); });
+  }
+  {
+    auto* cmd = app.add_subcommand(
+        "track-eval",
+        "The closed loop: render a performance of a blendshape folder, track it with MediaPipe, decode, and compare every "
+        "vertex with the truth beside RBF and a blendshape-weight solve on the same landmarks (docs/tracking.md)");
+    auto a = std::make_shared<EvalArgs>();
+    cmd->add_option("--anim", a->anim, "blendshape folder (ICT-FaceKit's FaceXModel)")->required();
+    cmd->add_option("--points", a->points, "feature points JSON of its neutral mesh")->required();
+    cmd->add_option("--labels", a->labels, "region labels JSON (default: a hybrid partition of the training frames)");
+    cmd->add_option("--split", a->split, "combos | leave-out:GROUP (mouth, eye, brow, cheek, nose)")->capture_default_str();
+    cmd->add_option("--frames", a->frames, "frames of the performance")->capture_default_str();
+    cmd->add_option("--size", a->size, "render size in pixels")->capture_default_str();
+    cmd->add_option("--seed", a->seed, "random seed of the performance")->capture_default_str();
+    cmd->add_option("--head-degrees", a->head_degrees, "head yaw/pitch swing of the performance")->capture_default_str();
+    cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
+    cmd->add_option("--beta", a->beta, "One Euro filter: speed coefficient")->capture_default_str();
+    cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
+    cmd->add_option("--depth-weight", a->depth_weight, "weight of the landmarks' motion along the camera axis (0: image plane only)")
+        ->capture_default_str();
+    cmd->add_option("--radius", a->radius, "a feature point is observed when a landmark lies this fraction of the diagonal from it")
+        ->capture_default_str();
+    cmd->add_flag("--keep", a->keep, "keep the rendered frames, landmarks and map in OUT/work");
+    cmd->add_option("-o,--out", a->out, "output folder")->required();
+    cmd->callback([a] { run_eval(*a); });
   }
 }
 

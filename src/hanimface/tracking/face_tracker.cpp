@@ -295,6 +295,22 @@ LandmarkFrames track_images(const std::vector<fs::path>& images, const TrackerOp
   return lm;
 }
 
+LandmarkFrames track_still(const fs::path& image, int repeats, const TrackerOptions& options) {
+  TrackerOptions o = options;
+  o.reset_each = false;
+  o.progress = nullptr;
+  LandmarkFrames all = track_images(std::vector<fs::path>(static_cast<size_t>(std::max(1, repeats)), image), o);
+  const int last = all.num_frames() - 1;
+  LandmarkFrames one;
+  one.num_landmarks = all.num_landmarks;
+  one.frames = {0};
+  one.widths = {all.widths[static_cast<size_t>(last)]};
+  one.heights = {all.heights[static_cast<size_t>(last)]};
+  one.found = {all.found[static_cast<size_t>(last)]};
+  one.coords = all.coords.row(last);
+  return one;
+}
+
 std::vector<fs::path> extract_video_frames(const fs::path& video, const fs::path& folder) {
   if (run_status("ffmpeg -version >/dev/null 2>&1") != 0)
     throw Error(fmt::format("{}: reading a video needs ffmpeg (Debian package ffmpeg); or give a folder of PNG/JPEG frames",

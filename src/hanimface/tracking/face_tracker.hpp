@@ -62,6 +62,13 @@ std::string tracker_unavailable(const std::filesystem::path& dir = {});
 /// message when it fails (no node, no chromium, an image it cannot decode).
 LandmarkFrames track_images(const std::vector<std::filesystem::path>& images, const TrackerOptions& options = {});
 
+/// Landmarks of one still image as the tracker sees a frame of a sequence: the image is tracked
+/// `repeats` times in a row and the last result kept. MediaPipe's first, detection-mode result on
+/// an image differs from its tracking-mode results on the same image (measured on ICT-FaceKit's
+/// front render: the rigid landmarks sit about 6 pixels of 640 lower), so a rest pose meant to be
+/// compared with frames of a sequence must come from tracking mode. One frame, found or not.
+LandmarkFrames track_still(const std::filesystem::path& image, int repeats = 3, const TrackerOptions& options = {});
+
 /// Frames of a video extracted by ffmpeg (when installed) into `folder` as PNGs; Error when ffmpeg
 /// is missing or fails. Returns the files in order.
 std::vector<std::filesystem::path> extract_video_frames(const std::filesystem::path& video,

@@ -72,6 +72,7 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
     else inf.skipped.push_back(frames.frames[f]);
   }
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
+  inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * frames.num_landmarks);
   const Eigen::Index R = static_cast<Eigen::Index>(map.rigid.size());
   Eigen::Matrix3Xd src(3, R);
   for (Eigen::Index i = 0; i < R; ++i) src.col(i) = map.rest.row(map.rigid[static_cast<size_t>(i)]).transpose();
@@ -108,6 +109,9 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
     // Head frame: undo the similarity; the displacement of a landmark is its head-frame position
     // less its rest position, so MediaPipe's own bias at rest cancels.
     const Eigen::Matrix3d inv = Rm.transpose() / s;
+    for (int l = 0; l < frames.num_landmarks; ++l)
+      inf.landmark_displacements.block(static_cast<Eigen::Index>(row), 3 * l, 1, 3) =
+          (inv * (P.row(l).transpose() - tv) - map.rest.row(l).transpose()).transpose();
     for (int k = 0; k < K; ++k) {
       const auto& o = map.features[static_cast<size_t>(k)];
       Eigen::Vector3d d = Eigen::Vector3d::Zero();
@@ -116,6 +120,8 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
         const Eigen::Vector3d head = inv * (P.row(l).transpose() - tv);
         d += o.weights[j] * (head - map.rest.row(l).transpose());
       }
+      const Eigen::Vector3d& toward = map.camera.axes.toward;
+      d -= (1.0 - options.depth_weight) * d.dot(toward) * toward;
       const Eigen::Vector3d x = Rm * (rest.row(o.vertex).transpose() + d) + tv / s;
       for (int c = 0; c < 3; ++c) t.positions(static_cast<Eigen::Index>(row), 3 * k + c) = static_cast<float>(x[c]);
     }

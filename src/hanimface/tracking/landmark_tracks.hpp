@@ -34,6 +34,9 @@ struct LandmarkTrackOptions {
   OneEuroOptions filter;
   /// The pose fit is refitted on this share of the rigid landmarks that fit best.
   double rigid_keep = 0.8;
+  /// Weight of the landmarks' displacement along the camera axis (MediaPipe's z, its least
+  /// certain coordinate): 1 keeps it, 0 keeps the motion in the image plane only.
+  double depth_weight = 1.0;
 };
 
 /// What landmark_tracks found per frame (frames without a face are left out of the tracks).
@@ -41,6 +44,9 @@ struct LandmarkTrackInfo {
   std::vector<double> scale;     ///< per kept frame, the similarity's scale (1: the rest render's size)
   std::vector<double> pose_rms;  ///< RMS residual of the rigid landmarks after the fit, mesh units
   std::vector<int> skipped;      ///< frame indices without a face
+  /// Per kept frame, every landmark's displacement in the head frame (#frames by 3L), for methods
+  /// that read the landmarks themselves (a blendshape solve).
+  Eigen::MatrixXd landmark_displacements;
 };
 
 /// Tracks (in world coordinates, with the head pose; the scale removed) of the map's observed

@@ -1,0 +1,63 @@
+#pragma once
+/// \file Decoding from the feature points a tracker sees. A camera never sees the teeth, tongue,
+/// mouth lining, ears or the back of the head; tracks of a face from video give only some of a
+/// model's feature points. The missing points' displacements are filled from the observed ones by
+/// one linear map W (3#missing by 3#observed), so the whole decode stays linear in what was seen:
+/// - geometry: a radial basis interpolation (phi = r with an affine part) of the observed
+///   displacements over the feature points' rest positions, the same for x, y and z;
+/// - training, where given: a ridge regression of the missing displacements on the observed ones
+///   over training frames, shrunk towards the geometric map, so that directions the training never
+///   excited fall back to geometry instead of to zero (GUIDE §2), with an absolute floor.
+
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/mesh/space_interpolation.hpp"
+
+#include <Eigen/Core>
+
+#include <string>
+#include <vector>
+
+namespace hanimface {
+
+struct MissingPointOptions {
+  RbfOptions rbf;
+  /// Ridge weight relative to the observed displacements' mean training energy per coordinate.
+  double ridge_relative = 1e-3;
+  /// Absolute floor of the ridge weight: as if every observed coordinate had moved this fraction of
+  /// the bounding-box diagonal in every training frame.
+  double ridge_floor = 1e-3;
+};
+
+/// Fills the missing feature points' displacements (head frame) from the observed ones.
+class MissingPointFill {
+ public:
+  /// `rest` #V by 3, `features` #K feature vertices, `observed` indices into 0..K-1 (ascending, no
+  /// repeats, at least 4 not in one plane for the geometric map). `training` (optional, #F by 3K
+  /// feature displacements) fits the regression. Error on out-of-range or repeated indices.
+  void fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const std::vector<int>& observed,
+           const MatrixXfR* training = nullptr, const MissingPointOptions& options = {});
+  /// #F by 3#observed (in the order of `observed`) to #F by 3K displacements of every feature point.
+  MatrixXfR fill(const MatrixXfR& observed_displacements) const;
+  const std::vector<int>& observed() const { return observed_; }
+  const std::vector<int>& missing() const { return missing_; }
+  bool trained() const { return trained_; }
+  /// 3#missing by 3#observed.
+  const Eigen::MatrixXd& map() const { return W_; }
+
+ private:
+  int K_ = 0;
+  std::vector<int> observed_, missing_;
+  Eigen::MatrixXd W_;
+  bool trained_ = false;
+};
+
+/// Indices into the model's regions of the tracks' names; Error naming the first name the model
+/// does not have, or a repeated one.
+std::vector<int> observed_regions(const FaceModel& model, const std::vector<std::string>& names);
+
+/// Full tracks (every model region, in model order, with the tracks' poses) from tracks of only
+/// some regions: their displacements in the head frame through `fill` (fitted with
+/// observed_regions of these names). Decoding the result is the missing-points decode.
+Tracks complete_tracks(const FaceModel& model, const Tracks& partial, const MissingPointFill& fill);
+
+}  // namespace hanimface

@@ -1,0 +1,347 @@
+#include "hanimface/tracking/closed_loop.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/core/progress.hpp"
+#include "hanimface/eval/baselines.hpp"
+#include "hanimface/eval/splits.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/mesh/space_interpolation.hpp"
+#include "hanimface/partition/partition.hpp"
+#include "hanimface/tracking/face_tracker.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <unistd.h>
+
+namespace hanimface {
+
+namespace fs = std::filesystem;
+
+WeightCurves smooth_performance(const BlendshapeSet& set, const std::vector<std::string>& shapes_in,
+                                const PerformanceOptions& o) {
+  if (o.frames < 2 || !(o.fps > 0)) throw Error("performance: needs at least 2 frames and a positive fps");
+  std::vector<std::string> shapes = shapes_in.empty() ? set.names : shapes_in;
+  for (const auto& s : shapes)
+    if (set.find(s) < 0) throw Error(fmt::format("performance: '{}' is not a shape of the set", s));
+  std::mt19937 rng(o.seed);
+  std::shuffle(shapes.begin(), shapes.end(), rng);
+  if (static_cast<int>(shapes.size()) > o.active_shapes) shapes.resize(static_cast<size_t>(o.active_shapes));
+  std::sort(shapes.begin(), shapes.end());
+  WeightCurves c;
+  c.names = shapes;
+  c.fps = o.fps;
+  c.W = MatrixXfR::Zero(o.frames, static_cast<Eigen::Index>(shapes.size()));
+  const double T = o.frames / o.fps;
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (size_t s = 0; s < shapes.size(); ++s) {
+    const double len = std::min(T, o.min_length + u(rng) * (o.max_length - o.min_length));
+    const double start = u(rng) * (T - len);
+    const double peak = o.min_peak + u(rng) * (o.max_peak - o.min_peak);
+    for (int f = 0; f < o.frames; ++f) {
+      const double t = f / o.fps, x = (t - start) / len;
+      if (x > 0 && x < 1) c.W(f, static_cast<Eigen::Index>(s)) = static_cast<float>(peak * std::sin(std::numbers::pi * x));
+    }
+  }
+  for (int f = 0; f < o.frames; ++f) c.times.push_back(f / o.fps);
+  if (o.head_degrees > 0) {
+    c.head_rotation.resize(o.frames, 3);
+    const double a = o.head_degrees * std::numbers::pi / 180.0, p1 = u(rng) * 6.28, p2 = u(rng) * 6.28;
+    for (int f = 0; f < o.frames; ++f) {
+      const double t = f / o.fps;
+      c.head_rotation.row(f) << a * std::sin(2 * std::numbers::pi * t / T + p1), 0.6 * a * std::sin(2 * std::numbers::pi * 1.5 * t / T + p2), 0.0;
+    }
+  }
+  return c;
+}
+
+Eigen::VectorXd bounded_least_squares(const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double ridge, double lo, double hi,
+                                      int sweeps) {
+  const Eigen::Index n = A.cols();
+  const Eigen::MatrixXd G = A.transpose() * A;
+  const Eigen::VectorXd h = A.transpose() * b;
+  Eigen::VectorXd x = Eigen::VectorXd::Constant(n, std::clamp(0.0, lo, hi));
+  Eigen::VectorXd g = G * x - h;  // gradient / 2 without the ridge
+  for (int it = 0; it < sweeps; ++it) {
+    double change = 0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const double d = G(j, j) + ridge;
+      if (!(d > 0)) continue;
+      const double xj = std::clamp(x[j] - (g[j] + ridge * x[j]) / d, lo, hi);
+      const double dx = xj - x[j];
+      if (dx != 0) {
+        g += G.col(j) * dx;
+        x[j] = xj;
+        change = std::max(change, std::abs(dx));
+      }
+    }
+    if (change < 1e-10) break;
+  }
+  return x;
+}
+
+namespace {
+
+MatrixXfR apply_poses(MatrixXfR frames, const std::vector<RigidPose>& poses) {
+  for (Eigen::Index f = 0; f < frames.rows(); ++f) {
+    const Eigen::Matrix3f R = poses[static_cast<size_t>(f)].rotation.toRotationMatrix().cast<float>();
+    const Eigen::Vector3f t = poses[static_cast<size_t>(f)].translation.cast<float>();
+    for (Eigen::Index v = 0; v < frames.cols() / 3; ++v) {
+      const Eigen::Vector3f p = frames.block(f, 3 * v, 1, 3).transpose();
+      frames.block(f, 3 * v, 1, 3) = (R * p + t).transpose();
+    }
+  }
+  return frames;
+}
+
+}  // namespace
+
+ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int>& features,
+                                 const std::vector<std::string>& region_names, const Eigen::VectorXi& labels, int loe,
+                                 const ClosedLoopOptions& o) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) throw Error("closed loop: the tracker cannot run: " + why);
+  const Mesh& mesh = set.neutral;
+  const Eigen::MatrixXd& rest = mesh.V;
+  ClosedLoopResult res;
+  res.split = o.split;
+  // The split: training frames for the codec and the missing-point regression, the shapes performed.
+  Split split;
+  std::vector<std::string> performed;
+  if (o.split == "combos") {
+    split = combination_split(set);
+  } else if (o.split.rfind("leave-out:", 0) == 0) {
+    const std::string group = o.split.substr(10);
+    split = leave_out_split(set, group);
+    for (const auto& n : set.names)
+      if (expression_group(n) == group) performed.push_back(n);
+  } else {
+    throw Error(fmt::format("closed loop: split '{}': expected combos or leave-out:GROUP", o.split));
+  }
+  res.weights = smooth_performance(set, performed, o.performance);
+  const Animation truth_anim = evaluate_blendshapes(set, res.weights);
+  res.frames = truth_anim.num_frames();
+
+  fs::path work = o.work_dir;
+  const bool temp = work.empty();
+  if (temp) work = fs::temp_directory_path() / fmt::format("hanimface_loop_{}_{}", ::getpid(), o.performance.seed);
+  struct Cleanup {
+    fs::path p;
+    bool on;
+    ~Cleanup() {
+      std::error_code ec;
+      if (on) fs::remove_all(p, ec);
+    }
+  } cleanup{work, temp};
+  fs::create_directories(work / "frames");
+
+  // The rest render and its map, then the performance's frames on the same camera.
+  const BoundingBox box = bounding_box(rest);
+  RenderCamera camera;
+  write_png(work / "rest.png", tracking_render(mesh, rest, box, o.image_size, &camera));
+  std::vector<fs::path> files;
+  for (int f = 0; f < res.frames; ++f) {
+    files.push_back(work / "frames" / fmt::format("frame_{:04d}.png", f));
+    write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size));
+  }
+  TrackerOptions to;
+  const LandmarkFrames rest_lm = track_still(work / "rest.png");
+  if (!rest_lm.found[0]) throw Error("closed loop: MediaPipe found no face in the rest render");
+  LandmarkMap map = map_landmarks(mesh, rest_lm.frame(0), camera, o.image_size, o.image_size);
+  observe_features(map, mesh, region_names, features, o.observe);
+  res.features = static_cast<int>(features.size());
+  res.observed = static_cast<int>(map.features.size());
+  to.reset_each = false;
+  to.progress = o.progress;
+  const auto t0 = std::chrono::steady_clock::now();
+  const LandmarkFrames lm = track_images(files, to);
+  res.track_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.frames_with_face = lm.num_found();
+  write_landmarks_csv(work / "landmarks.csv", lm);
+  write_landmark_map(work / "map.json", map);
+
+  LandmarkTrackInfo info;
+  const Tracks tracks = landmark_tracks(map, rest, lm, o.tracks, &info);
+  // The truth on the frames with a face (the decodes exist only there).
+  std::vector<int> kept;
+  for (int f = 0; f < lm.num_frames(); ++f)
+    if (lm.found[f]) kept.push_back(f);
+  res.truth.resize(static_cast<Eigen::Index>(kept.size()), truth_anim.frames.cols());
+  for (size_t i = 0; i < kept.size(); ++i) res.truth.row(static_cast<Eigen::Index>(i)) = truth_anim.frames.row(kept[i]);
+
+  // The codec, trained on the split's training frames (no rigid motion in them).
+  CodecOptions co = o.codec;
+  co.remove_rigid = false;
+  co.frame_names = &split.train_names;
+  Eigen::VectorXi region_labels = labels;
+  if (region_labels.size() == 0) {
+    // Fitted on the training frames only: the performance must not shape the regions.
+    Animation train;
+    train.rest = rest;
+    train.frames = split.train;
+    PartitionOptions po;
+    po.method = parse_partition_method("hybrid");
+    po.progress = false;
+    po.measure_recovery = false;
+    region_labels = partition_mesh(mesh, features, &train, po).labels;
+  }
+  const FaceModel model = fit_face_model(mesh, split.train, features, region_labels, region_names, loe, co);
+  const MatrixXfR train_dr = feature_displacements(split.train, rest, features);
+  const std::vector<int> observed = observed_regions(model, tracks.names);
+  std::vector<int> obs_sorted = observed;
+  std::sort(obs_sorted.begin(), obs_sorted.end());
+  // landmark_tracks lists the features in the map's order, which is the model's: ascending.
+  if (obs_sorted != observed) throw Error("closed loop: the observed features are not in model order");
+
+  std::vector<std::pair<std::string, MatrixXfR>> decoded;
+  {
+    // True head poses of the kept frames (evaluate_blendshapes turns the head about head_pivot).
+    std::vector<RigidPose> true_poses(kept.size());
+    if (res.weights.head_rotation.rows() > 0) {
+      const Eigen::Vector3d c = head_pivot(mesh);
+      for (size_t i = 0; i < kept.size(); ++i) {
+        const int f = kept[i];
+        const Eigen::Matrix3d R = yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
+        true_poses[i].rotation = Eigen::Quaterniond(R);
+        true_poses[i].translation = c - R * c;
+      }
+    }
+    double motion = 0, err = 0;
+    for (size_t i = 0; i < kept.size(); ++i)
+      for (size_t j = 0; j < observed.size(); ++j) {
+        const int v = features[static_cast<size_t>(observed[j])];
+        const Eigen::Vector3d t = res.truth.block(static_cast<Eigen::Index>(i), 3 * v, 1, 3).transpose().cast<double>();
+        const Eigen::Vector3d x = tracks.positions.block(static_cast<Eigen::Index>(i), 3 * static_cast<Eigen::Index>(j), 1, 3).transpose().cast<double>();
+        motion += (true_poses[i].unapply(t) - rest.row(v).transpose()).squaredNorm();
+        err += (x - t).squaredNorm();
+        res.observed_axis_rms += (tracks.poses[i].unapply(x) - true_poses[i].unapply(t)).cwiseAbs2();
+      }
+    const double n = static_cast<double>(kept.size() * std::max<size_t>(1, observed.size()));
+    res.observed_motion_rms = std::sqrt(motion / n);
+    res.observed_error_rms = std::sqrt(err / n);
+    res.observed_axis_rms = (res.observed_axis_rms / n).cwiseSqrt();
+    MatrixXfR d = MatrixXfR::Zero(static_cast<Eigen::Index>(kept.size()), 3 * rest.rows());
+    add_rest(d, rest);
+    decoded.emplace_back("no motion, true head pose (the motion to recover)", apply_poses(std::move(d), true_poses));
+  }
+  {
+    MissingPointFill geo;
+    geo.fit(rest, features, observed, nullptr, o.missing);
+    decoded.emplace_back("codec, missing points by RBF", decode(model, complete_tracks(model, tracks, geo)));
+    MissingPointFill trained;
+    trained.fit(rest, features, observed, &train_dr, o.missing);
+    decoded.emplace_back("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
+  }
+  // Observed feature displacements in the head frame.
+  MatrixXfR obs_dr(tracks.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
+  for (int f = 0; f < tracks.num_frames(); ++f)
+    for (size_t i = 0; i < observed.size(); ++i) {
+      const Eigen::Vector3d p = tracks.poses[static_cast<size_t>(f)].unapply(tracks.positions.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3).transpose().cast<double>());
+      obs_dr.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3) = (p - rest.row(features[static_cast<size_t>(observed[i])]).transpose()).transpose().cast<float>();
+    }
+  {
+    std::vector<int> obs_vertices;
+    for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
+    RbfInterpolator rbf;
+    rbf.fit(rest, obs_vertices);
+    MatrixXfR d = rbf.predict(obs_dr);
+    add_rest(d, rest);
+    decoded.emplace_back("RBF from the observed points", apply_poses(std::move(d), tracks.poses));
+  }
+  {
+    // The rig solve: every shape's response at the landmarks' surface points (head frame), the
+    // landmarks that lie on the surface only.
+    Mesh scratch;
+    const Eigen::MatrixXi* F = &mesh.F;
+    if (mesh.F.rows() == 0) {
+      scratch = mesh;
+      triangulate(scratch);
+      F = &scratch.F;
+    }
+    std::vector<int> use;
+    for (int l = 0; l < map.num_landmarks(); ++l)
+      if (map.residual[l] <= o.observe.max_residual * map.diagonal) use.push_back(l);
+    const Eigen::Index S = set.num_shapes(), U = static_cast<Eigen::Index>(use.size());
+    Eigen::MatrixXd A(3 * U, S);
+    for (Eigen::Index i = 0; i < U; ++i) {
+      const int l = use[static_cast<size_t>(i)];
+      for (Eigen::Index s = 0; s < S; ++s)
+        for (int c = 0; c < 3; ++c) {
+          double v = 0;
+          for (int k = 0; k < 3; ++k) v += map.barycentric(l, k) * set.deltas(s, 3 * (*F)(map.triangle[static_cast<size_t>(l)], k) + c);
+          A(3 * i + c, s) = v;
+        }
+    }
+    const double ridge = o.rig_ridge * A.squaredNorm() / static_cast<double>(S);
+    MatrixXfR W(tracks.num_frames(), S);
+    for (int f = 0; f < tracks.num_frames(); ++f) {
+      Eigen::VectorXd b(3 * U);
+      for (Eigen::Index i = 0; i < U; ++i) b.segment<3>(3 * i) = info.landmark_displacements.block(f, 3 * use[static_cast<size_t>(i)], 1, 3).transpose();
+      W.row(f) = bounded_least_squares(A, b, ridge, 0.0, 1.0).transpose().cast<float>();
+    }
+    MatrixXfR d = W * set.deltas;
+    add_rest(d, rest);
+    decoded.emplace_back("rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
+  }
+  {
+    MatrixXfR d = MatrixXfR::Zero(tracks.num_frames(), 3 * rest.rows());
+    add_rest(d, rest);
+    decoded.emplace_back("no motion (the tracked head pose only)", apply_poses(std::move(d), tracks.poses));
+    // The codec fed the true feature points (head pose included): what the tracker loses.
+    Tracks exact;
+    exact.names = model.region_names;
+    exact.positions.resize(res.truth.rows(), 3 * model.num_features());
+    if (res.weights.head_rotation.rows() > 0) {
+      const Eigen::Vector3d c = head_pivot(mesh);
+      for (int f : kept) {
+        const Eigen::Matrix3d R = yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
+        RigidPose p;
+        p.rotation = Eigen::Quaterniond(R);
+        p.translation = c - R * c;
+        exact.poses.push_back(p);
+      }
+    }
+    for (Eigen::Index f = 0; f < res.truth.rows(); ++f)
+      for (int k = 0; k < model.num_features(); ++k)
+        exact.positions.block(f, 3 * k, 1, 3) = res.truth.block(f, 3 * features[static_cast<size_t>(k)], 1, 3);
+    decoded.emplace_back("codec from the true feature points (no tracker)", decode(model, exact));
+    exact.frames.assign(kept.begin(), kept.end());
+    write_tracks_csv(work / "true_tracks.csv", exact);
+    write_tracks_csv(work / "tracks.csv", tracks);
+  }
+  MetricsOptions mo;
+  mo.mask = visible_skin_mask(mesh);
+  for (auto& [name, frames] : decoded) {
+    res.rows.push_back({name, compare_frames(res.truth, frames, rest, mo)});
+    res.decoded.push_back(std::move(frames));
+  }
+  double best = -1;
+  for (Eigen::Index f = 0; f < res.truth.rows(); ++f) {
+    double m = 0;
+    for (Eigen::Index v = 0; v < rest.rows(); ++v)
+      if (mo.mask.empty() || mo.mask[static_cast<size_t>(v)])
+        m += (res.truth.block(f, 3 * v, 1, 3).cast<double>() - rest.row(v)).squaredNorm();
+    if (m > best) best = m, res.showcase_frame = static_cast<int>(f);
+  }
+  return res;
+}
+
+std::string closed_loop_markdown(const ClosedLoopResult& r) {
+  std::string s = fmt::format("Split `{}`: {} frames, a face found in {}; {} of {} feature points observed; MediaPipe {:.1f} s. "
+                              "The observed points move by {:.3g} RMS (head pose removed); their tracked positions are {:.3g} RMS off (in the head frame x {:.3g}, y {:.3g}, z {:.3g}).\n\n",
+                              r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds,
+                              r.observed_motion_rms, r.observed_error_rms, r.observed_axis_rms.x(), r.observed_axis_rms.y(),
+                              r.observed_axis_rms.z());
+  s += "| method | skin RMSE | skin max | moving RMSE | moving max |\n|---|---|---|---|---|\n";
+  for (const auto& row : r.rows) {
+    const auto& e = row.error;
+    s += fmt::format("| {} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} ({:.2f}%) | {:.3g} |\n", row.method, e.mask_rmse, e.mask_rmse_pct,
+                     e.mask_max, e.moving_rmse, e.moving_rmse_pct, e.moving_max);
+  }
+  return s;
+}
+
+}  // namespace hanimface
