@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/expression/missing_points.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
@@ -170,7 +171,8 @@ struct EvalArgs {
   int frames = 60, size = 640;
   unsigned seed = 1;
   double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03;
-  bool no_filter = false, keep = false;
+  int calibration = 100;
+  bool no_filter = false, keep = false, no_scale = false;
 };
 
 /// The pictures side by side, each with its caption above.
@@ -213,6 +215,8 @@ void run_eval(const EvalArgs& a) {
   o.tracks.filter.beta = a.beta;
   o.tracks.depth_weight = a.depth_weight;
   o.observe.radius = a.radius;
+  o.calibration_frames = a.calibration;
+  o.tracks.fit_scale = !a.no_scale;
   if (a.keep) o.work_dir = fs::path(a.out) / "work";
   Progress progress("track", a.frames);
   o.progress = &progress;
@@ -228,6 +232,7 @@ void run_eval(const EvalArgs& a) {
   j["features"] = r.features;
   j["observed"] = r.observed;
   j["track_seconds"] = r.track_seconds;
+  j["calibration_frames"] = r.calibration_frames;
   j["observed_motion_rms"] = r.observed_motion_rms;
   j["observed_error_rms"] = r.observed_error_rms;
   for (const auto& row : r.rows)
@@ -247,11 +252,52 @@ void run_eval(const EvalArgs& a) {
     return tracking_render(mesh, V, box, 400);
   };
   std::vector<std::pair<std::string, Image>> pics = {{"truth", frame_of(r.truth)}};
-  const char* shown[3] = {"codec (trained)", "RBF", "rig solve"};
-  const size_t rows[3] = {2, 3, 4};
-  for (int i = 0; i < 3; ++i) pics.emplace_back(shown[i], frame_of(r.decoded[rows[i]]));
+  // Captions and the start of the row names they show.
+  const std::pair<const char*, const char*> shown[] = {{"codec, calibrated", "codec, tracker calibrated"},
+                                                       {"codec, RBF fill", "codec, missing points by RBF"},
+                                                       {"RBF", "RBF from the observed"},
+                                                       {"rig solve", "rig solve"}};
+  for (const auto& [caption, prefix] : shown)
+    for (size_t i = 0; i < r.rows.size(); ++i)
+      if (r.rows[i].method.rfind(prefix, 0) == 0) pics.emplace_back(caption, frame_of(r.decoded[i]));
   write_png(fs::path(a.out) / "tracking-frame.png", side_by_side(pics));
   fmt::print("{}\nwrote {}/tracking.md, tracking.json, tracking-frame.png (frame {})\n", md, a.out, f);
+}
+
+struct PartialDecodeArgs {
+  std::string model, tracks, output;
+};
+
+void run_partial_decode(const PartialDecodeArgs& a) {
+  const FaceModel model = read_model(a.model);
+  const Tracks partial = read_tracks_csv(a.tracks);
+  std::vector<int> observed;
+  try {
+    observed = observed_regions(model, partial.names);
+  } catch (const Error& e) {
+    throw Error(fmt::format("{}: {}", a.tracks, e.what()));
+  }
+  // The fill wants the observed regions ascending; the tracks may list them in any order.
+  std::vector<int> order(observed.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  std::sort(order.begin(), order.end(), [&](int x, int y) { return observed[static_cast<size_t>(x)] < observed[static_cast<size_t>(y)]; });
+  Tracks sorted = partial;
+  for (size_t i = 0; i < order.size(); ++i) {
+    sorted.names[i] = partial.names[static_cast<size_t>(order[i])];
+    sorted.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) = partial.positions.middleCols(3 * order[i], 3);
+  }
+  std::sort(observed.begin(), observed.end());
+  MissingPointFill fill;
+  fill.fit(model.mesh.V, model.feature_vertices, observed);
+  const Tracks full = complete_tracks(model, sorted, fill);
+  Animation out;
+  out.rest = model.mesh.V;
+  out.frames = decode(model, full);
+  if (full.frames.size() >= 2) out.frame_step = full.frames[1] - full.frames[0];
+  if (!full.frames.empty()) out.start_frame = full.frames[0];
+  write_animation(a.output, out, &model.mesh);
+  fmt::print("decoded {} frames from {} of the model's {} feature points ({} filled by geometry)\n", out.num_frames(),
+             observed.size(), model.num_features(), fill.missing().size());
 }
 
 }  // namespace
@@ -305,6 +351,17 @@ void add_track_commands(CLI::App& app) {
   }
   {
     auto* cmd = app.add_subcommand(
+        "track-decode",
+        "Decode tracks that give only some of a model's feature points (a tracker's): the missing points' motion "
+        "by a radial basis interpolation of the observed ones, then the model's decode (docs/tracking.md)");
+    auto a = std::make_shared<PartialDecodeArgs>();
+    cmd->add_option("MODEL", a->model, "model .hfm from `encode`")->required();
+    cmd->add_option("--tracks", a->tracks, "tracks CSV with any subset of the model's regions")->required();
+    cmd->add_option("-o,--output", a->output, "output: .pc2 or a folder of OBJ frames")->required();
+    cmd->callback([a] { run_partial_decode(*a); });
+  }
+  {
+    auto* cmd = app.add_subcommand(
         "track-eval",
         "The closed loop: render a performance of a blendshape folder, track it with MediaPipe, decode, and compare every "
         "vertex with the truth beside RBF and a blendshape-weight solve on the same landmarks (docs/tracking.md)");
@@ -324,6 +381,9 @@ void add_track_commands(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--radius", a->radius, "a feature point is observed when a landmark lies this fraction of the diagonal from it")
         ->capture_default_str();
+    cmd->add_option("--calibration", a->calibration, "training frames rendered and tracked to calibrate the tracker (0: none)")
+        ->capture_default_str();
+    cmd->add_flag("--no-scale", a->no_scale, "head pose without scale (rotation and translation only)");
     cmd->add_flag("--keep", a->keep, "keep the rendered frames, landmarks and map in OUT/work");
     cmd->add_option("-o,--out", a->out, "output folder")->required();
     cmd->callback([a] { run_eval(*a); });

@@ -3,6 +3,8 @@
 
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/missing_points.hpp"
+#include "hanimface/expression/model_io.hpp"
+#include "hanimface/io/pc2.hpp"
 #include "hanimface/partition/partition.hpp"
 
 #include <fmt/format.h>
@@ -175,4 +177,32 @@ TEST(MissingPoints, RejectsBadIndicesAndUnknownRegions) {
   fill.fit(fx.mesh.V, fx.features, {0, 1, 3, 4, 8});
   Tracks t = partial_tracks(fx, fx.train, {0, 1, 3, 4, 6});
   EXPECT_THROW_MSG(complete_tracks(model, t, fill), Error, "other observed regions");
+}
+
+// `track-decode`: a tracks CSV of some regions, in any order, decodes as the library's
+// missing-point decode; an unknown region is a one-line error and writes nothing.
+TEST(MissingPoints, CliDecodesTracksOfSomeRegions) {
+  const Fixture fx = fixture();
+  test::TempDir dir;
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
+  write_model(dir / "m.hfm", model);
+  const MatrixXfR test = mixes(fx.mesh, random_weights(4, 11));
+  const Tracks shuffled = partial_tracks(fx, test, {8, 0, 4, 2, 6});
+  write_tracks_csv(dir / "t.csv", shuffled);
+  const auto r = test::run_cli(fmt::format("track-decode '{}' --tracks '{}' -o '{}'", (dir / "m.hfm").string(),
+                                           (dir / "t.csv").string(), (dir / "out.pc2").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("from 5 of the model's 9 feature points (4 filled by geometry)"), std::string::npos) << r.out;
+  const Animation got = read_pc2(dir / "out.pc2");
+  MissingPointFill fill;
+  fill.fit(fx.mesh.V, fx.features, {0, 2, 4, 6, 8});
+  const MatrixXfR want = decode(model, complete_tracks(model, partial_tracks(fx, test, {0, 2, 4, 6, 8}), fill));
+  ASSERT_EQ(got.frames.rows(), want.rows());
+  EXPECT_LT((got.frames - want).cwiseAbs().maxCoeff(), 1e-5);
+  test::write_text(dir / "bad.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
+  const auto bad = test::run_cli(fmt::format("track-decode '{}' --tracks '{}' -o '{}'", (dir / "m.hfm").string(),
+                                             (dir / "bad.csv").string(), (dir / "bad.pc2").string()));
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.out.find("hanimface: error: " + (dir / "bad.csv").string() + ": tracks: region 'nose'"), std::string::npos) << bad.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad.pc2"));
 }

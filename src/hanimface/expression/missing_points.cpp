@@ -11,7 +11,7 @@
 namespace hanimface {
 
 void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const std::vector<int>& observed,
-                           const MatrixXfR* training, const MissingPointOptions& options) {
+                           const MatrixXfR* training, const MissingPointOptions& options, const MatrixXfR* measured) {
   K_ = static_cast<int>(features.size());
   std::vector<char> seen(static_cast<size_t>(K_), 0);
   for (size_t i = 0; i < observed.size(); ++i) {
@@ -27,24 +27,46 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
     if (!seen[static_cast<size_t>(k)]) missing_.push_back(k);
   const Eigen::Index O = static_cast<Eigen::Index>(observed_.size()), M = static_cast<Eigen::Index>(missing_.size());
   W_ = Eigen::MatrixXd::Zero(3 * M, 3 * O);
+  Wobs_ = Eigen::MatrixXd::Identity(3 * O, 3 * O);
   trained_ = false;
-  if (M == 0) return;
+  if (M == 0 && !measured) return;
   // Geometry: the RBF through the observed points, evaluated at the missing points' rest positions.
   std::vector<int> obs_vertices;
   for (int k : observed_) obs_vertices.push_back(features[static_cast<size_t>(k)]);
-  RbfInterpolator rbf;
-  rbf.fit(rest, obs_vertices, options.rbf);
-  const Eigen::MatrixXf& B = rbf.operator_matrix();  // #V by O
-  for (Eigen::Index m = 0; m < M; ++m)
-    for (Eigen::Index o = 0; o < O; ++o)
-      for (int c = 0; c < 3; ++c) W_(3 * m + c, 3 * o + c) = B(features[static_cast<size_t>(missing_[static_cast<size_t>(m)])], o);
-  if (!training || training->rows() == 0) return;
+  if (M > 0) {
+    RbfInterpolator rbf;
+    rbf.fit(rest, obs_vertices, options.rbf);
+    const Eigen::MatrixXf& B = rbf.operator_matrix();  // #V by O
+    for (Eigen::Index m = 0; m < M; ++m)
+      for (Eigen::Index o = 0; o < O; ++o)
+        for (int c = 0; c < 3; ++c) W_(3 * m + c, 3 * o + c) = B(features[static_cast<size_t>(missing_[static_cast<size_t>(m)])], o);
+  }
+  if (!training || training->rows() == 0) {
+    if (measured) throw Error("missing points: measured displacements need the training frames they were measured on");
+    return;
+  }
   if (training->cols() != 3 * K_)
     throw Error(fmt::format("missing points: training has {} columns, expected 3 x {} feature points", training->cols(), K_));
   const Eigen::Index F = training->rows();
-  Eigen::MatrixXd X(F, 3 * O), Y(F, 3 * M);
-  for (Eigen::Index o = 0; o < O; ++o) X.middleCols(3 * o, 3) = training->middleCols(3 * observed_[static_cast<size_t>(o)], 3).cast<double>();
-  for (Eigen::Index m = 0; m < M; ++m) Y.middleCols(3 * m, 3) = training->middleCols(3 * missing_[static_cast<size_t>(m)], 3).cast<double>();
+  if (measured && (measured->rows() != F || measured->cols() != 3 * O))
+    throw Error(fmt::format("missing points: measured displacements are {} by {}, expected {} by {}", measured->rows(),
+                            measured->cols(), F, 3 * O));
+  // With measurements, the observed points are targets too: the rows [observed; missing].
+  const Eigen::Index T = measured ? O + M : M;
+  Eigen::MatrixXd X(F, 3 * O), Y(F, 3 * T), W0(3 * T, 3 * O);
+  for (Eigen::Index o = 0; o < O; ++o)
+    X.middleCols(3 * o, 3) = measured ? measured->middleCols(3 * o, 3).cast<double>()
+                                      : training->middleCols(3 * observed_[static_cast<size_t>(o)], 3).cast<double>();
+  Eigen::Index row = 0;
+  if (measured) {
+    for (Eigen::Index o = 0; o < O; ++o)
+      Y.middleCols(3 * o, 3) = training->middleCols(3 * observed_[static_cast<size_t>(o)], 3).cast<double>();
+    W0.topRows(3 * O) = Wobs_;
+    row = O;
+  }
+  for (Eigen::Index m = 0; m < M; ++m)
+    Y.middleCols(3 * (row + m), 3) = training->middleCols(3 * missing_[static_cast<size_t>(m)], 3).cast<double>();
+  W0.bottomRows(3 * M) = W_;
   // Y = X W^T: W^T = argmin |X W^T - Y|^2 + lambda |W^T - W0^T|^2.
   const Eigen::MatrixXd G = X.transpose() * X;
   const double diag = (rest.colwise().maxCoeff() - rest.colwise().minCoeff()).norm();
@@ -52,8 +74,10 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
   const double lambda = std::max(options.ridge_relative * G.trace() / static_cast<double>(3 * O), floor * floor * static_cast<double>(F));
   Eigen::MatrixXd A = G;
   A.diagonal().array() += lambda;
-  const Eigen::MatrixXd rhs = X.transpose() * Y + lambda * W_.transpose();
-  W_ = Eigen::LDLT<Eigen::MatrixXd>(A).solve(rhs).transpose();
+  const Eigen::MatrixXd rhs = X.transpose() * Y + lambda * W0.transpose();
+  const Eigen::MatrixXd W = Eigen::LDLT<Eigen::MatrixXd>(A).solve(rhs).transpose();
+  if (measured) Wobs_ = W.topRows(3 * O);
+  W_ = W.bottomRows(3 * M);
   trained_ = true;
 }
 
@@ -61,7 +85,8 @@ MatrixXfR MissingPointFill::fill(const MatrixXfR& obs) const {
   const Eigen::Index O = static_cast<Eigen::Index>(observed_.size()), M = static_cast<Eigen::Index>(missing_.size());
   if (obs.cols() != 3 * O) throw Error(fmt::format("missing points: {} columns given, {} observed points expected", obs.cols(), O));
   MatrixXfR out(obs.rows(), 3 * K_);
-  for (Eigen::Index o = 0; o < O; ++o) out.middleCols(3 * observed_[static_cast<size_t>(o)], 3) = obs.middleCols(3 * o, 3);
+  const Eigen::MatrixXd seen = obs.cast<double>() * Wobs_.transpose();
+  for (Eigen::Index o = 0; o < O; ++o) out.middleCols(3 * observed_[static_cast<size_t>(o)], 3) = seen.middleCols(3 * o, 3).cast<float>();
   if (M > 0) {
     const Eigen::MatrixXd filled = obs.cast<double>() * W_.transpose();
     for (Eigen::Index m = 0; m < M; ++m)

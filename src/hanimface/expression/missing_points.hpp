@@ -7,7 +7,11 @@
 ///   displacements over the feature points' rest positions, the same for x, y and z;
 /// - training, where given: a ridge regression of the missing displacements on the observed ones
 ///   over training frames, shrunk towards the geometric map, so that directions the training never
-///   excited fall back to geometry instead of to zero (GUIDE §2), with an absolute floor.
+///   excited fall back to geometry instead of to zero (GUIDE §2), with an absolute floor;
+/// - training seen through the tracker, where given: the observed displacements are measurements
+///   (a tracker's landmarks underestimate motion, most of all along the camera axis), so every
+///   feature point, the observed ones too, is regressed on the measured ones of the training
+///   frames, shrunk towards the geometric map (identity for the observed points).
 
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
@@ -34,8 +38,10 @@ class MissingPointFill {
   /// `rest` #V by 3, `features` #K feature vertices, `observed` indices into 0..K-1 (ascending, no
   /// repeats, at least 4 not in one plane for the geometric map). `training` (optional, #F by 3K
   /// feature displacements) fits the regression. Error on out-of-range or repeated indices.
+  /// `measured` (optional, #F by 3#observed): the observed points' displacements in the same
+  /// training frames as a tracker measured them; the map then also re-estimates the observed points.
   void fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const std::vector<int>& observed,
-           const MatrixXfR* training = nullptr, const MissingPointOptions& options = {});
+           const MatrixXfR* training = nullptr, const MissingPointOptions& options = {}, const MatrixXfR* measured = nullptr);
   /// #F by 3#observed (in the order of `observed`) to #F by 3K displacements of every feature point.
   MatrixXfR fill(const MatrixXfR& observed_displacements) const;
   const std::vector<int>& observed() const { return observed_; }
@@ -43,11 +49,13 @@ class MissingPointFill {
   bool trained() const { return trained_; }
   /// 3#missing by 3#observed.
   const Eigen::MatrixXd& map() const { return W_; }
+  /// 3#observed by 3#observed: the identity unless fitted on measured displacements.
+  const Eigen::MatrixXd& observed_map() const { return Wobs_; }
 
  private:
   int K_ = 0;
   std::vector<int> observed_, missing_;
-  Eigen::MatrixXd W_;
+  Eigen::MatrixXd W_, Wobs_;
   bool trained_ = false;
 };
 

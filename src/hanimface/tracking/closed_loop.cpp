@@ -98,6 +98,37 @@ MatrixXfR apply_poses(MatrixXfR frames, const std::vector<RigidPose>& poses) {
   return frames;
 }
 
+/// The tracks' observed displacements in the head frame (#frames by 3 #observed).
+MatrixXfR head_frame_displacements(const Tracks& tracks, const Eigen::MatrixXd& rest, const std::vector<int>& features,
+                                   const std::vector<int>& observed) {
+  MatrixXfR out(tracks.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
+  for (int f = 0; f < tracks.num_frames(); ++f)
+    for (size_t i = 0; i < observed.size(); ++i) {
+      const Eigen::Vector3d p = tracks.poses[static_cast<size_t>(f)].unapply(
+          tracks.positions.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3).transpose().cast<double>());
+      out.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3) =
+          (p - rest.row(features[static_cast<size_t>(observed[i])]).transpose()).transpose().cast<float>();
+    }
+  return out;
+}
+
+/// Tracks of every feature point from their head-frame displacements and the tracks' poses.
+Tracks full_tracks(const FaceModel& model, const MatrixXfR& dr, const Tracks& like) {
+  Tracks t;
+  t.names = model.region_names;
+  t.poses = like.poses;
+  t.frames = like.frames;
+  t.positions.resize(dr.rows(), dr.cols());
+  for (Eigen::Index f = 0; f < dr.rows(); ++f)
+    for (int k = 0; k < model.num_features(); ++k) {
+      Eigen::Vector3d p = model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]).transpose() +
+                          dr.block(f, 3 * k, 1, 3).transpose().cast<double>();
+      if (!like.poses.empty()) p = like.poses[static_cast<size_t>(f)].apply(p);
+      t.positions.block(f, 3 * k, 1, 3) = p.transpose().cast<float>();
+    }
+  return t;
+}
+
 }  // namespace
 
 ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int>& features,
@@ -236,20 +267,49 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     decoded.emplace_back("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
   }
   // Observed feature displacements in the head frame.
-  MatrixXfR obs_dr(tracks.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
-  for (int f = 0; f < tracks.num_frames(); ++f)
-    for (size_t i = 0; i < observed.size(); ++i) {
-      const Eigen::Vector3d p = tracks.poses[static_cast<size_t>(f)].unapply(tracks.positions.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3).transpose().cast<double>());
-      obs_dr.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3) = (p - rest.row(features[static_cast<size_t>(observed[i])]).transpose()).transpose().cast<float>();
-    }
+  const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
+  std::vector<int> obs_vertices;
+  for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
+  RbfInterpolator rbf;
+  rbf.fit(rest, obs_vertices);
   {
-    std::vector<int> obs_vertices;
-    for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
-    RbfInterpolator rbf;
-    rbf.fit(rest, obs_vertices);
     MatrixXfR d = rbf.predict(obs_dr);
     add_rest(d, rest);
     decoded.emplace_back("RBF from the observed points", apply_poses(std::move(d), tracks.poses));
+  }
+  if (o.calibration_frames > 0) {
+    // The calibration: training frames rendered on the same camera and tracked as a sequence.
+    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, split.train.rows());
+    fs::create_directories(work / "calibration");
+    std::vector<fs::path> cal_files;
+    for (Eigen::Index f = 0; f < C; ++f) {
+      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
+      Eigen::MatrixXd V(rest.rows(), 3);
+      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = split.train.block(f, 3 * v, 1, 3).cast<double>();
+      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
+    }
+    TrackerOptions co_track;
+    LandmarkFrames cal = track_images(cal_files, co_track);
+    // Unfiltered: consecutive calibration frames are unrelated expressions.
+    LandmarkTrackOptions cal_opt = o.tracks;
+    cal_opt.filter.enabled = false;
+    const Tracks cal_tracks = landmark_tracks(map, rest, cal, cal_opt);
+    const MatrixXfR measured = head_frame_displacements(cal_tracks, rest, features, observed);
+    MatrixXfR truth_dr(cal_tracks.num_frames(), train_dr.cols());
+    Eigen::Index row = 0;
+    for (int f = 0; f < cal.num_frames(); ++f)
+      if (cal.found[f]) truth_dr.row(row++) = train_dr.row(f);
+    res.calibration_frames = static_cast<int>(row);
+    MissingPointFill calibrated;
+    calibrated.fit(rest, features, observed, &truth_dr, o.missing, &measured);
+    const MatrixXfR dr_all = calibrated.fill(obs_dr);
+    decoded.emplace_back("codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
+    MatrixXfR seen(dr_all.rows(), obs_dr.cols());
+    for (size_t i = 0; i < observed.size(); ++i)
+      seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
+    MatrixXfR d = rbf.predict(seen);
+    add_rest(d, rest);
+    decoded.emplace_back("RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
   }
   {
     // The rig solve: every shape's response at the landmarks' surface points (head frame), the
@@ -330,9 +390,9 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
 }
 
 std::string closed_loop_markdown(const ClosedLoopResult& r) {
-  std::string s = fmt::format("Split `{}`: {} frames, a face found in {}; {} of {} feature points observed; MediaPipe {:.1f} s. "
+  std::string s = fmt::format("Split `{}`: {} frames, a face found in {}; {} of {} feature points observed; MediaPipe {:.1f} s; {} training frames tracked for the calibration. "
                               "The observed points move by {:.3g} RMS (head pose removed); their tracked positions are {:.3g} RMS off (in the head frame x {:.3g}, y {:.3g}, z {:.3g}).\n\n",
-                              r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds,
+                              r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds, r.calibration_frames,
                               r.observed_motion_rms, r.observed_error_rms, r.observed_axis_rms.x(), r.observed_axis_rms.y(),
                               r.observed_axis_rms.z());
   s += "| method | skin RMSE | skin max | moving RMSE | moving max |\n|---|---|---|---|---|\n";

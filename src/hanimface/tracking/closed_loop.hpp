@@ -7,6 +7,9 @@
 /// - RBF interpolation of the observed feature points' displacements over the rest mesh;
 /// - the rig solve of tracker-driven avatars: the shapes' weights (all of them, in [0, 1]) solved
 ///   from the landmarks' displacements by least squares, then the blendshapes played;
+/// - the codec and RBF with the tracker calibrated: the split's training frames rendered and
+///   tracked, and every feature point regressed on the measured ones (MissingPointFill's
+///   measured mode), which learns how the tracker under-reads this face's motion;
 /// - references: no motion, and the codec decoded from the true positions of all feature points
 ///   (what the tracker loses).
 
@@ -52,6 +55,9 @@ struct ClosedLoopOptions {
   ObserveOptions observe;
   MissingPointOptions missing;
   CodecOptions codec;
+  /// Training frames rendered and tracked to calibrate the tracker (the first ones of the split's
+  /// training frames: every shape alone, then mixes); 0 leaves the calibrated rows out.
+  int calibration_frames = 100;
   /// Ridge weight of the rig solve, relative to the mean squared landmark response of a shape.
   double rig_ridge = 1e-3;
   /// The rendered frames and landmark CSVs are written here when not empty (kept), else to a
@@ -71,6 +77,7 @@ struct ClosedLoopResult {
   int frames = 0, frames_with_face = 0;
   int features = 0, observed = 0;  ///< the model's feature points, those the landmarks observe
   double track_seconds = 0.0;      ///< MediaPipe over the performance's frames
+  int calibration_frames = 0;      ///< training frames tracked for the calibration (with a face)
   /// The observed feature points: RMS of their true motion (head pose removed) and RMS error of
   /// their tracked positions, mesh units (what the tracker delivers, before any decode).
   double observed_motion_rms = 0.0, observed_error_rms = 0.0;

@@ -83,7 +83,7 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
     const Eigen::MatrixXd P = landmarks_in_mesh(map, lm, frames.widths[f], frames.heights[f]);
     Eigen::Matrix3Xd dst(3, R);
     for (Eigen::Index i = 0; i < R; ++i) dst.col(i) = P.row(map.rigid[static_cast<size_t>(i)]).transpose();
-    Eigen::Matrix4d T = Eigen::umeyama(src, dst, true);
+    Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
     // Refit on the rigid landmarks that agree best: a landmark near a brow may still move a little.
     {
       std::vector<std::pair<double, Eigen::Index>> err;
@@ -96,7 +96,7 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
         s2.col(i) = src.col(err[static_cast<size_t>(i)].second);
         d2.col(i) = dst.col(err[static_cast<size_t>(i)].second);
       }
-      T = Eigen::umeyama(s2, d2, true);
+      T = Eigen::umeyama(s2, d2, options.fit_scale);
     }
     const Eigen::Matrix3d sR = T.topLeftCorner<3, 3>();
     const double s = std::cbrt(sR.determinant());

@@ -34,6 +34,9 @@ struct LandmarkTrackOptions {
   OneEuroOptions filter;
   /// The pose fit is refitted on this share of the rigid landmarks that fit best.
   double rigid_keep = 0.8;
+  /// Fit the scale of the similarity (the face nearer or farther from the camera than in the rest
+  /// render); false fits rotation and translation only.
+  bool fit_scale = true;
   /// Weight of the landmarks' displacement along the camera axis (MediaPipe's z, its least
   /// certain coordinate): 1 keeps it, 0 keeps the motion in the image plane only.
   double depth_weight = 1.0;
