@@ -30,6 +30,7 @@ namespace {
 struct TrackArgs {
   std::string input, output;
   bool reset_each = false, webgl = false;
+  int passes = 1;
 };
 
 void run_track(const TrackArgs& a) {
@@ -59,6 +60,7 @@ void run_track(const TrackArgs& a) {
   TrackerOptions options;
   options.reset_each = a.reset_each;
   options.webgl = a.webgl;
+  options.passes = a.passes;
   Progress progress("track", static_cast<std::int64_t>(images.size()));
   options.progress = &progress;
   const auto t0 = std::chrono::steady_clock::now();
@@ -171,7 +173,7 @@ struct EvalArgs {
   int frames = 60, size = 640;
   unsigned seed = 1;
   double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03;
-  int calibration = 100;
+  int calibration = 100, passes = 1, calibrated_rigid = 24;
   bool no_filter = false, keep = false, no_scale = false;
 };
 
@@ -217,6 +219,8 @@ void run_eval(const EvalArgs& a) {
   o.observe.radius = a.radius;
   o.calibration_frames = a.calibration;
   o.tracks.fit_scale = !a.no_scale;
+  o.passes = a.passes;
+  o.calibrated_rigid = a.calibrated_rigid;
   if (a.keep) o.work_dir = fs::path(a.out) / "work";
   Progress progress("track", a.frames);
   o.progress = &progress;
@@ -233,6 +237,9 @@ void run_eval(const EvalArgs& a) {
   j["observed"] = r.observed;
   j["track_seconds"] = r.track_seconds;
   j["calibration_frames"] = r.calibration_frames;
+  j["rigid_landmarks"] = r.rigid_landmarks;
+  j["pose_rotation_rms_degrees"] = r.pose_rotation_rms_degrees;
+  j["pose_translation_rms"] = r.pose_translation_rms;
   j["observed_motion_rms"] = r.observed_motion_rms;
   j["observed_error_rms"] = r.observed_error_rms;
   for (const auto& row : r.rows)
@@ -313,6 +320,8 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("-o,--output", a->output, "landmark CSV to write")->required();
     cmd->add_flag("--reset-each", a->reset_each, "detect the face afresh in every image (unrelated images, not a sequence)");
     cmd->add_flag("--webgl", a->webgl, "WebGL inference (SwiftShader here) instead of the faster CPU path");
+    cmd->add_option("--passes", a->passes, "send each frame this many times, keep the last (less lag on a turning head)")
+        ->capture_default_str();
     cmd->callback([a] { run_track(*a); });
   }
   {
@@ -383,6 +392,10 @@ void add_track_commands(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--calibration", a->calibration, "training frames rendered and tracked to calibrate the tracker (0: none)")
         ->capture_default_str();
+    cmd->add_option("--passes", a->passes, "tracker passes per frame (the last kept)")->capture_default_str();
+    cmd->add_option("--calibrated-rigid", a->calibrated_rigid,
+                    "with the calibration: fit the head pose on this many landmarks that move least in it (0: MediaPipe's "
+                    "forehead, nose bridge and temples)")->capture_default_str();
     cmd->add_flag("--no-scale", a->no_scale, "head pose without scale (rotation and translation only)");
     cmd->add_flag("--keep", a->keep, "keep the rendered frames, landmarks and map in OUT/work");
     cmd->add_option("-o,--out", a->out, "output folder")->required();

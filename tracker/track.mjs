@@ -1,7 +1,7 @@
 // Runs MediaPipe Face Mesh (npm @mediapipe/face_mesh, its models packed inside the package) over
 // image files in headless Debian chromium and prints one JSON line per image on stdout:
 //
-//   node track.mjs [--reset-each] [--webgl] FILE...      (or --list LISTFILE, one path per line)
+//   node track.mjs [--reset-each] [--webgl] [--passes N] FILE...   (or --list LISTFILE, one path per line)
 //
 //   {"index":0,"file":"...","width":W,"height":H,"landmarks":[x0,y0,z0,x1,...]}   (478 points)
 //   {"index":1,"file":"...","width":W,"height":H,"landmarks":null}                (no face)
@@ -13,7 +13,9 @@
 // Traps measured on this machine (issue 16): setOptions with minDetectionConfidence aborts the
 // pipeline, so it is left out; the solution tracks between calls (it has no still-image mode), so
 // unrelated images need reset() (--reset-each); the CPU inference path is 5-10x faster than WebGL
-// under SwiftShader.
+// under SwiftShader. In tracking mode the face's crop comes from the previous frame's landmarks,
+// and the landmarks lean toward that crop (a lag of a few frames on a turning head); --passes N
+// sends every image N times and keeps the last answer, whose crop came from the same image.
 import { chromium } from "playwright-core";
 import http from "node:http";
 import fs from "node:fs";
@@ -24,11 +26,12 @@ const here = path.dirname(fileURLToPath(import.meta.url));
 const out = (obj) => process.stdout.write(JSON.stringify(obj) + "\n");
 
 function parseArgs(argv) {
-  const a = { files: [], resetEach: false, webgl: false };
+  const a = { files: [], resetEach: false, webgl: false, passes: 1 };
   for (let i = 2; i < argv.length; ++i) {
     const k = argv[i];
     if (k === "--reset-each") a.resetEach = true;
     else if (k === "--webgl") a.webgl = true;
+    else if (k === "--passes") a.passes = Math.max(1, Number(argv[++i]) | 0);
     else if (k === "--list") {
       const text = fs.readFileSync(argv[++i], "utf8");
       a.files.push(...text.split("\n").filter((l) => l.length > 0));
@@ -104,18 +107,20 @@ async function main() {
       window.__fm = fm;
     }, { cpu: !a.webgl });
     for (let i = 0; i < files.length; ++i) {
-      const r = await page.evaluate(async ({ url, reset }) => {
+      const r = await page.evaluate(async ({ url, reset, passes }) => {
         const img = new Image();
         img.src = url;
         await img.decode();
         if (reset) window.__fm.reset();
-        window.__result = null;
-        await window.__fm.send({ image: img });
+        for (let p = 0; p < passes; ++p) {
+          window.__result = null;
+          await window.__fm.send({ image: img });
+        }
         const lm = window.__result ?? [];
         const flat = [];
         for (const p of lm) flat.push(p.x, p.y, p.z);
         return { width: img.naturalWidth, height: img.naturalHeight, flat };
-      }, { url: `/img/${i}`, reset: a.resetEach || i === 0 });
+      }, { url: `/img/${i}`, reset: a.resetEach || i === 0, passes: a.passes });
       if (errors.length) throw new Error(errors.join("; "));
       out({ index: i, file: files[i], width: r.width, height: r.height, landmarks: r.flat.length ? r.flat : null });
     }

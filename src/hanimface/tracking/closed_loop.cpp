@@ -186,14 +186,33 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   res.features = static_cast<int>(features.size());
   res.observed = static_cast<int>(map.features.size());
   to.reset_each = false;
+  to.passes = o.passes;
   to.progress = o.progress;
   const auto t0 = std::chrono::steady_clock::now();
   const LandmarkFrames lm = track_images(files, to);
   res.track_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   res.frames_with_face = lm.num_found();
   write_landmarks_csv(work / "landmarks.csv", lm);
-  write_landmark_map(work / "map.json", map);
 
+  // The calibration: training frames (no head motion) rendered on the same camera and tracked.
+  LandmarkFrames cal;
+  if (o.calibration_frames > 0) {
+    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, split.train.rows());
+    fs::create_directories(work / "calibration");
+    std::vector<fs::path> cal_files;
+    for (Eigen::Index f = 0; f < C; ++f) {
+      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
+      Eigen::MatrixXd V(rest.rows(), 3);
+      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = split.train.block(f, 3 * v, 1, 3).cast<double>();
+      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
+    }
+    TrackerOptions co_track;
+    co_track.passes = o.passes;
+    cal = track_images(cal_files, co_track);
+    if (o.calibrated_rigid > 0) map.rigid = choose_rigid_landmarks(map, cal, o.calibrated_rigid, o.observe.max_residual);
+  }
+  res.rigid_landmarks = map.rigid;
+  write_landmark_map(work / "map.json", map);
   LandmarkTrackInfo info;
   const Tracks tracks = landmark_tracks(map, rest, lm, o.tracks, &info);
   // The truth on the frames with a face (the decodes exist only there).
@@ -227,10 +246,18 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   // landmark_tracks lists the features in the map's order, which is the model's: ascending.
   if (obs_sorted != observed) throw Error("closed loop: the observed features are not in model order");
 
-  std::vector<std::pair<std::string, MatrixXfR>> decoded;
+  struct Decoded {
+    std::string name;
+    MatrixXfR frames;
+    bool true_pose = false;  // made with the true head pose (references), else the tracked one
+  };
+  std::vector<Decoded> decoded;
+  const auto add = [&](std::string name, MatrixXfR frames, bool true_pose = false) {
+    decoded.push_back({std::move(name), std::move(frames), true_pose});
+  };
+  // True head poses of the kept frames (evaluate_blendshapes turns the head about head_pivot).
+  std::vector<RigidPose> true_poses(kept.size());
   {
-    // True head poses of the kept frames (evaluate_blendshapes turns the head about head_pivot).
-    std::vector<RigidPose> true_poses(kept.size());
     if (res.weights.head_rotation.rows() > 0) {
       const Eigen::Vector3d c = head_pivot(mesh);
       for (size_t i = 0; i < kept.size(); ++i) {
@@ -256,15 +283,15 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     res.observed_axis_rms = (res.observed_axis_rms / n).cwiseSqrt();
     MatrixXfR d = MatrixXfR::Zero(static_cast<Eigen::Index>(kept.size()), 3 * rest.rows());
     add_rest(d, rest);
-    decoded.emplace_back("no motion, true head pose (the motion to recover)", apply_poses(std::move(d), true_poses));
+    add("no motion (the motion to recover)", apply_poses(std::move(d), true_poses), true);
   }
   {
     MissingPointFill geo;
     geo.fit(rest, features, observed, nullptr, o.missing);
-    decoded.emplace_back("codec, missing points by RBF", decode(model, complete_tracks(model, tracks, geo)));
+    add("codec, missing points by RBF", decode(model, complete_tracks(model, tracks, geo)));
     MissingPointFill trained;
     trained.fit(rest, features, observed, &train_dr, o.missing);
-    decoded.emplace_back("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
+    add("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
   }
   // Observed feature displacements in the head frame.
   const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
@@ -275,21 +302,9 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   {
     MatrixXfR d = rbf.predict(obs_dr);
     add_rest(d, rest);
-    decoded.emplace_back("RBF from the observed points", apply_poses(std::move(d), tracks.poses));
+    add("RBF from the observed points", apply_poses(std::move(d), tracks.poses));
   }
   if (o.calibration_frames > 0) {
-    // The calibration: training frames rendered on the same camera and tracked as a sequence.
-    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, split.train.rows());
-    fs::create_directories(work / "calibration");
-    std::vector<fs::path> cal_files;
-    for (Eigen::Index f = 0; f < C; ++f) {
-      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
-      Eigen::MatrixXd V(rest.rows(), 3);
-      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = split.train.block(f, 3 * v, 1, 3).cast<double>();
-      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
-    }
-    TrackerOptions co_track;
-    LandmarkFrames cal = track_images(cal_files, co_track);
     // Unfiltered: consecutive calibration frames are unrelated expressions.
     LandmarkTrackOptions cal_opt = o.tracks;
     cal_opt.filter.enabled = false;
@@ -303,13 +318,13 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     MissingPointFill calibrated;
     calibrated.fit(rest, features, observed, &truth_dr, o.missing, &measured);
     const MatrixXfR dr_all = calibrated.fill(obs_dr);
-    decoded.emplace_back("codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
+    add("codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
     MatrixXfR seen(dr_all.rows(), obs_dr.cols());
     for (size_t i = 0; i < observed.size(); ++i)
       seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
     MatrixXfR d = rbf.predict(seen);
     add_rest(d, rest);
-    decoded.emplace_back("RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
+    add("RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
   }
   {
     // The rig solve: every shape's response at the landmarks' surface points (head frame), the
@@ -344,40 +359,59 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     }
     MatrixXfR d = W * set.deltas;
     add_rest(d, rest);
-    decoded.emplace_back("rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
+    add("rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
   }
   {
     MatrixXfR d = MatrixXfR::Zero(tracks.num_frames(), 3 * rest.rows());
     add_rest(d, rest);
-    decoded.emplace_back("no motion (the tracked head pose only)", apply_poses(std::move(d), tracks.poses));
     // The codec fed the true feature points (head pose included): what the tracker loses.
     Tracks exact;
     exact.names = model.region_names;
     exact.positions.resize(res.truth.rows(), 3 * model.num_features());
-    if (res.weights.head_rotation.rows() > 0) {
-      const Eigen::Vector3d c = head_pivot(mesh);
-      for (int f : kept) {
-        const Eigen::Matrix3d R = yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
-        RigidPose p;
-        p.rotation = Eigen::Quaterniond(R);
-        p.translation = c - R * c;
-        exact.poses.push_back(p);
-      }
-    }
+    exact.poses = true_poses;
     for (Eigen::Index f = 0; f < res.truth.rows(); ++f)
       for (int k = 0; k < model.num_features(); ++k)
         exact.positions.block(f, 3 * k, 1, 3) = res.truth.block(f, 3 * features[static_cast<size_t>(k)], 1, 3);
-    decoded.emplace_back("codec from the true feature points (no tracker)", decode(model, exact));
+    add("codec from the true feature points (no tracker)", decode(model, exact), true);
     exact.frames.assign(kept.begin(), kept.end());
     write_tracks_csv(work / "true_tracks.csv", exact);
     write_tracks_csv(work / "tracks.csv", tracks);
   }
   MetricsOptions mo;
   mo.mask = visible_skin_mask(mesh);
-  for (auto& [name, frames] : decoded) {
-    res.rows.push_back({name, compare_frames(res.truth, frames, rest, mo)});
-    res.decoded.push_back(std::move(frames));
+  // In the head frame: each side's own pose removed (the truth's true pose, a decode's tracked
+  // pose), so the rows compare expressions; the pose's own error is reported apart. The depth of
+  // the head is not observable in an orthographic front view, nor in MediaPipe's z (relative to
+  // the face), so world positions carry the pose's depth error whatever the decode.
+  const auto unposed = [&](const MatrixXfR& frames, const std::vector<RigidPose>& poses) {
+    MatrixXfR out = frames;
+    for (Eigen::Index f = 0; f < out.rows(); ++f)
+      for (Eigen::Index v = 0; v < rest.rows(); ++v)
+        out.block(f, 3 * v, 1, 3) = poses[static_cast<size_t>(f)].unapply(frames.block(f, 3 * v, 1, 3).transpose().cast<double>()).transpose().cast<float>();
+    return out;
+  };
+  const MatrixXfR truth_head = unposed(res.truth, true_poses);
+  for (auto& d : decoded) {
+    ClosedLoopRow row;
+    row.method = d.name;
+    row.error = compare_frames(truth_head, unposed(d.frames, d.true_pose ? true_poses : tracks.poses), rest, mo);
+    row.world = compare_frames(res.truth, d.frames, rest, mo);
+    res.rows.push_back(std::move(row));
+    res.decoded.push_back(std::move(d.frames));
   }
+  // The pose's error: rotation angle, and translation across the image (its depth is not observable).
+  double rot = 0, trans = 0;
+  const Eigen::Vector3d toward = map.camera.axes.toward;
+  for (size_t i = 0; i < kept.size(); ++i) {
+    rot += std::pow(tracks.poses[i].rotation.angularDistance(true_poses[i].rotation) * 180.0 / std::numbers::pi, 2);
+    // Compare where each pose puts the head pivot, across the image plane.
+    const Eigen::Vector3d c = head_pivot(mesh);
+    Eigen::Vector3d d = tracks.poses[i].apply(c) - true_poses[i].apply(c);
+    d -= d.dot(toward) * toward;
+    trans += d.squaredNorm();
+  }
+  res.pose_rotation_rms_degrees = std::sqrt(rot / static_cast<double>(kept.size()));
+  res.pose_translation_rms = std::sqrt(trans / static_cast<double>(kept.size()));
   double best = -1;
   for (Eigen::Index f = 0; f < res.truth.rows(); ++f) {
     double m = 0;
@@ -395,11 +429,13 @@ std::string closed_loop_markdown(const ClosedLoopResult& r) {
                               r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds, r.calibration_frames,
                               r.observed_motion_rms, r.observed_error_rms, r.observed_axis_rms.x(), r.observed_axis_rms.y(),
                               r.observed_axis_rms.z());
-  s += "| method | skin RMSE | skin max | moving RMSE | moving max |\n|---|---|---|---|---|\n";
+  s += fmt::format("Head pose: rotation off by {:.3g} degrees RMS, the head's pivot by {:.3g} across the image.\n\n",
+                   r.pose_rotation_rms_degrees, r.pose_translation_rms);
+  s += "| method | skin RMSE | skin max | moving RMSE | moving max | world skin RMSE |\n|---|---|---|---|---|---|\n";
   for (const auto& row : r.rows) {
     const auto& e = row.error;
-    s += fmt::format("| {} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} ({:.2f}%) | {:.3g} |\n", row.method, e.mask_rmse, e.mask_rmse_pct,
-                     e.mask_max, e.moving_rmse, e.moving_rmse_pct, e.moving_max);
+    s += fmt::format("| {} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} |\n", row.method, e.mask_rmse,
+                     e.mask_rmse_pct, e.mask_max, e.moving_rmse, e.moving_rmse_pct, e.moving_max, row.world.mask_rmse);
   }
   return s;
 }

@@ -51,6 +51,7 @@ struct ClosedLoopOptions {
   std::string split = "combos";
   PerformanceOptions performance;
   int image_size = 640;
+  int passes = 1;  ///< tracker passes per frame (TrackerOptions::passes)
   LandmarkTrackOptions tracks;
   ObserveOptions observe;
   MissingPointOptions missing;
@@ -58,6 +59,10 @@ struct ClosedLoopOptions {
   /// Training frames rendered and tracked to calibrate the tracker (the first ones of the split's
   /// training frames: every shape alone, then mixes); 0 leaves the calibrated rows out.
   int calibration_frames = 100;
+  /// With the calibration: the head pose is fitted on the landmarks that move least over the
+  /// calibration frames (choose_rigid_landmarks) instead of MediaPipe's forehead, nose bridge and
+  /// temples; 0 keeps those.
+  int calibrated_rigid = 24;
   /// Ridge weight of the rig solve, relative to the mean squared landmark response of a shape.
   double rig_ridge = 1e-3;
   /// The rendered frames and landmark CSVs are written here when not empty (kept), else to a
@@ -68,7 +73,8 @@ struct ClosedLoopOptions {
 
 struct ClosedLoopRow {
   std::string method;
-  ErrorMetrics error;
+  ErrorMetrics error;  ///< in the head frame: the truth without its pose, the decode without the pose it was given
+  ErrorMetrics world;  ///< world positions, the head pose's error included
 };
 
 struct ClosedLoopResult {
@@ -78,6 +84,9 @@ struct ClosedLoopResult {
   int features = 0, observed = 0;  ///< the model's feature points, those the landmarks observe
   double track_seconds = 0.0;      ///< MediaPipe over the performance's frames
   int calibration_frames = 0;      ///< training frames tracked for the calibration (with a face)
+  std::vector<int> rigid_landmarks;  ///< the landmarks the head pose was fitted on
+  double pose_rotation_rms_degrees = 0.0;  ///< tracked against true head rotation
+  double pose_translation_rms = 0.0;       ///< the head pivot's tracked position across the image, mesh units
   /// The observed feature points: RMS of their true motion (head pose removed) and RMS error of
   /// their tracked positions, mesh units (what the tracker delivers, before any decode).
   double observed_motion_rms = 0.0, observed_error_rms = 0.0;

@@ -235,6 +235,7 @@ LandmarkFrames track_images(const std::vector<fs::path>& images, const TrackerOp
   std::string cmd = fmt::format("node {} --list {}", shell_quote((dir / "track.mjs").string()), shell_quote(list.string()));
   if (options.reset_each) cmd += " --reset-each";
   if (options.webgl) cmd += " --webgl";
+  if (options.passes > 1) cmd += fmt::format(" --passes {}", options.passes);
   cmd += " 2>/dev/null";
   FILE* pipe = ::popen(cmd.c_str(), "r");
   if (!pipe) throw Error("track: cannot start node");

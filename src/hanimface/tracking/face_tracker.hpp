@@ -49,6 +49,10 @@ struct TrackerOptions {
   /// tracker must detect the face afresh in each.
   bool reset_each = false;
   bool webgl = false;  ///< WebGL (SwiftShader) inference instead of the faster CPU path
+  /// Each image is sent this many times and the last answer kept. In tracking mode MediaPipe crops
+  /// the face where the previous frame's landmarks were, and its landmarks lean toward that crop
+  /// (a lag on a turning head); a second pass crops from the same image.
+  int passes = 1;
   Progress* progress = nullptr;
 };
 

@@ -50,6 +50,28 @@ Eigen::MatrixXd one_euro_filter(const Eigen::MatrixXd& X, double fps, const OneE
   return Y;
 }
 
+std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFrames& still, int count, double max_residual) {
+  if (still.num_landmarks != map.num_landmarks())
+    throw Error(fmt::format("rigid landmarks: the frames have {} landmarks, the map {}", still.num_landmarks, map.num_landmarks()));
+  if (still.num_found() == 0) throw Error("rigid landmarks: no frame has a face");
+  std::vector<double> ms(static_cast<size_t>(map.num_landmarks()), 0.0);
+  for (int f = 0; f < still.num_frames(); ++f) {
+    if (!still.found[f]) continue;
+    const Eigen::MatrixXd P = landmarks_in_mesh(map, still.frame(f), still.widths[f], still.heights[f]);
+    for (int l = 0; l < map.num_landmarks(); ++l) ms[static_cast<size_t>(l)] += (P.row(l) - map.rest.row(l)).squaredNorm();
+  }
+  std::vector<std::pair<double, int>> order;
+  for (int l = 0; l < map.num_landmarks(); ++l)
+    if (map.residual[l] <= max_residual * map.diagonal) order.emplace_back(ms[static_cast<size_t>(l)], l);
+  if (static_cast<int>(order.size()) < count)
+    throw Error(fmt::format("rigid landmarks: {} landmarks lie on the surface, {} wanted", order.size(), count));
+  std::partial_sort(order.begin(), order.begin() + count, order.end());
+  std::vector<int> out;
+  for (int i = 0; i < count; ++i) out.push_back(order[static_cast<size_t>(i)].second);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, const LandmarkFrames& frames,
                        const LandmarkTrackOptions& options, LandmarkTrackInfo* info) {
   if (frames.num_landmarks != map.num_landmarks())

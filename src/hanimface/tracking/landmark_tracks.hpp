@@ -52,6 +52,15 @@ struct LandmarkTrackInfo {
   Eigen::MatrixXd landmark_displacements;
 };
 
+/// The `count` landmarks that move least over frames of a still head making expressions (rendered
+/// training frames on the map's camera, say), among those within `max_residual` (fraction of the
+/// diagonal) of the surface: MediaPipe's landmarks are one regression over the whole face, so its
+/// forehead and temples shift with the mouth and brows, and a rigid set chosen by anatomy alone
+/// lets expressions turn the head (1.3 degrees RMS measured on ICT-FaceKit, docs/tracking.md).
+/// Error when no frame has a face or fewer than `count` landmarks qualify.
+std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFrames& still_head, int count = 24,
+                                        double max_residual = 0.02);
+
 /// Tracks (in world coordinates, with the head pose; the scale removed) of the map's observed
 /// feature points, positions = R (rest + displacement) + t with the feature's rest position from
 /// `rest` (the map's mesh positions, #V by 3). Error when no frame has a face, the map observes no
