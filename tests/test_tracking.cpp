@@ -3,7 +3,9 @@
 #include "test_support.hpp"
 
 #include "hanimface/io/formats.hpp"
+#include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"
+#include "hanimface/tracking/closed_loop.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
@@ -363,4 +365,46 @@ TEST(TrackLandmarkMap, IctFaceKitMapHasASmallResidualAndLandsOnItsAnatomy) {
     EXPECT_LT((map.surface.row(mp) - mesh.V.row(ict68[static_cast<size_t>(pie)])).norm(), 0.01 * map.diagonal)
         << "MediaPipe " << mp << " vs Multi-PIE " << pie;
   EXPECT_GE(map.rigid.size(), 15u);
+}
+
+// The closed loop on the procedural head, short: every frame tracked, every row present and finite,
+// the codec fed the true feature points near exact, the unseen teeth and tongue not observed.
+TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  const ProceduralHead head = make_procedural_head();
+  const FeaturePoints points = place_feature_points(head.shapes.neutral, PlacementPreset::ProceduralHead, 1);
+  ClosedLoopOptions o;
+  o.performance.frames = 8;
+  o.performance.head_degrees = 3.0;
+  o.image_size = 512;
+  o.calibration_frames = 16;
+  const ClosedLoopResult r = run_closed_loop(head.shapes, points.vertices, points.names, {}, 1, o);
+  EXPECT_EQ(r.frames, 8);
+  EXPECT_EQ(r.frames_with_face, 8);
+  EXPECT_GT(r.observed, 10);
+  EXPECT_LT(r.observed, r.features);  // the tongue and teeth are never seen
+  EXPECT_EQ(r.calibration_frames, 16);
+  ASSERT_EQ(r.rows.size(), 8u);
+  EXPECT_EQ(r.rows.front().method.rfind("no motion", 0), 0u);
+  const auto& exact = r.rows.back();
+  EXPECT_EQ(exact.method.rfind("codec from the true feature points", 0), 0u);
+  EXPECT_LT(exact.error.moving_rmse, 0.1 * r.rows.front().error.moving_rmse);
+  for (const auto& row : r.rows) EXPECT_TRUE(std::isfinite(row.error.mask_rmse) && std::isfinite(row.world.mask_rmse)) << row.method;
+  EXPECT_EQ(r.decoded.size(), r.rows.size());
+  EXPECT_EQ(r.decoded[0].rows(), 8);
+  EXPECT_GE(r.rigid_landmarks.size(), 3u);
+  EXPECT_NE(closed_loop_markdown(r).find("| rig solve"), std::string::npos);
+}
+
+TEST(TrackClosedLoop, BoundedLeastSquaresMeetsItsBoxAndSolvesInsideIt) {
+  Eigen::MatrixXd A(4, 2);
+  A << 1, 0, 0, 1, 1, 1, 2, -1;
+  const Eigen::Vector2d x_in(0.3, 0.6);
+  Eigen::VectorXd x = bounded_least_squares(A, A * x_in, 0.0, 0.0, 1.0);
+  EXPECT_LT((x - x_in).norm(), 1e-8);
+  // Unconstrained optimum (2, -0.5) lies outside [0, 1]^2: the box answer is on its edges.
+  x = bounded_least_squares(A, A * Eigen::Vector2d(2.0, -0.5), 0.0, 0.0, 1.0);
+  EXPECT_GE(x.minCoeff(), 0.0);
+  EXPECT_LE(x.maxCoeff(), 1.0);
+  EXPECT_NEAR(x[0], 1.0, 1e-9);
 }
