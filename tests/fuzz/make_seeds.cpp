@@ -70,6 +70,14 @@ int main(int argc, char** argv) {
     write_tracks_csv(tmp / "t.csv", fuzz::sample_tracks(model));
     copy(out, "tracks_csv", "sample.csv", tmp / "t.csv");
     put(out, "tracks_csv", "no_pose.csv", "frame,a_x,a_y,a_z,b_x,b_y,b_z\n0,1,2,3,4,5,6\n1, 1.5 ,2,3,4,5,6\r\n");
+    put(out, "landmarks_csv", "two.csv",
+        "frame,width,height,face,lm0_x,lm0_y,lm0_z,lm1_x,lm1_y,lm1_z\n0,64,48,1,0.25,0.5,-0.01,0.75,0.5,0.02\n2,64,48,0,,,,,,\r\n");
+    put(out, "landmark_map", "two.json",
+        R"({"format":"hanimface-landmark-map","version":1,"mesh_hash":"0","num_vertices":3,"diagonal":1.5,"image":[64,64],)"
+        R"("camera":{"right":[1,0,0],"up":[0,1,0],"toward":[0,0,1],"scale":20,"u_centre":0,"v_centre":0,"x_centre":32,"y_centre":32},)"
+        R"("depth":{"offset":0,"scale":1},"landmarks":[{"triangle":0,"barycentric":[1,0,0],"surface":[0,0,0],"rest":[0,0,0.1],)"
+        R"("residual":0.1,"hit":true},{"triangle":0,"barycentric":[0,1,0],"surface":[1,0,0],"rest":[1,0,0],"residual":0,"hit":false}],)"
+        R"("rigid":[0,1],"features":[{"name":"a","vertex":2,"landmarks":[0,1],"weights":[0.5,0.5],"distance":0.2}]})");
     write_points_json(tmp / "p.json", fuzz::sample_points());
     copy(out, "points_json", "sample.json", tmp / "p.json");
     put(out, "labels_json", "sample.json", fuzz::sample_labels_json());
