@@ -248,7 +248,10 @@ void run_eval(const EvalArgs& a) {
                          {"skin_max", row.error.mask_max},
                          {"moving_rmse", row.error.moving_rmse},
                          {"moving_max", row.error.moving_max},
-                         {"diagonal", row.error.diagonal}});
+                         {"diagonal", row.error.diagonal},
+                         {"world_skin_rmse", row.world.mask_rmse},
+                         {"area_rmse", row.area_rmse}});
+  j["areas"] = r.areas;
   write_file_atomic(fs::path(a.out) / "tracking.json", [&](std::ostream& os) { os << j.dump(1) << '\n'; });
   // The frame that moves most: truth, the codec (trained fill), RBF, the rig solve.
   const BoundingBox box = bounding_box(mesh.V);

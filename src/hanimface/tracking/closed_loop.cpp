@@ -5,6 +5,7 @@
 #include "hanimface/eval/baselines.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
@@ -391,10 +392,35 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     return out;
   };
   const MatrixXfR truth_head = unposed(res.truth, true_poses);
+  // Area of every moving skin vertex (its region's catalog area), -1 elsewhere.
+  std::vector<int> vertex_area(static_cast<size_t>(rest.rows()), -1);
+  {
+    const double threshold = mo.moving_threshold * bounding_box(rest).diagonal();
+    for (Eigen::Index v = 0; v < rest.rows(); ++v) {
+      if (!mo.mask.empty() && !mo.mask[static_cast<size_t>(v)]) continue;
+      const int label = region_labels[v];
+      if (label < 0 || label >= static_cast<int>(region_names.size())) continue;
+      double moved = 0;
+      for (Eigen::Index f = 0; f < truth_head.rows(); ++f)
+        moved = std::max(moved, (truth_head.block(f, 3 * v, 1, 3).cast<double>() - rest.row(v)).norm());
+      if (moved <= threshold) continue;
+      const Region* region = find_region(loe, region_names[static_cast<size_t>(label)]);
+      const std::string area = region ? region->area : "other";
+      auto it = std::find(res.areas.begin(), res.areas.end(), area);
+      if (it == res.areas.end()) it = res.areas.insert(res.areas.end(), area);
+      vertex_area[static_cast<size_t>(v)] = static_cast<int>(it - res.areas.begin());
+    }
+  }
   for (auto& d : decoded) {
     ClosedLoopRow row;
     row.method = d.name;
-    row.error = compare_frames(truth_head, unposed(d.frames, d.true_pose ? true_poses : tracks.poses), rest, mo);
+    const MatrixXfR head = unposed(d.frames, d.true_pose ? true_poses : tracks.poses);
+    row.error = compare_frames(truth_head, head, rest, mo);
+    const Eigen::VectorXd vr = vertex_rms_error(truth_head, head);
+    std::vector<double> sum(res.areas.size(), 0.0), count(res.areas.size(), 0.0);
+    for (Eigen::Index v = 0; v < rest.rows(); ++v)
+      if (const int a = vertex_area[static_cast<size_t>(v)]; a >= 0) sum[static_cast<size_t>(a)] += vr[v] * vr[v], count[static_cast<size_t>(a)] += 1;
+    for (size_t a = 0; a < sum.size(); ++a) row.area_rmse.push_back(std::sqrt(sum[a] / count[a]));
     row.world = compare_frames(res.truth, d.frames, rest, mo);
     res.rows.push_back(std::move(row));
     res.decoded.push_back(std::move(d.frames));
@@ -436,6 +462,18 @@ std::string closed_loop_markdown(const ClosedLoopResult& r) {
     const auto& e = row.error;
     s += fmt::format("| {} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} ({:.2f}%) | {:.3g} | {:.3g} |\n", row.method, e.mask_rmse,
                      e.mask_rmse_pct, e.mask_max, e.moving_rmse, e.moving_rmse_pct, e.moving_max, row.world.mask_rmse);
+  }
+  if (!r.areas.empty()) {
+    s += "\nSkin RMSE by area (head frame, the moving skin of the regions in each catalog area):\n\n| method |";
+    for (const auto& a : r.areas) s += " " + a + " |";
+    s += "\n|---|";
+    for (size_t i = 0; i < r.areas.size(); ++i) s += "---|";
+    s += "\n";
+    for (const auto& row : r.rows) {
+      s += "| " + row.method + " |";
+      for (double v : row.area_rmse) s += fmt::format(" {:.3g} |", v);
+      s += "\n";
+    }
   }
   return s;
 }

@@ -75,6 +75,7 @@ struct ClosedLoopRow {
   std::string method;
   ErrorMetrics error;  ///< in the head frame: the truth without its pose, the decode without the pose it was given
   ErrorMetrics world;  ///< world positions, the head pose's error included
+  std::vector<double> area_rmse;  ///< head frame, per ClosedLoopResult::areas, over its moving skin vertices
 };
 
 struct ClosedLoopResult {
@@ -85,6 +86,8 @@ struct ClosedLoopResult {
   double track_seconds = 0.0;      ///< MediaPipe over the performance's frames
   int calibration_frames = 0;      ///< training frames tracked for the calibration (with a face)
   std::vector<int> rigid_landmarks;  ///< the landmarks the head pose was fitted on
+  /// The catalog areas (eye, mouth, cheek, ...) of the regions whose skin moves, for area_rmse.
+  std::vector<std::string> areas;
   double pose_rotation_rms_degrees = 0.0;  ///< tracked against true head rotation
   double pose_translation_rms = 0.0;       ///< the head pivot's tracked position across the image, mesh units
   /// The observed feature points: RMS of their true motion (head pose removed) and RMS error of
