@@ -3,7 +3,6 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/expression/missing_points.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
@@ -274,42 +273,6 @@ void run_eval(const EvalArgs& a) {
   fmt::print("{}\nwrote {}/tracking.md, tracking.json, tracking-frame.png (frame {})\n", md, a.out, f);
 }
 
-struct PartialDecodeArgs {
-  std::string model, tracks, output;
-};
-
-void run_partial_decode(const PartialDecodeArgs& a) {
-  const FaceModel model = read_model(a.model);
-  const Tracks partial = read_tracks_csv(a.tracks);
-  std::vector<int> observed;
-  try {
-    observed = observed_regions(model, partial.names);
-  } catch (const Error& e) {
-    throw Error(fmt::format("{}: {}", a.tracks, e.what()));
-  }
-  // The fill wants the observed regions ascending; the tracks may list them in any order.
-  std::vector<int> order(observed.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
-  std::sort(order.begin(), order.end(), [&](int x, int y) { return observed[static_cast<size_t>(x)] < observed[static_cast<size_t>(y)]; });
-  Tracks sorted = partial;
-  for (size_t i = 0; i < order.size(); ++i) {
-    sorted.names[i] = partial.names[static_cast<size_t>(order[i])];
-    sorted.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) = partial.positions.middleCols(3 * order[i], 3);
-  }
-  std::sort(observed.begin(), observed.end());
-  MissingPointFill fill;
-  fill.fit(model.mesh.V, model.feature_vertices, observed);
-  const Tracks full = complete_tracks(model, sorted, fill);
-  Animation out;
-  out.rest = model.mesh.V;
-  out.frames = decode(model, full);
-  if (full.frames.size() >= 2) out.frame_step = full.frames[1] - full.frames[0];
-  if (!full.frames.empty()) out.start_frame = full.frames[0];
-  write_animation(a.output, out, &model.mesh);
-  fmt::print("decoded {} frames from {} of the model's {} feature points ({} filled by geometry)\n", out.num_frames(),
-             observed.size(), model.num_features(), fill.missing().size());
-}
-
 }  // namespace
 
 void add_track_commands(CLI::App& app) {
@@ -360,17 +323,6 @@ void add_track_commands(CLI::App& app) {
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
     cmd->callback([a] { run_tracks(*a); });
-  }
-  {
-    auto* cmd = app.add_subcommand(
-        "track-decode",
-        "Decode tracks that give only some of a model's feature points (a tracker's): the missing points' motion "
-        "by a radial basis interpolation of the observed ones, then the model's decode (docs/tracking.md)");
-    auto a = std::make_shared<PartialDecodeArgs>();
-    cmd->add_option("MODEL", a->model, "model .hfm from `encode`")->required();
-    cmd->add_option("--tracks", a->tracks, "tracks CSV with any subset of the model's regions")->required();
-    cmd->add_option("-o,--output", a->output, "output: .pc2 or a folder of OBJ frames")->required();
-    cmd->callback([a] { run_partial_decode(*a); });
   }
   {
     auto* cmd = app.add_subcommand(

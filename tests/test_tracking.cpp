@@ -408,3 +408,25 @@ TEST(TrackClosedLoop, BoundedLeastSquaresMeetsItsBoxAndSolvesInsideIt) {
   EXPECT_LE(x.maxCoeff(), 1.0);
   EXPECT_NEAR(x[0], 1.0, 1e-9);
 }
+
+// A frame of another size or aspect ratio is the render up to a similarity: the same picture at
+// twice the size gives the points scaled by 2; a wider frame with the face shifted gives the
+// points shifted, not stretched.
+TEST(TrackLandmarkMap, FramesOfOtherSizesMapUpToASimilarity) {
+  const Mesh mesh = bump_mesh(10);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 128, &camera);
+  const Eigen::MatrixXd P = mesh.V.topRows(40);
+  const Eigen::MatrixXd L = fake_landmarks(P, camera, 128, 1.0, 0.0);
+  const LandmarkMap map = map_landmarks(mesh, L, camera, 128, 128);
+  const Eigen::Matrix4d T = Eigen::umeyama(map.rest.transpose(), landmarks_in_mesh(map, L, 256, 256).transpose(), true);
+  EXPECT_NEAR(std::cbrt(T.topLeftCorner<3, 3>().determinant()), 2.0, 1e-9);
+  EXPECT_LT((T.topLeftCorner<3, 3>() / 2.0 - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+  // 256 by 128 pixels, the face 64 pixels right of where it was: x' = (128 x + 64) / 256.
+  Eigen::MatrixXd W = L;
+  W.col(0) = (L.col(0) * 128.0 + Eigen::VectorXd::Constant(L.rows(), 64.0)) / 256.0;
+  W.col(2) = L.col(2) * 0.5;  // z is in units of the width
+  const Eigen::MatrixXd shifted = landmarks_in_mesh(map, W, 256, 128);
+  const Eigen::RowVector3d shift = (camera.axes.right * (64.0 / camera.scale)).transpose();
+  EXPECT_LT((shifted.rowwise() - shift - map.rest).cwiseAbs().maxCoeff(), 1e-9);
+}

@@ -3,7 +3,7 @@
 /// smooth weight curves) is rendered, tracked by MediaPipe, turned into feature tracks, decoded, and
 /// every vertex compared with the truth, beside baselines fed the same landmarks:
 /// - the region codec (trained on the split's training frames) with the missing points filled by
-///   geometry, and by the regression fitted on the training frames (expression/missing_points.hpp);
+///   geometry, and by the regression fitted on the training frames (tracking/tracker_fill.hpp);
 /// - RBF interpolation of the observed feature points' displacements over the rest mesh;
 /// - the rig solve of tracker-driven avatars: the shapes' weights (all of them, in [0, 1]) solved
 ///   from the landmarks' displacements by least squares, then the blendshapes played;
@@ -15,7 +15,7 @@
 
 #include "hanimface/eval/metrics.hpp"
 #include "hanimface/expression/codec.hpp"
-#include "hanimface/expression/missing_points.hpp"
+#include "hanimface/tracking/tracker_fill.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"

@@ -105,11 +105,12 @@ int cast_ray(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, const RenderCam
 }
 
 Eigen::MatrixXd landmarks_in_mesh(const LandmarkMap& map, const Eigen::MatrixXd& lm, int width, int height) {
+  if (width <= 0 || height <= 0) throw Error(fmt::format("landmarks: image size {}x{} must be positive", width, height));
   Eigen::MatrixXd out(lm.rows(), 3);
-  // A frame of another size is the same picture scaled: positions in the map's pixels.
-  const double sx = map.image_width, sy = map.image_height;
-  (void)width;
-  (void)height;
+  // x is normalised by the frame's width, y by its height (z by the width): back to the frame's
+  // pixels, read as pixels of the render. A frame of another size or aspect ratio then differs
+  // from the render by a similarity (the face larger, or elsewhere), which the head pose absorbs.
+  const double sx = width, sy = height;
   for (Eigen::Index l = 0; l < lm.rows(); ++l) {
     const double depth = map.depth_offset + map.depth_scale * (-lm(l, 2) * sx / map.camera.scale);
     out.row(l) = map.camera.unproject(lm(l, 0) * sx, lm(l, 1) * sy, depth).transpose();

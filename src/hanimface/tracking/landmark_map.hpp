@@ -70,7 +70,8 @@ LandmarkMap map_landmarks(const Mesh& mesh, const Eigen::MatrixXd& landmarks, co
                           int height, const LandmarkMapOptions& options = {});
 
 /// Landmarks of one frame in the map's mesh coordinates (#L by 3): pixel positions unprojected
-/// through the map's camera, z to depth as fitted. The frame's image size scales x and y.
+/// through the map's camera, z to depth as fitted. The frame's pixels are read as the render's: a
+/// frame of another size or aspect ratio differs by a similarity, which the head pose absorbs.
 Eigen::MatrixXd landmarks_in_mesh(const LandmarkMap& map, const Eigen::MatrixXd& landmarks, int width, int height);
 
 struct ObserveOptions {

@@ -1,8 +1,11 @@
 #pragma once
-/// \file Decoding from the feature points a tracker sees. A camera never sees the teeth, tongue,
-/// mouth lining, ears or the back of the head; tracks of a face from video give only some of a
-/// model's feature points. The missing points' displacements are filled from the observed ones by
-/// one linear map W (3#missing by 3#observed), so the whole decode stays linear in what was seen:
+/// \file Feature points from what a tracker sees, for the closed loop (tracking/closed_loop.hpp).
+/// A camera never sees the teeth, tongue, mouth lining, ears or the back of the head; tracks of a
+/// face from video give only some of a model's feature points. The missing points' displacements
+/// are filled from the observed ones by one linear map W (3#missing by 3#observed), so the whole
+/// decode stays linear in what was seen (the model's own fill, from what its .hfm stores, is
+/// expression/missing_points.hpp; this one is fitted from training frames at hand, and can learn
+/// the tracker's response to them):
 /// - geometry: a radial basis interpolation (phi = r with an affine part) of the observed
 ///   displacements over the feature points' rest positions, the same for x, y and z;
 /// - training, where given: a ridge regression of the missing displacements on the observed ones

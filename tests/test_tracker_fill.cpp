@@ -1,11 +1,9 @@
-// Decoding from the feature points a tracker sees (expression/missing_points.hpp).
+// The tracker-side fill of feature points (tracking/tracker_fill.hpp).
 #include "test_support.hpp"
 
 #include "hanimface/expression/codec.hpp"
-#include "hanimface/expression/missing_points.hpp"
-#include "hanimface/expression/model_io.hpp"
-#include "hanimface/io/pc2.hpp"
 #include "hanimface/partition/partition.hpp"
+#include "hanimface/tracking/tracker_fill.hpp"
 
 #include <fmt/format.h>
 
@@ -103,7 +101,7 @@ Tracks partial_tracks(const Fixture& fx, const MatrixXfR& frames, const std::vec
 
 // Training spans three motions; the observed points see all three, so the missing points'
 // motion is a linear function of what is observed: the partial decode equals the full decode.
-TEST(MissingPoints, DecodeReproducesTheFullDecodeWhereTrainingDeterminesTheMissingPoints) {
+TEST(TrackerFill, DecodeReproducesTheFullDecodeWhereTrainingDeterminesTheMissingPoints) {
   const Fixture fx = fixture();
   const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
   const MatrixXfR test = mixes(fx.mesh, random_weights(12, 9));
@@ -135,7 +133,7 @@ TEST(MissingPoints, DecodeReproducesTheFullDecodeWhereTrainingDeterminesTheMissi
 }
 
 // The geometric fill carries an affine displacement field exactly (the RBF's affine part).
-TEST(MissingPoints, GeometricFillReproducesAffineMotion) {
+TEST(TrackerFill, GeometricFillReproducesAffineMotion) {
   const Fixture fx = fixture();
   const std::vector<int> observed = {0, 2, 4, 6, 7};
   MissingPointFill fill;
@@ -153,7 +151,7 @@ TEST(MissingPoints, GeometricFillReproducesAffineMotion) {
 }
 
 // Where training never moved the points, the regression falls back to geometry, not to zero.
-TEST(MissingPoints, UntrainedDirectionsFallBackToGeometry) {
+TEST(TrackerFill, UntrainedDirectionsFallBackToGeometry) {
   const Fixture fx = fixture();
   const std::vector<int> observed = {0, 2, 4, 6, 8};
   const MatrixXfR still = MatrixXfR::Zero(10, 3 * 9);
@@ -165,7 +163,7 @@ TEST(MissingPoints, UntrainedDirectionsFallBackToGeometry) {
   EXPECT_GT(geo.map().cwiseAbs().maxCoeff(), 0.1);
 }
 
-TEST(MissingPoints, RejectsBadIndicesAndUnknownRegions) {
+TEST(TrackerFill, RejectsBadIndicesAndUnknownRegions) {
   const Fixture fx = fixture();
   MissingPointFill fill;
   EXPECT_THROW_MSG(fill.fit(fx.mesh.V, fx.features, {0, 9}), Error, "outside 0..8");
@@ -177,32 +175,4 @@ TEST(MissingPoints, RejectsBadIndicesAndUnknownRegions) {
   fill.fit(fx.mesh.V, fx.features, {0, 1, 3, 4, 8});
   Tracks t = partial_tracks(fx, fx.train, {0, 1, 3, 4, 6});
   EXPECT_THROW_MSG(complete_tracks(model, t, fill), Error, "other observed regions");
-}
-
-// `track-decode`: a tracks CSV of some regions, in any order, decodes as the library's
-// missing-point decode; an unknown region is a one-line error and writes nothing.
-TEST(MissingPoints, CliDecodesTracksOfSomeRegions) {
-  const Fixture fx = fixture();
-  test::TempDir dir;
-  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1);
-  write_model(dir / "m.hfm", model);
-  const MatrixXfR test = mixes(fx.mesh, random_weights(4, 11));
-  const Tracks shuffled = partial_tracks(fx, test, {8, 0, 4, 2, 6});
-  write_tracks_csv(dir / "t.csv", shuffled);
-  const auto r = test::run_cli(fmt::format("track-decode '{}' --tracks '{}' -o '{}'", (dir / "m.hfm").string(),
-                                           (dir / "t.csv").string(), (dir / "out.pc2").string()));
-  ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("from 5 of the model's 9 feature points (4 filled by geometry)"), std::string::npos) << r.out;
-  const Animation got = read_pc2(dir / "out.pc2");
-  MissingPointFill fill;
-  fill.fit(fx.mesh.V, fx.features, {0, 2, 4, 6, 8});
-  const MatrixXfR want = decode(model, complete_tracks(model, partial_tracks(fx, test, {0, 2, 4, 6, 8}), fill));
-  ASSERT_EQ(got.frames.rows(), want.rows());
-  EXPECT_LT((got.frames - want).cwiseAbs().maxCoeff(), 1e-5);
-  test::write_text(dir / "bad.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
-  const auto bad = test::run_cli(fmt::format("track-decode '{}' --tracks '{}' -o '{}'", (dir / "m.hfm").string(),
-                                             (dir / "bad.csv").string(), (dir / "bad.pc2").string()));
-  EXPECT_EQ(bad.code, 1);
-  EXPECT_NE(bad.out.find("hanimface: error: " + (dir / "bad.csv").string() + ": tracks: region 'nose'"), std::string::npos) << bad.out;
-  EXPECT_FALSE(std::filesystem::exists(dir / "bad.pc2"));
 }

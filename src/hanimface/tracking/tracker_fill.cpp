@@ -1,4 +1,4 @@
-#include "hanimface/expression/missing_points.hpp"
+#include "hanimface/tracking/tracker_fill.hpp"
 
 #include "hanimface/core/error.hpp"
 
