@@ -8,6 +8,7 @@
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
 
+#include <algorithm>
 #include <fmt/format.h>
 
 #include <chrono>
@@ -158,6 +159,12 @@ void add_codec_commands(CLI::App& app) {
       std::optional<Animation> truth;
       if (!a->tracks.empty()) {
         t = read_tracks_csv(a->tracks, model.region_names);
+        if (!t.observes_all()) {
+          const auto missing = std::count(t.observed.begin(), t.observed.end(), 0);
+          fmt::print("{} of {} feature points not in the tracks: filled from the {} given{}\n", missing, model.num_features(),
+                     model.num_features() - missing,
+                     model.feature_motion.rows() > 0 ? " through the training's feature motion" : " by interpolation (the model holds no training motion)");
+        }
       } else {
         truth = model_frames(model, a->frames, a->weights, a->strict);
         t = tracks_from_frames(model, truth->frames, truth->start_frame, truth->frame_step);

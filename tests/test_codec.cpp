@@ -3,11 +3,13 @@
 #include "test_support.hpp"
 
 #include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/missing_points.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/expression/mvc.hpp"
 #include "hanimface/expression/rigid.hpp"
 #include "hanimface/hanim/x3d_export.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -557,9 +559,9 @@ TEST(ModelFile, RejectsEveryTruncationAndByteFlip) {
     EXPECT_THROW(parse_model(b, "m.hfm"), ParseError) << at;
   }
   EXPECT_THROW_MSG(parse_model(bytes + "x", "m.hfm"), ParseError, "unexpected bytes after the checksum");
-  std::string v3 = bytes;
-  v3[8] = 3;
-  EXPECT_THROW_MSG(parse_model(v3, "m.hfm"), ParseError, "version 3 is not supported");
+  std::string v4 = bytes;
+  v4[8] = 4;
+  EXPECT_THROW_MSG(parse_model(v4, "m.hfm"), ParseError, "version 4 is not supported");
   EXPECT_THROW_MSG(parse_model("hello", "m.hfm"), ParseError, "not a hanimface model");
 }
 
@@ -589,9 +591,156 @@ TEST(Tracks, CsvRoundTripAndMalformedInput) {
   write_text(dir / "c.csv", "frame,mouth_x,mouth_y,mouth_z\n0,1,zz,3\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "c.csv"), ParseError, "line 2", "mouth_y", "not a finite number");
   write_text(dir / "d.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
-  EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "'nose'", "expects 'mouth'");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "d.csv", "line 1", "'nose_x' names no region of the model");
+  write_text(dir / "dup.csv", "frame,nose_x,nose_y,nose_z,nose_x,nose_y,nose_z\n0,1,2,3,1,2,3\n");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "dup.csv", {"mouth", "nose"}), ParseError, "line 1", "'nose' has columns twice");
   write_text(dir / "e.csv", "frame,mouth_x,mouth_y,mouth_z\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "e.csv"), ParseError, "no frames");
+}
+
+TEST(Tracks, ColumnsMayComeInAnyOrderAndLeaveRegionsOut) {
+  TempDir dir;
+  using hanimface::test::write_text;
+  write_text(dir / "t.csv", "frame,nose_x,nose_y,nose_z,chin_x,chin_y,chin_z\n0,1,2,3,4,5,6\n1,7,8,9,10,11,12\n");
+  const Tracks t = read_tracks_csv(dir / "t.csv", {"chin", "ear", "nose"});
+  EXPECT_EQ(t.names, (std::vector<std::string>{"chin", "ear", "nose"}));
+  ASSERT_EQ(t.positions.cols(), 9);
+  EXPECT_EQ(t.positions.row(1), (Eigen::RowVectorXf(9) << 10, 11, 12, 0, 0, 0, 7, 8, 9).finished());
+  EXPECT_EQ(t.observed, (std::vector<char>{1, 0, 1}));
+  // Written back, the left-out region stays out.
+  write_tracks_csv(dir / "back.csv", t);
+  const std::string text = read_file_bytes(dir / "back.csv");
+  EXPECT_EQ(text.substr(0, text.find('\n')), "frame,chin_x,chin_y,chin_z,nose_x,nose_y,nose_z");
+  const Tracks again = read_tracks_csv(dir / "back.csv", t.names);
+  EXPECT_EQ(again.positions, t.positions);
+  EXPECT_EQ(again.observed, t.observed);
+  // Every region given, in another order: nothing flagged.
+  write_text(dir / "all.csv", "frame,nose_x,nose_y,nose_z,chin_x,chin_y,chin_z\n0,1,2,3,4,5,6\n");
+  EXPECT_TRUE(read_tracks_csv(dir / "all.csv", {"chin", "nose"}).observed.empty());
+}
+
+namespace {
+
+/// The points no camera sees: teeth, tongue, the mouth's lining, ears, scalp, the back of the neck.
+std::vector<char> camera_visible(const std::vector<std::string>& names) {
+  std::vector<char> seen;
+  for (const std::string& n : names) {
+    bool hidden = false;
+    for (const char* part : {"teeth", "Tongue", "tongue", "mucosa", "auricle", "tragus", "scalp", "Posterior_neck", "lateral_neck"})
+      hidden = hidden || n.find(part) != std::string::npos;
+    seen.push_back(hidden ? 0 : 1);
+  }
+  return seen;
+}
+
+}  // namespace
+
+TEST(MissingPoints, AnAffineMotionIsFilledExactlyWithoutTraining) {
+  // Without training the fill is the radial basis interpolation, which carries affine motion.
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
+  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
+  const FaceModel model = fit_face_model(mesh, MatrixXfR(0, 3 * mesh.num_vertices()), points.vertices, part.labels, points.names, 3);
+  EXPECT_EQ(model.feature_motion.rows(), 0);
+  const std::vector<char> seen = camera_visible(points.names);
+  const int K = model.num_features();
+  ASSERT_GT(std::count(seen.begin(), seen.end(), 0), 20);
+  Eigen::Matrix3d A;
+  A << 0.01, 0.02, 0, -0.03, 0.005, 0.01, 0, 0.02, -0.01;
+  const Eigen::Vector3d b(0.1, -0.2, 0.05);
+  MatrixXfR truth(1, 3 * K);
+  for (int k = 0; k < K; ++k)
+    truth.block(0, 3 * k, 1, 3) = (A * mesh.V.row(points.vertices[static_cast<size_t>(k)]).transpose() + b).transpose().cast<float>();
+  MatrixXfR dr = truth;
+  for (int k = 0; k < K; ++k)
+    if (!seen[static_cast<size_t>(k)]) dr.block(0, 3 * k, 1, 3).setConstant(1e3f);  // ignored
+  fill_missing_points(model, seen, dr);
+  EXPECT_LT(max_abs(dr, truth), 1e-4 * truth.cwiseAbs().maxCoeff());
+  EXPECT_THROW_MSG(fill_missing_points(model, std::vector<char>(static_cast<size_t>(K), 0), dr), Error, "observe none");
+  EXPECT_THROW_MSG(fill_missing_points(model, std::vector<char>(3, 1), dr), Error, "3 observed-point flags");
+}
+
+TEST(MissingPoints, TrackedPointsDecodeLikeAllPointsWhereTrainingDeterminesTheRest) {
+  // The procedural head encoded at LOE 3 on its shapes; its own animation (mixes of the shapes)
+  // decoded from the points a camera sees matches the decode from every point, and the points the
+  // camera misses come back.
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
+  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
+  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 3);
+  ASSERT_GT(model.feature_motion.rows(), 0);
+  const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head, 24));
+  const Tracks all = tracks_from_frames(model, anim.frames);
+  Tracks seen = all;
+  seen.observed = camera_visible(points.names);
+  for (int k = 0; k < model.num_features(); ++k)
+    if (!seen.observed[static_cast<size_t>(k)]) seen.positions.middleCols(3 * k, 3).setZero();
+  const double diag = bounding_box(mesh.V).diagonal();
+  const MatrixXfR dr_all = feature_displacements(model, all), dr_seen = feature_displacements(model, seen);
+  const double motion = dr_all.cwiseAbs().maxCoeff();
+  ASSERT_GT(motion, 1e-3 * diag);
+  EXPECT_LT(max_abs(dr_seen, dr_all), 0.02 * motion);
+  const MatrixXfR full = decode(model, all), partial = decode(model, seen);
+  EXPECT_LT(max_abs(partial, full), 2e-3 * diag);
+  // The same frames with the hidden points filled by geometry alone are further off: the training
+  // is what tells where the teeth and tongue went.
+  FaceModel untrained = model;
+  untrained.feature_motion.resize(0, 3 * model.num_features());
+  EXPECT_GT(max_abs(feature_displacements(untrained, seen), dr_all), 5 * max_abs(dr_seen, dr_all));
+}
+
+TEST(MissingPoints, MotionTheTrainingNeverShowedStaysBounded) {
+  // A motion of the observed points outside the training span (a shear the shapes never make): the
+  // filled points move no further than the observed ones.
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
+  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
+  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 3);
+  const std::vector<char> seen = camera_visible(points.names);
+  const int K = model.num_features();
+  std::mt19937 rng(4);
+  std::normal_distribution<float> N(0.0f, 0.05f);
+  MatrixXfR dr(4, 3 * K);
+  for (int i = 0; i < dr.size(); ++i) dr.data()[i] = N(rng);
+  const float observed_max = dr.cwiseAbs().maxCoeff();
+  fill_missing_points(model, seen, dr);
+  EXPECT_TRUE(dr.allFinite());
+  EXPECT_LT(dr.cwiseAbs().maxCoeff(), 3.0f * observed_max);
+}
+
+TEST(ModelFile, FeatureMotionRoundTripsAndVersion2FilesStillRead) {
+  const Fixture fx = make_fixture();
+  CodecOptions linear;
+  linear.remove_rigid = false;  // the frames are then linear in the fixture's three motions
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, linear);
+  ASSERT_EQ(model.feature_motion.rows(), 3);
+  const FaceModel back = parse_model(model_bytes(model), "m.hfm");
+  EXPECT_EQ(back.feature_motion, model.feature_motion);
+  // A version 2 file: the same payload without the feature motion (its count and floats at the end).
+  const std::string file = model_bytes(model);
+  const std::string payload = file.substr(20, file.size() - 28);
+  const std::string v2_payload = payload.substr(0, payload.size() - 4 - static_cast<size_t>(model.feature_motion.size()) * 4);
+  std::uint64_t h = 1469598103934665603ull;  // FNV-1a, as the format's checksum
+  for (unsigned char c : v2_payload) h = (h ^ c) * 1099511628211ull;
+  std::string v2 = file.substr(0, 8);
+  const std::uint32_t version = 2;
+  const std::uint64_t size = v2_payload.size();
+  v2.append(reinterpret_cast<const char*>(&version), 4).append(reinterpret_cast<const char*>(&size), 8).append(v2_payload);
+  v2.append(reinterpret_cast<const char*>(&h), 8);
+  const FaceModel old = parse_model(v2, "old.hfm");
+  EXPECT_EQ(old.feature_motion.rows(), 0);
+  EXPECT_EQ(old.correction.num_modes(), model.correction.num_modes());
+  const MatrixXfR a = decode(model, tracks_from_frames(model, fx.train)), b = decode(old, tracks_from_frames(old, fx.train));
+  EXPECT_EQ(max_abs(a, b), 0.0f);
+  // A direction count beyond the feature coordinates is refused behind a valid checksum.
+  std::string bad = payload;
+  const size_t at = payload.size() - 4 - static_cast<size_t>(model.feature_motion.size()) * 4;
+  const std::uint32_t huge = 1000;
+  std::memcpy(bad.data() + at, &huge, 4);
+  EXPECT_THROW_MSG(parse_model(model_file_bytes(bad), "m.hfm"), ParseError, "feature motion");
 }
 
 TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {

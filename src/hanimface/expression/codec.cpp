@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/expression/jaw.hpp"
+#include "hanimface/expression/missing_points.hpp"
 #include "hanimface/expression/mvc.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/mesh/topology.hpp"
@@ -584,6 +585,7 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
   else
     for (int k = 0; k < K; ++k) one(k);
   index_blocks(model);
+  model.feature_motion = feature_motion_basis(X);
   if (options.variant == CodecVariant::Region && options.span_correction && D.rows() > 0) {
     model.correction = fit_span_correction(model, X, D, options);
     index_blocks(model);
@@ -702,6 +704,8 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
     throw Error(fmt::format("decode: the tracks have {} feature points, the model {}", tracks.positions.cols() / 3, K));
   if (!tracks.poses.empty() && static_cast<int>(tracks.poses.size()) != tracks.num_frames())
     throw Error("decode: the tracks' poses and positions differ in frame count");
+  if (!tracks.observed.empty() && static_cast<int>(tracks.observed.size()) != K)
+    throw Error(fmt::format("decode: the tracks flag {} feature points as observed or not, the model has {}", tracks.observed.size(), K));
   MatrixXfR dr(tracks.num_frames(), 3 * K);
   for (int k = 0; k < tracks.num_frames(); ++k)
     for (int j = 0; j < K; ++j) {
@@ -709,6 +713,7 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
       if (!tracks.poses.empty()) p = tracks.poses[static_cast<size_t>(k)].unapply(p);
       dr.block(k, 3 * j, 1, 3) = (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(j)]).transpose()).transpose().cast<float>();
     }
+  if (!tracks.observes_all()) fill_missing_points(model, tracks.observed, dr);
   return dr;
 }
 

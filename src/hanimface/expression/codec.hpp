@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -150,6 +151,10 @@ struct FaceModel {
   std::vector<int> entry_driver;
   std::vector<float> entry_weights;
   SpanCorrection correction;               ///< empty for the paper variant or without training
+  /// The training frames' feature motion (missing_points.hpp): principal directions of their
+  /// feature displacements scaled by their RMS (#directions by 3#K). Fills the feature points a set
+  /// of tracks leaves out; no rows without training.
+  Eigen::MatrixXf feature_motion;
   /// Derived (index_blocks), with the chunk layout above: the correction's modes in the same chunks,
   /// chunk c's entries mode_begin[c] .. mode_begin[c+1], each a mode (mode_entry) and 3 kDecodeLanes
   /// displacements (mode_weights: the chunk's x, then y, then z).
@@ -176,7 +181,11 @@ struct Tracks {
   MatrixXfR positions;             ///< #F by 3#K
   std::vector<RigidPose> poses;    ///< #F or empty (identity)
   std::vector<double> frames;      ///< frame numbers, #F
+  /// #K: 0 where the tracks do not give the point (its columns of positions are then ignored and
+  /// filled from the others, missing_points.hpp). Empty: every point is given.
+  std::vector<char> observed;
   int num_frames() const { return static_cast<int>(positions.rows()); }
+  bool observes_all() const { return std::find(observed.begin(), observed.end(), 0) == observed.end(); }
 };
 
 /// The tracks of full frames: the head pose by Kabsch on the model's rigid vertices, and the feature
@@ -184,7 +193,8 @@ struct Tracks {
 Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame = 0.0,
                           double frame_step = 1.0);
 
-/// dr: #F by 3#K feature displacements in the head frame (pose removed, rest subtracted).
+/// dr: #F by 3#K feature displacements in the head frame (pose removed, rest subtracted), the points
+/// the tracks leave out filled from the others (missing_points.hpp).
 MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks);
 
 struct DecodeOptions {

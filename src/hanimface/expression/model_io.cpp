@@ -6,11 +6,13 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <sstream>
 
 namespace hanimface {
@@ -20,8 +22,9 @@ static_assert(std::endian::native == std::endian::little, "the .hfm writer assum
 namespace {
 
 constexpr char kMagic[8] = {'H', 'A', 'N', 'I', 'M', 'F', 'M', '\x1a'};
-// Version 2 adds the in-span correction after the blocks; version 1 files (without it) still read.
-constexpr std::uint32_t kVersion = 2;
+// Version 2 adds the in-span correction after the blocks, version 3 the training's feature motion
+// after it; older files still read (without them).
+constexpr std::uint32_t kVersion = kModelFileVersion;
 
 std::uint64_t fnv1a(std::string_view bytes) {
   std::uint64_t h = 1469598103934665603ull;
@@ -142,6 +145,12 @@ std::string model_bytes(const FaceModel& model) {
       for (int v : mode.vertices) w.put_u32(v);
       w.raw(mode.displacements.data(), sizeof(float) * static_cast<size_t>(mode.displacements.size()));
     }
+  }
+  const bool motion = model.feature_motion.rows() > 0 && model.feature_motion.cols() == 3 * model.num_features();
+  w.put_u32(motion ? model.feature_motion.rows() : 0);
+  if (motion) {
+    const MatrixXfR B = model.feature_motion;
+    w.raw(B.data(), sizeof(float) * static_cast<size_t>(B.size()));
   }
   return model_file_bytes(w.str());
 }
@@ -285,6 +294,15 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
       m.correction.modes.push_back(std::move(mode));
     }
   }
+  m.feature_motion.resize(0, 3 * nk);
+  if (version >= 3) {
+    const std::uint32_t rows = r.count("the feature motion's direction count", static_cast<size_t>(12) * nk);
+    if (rows > 3 * nk) r.fail(fmt::format("{} feature motion directions for {} feature coordinates", rows, 3 * nk));
+    MatrixXfR B(rows, 3 * nk);
+    r.bytes(B.data(), static_cast<size_t>(B.size()) * 4, "the feature motion");
+    if (!B.allFinite()) r.fail("the feature motion has a non-finite entry");
+    m.feature_motion = B;
+  }
   if (!r.at_end()) r.fail("unexpected bytes at the end of the payload");
   index_blocks(m);
   return m;
@@ -315,6 +333,7 @@ std::string model_summary_json(const FaceModel& model, std::uintmax_t file_bytes
   for (const auto& mode : model.correction.modes) mode_entries += mode.vertices.size();
   j["correction_modes"] = model.correction.num_modes();
   j["correction_vertex_entries"] = mode_entries;
+  j["feature_motion_directions"] = model.feature_motion.rows();
   if (file_bytes) j["file_bytes"] = file_bytes;
   auto& regions = j["regions"] = nlohmann::ordered_json::array();
   for (const auto& b : model.blocks) {
@@ -329,15 +348,19 @@ std::string model_summary_json(const FaceModel& model, std::uintmax_t file_bytes
 
 void write_tracks_csv(const std::filesystem::path& path, const Tracks& tracks) {
   const bool rigid = !tracks.poses.empty();
+  // The points the tracks do not observe are left out, as read_tracks_csv reads them.
+  auto given = [&](size_t j) { return tracks.observed.empty() || tracks.observed[j]; };
   write_file_atomic(path, [&](std::ostream& os) {
     os << "frame";
-    for (const auto& n : tracks.names) os << ',' << n << "_x," << n << "_y," << n << "_z";
+    for (size_t j = 0; j < tracks.names.size(); ++j)
+      if (given(j)) os << ',' << tracks.names[j] << "_x," << tracks.names[j] << "_y," << tracks.names[j] << "_z";
     if (rigid) os << ",rigid_qw,rigid_qx,rigid_qy,rigid_qz,rigid_tx,rigid_ty,rigid_tz";
     os << '\n';
     std::string line;
     for (int k = 0; k < tracks.num_frames(); ++k) {
       line = fmt::format("{}", k < static_cast<int>(tracks.frames.size()) ? tracks.frames[static_cast<size_t>(k)] : k);
-      for (Eigen::Index c = 0; c < tracks.positions.cols(); ++c) line += fmt::format(",{}", tracks.positions(k, c));
+      for (Eigen::Index c = 0; c < tracks.positions.cols(); ++c)
+        if (given(static_cast<size_t>(c / 3))) line += fmt::format(",{}", tracks.positions(k, c));
       if (rigid) {
         const RigidPose& p = tracks.poses[static_cast<size_t>(k)];
         line += fmt::format(",{},{},{},{},{},{},{}", p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z(),
@@ -395,11 +418,21 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
       throw ParseError(path, at_line(1), fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, excerpt(name), excerpt(name)));
     t.names.push_back(name);
   }
-  if (!expected.empty() && t.names != expected) {
-    for (size_t j = 0; j < std::min(expected.size(), t.names.size()); ++j)
-      if (t.names[j] != expected[j])
-        throw ParseError(path, at_line(1), fmt::format("region {} is '{}', the model expects '{}' (tracks list the model's regions in its order)", j + 1, excerpt(t.names[j]), excerpt(expected[j])));
-    throw ParseError(path, at_line(1), fmt::format("{} regions, the model has {}", t.names.size(), expected.size()));
+  // Against a model: the columns may name its regions in any order and leave some out (what a
+  // tracker cannot see); every column must name one of them, once.
+  std::vector<int> slot;  // the model's region of each triple
+  if (!expected.empty()) {
+    std::map<std::string, int> index;
+    for (size_t k = 0; k < expected.size(); ++k) index.emplace(expected[k], static_cast<int>(k));
+    std::vector<char> seen(expected.size(), 0);
+    for (size_t j = 0; j < t.names.size(); ++j) {
+      const auto it = index.find(t.names[j]);
+      if (it == index.end())
+        throw ParseError(path, at_line(1), fmt::format("column {} '{}_x' names no region of the model", 2 + 3 * j, excerpt(t.names[j])));
+      if (seen[static_cast<size_t>(it->second)]++)
+        throw ParseError(path, at_line(1), fmt::format("column {} '{}_x': region '{}' has columns twice", 2 + 3 * j, excerpt(t.names[j]), excerpt(t.names[j])));
+      slot.push_back(it->second);
+    }
   }
   std::vector<std::vector<float>> rows;
   while (std::getline(in, line)) {
@@ -434,9 +467,23 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     }
   }
   if (rows.empty()) throw ParseError(path, at_line(line_no + 1), "no frames after the header");
-  t.positions.resize(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols));
-  for (size_t k = 0; k < rows.size(); ++k)
-    for (size_t c = 0; c < cols; ++c) t.positions(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(c)) = rows[k][c];
+  if (expected.empty()) {
+    t.positions.resize(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols));
+    for (size_t k = 0; k < rows.size(); ++k)
+      for (size_t c = 0; c < cols; ++c) t.positions(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(c)) = rows[k][c];
+    return t;
+  }
+  // In the model's order, the regions left out at zero and flagged.
+  t.names = expected;
+  t.positions.setZero(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(3 * expected.size()));
+  std::vector<char> observed(expected.size(), 0);
+  for (size_t j = 0; j < slot.size(); ++j) {
+    observed[static_cast<size_t>(slot[j])] = 1;
+    for (size_t k = 0; k < rows.size(); ++k)
+      for (size_t c = 0; c < 3; ++c)
+        t.positions(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(3 * slot[j] + static_cast<int>(c))) = rows[k][3 * j + c];
+  }
+  if (std::find(observed.begin(), observed.end(), 0) != observed.end()) t.observed = std::move(observed);
   return t;
 }
 
