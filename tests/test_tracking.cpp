@@ -384,7 +384,7 @@ TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
   EXPECT_GT(r.observed, 10);
   EXPECT_LT(r.observed, r.features);  // the tongue and teeth are never seen
   EXPECT_EQ(r.calibration_frames, 16);
-  ASSERT_EQ(r.rows.size(), 8u);
+  ASSERT_EQ(r.rows.size(), 9u);
   EXPECT_EQ(r.rows.front().method.rfind("no motion", 0), 0u);
   const auto& exact = r.rows.back();
   EXPECT_EQ(exact.method.rfind("codec from the true feature points", 0), 0u);
@@ -392,6 +392,7 @@ TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
   for (const auto& row : r.rows) EXPECT_TRUE(std::isfinite(row.error.mask_rmse) && std::isfinite(row.world.mask_rmse)) << row.method;
   EXPECT_EQ(r.decoded.size(), r.rows.size());
   EXPECT_EQ(r.decoded[0].rows(), 8);
+  EXPECT_NE(closed_loop_markdown(r).find("model's feature motion"), std::string::npos);
   EXPECT_GE(r.rigid_landmarks.size(), 3u);
   EXPECT_NE(closed_loop_markdown(r).find("| rig solve"), std::string::npos);
 }

@@ -294,6 +294,21 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     trained.fit(rest, features, observed, &train_dr, o.missing);
     add("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
   }
+  {
+    // The model's own fill (expression/missing_points.hpp, the training's feature motion stored in
+    // the model): what `hanimface decode` does with these tracks.
+    Tracks partial;
+    partial.names = model.region_names;
+    partial.poses = tracks.poses;
+    partial.frames = tracks.frames;
+    partial.observed.assign(static_cast<size_t>(model.num_features()), 0);
+    partial.positions = MatrixXfR::Zero(tracks.num_frames(), 3 * model.num_features());
+    for (size_t i = 0; i < observed.size(); ++i) {
+      partial.observed[static_cast<size_t>(observed[i])] = 1;
+      partial.positions.middleCols(3 * observed[i], 3) = tracks.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3);
+    }
+    add("codec, missing points by the model's feature motion (decode)", decode(model, partial));
+  }
   // Observed feature displacements in the head frame.
   const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
   std::vector<int> obs_vertices;
