@@ -28,6 +28,9 @@ if [ "$demo" = 0 ]; then
     # X3D export tests: xmllint (above) and X_ITE in headless chromium, driven from node
     # (tests/x3d_browser; playwright-core uses this chromium and never downloads a browser).
     chromium
+    # `hanimface track VIDEO` extracts the frames with ffmpeg (optional at run time; its test skips
+    # without it).
+    ffmpeg
     # glTF export tests: Blender's glTF importer, run headless (tests/blender). About 135 s to
     # install on this project's machine, most of it downloading.
     blender

@@ -431,3 +431,31 @@ TEST(TrackLandmarkMap, FramesOfOtherSizesMapUpToASimilarity) {
   const Eigen::RowVector3d shift = (camera.axes.right * (64.0 / camera.scale)).transpose();
   EXPECT_LT((shifted.rowwise() - shift - map.rest).cwiseAbs().maxCoeff(), 1e-9);
 }
+
+// A video file: ffmpeg extracts its frames and every one is tracked (skipped without ffmpeg).
+TEST(TrackMediaPipe, TracksTheFramesOfAVideo) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  if (test::run_command("ffmpeg -version").code != 0) GTEST_SKIP() << "ffmpeg not installed (Debian package ffmpeg)";
+  test::TempDir dir;
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const int jaw = head.shapes.find("jawOpen");
+  ASSERT_GE(jaw, 0);
+  for (int f = 0; f < 3; ++f) {
+    Eigen::MatrixXd V = mesh.V;
+    for (int v = 0; v < mesh.num_vertices(); ++v)
+      V.row(v) += 0.4 * f * head.shapes.deltas.block(jaw, 3 * v, 1, 3).cast<double>();
+    write_png(dir / fmt::format("f{}.png", f), tracking_render(mesh, V, bounding_box(mesh.V), 384));
+  }
+  const auto made = test::run_command(fmt::format("ffmpeg -nostdin -loglevel error -framerate 30 -i '{}' -c:v mpeg4 -q:v 2 '{}'",
+                                                  (dir / "f%d.png").string(), (dir / "clip.avi").string()));
+  ASSERT_EQ(made.code, 0) << made.out;
+  const auto r = test::run_cli(fmt::format("track '{}' -o '{}'", (dir / "clip.avi").string(), (dir / "l.csv").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const LandmarkFrames lm = read_landmarks_csv(dir / "l.csv");
+  EXPECT_EQ(lm.num_frames(), 3);
+  EXPECT_EQ(lm.num_found(), 3);
+  EXPECT_EQ(lm.widths[0], 384);
+  // The jaw opens: the lower lip's inner landmark (14) moves down the picture.
+  EXPECT_GT(lm.coords(2, 3 * 14 + 1), lm.coords(0, 3 * 14 + 1));
+}
