@@ -96,14 +96,14 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
   inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * frames.num_landmarks);
   const Eigen::Index R = static_cast<Eigen::Index>(map.rigid.size());
-  Eigen::Matrix3Xd src(3, R);
+  Eigen::MatrixXd src(3, R);
   for (Eigen::Index i = 0; i < R; ++i) src.col(i) = map.rest.row(map.rigid[static_cast<size_t>(i)]).transpose();
   for (size_t row = 0; row < kept.size(); ++row) {
     const int f = kept[row];
     Eigen::MatrixXd lm(frames.num_landmarks, 3);
     for (int l = 0; l < frames.num_landmarks; ++l) lm.row(l) = X.block(f, 3 * l, 1, 3);
     const Eigen::MatrixXd P = landmarks_in_mesh(map, lm, frames.widths[f], frames.heights[f]);
-    Eigen::Matrix3Xd dst(3, R);
+    Eigen::MatrixXd dst(3, R);
     for (Eigen::Index i = 0; i < R; ++i) dst.col(i) = P.row(map.rigid[static_cast<size_t>(i)]).transpose();
     Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
     // Refit on the rigid landmarks that agree best: a landmark near a brow may still move a little.
@@ -113,7 +113,7 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
         err.emplace_back((T.topLeftCorner<3, 3>() * src.col(i) + T.topRightCorner<3, 1>() - dst.col(i)).norm(), i);
       std::sort(err.begin(), err.end());
       const Eigen::Index keep = std::max<Eigen::Index>(3, static_cast<Eigen::Index>(std::lround(options.rigid_keep * R)));
-      Eigen::Matrix3Xd s2(3, keep), d2(3, keep);
+      Eigen::MatrixXd s2(3, keep), d2(3, keep);
       for (Eigen::Index i = 0; i < keep; ++i) {
         s2.col(i) = src.col(err[static_cast<size_t>(i)].second);
         d2.col(i) = dst.col(err[static_cast<size_t>(i)].second);
