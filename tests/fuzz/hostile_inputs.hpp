@@ -151,6 +151,14 @@ inline std::vector<HostileInput> hostile_inputs() {
                 x3d_scene(humanoid(segment("Left_cheek", "0 0 0, 1 0 0, 1 1 0, 0 1 0") +
                                    segment("Right_cheek", "1 0 0, 1e130 0 0, 1e130 1 0, 1 1 0"))),
                 ""});
+  // A joint's scale of 1e61 turns a displacement of 0.5 into 5e60, past the float the deltas are
+  // stored in (fuzz_x3d found it: infinities in an accepted expression).
+  in.push_back({"x3d", "displacer_scaled_past_float.x3d",
+                x3d_scene(humanoid("<HAnimJoint name='skullbase' scale='1 1 1e61'><HAnimSegment name='Nasal_tip'><Shape><IndexedFaceSet "
+                                   "coordIndex='0 1 2 -1 0 2 3 -1'><Coordinate DEF='C' point='0 0 0, 1 0 0, 1 1 0, 0 1 0'/></IndexedFaceSet>"
+                                   "</Shape><Coordinate USE='C' containerField='coord'/><HAnimDisplacer name='wrinkle' coordIndex='0' "
+                                   "displacements='0 0 0.5'/></HAnimSegment></HAnimJoint>")),
+                "expected finite values within"});
   in.push_back({"hfm", "polygon_offset_int_max.hfm", model_with([](FaceModel& m) { m.mesh.poly_offsets.back() = 2147483647; }),
                 "exceeds"});
 

@@ -1223,8 +1223,14 @@ void Importer::build_expressions() {
         continue;
       }
       g.moves.emplace_back(block->first + index[i], block->linear * disp[i]);
-      if (!g.moves.back().second.allFinite())
-        fail_at(n, "displacements", 3 * i, fmt::format("{} displacement {} is not finite in scene coordinates", label(n), i));
+      // Checked after the joints' transforms, which may scale a modest value out of range (the
+      // deltas are stored as float: a joint scale of 1e61 made infinities of them). A face may sit
+      // far from the origin, but no expression moves it by more than the bound mesh coordinates
+      // are held to (io/formats.cpp).
+      const Eigen::Vector3d& moved = g.moves.back().second;
+      if (!moved.allFinite() || moved.cwiseAbs().maxCoeff() > 1e9)
+        fail_at(n, "displacements", 3 * i, fmt::format("{} displacement {} is {} {} {} in scene coordinates (expected finite values within ±1e9)",
+                                                        label(n), i, moved.x(), moved.y(), moved.z()));
     }
     if (out_of_range > 0)
       result_.warnings.push_back(fmt::format("{}: {} of its {} displacements dropped (indices past its coordinates)",
