@@ -69,9 +69,12 @@ fi
 
 # The face tracker `hanimface track` runs (MediaPipe Face Mesh with its models, and playwright-core,
 # pinned by tracker/package-lock.json; it uses Debian's chromium above and downloads no browser).
-tracker=$(cd "$(dirname "$0")/.." && pwd)/tracker
-pinned=$(node -p "require('$tracker/package-lock.json').packages['node_modules/@mediapipe/face_mesh'].version")
-present=$(node -p "try { require('$tracker/node_modules/@mediapipe/face_mesh/package.json').version } catch (e) { '' }")
-if [ "$pinned" != "$present" ] || [ ! -f "$tracker/node_modules/playwright-core/package.json" ]; then
-  (cd "$tracker" && npm ci --no-audit --no-fund --loglevel=error)
+# The demo does not track: only the tests' install fetches it.
+if [ "$demo" = 0 ]; then
+  tracker=$(cd "$(dirname "$0")/.." && pwd)/tracker
+  pinned=$(node -p "require('$tracker/package-lock.json').packages['node_modules/@mediapipe/face_mesh'].version")
+  present=$(node -p "try { require('$tracker/node_modules/@mediapipe/face_mesh/package.json').version } catch (e) { '' }")
+  if [ "$pinned" != "$present" ] || [ ! -f "$tracker/node_modules/playwright-core/package.json" ]; then
+    (cd "$tracker" && npm ci --no-audit --no-fund --loglevel=error)
+  fi
 fi
