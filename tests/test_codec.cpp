@@ -633,15 +633,28 @@ std::vector<char> camera_visible(const std::vector<std::string>& names) {
   return seen;
 }
 
+/// The procedural head at LOE 3 with expansion regions, encoded on its shapes (or on no frame).
+struct EncodedHead {
+  ProceduralHead head = make_procedural_head();
+  FeaturePoints points;
+  FaceModel model;
+  explicit EncodedHead(bool trained) {
+    const Mesh& mesh = head.shapes.neutral;
+    points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
+    const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
+    const MatrixXfR frames = trained ? shapes_as_frames(head.shapes).frames : MatrixXfR(0, 3 * mesh.num_vertices());
+    model = fit_face_model(mesh, frames, points.vertices, part.labels, points.names, 3);
+  }
+};
+
 }  // namespace
 
 TEST(MissingPoints, AnAffineMotionIsFilledExactlyWithoutTraining) {
   // Without training the fill is the radial basis interpolation, which carries affine motion.
-  const ProceduralHead head = make_procedural_head();
-  const Mesh& mesh = head.shapes.neutral;
-  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
-  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
-  const FaceModel model = fit_face_model(mesh, MatrixXfR(0, 3 * mesh.num_vertices()), points.vertices, part.labels, points.names, 3);
+  const EncodedHead encoded(false);
+  const FaceModel& model = encoded.model;
+  const FeaturePoints& points = encoded.points;
+  const Mesh& mesh = model.mesh;
   EXPECT_EQ(model.feature_motion.rows(), 0);
   const std::vector<char> seen = camera_visible(points.names);
   const int K = model.num_features();
@@ -665,13 +678,12 @@ TEST(MissingPoints, TrackedPointsDecodeLikeAllPointsWhereTrainingDeterminesTheRe
   // The procedural head encoded at LOE 3 on its shapes; its own animation (mixes of the shapes)
   // decoded from the points a camera sees matches the decode from every point, and the points the
   // camera misses come back.
-  const ProceduralHead head = make_procedural_head();
-  const Mesh& mesh = head.shapes.neutral;
-  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
-  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
-  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 3);
+  const EncodedHead encoded(true);
+  const FaceModel& model = encoded.model;
+  const FeaturePoints& points = encoded.points;
+  const Mesh& mesh = model.mesh;
   ASSERT_GT(model.feature_motion.rows(), 0);
-  const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head, 24));
+  const Animation anim = evaluate_blendshapes(encoded.head.shapes, procedural_head_curves(encoded.head, 24));
   const Tracks all = tracks_from_frames(model, anim.frames);
   Tracks seen = all;
   seen.observed = camera_visible(points.names);
@@ -694,12 +706,9 @@ TEST(MissingPoints, TrackedPointsDecodeLikeAllPointsWhereTrainingDeterminesTheRe
 TEST(MissingPoints, MotionTheTrainingNeverShowedStaysBounded) {
   // A motion of the observed points outside the training span (a shear the shapes never make): the
   // filled points move no further than the observed ones.
-  const ProceduralHead head = make_procedural_head();
-  const Mesh& mesh = head.shapes.neutral;
-  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 3);
-  const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
-  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 3);
-  const std::vector<char> seen = camera_visible(points.names);
+  const EncodedHead encoded(true);
+  const FaceModel& model = encoded.model;
+  const std::vector<char> seen = camera_visible(encoded.points.names);
   const int K = model.num_features();
   std::mt19937 rng(4);
   std::normal_distribution<float> N(0.0f, 0.05f);
