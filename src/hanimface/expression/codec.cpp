@@ -507,8 +507,10 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     out -= mesh.V.cast<float>();
   }
   Eigen::MatrixXd X(D.rows(), 3 * K);
-  for (int k = 0; k < K; ++k)
-    for (int c = 0; c < 3; ++c) X.col(3 * k + c) = D.col(3 * feature_vertices[static_cast<size_t>(k)] + c).cast<double>();
+  // Without training frames D has no storage, and even an empty column of it is an offset from null.
+  if (D.rows() > 0)
+    for (int k = 0; k < K; ++k)
+      for (int c = 0; c < 3; ++c) X.col(3 * k + c) = D.col(3 * feature_vertices[static_cast<size_t>(k)] + c).cast<double>();
 
   Mesh tri = mesh;
   if (tri.F.rows() == 0 && tri.num_polygons() > 0) triangulate(tri);
