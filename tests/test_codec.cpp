@@ -594,6 +594,7 @@ TEST(Tracks, CsvRoundTripAndMalformedInput) {
   EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "d.csv", "line 1", "'nose_x' names no region of the model");
   write_text(dir / "dup.csv", "frame,nose_x,nose_y,nose_z,nose_x,nose_y,nose_z\n0,1,2,3,1,2,3\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "dup.csv", {"mouth", "nose"}), ParseError, "line 1", "'nose' has columns twice");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "dup.csv"), ParseError, "line 1", "'nose' has columns twice");  // without a model too
   write_text(dir / "e.csv", "frame,mouth_x,mouth_y,mouth_z\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "e.csv"), ParseError, "no frames");
 }

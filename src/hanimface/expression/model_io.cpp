@@ -416,6 +416,10 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     const std::string name = x.substr(0, x.size() - 2);
     if (header[2 + 3 * j] != name + "_y" || header[3 + 3 * j] != name + "_z")
       throw ParseError(path, at_line(1), fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, excerpt(name), excerpt(name)));
+    // A region named twice is malformed whether or not a model is given (its columns would
+    // disagree).
+    if (std::find(t.names.begin(), t.names.end(), name) != t.names.end())
+      throw ParseError(path, at_line(1), fmt::format("column {} '{}_x': region '{}' has columns twice", 2 + 3 * j, excerpt(name), excerpt(name)));
     t.names.push_back(name);
   }
   // Against a model: the columns may name its regions in any order and leave some out (what a
@@ -424,13 +428,10 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
   if (!expected.empty()) {
     std::map<std::string, int> index;
     for (size_t k = 0; k < expected.size(); ++k) index.emplace(expected[k], static_cast<int>(k));
-    std::vector<char> seen(expected.size(), 0);
     for (size_t j = 0; j < t.names.size(); ++j) {
       const auto it = index.find(t.names[j]);
       if (it == index.end())
         throw ParseError(path, at_line(1), fmt::format("column {} '{}_x' names no region of the model", 2 + 3 * j, excerpt(t.names[j])));
-      if (seen[static_cast<size_t>(it->second)]++)
-        throw ParseError(path, at_line(1), fmt::format("column {} '{}_x': region '{}' has columns twice", 2 + 3 * j, excerpt(t.names[j]), excerpt(t.names[j])));
       slot.push_back(it->second);
     }
   }
