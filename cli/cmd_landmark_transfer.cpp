@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 namespace hanimface::cli {
 
 void add_landmark_transfer_command(CLI::App& landmarks) {
@@ -16,7 +18,7 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
                                                    "projection), with a confidence per point and overall");
   struct Args {
     std::string from, points, to, out, anchors, up, front;
-    double max_median = 2.0, min_confidence = 0.5, absent = 6.0;
+    double max_median = 2.0, min_confidence = 0.5, absent = 6.0, outer_reach = 150.0;
     bool accept_poor = false, strict = false;
   };
   auto a = std::make_shared<Args>();
@@ -35,6 +37,9 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
   cmd->add_option("--absent-distance", a->absent, "leave out a point of teeth, tongue, mouth lining, eyeballs, ears, scalp "
                                                   "or neck whose fitted position is further than this percentage of the "
                                                   "face size from the target surface")->capture_default_str();
+  cmd->add_option("--outer-reach", a->outer_reach, "an ear, scalp or neck point with no surface that near is placed where "
+                                                   "the ray from the head's centre through it leaves the target, if that "
+                                                   "is within this percentage of the face size (0: never)")->capture_default_str();
   cmd->add_flag("--accept-poor", a->accept_poor, "write the points even when the fit is poor (a warning instead of an error)");
   cmd->add_flag("--strict", a->strict, "repairable defects of the input files are errors");
   cmd->callback([a] {
@@ -43,6 +48,8 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     if (!(a->min_confidence >= 0 && a->min_confidence <= 1))
       throw Error(fmt::format("--min-confidence {}: expected a number in 0..1", a->min_confidence));
     if (!(a->absent > 0)) throw Error(fmt::format("--absent-distance {}: expected a positive percentage", a->absent));
+    if (!(a->outer_reach >= 0))
+      throw Error(fmt::format("--outer-reach {}: expected a percentage of 0 or more", a->outer_reach));
     if (!a->up.empty()) o.target_up = parse_axis(a->up, "--up");
     if (!a->front.empty()) o.target_front = parse_axis(a->front, "--front");
     if (o.target_up && o.target_front && std::abs(o.target_up->dot(*o.target_front)) > 0.5)
@@ -50,6 +57,7 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     o.max_median_residual = a->max_median / 100.0;
     o.min_confidence = a->min_confidence;
     o.absent_distance = a->absent / 100.0;
+    o.outer_reach = a->outer_reach / 100.0;
     o.accept_poor = a->accept_poor;
     MeshReadOptions ro;
     ro.strict = a->strict;
@@ -67,10 +75,17 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     fmt::print("{:<40} {:>7} {:>10} {:>8} {:>10}\n", "region", "vertex", "residual", "% diag", "confidence");
     for (const auto& p : r.report)
       fmt::print("{:<40} {:>7} {:>10.4g} {:>7.2f}% {:>10.2f}{}\n", p.region, p.vertex, p.residual, 100 * p.residual / diag,
-                 p.confidence, !p.face_area ? "  (outside the face area)" : p.residual > o.poor_residual * diag ? "  POOR" : "");
+                 p.confidence,
+                 p.outward     ? "  (outside the face area, found outwards from the head's centre)"
+                 : !p.face_area ? "  (outside the face area)"
+                 : p.residual > o.poor_residual * diag ? "  POOR"
+                                                       : "");
     if (!r.left_out.empty()) {
       std::string names;
-      for (const auto& l : r.left_out) names += (names.empty() ? "" : ", ") + l.region;
+      for (const auto& l : r.left_out)
+        names += fmt::format("{}{} ({})", names.empty() ? "" : ", ", l.region,
+                             std::isfinite(l.distance) ? fmt::format("{:.2g}% of the diagonal away", 100 * l.distance / diag)
+                                                       : std::string("no such surface"));
       warn(fmt::format("{}: {} points left out: the target has no surface near them (anatomy it lacks): {}", a->to,
                        r.left_out.size(), names));
     }

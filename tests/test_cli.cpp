@@ -245,7 +245,8 @@ TEST(Cli, OptionValuesAreChecked) {
            {"eval --anim a --points p.json -o r.json --test-frames 0", "--test-frames 0"},
            {"eval --anim a --points p.json -o r.json --train-fraction 1.5", "--train-fraction 1.5"},
            {"export-x3d --mesh " + m + " --labels l.json -o f.x3d --fps 0", "--fps 0"},
-           {"landmarks transfer --from a --points p --to b -o o --min-confidence 2", "--min-confidence 2"}}) {
+           {"landmarks transfer --from a --points p --to b -o o --min-confidence 2", "--min-confidence 2"},
+           {"landmarks transfer --from a --points p --to b -o o --outer-reach -5", "--outer-reach -5"}}) {
     const CliRun r = run_cli(args);
     EXPECT_EQ(r.code, 1) << args << ": " << r.out;
     EXPECT_NE(r.out.find(what), std::string::npos) << args << ": " << r.out;

@@ -215,8 +215,9 @@ TEST(Transfer, IctOntoMediaPipeHasOneScaleAtEveryLevel) {
     }
     for (const auto& p : points.names) {
       const Region* reg = find_region(loe, p);
-      if (reg->area == "teeth" || reg->area == "tongue") {
-        EXPECT_TRUE(std::any_of(r.left_out.begin(), r.left_out.end(), [&](const LeftOutPoint& l) { return l.region == p; })) << p;
+      // Nor scalp or neck: the mask ends at the hairline and the chin, and nothing lies outwards.
+      if (reg->area == "teeth" || reg->area == "tongue" || reg->area == "scalp" || reg->area == "neck") {
+        EXPECT_TRUE(std::any_of(r.left_out.begin(), r.left_out.end(), [&](const LeftOutPoint& l) { return l.region == p; })) << p << " placed";
       }
     }
   }
@@ -266,6 +267,19 @@ TEST(Transfer, IctOntoTheJinFace) {
     std::sort(dist.begin(), dist.end());
     EXPECT_LT(std::abs(rise / static_cast<double>(groups.size())), 0.15 * face);
     EXPECT_LT(dist[dist.size() / 2], 0.2 * face);
+    if (loe == 3) {
+      // Jin's scalp lies far outside ICT-FaceKit's skull once the faces agree (its hair), so no
+      // surface is near the fitted scalp points; found outwards they land on Jin's own
+      // Occipital_scalp segment (which covers its whole scalp) and are kept.
+      const auto segment = std::find(jin.region_names.begin(), jin.region_names.end(), "Occipital_scalp");
+      ASSERT_NE(segment, jin.region_names.end());
+      for (const char* name : {"Frontal_scalp", "Parietal_scalp", "Occipital_scalp"}) {
+        const auto it = std::find(r.points.names.begin(), r.points.names.end(), name);
+        ASSERT_NE(it, r.points.names.end()) << name << " left out";
+        EXPECT_EQ(jin.labels[r.points.vertices[static_cast<size_t>(it - r.points.names.begin())]], segment - jin.region_names.begin())
+            << name;
+      }
+    }
   }
 }
 

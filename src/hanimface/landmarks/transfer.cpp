@@ -442,6 +442,33 @@ Eigen::Vector3d closest_off_skin(const Mesh& target, const std::vector<char>& sk
   return out;
 }
 
+// Where the ray from `origin` through `p` leaves the target for the last time (its outermost
+// crossing beyond the origin), or nothing when it never meets it.
+std::optional<Eigen::Vector3d> outermost_crossing(const Mesh& target, const Eigen::Vector3d& origin, const Eigen::Vector3d& p) {
+  const Eigen::Vector3d dir = p - origin;
+  if (!(dir.squaredNorm() > 0.0)) return std::nullopt;
+  double last = -1.0;
+  for (Eigen::Index f = 0; f < target.F.rows(); ++f) {
+    // Moller-Trumbore, both windings.
+    const Eigen::Vector3d a = target.V.row(target.F(f, 0)).transpose();
+    const Eigen::Vector3d e1 = target.V.row(target.F(f, 1)).transpose() - a;
+    const Eigen::Vector3d e2 = target.V.row(target.F(f, 2)).transpose() - a;
+    const Eigen::Vector3d h = dir.cross(e2);
+    const double det = e1.dot(h);
+    if (std::abs(det) < 1e-300) continue;
+    const Eigen::Vector3d s = origin - a;
+    const double u = s.dot(h) / det;
+    if (u < 0.0 || u > 1.0) continue;
+    const Eigen::Vector3d q = s.cross(e1);
+    const double v = dir.dot(q) / det;
+    if (v < 0.0 || u + v > 1.0) continue;
+    const double t = e2.dot(q) / det;
+    if (t > 0.0 && t > last) last = t;
+  }
+  if (last < 0.0) return std::nullopt;
+  return origin + last * dir;
+}
+
 // Non-rigid: a Gaussian-smoothed field of the samples' offsets to the target surface, in rounds
 // with a shrinking radius (from `smoothing` x `diagonal`), moves the samples S and the points P
 // together.
@@ -672,6 +699,9 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   Eigen::MatrixXd P = points.positions;
   apply(total, S);
   apply(total, P);
+  const BoundingBox source_box = bounding_box(source.V);
+  Eigen::MatrixXd head_centre = (0.5 * (source_box.min + source_box.max)).transpose();
+  apply(total, head_centre);
   const double face = total.s * frame.size;  // the face size in target units
 
   // 3. Non-rigid.
@@ -709,8 +739,16 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
       // nearest surface to a tooth is the lips, skin.
       q = closest_interior(p);
     }
-    const double residual = (p - q).norm();
-    if (where != Placement::FaceSkin && !(residual <= o.absent_distance * face)) {
+    double residual = (p - q).norm();
+    bool outward = false;
+    if (where == Placement::OuterSkin && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
+      if (const auto out = outermost_crossing(target, head_centre.row(0).transpose(), p);
+          out && (*out - p).norm() <= o.outer_reach * face) {
+        q = *out;
+        residual = (p - q).norm();
+        outward = true;
+      }
+    if (where != Placement::FaceSkin && !outward && !(residual <= o.absent_distance * face)) {
       result.left_out.push_back({points.names[static_cast<size_t>(i)], residual});
       continue;
     }
@@ -734,6 +772,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     tp.vertex = best_v;
     tp.residual = residual;
     tp.face_area = face_point[static_cast<size_t>(i)] != 0;
+    tp.outward = outward;
     tp.confidence = 1.0 / (1.0 + std::pow(residual / (0.03 * face), 2));
     if (tp.face_area) face_res.push_back(tp.residual);
     result.report.push_back(tp);

@@ -54,6 +54,12 @@ struct TransferOptions {
   /// without a mouth cavity the surface nearest a tooth is the lips: skin, so the tooth is left
   /// out.
   double absent_distance = 0.06;
+  /// An ear, scalp or neck point with no surface that near is looked for outwards: where the ray
+  /// from the fitted source head's centre through the point leaves the target (its outermost
+  /// crossing), if that lies within this fraction of the face size of the point. A head whose
+  /// skull or hair is shaped unlike the source's keeps its scalp regions; a face mask, which has
+  /// no surface out there, still leaves them out. 0: never.
+  double outer_reach = 1.5;
 };
 
 struct TransferredPoint {
@@ -63,6 +69,9 @@ struct TransferredPoint {
   bool face_area = true;    ///< region area is eye, eyebrow, nose, mouth, forehead, cheek, chin or temple
   /// 1 / (1 + (residual / (3% of the face size))^2): 1 on the surface, 0.5 at 3% of the face away.
   double confidence = 1.0;
+  /// Placed where the ray from the head's centre leaves the target (TransferOptions::outer_reach);
+  /// the residual is then the distance along that ray.
+  bool outward = false;
 };
 
 /// A point not transferred because the target lacks that anatomy.
