@@ -14,6 +14,7 @@
 #include <tbb/global_control.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -35,6 +36,11 @@ struct Setup {
   MatrixXfR deltas;   // 53 by 3#V
   FaceModel model;
   FaceModel operator_only;  // the same model without the in-span correction
+  // The same model with the correction's smallest chunk entries dropped until its decode of the
+  // frames below is kPrunedBudget cm (moving RMSE) from the exact one: what the correction costs
+  // when exactness is traded away, to show where the decode's floor is.
+  FaceModel pruned;
+  double pruned_rmse = 0.0;
   MatrixXfR weights;  // frames by 53
   // Sparse shapes: per shape the vertices it moves by more than 1e-4 of the diagonal, and by how much.
   std::vector<std::vector<int>> sparse_vertices;
@@ -44,6 +50,45 @@ struct Setup {
 };
 
 constexpr int kFrames = 256;
+constexpr double kPrunedBudget = 1e-3;  // cm: ICT LOE 3 combos stay below global ridge's 0.00158 cm
+
+/// `model` with the chunk entries of its correction's modes that contribute least to `dr` (by
+/// their expected energy on those frames) dropped, as many as fit in `budget` (moving RMSE, cm,
+/// over `moving` vertices).
+FaceModel prune_modes(const FaceModel& model, const MatrixXfR& dr, double budget, int moving) {
+  const Eigen::MatrixXd w = dr.cast<double>() * model.correction.G.cast<double>().transpose();
+  const Eigen::VectorXd mean_w2 = w.colwise().squaredNorm().transpose() / static_cast<double>(w.rows());
+  const size_t E = model.mode_entry.size(), per = 3 * kDecodeLanes;
+  std::vector<std::pair<double, size_t>> cost(E);
+  for (size_t e = 0; e < E; ++e) {
+    double n2 = 0.0;
+    for (size_t i = 0; i < per; ++i) n2 += static_cast<double>(model.mode_weights[e * per + i]) * model.mode_weights[e * per + i];
+    cost[e] = {n2 * mean_w2[model.mode_entry[e]], e};
+  }
+  std::sort(cost.begin(), cost.end());
+  std::vector<char> drop(E, 0);
+  double spent = 0.0;
+  for (const auto& [c, e] : cost) {
+    if (spent + c > budget * budget * moving) break;
+    spent += c;
+    drop[e] = 1;
+  }
+  FaceModel out = model;
+  out.mode_begin.clear();
+  out.mode_entry.clear();
+  out.mode_weights.clear();
+  for (size_t c = 0; c + 1 < model.mode_begin.size(); ++c) {
+    out.mode_begin.push_back(static_cast<int>(out.mode_entry.size()));
+    for (int e = model.mode_begin[c]; e < model.mode_begin[c + 1]; ++e) {
+      if (drop[static_cast<size_t>(e)]) continue;
+      out.mode_entry.push_back(model.mode_entry[static_cast<size_t>(e)]);
+      const auto first = model.mode_weights.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(e) * per);
+      out.mode_weights.insert(out.mode_weights.end(), first, first + static_cast<std::ptrdiff_t>(per));
+    }
+  }
+  out.mode_begin.push_back(static_cast<int>(out.mode_entry.size()));
+  return out;
+}
 
 const Setup* setup() {
   static std::unique_ptr<Setup> s;
@@ -78,6 +123,22 @@ const Setup* setup() {
   out->operator_only = out->model;
   out->operator_only.correction = SpanCorrection{};
   index_blocks(out->operator_only);
+  {
+    int moving = 0;
+    const MatrixXfR motion = out->weights * out->deltas;
+    for (int v = 0; v < nv; ++v)
+      moving += motion.middleCols(3 * v, 3).rowwise().norm().maxCoeff() > 1e-4 * bounding_box(out->mesh.V).diagonal();
+    out->pruned = prune_modes(out->model, out->dr, kPrunedBudget, moving);
+    DecodeOptions o;
+    o.parallel = false;
+    MatrixXfR exact, approx;
+    decode_displacements(out->model, out->dr, exact, o);
+    decode_displacements(out->pruned, out->dr, approx, o);
+    out->pruned_rmse = std::sqrt((exact - approx).squaredNorm() / (static_cast<double>(kFrames) * std::max(moving, 1)));
+    fmt::print("pruned correction: {} of {} mode entries kept; its decode of the {} frames is {:.2e} cm (moving RMSE over {} "
+               "vertices) from the exact one\n",
+               out->pruned.mode_entry.size(), out->model.mode_entry.size(), kFrames, out->pruned_rmse, moving);
+  }
   const double tol = 1e-4 * bounding_box(out->mesh.V).diagonal();
   for (int k = 0; k < shapes.num_frames(); ++k) {
     std::vector<int> verts;
@@ -211,6 +272,19 @@ void decode_bench(benchmark::State& state, int frames, int batch, bool parallel,
 }
 
 void BM_DecodeFrame(benchmark::State& state) { decode_bench(state, 1, 1, false); }
+void BM_DecodeFramePrunedModes(benchmark::State& state) {
+  REQUIRE_SETUP(state);
+  DecodeOptions o;
+  o.parallel = false;
+  MatrixXfR out;
+  const MatrixXfR dr = S->dr.topRows(1);
+  for (auto _ : state) {
+    decode_displacements(S->pruned, dr, out, o);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["frames"] = 1;
+  state.counters["mode_entries"] = static_cast<double>(S->pruned.mode_entry.size());
+}
 void BM_DecodeFrameOperatorOnly(benchmark::State& state) { decode_bench(state, 1, 1, false, false); }
 void BM_DecodeBatched(benchmark::State& state) { decode_bench(state, 64, static_cast<int>(state.range(0)), false); }
 void BM_DecodeBatchedThreads(benchmark::State& state) {
@@ -395,6 +469,7 @@ BENCHMARK(BM_DenseBlendshapesBatched)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SparseBlendshapesFrame)->Unit(benchmark::kMicrosecond)->Arg(0)->Arg(1);
 BENCHMARK(BM_DecodeFrame)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DecodeFrameOperatorOnly)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_DecodeFramePrunedModes)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DecodeBatched)->Unit(benchmark::kMicrosecond)->Arg(4)->Arg(8)->Arg(16)->Arg(64);
 BENCHMARK(BM_DecodeBatchedThreads)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
@@ -438,7 +513,7 @@ int main(int argc, char** argv) {
     fmt::print("\nper frame (us), single thread unless noted; ratio to memcpy / speed-up over dense blendshapes:\n");
     for (const char* name : {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched",
                              "BM_SparseBlendshapesFrame/0", "BM_SparseBlendshapesFrame/1", "BM_DecodeFrame",
-                             "BM_DecodeFrameOperatorOnly",
+                             "BM_DecodeFrameOperatorOnly", "BM_DecodeFramePrunedModes",
                              "BM_DecodeBatched/4", "BM_DecodeBatched/8", "BM_DecodeBatched/16", "BM_DecodeBatched/64",
                              "BM_DecodeFrameAvx512x16", "BM_DecodeFrameFixedEntries/8", "BM_DecodeFrameFixedEntries/12",
                              "BM_DecodeBatchedThreads/real_time"}) {
