@@ -32,8 +32,10 @@ if [ "$demo" = 0 ]; then
     # without it).
     ffmpeg
     # glTF export tests: Blender's glTF importer, run headless (tests/blender). About 135 s to
-    # install on this project's machine, most of it downloading.
-    blender
+    # install on this project's machine, most of it downloading. Blender runs Debian's python3,
+    # and its glTF importer and tests/blender/check_gltf.py import numpy, which the blender package
+    # does not pull in.
+    blender python3-numpy
   )
 fi
 # Node.js and npm (the viewer's three.js is an npm package; the browser tests are node scripts):

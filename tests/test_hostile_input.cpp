@@ -65,20 +65,17 @@ TEST(HostileInput, EachIsRefusedByItsReaderWithOnePrintableLine) {
   }
 }
 
-TEST(HostileInput, WeldedFarFromTheOriginOrOverAHugeRange) {
+TEST(HostileInput, WeldedFarFromTheOrigin) {
   TempDir dir;
   for (const fuzz::HostileInput& h : fuzz::hostile_inputs()) {
     if (h.target != "x3d" || !h.expect.empty()) continue;
     SCOPED_TRACE(h.name);
     write_text(dir / h.name, h.bytes);
     const X3dImport x = import_x3d(dir / h.name);
-    // The two squares share an edge: 8 points weld into 6 where the tolerance allows. At 1e130 the
-    // shared edge x = 1 is far below the tolerance of 1e-3 of the diagonal, so more points merge,
-    // but never into nothing and never with a non-finite position.
+    // The two squares share an edge: 8 points weld into 6, never into nothing and never with a
+    // non-finite position.
     EXPECT_TRUE(x.mesh.V.allFinite());
-    EXPECT_GE(x.mesh.num_vertices(), 3);
-    EXPECT_LE(x.mesh.num_vertices(), 8);
-    if (h.name.find("1e12") != std::string::npos) {
+    if (h.name.find("weld_far") != std::string::npos) {
       EXPECT_EQ(x.mesh.num_vertices(), 6);
     }
   }

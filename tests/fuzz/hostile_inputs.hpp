@@ -142,15 +142,19 @@ inline std::vector<HostileInput> hostile_inputs() {
 
   // ---- Undefined behaviour ------------------------------------------------------------------
   // The weld's cells came from coordinates / tolerance: near 1e12 and 1e130 the float-to-integer
-  // conversion overflowed. Such a face is valid and must be welded.
-  in.push_back({"x3d", "weld_far_from_origin_1e12.x3d",
-                x3d_scene(humanoid(segment("Left_cheek", "1e12 1e12 1e12, 1.000001e12 1e12 1e12, 1.000001e12 1.000001e12 1e12, 1e12 1.000001e12 1e12") +
-                                   segment("Right_cheek", "1.000001e12 1e12 1e12, 1.000002e12 1e12 1e12, 1.000002e12 1.000001e12 1e12, 1.000001e12 1.000001e12 1e12"))),
+  // conversion overflowed. Coordinates past ±1e9 are now refused as every mesh reader refuses them;
+  // a tiny face near that bound is valid and must be welded (its cells are still past int32).
+  in.push_back({"x3d", "weld_far_from_origin_9e8.x3d",
+                x3d_scene(humanoid(segment("Left_cheek", "9e8 9e8 9e8, 900000000.001 9e8 9e8, 900000000.001 900000000.001 9e8, 9e8 900000000.001 9e8") +
+                                   segment("Right_cheek", "900000000.001 9e8 9e8, 900000000.002 9e8 9e8, 900000000.002 900000000.001 9e8, 900000000.001 900000000.001 9e8"))),
                 ""});
-  in.push_back({"x3d", "weld_coordinates_1e130.x3d",
+  in.push_back({"x3d", "points_1e12_from_origin.x3d",
+                x3d_scene(humanoid(segment("Left_cheek", "1e12 1e12 1e12, 1.000001e12 1e12 1e12, 1.000001e12 1.000001e12 1e12, 1e12 1.000001e12 1e12"))),
+                "expected finite values within"});
+  in.push_back({"x3d", "points_1e130.x3d",
                 x3d_scene(humanoid(segment("Left_cheek", "0 0 0, 1 0 0, 1 1 0, 0 1 0") +
                                    segment("Right_cheek", "1 0 0, 1e130 0 0, 1e130 1 0, 1 1 0"))),
-                ""});
+                "expected finite values within"});
   // A joint's scale of 1e61 turns a displacement of 0.5 into 5e60, past the float the deltas are
   // stored in (fuzz_x3d found it: infinities in an accepted expression).
   in.push_back({"x3d", "displacer_scaled_past_float.x3d",

@@ -581,9 +581,15 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
     charge(points.size(), g);
     for (const Eigen::Vector3d& p : points) {
       b.points.push_back(xf * p);
-      if (!b.points.back().allFinite())
+      // The same bound every mesh reader keeps (io/formats.cpp check_mesh): coordinates this large
+      // are a unit or transform error, and the mesh written would be refused by every other command.
+      const Eigen::Vector3d& q = b.points.back();
+      if (!q.allFinite())
         fail(line_of(coord), fmt::format("{} point {} is not finite in scene coordinates (the transforms above it "
                                          "overflow)", label(coord), b.points.size() - 1));
+      if (q.cwiseAbs().maxCoeff() > 1e9)
+        fail(line_of(coord), fmt::format("{} point {} is {} {} {} in scene coordinates (expected finite values within ±1e9)",
+                                         label(coord), b.points.size() - 1, q.x(), q.y(), q.z()));
     }
     target.blocks.push_back(std::move(b));
     block = &target.blocks.back();
