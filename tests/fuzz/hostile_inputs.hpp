@@ -143,7 +143,7 @@ inline std::vector<HostileInput> hostile_inputs() {
   // ---- Undefined behaviour ------------------------------------------------------------------
   // The weld's cells came from coordinates / tolerance: near 1e12 and 1e130 the float-to-integer
   // conversion overflowed. Coordinates past ±1e9 are now refused as every mesh reader refuses them;
-  // a tiny face near that bound is valid and must be welded (its cells are still past int32).
+  // a tiny face near that bound is valid and must be welded (coordinates / tolerance pass 2^32).
   in.push_back({"x3d", "weld_far_from_origin_9e8.x3d",
                 x3d_scene(humanoid(segment("Left_cheek", "9e8 9e8 9e8, 900000000.001 9e8 9e8, 900000000.001 900000000.001 9e8, 9e8 900000000.001 9e8") +
                                    segment("Right_cheek", "900000000.001 9e8 9e8, 900000000.002 9e8 9e8, 900000000.002 900000000.001 9e8, 900000000.001 900000000.001 9e8"))),
