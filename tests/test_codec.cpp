@@ -650,6 +650,45 @@ struct EncodedHead {
 
 }  // namespace
 
+// The ridge both fills share: its two forms agree; with a tiny lambda it recovers a map the
+// samples determine; in a direction the samples never excite it keeps the prior.
+TEST(MissingPoints, RidgeTowardsAPriorInBothFormsKeepsThePriorWhereSamplesAreSilent) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> N(0.0, 1.0);
+  auto random = [&](int r, int c) {
+    Eigen::MatrixXd M(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j) M(i, j) = N(rng);
+    return M;
+  };
+  const int p = 6, q = 4;
+  const Eigen::MatrixXd Wtrue = random(q, p), W0 = random(q, p);
+  // Few samples (the n by n form): they span 3 of the 6 input directions.
+  Eigen::MatrixXd X = random(3, p);
+  const Eigen::MatrixXd few = ridge_towards(X, X * Wtrue.transpose(), W0, 1e-12);
+  EXPECT_LT((X * few.transpose() - X * Wtrue.transpose()).norm(), 1e-8);
+  // A direction orthogonal to every sample: the prior's answer, untouched.
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(X, Eigen::ComputeFullV);
+  const Eigen::VectorXd silent = svd.matrixV().col(p - 1);
+  EXPECT_LT((few * silent - W0 * silent).norm(), 1e-8);
+  // Many samples (the p by p form) determine the map.
+  const Eigen::MatrixXd Xm = random(20, p);
+  EXPECT_LT((ridge_towards(Xm, Xm * Wtrue.transpose(), W0, 1e-12) - Wtrue).norm(), 1e-8);
+  // The same problem in both forms: 6 samples stacked from the 3 (n = p takes the p by p form).
+  Eigen::MatrixXd X2(6, p);
+  X2 << X, X;
+  const Eigen::MatrixXd Y2 = X2 * Wtrue.transpose() + 0.1 * random(6, q);
+  const Eigen::MatrixXd a = ridge_towards(X2, Y2, W0, 0.3);             // p by p
+  const Eigen::MatrixXd b = ridge_towards(X2.topRows(5), Y2.topRows(5), W0, 0.3);  // n by n
+  const Eigen::MatrixXd Gp = X2.topRows(5).transpose() * X2.topRows(5) + 0.3 * Eigen::MatrixXd::Identity(p, p);
+  const Eigen::MatrixXd direct = (Gp.ldlt().solve(X2.topRows(5).transpose() * Y2.topRows(5) + 0.3 * W0.transpose())).transpose();
+  EXPECT_LT((b - direct).norm(), 1e-10);
+  Eigen::MatrixXd Kn = X2 * X2.transpose() + 0.3 * Eigen::MatrixXd::Identity(6, 6);
+  const Eigen::MatrixXd pushed = W0 + (Y2 - X2 * W0.transpose()).transpose() * Kn.ldlt().solve(X2);
+  EXPECT_LT((a - pushed).norm(), 1e-10);
+  EXPECT_THROW(ridge_towards(X, random(2, q), W0, 1.0), Error);
+}
+
 TEST(MissingPoints, AnAffineMotionIsFilledExactlyWithoutTraining) {
   // Without training the fill is the radial basis interpolation, which carries affine motion.
   const EncodedHead encoded(false);

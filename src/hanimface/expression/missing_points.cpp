@@ -24,6 +24,21 @@ Eigen::MatrixXf feature_motion_basis(const Eigen::MatrixXd& X) {
   return (s.head(m).asDiagonal() * svd.matrixV().leftCols(m).transpose()).cast<float>();
 }
 
+Eigen::MatrixXd ridge_towards(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y, const Eigen::MatrixXd& W0, double lambda) {
+  if (X.rows() != Y.rows() || W0.rows() != Y.cols() || W0.cols() != X.cols())
+    throw Error(fmt::format("ridge: samples {} by {} and {} by {}, prior {} by {}", X.rows(), X.cols(), Y.rows(), Y.cols(),
+                            W0.rows(), W0.cols()));
+  const Eigen::MatrixXd E = Y - X * W0.transpose();  // what the prior misses on the samples
+  if (X.rows() < X.cols()) {
+    Eigen::MatrixXd K = X * X.transpose();
+    K.diagonal().array() += lambda;
+    return W0 + E.transpose() * K.ldlt().solve(X);
+  }
+  Eigen::MatrixXd G = X.transpose() * X;
+  G.diagonal().array() += lambda;
+  return W0 + G.ldlt().solve(X.transpose() * E).transpose();
+}
+
 MissingPointsMap missing_points_map(const FaceModel& model, const std::vector<char>& observed, const FillOptions& options) {
   const int K = model.num_features();
   if (static_cast<int>(observed.size()) != K)
@@ -62,11 +77,8 @@ MissingPointsMap missing_points_map(const FaceModel& model, const std::vector<ch
   for (int i = 0; i < nm; ++i) Bm.middleCols(3 * i, 3) = B.middleCols(3 * map.missing[static_cast<size_t>(i)], 3);
   const double diag = bounding_box(model.mesh.V).diagonal();
   const double s = std::max(options.noise * Bo.squaredNorm() / (3.0 * no), std::pow(options.floor * diag, 2));
-  Eigen::MatrixXd Gram = Bo * Bo.transpose();
-  Gram.diagonal().array() += s;
-  const Eigen::MatrixXd C = Gram.ldlt().solve(Bo);  // c = C dr_O
-  // dr_M = Bm^T C dr_O + R (I - Bo^T C) dr_O
-  map.P = Bm.transpose() * C + R - (R * Bo.transpose()) * C;
+  // dr_M = Bm^T c + R (dr_O - Bo^T c), c = (Bo Bo^T + s I)^-1 Bo dr_O: the ridge towards R.
+  map.P = ridge_towards(Bo, Bm, R, s);
   return map;
 }
 

@@ -1,6 +1,7 @@
 #include "hanimface/tracking/tracker_fill.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/expression/missing_points.hpp"
 
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
@@ -67,15 +68,10 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
   for (Eigen::Index m = 0; m < M; ++m)
     Y.middleCols(3 * (row + m), 3) = training->middleCols(3 * missing_[static_cast<size_t>(m)], 3).cast<double>();
   W0.bottomRows(3 * M) = W_;
-  // Y = X W^T: W^T = argmin |X W^T - Y|^2 + lambda |W^T - W0^T|^2.
-  const Eigen::MatrixXd G = X.transpose() * X;
   const double diag = (rest.colwise().maxCoeff() - rest.colwise().minCoeff()).norm();
   const double floor = options.ridge_floor * diag;
-  const double lambda = std::max(options.ridge_relative * G.trace() / static_cast<double>(3 * O), floor * floor * static_cast<double>(F));
-  Eigen::MatrixXd A = G;
-  A.diagonal().array() += lambda;
-  const Eigen::MatrixXd rhs = X.transpose() * Y + lambda * W0.transpose();
-  const Eigen::MatrixXd W = Eigen::LDLT<Eigen::MatrixXd>(A).solve(rhs).transpose();
+  const double lambda = std::max(options.ridge_relative * X.squaredNorm() / static_cast<double>(3 * O), floor * floor * static_cast<double>(F));
+  const Eigen::MatrixXd W = ridge_towards(X, Y, W0, lambda);
   if (measured) Wobs_ = W.topRows(3 * O);
   W_ = W.bottomRows(3 * M);
   trained_ = true;
