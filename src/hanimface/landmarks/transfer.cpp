@@ -741,7 +741,11 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     }
     double residual = (p - q).norm();
     bool outward = false;
-    if (where == Placement::OuterSkin && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
+    // Only the head's outer anatomy is looked for outwards: an eyeball point would find the
+    // eyelid of a face without eyeballs.
+    const std::string& area = region[static_cast<size_t>(i)]->area;
+    const bool outer = area == "ear" || area == "scalp" || area == "neck";
+    if (outer && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
       if (const auto out = outermost_crossing(target, head_centre.row(0).transpose(), p);
           out && (*out - p).norm() <= o.outer_reach * face) {
         q = *out;
