@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <map>
 #include <set>
@@ -98,6 +99,46 @@ TEST(Transfer, ProceduralHeadToACoarserRemeshOfItself) {
   // 36 cm diagonal) of where the recipes put it.
   EXPECT_LT(face[face.size() / 2], 1.0);
   EXPECT_LT(r.median_face_residual, 0.02 * r.target_diagonal);
+}
+
+// A head whose skull is larger than the source's (hair, say): the scalp lies further out than the
+// absent distance, and is found outwards; a face mask has nothing out there and leaves it out.
+TEST(Transfer, ScalpPointsAreFoundOutwardsOnALargerSkullAndLeftOutOnAMask) {
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& a = head.shapes.neutral;  // +y up, +z front, the tragi near z = 0
+  const FeaturePoints pa = make_feature_points(a, 3, place_procedural_head_loe3(head));
+  Mesh big = a;
+  const Eigen::RowVector3d centre(0.0, 1.0, 0.0);
+  for (Eigen::Index v = 0; v < big.V.rows(); ++v) {
+    const double behind = std::clamp(-a.V(v, 2) / 3.0, 0.0, 1.0), above = std::clamp((a.V(v, 1) + 2.0) / 3.0, 0.0, 1.0);
+    big.V.row(v) = centre + (a.V.row(v) - centre) * (1.0 + 0.2 * behind * above);
+  }
+  const TransferResult r = transfer_points(a, pa, big);
+  for (const char* name : {"Parietal_scalp", "Occipital_scalp"}) {
+    const auto it = std::find_if(r.report.begin(), r.report.end(), [&](const TransferredPoint& p) { return p.region == name; });
+    ASSERT_NE(it, r.report.end()) << name << " left out";
+    EXPECT_TRUE(it->outward) << name;
+    // On the pushed-out scalp: as far from the centre as the source point, times the push.
+    const auto src = std::find(pa.names.begin(), pa.names.end(), name) - pa.names.begin();
+    const double from_centre = (big.V.row(it->vertex) - centre).norm(), source = (pa.positions.row(src) - centre).norm();
+    EXPECT_NEAR(from_centre / source, 1.2, 0.05) << name;
+  }
+  TransferOptions never;
+  never.outer_reach = 0.0;
+  const TransferResult off = transfer_points(a, pa, big, std::nullopt, never);
+  EXPECT_TRUE(std::any_of(off.left_out.begin(), off.left_out.end(), [](const LeftOutPoint& l) { return l.region == "Occipital_scalp"; }));
+
+  // The face mask: the polygons with every corner in front of the ears. The head's other vertices
+  // stay in it, used by no polygon: loose vertices are no surface, and no point may land on them.
+  std::vector<Eigen::RowVector3i> kept;
+  for (Eigen::Index f = 0; f < a.F.rows(); ++f)
+    if (a.V(a.F(f, 0), 2) > 2.0 && a.V(a.F(f, 1), 2) > 2.0 && a.V(a.F(f, 2), 2) > 2.0) kept.push_back(a.F.row(f));
+  Eigen::MatrixXi F(static_cast<Eigen::Index>(kept.size()), 3);
+  for (size_t f = 0; f < kept.size(); ++f) F.row(static_cast<Eigen::Index>(f)) = kept[f];
+  const TransferResult mask = transfer_points(a, pa, mesh_from_triangles(a.V, F));
+  for (const char* name : {"Parietal_scalp", "Occipital_scalp", "Posterior_neck"})
+    EXPECT_TRUE(std::any_of(mask.left_out.begin(), mask.left_out.end(), [&](const LeftOutPoint& l) { return l.region == name; }))
+        << name << " placed on a face mask";
 }
 
 TEST(Transfer, RefusesAPoorFit) {

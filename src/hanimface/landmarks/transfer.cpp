@@ -105,11 +105,30 @@ namespace {
 
 using KdTree = nanoflann::KDTreeEigenMatrixAdaptor<Eigen::MatrixXd, 3, nanoflann::metric_L2_Simple>;
 
+// The vertices that triangles use, and where they are in the mesh: a loose vertex is no surface
+// (an OBJ may carry stray ones), and a point must not land on it. All of them when none is used.
+std::vector<Eigen::Index> used_vertices(const Mesh& mesh) {
+  std::vector<char> used(static_cast<size_t>(mesh.V.rows()), 0);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) used[static_cast<size_t>(mesh.F(f, k))] = 1;
+  std::vector<Eigen::Index> out;
+  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+    if (used[static_cast<size_t>(v)] || mesh.F.rows() == 0) out.push_back(v);
+  return out;
+}
+
+Eigen::MatrixXd rows_of(const Eigen::MatrixXd& V, const std::vector<Eigen::Index>& rows) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), 3);
+  for (size_t i = 0; i < rows.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = V.row(rows[i]);
+  return out;
+}
+
 // The target's vertices in a k-d tree and, per vertex, the triangles around it: nearest vertices
 // and closest surface points (over the triangles around the nearest few vertices) in microseconds.
 class SurfaceIndex {
  public:
-  explicit SurfaceIndex(const Mesh& mesh) : mesh_(mesh), tree_(3, std::cref(mesh.V), 16) {
+  explicit SurfaceIndex(const Mesh& mesh)
+      : mesh_(mesh), vertex_of_(used_vertices(mesh)), points_(rows_of(mesh.V, vertex_of_)), tree_(3, std::cref(points_), 16) {
     const Eigen::Index nv = mesh.V.rows();
     offsets_.assign(static_cast<size_t>(nv) + 1, 0);
     for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
@@ -122,10 +141,11 @@ class SurfaceIndex {
   }
   /// The k nearest vertices (fewer when the mesh is smaller), nearest first.
   int nearest(const Eigen::Vector3d& p, int k, Eigen::Index* out, double* d2) const {
-    const size_t n = std::min<size_t>(static_cast<size_t>(k), static_cast<size_t>(mesh_.V.rows()));
+    const size_t n = std::min<size_t>(static_cast<size_t>(k), vertex_of_.size());
     nanoflann::KNNResultSet<double, Eigen::Index> rs(n);
     rs.init(out, d2);
     tree_.index->findNeighbors(rs, p.data(), nanoflann::SearchParams());
+    for (size_t i = 0; i < rs.size(); ++i) out[i] = vertex_of_[static_cast<size_t>(out[i])];
     return static_cast<int>(rs.size());
   }
   /// Closest point on the triangles around the 4 nearest vertices; `triangle` gets its index.
@@ -158,6 +178,8 @@ class SurfaceIndex {
 
  private:
   const Mesh& mesh_;
+  std::vector<Eigen::Index> vertex_of_;  // tree row -> mesh vertex
+  Eigen::MatrixXd points_;
   KdTree tree_;
   std::vector<int> offsets_, triangles_;
 };
@@ -728,6 +750,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   result.points.mesh_vertices = target.num_vertices();
   result.points.mesh_hash = position_hash_hex(target.V);
   std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
+  const std::vector<Eigen::Index> surface_vertices = used_vertices(target);
   std::vector<double> face_res;
   std::vector<Eigen::RowVector3d> kept;
   for (int i = 0; i < points.size(); ++i) {
@@ -764,10 +787,11 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
       for (int k = 0; k < n && best_v < 0; ++k)
         if (!used[static_cast<size_t>(idx[k])]) best_v = static_cast<int>(idx[k]);
     }
-    if (best_v < 0) {  // crowded: the nearest unused vertex anywhere
-      const Eigen::VectorXd d = (target.V.rowwise() - q.transpose()).rowwise().squaredNorm();
-      for (Eigen::Index v = 0; v < d.size(); ++v)
-        if (!used[static_cast<size_t>(v)] && (best_v < 0 || d[v] < d[best_v])) best_v = static_cast<int>(v);
+    if (best_v < 0) {  // crowded: the nearest unused vertex of the surface anywhere
+      double nearest = std::numeric_limits<double>::infinity();
+      for (const Eigen::Index v : surface_vertices)
+        if (const double d = (target.V.row(v).transpose() - q).squaredNorm(); !used[static_cast<size_t>(v)] && d < nearest)
+          nearest = d, best_v = static_cast<int>(v);
     }
     if (best_v < 0) throw Error("transfer: the target has fewer vertices than there are points");
     used[static_cast<size_t>(best_v)] = 1;
