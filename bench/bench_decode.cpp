@@ -40,7 +40,6 @@ struct Setup {
   // frames below is kPrunedBudget cm (moving RMSE) from the exact one: what the correction costs
   // when exactness is traded away, to show where the decode's floor is.
   FaceModel pruned;
-  double pruned_rmse = 0.0;
   MatrixXfR weights;  // frames by 53
   // Sparse shapes: per shape the vertices it moves by more than 1e-4 of the diagonal, and by how much.
   std::vector<std::vector<int>> sparse_vertices;
@@ -134,10 +133,10 @@ const Setup* setup() {
     MatrixXfR exact, approx;
     decode_displacements(out->model, out->dr, exact, o);
     decode_displacements(out->pruned, out->dr, approx, o);
-    out->pruned_rmse = std::sqrt((exact - approx).squaredNorm() / (static_cast<double>(kFrames) * std::max(moving, 1)));
+    const double rmse = std::sqrt((exact - approx).squaredNorm() / (static_cast<double>(kFrames) * std::max(moving, 1)));
     fmt::print("pruned correction: {} of {} mode entries kept; its decode of the {} frames is {:.2e} cm (moving RMSE over {} "
                "vertices) from the exact one\n",
-               out->pruned.mode_entry.size(), out->model.mode_entry.size(), kFrames, out->pruned_rmse, moving);
+               out->pruned.mode_entry.size(), out->model.mode_entry.size(), kFrames, rmse, moving);
   }
   const double tol = 1e-4 * bounding_box(out->mesh.V).diagonal();
   for (int k = 0; k < shapes.num_frames(); ++k) {

@@ -139,6 +139,8 @@ class SurfaceIndex {
     for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
       for (int k = 0; k < 3; ++k) triangles_[static_cast<size_t>(fill[static_cast<size_t>(mesh.F(f, k))]++)] = static_cast<int>(f);
   }
+  /// The vertices triangles use (the only ones nearest() returns).
+  const std::vector<Eigen::Index>& surface_vertices() const { return vertex_of_; }
   /// The k nearest vertices (fewer when the mesh is smaller), nearest first.
   int nearest(const Eigen::Vector3d& p, int k, Eigen::Index* out, double* d2) const {
     const size_t n = std::min<size_t>(static_cast<size_t>(k), vertex_of_.size());
@@ -276,16 +278,16 @@ FaceFrame face_frame(const FeaturePoints& points, const Mesh& mesh, const Compon
   return f;
 }
 
-// Where a region lies: on the facial skin (every face has it), on the outer surface elsewhere
-// (the eyeballs, ears, scalp, neck: a face mask may lack them, or cover the eyes with skin), or
+// Where a region lies: on the facial skin (every face has it), on the eyeball or the outer surface
+// elsewhere (ears, scalp, neck: a face mask may lack them, or cover the eyes with skin), or
 // inside (teeth, tongue, the mouth's lining, and any area the catalog adds beyond these).
-enum class Placement { FaceSkin, OuterSkin, Interior };
+enum class Placement { FaceSkin, Eyeball, OuterSkin, Interior };
 
 Placement placement_of(const Region& r) {
   const Region& base = ancestor_at(r, 1);
   if (base.name == "Left_pupil" || base.name == "Right_pupil" || base.name == "Left_bulbar_conjunctiva" ||
       base.name == "Right_bulbar_conjunctiva")
-    return Placement::OuterSkin;  // the eyeball, seen in the eye opening
+    return Placement::Eyeball;  // seen in the eye opening
   if (face_areas().count(r.area) > 0) return Placement::FaceSkin;
   if (r.area == "ear" || r.area == "scalp" || r.area == "neck") return Placement::OuterSkin;
   return Placement::Interior;
@@ -750,7 +752,6 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   result.points.mesh_vertices = target.num_vertices();
   result.points.mesh_hash = position_hash_hex(target.V);
   std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
-  const std::vector<Eigen::Index> surface_vertices = used_vertices(target);
   std::vector<double> face_res;
   std::vector<Eigen::RowVector3d> kept;
   for (int i = 0; i < points.size(); ++i) {
@@ -766,9 +767,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     bool outward = false;
     // Only the head's outer anatomy is looked for outwards: an eyeball point would find the
     // eyelid of a face without eyeballs.
-    const std::string& area = region[static_cast<size_t>(i)]->area;
-    const bool outer = area == "ear" || area == "scalp" || area == "neck";
-    if (outer && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
+    if (where == Placement::OuterSkin && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
       if (const auto out = outermost_crossing(target, head_centre.row(0).transpose(), p);
           out && (*out - p).norm() <= o.outer_reach * face) {
         q = *out;
@@ -789,7 +788,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     }
     if (best_v < 0) {  // crowded: the nearest unused vertex of the surface anywhere
       double nearest = std::numeric_limits<double>::infinity();
-      for (const Eigen::Index v : surface_vertices)
+      for (const Eigen::Index v : index.surface_vertices())
         if (const double d = (target.V.row(v).transpose() - q).squaredNorm(); !used[static_cast<size_t>(v)] && d < nearest)
           nearest = d, best_v = static_cast<int>(v);
     }

@@ -3,7 +3,6 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/expression/missing_points.hpp"
 
-#include <Eigen/Cholesky>
 #include <fmt/format.h>
 
 #include <algorithm>
