@@ -33,7 +33,7 @@ namespace {
 
 struct Setup {
   Mesh mesh;
-  MatrixXfR deltas;   // 53 by 3#V
+  MatrixXfR deltas;  // 53 by 3#V
   FaceModel model;
   FaceModel operator_only;  // the same model without the in-span correction
   // The same model with the correction's smallest chunk entries dropped until its decode of the
@@ -45,7 +45,7 @@ struct Setup {
   std::vector<std::vector<int>> sparse_vertices;
   std::vector<std::vector<float>> sparse_deltas;
   size_t sparse_entries = 0;
-  MatrixXfR dr;       // frames by 3#K feature displacements of the same frames
+  MatrixXfR dr;  // frames by 3#K feature displacements of the same frames
 };
 
 constexpr int kFrames = 256;
@@ -134,9 +134,10 @@ const Setup* setup() {
     decode_displacements(out->model, out->dr, exact, o);
     decode_displacements(out->pruned, out->dr, approx, o);
     const double rmse = std::sqrt((exact - approx).squaredNorm() / (static_cast<double>(kFrames) * std::max(moving, 1)));
-    fmt::print("pruned correction: {} of {} mode entries kept; its decode of the {} frames is {:.2e} cm (moving RMSE over {} "
-               "vertices) from the exact one\n",
-               out->pruned.mode_entry.size(), out->model.mode_entry.size(), kFrames, rmse, moving);
+    fmt::print(
+        "pruned correction: {} of {} mode entries kept; its decode of the {} frames is {:.2e} cm (moving RMSE over {} "
+        "vertices) from the exact one\n",
+        out->pruned.mode_entry.size(), out->model.mode_entry.size(), kFrames, rmse, moving);
   }
   const double tol = 1e-4 * bounding_box(out->mesh.V).diagonal();
   for (int k = 0; k < shapes.num_frames(); ++k) {
@@ -154,33 +155,37 @@ const Setup* setup() {
   }
   size_t mode_entries = 0;
   for (const CorrectionMode& m : out->model.correction.modes) mode_entries += m.vertices.size();
-  fmt::print("sparse blendshapes: {} vertex entries above 1e-4 of the diagonal; in-span correction: {} modes, {} vertex "
-             "entries, {} mode entries of {} vertices in the chunks\n",
-             out->sparse_entries, out->model.correction.modes.size(), mode_entries, out->model.mode_entry.size(), kDecodeLanes);
+  fmt::print(
+      "sparse blendshapes: {} vertex entries above 1e-4 of the diagonal; in-span correction: {} modes, {} vertex "
+      "entries, {} mode entries of {} vertices in the chunks\n",
+      out->sparse_entries, out->model.correction.modes.size(), mode_entries, out->model.mode_entry.size(), kDecodeLanes);
   size_t weights = 0, decoded = 0;
   for (const RegionBlock& b : out->model.blocks) {
     weights += b.vertices.size() * b.drivers.size();
     decoded += b.vertices.size();
   }
-  fmt::print("model: {} vertices ({} decoded) in {} regions, {} weights ({:.1f} drivers per vertex), {} entries of {} "
-             "vertices in the decoder's chunks\n",
-             nv, decoded, out->model.blocks.size(), weights, static_cast<double>(weights) / static_cast<double>(std::max<size_t>(decoded, 1)),
-             out->model.entry_driver.size(), kDecodeLanes);
+  fmt::print(
+      "model: {} vertices ({} decoded) in {} regions, {} weights ({:.1f} drivers per vertex), {} entries of {} "
+      "vertices in the decoder's chunks\n",
+      nv, decoded, out->model.blocks.size(), weights,
+      static_cast<double>(weights) / static_cast<double>(std::max<size_t>(decoded, 1)), out->model.entry_driver.size(),
+      kDecodeLanes);
   size_t tiny = 0;  // entries whose 8 weights are all below 1e-3: what pruning small weights would save
   for (size_t e = 0; e < out->model.entry_driver.size(); ++e) {
     const auto lanes = out->model.entry_weights.begin() + static_cast<std::ptrdiff_t>(e * kDecodeLanes);
     tiny += std::all_of(lanes, lanes + kDecodeLanes, [](float w) { return std::abs(w) < 1e-3f; });
   }
-  fmt::print("{} of the entries ({:.1f}%) have all weights below 1e-3\n", tiny, 100.0 * static_cast<double>(tiny) / static_cast<double>(out->model.entry_driver.size()));
+  fmt::print("{} of the entries ({:.1f}%) have all weights below 1e-3\n", tiny,
+             100.0 * static_cast<double>(tiny) / static_cast<double>(out->model.entry_driver.size()));
   s = std::move(out);
   return s.get();
 }
 
-#define REQUIRE_SETUP(state)                                                                   \
-  const Setup* S = setup();                                                                    \
-  if (!S) {                                                                                    \
+#define REQUIRE_SETUP(state)                                                                     \
+  const Setup* S = setup();                                                                      \
+  if (!S) {                                                                                      \
     (state).SkipWithError("ICT-FaceKit not found under ../shared/data (HANIMFACE_SHARED_DATA)"); \
-    return;                                                                                    \
+    return;                                                                                      \
   }
 
 void BM_CopyFrame(benchmark::State& state) {
@@ -353,7 +358,8 @@ Chunks16 chunks16(const FaceModel& model) {
     std::vector<int> drivers;
     for (int v = v0; v < std::min(nv, v0 + L); ++v)
       if (const int b = block_of[static_cast<size_t>(v)]; b >= 0)
-        drivers.insert(drivers.end(), model.blocks[static_cast<size_t>(b)].drivers.begin(), model.blocks[static_cast<size_t>(b)].drivers.end());
+        drivers.insert(drivers.end(), model.blocks[static_cast<size_t>(b)].drivers.begin(),
+                       model.blocks[static_cast<size_t>(b)].drivers.end());
     std::sort(drivers.begin(), drivers.end());
     drivers.erase(std::unique(drivers.begin(), drivers.end()), drivers.end());
     std::vector<float> w(drivers.size() * L, 0.0f);
@@ -367,9 +373,12 @@ Chunks16 chunks16(const FaceModel& model) {
       }
     }
     for (size_t e = 0; e < drivers.size(); ++e) {
-      if (std::all_of(w.begin() + static_cast<std::ptrdiff_t>(e * L), w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L), [](float x) { return x == 0.0f; })) continue;
+      if (std::all_of(w.begin() + static_cast<std::ptrdiff_t>(e * L), w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L),
+                      [](float x) { return x == 0.0f; }))
+        continue;
       out.column.push_back(3 * drivers[e]);
-      out.weights.insert(out.weights.end(), w.begin() + static_cast<std::ptrdiff_t>(e * L), w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L));
+      out.weights.insert(out.weights.end(), w.begin() + static_cast<std::ptrdiff_t>(e * L),
+                         w.begin() + static_cast<std::ptrdiff_t>((e + 1) * L));
     }
   }
   out.begin.push_back(static_cast<int>(out.column.size()));
@@ -510,14 +519,14 @@ int main(int argc, char** argv) {
   const double copy = get("BM_CopyFrame"), dense = get("BM_DenseBlendshapesFrame");
   if (copy > 0 && dense > 0) {
     fmt::print("\nper frame (us), single thread unless noted; ratio to memcpy / speed-up over dense blendshapes:\n");
-    for (const char* name : {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched",
-                             "BM_SparseBlendshapesFrame/0", "BM_SparseBlendshapesFrame/1", "BM_DecodeFrame",
-                             "BM_DecodeFrameOperatorOnly", "BM_DecodeFramePrunedModes",
-                             "BM_DecodeBatched/4", "BM_DecodeBatched/8", "BM_DecodeBatched/16", "BM_DecodeBatched/64",
-                             "BM_DecodeFrameAvx512x16", "BM_DecodeFrameFixedEntries/8", "BM_DecodeFrameFixedEntries/12",
-                             "BM_DecodeBatchedThreads/real_time"}) {
+    for (const char* name :
+         {"BM_CopyFrame", "BM_DenseBlendshapesFrame", "BM_DenseBlendshapesBatched", "BM_SparseBlendshapesFrame/0",
+          "BM_SparseBlendshapesFrame/1", "BM_DecodeFrame", "BM_DecodeFrameOperatorOnly", "BM_DecodeFramePrunedModes",
+          "BM_DecodeBatched/4", "BM_DecodeBatched/8", "BM_DecodeBatched/16", "BM_DecodeBatched/64", "BM_DecodeFrameAvx512x16",
+          "BM_DecodeFrameFixedEntries/8", "BM_DecodeFrameFixedEntries/12", "BM_DecodeBatchedThreads/real_time"}) {
       const double us = get(name);
-      if (us > 0) fmt::print("  {:36} {:9.1f} us   {:6.2f}x memcpy   {:6.2f}x faster than dense\n", name, us, us / copy, dense / us);
+      if (us > 0)
+        fmt::print("  {:36} {:9.1f} us   {:6.2f}x memcpy   {:6.2f}x faster than dense\n", name, us, us / copy, dense / us);
     }
   }
   benchmark::Shutdown();

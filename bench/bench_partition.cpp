@@ -28,7 +28,8 @@ const Ict* ict(int loe) {
   if (!tried[loe]) {
     tried[loe] = true;
     const fs::path folder = bench::shared_data() / "ict-facekit/FaceXModel";
-    const fs::path points = fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks" / ("ict-facekit-loe" + std::to_string(loe) + ".json");
+    const fs::path points =
+        fs::path(HANIMFACE_SOURCE_DIR) / "data/landmarks" / ("ict-facekit-loe" + std::to_string(loe) + ".json");
     if (fs::exists(folder) && fs::exists(points)) {
       const BlendshapeSet set = read_blendshape_folder(folder);
       Ict d{set.neutral, shapes_as_frames(set), read_points_json(points).vertices};

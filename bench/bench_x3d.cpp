@@ -89,7 +89,8 @@ void BM_Export(benchmark::State& state) {
   }
   state.SetLabel(fmt::format("{} {}", state.range(0) ? "skin" : "segments", decoder ? "decoder-columns" : "expressions"));
   state.counters["MB"] = static_cast<double>(stats.bytes) / 1e6;
-  state.counters["MB/s"] = benchmark::Counter(static_cast<double>(stats.bytes) / 1e6, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["MB/s"] =
+      benchmark::Counter(static_cast<double>(stats.bytes) / 1e6, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["displacers"] = stats.displacers;
   state.counters["entries"] = static_cast<double>(stats.displaced_vertices);
 }
@@ -107,7 +108,8 @@ void BM_Import(benchmark::State& state) {
   }
   fs::remove(path);
   state.SetLabel(fmt::format("{} {}", state.range(0) ? "skin" : "segments", decoder ? "decoder-columns" : "expressions"));
-  state.counters["MB/s"] = benchmark::Counter(static_cast<double>(stats.bytes) / 1e6, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["MB/s"] =
+      benchmark::Counter(static_cast<double>(stats.bytes) / 1e6, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_Import)->ArgsProduct({{0, 1}, {0, 1}})->Unit(benchmark::kMillisecond);
 

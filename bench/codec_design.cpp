@@ -78,9 +78,11 @@ int main() {
 
   MatrixXfR rest(1, 3 * nv);
   for (int v = 0; v < nv; ++v) rest.block(0, 3 * v, 1, 3) = mesh.V.row(v).cast<float>();
-  fmt::print("ICT-FaceKit LOE 3, {} regions; {} unseen blends; leave-mouth-out: train {} shapes, test {}\n\n",
-             points.size(), blends.rows(), other.size(), mouth.size());
-  fmt::print("| variant | weights | apex lift | MVC fallback | fallback vertices | operator floats | training | unseen blends | leave-mouth-out |\n");
+  fmt::print("ICT-FaceKit LOE 3, {} regions; {} unseen blends; leave-mouth-out: train {} shapes, test {}\n\n", points.size(),
+             blends.rows(), other.size(), mouth.size());
+  fmt::print(
+      "| variant | weights | apex lift | MVC fallback | fallback vertices | operator floats | training | unseen blends | "
+      "leave-mouth-out |\n");
   fmt::print("|---|---|---|---|---|---|---|---|---|\n");
   fmt::print("| no motion | | | | | 0 | | {:.4f} | {:.4f} |\n", rmse_moving(mesh, rest.replicate(blends.rows(), 1), blends),
              rmse_moving(mesh, rest.replicate(test_lo.rows(), 1), test_lo));

@@ -19,8 +19,8 @@
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 
-#include <Eigen/Cholesky>
 #include <fmt/format.h>
+#include <Eigen/Cholesky>
 
 #include <algorithm>
 #include <filesystem>
@@ -35,17 +35,17 @@ struct SplitFit {
   SplitFit(const Mesh& m, const FeaturePoints& p) : mesh(m), points(p) {}
   const Mesh& mesh;
   const FeaturePoints& points;
-  MatrixXfR test;                      ///< test frames (positions)
-  MatrixXfR train_d, test_d;           ///< vertex displacements
-  MatrixXfR train_x, test_x;           ///< feature displacements
+  MatrixXfR test;             ///< test frames (positions)
+  MatrixXfR train_d, test_d;  ///< vertex displacements
+  MatrixXfR train_x, test_x;  ///< feature displacements
   MatrixXfR train_decoded, test_decoded;
-  std::vector<int> lining;             ///< lining vertices that the model decodes
-  std::vector<int> drivers_of;         ///< per vertex: its block, -1 static
+  std::vector<int> lining;      ///< lining vertices that the model decodes
+  std::vector<int> drivers_of;  ///< per vertex: its block, -1 static
   FaceModel model;
   CodecOptions options;
   JawBinding jaw;
   const Eigen::MatrixXf* rbf = nullptr;  ///< #V by K
-  double floor = 0.0;                  ///< the codec's absolute ridge floor
+  double floor = 0.0;                    ///< the codec's absolute ridge floor
 };
 
 /// The eval's moving RMSE of test displacements `approx`.
@@ -121,11 +121,14 @@ Prior surface_prior(const SplitFit& s, double touch_edges, bool from_truth = fal
   std::vector<Eigen::Vector3i> triangles;
   double edge = 0.0;
   for (Eigen::Index t = 0; t < mesh.F.rows(); ++t) {
-    if (!s.jaw.lining[static_cast<size_t>(mesh.F(t, 0))] && !s.jaw.lining[static_cast<size_t>(mesh.F(t, 1))] && !s.jaw.lining[static_cast<size_t>(mesh.F(t, 2))]) continue;
+    if (!s.jaw.lining[static_cast<size_t>(mesh.F(t, 0))] && !s.jaw.lining[static_cast<size_t>(mesh.F(t, 1))] &&
+        !s.jaw.lining[static_cast<size_t>(mesh.F(t, 2))])
+      continue;
     Eigen::Vector3i tri;
     for (int c = 0; c < 3; ++c) {
       const int v = mesh.F(t, c);
-      if (sub_of[static_cast<size_t>(v)] < 0) sub_of[static_cast<size_t>(v)] = static_cast<int>(vertices.size()), vertices.push_back(v);
+      if (sub_of[static_cast<size_t>(v)] < 0)
+        sub_of[static_cast<size_t>(v)] = static_cast<int>(vertices.size()), vertices.push_back(v);
       tri[c] = sub_of[static_cast<size_t>(v)];
       edge += (mesh.V.row(v) - mesh.V.row(mesh.F(t, (c + 1) % 3))).norm();
     }
@@ -166,7 +169,10 @@ Prior surface_prior(const SplitFit& s, double touch_edges, bool from_truth = fal
     }
   }
   fmt::print(stderr, "surface prior: {} submesh vertices, {} anchors ({} at the bones), mean edge {:.3f}\n", vertices.size(),
-             anchors.size(), anchors.size() - static_cast<size_t>(std::count_if(vertices.begin(), vertices.end(), [&](int v) { return !s.jaw.lining[static_cast<size_t>(v)]; })), edge);
+             anchors.size(),
+             anchors.size() - static_cast<size_t>(std::count_if(vertices.begin(), vertices.end(),
+                                                                [&](int v) { return !s.jaw.lining[static_cast<size_t>(v)]; })),
+             edge);
   return prior;
 }
 
@@ -188,7 +194,8 @@ SplitFit fit_split(const Mesh& mesh, const FeaturePoints& points, const Eigen::M
   for (size_t b = 0; b < s.model.blocks.size(); ++b)
     for (int v : s.model.blocks[b].vertices) s.drivers_of[static_cast<size_t>(v)] = static_cast<int>(b);
   for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-    if (s.jaw.lining[static_cast<size_t>(v)] && s.drivers_of[static_cast<size_t>(v)] >= 0) s.lining.push_back(static_cast<int>(v));
+    if (s.jaw.lining[static_cast<size_t>(v)] && s.drivers_of[static_cast<size_t>(v)] >= 0)
+      s.lining.push_back(static_cast<int>(v));
   const double diag = bounding_box(mesh.V).diagonal();
   s.floor = std::max<double>(1.0, static_cast<double>(split.train.rows())) * std::pow(s.options.ridge_floor * diag, 2);
   return s;
@@ -202,8 +209,8 @@ int main() {
   rbf.fit(mesh.V, points.vertices);
   const SplitFit leave = fit_split(mesh, points, rbf.operator_matrix(), leave_out_split(set, "mouth"));
   const SplitFit combos = fit_split(mesh, points, rbf.operator_matrix(), combination_split(set));
-  fmt::print("ICT-FaceKit LOE 3: {} lining vertices of {} (leave-out), {} (combos); moving RMSE, cm\n\n",
-             leave.lining.size(), mesh.V.rows(), combos.lining.size());
+  fmt::print("ICT-FaceKit LOE 3: {} lining vertices of {} (leave-out), {} (combos); moving RMSE, cm\n\n", leave.lining.size(),
+             mesh.V.rows(), combos.lining.size());
   // Which shapes move the lining: the training shapes of leave-out:mouth move it too.
   {
     std::vector<std::pair<double, std::string>> by_motion;
@@ -216,30 +223,35 @@ int main() {
     }
     std::sort(by_motion.rbegin(), by_motion.rend());
     std::string top = "Shapes by RMS motion of the lining (cm), leave-out:mouth's training shapes marked:";
-    for (size_t i = 0; i < by_motion.size() && i < 20; ++i) top += fmt::format(" {} {:.2f},", by_motion[i].second, by_motion[i].first);
+    for (size_t i = 0; i < by_motion.size() && i < 20; ++i)
+      top += fmt::format(" {} {:.2f},", by_motion[i].second, by_motion[i].first);
     top.back() = '\n';
     fmt::print("{}\n", top);
   }
   fmt::print("| lining rows | leave-out:mouth | combos |\n|---|---|---|\n");
   auto line = [](const std::string& name, double a, double b) { fmt::print("| {} | {:.4f} | {:.4f} |\n", name, a, b); };
-  line("RBF baseline (all vertices)", moving_rmse(leave, rbf.predict(leave.test_x)), moving_rmse(combos, rbf.predict(combos.test_x)));
+  line("RBF baseline (all vertices)", moving_rmse(leave, rbf.predict(leave.test_x)),
+       moving_rmse(combos, rbf.predict(combos.test_x)));
   line("the model as fitted (default)", moving_rmse(leave, leave.test_decoded), moving_rmse(combos, combos.test_decoded));
   const Prior share;
-  line("refit as the codec does (check: same as above)", moving_rmse(leave, refit(leave, share, 0, 1.0)), moving_rmse(combos, refit(combos, share, 0, 1.0)));
+  line("refit as the codec does (check: same as above)", moving_rmse(leave, refit(leave, share, 0, 1.0)),
+       moving_rmse(combos, refit(combos, share, 0, 1.0)));
   for (double factor : {10.0, 100.0})
     line(fmt::format("RBF share prior, ridge x{}", factor), moving_rmse(leave, refit(leave, share, 0, factor)),
          moving_rmse(combos, refit(combos, share, 0, factor)));
   for (int extra : {8, 32})
-    line(fmt::format("RBF share prior, +{} nearest feature points as drivers", extra), moving_rmse(leave, refit(leave, share, extra, 1.0)),
-         moving_rmse(combos, refit(combos, share, extra, 1.0)));
+    line(fmt::format("RBF share prior, +{} nearest feature points as drivers", extra),
+         moving_rmse(leave, refit(leave, share, extra, 1.0)), moving_rmse(combos, refit(combos, share, extra, 1.0)));
   const Prior leave_surface = surface_prior(leave, 0.2), combos_surface = surface_prior(combos, 0.2);
   auto alone = [](const SplitFit& s, const Prior& prior) {
     MatrixXfR out = s.test_decoded;
     for (int v : s.lining) out.middleCols(3 * v, 3) = prior.test.middleCols(3 * v, 3);
     return out;
   };
-  line("surface prior alone (no training)", moving_rmse(leave, alone(leave, leave_surface)), moving_rmse(combos, alone(combos, combos_surface)));
-  line("oracle: surface prior alone from the true motion around the lining", moving_rmse(leave, alone(leave, surface_prior(leave, 0.2, true))),
+  line("surface prior alone (no training)", moving_rmse(leave, alone(leave, leave_surface)),
+       moving_rmse(combos, alone(combos, combos_surface)));
+  line("oracle: surface prior alone from the true motion around the lining",
+       moving_rmse(leave, alone(leave, surface_prior(leave, 0.2, true))),
        moving_rmse(combos, alone(combos, surface_prior(combos, 0.2, true))));
   // The best any lining row over its drivers can do: fitted on the test frames themselves.
   auto on_test = [](SplitFit s) {
@@ -248,8 +260,8 @@ int main() {
     return s;
   };
   const SplitFit leave_oracle = on_test(leave), combos_oracle = on_test(combos);
-  line("oracle: rows fitted on the test frames (RBF share prior, ridge x1)", moving_rmse(leave, refit(leave_oracle, share, 0, 1.0)),
-       moving_rmse(combos, refit(combos_oracle, share, 0, 1.0)));
+  line("oracle: rows fitted on the test frames (RBF share prior, ridge x1)",
+       moving_rmse(leave, refit(leave_oracle, share, 0, 1.0)), moving_rmse(combos, refit(combos_oracle, share, 0, 1.0)));
   for (double factor : {1.0, 100.0})
     line(fmt::format("surface prior, residual ridge x{}", factor), moving_rmse(leave, refit(leave, leave_surface, 0, factor)),
          moving_rmse(combos, refit(combos, combos_surface, 0, factor)));

@@ -87,8 +87,10 @@ int main() {
   const auto [set, mesh, shipped] = bench::ict_loe3_or_exit();
   const Split leave = leave_out_split(set, "mouth"), combos = combination_split(set);
   fmt::print("ICT-FaceKit LOE 3 and extra points on the mouth socket; moving RMSE, cm; target: improved at most half of RBF\n\n");
-  fmt::print("| extra points | leave-out: improved | RBF | improved / RBF | combos: improved | RBF |\n|---|---|---|---|---|---|\n");
-  const std::vector<std::vector<int>> sets = {{}, {0, 1}, {0, 1, 2, 3}, {2, 3}, {0, 1, 2, 3, 4, 5}, {0, 1, 2, 3, 4, 5, 6, 7}, {2, 3, 4, 5, 6, 7}};
+  fmt::print(
+      "| extra points | leave-out: improved | RBF | improved / RBF | combos: improved | RBF |\n|---|---|---|---|---|---|\n");
+  const std::vector<std::vector<int>> sets = {
+      {}, {0, 1}, {0, 1, 2, 3}, {2, 3}, {0, 1, 2, 3, 4, 5}, {0, 1, 2, 3, 4, 5, 6, 7}, {2, 3, 4, 5, 6, 7}};
   for (const auto& spots : sets) {
     const FeaturePoints points = with_spots(mesh, shipped, spots);
     std::string name = spots.empty() ? "none (the catalog's 122)" : "";

@@ -60,7 +60,8 @@ void row(const std::string& name, const MatrixXfR& truth, const MatrixXfR& appro
   for (size_t i = 0; i < kParts.size(); ++i) total += sq[i], count += n[i];
   std::string line = fmt::format("| {} | {:.4f} |", name, std::sqrt(total / static_cast<double>(count)));
   for (size_t i = 0; i < kParts.size(); ++i)
-    line += n[i] ? fmt::format(" {:.3f} ({:.0f}%) |", std::sqrt(sq[i] / static_cast<double>(n[i])), 100.0 * sq[i] / total) : " – |";
+    line +=
+        n[i] ? fmt::format(" {:.3f} ({:.0f}%) |", std::sqrt(sq[i] / static_cast<double>(n[i])), 100.0 * sq[i] / total) : " – |";
   fmt::print("{}\n", line);
 }
 
@@ -108,8 +109,8 @@ int main() {
         if (v <= kParts[4].last) agree += same, ++total;
         else teeth_agree += same, ++teeth;
       }
-      fmt::print("Bones against jawOpen: gums and tongue {} of {} vertices agree ({:.0f}%), teeth {} of {}\n", agree,
-                 total, 100.0 * agree / total, teeth_agree, teeth);
+      fmt::print("Bones against jawOpen: gums and tongue {} of {} vertices agree ({:.0f}%), teeth {} of {}\n", agree, total,
+                 100.0 * agree / total, teeth_agree, teeth);
       std::string lining = "Lining vertices by part:";
       for (const Part& p : kParts) {
         int n = 0;
@@ -142,14 +143,17 @@ int main() {
   const FaceModel model = fit_face_model(mesh, split.train, points.vertices, labels, points.names, 3, co);
   row("improved (default)", split.test, decode_frames(model, dr, mesh), mesh);
 
-  fmt::print("\nDiagnostic, not a method (the factor is chosen on the test frames): the default model with the "
-             "mouth socket's rows scaled\n\n{}\n{}\n", head, rule);
+  fmt::print(
+      "\nDiagnostic, not a method (the factor is chosen on the test frames): the default model with the "
+      "mouth socket's rows scaled\n\n{}\n{}\n",
+      head, rule);
   const Part& socket = kParts[2];
   for (double factor : {0.8, 0.6, 0.4}) {
     FaceModel scaled = model;
     for (RegionBlock& b : scaled.blocks)
       for (size_t i = 0; i < b.vertices.size(); ++i)
-        if (b.vertices[i] >= socket.first && b.vertices[i] <= socket.last) b.A.row(static_cast<Eigen::Index>(i)) *= static_cast<float>(factor);
+        if (b.vertices[i] >= socket.first && b.vertices[i] <= socket.last)
+          b.A.row(static_cast<Eigen::Index>(i)) *= static_cast<float>(factor);
     index_blocks(scaled);
     row(fmt::format("socket rows x {}", factor), split.test, decode_frames(scaled, dr, mesh), mesh);
   }

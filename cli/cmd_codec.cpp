@@ -8,8 +8,8 @@
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/formats.hpp"
 
-#include <algorithm>
 #include <fmt/format.h>
+#include <algorithm>
 
 #include <chrono>
 #include <cmath>
@@ -57,7 +57,9 @@ Animation model_frames(const FaceModel& model, const std::string& anim, const st
 
 void add_codec_commands(CLI::App& app) {
   {
-    auto* cmd = app.add_subcommand("encode", "Fit the region model (paper §3): boundary rows, mean value coordinates, the mouth on its bones, the in-span correction");
+    auto* cmd = app.add_subcommand(
+        "encode",
+        "Fit the region model (paper §3): boundary rows, mean value coordinates, the mouth on its bones, the in-span correction");
     struct Args {
       std::string mesh, anim, weights, points, labels, out, variant = "region", weights_kind = "isotropic";
       double lift = 0.25;
@@ -69,14 +71,20 @@ void add_codec_commands(CLI::App& app) {
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
     cmd->add_option("--points", a->points, "feature points JSON (one per region)");
     cmd->add_option("--labels", a->labels, "region labels JSON (hanimface partition)")->required();
-    cmd->add_option("--variant", a->variant, "region (rows over own + neighbour regions, the in-span correction) | paper")->capture_default_str();
-    cmd->add_option("--region-weights", a->weights_kind, "region variant: isotropic (one weight per driver) | matrices (3x3 per driver)")->capture_default_str();
-    cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")->capture_default_str();
+    cmd->add_option("--variant", a->variant, "region (rows over own + neighbour regions, the in-span correction) | paper")
+        ->capture_default_str();
+    cmd->add_option("--region-weights", a->weights_kind,
+                    "region variant: isotropic (one weight per driver) | matrices (3x3 per driver)")
+        ->capture_default_str();
+    cmd->add_option("--apex-lift", a->lift, "cage apex height over the representative vertex, in region radii")
+        ->capture_default_str();
     cmd->add_flag("--no-rigid", a->no_rigid, "do not remove rigid head motion");
-    cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
+    cmd->add_flag("--strict", a->strict,
+                  "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
     cmd->add_option("-o,--output", a->out, "model file to write (.hfm)")->required();
     cmd->callback([a] {
-      if (!(a->lift > 0) || !std::isfinite(a->lift)) throw Error(fmt::format("--apex-lift {}: expected a positive number", a->lift));
+      if (!(a->lift > 0) || !std::isfinite(a->lift))
+        throw Error(fmt::format("--apex-lift {}: expected a positive number", a->lift));
       MeshReadOptions ro;
       ro.strict = a->strict;
       const Mesh mesh = read_mesh(a->mesh, ro);
@@ -108,7 +116,8 @@ void add_codec_commands(CLI::App& app) {
       write_model(a->out, model);
       // Training error: how well the model reproduces the frames it was fitted on.
       const MatrixXfR back = decode(model, tracks_from_frames(model, anim.frames));
-      const double rmse = std::sqrt((back - anim.frames).squaredNorm() / std::max<double>(1.0, static_cast<double>(back.size()) / 3.0));
+      const double rmse =
+          std::sqrt((back - anim.frames).squaredNorm() / std::max<double>(1.0, static_cast<double>(back.size()) / 3.0));
       const double diag = bounding_box(mesh.V).diagonal();
       fmt::print("{} variant: {} regions, {} frames, {} rigid vertices, fitted in {:.2f} s\n", a->variant, features.size(),
                  anim.num_frames(), model.rigid_vertices.size(), fit_s);
@@ -124,7 +133,8 @@ void add_codec_commands(CLI::App& app) {
     };
     auto a = std::make_shared<Args>();
     cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
-    cmd->add_option("--from-frames", a->frames, "animation over the model's mesh (.pc2, .gltf/.glb, blendshape folder)")->required();
+    cmd->add_option("--from-frames", a->frames, "animation over the model's mesh (.pc2, .gltf/.glb, blendshape folder)")
+        ->required();
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
     cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
     cmd->add_option("-o,--output", a->out, "tracks CSV to write")->required();
@@ -138,7 +148,8 @@ void add_codec_commands(CLI::App& app) {
     });
   }
   {
-    auto* cmd = app.add_subcommand("decode", "All vertex positions from feature-point tracks (or from the feature points of full frames)");
+    auto* cmd = app.add_subcommand("decode",
+                                   "All vertex positions from feature-point tracks (or from the feature points of full frames)");
     struct Args {
       std::string model, tracks, frames, weights, out;
       bool strict = false;
@@ -146,12 +157,15 @@ void add_codec_commands(CLI::App& app) {
     auto a = std::make_shared<Args>();
     cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
     auto* tracks = cmd->add_option("--tracks", a->tracks, "tracks CSV (hanimface tracks)");
-    auto* frames = cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
+    auto* frames =
+        cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
     tracks->excludes(frames);
     cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
     cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
-    cmd->add_option("-o,--output", a->out, "output: .pc2, a folder of OBJ frames (no extension), or .glb/.gltf (the "
-                                           "decoder as morph targets driven by the tracks: any glTF player decodes)")->required();
+    cmd->add_option("-o,--output", a->out,
+                    "output: .pc2, a folder of OBJ frames (no extension), or .glb/.gltf (the "
+                    "decoder as morph targets driven by the tracks: any glTF player decodes)")
+        ->required();
     cmd->callback([a] {
       if (a->tracks.empty() == a->frames.empty()) throw Error("decode: give exactly one of --tracks and --from-frames");
       const FaceModel model = read_model(a->model);
@@ -163,7 +177,8 @@ void add_codec_commands(CLI::App& app) {
           const auto missing = std::count(t.observed.begin(), t.observed.end(), 0);
           fmt::print("{} of {} feature points not in the tracks: filled from the {} given{}\n", missing, model.num_features(),
                      model.num_features() - missing,
-                     model.feature_motion.rows() > 0 ? " through the training's feature motion" : " by interpolation (the model holds no training motion)");
+                     model.feature_motion.rows() > 0 ? " through the training's feature motion"
+                                                     : " by interpolation (the model holds no training motion)");
         }
       } else {
         truth = model_frames(model, a->frames, a->weights, a->strict);
@@ -180,7 +195,8 @@ void add_codec_commands(CLI::App& app) {
       else write_animation(a->out, out, &model.mesh);
       fmt::print("decoded {} frames of {} vertices in {:.1f} ms\n", out.num_frames(), model.num_vertices(), 1e3 * secs);
       if (truth) {
-        const double rmse = std::sqrt((out.frames - truth->frames).squaredNorm() / (static_cast<double>(out.frames.size()) / 3.0));
+        const double rmse =
+            std::sqrt((out.frames - truth->frames).squaredNorm() / (static_cast<double>(out.frames.size()) / 3.0));
         fmt::print("RMSE against the frames {:.4g} ({:.3f}% of the bounding-box diagonal)\n", rmse,
                    100.0 * rmse / bounding_box(model.mesh.V).diagonal());
       }

@@ -14,8 +14,9 @@ namespace hanimface::cli {
 namespace fs = std::filesystem;
 
 void add_convert_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("convert", "Convert meshes (.obj .ply .gltf .glb -> .obj .ply) and animations "
-                                            "(.pc2, .gltf/.glb, blendshape folder [+ --weights] -> .pc2 or a folder of OBJ frames)");
+  auto* cmd = app.add_subcommand("convert",
+                                 "Convert meshes (.obj .ply .gltf .glb -> .obj .ply) and animations "
+                                 "(.pc2, .gltf/.glb, blendshape folder [+ --weights] -> .pc2 or a folder of OBJ frames)");
   auto in = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   auto weights = std::make_shared<std::string>();

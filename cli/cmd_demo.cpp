@@ -7,11 +7,11 @@
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/gltf/gltf_view.hpp"
+#include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
-#include "hanimface/io/annotations.hpp"
 #include "hanimface/io/pc2.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
@@ -214,17 +214,19 @@ void add_demo_command(CLI::App& app) {
                mesh.num_polygons(), head.parts.size(), head.shapes.num_shapes(), head.landmarks.size());
     fmt::print("animation: {} frames at {} fps; frame {} moves up to {:.3g} cm\n", anim.num_frames(), anim.fps, busiest,
                info.value_range ? info.value_range->max : 0.0);
-    fmt::print("partition at LOE 3 ({} regions): PCA recovery RMSE with {} vectors per region: expansion {:.4g} cm, "
-               "hybrid {:.4g} cm after {} iterations\n",
-               points.size(), po.basis, expanded.recovery_rmse, hybrid.recovery_rmse, hybrid.history.size());
+    fmt::print(
+        "partition at LOE 3 ({} regions): PCA recovery RMSE with {} vectors per region: expansion {:.4g} cm, "
+        "hybrid {:.4g} cm after {} iterations\n",
+        points.size(), po.basis, expanded.recovery_rmse, hybrid.recovery_rmse, hybrid.history.size());
     const double diag = bounding_box(mesh.V).diagonal();
     fmt::print("codec at LOE 3, trained on the {} shapes, tested on the {} animation frames (unseen blends):\n",
                head.shapes.num_shapes(), anim.num_frames());
     for (const auto& run : runs)
-      fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n",
-                 run.name, run.rmse, 100 * run.rmse / diag, run.max, run.bytes);
-    fmt::print("against the baselines on the same frames (RMSE in cm over the moving vertices and over the moving skin; "
-               "\"trained\": fitted on the 11 shapes; eval_loe3.md, error_codec_rbf_ridge.png):\n");
+      fmt::print("  {:7} RMSE over all vertices {:.4f} cm ({:.3f}% of the diagonal), max {:.3f} cm, model {} bytes\n", run.name,
+                 run.rmse, 100 * run.rmse / diag, run.max, run.bytes);
+    fmt::print(
+        "against the baselines on the same frames (RMSE in cm over the moving vertices and over the moving skin; "
+        "\"trained\": fitted on the 11 shapes; eval_loe3.md, error_codec_rbf_ridge.png):\n");
     size_t width = 0;
     for (const MethodResult& row : report.rows) width = std::max(width, row.name.size());
     fmt::print("  {:{}} {:>7}  {:>8}  {:>8}\n", "", width, "", "moving", "skin");
@@ -233,10 +235,12 @@ void add_demo_command(CLI::App& app) {
         fmt::print("  {:{}} {:>7}  {:8.3g}  {:8.3g}\n", row.name, width, row.trains ? "trained" : "", row.error.moving_rmse,
                    row.error.mask_rmse);
       else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
-    fmt::print("wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
-               "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
-               "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, error_codec_rbf_ridge.png, view/) in {:.2f} s\n",
-               dir.string(), secs);
+    fmt::print(
+        "wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
+        "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
+        "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, error_codec_rbf_ridge.png, view/) in "
+        "{:.2f} s\n",
+        dir.string(), secs);
   });
 }
 

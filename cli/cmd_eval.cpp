@@ -5,11 +5,11 @@
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/eval/splits.hpp"
+#include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
-#include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/partition/partition.hpp"
 
 #include <fmt/format.h>
@@ -122,8 +122,8 @@ void add_eval_command(CLI::App& app) {
       anim = read_animation(anim_path, a->weights, &*mesh);
     } else {
       if (!fs::is_directory(anim_path))
-        throw Error(fmt::format("--anim {}: --split {} needs a blendshape folder (or a folder of Jin*.x3d files)",
-                                a->anim, a->split));
+        throw Error(
+            fmt::format("--anim {}: --split {} needs a blendshape folder (or a folder of Jin*.x3d files)", a->anim, a->split));
       if (has_x3d_files(anim_path)) {
         JinExpressions jin = load_jin_expressions(anim_path);
         for (const auto& s : jin.skipped) fmt::print(stderr, "warning: {}\n", printable(s));
@@ -133,12 +133,11 @@ void add_eval_command(CLI::App& app) {
       }
       if (!mesh) mesh = set->neutral;
       if (mesh->num_vertices() != set->neutral.num_vertices())
-        throw Error(fmt::format("--mesh {} has {} vertices, the shapes of {} {}", a->mesh, mesh->num_vertices(),
-                                a->anim, set->neutral.num_vertices()));
+        throw Error(fmt::format("--mesh {} has {} vertices, the shapes of {} {}", a->mesh, mesh->num_vertices(), a->anim,
+                                set->neutral.num_vertices()));
       const double diff = (mesh->V - set->neutral.V).cwiseAbs().maxCoeff();
       if (diff > 1e-6 * bounding_box(mesh->V).diagonal())
-        throw Error(fmt::format("--mesh {} is not the neutral of {} (positions differ by up to {:.3g})", a->mesh,
-                                a->anim, diff));
+        throw Error(fmt::format("--mesh {} is not the neutral of {} (positions differ by up to {:.3g})", a->mesh, a->anim, diff));
     }
     if (mesh->F.rows() == 0) triangulate(*mesh);
 
@@ -146,9 +145,10 @@ void add_eval_command(CLI::App& app) {
     check_points(points, *mesh, a->points);
     if (!points_hash_matches(points, *mesh)) {
       if (!a->force)
-        throw Error(fmt::format("{}: the feature points were placed on a mesh with other positions (hash differs); "
-                                "pass --force to use them anyway",
-                                a->points));
+        throw Error(
+            fmt::format("{}: the feature points were placed on a mesh with other positions (hash differs); "
+                        "pass --force to use them anyway",
+                        a->points));
       fmt::print(stderr, "warning: {}: mesh hash differs, used because of --force\n", a->points);
     }
 
@@ -188,9 +188,10 @@ void add_eval_command(CLI::App& app) {
                                 rl.num_regions(), a->points, points.size()));
       for (int i = 0; i < points.size(); ++i)
         if (rl.region_names[i] != points.names[i])
-          throw Error(fmt::format("{}: region {} is '{}', but feature point {} of {} is '{}': the regions must be "
-                                  "the points, in their order",
-                                  a->labels, i, rl.region_names[i], i, a->points, points.names[i]));
+          throw Error(
+              fmt::format("{}: region {} is '{}', but feature point {} of {} is '{}': the regions must be "
+                          "the points, in their order",
+                          a->labels, i, rl.region_names[i], i, a->points, points.names[i]));
       labels = rl.labels;
       label_source = a->labels;
     } else {

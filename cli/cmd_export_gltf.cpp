@@ -28,10 +28,11 @@ GltfFace gltf_face_of_inputs(FaceInputs in) {
 }
 
 void print_gltf_stats(const std::string& path, const GltfExportStats& s, double seconds) {
-  fmt::print("{}: {} primitives, {} vertices, {} triangles, {} morph targets ({} sparse, {} dense, {} empty accessors; "
-             "{} vertex deltas), {} nodes, {} animation keys, {} bytes in {:.0f} ms\n",
-             path, s.primitives, s.vertices, s.triangles, s.targets, s.sparse_targets, s.dense_targets, s.empty_targets,
-             s.target_entries, s.nodes, s.keys, s.bytes, 1e3 * seconds);
+  fmt::print(
+      "{}: {} primitives, {} vertices, {} triangles, {} morph targets ({} sparse, {} dense, {} empty accessors; "
+      "{} vertex deltas), {} nodes, {} animation keys, {} bytes in {:.0f} ms\n",
+      path, s.primitives, s.vertices, s.triangles, s.targets, s.sparse_targets, s.dense_targets, s.empty_targets,
+      s.target_entries, s.nodes, s.keys, s.bytes, 1e3 * seconds);
 }
 
 bool is_gltf_output(const std::string& path) {
@@ -48,8 +49,9 @@ void write_model_gltf(const std::string& path, const FaceModel& model, const Tra
 }
 
 void add_export_gltf_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("export-gltf", "Export a face as glTF 2.0 (.glb or .gltf): mesh, regions (_REGION), "
-                                                "feature points as nodes, expressions as morph targets, animation");
+  auto* cmd = app.add_subcommand("export-gltf",
+                                 "Export a face as glTF 2.0 (.glb or .gltf): mesh, regions (_REGION), "
+                                 "feature points as nodes, expressions as morph targets, animation");
   struct Args {
     FaceArgs face;
     std::string layout = "single", out, name = "face";

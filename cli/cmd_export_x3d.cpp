@@ -11,8 +11,9 @@
 namespace hanimface::cli {
 
 void add_export_x3d_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("export-x3d", "Export a face as an H-Anim X3D 4.0 humanoid: regions as segments or one "
-                                               "skin, feature points as sites, expressions as displacers, animation");
+  auto* cmd = app.add_subcommand("export-x3d",
+                                 "Export a face as an H-Anim X3D 4.0 humanoid: regions as segments or one "
+                                 "skin, feature points as sites, expressions as displacers, animation");
   struct Args {
     FaceArgs face;
     std::string layout = "segments", out, name = "face";
@@ -43,10 +44,11 @@ void add_export_x3d_command(CLI::App& app) {
       face.curves = tracks_as_weights(*in.model, *in.tracks, a->face.fps);
     }
     const X3dExportStats s = export_x3d(a->out, face, o);
-    fmt::print("{}: {} layout, {} vertices, {} polygons, {} segments, {} joints, {} sites, {} displacers ({} displaced "
-               "vertex entries), {} interpolators, {} bytes\n",
-               a->out, a->layout, face.mesh.num_vertices(), face.mesh.num_polygons(), s.segments, s.joints, s.sites,
-               s.displacers, s.displaced_vertices, s.interpolators, s.bytes);
+    fmt::print(
+        "{}: {} layout, {} vertices, {} polygons, {} segments, {} joints, {} sites, {} displacers ({} displaced "
+        "vertex entries), {} interpolators, {} bytes\n",
+        a->out, a->layout, face.mesh.num_vertices(), face.mesh.num_polygons(), s.segments, s.joints, s.sites, s.displacers,
+        s.displaced_vertices, s.interpolators, s.bytes);
   });
 }
 

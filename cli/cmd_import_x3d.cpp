@@ -2,8 +2,8 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
-#include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/annotations.hpp"
+#include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
@@ -43,19 +43,22 @@ void write_time_weights_csv(const fs::path& path, const WeightCurves& curves) {
 }  // namespace
 
 void add_import_x3d_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("import-x3d", "Import an H-Anim X3D face (the Web3D LOE 1 models): welded mesh, LOE 1 "
-                                               "labels, feature points, expressions and their animation");
+  auto* cmd = app.add_subcommand("import-x3d",
+                                 "Import an H-Anim X3D face (the Web3D LOE 1 models): welded mesh, LOE 1 "
+                                 "labels, feature points, expressions and their animation");
   auto in = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   auto tolerance = std::make_shared<double>(X3dImportOptions{}.weld_tolerance);
   auto strict = std::make_shared<bool>(false);
   cmd->add_option("FILE", *in, "X3D file (.x3d, XML encoding, X3D 3.3 or 4.0)")->required();
-  cmd->add_option("-o,--output", *out, "folder to write mesh.obj, labels.json, points.json, expressions/, animation.pc2 and weights.csv")
+  cmd->add_option("-o,--output", *out,
+                  "folder to write mesh.obj, labels.json, points.json, expressions/, animation.pc2 and weights.csv")
       ->required();
   cmd->add_option("--weld-tolerance", *tolerance, "weld distance as a fraction of the bounding-box diagonal")
       ->capture_default_str();
-  cmd->add_flag("--strict", *strict, "a defect local to one node (an index out of range, a displacer without coordinates) "
-                                     "is an error instead of a warning and a dropped node");
+  cmd->add_flag("--strict", *strict,
+                "a defect local to one node (an index out of range, a displacer without coordinates) "
+                "is an error instead of a warning and a dropped node");
   cmd->callback([=] {
     // Above a tenth of the diagonal a weld merges the whole face into a few vertices.
     if (!(*tolerance >= 0 && *tolerance <= 0.1))
@@ -86,7 +89,8 @@ void add_import_x3d_command(CLI::App& app) {
         points.vertices.push_back(s.vertex);
         positions.push_back(s.position);
         for (int r = 0; r < nr; ++r)
-          if (find_region(x.loe, names[static_cast<size_t>(r)]) == find_region(x.loe, s.region)) feature[static_cast<size_t>(r)] = s.vertex;
+          if (find_region(x.loe, names[static_cast<size_t>(r)]) == find_region(x.loe, s.region))
+            feature[static_cast<size_t>(r)] = s.vertex;
       }
     } else if (labelled) {
       std::vector<int> size(static_cast<size_t>(nr), 0);
@@ -116,11 +120,11 @@ void add_import_x3d_command(CLI::App& app) {
       write_pc2(dir / "animation.pc2", evaluate_blendshapes(x.expressions, *x.curves));
       write_time_weights_csv(dir / "weights.csv", *x.curves);
     }
-    fmt::print("{}: {} segments, {} vertices welded to {} ({} components), {} labelled regions, {} expressions{}, {} "
-               "warnings\nwrote {}\n",
-               *in, x.segments.size(), x.unwelded_to_welded.size(), x.mesh.num_vertices(), x.components,
-               labelled_regions(x.labels),
-               x.expressions.num_shapes(), x.curves ? " with animation" : "", x.warnings.size(), dir.string());
+    fmt::print(
+        "{}: {} segments, {} vertices welded to {} ({} components), {} labelled regions, {} expressions{}, {} "
+        "warnings\nwrote {}\n",
+        *in, x.segments.size(), x.unwelded_to_welded.size(), x.mesh.num_vertices(), x.components, labelled_regions(x.labels),
+        x.expressions.num_shapes(), x.curves ? " with animation" : "", x.warnings.size(), dir.string());
   });
 }
 

@@ -66,9 +66,10 @@ void print_mesh(const Mesh& mesh) {
   if (sizes_sorted.size() > 24) list += fmt::format(" ... ({} more)", sizes_sorted.size() - 24);
   fmt::print("  sizes:    {}\n", list);
   const BoundingBox box = bounding_box(mesh.V);
-  fmt::print("bounding box: [{:.4g}, {:.4g}, {:.4g}] .. [{:.4g}, {:.4g}, {:.4g}], size {:.4g} x {:.4g} x {:.4g}, diagonal {:.4g}\n",
-             box.min.x(), box.min.y(), box.min.z(), box.max.x(), box.max.y(), box.max.z(), box.max.x() - box.min.x(),
-             box.max.y() - box.min.y(), box.max.z() - box.min.z(), box.diagonal());
+  fmt::print(
+      "bounding box: [{:.4g}, {:.4g}, {:.4g}] .. [{:.4g}, {:.4g}, {:.4g}], size {:.4g} x {:.4g} x {:.4g}, diagonal {:.4g}\n",
+      box.min.x(), box.min.y(), box.min.z(), box.max.x(), box.max.y(), box.max.z(), box.max.x() - box.min.x(),
+      box.max.y() - box.min.y(), box.max.z() - box.min.z(), box.diagonal());
   const auto loops = boundary_loops(mesh.F, mesh.num_vertices());
   std::vector<size_t> lens;
   for (const auto& l : loops) lens.push_back(l.size());
@@ -80,33 +81,39 @@ void print_mesh(const Mesh& mesh) {
 }
 
 void print_animation(const Animation& anim) {
-  fmt::print("frames:     {} at {:.4g} fps (start frame {:.4g}, step {:.4g})\n", anim.num_frames(), anim.fps,
-             anim.start_frame, anim.frame_step);
+  fmt::print("frames:     {} at {:.4g} fps (start frame {:.4g}, step {:.4g})\n", anim.num_frames(), anim.fps, anim.start_frame,
+             anim.frame_step);
   if (!anim.shape_names.empty()) fmt::print("shapes:     {}\n", anim.shape_names.size());
   if (anim.num_frames() == 0) return;
   Eigen::VectorXd motion(anim.num_frames());
-  for (int k = 0; k < anim.num_frames(); ++k)
-    motion[k] = (anim.frame(k).cast<double>() - anim.rest).rowwise().norm().maxCoeff();
+  for (int k = 0; k < anim.num_frames(); ++k) motion[k] = (anim.frame(k).cast<double>() - anim.rest).rowwise().norm().maxCoeff();
   Eigen::Index kmax = 0, kmin = 0;
   motion.maxCoeff(&kmax);
   motion.minCoeff(&kmin);
   const double diag = bounding_box(anim.rest).diagonal();
   const auto name = [&](Eigen::Index k) {
-    return static_cast<size_t>(k) < anim.frame_names.size() ? " (" + anim.frame_names[static_cast<size_t>(k)] + ")" : std::string();
+    return static_cast<size_t>(k) < anim.frame_names.size() ? " (" + anim.frame_names[static_cast<size_t>(k)] + ")"
+                                                            : std::string();
   };
-  fmt::print("per-frame motion (largest vertex displacement from rest): min {:.4g} at frame {}{}, max {:.4g} at frame {}{} ({:.2f}% of the diagonal)\n",
-             motion[kmin], kmin, name(kmin), motion[kmax], kmax, name(kmax), diag > 0 ? 100.0 * motion[kmax] / diag : 0.0);
+  fmt::print(
+      "per-frame motion (largest vertex displacement from rest): min {:.4g} at frame {}{}, max {:.4g} at frame {}{} ({:.2f}% of "
+      "the diagonal)\n",
+      motion[kmin], kmin, name(kmin), motion[kmax], kmax, name(kmax), diag > 0 ? 100.0 * motion[kmax] / diag : 0.0);
 }
 
 }  // namespace
 
 void add_info_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("info", "Describe a mesh or an animation: counts, components, bounding box, boundary loops, motion");
+  auto* cmd =
+      app.add_subcommand("info", "Describe a mesh or an animation: counts, components, bounding box, boundary loops, motion");
   auto file = std::make_shared<std::string>();
   auto weights = std::make_shared<std::string>();
   auto mesh_path = std::make_shared<std::string>();
   auto strict = std::make_shared<bool>(false);
-  cmd->add_option("FILE", *file, "mesh (.obj .ply .gltf .glb .x3d), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")->required();
+  cmd->add_option(
+         "FILE", *file,
+         "mesh (.obj .ply .gltf .glb .x3d), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")
+      ->required();
   cmd->add_flag("--strict", *strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh for a .pc2 point cache");

@@ -4,9 +4,9 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
-#include "hanimface/io/file.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
@@ -56,10 +56,10 @@ void run_check(const CheckArgs& a) {
   for (const auto& e : report.errors) fmt::print("error: {}\n", e);
   for (const auto& w : report.warnings) fmt::print("warning: {}\n", w);
   const int level = a.loe > 0 ? a.loe : points.loe;
-  const std::string summary = fmt::format("{}: {} points, LOE {}, mesh {} ({} vertices): {} error{}, {} warning{}", a.points,
-                                          points.size(), level, a.mesh, mesh.num_vertices(), report.errors.size(),
-                                          report.errors.size() == 1 ? "" : "s", report.warnings.size(),
-                                          report.warnings.size() == 1 ? "" : "s");
+  const std::string summary =
+      fmt::format("{}: {} points, LOE {}, mesh {} ({} vertices): {} error{}, {} warning{}", a.points, points.size(), level,
+                  a.mesh, mesh.num_vertices(), report.errors.size(), report.errors.size() == 1 ? "" : "s", report.warnings.size(),
+                  report.warnings.size() == 1 ? "" : "s");
   if (!report.ok()) throw Error(summary);
   fmt::print("ok: {}\n", summary);
 }
@@ -107,8 +107,9 @@ void run_place(const PlaceArgs& a) {
 void add_landmark_points_commands(CLI::App& landmarks) {
   {
     auto* cmd = landmarks.add_subcommand(
-        "check", "Check a feature-points file against the region catalog and its mesh (every region once, no vertex twice, "
-                 "indices, positions, vertex count and hash)");
+        "check",
+        "Check a feature-points file against the region catalog and its mesh (every region once, no vertex twice, "
+        "indices, positions, vertex count and hash)");
     auto a = std::make_shared<CheckArgs>();
     cmd->add_option("MESH", a->mesh, "mesh the points belong to (.obj .ply .gltf .glb .x3d, or procedural-head)")->required();
     cmd->add_option("POINTS", a->points, "feature points JSON")->required();
@@ -118,8 +119,9 @@ void add_landmark_points_commands(CLI::App& landmarks) {
   }
   {
     auto* cmd = landmarks.add_subcommand(
-        "place", "Place one feature point per catalog region: a preset's LOE 3 recipes (coarsened to LOE 2/1 by region "
-                 "centroids), or the centroid rule on a labelled mesh");
+        "place",
+        "Place one feature point per catalog region: a preset's LOE 3 recipes (coarsened to LOE 2/1 by region "
+        "centroids), or the centroid rule on a labelled mesh");
     auto a = std::make_shared<PlaceArgs>();
     cmd->add_option("MESH", a->mesh, "mesh (.obj .ply .gltf .glb .x3d, or procedural-head for the embedded head)")->required();
     cmd->add_option("--preset", a->preset, "ict-facekit or procedural-head");

@@ -13,9 +13,10 @@
 namespace hanimface::cli {
 
 void add_landmark_transfer_command(CLI::App& landmarks) {
-  auto* cmd = landmarks.add_subcommand("transfer", "Move feature points to a face mesh of other topology in any orientation "
-                                                   "(orientation search and similarity fit, non-rigid fit, closest-point "
-                                                   "projection), with a confidence per point and overall");
+  auto* cmd = landmarks.add_subcommand("transfer",
+                                       "Move feature points to a face mesh of other topology in any orientation "
+                                       "(orientation search and similarity fit, non-rigid fit, closest-point "
+                                       "projection), with a confidence per point and overall");
   struct Args {
     std::string from, points, to, out, anchors, up, front;
     double max_median = 2.0, min_confidence = 0.5, absent = 6.0, outer_reach = 150.0;
@@ -23,23 +24,31 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--from", a->from, "source mesh the points are on (.obj .ply .gltf .glb .x3d)")->required();
-  cmd->add_option("--points", a->points, "feature points JSON on the source (any level; must include the pupils and the chin)")->required();
+  cmd->add_option("--points", a->points, "feature points JSON on the source (any level; must include the pupils and the chin)")
+      ->required();
   cmd->add_option("--to", a->to, "target mesh, in any orientation")->required();
   cmd->add_option("-o,--output", a->out, "feature points JSON to write for the target")->required();
-  cmd->add_option("--anchors", a->anchors, "points JSON naming a few regions on the target (eye corners, nasal tip, "
-                                           "mouth corners, chin, tragi) for the initial alignment");
+  cmd->add_option("--anchors", a->anchors,
+                  "points JSON naming a few regions on the target (eye corners, nasal tip, "
+                  "mouth corners, chin, tragi) for the initial alignment");
   cmd->add_option("--up", a->up, "the target's up axis when known: +x, -x, +y, -y, +z or -z");
   cmd->add_option("--front", a->front, "the target's front axis (where the face looks) when known");
-  cmd->add_option("--max-median-residual", a->max_median, "poor when the median face-area residual exceeds this "
-                                                          "percentage of the target diagonal")->capture_default_str();
+  cmd->add_option("--max-median-residual", a->max_median,
+                  "poor when the median face-area residual exceeds this "
+                  "percentage of the target diagonal")
+      ->capture_default_str();
   cmd->add_option("--min-confidence", a->min_confidence, "poor when the overall confidence is below this (0..1)")
       ->capture_default_str();
-  cmd->add_option("--absent-distance", a->absent, "leave out a point of teeth, tongue, mouth lining, eyeballs, ears, scalp "
-                                                  "or neck whose fitted position is further than this percentage of the "
-                                                  "face size from the target surface")->capture_default_str();
-  cmd->add_option("--outer-reach", a->outer_reach, "an ear, scalp or neck point with no surface that near is placed where "
-                                                   "the ray from the head's centre through it leaves the target, if that "
-                                                   "is within this percentage of the face size (0: never)")->capture_default_str();
+  cmd->add_option("--absent-distance", a->absent,
+                  "leave out a point of teeth, tongue, mouth lining, eyeballs, ears, scalp "
+                  "or neck whose fitted position is further than this percentage of the "
+                  "face size from the target surface")
+      ->capture_default_str();
+  cmd->add_option("--outer-reach", a->outer_reach,
+                  "an ear, scalp or neck point with no surface that near is placed where "
+                  "the ray from the head's centre through it leaves the target, if that "
+                  "is within this percentage of the face size (0: never)")
+      ->capture_default_str();
   cmd->add_flag("--accept-poor", a->accept_poor, "write the points even when the fit is poor (a warning instead of an error)");
   cmd->add_flag("--strict", a->strict, "repairable defects of the input files are errors");
   cmd->callback([a] {
@@ -48,8 +57,7 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     if (!(a->min_confidence >= 0 && a->min_confidence <= 1))
       throw Error(fmt::format("--min-confidence {}: expected a number in 0..1", a->min_confidence));
     if (!(a->absent > 0)) throw Error(fmt::format("--absent-distance {}: expected a positive percentage", a->absent));
-    if (!(a->outer_reach >= 0))
-      throw Error(fmt::format("--outer-reach {}: expected a percentage of 0 or more", a->outer_reach));
+    if (!(a->outer_reach >= 0)) throw Error(fmt::format("--outer-reach {}: expected a percentage of 0 or more", a->outer_reach));
     if (!a->up.empty()) o.target_up = parse_axis(a->up, "--up");
     if (!a->front.empty()) o.target_front = parse_axis(a->front, "--front");
     if (o.target_up && o.target_front && std::abs(o.target_up->dot(*o.target_front)) > 0.5)
@@ -76,8 +84,8 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     for (const auto& p : r.report)
       fmt::print("{:<40} {:>7} {:>10.4g} {:>7.2f}% {:>10.2f}{}\n", p.region, p.vertex, p.residual, 100 * p.residual / diag,
                  p.confidence,
-                 p.outward     ? "  (outside the face area, found outwards from the head's centre)"
-                 : !p.face_area ? "  (outside the face area)"
+                 p.outward                             ? "  (outside the face area, found outwards from the head's centre)"
+                 : !p.face_area                        ? "  (outside the face area)"
                  : p.residual > o.poor_residual * diag ? "  POOR"
                                                        : "");
     if (!r.left_out.empty()) {
@@ -91,14 +99,16 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     }
     if (r.flipped_winding)
       warn(fmt::format("{}: its polygons face the other way from the source's (wound the other way, or inside out)", a->to));
-    fmt::print("alignment: {}, scale {:.4g}; {:.0f}% of the face on the target surface rigidly (best other orientation "
-               "{:.0f}%), {:.0f}% after the non-rigid fit; confidence {:.2f}\n",
-               r.used_anchors ? "anchors" : "orientation search", r.scale, 100 * r.coverage, 100 * r.runner_up_coverage,
-               100 * r.fitted_coverage, r.confidence);
-    fmt::print("face-area residual median {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%) of the target diagonal {:.4g}; {} points "
-               "written, {} left out\n",
-               r.median_face_residual, 100 * r.median_face_residual / diag, r.max_face_residual,
-               100 * r.max_face_residual / diag, diag, r.points.size(), r.left_out.size());
+    fmt::print(
+        "alignment: {}, scale {:.4g}; {:.0f}% of the face on the target surface rigidly (best other orientation "
+        "{:.0f}%), {:.0f}% after the non-rigid fit; confidence {:.2f}\n",
+        r.used_anchors ? "anchors" : "orientation search", r.scale, 100 * r.coverage, 100 * r.runner_up_coverage,
+        100 * r.fitted_coverage, r.confidence);
+    fmt::print(
+        "face-area residual median {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%) of the target diagonal {:.4g}; {} points "
+        "written, {} left out\n",
+        r.median_face_residual, 100 * r.median_face_residual / diag, r.max_face_residual, 100 * r.max_face_residual / diag, diag,
+        r.points.size(), r.left_out.size());
     if (!r.poor.empty()) warn(fmt::format("poor fit, written because of --accept-poor: {}", r.poor));
     write_points_json(a->out, r.points);
     fmt::print("wrote {}\n", a->out);

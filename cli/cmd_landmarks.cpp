@@ -20,8 +20,7 @@ constexpr int kIndent = 2;
 size_t name_column(int max_loe) {
   size_t width = 0;
   for (int loe = 1; loe <= max_loe; ++loe)
-    for (const Region& r : regions_at_loe(loe))
-      width = std::max(width, static_cast<size_t>((loe - 1) * kIndent) + r.name.size());
+    for (const Region& r : regions_at_loe(loe)) width = std::max(width, static_cast<size_t>((loe - 1) * kIndent) + r.name.size());
   return width;
 }
 
@@ -35,7 +34,8 @@ void print_tree(const Region& region, int max_loe, size_t width) {
 
 void add_list_command(CLI::App& landmarks) {
   auto* cmd = landmarks.add_subcommand(
-      "list", "Print the region catalog as a tree: LOE 1 (43, Web3D) -> LOE 2 (70) -> LOE 3 (122), with side, area and H-Anim names");
+      "list",
+      "Print the region catalog as a tree: LOE 1 (43, Web3D) -> LOE 2 (70) -> LOE 3 (122), with side, area and H-Anim names");
   auto loe = std::make_shared<int>(3);
   cmd->add_option("--loe", *loe, "deepest level of expression to print (1, 2 or 3)")->capture_default_str();
   cmd->callback([=] {
@@ -45,13 +45,15 @@ void add_list_command(CLI::App& landmarks) {
     if (*loe > 1) levels += " (hanimface's refinements), one indent per level";
     fmt::print("# {}\n", levels);
     const size_t width = std::max<size_t>(name_column(*loe), 6);
-    fmt::print("{:<{}}  {:<5}  {:<8}  {:<36}  {}\n", "# name", width, "side", "area", "hanim_name", "H-Anim 2.0 feature/joint/segment");
+    fmt::print("{:<{}}  {:<5}  {:<8}  {:<36}  {}\n", "# name", width, "side", "area", "hanim_name",
+               "H-Anim 2.0 feature/joint/segment");
     // LOE 1 grouped by area, in the order of LOE 2 (the LOE 1 catalog order is the file order of the
     // published models, which mixes areas).
     std::vector<const Region*> roots;
     for (const Region& r : regions_at_loe(1)) roots.push_back(&r);
-    std::stable_sort(roots.begin(), roots.end(),
-                     [](const Region* a, const Region* b) { return children_of(*a).front()->index < children_of(*b).front()->index; });
+    std::stable_sort(roots.begin(), roots.end(), [](const Region* a, const Region* b) {
+      return children_of(*a).front()->index < children_of(*b).front()->index;
+    });
     for (const Region* r : roots) print_tree(*r, *loe, width);
   });
 }

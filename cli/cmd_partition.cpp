@@ -42,9 +42,10 @@ void add_partition_command(CLI::App& app) {
   cmd->add_flag("--force", a->force, "accept feature points made for a mesh with other positions");
   cmd->add_option("-o,--output", a->out, "labels JSON to write")->required();
   cmd->add_option("--png", a->png, "also draw the regions (front view) into this PNG");
-  cmd->add_option("--coarsen", a->coarsen, "merge the regions into this coarser level of expression (1 or 2) by the "
-                                           "catalog's parents; feature points become the vertices nearest the merged "
-                                           "regions' centroids");
+  cmd->add_option("--coarsen", a->coarsen,
+                  "merge the regions into this coarser level of expression (1 or 2) by the "
+                  "catalog's parents; feature points become the vertices nearest the merged "
+                  "regions' centroids");
   cmd->callback([a] {
     if (a->basis < 1) throw Error(fmt::format("--basis {}: expected at least 1 basis vector", a->basis));
     if (a->max_iterations < 1) throw Error(fmt::format("--max-iterations {}: expected at least 1", a->max_iterations));
@@ -56,9 +57,10 @@ void add_partition_command(CLI::App& app) {
     check_points(points, mesh, a->points);
     if (!points_hash_matches(points, mesh)) {
       if (!a->force)
-        throw Error(fmt::format("{}: the feature points were placed on a mesh with other positions than {} "
-                                "(hash differs); pass --force to use them anyway",
-                                a->points, a->mesh));
+        throw Error(
+            fmt::format("{}: the feature points were placed on a mesh with other positions than {} "
+                        "(hash differs); pass --force to use them anyway",
+                        a->points, a->mesh));
       fmt::print(stderr, "warning: {}: mesh hash differs from {}, used because of --force\n", a->points, a->mesh);
     }
     PartitionOptions o;
@@ -81,8 +83,8 @@ void add_partition_command(CLI::App& app) {
     int loe = points.loe;
     if (a->coarsen > 0) {
       if (points.loe < 2 || points.loe > 3 || a->coarsen >= points.loe)
-        throw Error(fmt::format("--coarsen {}: the points are LOE {}; a partition coarsens to a lower level only",
-                                a->coarsen, points.loe));
+        throw Error(fmt::format("--coarsen {}: the points are LOE {}; a partition coarsens to a lower level only", a->coarsen,
+                                points.loe));
       // Labels index the points; the catalog map needs catalog order.
       const auto map = coarsening_map(points.loe, a->coarsen);
       std::vector<int> to_coarse(names.size());
@@ -100,12 +102,12 @@ void add_partition_command(CLI::App& app) {
     }
     write_labels_json(a->out, mesh, labels, names, features, loe, a->method);
     for (size_t i = 0; i < p.history.size(); ++i)
-      fmt::print("iteration {:2}: error {:.6g}, {} vertices moved, {:.3f} s\n", i + 1, p.history[i].error,
-                 p.history[i].moved, p.history[i].seconds);
+      fmt::print("iteration {:2}: error {:.6g}, {} vertices moved, {:.3f} s\n", i + 1, p.history[i].error, p.history[i].moved,
+                 p.history[i].seconds);
     const RegionGraph g = region_graph(mesh, p.labels, p.num_regions());
     const auto [smallest, largest] = std::minmax_element(g.sizes.begin(), g.sizes.end());
-    fmt::print("{}: {} regions (sizes {}..{}), {} static vertices, {:.3f} s", a->method, p.num_regions(), *smallest,
-               *largest, (p.labels.array() < 0).count(), secs);
+    fmt::print("{}: {} regions (sizes {}..{}), {} static vertices, {:.3f} s", a->method, p.num_regions(), *smallest, *largest,
+               (p.labels.array() < 0).count(), secs);
     if (anim) fmt::print(", PCA recovery RMSE with {} vectors per region {:.6g}", o.basis, p.recovery_rmse);
     fmt::print("\nwrote {}\n", a->out);
     if (!a->png.empty()) {
@@ -114,8 +116,8 @@ void add_partition_command(CLI::App& app) {
       layers.region_names = names;
       for (int f : features) layers.points.push_back({f, ""});
       RenderOptions picture;
-      picture.title = fmt::format("{} ({}, LOE {}, {} regions)", fs::path(a->mesh).filename().string(), a->method, loe,
-                             names.size());
+      picture.title =
+          fmt::format("{} ({}, LOE {}, {} regions)", fs::path(a->mesh).filename().string(), a->method, loe, names.size());
       picture.draw_point_names = false;
       write_png(a->png, render_mesh(mesh, mesh.V, layers, picture));
       fmt::print("wrote {}\n", a->png);

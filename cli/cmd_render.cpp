@@ -24,9 +24,7 @@ struct RenderArgs {
   bool no_borders = false, no_names = false, no_legend = false, flat = false, no_title = false, strict = false;
 };
 
-BoundingBox merge(const BoundingBox& a, const BoundingBox& b) {
-  return {a.min.cwiseMin(b.min), a.max.cwiseMax(b.max)};
-}
+BoundingBox merge(const BoundingBox& a, const BoundingBox& b) { return {a.min.cwiseMin(b.min), a.max.cwiseMax(b.max)}; }
 
 void run_render(const RenderArgs& a) {
   const View view = parse_view(a.view);  // before the slow reads, so a typo fails at once
@@ -55,11 +53,10 @@ void run_render(const RenderArgs& a) {
       throw Error(fmt::format("render: {} has {} vertices, the mesh {} has {}", a.anim, anim.num_vertices(), a.mesh,
                               mesh.num_vertices()));
     if (anim.num_frames() == 0) throw Error(fmt::format("render: {} has no frames", a.anim));
-    if (a.frame < 0)
-      throw Error(fmt::format("render: --anim needs --frame K, a frame index in 0..{}", anim.num_frames() - 1));
+    if (a.frame < 0) throw Error(fmt::format("render: --anim needs --frame K, a frame index in 0..{}", anim.num_frames() - 1));
     if (a.frame >= anim.num_frames())
-      throw Error(fmt::format("render: --frame {} is out of range: {} has {} frames (0..{})", a.frame, a.anim,
-                              anim.num_frames(), anim.num_frames() - 1));
+      throw Error(fmt::format("render: --frame {} is out of range: {} has {} frames (0..{})", a.frame, a.anim, anim.num_frames(),
+                              anim.num_frames() - 1));
     V = anim.frame(a.frame).cast<double>();
     // Fit every frame of one animation the same way (rest pose and all frames), so that pictures
     // of different frames line up and no frame is clipped.
@@ -93,8 +90,9 @@ void run_render(const RenderArgs& a) {
   }
 
   if (!a.no_title)
-    options.title = a.title.empty() ? fmt::format("{} - {} view{}", fs::path(a.mesh).filename().string(), view_name(view), frame_note)
-                                    : a.title;
+    options.title = a.title.empty()
+                        ? fmt::format("{} - {} view{}", fs::path(a.mesh).filename().string(), view_name(view), frame_note)
+                        : a.title;
 
   const auto t0 = std::chrono::steady_clock::now();
   RenderInfo info;
@@ -104,10 +102,9 @@ void run_render(const RenderArgs& a) {
 
   if (info.value_range) fmt::print("value range: {:.6g} .. {:.6g}\n", info.value_range->min, info.value_range->max);
   std::string extra;
-  if (!layers.points.empty())
-    extra = fmt::format(", {} of {} points visible", info.points_drawn, layers.points.size());
-  fmt::print("wrote {} ({}x{}, {} view{}, rendered in {:.0f} ms{})\n", a.output, image.width, image.height,
-             view_name(view), frame_note, ms, extra);
+  if (!layers.points.empty()) extra = fmt::format(", {} of {} points visible", info.points_drawn, layers.points.size());
+  fmt::print("wrote {} ({}x{}, {} view{}, rendered in {:.0f} ms{})\n", a.output, image.width, image.height, view_name(view),
+             frame_note, ms, extra);
 }
 
 }  // namespace

@@ -2,11 +2,11 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
-#include "hanimface/io/file.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/formats.hpp"
 #include "hanimface/tracking/closed_loop.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
@@ -15,10 +15,10 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <algorithm>
 #include <chrono>
 #include <memory>
-#include <unistd.h>
 
 namespace hanimface::cli {
 
@@ -70,8 +70,8 @@ void run_track(const TrackArgs& a) {
   std::string missing;
   for (int f = 0; f < lm.num_frames(); ++f)
     if (!lm.found[f]) missing += (missing.empty() ? "" : ", ") + images[static_cast<size_t>(f)].filename().string();
-  fmt::print("wrote {}: {} frames, a face in {} ({} landmarks each), {:.1f} s ({:.2f} s per frame)\n", a.output,
-             lm.num_frames(), lm.num_found(), lm.num_landmarks, s, s / lm.num_frames());
+  fmt::print("wrote {}: {} frames, a face in {} ({} landmarks each), {:.1f} s ({:.2f} s per frame)\n", a.output, lm.num_frames(),
+             lm.num_found(), lm.num_landmarks, s, s / lm.num_frames());
   if (!missing.empty()) fmt::print(stderr, "hanimface: warning: no face found in {}\n", excerpt(missing, 400));
 }
 
@@ -117,8 +117,10 @@ void run_map(const MapArgs& a) {
   }
   if (!a.png.empty()) write_png(a.png, image);
   if (!lm.found[0])
-    throw Error(fmt::format("landmark-map: MediaPipe found no face in the front render of {} ({}x{}); a face looking toward +Z, "
-                            "Y up, is expected", a.mesh, a.size, a.size));
+    throw Error(
+        fmt::format("landmark-map: MediaPipe found no face in the front render of {} ({}x{}); a face looking toward +Z, "
+                    "Y up, is expected",
+                    a.mesh, a.size, a.size));
   if (lm.widths[0] != a.size || lm.heights[0] != a.size)
     throw Error(fmt::format("landmark-map: {} is {}x{}, the render {}x{} (give the landmarks of this command's --png render)",
                             a.landmarks, lm.widths[0], lm.heights[0], a.size, a.size));
@@ -129,11 +131,12 @@ void run_map(const MapArgs& a) {
   write_landmark_map(a.output, map);
   std::vector<double> res(map.residual.data(), map.residual.data() + map.residual.size());
   const int hits = static_cast<int>(std::count(map.hit.begin(), map.hit.end(), true));
-  fmt::print("wrote {}: {} landmarks ({} on the surface by their ray, the rest by closest point), residual median {:.4g} "
-             "({:.2f}% of the diagonal {:.4g}), 90% {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%); {} rigid landmarks",
-             a.output, map.num_landmarks(), hits, quantile(res, 0.5), 100 * quantile(res, 0.5) / map.diagonal, map.diagonal,
-             quantile(res, 0.9), 100 * quantile(res, 0.9) / map.diagonal, quantile(res, 1.0),
-             100 * quantile(res, 1.0) / map.diagonal, map.rigid.size());
+  fmt::print(
+      "wrote {}: {} landmarks ({} on the surface by their ray, the rest by closest point), residual median {:.4g} "
+      "({:.2f}% of the diagonal {:.4g}), 90% {:.4g} ({:.2f}%), max {:.4g} ({:.2f}%); {} rigid landmarks",
+      a.output, map.num_landmarks(), hits, quantile(res, 0.5), 100 * quantile(res, 0.5) / map.diagonal, map.diagonal,
+      quantile(res, 0.9), 100 * quantile(res, 0.9) / map.diagonal, quantile(res, 1.0), 100 * quantile(res, 1.0) / map.diagonal,
+      map.rigid.size());
   if (points.size() > 0) fmt::print("; {} of {} feature points observed", map.features.size(), points.size());
   fmt::print("\n");
 }
@@ -151,8 +154,8 @@ void run_tracks(const TracksArgs& a) {
   ro.strict = a.strict;
   const Mesh mesh = read_mesh(a.mesh, ro);
   if (mesh.num_vertices() != map.num_vertices || position_hash_hex(mesh.V) != map.mesh_hash)
-    throw Error(fmt::format("landmark-tracks: {} is not the mesh {} was made on ({} vertices, hash {}; the map's {}, {})",
-                            a.mesh, a.map, mesh.num_vertices(), position_hash_hex(mesh.V), map.num_vertices, map.mesh_hash));
+    throw Error(fmt::format("landmark-tracks: {} is not the mesh {} was made on ({} vertices, hash {}; the map's {}, {})", a.mesh,
+                            a.map, mesh.num_vertices(), position_hash_hex(mesh.V), map.num_vertices, map.mesh_hash));
   LandmarkTrackOptions o;
   o.fps = a.fps;
   o.filter.enabled = !a.no_filter;
@@ -161,8 +164,9 @@ void run_tracks(const TracksArgs& a) {
   LandmarkTrackInfo info;
   const Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
   write_tracks_csv(a.output, t);
-  fmt::print("wrote {}: {} frames of {} observed feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})\n",
-             a.output, t.num_frames(), t.names.size(), quantile(info.scale, 0.5), quantile(info.pose_rms, 0.5));
+  fmt::print(
+      "wrote {}: {} frames of {} observed feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})\n",
+      a.output, t.num_frames(), t.names.size(), quantile(info.scale, 0.5), quantile(info.pose_rms, 0.5));
   if (!info.skipped.empty())
     fmt::print(stderr, "hanimface: warning: {}: {} frames without a face left out\n", a.landmarks, info.skipped.size());
 }
@@ -302,7 +306,8 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("--png", a->png, "also write the front render the landmarks are found on");
     cmd->add_option("--landmarks", a->landmarks, "landmark CSV of that render (from `track`) instead of running the tracker");
     cmd->add_option("--size", a->size, "render size in pixels")->capture_default_str();
-    cmd->add_option("--radius", a->radius, "a feature point is observed when a landmark lies this fraction of the diagonal from it")
+    cmd->add_option("--radius", a->radius,
+                    "a feature point is observed when a landmark lies this fraction of the diagonal from it")
         ->capture_default_str();
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
     cmd->callback([a] { run_map(*a); });
@@ -319,7 +324,8 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("-o,--output", a->output, "tracks CSV to write")->required();
     cmd->add_option("--fps", a->fps, "frames per second of the landmarks")->capture_default_str();
     cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
-    cmd->add_option("--beta", a->beta, "One Euro filter: cutoff increase per image width per second of speed")->capture_default_str();
+    cmd->add_option("--beta", a->beta, "One Euro filter: cutoff increase per image width per second of speed")
+        ->capture_default_str();
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
     cmd->callback([a] { run_tracks(*a); });
@@ -341,16 +347,19 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
     cmd->add_option("--beta", a->beta, "One Euro filter: speed coefficient")->capture_default_str();
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
-    cmd->add_option("--depth-weight", a->depth_weight, "weight of the landmarks' motion along the camera axis (0: image plane only)")
+    cmd->add_option("--depth-weight", a->depth_weight,
+                    "weight of the landmarks' motion along the camera axis (0: image plane only)")
         ->capture_default_str();
-    cmd->add_option("--radius", a->radius, "a feature point is observed when a landmark lies this fraction of the diagonal from it")
+    cmd->add_option("--radius", a->radius,
+                    "a feature point is observed when a landmark lies this fraction of the diagonal from it")
         ->capture_default_str();
     cmd->add_option("--calibration", a->calibration, "training frames rendered and tracked to calibrate the tracker (0: none)")
         ->capture_default_str();
     cmd->add_option("--passes", a->passes, "tracker passes per frame (the last kept)")->capture_default_str();
     cmd->add_option("--calibrated-rigid", a->calibrated_rigid,
                     "with the calibration: fit the head pose on this many landmarks that move least in it (0: MediaPipe's "
-                    "forehead, nose bridge and temples)")->capture_default_str();
+                    "forehead, nose bridge and temples)")
+        ->capture_default_str();
     cmd->add_flag("--no-scale", a->no_scale, "head pose without scale (rotation and translation only)");
     cmd->add_flag("--keep", a->keep, "keep the rendered frames, landmarks and map in OUT/work");
     cmd->add_option("-o,--out", a->out, "output folder")->required();

@@ -22,7 +22,8 @@ ViewFolder original_and_decoded(const FaceArgs& args) {
   FaceInputs original = load_face_inputs(original_args, "view", false);
   const FaceModel model = read_model(args.model);
   if (model.num_vertices() != original.mesh.num_vertices())
-    throw Error(fmt::format("--model {}: {} vertices, but --anim has {}", args.model, model.num_vertices(), original.mesh.num_vertices()));
+    throw Error(fmt::format("--model {}: {} vertices, but --anim has {}", args.model, model.num_vertices(),
+                            original.mesh.num_vertices()));
   if (!original.curves) throw Error("view: --anim has no frames to compare the decode with");
   const Animation truth = evaluate_blendshapes(*original.expressions, *original.curves);
   Tracks tracks;
@@ -56,9 +57,10 @@ ViewFolder original_and_decoded(const FaceArgs& args) {
 }  // namespace
 
 void add_view_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("view", "Write a folder that shows the face in a web browser (three.js, no network): "
-                                         "regions, LOE switch, feature points, animation; with --model and --anim the "
-                                         "original and the decoded face side by side with the error as a heatmap");
+  auto* cmd = app.add_subcommand("view",
+                                 "Write a folder that shows the face in a web browser (three.js, no network): "
+                                 "regions, LOE switch, feature points, animation; with --model and --anim the "
+                                 "original and the decoded face side by side with the error as a heatmap");
   struct Args {
     FaceArgs face;
     std::string out, title, units;
@@ -81,9 +83,10 @@ void add_view_command(CLI::App& app) {
     if (!a->title.empty()) view.title = a->title;
     view.units = a->units;
     const ViewStats s = write_view_folder(a->out, view, assets);
-    fmt::print("wrote {} ({} files, {} bytes); it loads its files over HTTP: python3 -m http.server -d '{}' 8000, "
-               "then open http://localhost:8000/\n",
-               a->out, s.files, s.bytes, a->out);
+    fmt::print(
+        "wrote {} ({} files, {} bytes); it loads its files over HTTP: python3 -m http.server -d '{}' 8000, "
+        "then open http://localhost:8000/\n",
+        a->out, s.files, s.bytes, a->out);
   });
 }
 

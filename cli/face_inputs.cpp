@@ -50,8 +50,7 @@ std::pair<BlendshapeSet, WeightCurves> frames_as_shapes(const Animation& anim, c
   for (int k = 0; k < nf; ++k) {
     set.names.push_back(fmt::format("frame_{:04d}", k));
     for (int v = 0; v < nv; ++v)
-      for (int j = 0; j < 3; ++j)
-        set.deltas(k, 3 * v + j) = anim.frames(k, 3 * v + j) - static_cast<float>(anim.rest(v, j));
+      for (int j = 0; j < 3; ++j) set.deltas(k, 3 * v + j) = anim.frames(k, 3 * v + j) - static_cast<float>(anim.rest(v, j));
     c.times.push_back((anim.start_frame + k * anim.frame_step) / anim.fps);
     c.W(k, k) = 1.0f;
   }
@@ -62,13 +61,15 @@ std::pair<BlendshapeSet, WeightCurves> frames_as_shapes(const Animation& anim, c
 }  // namespace
 
 void add_face_options(CLI::App* cmd, FaceArgs& a) {
-  cmd->add_option("--from", a.from, "a folder written by import-x3d (mesh.obj, labels.json, points.json, "
-                                    "expressions/, weights.csv): export it");
+  cmd->add_option("--from", a.from,
+                  "a folder written by import-x3d (mesh.obj, labels.json, points.json, "
+                  "expressions/, weights.csv): export it");
   cmd->add_option("--mesh", a.mesh, "mesh (.obj .ply .gltf .glb .x3d); default: the neutral of --anim, or the model's");
   cmd->add_option("--labels", a.labels, "region labels JSON (catalog region names)");
   cmd->add_option("--points", a.points, "feature points JSON");
-  cmd->add_option("--anim", a.anim, "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
-                                    "(.pc2, .gltf/.glb): one shape per frame, each frame's weight 1 at its time");
+  cmd->add_option("--anim", a.anim,
+                  "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
+                  "(.pc2, .gltf/.glb): one shape per frame, each frame's weight 1 at its time");
   cmd->add_option("--model", a.model, "an encoded model (.hfm): its decoder as one shape per feature point and axis");
   cmd->add_option("--tracks", a.tracks, "tracks CSV driving --model (hanimface tracks)");
   cmd->add_option("--weights", a.weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
@@ -125,7 +126,8 @@ FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_
   }
   if (in.model) {
     if (in.mesh.num_vertices() != in.model->num_vertices())
-      throw Error(fmt::format("--model {}: {} vertices, but the mesh has {}", a.model, in.model->num_vertices(), in.mesh.num_vertices()));
+      throw Error(
+          fmt::format("--model {}: {} vertices, but the mesh has {}", a.model, in.model->num_vertices(), in.mesh.num_vertices()));
     in.tracks = read_tracks_csv(a.tracks, in.model->region_names);
   }
   if (!a.labels.empty()) {

@@ -56,7 +56,8 @@ inline std::vector<nlohmann::json> node_reports(const std::string& out) {
   size_t at = 0;
   while ((at = out.find("REPORT ", at)) != std::string::npos) {
     const size_t end = out.find('\n', at);
-    const nlohmann::json j = nlohmann::json::parse(out.substr(at + 7, end == std::string::npos ? std::string::npos : end - at - 7), nullptr, false);
+    const nlohmann::json j =
+        nlohmann::json::parse(out.substr(at + 7, end == std::string::npos ? std::string::npos : end - at - 7), nullptr, false);
     if (!j.is_discarded()) reports.push_back(j);
     at = end == std::string::npos ? out.size() : end;
   }
@@ -65,22 +66,23 @@ inline std::vector<nlohmann::json> node_reports(const std::string& out) {
 
 /// Khronos glTF-Validator's report of one file (errors, warnings, infos, hints, messages).
 inline nlohmann::json validate_gltf(const std::filesystem::path& file) {
-  const CliRun r = run_command(fmt::format("timeout 300 node '{}' '{}'", (gltf_node_dir() / "validate.mjs").string(), file.string()));
+  const CliRun r =
+      run_command(fmt::format("timeout 300 node '{}' '{}'", (gltf_node_dir() / "validate.mjs").string(), file.string()));
   const auto reports = node_reports(r.out);
   EXPECT_EQ(r.code, 0) << r.out.substr(0, 2000);
   EXPECT_EQ(reports.size(), 1u) << r.out.substr(0, 2000);
   return reports.empty() ? nlohmann::json() : reports[0];
 }
 
-#define EXPECT_GLTF_VALID(file)                                                                   \
-  do {                                                                                            \
-    const nlohmann::json rep = ::hanimface::test::validate_gltf(file);                            \
-    if (rep.is_null()) break;                                                                     \
-    EXPECT_EQ(rep["errors"].get<int>(), 0) << rep["messages"].dump(1).substr(0, 3000);            \
-    EXPECT_EQ(rep["warnings"].get<int>(), 0) << rep["messages"].dump(1).substr(0, 3000);          \
-    std::printf("glTF-Validator %s: %d errors, %d warnings, %d infos, %d hints\n",                \
-                std::filesystem::path(file).filename().c_str(), rep["errors"].get<int>(),         \
-                rep["warnings"].get<int>(), rep["infos"].get<int>(), rep["hints"].get<int>());    \
+#define EXPECT_GLTF_VALID(file)                                                                                       \
+  do {                                                                                                                \
+    const nlohmann::json rep = ::hanimface::test::validate_gltf(file);                                                \
+    if (rep.is_null()) break;                                                                                         \
+    EXPECT_EQ(rep["errors"].get<int>(), 0) << rep["messages"].dump(1).substr(0, 3000);                                \
+    EXPECT_EQ(rep["warnings"].get<int>(), 0) << rep["messages"].dump(1).substr(0, 3000);                              \
+    std::printf("glTF-Validator %s: %d errors, %d warnings, %d infos, %d hints\n",                                    \
+                std::filesystem::path(file).filename().c_str(), rep["errors"].get<int>(), rep["warnings"].get<int>(), \
+                rep["infos"].get<int>(), rep["hints"].get<int>());                                                    \
   } while (0)
 
 }  // namespace hanimface::test

@@ -1,9 +1,9 @@
 #include "hanimface/core/warning.hpp"
 #include "hanimface/io/blendshape_io.hpp"
-#include "hanimface/procedural/head.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
+#include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"
 
 #include <fmt/format.h>
@@ -115,9 +115,9 @@ TEST(Blendshapes, LiveLinkFaceRecordingWithHeadRotation) {
   for (int k : {1, 2}) {
     const Eigen::Matrix3d R = yaw_pitch_roll(raw.head_rotation(k, 0), raw.head_rotation(k, 1), raw.head_rotation(k, 2));
     Eigen::MatrixXd blended = set.neutral.V;
-    blended(1, 2) += raw.W(k, 0);   // smile_L moves vertex 1 in z
-    blended(0, 2) += 2 * 0;         // smile_R has no curve
-    blended(3, 2) -= raw.W(k, 1);   // jawOpen moves vertex 3 by -1 in z
+    blended(1, 2) += raw.W(k, 0);  // smile_L moves vertex 1 in z
+    blended(0, 2) += 2 * 0;        // smile_R has no curve
+    blended(3, 2) -= raw.W(k, 1);  // jawOpen moves vertex 3 by -1 in z
     for (int v = 0; v < 4; ++v) {
       const Eigen::Vector3d expected = R * (blended.row(v).transpose() - pivot) + pivot;
       EXPECT_LT((a.frame(k).row(v).cast<double>().transpose() - expected).norm(), 1e-6) << "frame " << k << " vertex " << v;
@@ -131,7 +131,8 @@ TEST(Blendshapes, YawPitchRollFollowTheDocumentedConvention) {
   EXPECT_GT((yaw_pitch_roll(0.3, 0, 0) * Eigen::Vector3d::UnitZ()).x(), 0.2);
   EXPECT_LT((yaw_pitch_roll(0, 0.3, 0) * Eigen::Vector3d::UnitZ()).y(), -0.2);
   EXPECT_LT((yaw_pitch_roll(0, 0, 0.3) * Eigen::Vector3d::UnitY()).x(), -0.2);
-  EXPECT_LT((yaw_pitch_roll(0.2, -0.4, 0.7).transpose() * yaw_pitch_roll(0.2, -0.4, 0.7) - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  EXPECT_LT((yaw_pitch_roll(0.2, -0.4, 0.7).transpose() * yaw_pitch_roll(0.2, -0.4, 0.7) - Eigen::Matrix3d::Identity()).norm(),
+            1e-12);
 }
 
 TEST(Blendshapes, EyeRotationsTurnTheEyeballs) {
@@ -175,7 +176,8 @@ TEST(Blendshapes, EyeRotationsTurnTheEyeballs) {
   for (const auto& e : eyes)
     for (int v : e.vertices) eye[static_cast<size_t>(v)] = 1;
   for (int v = 0; v < head.shapes.neutral.num_vertices(); ++v)
-    if (!eye[static_cast<size_t>(v)]) rest = std::max(rest, (a.frame(0).row(v).cast<double>() - head.shapes.neutral.V.row(v)).norm());
+    if (!eye[static_cast<size_t>(v)])
+      rest = std::max(rest, (a.frame(0).row(v).cast<double>() - head.shapes.neutral.V.row(v)).norm());
   EXPECT_LT(rest, 1e-6);
 }
 
@@ -327,8 +329,8 @@ TEST(Blendshapes, IctFaceKitMatchesAnIndependentBlend) {
     ASSERT_EQ(shape.size(), neutral.size());
     for (int k = 0; k < 4; ++k)
       for (size_t i = 0; i < shape.size(); ++i)
-        expected[static_cast<size_t>(k)][i] += w[static_cast<size_t>(k)][static_cast<size_t>(s)] *
-                                               (static_cast<double>(shape[i]) - static_cast<double>(neutral[i]));
+        expected[static_cast<size_t>(k)][i] +=
+            w[static_cast<size_t>(k)][static_cast<size_t>(s)] * (static_cast<double>(shape[i]) - static_cast<double>(neutral[i]));
   }
   double worst = 0;
   for (int k = 0; k < 4; ++k)

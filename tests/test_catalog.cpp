@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <sys/wait.h>
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
@@ -13,7 +14,6 @@
 #include <map>
 #include <set>
 #include <sstream>
-#include <sys/wait.h>
 
 using namespace hanimface;
 
@@ -22,15 +22,49 @@ namespace {
 // The 43 Transform DEF names of the Web3D LOE 1 Jin files, in file order (copied from
 // shared/reference/loe1-regions-and-hanim-names.txt, section A), so that this test proves the
 // LOE 1 names even without shared/.
-const char* const kPublishedLoe1[43] = {
-    "Lower_teeth", "Tongue", "Upper_teeth", "Mid_upper_vermillion_lip", "Neck", "Occipital_scalp", "Left_ear",
-    "Mid_forehead", "Left_forehead", "Glabella", "Chin", "Left_lower_vermillion_lip", "Center_lower_vermillion_lip",
-    "Left_eyebrow", "Left_bulbar_conjunctiva", "Left_temple", "Mid_nasal_dorsum", "Nasal_tip", "Left_nostril",
-    "Left_dorsum", "Left_nasolabial_cheek", "Left_cheek", "Left_upper_vermillion_lip", "Left_upper_cutaneous_lip",
-    "Philtrum", "Right_forehead", "Right_eyebrow", "Left_upper_eyelid", "Left_lower_eyelid", "Left_pupil", "Right_ear",
-    "Right_cheek", "Right_dorsum", "Right_bulbar_conjunctiva", "Right_lower_eyelid", "Right_nasolabial_cheek",
-    "Right_nostril", "Right_pupil", "Right_temple", "Right_upper_cutaneous_lip", "Right_upper_eyelid",
-    "Right_upper_vermillion_lip", "Right_lower_vermillion_lip"};
+const char* const kPublishedLoe1[43] = {"Lower_teeth",
+                                        "Tongue",
+                                        "Upper_teeth",
+                                        "Mid_upper_vermillion_lip",
+                                        "Neck",
+                                        "Occipital_scalp",
+                                        "Left_ear",
+                                        "Mid_forehead",
+                                        "Left_forehead",
+                                        "Glabella",
+                                        "Chin",
+                                        "Left_lower_vermillion_lip",
+                                        "Center_lower_vermillion_lip",
+                                        "Left_eyebrow",
+                                        "Left_bulbar_conjunctiva",
+                                        "Left_temple",
+                                        "Mid_nasal_dorsum",
+                                        "Nasal_tip",
+                                        "Left_nostril",
+                                        "Left_dorsum",
+                                        "Left_nasolabial_cheek",
+                                        "Left_cheek",
+                                        "Left_upper_vermillion_lip",
+                                        "Left_upper_cutaneous_lip",
+                                        "Philtrum",
+                                        "Right_forehead",
+                                        "Right_eyebrow",
+                                        "Left_upper_eyelid",
+                                        "Left_lower_eyelid",
+                                        "Left_pupil",
+                                        "Right_ear",
+                                        "Right_cheek",
+                                        "Right_dorsum",
+                                        "Right_bulbar_conjunctiva",
+                                        "Right_lower_eyelid",
+                                        "Right_nasolabial_cheek",
+                                        "Right_nostril",
+                                        "Right_pupil",
+                                        "Right_temple",
+                                        "Right_upper_cutaneous_lip",
+                                        "Right_upper_eyelid",
+                                        "Right_upper_vermillion_lip",
+                                        "Right_lower_vermillion_lip"};
 
 std::filesystem::path shared_reference(const std::string& name) {
   return std::filesystem::path(HANIMFACE_SOURCE_DIR) / ".." / "shared" / "reference" / name;
@@ -213,7 +247,8 @@ TEST(Catalog, HanimFeaturesAreH_Anim2Names) {
     for (const Region& r : regions_at_loe(loe)) {
       if (r.hanim_feature.empty()) continue;
       ++with_feature;
-      EXPECT_TRUE(known.count(r.hanim_feature)) << r.name << " (LOE " << loe << "): " << r.hanim_feature << " is not an H-Anim 2.0 name";
+      EXPECT_TRUE(known.count(r.hanim_feature))
+          << r.name << " (LOE " << loe << "): " << r.hanim_feature << " is not an H-Anim 2.0 name";
     }
   EXPECT_GT(with_feature, 60);
   // The landmarks the method relies on are attached where they belong.
@@ -305,12 +340,14 @@ TEST(Catalog, Loe3CoversTheWholeHead) {
     EXPECT_NE(find_region(3, std::string(side) + "_temporal_scalp"), nullptr);
     EXPECT_NE(find_region(3, std::string(side) + "_tongue_border"), nullptr);
   }
-  for (const char* name : {"Upper_anterior_teeth", "Lower_anterior_teeth", "Mid_upper_labial_mucosa", "Center_lower_labial_mucosa", "Frontal_scalp", "Parietal_scalp", "Occipital_scalp", "Tongue_tip",
+  for (const char* name : {"Upper_anterior_teeth", "Lower_anterior_teeth", "Mid_upper_labial_mucosa",
+                           "Center_lower_labial_mucosa", "Frontal_scalp", "Parietal_scalp", "Occipital_scalp", "Tongue_tip",
                            "Tongue_dorsum", "Anterior_neck", "Posterior_neck", "Submental", "Mentolabial_sulcus", "Columella"})
     EXPECT_NE(find_region(3, name), nullptr) << name;
   std::map<std::string, int> per_area;
   for (const Region& r : regions_at_loe(3)) ++per_area[r.area];
-  for (const char* area : {"eye", "eyebrow", "forehead", "temple", "nose", "cheek", "mouth", "chin", "teeth", "tongue", "ear", "scalp", "neck"})
+  for (const char* area :
+       {"eye", "eyebrow", "forehead", "temple", "nose", "cheek", "mouth", "chin", "teeth", "tongue", "ear", "scalp", "neck"})
     EXPECT_GT(per_area[area], 0) << area;
   // LOE 2 adds forehead and cheek detail.
   EXPECT_GT(descendants_at(*find_region(1, "Left_forehead"), 2).size(), 1u);
@@ -328,23 +365,21 @@ TEST(Catalog, EmbeddedCatalogParsesAndEditsAreRejected) {
     EXPECT_NE(message.find("edited.json"), std::string::npos) << message;
   };
   // Counts.
-  expect(parse_error_after([](nlohmann::json& d) { d["regions"].erase(d["regions"].size() - 1); }), "LOE 3 has 121 regions, expected 122");
+  expect(parse_error_after([](nlohmann::json& d) { d["regions"].erase(d["regions"].size() - 1); }),
+         "LOE 3 has 121 regions, expected 122");
   // A parent that does not exist one level down.
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 3, "Left_modiolus")["parent"] = "Left_cheek"; }),
          "parent \"Left_cheek\" is not a region of LOE 2");
   // A region that nothing refines: the only child of Left_temple (LOE 2) moves to Right_temple.
-  expect(parse_error_after([](nlohmann::json& d) {
-           region_named(d, 3, "Left_temple")["parent"] = "Right_temple";
-         }),
+  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 3, "Left_temple")["parent"] = "Right_temple"; }),
          "no region of LOE 3 refines it");
   // Area not inherited.
-  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 2, "Nasal_root")["area"] = "nose"; }), "differs from the parent's");
+  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 2, "Nasal_root")["area"] = "nose"; }),
+         "differs from the parent's");
   // Mirrors: one-sided, and parents not mirrored.
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 2, "Left_malar_cheek")["mirror"] = "Right_buccal_cheek"; }),
          "names \"Left_buccal_cheek\" as its mirror");
-  expect(parse_error_after([](nlohmann::json& d) {
-           region_named(d, 3, "Left_modiolus")["parent"] = "Left_mandibular_cheek";
-         }),
+  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 3, "Left_modiolus")["parent"] = "Left_mandibular_cheek"; }),
          "the mirror of this region's parent");
   // Duplicate names, also in the other spelling (case-insensitive).
   expect(parse_error_after([](nlohmann::json& d) {
@@ -354,9 +389,11 @@ TEST(Catalog, EmbeddedCatalogParsesAndEditsAreRejected) {
          }),
          "is used twice at LOE 3");
   // Field rules.
-  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["hanim_name"] = "chin_"; }), "expected the lower-case name");
+  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["hanim_name"] = "chin_"; }),
+         "expected the lower-case name");
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["side"] = "left"; }), "but the name says mid");
-  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["source"] = "hanimface"; }), "expected \"web3d-loe1\"");
+  expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["source"] = "hanimface"; }),
+         "expected \"web3d-loe1\"");
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin").erase("area"); }), "field \"area\" is missing");
   expect(parse_error_after([](nlohmann::json& d) { region_named(d, 1, "Chin")["loe"] = 4; }), "\"loe\" is 4");
   expect(parse_error_after([](nlohmann::json& d) { d["version"] = 1; }), "\"version\" must be 2");
@@ -401,7 +438,8 @@ TEST(Catalog, CliListPrintsTheTreeDownToTheRequestedLevel) {
   EXPECT_NE(all.find("\nLeft_cheek "), std::string::npos) << all;
   EXPECT_NE(all.find("\n  Left_buccal_cheek "), std::string::npos) << all;
   EXPECT_NE(all.find("\n    Left_modiolus "), std::string::npos) << all;
-  const auto canthus = std::find_if(lines.begin(), lines.end(), [](const std::string& l) { return l.find("    Left_lateral_canthus ") == 0; });
+  const auto canthus =
+      std::find_if(lines.begin(), lines.end(), [](const std::string& l) { return l.find("    Left_lateral_canthus ") == 0; });
   ASSERT_NE(canthus, lines.end());
   EXPECT_NE(canthus->find("left"), std::string::npos);
   EXPECT_NE(canthus->find("eye"), std::string::npos);

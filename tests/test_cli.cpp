@@ -19,7 +19,8 @@ using hanimface::test::write_text;
 
 namespace {
 
-const char* kTwoQuads = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf 1 2 3 4\nf 2 5 6 3\nf 7 8 9\n";
+const char* kTwoQuads =
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf 1 2 3 4\nf 2 5 6 3\nf 7 8 9\n";
 
 }  // namespace
 
@@ -55,8 +56,8 @@ TEST(Cli, BlendshapeFolderToPointCache) {
   write_text(dir / "shapes" / "neutral.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + faces);
   write_text(dir / "shapes" / "up.obj", "v 0 0 1\nv 1 0 0\nv 0 1 0\n" + faces);
   write_text(dir / "w.csv", "frame,up\n0,0\n1,0.5\n2,1\n");
-  const CliRun r = run_cli("convert " + (dir / "shapes").string() + " " + (dir / "a.pc2").string() + " --weights " +
-                    (dir / "w.csv").string());
+  const CliRun r =
+      run_cli("convert " + (dir / "shapes").string() + " " + (dir / "a.pc2").string() + " --weights " + (dir / "w.csv").string());
   ASSERT_EQ(r.code, 0) << r.out;
   const Animation a = read_pc2(dir / "a.pc2");
   ASSERT_EQ(a.num_frames(), 3);
@@ -107,10 +108,10 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
   TempDir dir;
   const CliRun r = run_cli("demo --out " + (dir / "demo").string());
   ASSERT_EQ(r.code, 0) << r.out;
-  for (const char* f : {"head.obj", "expressions/neutral.obj", "expressions/jawOpen.obj", "weights.csv", "animation.pc2",
-                        "points_loe3.json", "labels_loe3.json", "head_front.png", "head_left.png", "animation_frame.png",
-                        "partition_loe3.png", "model_loe3.hfm", "tracks_loe3.csv", "decoded.pc2", "codec_error_loe3.png",
-                        "eval_loe3.md", "eval_loe3.json"})
+  for (const char* f :
+       {"head.obj", "expressions/neutral.obj", "expressions/jawOpen.obj", "weights.csv", "animation.pc2", "points_loe3.json",
+        "labels_loe3.json", "head_front.png", "head_left.png", "animation_frame.png", "partition_loe3.png", "model_loe3.hfm",
+        "tracks_loe3.csv", "decoded.pc2", "codec_error_loe3.png", "eval_loe3.md", "eval_loe3.json"})
     EXPECT_TRUE(std::filesystem::exists(dir / "demo" / f)) << f;
   // The table has the codec and the baselines, every row fitted, the codec below no motion.
   {
@@ -140,8 +141,10 @@ TEST(Cli, EncodeTracksDecodeRoundTrip) {
   const std::string d = (dir / "demo").string();
   ASSERT_EQ(run_cli("demo --out " + d).code, 0);
   // Encode from the PC2 animation, take its tracks, decode them: the same as decoding the frames.
-  CliRun r = run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json "
-                                 "--points {0}/points_loe3.json -o {0}/m.hfm", d));
+  CliRun r =
+      run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json "
+                          "--points {0}/points_loe3.json -o {0}/m.hfm",
+                          d));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("training RMSE"), std::string::npos) << r.out;
   r = run_cli(fmt::format("tracks {0}/m.hfm --from-frames {0}/animation.pc2 -o {0}/t.csv", d));
@@ -188,7 +191,8 @@ TEST(Cli, EncodeTracksDecodeRoundTrip) {
   EXPECT_NE(r.out.find("t2.csv"), std::string::npos) << r.out;
   r = run_cli(fmt::format("decode {0}/m.hfm --tracks {0}/t.csv --from-frames {0}/animation.pc2 -o {0}/c.pc2", d));
   EXPECT_NE(r.code, 0);
-  r = run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json --variant x -o {0}/m2.hfm", d));
+  r = run_cli(fmt::format(
+      "encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json --variant x -o {0}/m2.hfm", d));
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("paper or region"), std::string::npos) << r.out;
 }
@@ -215,9 +219,10 @@ TEST(Cli, EveryCommandReadsX3dAndRefusesEmptyOrAbsurdMeshes) {
   write_text(dir / "empty.obj", "# nothing\n");
   write_text(dir / "cloud.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n");
   write_text(dir / "far.obj", "v 0 0 0\nv 1e12 0 0\nv 0 1 0\nf 1 2 3\n");
-  for (const auto& [file, what] : std::vector<std::pair<std::string, std::string>>{
-           {"empty.obj", "no vertices"}, {"far.obj", "within ±1e9"}}) {
-    for (const std::string& cmd : {std::string("info '{}'"), std::string("convert '{}' '{}.ply'"), std::string("render '{}' -o '{}.png'")}) {
+  for (const auto& [file, what] :
+       std::vector<std::pair<std::string, std::string>>{{"empty.obj", "no vertices"}, {"far.obj", "within ±1e9"}}) {
+    for (const std::string& cmd :
+         {std::string("info '{}'"), std::string("convert '{}' '{}.ply'"), std::string("render '{}' -o '{}.png'")}) {
       const std::string path = (dir / file).string();
       r = run_cli(fmt::vformat(cmd, fmt::make_format_args(path, path)));
       EXPECT_EQ(r.code, 1) << cmd << ": " << r.out;

@@ -69,8 +69,8 @@ std::pair<double, double> decode_error(const std::string& decoded, const std::st
 }  // namespace
 
 TEST_F(DemoCommands, PartitionAndCoarsenToEveryLowerLevel) {
-  CliRun r = run_cli(fmt::format("partition {} --points {} -o {} --png {}", d("head.obj"), d("points_loe3.json"),
-                                 out("p3.json"), out("p3.png")));
+  CliRun r = run_cli(fmt::format("partition {} --points {} -o {} --png {}", d("head.obj"), d("points_loe3.json"), out("p3.json"),
+                                 out("p3.png")));
   ASSERT_EQ(r.code, 0) << r.out;
   const RegionLabels l3 = read_labels_json(out("p3.json"));
   EXPECT_EQ(l3.num_regions(), 122);
@@ -79,8 +79,8 @@ TEST_F(DemoCommands, PartitionAndCoarsenToEveryLowerLevel) {
   check_labels(l3, head, out("p3.json"));
   for (int coarse : {1, 2}) {
     SCOPED_TRACE(coarse);
-    r = run_cli(fmt::format("partition {} --points {} --coarsen {} -o {}", d("head.obj"), d("points_loe3.json"), coarse,
-                            out("c.json")));
+    r = run_cli(
+        fmt::format("partition {} --points {} --coarsen {} -o {}", d("head.obj"), d("points_loe3.json"), coarse, out("c.json")));
     ASSERT_EQ(r.code, 0) << r.out;
     const RegionLabels c = read_labels_json(out("c.json"));
     EXPECT_EQ(c.loe, coarse);
@@ -157,7 +157,8 @@ TEST_F(DemoCommands, EncodeEveryModelKindAndDecodeToAnObjFolder) {
     const auto [err, still] = decode_error(out("a.pc2"), d("animation.pc2"), head);
     EXPECT_LT(err, 0.5 * still) << "decode RMSE " << err << ", no motion " << still;
     const FaceModel m = read_model(out("m.hfm"));
-    const bool matrices = std::string(kind).find("matrices") != std::string::npos || std::string(kind).find("paper") != std::string::npos;
+    const bool matrices =
+        std::string(kind).find("matrices") != std::string::npos || std::string(kind).find("paper") != std::string::npos;
     for (const RegionBlock& b : m.blocks) EXPECT_EQ(b.isotropic, !matrices);
   }
   // The same decode as a folder of OBJ frames over the head's polygons.
@@ -227,11 +228,13 @@ TEST_F(DemoCommands, PointsWithRegionsTheMeshLacksGoThroughEveryCommand) {
   const auto [err, still] = decode_error(out("absent.pc2"), d("animation.pc2"), head);
   EXPECT_LT(err, 0.5 * still) << "decode RMSE " << err << ", no motion " << still;
   r = run_cli(fmt::format("export-x3d --mesh {} --labels {} --points {} --model {} --tracks {} -o {}", d("head.obj"),
-                          out("absent_labels.json"), out("absent.json"), out("absent.hfm"), out("absent.csv"), out("absent.x3d")));
+                          out("absent_labels.json"), out("absent.json"), out("absent.hfm"), out("absent.csv"),
+                          out("absent.x3d")));
   ASSERT_EQ(r.code, 0) << r.out;
   const X3dImport x = import_x3d(out("absent.x3d"));
   EXPECT_EQ(x.sites.size(), kept.size());
-  r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", d("expressions"), out("absent.json"), out("absent_eval.json")));
+  r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", d("expressions"), out("absent.json"),
+                          out("absent_eval.json")));
   ASSERT_EQ(r.code, 0) << r.out;
 }
 
@@ -267,8 +270,8 @@ TEST(RealData, EvalOnIctFaceKitAndJin) {
   TempDir dir;
   const fs::path landmarks = fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks";
   const auto eval = [&](const std::string& anim, const std::string& points, const std::string& name) {
-    const CliRun r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", anim,
-                                         (landmarks / points).string(), (dir / name).string()));
+    const CliRun r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", anim, (landmarks / points).string(),
+                                         (dir / name).string()));
     EXPECT_EQ(r.code, 0) << r.out;
     std::ifstream in(dir / name);
     const nlohmann::json j = nlohmann::json::parse(in);

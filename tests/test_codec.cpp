@@ -12,9 +12,9 @@
 #include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
-#include "hanimface/procedural/head.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
+#include "hanimface/procedural/head.hpp"
 
 #include <Eigen/Geometry>
 
@@ -65,8 +65,8 @@ MatrixXfR frames_from(const Mesh& mesh, const Eigen::MatrixXd& W) {
       const Eigen::Vector3d p = mesh.V.row(v);
       Eigen::Vector3d d = Eigen::Vector3d::Zero();
       d.z() += W(f, 0) * 0.05 * std::exp(-8 * (p.x() * p.x() + p.y() * p.y()));  // a puff
-      d.y() += W(f, 1) * 0.04 * std::max(0.0, p.x());                              // one side lifts
-      d.x() += W(f, 2) * 0.03 * std::sin(3 * p.y());                              // a shear
+      d.y() += W(f, 1) * 0.04 * std::max(0.0, p.x());                            // one side lifts
+      d.x() += W(f, 2) * 0.03 * std::sin(3 * p.y());                             // a shear
       frames.block(f, 3 * v, 1, 3) = (p + d).transpose().cast<float>();
     }
   return frames;
@@ -193,7 +193,8 @@ TEST(Codec, RestPoseAndFeaturePointsDecodeExactly) {
     for (int f = 0; f < tracks.num_frames(); ++f)
       for (int k = 0; k < model.num_features(); ++k)
         for (int c = 0; c < 3; ++c)
-          worst = std::max<double>(worst, std::abs(moved(f, 3 * fx.features[static_cast<size_t>(k)] + c) - tracks.positions(f, 3 * k + c)));
+          worst = std::max<double>(
+              worst, std::abs(moved(f, 3 * fx.features[static_cast<size_t>(k)] + c) - tracks.positions(f, 3 * k + c)));
     EXPECT_LE(worst, 1e-5 * diag) << variant_name(variant);
   }
 }
@@ -249,48 +250,48 @@ static std::vector<std::pair<std::string, CodecOptions>> model_kinds() {
 
 TEST(Codec, OperatorAndRegionBlocksAgree) {
   for (const auto& [kind, options] : model_kinds()) {
-  SCOPED_TRACE(kind);
-  const Fixture fx = make_fixture();
-  const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, options);
-  const bool isotropic = kind == "isotropic";
-  for (const RegionBlock& b : model.blocks) ASSERT_EQ(b.isotropic, isotropic);
-  EXPECT_EQ(model.chunk_begin.empty(), !isotropic);  // the chunked layout serves isotropic models only
-  const Eigen::SparseMatrix<float, Eigen::RowMajor> D = decoder_operator(model);
-  ASSERT_EQ(D.rows(), 3 * fx.mesh.num_vertices());
-  ASSERT_EQ(D.cols(), 3 * model.num_features());
-  // The decode is the region operator plus the in-span correction's modes driven by G dr (the
-  // improved variant's; the paper's has none).
-  ASSERT_EQ(model.correction.modes.empty(), kind == "paper");
-  const Eigen::SparseMatrix<float, Eigen::RowMajor> M = correction_operator(model);
-  const Eigen::MatrixXf G = model.correction.G;
-  ASSERT_EQ(M.cols(), G.rows());
-  std::mt19937 rng(9);
-  std::uniform_real_distribution<float> U(-0.05f, 0.05f);
-  MatrixXfR dr(70, D.cols());  // more than one batch
-  for (int i = 0; i < dr.size(); ++i) dr.data()[i] = U(rng);
-  MatrixXfR blocks, serial;
-  decode_displacements(model, dr, blocks);
-  DecodeOptions one;
-  one.parallel = false;
-  decode_displacements(model, dr, serial, one);
-  MatrixXfR small_batches;
-  one.batch = 7;
-  decode_displacements(model, dr, small_batches, one);
-  const MatrixXfR sparse = (D * dr.transpose() + M * (G * dr.transpose())).transpose();
-  EXPECT_LT(max_abs(blocks, sparse), 1e-6);
-  EXPECT_EQ(max_abs(blocks, serial), 0.0);  // threads own disjoint rows: the same sums
-  EXPECT_LT(max_abs(blocks, small_batches), 1e-6);
-  // every vertex has a row, and the representative vertices follow their feature points exactly
-  for (int k = 0; k < model.num_features(); ++k)
-    for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(D.coeff(3 * fx.features[static_cast<size_t>(k)] + c, 3 * k + c), 1.0f);
-  // 3x3 blocks couple the axes: some x row must read a y or z column.
-  if (!isotropic) {
-    double cross = 0.0;
-    for (int r = 0; r < D.outerSize(); r += 3)
-      for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it)
-        if (it.col() % 3 != 0) cross = std::max<double>(cross, std::abs(it.value()));
-    EXPECT_GT(cross, 0.0);
-  }
+    SCOPED_TRACE(kind);
+    const Fixture fx = make_fixture();
+    const FaceModel model = fit_face_model(fx.mesh, fx.train, fx.features, fx.labels, fx.names, 1, options);
+    const bool isotropic = kind == "isotropic";
+    for (const RegionBlock& b : model.blocks) ASSERT_EQ(b.isotropic, isotropic);
+    EXPECT_EQ(model.chunk_begin.empty(), !isotropic);  // the chunked layout serves isotropic models only
+    const Eigen::SparseMatrix<float, Eigen::RowMajor> D = decoder_operator(model);
+    ASSERT_EQ(D.rows(), 3 * fx.mesh.num_vertices());
+    ASSERT_EQ(D.cols(), 3 * model.num_features());
+    // The decode is the region operator plus the in-span correction's modes driven by G dr (the
+    // improved variant's; the paper's has none).
+    ASSERT_EQ(model.correction.modes.empty(), kind == "paper");
+    const Eigen::SparseMatrix<float, Eigen::RowMajor> M = correction_operator(model);
+    const Eigen::MatrixXf G = model.correction.G;
+    ASSERT_EQ(M.cols(), G.rows());
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> U(-0.05f, 0.05f);
+    MatrixXfR dr(70, D.cols());  // more than one batch
+    for (int i = 0; i < dr.size(); ++i) dr.data()[i] = U(rng);
+    MatrixXfR blocks, serial;
+    decode_displacements(model, dr, blocks);
+    DecodeOptions one;
+    one.parallel = false;
+    decode_displacements(model, dr, serial, one);
+    MatrixXfR small_batches;
+    one.batch = 7;
+    decode_displacements(model, dr, small_batches, one);
+    const MatrixXfR sparse = (D * dr.transpose() + M * (G * dr.transpose())).transpose();
+    EXPECT_LT(max_abs(blocks, sparse), 1e-6);
+    EXPECT_EQ(max_abs(blocks, serial), 0.0);  // threads own disjoint rows: the same sums
+    EXPECT_LT(max_abs(blocks, small_batches), 1e-6);
+    // every vertex has a row, and the representative vertices follow their feature points exactly
+    for (int k = 0; k < model.num_features(); ++k)
+      for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(D.coeff(3 * fx.features[static_cast<size_t>(k)] + c, 3 * k + c), 1.0f);
+    // 3x3 blocks couple the axes: some x row must read a y or z column.
+    if (!isotropic) {
+      double cross = 0.0;
+      for (int r = 0; r < D.outerSize(); r += 3)
+        for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it)
+          if (it.col() % 3 != 0) cross = std::max<double>(cross, std::abs(it.value()));
+      EXPECT_GT(cross, 0.0);
+    }
   }
 }
 
@@ -311,7 +312,8 @@ TEST(Codec, ChunkedDecodeKeepsStaticVerticesStillAndHandlesThePartialChunk) {
   one.parallel = false;
   decode_displacements(model, dr, out, one);
   const Eigen::MatrixXf G = model.correction.G;
-  const MatrixXfR sparse = (decoder_operator(model) * dr.transpose() + correction_operator(model) * (G * dr.transpose())).transpose();
+  const MatrixXfR sparse =
+      (decoder_operator(model) * dr.transpose() + correction_operator(model) * (G * dr.transpose())).transpose();
   EXPECT_LT(max_abs(out, sparse), 1e-6);
   // The fixture's training moves the static rows too: neither the operator nor the correction may.
   for (int v = nv - 21 + 3; v < nv; ++v) EXPECT_EQ(out.block(0, 3 * v, 5, 3).cwiseAbs().maxCoeff(), 0.0f) << v;
@@ -349,8 +351,9 @@ TEST(Codec, SpanCorrectionReproducesTheTrainingSpanAndVanishesWithoutIt) {
     const MatrixXfR out = decode(model, tracks_from_frames(model, test));
     double worst = 0.0;
     for (int v = 0; v < fx.mesh.num_vertices(); ++v)
-      worst = std::max(worst, static_cast<double>((out.block(0, 3 * v, out.rows(), 3) - test.block(0, 3 * v, test.rows(), 3))
-                                                      .rowwise().norm().maxCoeff()));
+      worst = std::max(
+          worst, static_cast<double>(
+                     (out.block(0, 3 * v, out.rows(), 3) - test.block(0, 3 * v, test.rows(), 3)).rowwise().norm().maxCoeff()));
     return std::pair{worst, model.correction.modes.size()};
   };
   CodecOptions exact;
@@ -385,8 +388,11 @@ TEST(Codec, SpanCorrectionStaysBoundedOnMotionTheTrainingNeverShowed) {
   auto max_motion = [&](const MatrixXfR& frames) {
     double m = 0.0;
     for (int v = 0; v < fx.mesh.num_vertices(); ++v)
-      m = std::max(m, static_cast<double>((frames.block(0, 3 * v, frames.rows(), 3).rowwise() - Eigen::RowVector3f(rest.block(0, 3 * v, 1, 3)))
-                                              .rowwise().norm().maxCoeff()));
+      m = std::max(m, static_cast<double>(
+                          (frames.block(0, 3 * v, frames.rows(), 3).rowwise() - Eigen::RowVector3f(rest.block(0, 3 * v, 1, 3)))
+                              .rowwise()
+                              .norm()
+                              .maxCoeff()));
     return m;
   };
   CodecOptions on;
@@ -499,8 +505,8 @@ static std::string patched(const std::string& file, size_t at, std::uint32_t val
 
 TEST(ModelFile, ContentChecksBehindAValidChecksum) {
   const Fixture fx = make_fixture(9);
-  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70}, partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels,
-                                         {"a", "b", "c", "d"}, 1);
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70},
+                                         partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels, {"a", "b", "c", "d"}, 1);
   const std::string bytes = model_bytes(model);
   ASSERT_EQ(model_file_bytes(bytes.substr(20, bytes.size() - 28)), bytes);
   ASSERT_NO_THROW(parse_model(bytes, "m.hfm"));
@@ -546,8 +552,8 @@ TEST(ModelFile, ContentChecksBehindAValidChecksum) {
 
 TEST(ModelFile, RejectsEveryTruncationAndByteFlip) {
   const Fixture fx = make_fixture(9);
-  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70}, partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels,
-                                         {"a", "b", "c", "d"}, 1);
+  const FaceModel model = fit_face_model(fx.mesh, fx.train, {10, 16, 60, 70},
+                                         partition_mesh(fx.mesh, {10, 16, 60, 70}, nullptr).labels, {"a", "b", "c", "d"}, 1);
   const std::string bytes = model_bytes(model);
   for (size_t n = 0; n < bytes.size(); ++n)
     EXPECT_THROW(parse_model(std::string_view(bytes).substr(0, n), "m.hfm"), ParseError) << n;
@@ -591,7 +597,8 @@ TEST(Tracks, CsvRoundTripAndMalformedInput) {
   write_text(dir / "c.csv", "frame,mouth_x,mouth_y,mouth_z\n0,1,zz,3\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "c.csv"), ParseError, "line 2", "mouth_y", "not a finite number");
   write_text(dir / "d.csv", "frame,nose_x,nose_y,nose_z\n0,1,2,3\n");
-  EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "d.csv", "line 1", "'nose_x' names no region of the model");
+  EXPECT_THROW_MSG(read_tracks_csv(dir / "d.csv", {"mouth"}), ParseError, "d.csv", "line 1",
+                   "'nose_x' names no region of the model");
   write_text(dir / "dup.csv", "frame,nose_x,nose_y,nose_z,nose_x,nose_y,nose_z\n0,1,2,3,1,2,3\n");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "dup.csv", {"mouth", "nose"}), ParseError, "line 1", "'nose' has columns twice");
   EXPECT_THROW_MSG(read_tracks_csv(dir / "dup.csv"), ParseError, "line 1", "'nose' has columns twice");  // without a model too
@@ -627,7 +634,8 @@ std::vector<char> camera_visible(const std::vector<std::string>& names) {
   std::vector<char> seen;
   for (const std::string& n : names) {
     bool hidden = false;
-    for (const char* part : {"teeth", "Tongue", "tongue", "mucosa", "auricle", "tragus", "scalp", "Posterior_neck", "lateral_neck"})
+    for (const char* part :
+         {"teeth", "Tongue", "tongue", "mucosa", "auricle", "tragus", "scalp", "Posterior_neck", "lateral_neck"})
       hidden = hidden || n.find(part) != std::string::npos;
     seen.push_back(hidden ? 0 : 1);
   }
@@ -678,7 +686,7 @@ TEST(MissingPoints, RidgeTowardsAPriorInBothFormsKeepsThePriorWhereSamplesAreSil
   Eigen::MatrixXd X2(6, p);
   X2 << X, X;
   const Eigen::MatrixXd Y2 = X2 * Wtrue.transpose() + 0.1 * random(6, q);
-  const Eigen::MatrixXd a = ridge_towards(X2, Y2, W0, 0.3);             // p by p
+  const Eigen::MatrixXd a = ridge_towards(X2, Y2, W0, 0.3);                        // p by p
   const Eigen::MatrixXd b = ridge_towards(X2.topRows(5), Y2.topRows(5), W0, 0.3);  // n by n
   const Eigen::MatrixXd Gp = X2.topRows(5).transpose() * X2.topRows(5) + 0.3 * Eigen::MatrixXd::Identity(p, p);
   const Eigen::MatrixXd direct = (Gp.ldlt().solve(X2.topRows(5).transpose() * Y2.topRows(5) + 0.3 * W0.transpose())).transpose();
@@ -704,7 +712,8 @@ TEST(MissingPoints, AnAffineMotionIsFilledExactlyWithoutTraining) {
   const Eigen::Vector3d b(0.1, -0.2, 0.05);
   MatrixXfR truth(1, 3 * K);
   for (int k = 0; k < K; ++k)
-    truth.block(0, 3 * k, 1, 3) = (A * mesh.V.row(points.vertices[static_cast<size_t>(k)]).transpose() + b).transpose().cast<float>();
+    truth.block(0, 3 * k, 1, 3) =
+        (A * mesh.V.row(points.vertices[static_cast<size_t>(k)]).transpose() + b).transpose().cast<float>();
   MatrixXfR dr = truth;
   for (int k = 0; k < K; ++k)
     if (!seen[static_cast<size_t>(k)]) dr.block(0, 3 * k, 1, 3).setConstant(1e3f);  // ignored
@@ -799,7 +808,8 @@ TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {
   const Mesh& mesh = head.shapes.neutral;
   const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
   const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
-  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
+  const FaceModel model =
+      fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
   const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
   const MatrixXfR some = anim.frames.topRows(12);
   Tracks tracks = tracks_from_frames(model, some);

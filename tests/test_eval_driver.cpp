@@ -192,8 +192,7 @@ TEST(EvalDriver, CompressionRowsMeetTheBudgetOfARow) {
     EXPECT_GT(row(r, n).size.stream_bytes_per_frame, 0) << n;
   }
   eo.budget_like = "nothing";
-  EXPECT_THROW_MSG(evaluate(h.input(), sp.train, sp.test, methods, eo), Error, "no feature-driven row named 'nothing'",
-                   "sized");
+  EXPECT_THROW_MSG(evaluate(h.input(), sp.train, sp.test, methods, eo), Error, "no feature-driven row named 'nothing'", "sized");
 }
 
 TEST(EvalDriver, RejectsMismatchedFrames) {
@@ -227,13 +226,13 @@ TEST(EvalCli, LeaveMouthOutOnABlendshapeFolder) {
   p.names = h.names;
   p.vertices = h.features;
   p.positions.resize(static_cast<Eigen::Index>(h.features.size()), 3);
-  for (size_t i = 0; i < h.features.size(); ++i) p.positions.row(static_cast<Eigen::Index>(i)) = h.head.shapes.neutral.V.row(h.features[i]);
+  for (size_t i = 0; i < h.features.size(); ++i)
+    p.positions.row(static_cast<Eigen::Index>(i)) = h.head.shapes.neutral.V.row(h.features[i]);
   write_points_json(dir / "points.json", p);
   const std::string base = fmt::format("eval --anim {} --points {} ", (dir / "shapes").string(), (dir / "points.json").string());
   const auto ok = test::run_cli(base + fmt::format("--split leave-out:mouth --test-frames 6 --train-mixes 10 --cpca-labels "
                                                    "-o {} --md {} --heatmap {} --heatmap-rows rbf-biharmonic",
-                                                   (dir / "r.json").string(), (dir / "t.md").string(),
-                                                   (dir / "hm").string()));
+                                                   (dir / "r.json").string(), (dir / "t.md").string(), (dir / "hm").string()));
   ASSERT_EQ(ok.code, 0) << ok.out;
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);
@@ -274,10 +273,10 @@ TEST(EvalCli, LabelsMustBeTheFeaturePoints) {
   std::vector<std::string> swapped = h.names;
   std::swap(swapped[0], swapped[1]);
   write_labels_json(dir / "swapped.json", h.head.shapes.neutral, h.labels, swapped, h.features, 0, "expand");
-  const std::string base = fmt::format("eval --anim {} --points {} --split combos --test-frames 3 --train-mixes 3 "
-                                       "--cpca-labels -o {} --labels ",
-                                       (dir / "shapes").string(), (dir / "points.json").string(),
-                                       (dir / "r.json").string());
+  const std::string base = fmt::format(
+      "eval --anim {} --points {} --split combos --test-frames 3 --train-mixes 3 "
+      "--cpca-labels -o {} --labels ",
+      (dir / "shapes").string(), (dir / "points.json").string(), (dir / "r.json").string());
   const auto ok = test::run_cli(base + (dir / "labels.json").string());
   ASSERT_EQ(ok.code, 0) << ok.out;
   const auto bad = test::run_cli(base + (dir / "swapped.json").string());
@@ -297,10 +296,10 @@ TEST(EvalCli, TemporalSplitOfAWeightedSequence) {
   for (size_t i = 0; i < h.features.size(); ++i)
     p.positions.row(static_cast<Eigen::Index>(i)) = h.head.shapes.neutral.V.row(h.features[i]);
   write_points_json(dir / "points.json", p);
-  const auto r = test::run_cli(fmt::format("eval --anim {} --weights {} --points {} --split temporal --train-fraction 0.75 "
-                                           "--cpca-labels -o {}",
-                                           (dir / "shapes").string(), (dir / "w.csv").string(),
-                                           (dir / "points.json").string(), (dir / "r.json").string()));
+  const auto r = test::run_cli(fmt::format(
+      "eval --anim {} --weights {} --points {} --split temporal --train-fraction 0.75 "
+      "--cpca-labels -o {}",
+      (dir / "shapes").string(), (dir / "w.csv").string(), (dir / "points.json").string(), (dir / "r.json").string()));
   ASSERT_EQ(r.code, 0) << r.out;
   std::ifstream in(dir / "r.json");
   const nlohmann::json j = nlohmann::json::parse(in);

@@ -32,13 +32,13 @@ void expect_frames_blend(const BlendshapeSet& s, const MatrixXfR& W, const Matri
 }  // namespace
 
 TEST(EvalSplits, ExpressionGroups) {
-  for (const char* n : {"jawOpen", "mouthSmile_L", "mouthPucker", "mouthRollLower", "jawLeft", "JawDrop",
-                        "LipCornerPuller", "ChinRaiser", "Dimpler", "LipsPart", "LowerLipDepressor", "mouthDimple_R"})
+  for (const char* n : {"jawOpen", "mouthSmile_L", "mouthPucker", "mouthRollLower", "jawLeft", "JawDrop", "LipCornerPuller",
+                        "ChinRaiser", "Dimpler", "LipsPart", "LowerLipDepressor", "mouthDimple_R"})
     EXPECT_EQ(expression_group(n), "mouth") << n;
   for (const char* n : {"browInnerUp", "browRaise_L", "browDown_R", "InnerBrowRaiser", "BrowLowerer"})
     EXPECT_EQ(expression_group(n), "brow") << n;
-  for (const char* n : {"eyeBlink_L", "eyeLookUp_R", "eyeSquint_L", "EyesClosed", "LidDroop", "Slit", "Wink",
-                        "Squint", "UpperLidRaiser", "Blink"})
+  for (const char* n : {"eyeBlink_L", "eyeLookUp_R", "eyeSquint_L", "EyesClosed", "LidDroop", "Slit", "Wink", "Squint",
+                        "UpperLidRaiser", "Blink"})
     EXPECT_EQ(expression_group(n), "eye") << n;
   for (const char* n : {"cheekPuff_L", "cheekSquint_R", "CheekRaiser", "NasolabialDeepener"})
     EXPECT_EQ(expression_group(n), "cheek") << n;

@@ -48,9 +48,9 @@ std::string glb(const json& doc, const std::string& bin) {
 struct Packed {
   json doc;
   std::string bin;
-  Eigen::MatrixXd V;           // what the reader must give back: translation + scale * q
-  Eigen::MatrixXd UV;          // OBJ convention
-  MatrixXfR deltas;            // world deltas after the lossy filter
+  Eigen::MatrixXd V;   // what the reader must give back: translation + scale * q
+  Eigen::MatrixXd UV;  // OBJ convention
+  MatrixXfR deltas;    // world deltas after the lossy filter
   Eigen::MatrixXi F;
   std::vector<std::string> names;
 };
@@ -95,11 +95,13 @@ Packed pack(const BlendshapeSet& set) {
       enc.resize(meshopt_encodeIndexBuffer(enc.data(), enc.size(), static_cast<const unsigned*>(data), count));
     }
     while (bin.size() % 4) bin += '\0';
-    json ext = {{"buffer", 0}, {"byteOffset", bin.size()}, {"byteLength", enc.size()}, {"byteStride", stride},
-                {"count", count}, {"mode", mode}};
+    json ext = {{"buffer", 0},          {"byteOffset", bin.size()}, {"byteLength", enc.size()},
+                {"byteStride", stride}, {"count", count},           {"mode", mode}};
     if (std::string(filter) != "NONE") ext["filter"] = filter;
     bin.append(reinterpret_cast<const char*>(enc.data()), enc.size());
-    json view = {{"buffer", 1}, {"byteOffset", fallback}, {"byteLength", count * stride},
+    json view = {{"buffer", 1},
+                 {"byteOffset", fallback},
+                 {"byteLength", count * stride},
                  {"extensions", {{"EXT_meshopt_compression", ext}}}};
     if (std::string(mode) == "ATTRIBUTES") view["byteStride"] = stride;
     fallback += (count * stride + 3) / 4 * 4;
@@ -117,19 +119,28 @@ Packed pack(const BlendshapeSet& set) {
     return static_cast<int>(accessors.size()) - 1;
   };
   const int pos_a = accessor({{"bufferView", compressed(pos.data(), static_cast<size_t>(nv), 8, "ATTRIBUTES", "NONE")},
-                              {"componentType", 5123}, {"count", nv}, {"type", "VEC3"},
-                              {"min", {0, 0, 0}}, {"max", {65535, 65535, 65535}}});
+                              {"componentType", 5123},
+                              {"count", nv},
+                              {"type", "VEC3"},
+                              {"min", {0, 0, 0}},
+                              {"max", {65535, 65535, 65535}}});
   const int uv_a = accessor({{"bufferView", compressed(uv.data(), static_cast<size_t>(nv), 4, "ATTRIBUTES", "NONE")},
-                             {"componentType", 5123}, {"normalized", true}, {"count", nv}, {"type", "VEC2"}});
+                             {"componentType", 5123},
+                             {"normalized", true},
+                             {"count", nv},
+                             {"type", "VEC2"}});
   const int idx_a = accessor({{"bufferView", compressed(idx.data(), idx.size(), 2, "TRIANGLES", "NONE")},
-                              {"componentType", 5123}, {"count", idx.size()}, {"type", "SCALAR"}});
+                              {"componentType", 5123},
+                              {"count", idx.size()},
+                              {"type", "SCALAR"}});
   // Targets in node space (world delta / scale), exponential filter: 24-bit mantissas.
   json targets = json::array();
   p.deltas.resize(set.num_shapes(), 3 * nv);
   for (int s = 0; s < set.num_shapes(); ++s) {
     std::vector<float> local(3 * static_cast<size_t>(nv));
     for (int v = 0; v < nv; ++v)
-      for (int c = 0; c < 3; ++c) local[3 * static_cast<size_t>(v) + static_cast<size_t>(c)] = static_cast<float>(set.deltas(s, 3 * v + c) / scale[c]);
+      for (int c = 0; c < 3; ++c)
+        local[3 * static_cast<size_t>(v) + static_cast<size_t>(c)] = static_cast<float>(set.deltas(s, 3 * v + c) / scale[c]);
     std::vector<std::uint32_t> exp(local.size());
     meshopt_encodeFilterExp(exp.data(), static_cast<size_t>(nv), 12, 24, local.data());
     std::vector<std::uint32_t> back = exp;
@@ -141,17 +152,25 @@ Packed pack(const BlendshapeSet& set) {
         p.deltas(s, 3 * v + c) = static_cast<float>(scale[c] * f);
       }
     const int a = accessor({{"bufferView", compressed(exp.data(), static_cast<size_t>(nv), 12, "ATTRIBUTES", "EXPONENTIAL")},
-                            {"componentType", 5126}, {"count", nv}, {"type", "VEC3"}});
+                            {"componentType", 5126},
+                            {"count", nv},
+                            {"type", "VEC3"}});
     targets.push_back({{"POSITION", a}});
     p.names.push_back(set.names[static_cast<size_t>(s)]);
   }
   const float times[2] = {0.0f, 1.0f};
   std::vector<float> weights(2 * static_cast<size_t>(set.num_shapes()), 0.0f);
   weights[static_cast<size_t>(set.num_shapes())] = 1.0f;
-  const int in_a = accessor({{"bufferView", plain(times, sizeof times)}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"},
-                             {"min", {0.0}}, {"max", {1.0}}});
-  const int out_a = accessor({{"bufferView", plain(weights.data(), weights.size() * 4)}, {"componentType", 5126},
-                              {"count", weights.size()}, {"type", "SCALAR"}});
+  const int in_a = accessor({{"bufferView", plain(times, sizeof times)},
+                             {"componentType", 5126},
+                             {"count", 2},
+                             {"type", "SCALAR"},
+                             {"min", {0.0}},
+                             {"max", {1.0}}});
+  const int out_a = accessor({{"bufferView", plain(weights.data(), weights.size() * 4)},
+                              {"componentType", 5126},
+                              {"count", weights.size()},
+                              {"type", "SCALAR"}});
   json& d = p.doc;
   d["asset"] = {{"version", "2.0"}, {"generator", "hanimface tests (gltfpack layout)"}};
   d["extensionsUsed"] = {"EXT_meshopt_compression", "KHR_mesh_quantization"};
@@ -236,7 +255,8 @@ TEST(GltfMeshopt, QuantizedCompressedFileReadsAsItsAuthorSawIt) {
   // `hanimface info` reads it too.
   const auto r = test::run_cli(fmt::format("info '{}'", file.string()));
   EXPECT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find(fmt::format("vertices:   {},{:03d}", m.num_vertices() / 1000, m.num_vertices() % 1000)), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(fmt::format("vertices:   {},{:03d}", m.num_vertices() / 1000, m.num_vertices() % 1000)), std::string::npos)
+      << r.out;
   EXPECT_NE(r.out.find(fmt::format("morph targets: {}", p.names.size())), std::string::npos) << r.out;
 }
 
@@ -313,8 +333,8 @@ TEST(GltfMeshopt, NodeTransformsAreAppliedThroughTheHierarchy) {
   std::string bin(reinterpret_cast<const char*>(pos), sizeof pos);
   bin.append(reinterpret_cast<const char*>(delta), sizeof delta);
   doc["buffers"] = json::array({json{{"byteLength", bin.size()}}});
-  doc["bufferViews"] = json::array({json{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}},
-                                    json{{"buffer", 0}, {"byteOffset", 36}, {"byteLength", 36}}});
+  doc["bufferViews"] = json::array(
+      {json{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}}, json{{"buffer", 0}, {"byteOffset", 36}, {"byteLength", 36}}});
   doc["accessors"] = json::array({json{{"bufferView", 0}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}},
                                   json{{"bufferView", 1}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}}});
   json prim;

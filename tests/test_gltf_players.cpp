@@ -5,6 +5,7 @@
 // blender or the real data are missing. HANIMFACE_LONG_PLAYER_TESTS=1 (scripts/test-gltf-players.sh)
 // runs the larger cases: ICT-FaceKit at LOE 3 instead of LOE 1 in the players.
 
+#include "gltf_test_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/gltf/gltf_view.hpp"
@@ -14,7 +15,6 @@
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/placement.hpp"
-#include "gltf_test_support.hpp"
 #include "test_support.hpp"
 
 #include <fmt/format.h>
@@ -43,8 +43,8 @@ bool long_run() {
 // writes them (test_gltf_write.cpp), so it skips them and keeps CI short.
 #define SKIP_UNDER_SANITIZER() HANIMFACE_SKIP_WHEN_SANITIZED("the players' checks run in the Release build")
 
-#define REQUIRE_NODE(browser)                                                          \
-  SKIP_UNDER_SANITIZER();                                                              \
+#define REQUIRE_NODE(browser) \
+  SKIP_UNDER_SANITIZER();     \
   if (const std::string why = test::node_missing(browser); !why.empty()) GTEST_SKIP() << why
 
 // ---- encoded faces ----------------------------------------------------------------------------
@@ -79,12 +79,13 @@ Encoded ict_encoded(int loe) {
   static std::map<int, Encoded> cache;
   if (cache.count(loe)) return cache.at(loe);
   const BlendshapeSet set = read_blendshape_folder(dir);
-  const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / fmt::format("ict-facekit-loe{}.json", loe));
+  const FeaturePoints points =
+      read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / fmt::format("ict-facekit-loe{}.json", loe));
   Encoded e;
   e.name = fmt::format("ict-loe{}", loe);
   e.labels = test::expansion_labels(set.neutral, points);
-  e.model = fit_face_model(set.neutral, shapes_as_frames(set).frames, e.labels.feature_vertices, e.labels.labels,
-                           points.names, loe);
+  e.model =
+      fit_face_model(set.neutral, shapes_as_frames(set).frames, e.labels.feature_vertices, e.labels.labels, points.names, loe);
   // Five blends of the shapes the model saw, the jaw opening more in each.
   WeightCurves c;
   c.names = set.names;
@@ -127,9 +128,7 @@ std::string viewpoint_of(const std::string& x3d) {
 }
 
 /// Unlit X3D: without a Material the Color node's colours are drawn as they are.
-std::string without_material(std::string x3d) {
-  return std::regex_replace(x3d, std::regex("<Material [^>]*/>"), "");
-}
+std::string without_material(std::string x3d) { return std::regex_replace(x3d, std::regex("<Material [^>]*/>"), ""); }
 
 // ---- Khronos glTF-Validator ------------------------------------------------------------------------
 
@@ -149,7 +148,8 @@ TEST(GltfValidator, ProceduralHeadInBothLayoutsAndItsCodec) {
                                          face.labels.labels, face.labels.region_names, 3);
   Tracks tracks = tracks_from_frames(model, evaluate_blendshapes(head.shapes, *face.curves).frames);
   tracks.poses.assign(static_cast<size_t>(tracks.num_frames()), RigidPose{});
-  for (size_t k = 0; k < tracks.poses.size(); ++k) tracks.poses[k].rotation = Eigen::AngleAxisd(0.02 * static_cast<double>(k), Eigen::Vector3d::UnitY());
+  for (size_t k = 0; k < tracks.poses.size(); ++k)
+    tracks.poses[k].rotation = Eigen::AngleAxisd(0.02 * static_cast<double>(k), Eigen::Vector3d::UnitY());
   export_gltf(dir / "codec.glb", gltf_face_of_model(model, tracks, 24.0));
   EXPECT_GLTF_VALID(dir / "codec.glb");
 }
@@ -181,8 +181,8 @@ TEST(GltfValidator, JinImportAndItsEncodedModel) {
   TempDir dir;
   const auto imp = test::run_cli(fmt::format("import-x3d '{}' -o '{}'", data_path.string(), (dir / "jin").string()));
   ASSERT_EQ(imp.code, 0) << imp.out;
-  const auto r = test::run_cli(fmt::format("export-gltf --from '{}' --layout segments -o '{}'", (dir / "jin").string(),
-                                           (dir / "jin.glb").string()));
+  const auto r = test::run_cli(
+      fmt::format("export-gltf --from '{}' --layout segments -o '{}'", (dir / "jin").string(), (dir / "jin.glb").string()));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_GLTF_VALID(dir / "jin.glb");
   const Encoded e = jin_encoded();
@@ -243,10 +243,10 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
   const float time = static_cast<float>(times[key] - times[0]);
   const float fraction = static_cast<float>((times[key] - times[0]) / (times.back() - times[0]));
   const fs::path out = dir / "pictures";
-  const auto r = test::run_command(fmt::format("timeout 300 node '{}' --three '{},{}' --time {} --x3d '{},{}' --fraction {} --out '{}'",
-                                               (test::gltf_node_dir() / "compare.mjs").string(), (dir / "a.glb").string(),
-                                               (dir / "c.glb").string(), time, (dir / "a.x3d").string(), (dir / "c.x3d").string(),
-                                               fraction, out.string()));
+  const auto r = test::run_command(
+      fmt::format("timeout 300 node '{}' --three '{},{}' --time {} --x3d '{},{}' --fraction {} --out '{}'",
+                  (test::gltf_node_dir() / "compare.mjs").string(), (dir / "a.glb").string(), (dir / "c.glb").string(), time,
+                  (dir / "a.x3d").string(), (dir / "c.x3d").string(), fraction, out.string()));
   ASSERT_EQ(r.code, 0) << r.out.substr(0, 4000);
   const auto reports = test::node_reports(r.out);
   ASSERT_EQ(reports.size(), 2u) << r.out.substr(0, 4000);
@@ -254,10 +254,11 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
     const std::string player = rep["player"];
     SCOPED_TRACE(player);
     const int face = rep["facePixels"], differing = rep["differing"], moved = rep["motion"]["differing"];
-    std::printf("%s %s, key %d: (a) vs (c): %d of %d face pixels differ by more than 8 levels, mean difference %.4f, "
-                "max %d; the motion itself changes %d pixels (mean %.3f)\n",
-                e.name.c_str(), player.c_str(), key, differing, face, rep["meanDiff"].get<double>(), rep["maxDiff"].get<int>(),
-                moved, rep["motion"]["meanDiff"].get<double>());
+    std::printf(
+        "%s %s, key %d: (a) vs (c): %d of %d face pixels differ by more than 8 levels, mean difference %.4f, "
+        "max %d; the motion itself changes %d pixels (mean %.3f)\n",
+        e.name.c_str(), player.c_str(), key, differing, face, rep["meanDiff"].get<double>(), rep["maxDiff"].get<int>(), moved,
+        rep["motion"]["meanDiff"].get<double>());
     EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
     EXPECT_GT(face, 20000) << "the face is not drawn";
     EXPECT_GT(moved, 1000) << "the frame does not differ from the rest pose: the check would see nothing";
@@ -275,7 +276,8 @@ INSTANTIATE_TEST_SUITE_P(Faces, GltfPlayers, ::testing::Values("ict", "jin"));
 
 TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
   SKIP_UNDER_SANITIZER();
-  if (test::run_command("blender --version").code != 0) GTEST_SKIP() << "blender not installed (Debian blender; scripts/install-deps.sh)";
+  if (test::run_command("blender --version").code != 0)
+    GTEST_SKIP() << "blender not installed (Debian blender; scripts/install-deps.sh)";
   Encoded e;
   if (!test::shared_data().empty() && fs::exists(test::shared_data() / "ict-facekit" / "FaceXModel")) {
     e = ict_encoded(long_run() ? 3 : 1);
@@ -285,16 +287,18 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     const ProceduralHead head = make_procedural_head();
     const FeaturePoints points = place_feature_points(f.mesh, PlacementPreset::ProceduralHead, 1);
     e.labels = test::expansion_labels(f.mesh, points);
-    e.model = fit_face_model(f.mesh, shapes_as_frames(head.shapes).frames, e.labels.feature_vertices, e.labels.labels, points.names, 1);
+    e.model =
+        fit_face_model(f.mesh, shapes_as_frames(head.shapes).frames, e.labels.feature_vertices, e.labels.labels, points.names, 1);
     e.tracks = head_frame_tracks(e.model, evaluate_blendshapes(head.shapes, *f.curves).frames.topRows(8));
   }
   TempDir dir;
   export_gltf(dir / "codec.glb", gltf_face_of_model(e.model, e.tracks, 30.0));
   const MatrixXfR decoded = decode(e.model, e.tracks);
   const int key = e.tracks.num_frames() - 1;
-  const auto r = test::run_command(fmt::format("timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
-                                               (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(),
-                                               (dir / "codec.glb").string(), (dir / "blender.bin").string(), key));
+  const auto r =
+      test::run_command(fmt::format("timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
+                                    (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(),
+                                    (dir / "codec.glb").string(), (dir / "blender.bin").string(), key));
   ASSERT_EQ(r.code, 0) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
   const auto reports = test::node_reports(r.out);
   ASSERT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
@@ -312,7 +316,8 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
   double worst = 0;
   size_t i = 0;
   for (int v : used) {
-    for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
+    for (int c = 0; c < 3; ++c)
+      worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
     ++i;
   }
   const double diag = bounding_box(e.model.mesh.V).diagonal();
@@ -348,7 +353,8 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
   const MatrixXfR decoded = decode(model, tracks);
   MatrixXfR error(truth.num_frames(), face.mesh.num_vertices());
   for (int k = 0; k < error.rows(); ++k)
-    for (int v = 0; v < error.cols(); ++v) error(k, v) = (decoded.block(k, 3 * v, 1, 3) - truth.frames.block(k, 3 * v, 1, 3)).norm();
+    for (int v = 0; v < error.cols(); ++v)
+      error(k, v) = (decoded.block(k, 3 * v, 1, 3) - truth.frames.block(k, 3 * v, 1, 3)).norm();
   view.error = error;
   view.units = "cm";
   TempDir dir;
@@ -357,16 +363,18 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
   for (const char* f : {"index.html", "viewer.js", "view.json", "face.glb", "decoded.glb", "error.bin", "lib/three.module.js"})
     EXPECT_TRUE(fs::exists(dir / "view" / f)) << f;
   const fs::path shots = dir / "shots";
-  const auto r = test::run_command(fmt::format("timeout 400 node '{}' --dir '{}' --out '{}' --mouth Center_lower_vermillion_lip --until 0.6",
-                                               (test::gltf_node_dir() / "view.mjs").string(), (dir / "view").string(), shots.string()));
+  const auto r =
+      test::run_command(fmt::format("timeout 400 node '{}' --dir '{}' --out '{}' --mouth Center_lower_vermillion_lip --until 0.6",
+                                    (test::gltf_node_dir() / "view.mjs").string(), (dir / "view").string(), shots.string()));
   ASSERT_EQ(r.code, 0) << r.out.substr(0, 4000);
   const auto reports = test::node_reports(r.out);
   ASSERT_EQ(reports.size(), 1u) << r.out.substr(0, 4000);
   const json& rep = reports[0];
-  std::printf("view: %d face pixels; LOE 3 -> 1 changed %d pixels; playing changed %d pixels in the mouth box, %d elsewhere; "
-              "error mode %d pixels\n",
-              rep["facePixels"].get<int>(), rep["loeChanged"].get<int>(), rep["playMouth"].get<int>(),
-              rep["playElsewhere"].get<int>(), rep["errorChanged"].get<int>());
+  std::printf(
+      "view: %d face pixels; LOE 3 -> 1 changed %d pixels; playing changed %d pixels in the mouth box, %d elsewhere; "
+      "error mode %d pixels\n",
+      rep["facePixels"].get<int>(), rep["loeChanged"].get<int>(), rep["playMouth"].get<int>(), rep["playElsewhere"].get<int>(),
+      rep["errorChanged"].get<int>());
   EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
   EXPECT_GT(rep["facePixels"].get<int>(), 20000) << "the face is not drawn";
   EXPECT_GT(rep["loeChanged"].get<int>(), 2000) << "the LOE switch does not change the region colours";

@@ -5,13 +5,13 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
-#include <unistd.h>
 
 using namespace hanimface;
 namespace fs = std::filesystem;
@@ -448,8 +448,7 @@ TEST(GltfRead, SparseMorphTargetAndNormalizedWeights) {
 
   // A sparse index beyond the accessor count is an error.
   const std::uint8_t bad_idx[2] = {2, 9};
-  m.accessors[m.meshes[0].primitives[0].targets[0]["POSITION"]].sparse.indices.bufferView =
-      add_view(bad_idx, sizeof bad_idx);
+  m.accessors[m.meshes[0].primitives[0].targets[0]["POSITION"]].sparse.indices.bufferView = add_view(bad_idx, sizeof bad_idx);
   const std::string msg = parse_error_of([&] { read_gltf(save(m, "sparse_bad.glb")); });
   EXPECT_NE(msg.find("sparse index 9"), std::string::npos) << msg;
 }

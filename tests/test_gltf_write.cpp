@@ -3,6 +3,7 @@
 
 #include "hanimface/gltf/gltf_write.hpp"
 
+#include "gltf_test_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
@@ -16,7 +17,6 @@
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
-#include "gltf_test_support.hpp"
 #include "test_support.hpp"
 
 #include <tiny_gltf.h>
@@ -101,7 +101,8 @@ TEST(GltfWrite, ProceduralHeadRoundTripsThroughTheReader) {
     EXPECT_TRUE(back.curves->W == face.curves->W) << "weights differ";
     ASSERT_EQ(back.curves->times.size(), face.curves->times.size());
     for (size_t k = 0; k < back.curves->times.size(); ++k)
-      EXPECT_FLOAT_EQ(static_cast<float>(back.curves->times[k]), static_cast<float>(face.curves->times[k] - face.curves->times[0]));
+      EXPECT_FLOAT_EQ(static_cast<float>(back.curves->times[k]),
+                      static_cast<float>(face.curves->times[k] - face.curves->times[0]));
   }
 }
 
@@ -168,7 +169,8 @@ TEST(GltfWrite, TheFileHoldsRegionsPointsBoundsAndSparseTargets) {
   for (int i = 0; i < 122; ++i) {
     const tinygltf::Node& n = m.nodes[static_cast<size_t>(i + 1)];
     EXPECT_EQ(n.name, face.points->names[static_cast<size_t>(i)]);
-    for (int c = 0; c < 3; ++c) EXPECT_EQ(n.translation[static_cast<size_t>(c)], static_cast<float>(face.points->positions(i, c)));
+    for (int c = 0; c < 3; ++c)
+      EXPECT_EQ(n.translation[static_cast<size_t>(c)], static_cast<float>(face.points->positions(i, c)));
     EXPECT_EQ(n.extras.Get("vertex").GetNumberAsInt(), face.points->vertices[static_cast<size_t>(i)]);
   }
 }
@@ -206,10 +208,12 @@ TEST(GltfWrite, SegmentsLayoutHasOnePrimitivePerRegionAndTheSameSurface) {
   for (const LabelPiece& p : pieces) {
     for (size_t i = 0; i < p.vertices.size(); ++i)
       for (int c = 0; c < 3; ++c)
-        ASSERT_EQ(back.shapes.deltas(jaw, 3 * (offset + static_cast<int>(i)) + c), face.expressions->deltas(jaw, 3 * p.vertices[i] + c));
+        ASSERT_EQ(back.shapes.deltas(jaw, 3 * (offset + static_cast<int>(i)) + c),
+                  face.expressions->deltas(jaw, 3 * p.vertices[i] + c));
     offset += static_cast<int>(p.vertices.size());
   }
-  EXPECT_EQ(m.meshes[0].primitives[0].extras.Get("region").Get<std::string>(), face.labels.region_names[static_cast<size_t>(pieces[0].label)]);
+  EXPECT_EQ(m.meshes[0].primitives[0].extras.Get("region").Get<std::string>(),
+            face.labels.region_names[static_cast<size_t>(pieces[0].label)]);
 }
 
 TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
@@ -217,7 +221,8 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
   const Mesh& mesh = head.shapes.neutral;
   const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
   const RegionLabels part = hanimface::test::expansion_labels(mesh, points);
-  const FaceModel model = fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
+  const FaceModel model =
+      fit_face_model(mesh, shapes_as_frames(head.shapes).frames, points.vertices, part.labels, points.names, 1);
   const Animation anim = evaluate_blendshapes(head.shapes, procedural_head_curves(head));
   Tracks tracks = tracks_from_frames(model, anim.frames.topRows(10));
   // A head that turns and moves: the decode applies it, so the file must too.
@@ -359,8 +364,10 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
   write_points_json(dir / "points.json", *face.points);
   write_blendshape_folder(dir / "shapes", *face.expressions);
   write_weights_csv(dir / "weights.csv", *face.curves);
-  const auto r = test::run_cli(fmt::format("export-gltf --mesh {0}/head.obj --labels {0}/labels.json --points {0}/points.json "
-                                           "--anim {0}/shapes --weights {0}/weights.csv -o {0}/head.glb", d));
+  const auto r =
+      test::run_cli(fmt::format("export-gltf --mesh {0}/head.obj --labels {0}/labels.json --points {0}/points.json "
+                                "--anim {0}/shapes --weights {0}/weights.csv -o {0}/head.glb",
+                                d));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("11 morph targets"), std::string::npos) << r.out;
   const GltfScene back = read_gltf(dir / "head.glb");
@@ -370,8 +377,13 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
 
   // encode, tracks, decode to .pc2 and to .glb: the glb's morph targets play the pc2's frames.
   ASSERT_EQ(test::run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/shapes --labels {0}/labels.json "
-                                      "--points {0}/points.json -o {0}/face.hfm", d)).code, 0);
-  ASSERT_EQ(test::run_cli(fmt::format("tracks {0}/face.hfm --from-frames {0}/shapes --weights {0}/weights.csv -o {0}/t.csv", d)).code, 0);
+                                      "--points {0}/points.json -o {0}/face.hfm",
+                                      d))
+                .code,
+            0);
+  ASSERT_EQ(
+      test::run_cli(fmt::format("tracks {0}/face.hfm --from-frames {0}/shapes --weights {0}/weights.csv -o {0}/t.csv", d)).code,
+      0);
   ASSERT_EQ(test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.pc2", d)).code, 0);
   const auto dec = test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv -o {0}/decoded.glb", d));
   ASSERT_EQ(dec.code, 0) << dec.out;
@@ -385,15 +397,18 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
   EXPECT_LT((played.frames - pc2.frames).cwiseAbs().maxCoeff(), 1e-4 * bounding_box(face.mesh.V).diagonal());
 
   // view: a folder with both faces and the error, or a clear message without the viewer's files.
-  const auto v = test::run_cli(fmt::format("view --mesh {0}/head.obj --labels {0}/labels.json --anim {0}/shapes --weights "
-                                           "{0}/weights.csv --model {0}/face.hfm -o {0}/view", d));
+  const auto v =
+      test::run_cli(fmt::format("view --mesh {0}/head.obj --labels {0}/labels.json --anim {0}/shapes --weights "
+                                "{0}/weights.csv --model {0}/face.hfm -o {0}/view",
+                                d));
   if (v.code == 0) {
     for (const char* f : {"index.html", "viewer.js", "view.json", "face.glb", "decoded.glb", "error.bin", "lib/three.module.js"})
       EXPECT_TRUE(fs::exists(dir / "view" / f)) << f;
     const nlohmann::json j = nlohmann::json::parse(read_file_bytes(dir / "view" / "view.json"));
     EXPECT_EQ(j["models"].size(), 2u);
     EXPECT_EQ(j["error"]["keys"].get<int>(), face.curves->W.rows());
-    EXPECT_EQ(fs::file_size(dir / "view" / "error.bin"), static_cast<std::uintmax_t>(face.curves->W.rows()) * face.mesh.num_vertices() * 4);
+    EXPECT_EQ(fs::file_size(dir / "view" / "error.bin"),
+              static_cast<std::uintmax_t>(face.curves->W.rows()) * face.mesh.num_vertices() * 4);
   } else {
     EXPECT_NE(v.out.find("the viewer's files are not in"), std::string::npos) << v.out;
   }
@@ -404,7 +419,8 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
            {fmt::format("export-gltf --mesh {0}/head.obj --layout layers -o {0}/bad.glb", d), "single or segments"},
            {fmt::format("export-gltf --mesh {0}/head.obj -o {0}/bad.obj", d), "expected a .glb or .gltf"},
            {fmt::format("export-gltf --mesh {0}/head.obj --tracks {0}/t.csv -o {0}/bad.glb", d), "--tracks needs --model"},
-           {fmt::format("export-gltf --mesh {0}/head.obj --layout segments -o {0}/bad.glb", d), "segments layout needs region labels"},
+           {fmt::format("export-gltf --mesh {0}/head.obj --layout segments -o {0}/bad.glb", d),
+            "segments layout needs region labels"},
            {fmt::format("export-gltf --mesh {0}/nothing.obj -o {0}/bad.glb", d), "nothing.obj"}}) {
     const auto e = test::run_cli(args);
     EXPECT_NE(e.code, 0) << args;

@@ -82,8 +82,9 @@ TEST(HostileInput, WeldedFarFromTheOrigin) {
 }
 
 TEST(HostileInput, CliExitsWithOneErrorLineWithinLimits) {
-  HANIMFACE_SKIP_WHEN_SANITIZED("an address-space limit is meaningless under AddressSanitizer (its shadow memory); "
-                                "the Release build runs this test");
+  HANIMFACE_SKIP_WHEN_SANITIZED(
+      "an address-space limit is meaningless under AddressSanitizer (its shadow memory); "
+      "the Release build runs this test");
   TempDir dir;
   const Mesh mesh = fuzz::sample_mesh();
   write_obj(dir / "mesh.obj", mesh);
@@ -98,8 +99,10 @@ TEST(HostileInput, CliExitsWithOneErrorLineWithinLimits) {
     std::string args = "info " + file;
     if (h.target == "x3d") args = "import-x3d " + file + " -o " + (dir / ("out_" + h.name)).string();
     if (h.target == "weights_csv") args = "info " + (dir / "shapes").string() + " --weights " + file;
-    if (h.target == "tracks_csv") args = "decode " + (dir / "model.hfm").string() + " --tracks " + file + " -o " + (dir / "d.pc2").string();
-    if (h.target == "labels_json") args = "render " + (dir / "mesh.obj").string() + " --labels " + file + " -o " + (dir / "r.png").string();
+    if (h.target == "tracks_csv")
+      args = "decode " + (dir / "model.hfm").string() + " --tracks " + file + " -o " + (dir / "d.pc2").string();
+    if (h.target == "labels_json")
+      args = "render " + (dir / "mesh.obj").string() + " --labels " + file + " -o " + (dir / "r.png").string();
     // 3 GB of address space; a hang would end at the time limit with code 124.
     const auto r = test::run_command("ulimit -v 3145728; timeout 60 " + std::string(HANIMFACE_CLI) + " " + args);
     if (h.expect.empty()) {

@@ -53,10 +53,12 @@ Mouth make_mouth() {
   };
   // One box per tooth kind, each its own region; the catalog's LOE 3 names them by arch and side
   // only, so several boxes share a name.
-  const char* kinds[7] = {"Lower_anterior_teeth", "Lower_anterior_teeth", "Lower_anterior_teeth", "Left_lower_posterior_teeth",
-                          "Right_lower_posterior_teeth", "Left_lower_posterior_teeth", "Right_lower_posterior_teeth"};
-  const char* upper_kinds[7] = {"Upper_anterior_teeth", "Upper_anterior_teeth", "Upper_anterior_teeth", "Left_upper_posterior_teeth",
-                                "Right_upper_posterior_teeth", "Left_upper_posterior_teeth", "Right_upper_posterior_teeth"};
+  const char* kinds[7] = {"Lower_anterior_teeth",       "Lower_anterior_teeth",        "Lower_anterior_teeth",
+                          "Left_lower_posterior_teeth", "Right_lower_posterior_teeth", "Left_lower_posterior_teeth",
+                          "Right_lower_posterior_teeth"};
+  const char* upper_kinds[7] = {"Upper_anterior_teeth",       "Upper_anterior_teeth",        "Upper_anterior_teeth",
+                                "Left_upper_posterior_teeth", "Right_upper_posterior_teeth", "Left_upper_posterior_teeth",
+                                "Right_upper_posterior_teeth"};
   const double arch[7][2] = {{0, 3}, {1, 2.6}, {-1, 2.6}, {1.5, 1.8}, {-1.5, 1.8}, {2, 0.8}, {-2, 0.8}};
   for (int i = 0; i < 7; ++i) {
     const int r = add_name(upper_kinds[i]);
@@ -78,7 +80,8 @@ Mouth make_mouth() {
     for (int j = 0; j < n; ++j) {
       const double x = -1.2 + 2.4 * i / (n - 1), z = 0.4 + 2.2 * j / (n - 1);
       V.emplace_back(x, -0.9 - 0.25 * x * x + 0.1 * z, z);
-      const int r = j > n / 2 ? tongue_regions[0] : (i == n / 2 ? tongue_regions[1] : (x > 0 ? tongue_regions[2] : tongue_regions[3]));
+      const int r =
+          j > n / 2 ? tongue_regions[0] : (i == n / 2 ? tongue_regions[1] : (x > 0 ? tongue_regions[2] : tongue_regions[3]));
       label.push_back(r);
       m.tongue.push_back(base + i * n + j);
     }
@@ -235,8 +238,7 @@ TEST(Jaw, CodecFollowsAJawTheTrainingNeverMoved) {
     return decode(model, t);
   };
   const MatrixXfR with = decode_with(true), without = decode_with(false);
-  for (const auto* part : {&m.lower, &m.stray, &m.tongue})
-    EXPECT_LT(part_error(with, test, *part), 1e-4 * diag);
+  for (const auto* part : {&m.lower, &m.stray, &m.tongue}) EXPECT_LT(part_error(with, test, *part), 1e-4 * diag);
   EXPECT_LT(part_error(with, test, m.upper), 1e-6 * diag);
   EXPECT_LT(part_error(with, test, m.gum), 1e-6 * diag);
   // Where the training shows nothing, a lining vertex moves by the share of the RBF interpolant
@@ -257,7 +259,8 @@ TEST(Jaw, CodecFollowsAJawTheTrainingNeverMoved) {
       Eigen::Vector3d expect = m.mesh.V.row(v).transpose();
       for (int k : blk.drivers) {
         const int f = m.features[static_cast<size_t>(k)];
-        expect += rbf.operator_matrix()(v, k) * (test.block(0, 3 * f, 1, 3).cast<double>().transpose() - m.mesh.V.row(f).transpose());
+        expect +=
+            rbf.operator_matrix()(v, k) * (test.block(0, 3 * f, 1, 3).cast<double>().transpose() - m.mesh.V.row(f).transpose());
       }
       EXPECT_LT((with.block(0, 3 * v, 1, 3).cast<double>().transpose() - expect).norm(), 1e-5 * diag) << v;
       ++checked;

@@ -1,8 +1,8 @@
+#include <random>
 #include "hanimface/io/obj.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/mesh/weld.hpp"
 #include "test_support.hpp"
-#include <random>
 
 using namespace hanimface;
 

@@ -114,8 +114,13 @@ std::vector<std::pair<std::string, std::pair<int, int>>> head_parts() {
 // ICT-FaceKit README ranges (0-based, inclusive); the skin is Face + Head and Neck, the lining the
 // mouth socket.
 std::vector<std::pair<std::string, std::pair<int, int>>> ict_parts() {
-  return {{"skin", {0, 11247}},          {"lining", {11248, 13293}},          {"tongue", {14062, 17038}},        {"teeth_upper", {17039, 19246}},
-          {"teeth_lower", {19247, 21450}}, {"eyeball_left", {21451, 23020}}, {"eyeball_right", {23021, 24590}}};
+  return {{"skin", {0, 11247}},
+          {"lining", {11248, 13293}},
+          {"tongue", {14062, 17038}},
+          {"teeth_upper", {17039, 19246}},
+          {"teeth_lower", {19247, 21450}},
+          {"eyeball_left", {21451, 23020}},
+          {"eyeball_right", {23021, 24590}}};
 }
 
 }  // namespace
@@ -123,7 +128,8 @@ std::vector<std::pair<std::string, std::pair<int, int>>> ict_parts() {
 TEST(Placement, ProceduralHeadEveryLoe) {
   const Mesh& mesh = head().shapes.neutral;
   for (int loe = 1; loe <= 3; ++loe)
-    check_set(mesh, place_feature_points(mesh, PlacementPreset::ProceduralHead, loe), loe, head_parts(), mirror_tolerance(mesh, loe));
+    check_set(mesh, place_feature_points(mesh, PlacementPreset::ProceduralHead, loe), loe, head_parts(),
+              mirror_tolerance(mesh, loe));
 }
 
 TEST(Placement, ProceduralHeadLoe3Anatomy) {
@@ -187,16 +193,16 @@ TEST(Placement, IctFaceKitCommittedFiles) {
     const int v = p.vertices[static_cast<size_t>(find_region(3, region)->index)];
     EXPECT_TRUE(v >= first && v <= last) << region << " on vertex " << v << ", expected " << first << ".." << last;
   };
-  on("Upper_anterior_teeth", 17895, 18390);        // #5..#10 (canines and incisors)
-  on("Left_upper_posterior_teeth", 17039, 17894);  // #0..#4 (molars and premolars)
-  on("Right_upper_posterior_teeth", 18391, 19246); // #11..#15
-  on("Lower_anterior_teeth", 20073, 20624);        // #21..#26
-  on("Left_lower_posterior_teeth", 19247, 20072);  // #16..#20
-  on("Right_lower_posterior_teeth", 20625, 21450); // #27..#31
-  on("Left_upper_labial_mucosa", 11248, 13293);    // the mouth socket
+  on("Upper_anterior_teeth", 17895, 18390);         // #5..#10 (canines and incisors)
+  on("Left_upper_posterior_teeth", 17039, 17894);   // #0..#4 (molars and premolars)
+  on("Right_upper_posterior_teeth", 18391, 19246);  // #11..#15
+  on("Lower_anterior_teeth", 20073, 20624);         // #21..#26
+  on("Left_lower_posterior_teeth", 19247, 20072);   // #16..#20
+  on("Right_lower_posterior_teeth", 20625, 21450);  // #27..#31
+  on("Left_upper_labial_mucosa", 11248, 13293);     // the mouth socket
   on("Right_posterior_buccal_mucosa", 11248, 13293);
-  on("Left_pupil", 22221, 23020);           // iris left
-  on("Right_pupil", 23791, 24590);          // iris right
+  on("Left_pupil", 22221, 23020);               // iris left
+  on("Right_pupil", 23791, 24590);              // iris right
   on("Left_bulbar_conjunctiva", 21451, 22220);  // sclera left
 }
 
@@ -305,7 +311,8 @@ TEST(Placement, JinLoe1CentroidRule) {
   for (const auto& r : regions_at_loe(1)) labels.region_names.push_back(r.name);
   const FeaturePoints p = feature_points_from_labels(jin.mesh, labels, 1);
   EXPECT_TRUE(check_feature_points(p, jin.mesh, 1, false, "jin").ok());
-  for (int i = 0; i < p.size(); ++i) EXPECT_EQ(jin.labels[p.vertices[static_cast<size_t>(i)]], i) << p.names[static_cast<size_t>(i)];
+  for (int i = 0; i < p.size(); ++i)
+    EXPECT_EQ(jin.labels[p.vertices[static_cast<size_t>(i)]], i) << p.names[static_cast<size_t>(i)];
   const fs::path file = kLandmarks / "jin-loe1.json";
   ASSERT_TRUE(fs::exists(file)) << file;
   EXPECT_EQ(read_points_json(file).vertices, p.vertices) << file << " is stale";

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -10,7 +11,6 @@
 #include <limits>
 #include <random>
 #include <string>
-#include <unistd.h>
 
 using namespace hanimface;
 namespace fs = std::filesystem;
@@ -42,13 +42,13 @@ std::string read_all(const fs::path& p) {
 Mesh sample_mesh(bool colours) {
   Mesh m;
   m.V.resize(8, 3);
-  m.V << 0.1, 0.2, 0.3,                    //
-      1.0 / 3.0, -2.0 / 7.0, 1e-300,       //
-      123456.78901234567, -0.0, 5e-324,    //
-      std::nextafter(1.0, 2.0), 2.5, -1e300,  //
-      0.7, 0.8, 0.9,                        //
+  m.V << 0.1, 0.2, 0.3,                                           //
+      1.0 / 3.0, -2.0 / 7.0, 1e-300,                              //
+      123456.78901234567, -0.0, 5e-324,                           //
+      std::nextafter(1.0, 2.0), 2.5, -1e300,                      //
+      0.7, 0.8, 0.9,                                              //
       -3.141592653589793, 2.718281828459045, 1.4142135623730951,  //
-      10, 20, 30,                           //
+      10, 20, 30,                                                 //
       -1, -2, -3;
   const int tri[] = {0, 1, 2};
   const int quad[] = {0, 2, 3, 4};
@@ -246,8 +246,9 @@ TEST(Ply, ReadsBinaryWithOtherTypesAndSkippedLists) {
 }
 
 TEST(Ply, MalformedInputsNameThePlace) {
-  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                           "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
   // Data starts at line 10.
   const std::string verts = "0 0 0\n1 0 0\n0 1 0\n";
   struct Case {
@@ -258,7 +259,8 @@ TEST(Ply, MalformedInputsNameThePlace) {
   const std::vector<Case> cases = {
       {"empty", "", {"line 1", "empty"}},
       {"not_ply", "plx\nformat ascii 1.0\n", {"line 1", "'ply'"}},
-      {"no_format", "ply\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+      {"no_format",
+       "ply\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
        {"line 6", "format"}},
       {"bad_format", "ply\nformat binary_middle_endian 1.0\n", {"line 2", "binary_middle_endian"}},
       {"bad_version", "ply\nformat ascii 2.0\n", {"line 2", "version"}},
@@ -268,11 +270,13 @@ TEST(Ply, MalformedInputsNameThePlace) {
       {"bad_count", "ply\nformat ascii 1.0\nelement vertex -3\n", {"line 3", "count"}},
       {"no_end_header", "ply\nformat ascii 1.0\nelement vertex 0\n", {"line 4", "end_header"}},
       {"no_xyz", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nend_header\n", {"line 3", "x, y and z"}},
-      {"no_vertex_indices", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
-                            "property float z\nelement face 0\nproperty int flags\nend_header\n",
+      {"no_vertex_indices",
+       "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+       "property float z\nelement face 0\nproperty int flags\nend_header\n",
        {"line 7", "vertex_indices"}},
-      {"float_indices", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
-                        "property float z\nelement face 0\nproperty list uchar float vertex_indices\nend_header\n",
+      {"float_indices",
+       "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+       "property float z\nelement face 0\nproperty list uchar float vertex_indices\nend_header\n",
        {"line 7", "integer"}},
       {"truncated_vertices", head + "0 0 0\n1 0 0\n", {"line 12", "end of file", "vertex 2"}},
       {"truncated_faces", head + verts, {"line 13", "end of file", "face 0"}},
@@ -321,8 +325,7 @@ TEST(Ply, MalformedBinaryNamesTheByte) {
   std::string bad = bytes;
   const std::int32_t big = 8;
   std::memcpy(bad.data() + faces + 1 + 4, &big, 4);
-  expect_parse_error([&] { read_ply(write_text("oor.ply", bad)); },
-                     {"byte " + std::to_string(faces + 5), "index 8", "face 0"});
+  expect_parse_error([&] { read_ply(write_text("oor.ply", bad)); }, {"byte " + std::to_string(faces + 5), "index 8", "face 0"});
 
   // Negative index.
   bad = bytes;

@@ -3,13 +3,13 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/mesh/topology.hpp"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <functional>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -174,8 +174,8 @@ TEST(ProceduralHead, InnerPartsSitInTheirCavities) {
 TEST(ProceduralHead, Landmarks) {
   const ProceduralHead& h = head();
   const HeadPart* skin = h.part("skin");
-  for (const char* name : {"pronasale", "sellion", "glabella", "forehead", "subnasale", "labiale_superius",
-                           "labiale_inferius", "stomion", "gnathion", "menton", "pogonion"}) {
+  for (const char* name : {"pronasale", "sellion", "glabella", "forehead", "subnasale", "labiale_superius", "labiale_inferius",
+                           "stomion", "gnathion", "menton", "pogonion"}) {
     const int v = h.landmark(name);
     ASSERT_GE(v, 0) << name;
     ASSERT_LT(v, skin->vertex_count) << name;
@@ -213,8 +213,8 @@ TEST(ProceduralHead, Landmarks) {
 
 TEST(ProceduralHead, ExpressionNames) {
   const ProceduralHead& h = head();
-  for (const char* name : {"jawOpen", "mouthSmile_L", "mouthSmile_R", "mouthPucker", "cheekPuff_L", "cheekPuff_R",
-                           "browInnerUp", "browRaise_L", "browRaise_R", "eyeBlink_L", "eyeBlink_R"})
+  for (const char* name : {"jawOpen", "mouthSmile_L", "mouthSmile_R", "mouthPucker", "cheekPuff_L", "cheekPuff_R", "browInnerUp",
+                           "browRaise_L", "browRaise_R", "eyeBlink_L", "eyeBlink_R"})
     EXPECT_GE(h.shapes.find(name), 0) << name;
   EXPECT_EQ(h.shapes.deltas.rows(), h.shapes.num_shapes());
   EXPECT_EQ(h.shapes.deltas.cols(), 3 * h.shapes.neutral.num_vertices());

@@ -4,15 +4,15 @@
 #include "hanimface/render/render.hpp"
 #include "test_support.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
 #include <stb/stb_image.h>
+#include <Eigen/Geometry>
 
+#include <sys/wait.h>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
 #include <set>
-#include <sys/wait.h>
 
 using namespace hanimface;
 using hanimface::test::CliRun;
@@ -92,9 +92,7 @@ RenderOptions small(int size = 200) {
   return o;
 }
 
-int diff(Rgb a, Rgb b) {
-  return std::max({std::abs(a[0] - b[0]), std::abs(a[1] - b[1]), std::abs(a[2] - b[2])});
-}
+int diff(Rgb a, Rgb b) { return std::max({std::abs(a[0] - b[0]), std::abs(a[1] - b[1]), std::abs(a[2] - b[2])}); }
 int brightness(Rgb c) { return c[0] + c[1] + c[2]; }
 
 }  // namespace
@@ -325,7 +323,8 @@ TEST(Render, CrowdedPointNamesDoNotOverlap) {
   // 30 points within a few pixels of each other: each name still gets its own place (leader lines).
   const Mesh m = plane(41);
   RenderLayers layers;
-  for (int k = 0; k < 30; ++k) layers.points.push_back({20 * 41 + 20 + (k % 5) - 2 + 41 * (k / 5 - 3), fmt::format("point_{}", k)});
+  for (int k = 0; k < 30; ++k)
+    layers.points.push_back({20 * 41 + 20 + (k % 5) - 2 + 41 * (k / 5 - 3), fmt::format("point_{}", k)});
   RenderOptions o = small(800);
   RenderInfo info;
   render_mesh(m, m.V, layers, o, &info);
@@ -533,7 +532,8 @@ TEST(Render, TextIsDrawnWithinItsMeasuredBox) {
   int minx = 1000, maxx = -1, miny = 1000, maxy = -1;
   for (int y = 0; y < img.height; ++y)
     for (int x = 0; x < img.width; ++x)
-      if (img.at(x, y) == Rgb{255, 255, 255}) minx = std::min(minx, x), maxx = std::max(maxx, x), miny = std::min(miny, y), maxy = std::max(maxy, y);
+      if (img.at(x, y) == Rgb{255, 255, 255})
+        minx = std::min(minx, x), maxx = std::max(maxx, x), miny = std::min(miny, y), maxy = std::max(maxy, y);
   EXPECT_GE(minx, 10);
   EXPECT_GE(miny, 10);
   EXPECT_GT(maxx, 10 + w - 10);  // the two '?' go past the measured "Hello, face!"
@@ -587,7 +587,6 @@ TEST(Render, IctFaceFrontAndLeftLookRight) {
   EXPECT_LT(red_centroid_x(nose_left), 350);
   EXPECT_NE(left.at(512, 512), o.background);
 }
-
 
 TEST(Render, CommandLine) {
   if (!std::filesystem::exists(HANIMFACE_CLI)) GTEST_SKIP() << "CLI not built: " << HANIMFACE_CLI;

@@ -10,14 +10,14 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <cstdio>
 #include <ostream>
-#include <sys/wait.h>
 
+#include <unistd.h>
 #include <cmath>
 #include <filesystem>
 #include <string>
-#include <unistd.h>
 
 namespace hanimface::test {
 
@@ -33,9 +33,9 @@ class TempDir {
  public:
   TempDir() {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = std::filesystem::temp_directory_path() /
-            ("hanimface_test_" + std::string(info ? info->test_suite_name() : "x") + "_" +
-             std::string(info ? info->name() : "y") + "_" + std::to_string(::getpid()));
+    path_ =
+        std::filesystem::temp_directory_path() / ("hanimface_test_" + std::string(info ? info->test_suite_name() : "x") + "_" +
+                                                  std::string(info ? info->name() : "y") + "_" + std::to_string(::getpid()));
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }
@@ -122,20 +122,20 @@ inline WeightCurves every_shape_blended(const BlendshapeSet& set) {
   if (HANIMFACE_SANITIZED) GTEST_SKIP() << "skipped in the sanitizer build: " << (why)
 
 /// Skip the test with a clear message when ../shared/data (or a file in it) is absent.
-#define HANIMFACE_REQUIRE_DATA(relative)                                                        \
-  const std::filesystem::path data_path = ::hanimface::test::shared_data() / (relative);        \
-  if (::hanimface::test::shared_data().empty() || !std::filesystem::exists(data_path))          \
+#define HANIMFACE_REQUIRE_DATA(relative)                                                 \
+  const std::filesystem::path data_path = ::hanimface::test::shared_data() / (relative); \
+  if (::hanimface::test::shared_data().empty() || !std::filesystem::exists(data_path))   \
   GTEST_SKIP() << "real data not found: " << (relative) << " (expected under ../shared/data)"
 
 /// Expect `stmt` to throw an exception of type `type` whose message contains every given part.
-#define EXPECT_THROW_MSG(stmt, type, ...)                                                        \
-  do {                                                                                           \
-    try {                                                                                        \
-      stmt;                                                                                      \
-      ADD_FAILURE() << "expected " #type " from " #stmt;                                       \
-    } catch (const type& e) {                                                                    \
-      for (const char* msg_part_ : {__VA_ARGS__})                                                \
-        EXPECT_NE(std::string(e.what()).find(msg_part_), std::string::npos)                      \
-            << "message '" << e.what() << "' lacks '" << msg_part_ << "'";                     \
-    }                                                                                            \
+#define EXPECT_THROW_MSG(stmt, type, ...)                                   \
+  do {                                                                      \
+    try {                                                                   \
+      stmt;                                                                 \
+      ADD_FAILURE() << "expected " #type " from " #stmt;                    \
+    } catch (const type& e) {                                               \
+      for (const char* msg_part_ : {__VA_ARGS__})                           \
+        EXPECT_NE(std::string(e.what()).find(msg_part_), std::string::npos) \
+            << "message '" << e.what() << "' lacks '" << msg_part_ << "'";  \
+    }                                                                       \
   } while (0)

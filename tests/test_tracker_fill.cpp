@@ -81,7 +81,8 @@ MatrixXfR feature_dr(const Fixture& fx, const MatrixXfR& frames) {
   for (Eigen::Index f = 0; f < frames.rows(); ++f)
     for (size_t k = 0; k < fx.features.size(); ++k)
       for (int c = 0; c < 3; ++c)
-        dr(f, 3 * static_cast<Eigen::Index>(k) + c) = frames(f, 3 * fx.features[k] + c) - static_cast<float>(fx.mesh.V(fx.features[k], c));
+        dr(f, 3 * static_cast<Eigen::Index>(k) + c) =
+            frames(f, 3 * fx.features[k] + c) - static_cast<float>(fx.mesh.V(fx.features[k], c));
   return dr;
 }
 
@@ -91,7 +92,8 @@ Tracks partial_tracks(const Fixture& fx, const MatrixXfR& frames, const std::vec
   t.positions.resize(frames.rows(), 3 * static_cast<Eigen::Index>(observed.size()));
   for (size_t i = 0; i < observed.size(); ++i) {
     t.names.push_back(fx.names[static_cast<size_t>(observed[i])]);
-    t.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) = frames.middleCols(3 * fx.features[static_cast<size_t>(observed[i])], 3);
+    t.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) =
+        frames.middleCols(3 * fx.features[static_cast<size_t>(observed[i])], 3);
   }
   for (Eigen::Index f = 0; f < frames.rows(); ++f) t.frames.push_back(static_cast<double>(f));
   return t;

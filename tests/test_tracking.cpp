@@ -10,8 +10,8 @@
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include <cmath>
@@ -389,7 +389,8 @@ TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
   const auto& exact = r.rows.back();
   EXPECT_EQ(exact.method.rfind("codec from the true feature points", 0), 0u);
   EXPECT_LT(exact.error.moving_rmse, 0.1 * r.rows.front().error.moving_rmse);
-  for (const auto& row : r.rows) EXPECT_TRUE(std::isfinite(row.error.mask_rmse) && std::isfinite(row.world.mask_rmse)) << row.method;
+  for (const auto& row : r.rows)
+    EXPECT_TRUE(std::isfinite(row.error.mask_rmse) && std::isfinite(row.world.mask_rmse)) << row.method;
   EXPECT_EQ(r.decoded.size(), r.rows.size());
   EXPECT_EQ(r.decoded[0].rows(), 8);
   EXPECT_NE(closed_loop_markdown(r).find("model's feature motion"), std::string::npos);
@@ -443,8 +444,7 @@ TEST(TrackMediaPipe, TracksTheFramesOfAVideo) {
   ASSERT_GE(jaw, 0);
   for (int f = 0; f < 3; ++f) {
     Eigen::MatrixXd V = mesh.V;
-    for (int v = 0; v < mesh.num_vertices(); ++v)
-      V.row(v) += 0.4 * f * head.shapes.deltas.block(jaw, 3 * v, 1, 3).cast<double>();
+    for (int v = 0; v < mesh.num_vertices(); ++v) V.row(v) += 0.4 * f * head.shapes.deltas.block(jaw, 3 * v, 1, 3).cast<double>();
     write_png(dir / fmt::format("f{}.png", f), tracking_render(mesh, V, bounding_box(mesh.V), 384));
   }
   const auto made = test::run_command(fmt::format("ffmpeg -nostdin -loglevel error -framerate 30 -i '{}' -c:v mpeg4 -q:v 2 '{}'",

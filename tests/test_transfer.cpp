@@ -1,15 +1,15 @@
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/formats.hpp"
+#include "hanimface/io/obj.hpp"
 #include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/landmarks/transfer.hpp"
-#include "hanimface/io/obj.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <cstdio>
@@ -92,7 +92,9 @@ TEST(Transfer, ProceduralHeadToACoarserRemeshOfItself) {
   EXPECT_EQ(check_feature_points(r.points, b, 3, false, "transferred").errors, std::vector<std::string>{});
   std::vector<double> face;
   for (size_t i = 0; i < r.report.size(); ++i)
-    if (r.report[i].face_area) face.push_back((r.points.positions.row(static_cast<Eigen::Index>(i)) - truth.positions.row(static_cast<Eigen::Index>(i))).norm());
+    if (r.report[i].face_area)
+      face.push_back(
+          (r.points.positions.row(static_cast<Eigen::Index>(i)) - truth.positions.row(static_cast<Eigen::Index>(i))).norm());
   std::sort(face.begin(), face.end());
   ASSERT_GT(face.size(), 60u);
   // Documented in docs/landmarks.md: the median face-area point lands within 1 cm (2.8% of the
@@ -126,7 +128,8 @@ TEST(Transfer, ScalpPointsAreFoundOutwardsOnALargerSkullAndLeftOutOnAMask) {
   TransferOptions never;
   never.outer_reach = 0.0;
   const TransferResult off = transfer_points(a, pa, big, std::nullopt, never);
-  EXPECT_TRUE(std::any_of(off.left_out.begin(), off.left_out.end(), [](const LeftOutPoint& l) { return l.region == "Occipital_scalp"; }));
+  EXPECT_TRUE(
+      std::any_of(off.left_out.begin(), off.left_out.end(), [](const LeftOutPoint& l) { return l.region == "Occipital_scalp"; }));
 
   // The face mask: the polygons with every corner in front of the ears. The head's other vertices
   // stay in it, used by no polygon: loose vertices are no surface, and no point may land on them.
@@ -184,7 +187,8 @@ TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
   const int k = GetParam();
   // Each case takes seconds; under the sanitizers (ten times slower) a few of them run.
-  if (HANIMFACE_SANITIZED && k < 24 && k % 6 != 0) GTEST_SKIP() << "sanitizer build: every sixth axis-aligned orientation (Release runs all 27)";
+  if (HANIMFACE_SANITIZED && k < 24 && k % 6 != 0)
+    GTEST_SKIP() << "sanitizer build: every sixth axis-aligned orientation (Release runs all 27)";
   static const Mesh ict = read_mesh(data_path);
   const FeaturePoints points = read_points_json(shipped_points(3));
   Eigen::Matrix3d R;
@@ -211,8 +215,8 @@ TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
   }
   ASSERT_GT(face, 60);
   // docs/landmarks.md's table comes from these lines.
-  std::printf("orientation %d: %d of %d face-area points within 2%% of the diagonal, scale %.4f, confidence %.2f\n", k,
-              near, face, r.scale, r.confidence);
+  std::printf("orientation %d: %d of %d face-area points within 2%% of the diagonal, scale %.4f, confidence %.2f\n", k, near,
+              face, r.scale, r.confidence);
   EXPECT_GE(near, 0.9 * face) << near << " of " << face << " face-area points within 2% of the diagonal";
   EXPECT_NEAR(r.scale, 1.0, 0.01);
   EXPECT_LT((r.rotation - R).norm(), 0.05);
@@ -241,8 +245,9 @@ TEST(Transfer, IctOntoMediaPipeHasOneScaleAtEveryLevel) {
     // nose bridge.
     const auto at = [&](const char* name) {
       const auto it = std::find(r.points.names.begin(), r.points.names.end(), name);
-      return it == r.points.names.end() ? std::optional<Eigen::Vector3d>()
-                                        : std::optional<Eigen::Vector3d>(r.points.positions.row(it - r.points.names.begin()).transpose());
+      return it == r.points.names.end()
+                 ? std::optional<Eigen::Vector3d>()
+                 : std::optional<Eigen::Vector3d>(r.points.positions.row(it - r.points.names.begin()).transpose());
     };
     const auto lb = at("Left_eyebrow") ? at("Left_eyebrow") : at("Left_medial_eyebrow");
     const auto rb = at("Right_eyebrow") ? at("Right_eyebrow") : at("Right_medial_eyebrow");
@@ -258,7 +263,8 @@ TEST(Transfer, IctOntoMediaPipeHasOneScaleAtEveryLevel) {
       const Region* reg = find_region(loe, p);
       // Nor scalp or neck: the mask ends at the hairline and the chin, and nothing lies outwards.
       if (reg->area == "teeth" || reg->area == "tongue" || reg->area == "scalp" || reg->area == "neck") {
-        EXPECT_TRUE(std::any_of(r.left_out.begin(), r.left_out.end(), [&](const LeftOutPoint& l) { return l.region == p; })) << p << " placed";
+        EXPECT_TRUE(std::any_of(r.left_out.begin(), r.left_out.end(), [&](const LeftOutPoint& l) { return l.region == p; }))
+            << p << " placed";
       }
     }
   }
@@ -274,7 +280,8 @@ TEST(Transfer, IctOntoTheJinFace) {
   if (!std::filesystem::exists(jin_file)) GTEST_SKIP() << "real data not found: web3d-jin-loe1";
   const X3dImport jin = import_x3d(jin_file);
   // The independent answer: the shipped Jin points, one per Jin segment (its centroid rule).
-  const FeaturePoints own = read_points_json(std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "jin-loe1.json");
+  const FeaturePoints own =
+      read_points_json(std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "jin-loe1.json");
   const auto own_at = [&](const std::string& name) {
     const auto it = std::find(own.names.begin(), own.names.end(), name);
     return Eigen::Vector3d(own.positions.row(it - own.names.begin()).transpose());
@@ -317,7 +324,8 @@ TEST(Transfer, IctOntoTheJinFace) {
       for (const char* name : {"Frontal_scalp", "Parietal_scalp", "Occipital_scalp"}) {
         const auto it = std::find(r.points.names.begin(), r.points.names.end(), name);
         ASSERT_NE(it, r.points.names.end()) << name << " left out";
-        EXPECT_EQ(jin.labels[r.points.vertices[static_cast<size_t>(it - r.points.names.begin())]], segment - jin.region_names.begin())
+        EXPECT_EQ(jin.labels[r.points.vertices[static_cast<size_t>(it - r.points.names.begin())]],
+                  segment - jin.region_names.begin())
             << name;
       }
     }
@@ -379,10 +387,12 @@ TEST(Transfer, CommandLineExitsNonZeroOnAPoorFit) {
   for (int j = 0; j <= 30; ++j)
     for (int i = 0; i <= 30; ++i) plate += fmt::format("v {} {} 0\n", i - 15, j - 15);
   for (int j = 0; j < 30; ++j)
-    for (int i = 0; i < 30; ++i) plate += fmt::format("f {} {} {} {}\n", j * 31 + i + 1, j * 31 + i + 2, j * 31 + i + 33, j * 31 + i + 32);
+    for (int i = 0; i < 30; ++i)
+      plate += fmt::format("f {} {} {} {}\n", j * 31 + i + 1, j * 31 + i + 2, j * 31 + i + 33, j * 31 + i + 32);
   test::write_text(dir / "plate.obj", plate);
-  const std::string base = fmt::format("landmarks transfer --from '{}' --points '{}' --to '{}' -o '{}'", (dir / "head.obj").string(),
-                                       (dir / "p.json").string(), (dir / "plate.obj").string(), (dir / "out.json").string());
+  const std::string base =
+      fmt::format("landmarks transfer --from '{}' --points '{}' --to '{}' -o '{}'", (dir / "head.obj").string(),
+                  (dir / "p.json").string(), (dir / "plate.obj").string(), (dir / "out.json").string());
   auto r = test::run_cli(base);
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("poor fit"), std::string::npos) << r.out;

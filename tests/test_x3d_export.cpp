@@ -18,10 +18,10 @@
 #include <pugixml.hpp>
 
 #include <array>
-#include <map>
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <random>
 #include <sstream>
 
@@ -143,9 +143,9 @@ fs::path schema(bool revision_2024) {
   return revision_2024 ? d / "x3d-4.0-2024-revision" / "x3d-4.0.xsd" : d / "x3d-4.0.xsd";
 }
 
-#define REQUIRE_XMLLINT()                                                                                  \
+#define REQUIRE_XMLLINT()                                                                                       \
   if (!have_xmllint()) GTEST_SKIP() << "xmllint not installed (Debian libxml2-utils; scripts/install-deps.sh)"; \
-  if (test::shared_data().empty() || !fs::exists(schema(false)))                                           \
+  if (test::shared_data().empty() || !fs::exists(schema(false)))                                                \
   GTEST_SKIP() << "X3D schema not found (expected ../shared/data/x3d-schema)"
 
 CliRun xmllint(const fs::path& file, bool revision_2024) {
@@ -221,9 +221,9 @@ struct BrowserResult {
 // screenshots. `box` (pixels: x0 y0 x1 y1) is where the face may change; the script counts changed
 // pixels inside and outside it.
 BrowserResult run_browser(const fs::path& file, double f0, double f1, const fs::path& out_dir, const std::array<int, 4>& box) {
-  const std::string cmd = fmt::format("node '{}' --file '{}' --out '{}' --fractions {} {} --box {} {} {} {}",
-                                      (browser_dir() / "check.mjs").string(), file.string(), out_dir.string(), f0, f1,
-                                      box[0], box[1], box[2], box[3]);
+  const std::string cmd =
+      fmt::format("node '{}' --file '{}' --out '{}' --fractions {} {} --box {} {} {} {}", (browser_dir() / "check.mjs").string(),
+                  file.string(), out_dir.string(), f0, f1, box[0], box[1], box[2], box[3]);
   const CliRun r = run_command("timeout 120 " + cmd);
   BrowserResult b;
   b.out = r.out;
@@ -371,7 +371,8 @@ void expect_rebuilt_without_metadata(const X3dFace& face, const fs::path& dir, c
     ++interior;
     ASSERT_GE(x.labels[v], 0) << v;
     EXPECT_EQ(find_region(1, x.region_names[static_cast<size_t>(x.labels[v])])->name,
-              find_region(1, face.labels.region_names[static_cast<size_t>(face.labels.labels[o])])->name) << v;
+              find_region(1, face.labels.region_names[static_cast<size_t>(face.labels.labels[o])])->name)
+        << v;
   }
   EXPECT_GT(interior, face.mesh.num_vertices() / 2);
   // Expressions and curves: the same shapes over the matched vertices.
@@ -491,7 +492,8 @@ TEST(X3dExport, CliReExportsAJinImportFolder) {
   ASSERT_TRUE(fs::exists(dir / "jin" / "weights.csv"));
   for (const char* layout : {"segments", "skin"}) {
     const fs::path out = dir / fmt::format("jin_{}.x3d", layout);
-    const auto r = test::run_cli(fmt::format("export-x3d --from '{}' --layout {} -o '{}'", (dir / "jin").string(), layout, out.string()));
+    const auto r =
+        test::run_cli(fmt::format("export-x3d --from '{}' --layout {} -o '{}'", (dir / "jin").string(), layout, out.string()));
     ASSERT_EQ(r.code, 0) << r.out;
     const X3dImport first = import_x3d(data_path);
     const X3dImport again = import_x3d(out);
@@ -514,17 +516,17 @@ TEST(X3dExport, CliExportsAProceduralHeadWithAnExpressionFolder) {
   const X3dFace& face = default_procedural_face();
   TempDir dir;
   write_obj(dir / "head.obj", face.mesh);
-  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names,
-                    face.labels.feature_vertices, 3, "expand");
+  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names, face.labels.feature_vertices, 3,
+                    "expand");
   write_points_json(dir / "points.json", *face.points);
   write_blendshape_folder(dir / "shapes", *face.expressions);
   write_weights_csv(dir / "weights.csv", *face.curves);
   const fs::path out = dir / "head.x3d";
-  const auto r = test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --points '{}' --anim '{}' --weights '{}' "
-                                           "--layout skin -o '{}'",
-                                           (dir / "head.obj").string(), (dir / "labels.json").string(),
-                                           (dir / "points.json").string(), (dir / "shapes").string(),
-                                           (dir / "weights.csv").string(), out.string()));
+  const auto r =
+      test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --points '{}' --anim '{}' --weights '{}' "
+                                "--layout skin -o '{}'",
+                                (dir / "head.obj").string(), (dir / "labels.json").string(), (dir / "points.json").string(),
+                                (dir / "shapes").string(), (dir / "weights.csv").string(), out.string()));
   ASSERT_EQ(r.code, 0) << r.out;
   const X3dImport x = import_x3d(out);
   EXPECT_TRUE(x.labels == face.labels.labels);
@@ -548,8 +550,8 @@ TEST(X3dExport, CliExportsAPointCacheAsOneDisplacerPerFrame) {
   const X3dFace face = procedural_face(40, 6);
   TempDir dir;
   write_obj(dir / "head.obj", face.mesh);
-  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names,
-                    face.labels.feature_vertices, 3, "expand");
+  write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names, face.labels.feature_vertices, 3,
+                    "expand");
   const Animation anim = evaluate_blendshapes(*face.expressions, *face.curves);
   write_pc2(dir / "anim.pc2", anim);
   const auto r = test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --anim '{}' --layout skin -o '{}'",
@@ -638,12 +640,13 @@ TEST(X3dExport, CliRejectsAMismatchedLabelsFile) {
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("labels.json"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(dir / "out.x3d"));
-  const auto r2 = test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --layout layers -o '{}'",
-                                            (dir / "head.obj").string(), (dir / "labels.json").string(),
-                                            (dir / "out.x3d").string()));
+  const auto r2 =
+      test::run_cli(fmt::format("export-x3d --mesh '{}' --labels '{}' --layout layers -o '{}'", (dir / "head.obj").string(),
+                                (dir / "labels.json").string(), (dir / "out.x3d").string()));
   EXPECT_NE(r2.code, 0);
   EXPECT_NE(r2.out.find("segments or skin"), std::string::npos) << r2.out;
-  const auto r3 = test::run_cli(fmt::format("export-x3d --from '{}' -o '{}'", (dir / "nothing").string(), (dir / "out.x3d").string()));
+  const auto r3 =
+      test::run_cli(fmt::format("export-x3d --from '{}' -o '{}'", (dir / "nothing").string(), (dir / "out.x3d").string()));
   EXPECT_NE(r3.code, 0);
   EXPECT_NE(r3.out.find("not a folder"), std::string::npos) << r3.out;
 }

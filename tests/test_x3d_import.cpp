@@ -23,13 +23,15 @@ std::string x3d40(const std::string& scene) {
          "<X3D profile='Immersive' version='4.0' xmlns:xsd='http://www.w3.org/2001/XMLSchema-instance' "
          "xsd:noNamespaceSchemaLocation='https://www.web3d.org/specifications/x3d-4.0.xsd'>\n"
          "<head><component name='HAnim' level='1'/></head>\n"
-         "<Scene>\n" + scene + "</Scene>\n</X3D>\n";
+         "<Scene>\n" +
+         scene + "</Scene>\n</X3D>\n";
 }
 
 std::string x3d33(const std::string& scene) {
   return "<?xml version='1.0' encoding='UTF-8'?>\n"
          "<X3D profile='Immersive' version='3.3'>\n"
-         "<Scene>\n" + scene + "</Scene>\n</X3D>\n";
+         "<Scene>\n" +
+         scene + "</Scene>\n</X3D>\n";
 }
 
 std::filesystem::path write(const TempDir& dir, const std::string& name, const std::string& text) {
@@ -179,7 +181,8 @@ TEST(X3dImport, DisagreeingCopiesAreAveragedWithAWarning) {
   EXPECT_FLOAT_EQ(x.expressions.deltas(0, 3 * 1 + 2), 0.75f);
   EXPECT_FLOAT_EQ(x.expressions.deltas(0, 3 * 2 + 2), 0.5f);
   EXPECT_FLOAT_EQ(x.expressions.deltas(0, 3 * 4 + 2), 0.0f);
-  EXPECT_TRUE(has_warning(x, "2 welded vertices whose copies have disagreeing displacements")) << ::testing::PrintToString(x.warnings);
+  EXPECT_TRUE(has_warning(x, "2 welded vertices whose copies have disagreeing displacements"))
+      << ::testing::PrintToString(x.warnings);
 }
 
 TEST(X3dImport, AnUnroutedDisplacerJoinsTheSetOfItsName) {
@@ -354,9 +357,10 @@ X3dImport expect_dropped(const std::string& text, const std::string& marker, con
   const auto path = write(dir, "bad.x3d", text);
   const std::string where = "line " + std::to_string(line_of(text, marker)) + ":";
   X3dImport x = import_x3d(path);
-  EXPECT_TRUE(std::any_of(x.warnings.begin(), x.warnings.end(), [&](const std::string& w) {
-    return w.find(where) != std::string::npos && w.find(what) != std::string::npos;
-  })) << "no warning with '" << where << "' and '" << what << "'";
+  EXPECT_TRUE(
+      std::any_of(x.warnings.begin(), x.warnings.end(),
+                  [&](const std::string& w) { return w.find(where) != std::string::npos && w.find(what) != std::string::npos; }))
+      << "no warning with '" << where << "' and '" << what << "'";
   return x;
 }
 
@@ -428,8 +432,9 @@ TEST(X3dImport, DisplacementsNotMatchingCoordIndex) {
 
 TEST(X3dImport, DisplacerWithoutCoordinatesIsDropped) {
   // A second segment with a displacer but no geometry (MultiFacialAnimationMenu has six).
-  const std::string text = one_segment("</HAnimJoint>", "<HAnimSegment name='Neck'><HAnimDisplacer name='neck_x' "
-                                                         "coordIndex='0' displacements='1 0 0'/></HAnimSegment></HAnimJoint>");
+  const std::string text = one_segment("</HAnimJoint>",
+                                       "<HAnimSegment name='Neck'><HAnimDisplacer name='neck_x' "
+                                       "coordIndex='0' displacements='1 0 0'/></HAnimSegment></HAnimJoint>");
   expect_parse_error(text, "<HAnimDisplacer name='neck_x'", "no coordinates to displace", true);
   TempDir dir;
   const X3dImport x = import_x3d(write(dir, "empty_segment.x3d", text));
@@ -455,15 +460,14 @@ TEST(X3dImport, HumanoidsInsideGroupingNodesAndLayersAreFound) {
 TEST(X3dImport, AnInlinedHumanoidInTheSameFolderIsRead) {
   TempDir dir;
   write(dir, "face.x3d", x3d40(kOneSegment));
-  const X3dImport x =
-      import_x3d(write(dir, "scene.x3d", x3d40("<Transform translation='0 0 5'><Inline url='\"face.x3d\" "
-                                              "\"https://example.org/face.x3d\"'/></Transform>")));
+  const X3dImport x = import_x3d(write(dir, "scene.x3d",
+                                       x3d40("<Transform translation='0 0 5'><Inline url='\"face.x3d\" "
+                                             "\"https://example.org/face.x3d\"'/></Transform>")));
   EXPECT_EQ(x.mesh.num_vertices(), 3);
   EXPECT_DOUBLE_EQ(x.mesh.V(0, 2), 5.0);
   EXPECT_TRUE(has_warning(x, "Inline'd file face.x3d"));
   // A url with a folder is not followed.
-  EXPECT_THROW_MSG(import_x3d(write(dir, "far.x3d", x3d40("<Inline url='\"../face.x3d\"'/>"))), ParseError,
-                   "no HAnimHumanoid");
+  EXPECT_THROW_MSG(import_x3d(write(dir, "far.x3d", x3d40("<Inline url='\"../face.x3d\"'/>"))), ParseError, "no HAnimHumanoid");
   // Files that inline each other stop.
   write(dir, "a.x3d", x3d40("<Inline url='\"b.x3d\"'/>"));
   write(dir, "b.x3d", x3d40("<Inline url='\"a.x3d\"'/>"));
@@ -541,9 +545,9 @@ std::vector<std::filesystem::path> jin_files(const std::filesystem::path& folder
   return files;
 }
 
-#define REQUIRE_JIN()                                                                                 \
+#define REQUIRE_JIN()                                                                                             \
   const std::filesystem::path jin = std::filesystem::path(HANIMFACE_SOURCE_DIR "/../shared/data/web3d-jin-loe1"); \
-  if (!std::filesystem::exists(jin / "JinJawDrop.x3d"))                                               \
+  if (!std::filesystem::exists(jin / "JinJawDrop.x3d"))                                                           \
   GTEST_SKIP() << "Web3D Jin LOE 1 files not found under " << jin.string() << " (../shared/data/web3d-jin-loe1)"
 
 struct JinStats {

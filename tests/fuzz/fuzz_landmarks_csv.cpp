@@ -22,7 +22,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
       const LandmarkFrames back = read_landmarks_csv(out);
       FUZZ_CHECK(back.frames == lm.frames && back.found == lm.found);
       for (int f = 0; f < lm.num_frames(); ++f)
-        if (lm.found[f]) FUZZ_CHECK(((back.coords.row(f) - lm.coords.row(f)).array().abs() <= 1e-6 * (1 + lm.coords.row(f).array().abs())).all());
+        if (lm.found[f])
+          FUZZ_CHECK(
+              ((back.coords.row(f) - lm.coords.row(f)).array().abs() <= 1e-6 * (1 + lm.coords.row(f).array().abs())).all());
     });
   });
   return 0;

@@ -9,6 +9,7 @@
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/mesh.hpp"
 
+#include <unistd.h>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -17,21 +18,18 @@
 #include <fstream>
 #include <string>
 #include <string_view>
-#include <unistd.h>
 
-#define FUZZ_CHECK(cond)                                                                   \
-  do {                                                                                     \
-    if (!(cond)) {                                                                         \
+#define FUZZ_CHECK(cond)                                                                  \
+  do {                                                                                    \
+    if (!(cond)) {                                                                        \
       std::fprintf(stderr, "FUZZ_CHECK failed: %s (%s:%d)\n", #cond, __FILE__, __LINE__); \
-      std::abort();                                                                        \
-    }                                                                                      \
+      std::abort();                                                                       \
+    }                                                                                     \
   } while (0)
 
 namespace hanimface::fuzz {
 
-inline std::string_view bytes(const std::uint8_t* data, size_t size) {
-  return {reinterpret_cast<const char*>(data), size};
-}
+inline std::string_view bytes(const std::uint8_t* data, size_t size) { return {reinterpret_cast<const char*>(data), size}; }
 
 /// A private folder for this process (removed at exit), so that parallel fuzzers do not meet and a
 /// glTF's relative URIs can only find the input itself.

@@ -6,8 +6,7 @@
 using namespace hanimface;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, size_t size) {
-  fuzz::with_input_file(data, size, "in.txt", [](const std::filesystem::path& path) {
-    FUZZ_CHECK(fuzz::all_finite(read_values_text(path)));
-  });
+  fuzz::with_input_file(data, size, "in.txt",
+                        [](const std::filesystem::path& path) { FUZZ_CHECK(fuzz::all_finite(read_values_text(path))); });
   return 0;
 }

@@ -35,8 +35,8 @@ inline std::string humanoid(const std::string& inside) {
 }
 
 inline std::string segment(const std::string& name, const std::string& points) {
-  return "<HAnimSegment name='" + name + "'><Shape><IndexedFaceSet coordIndex='0 1 2 -1 0 2 3 -1'><Coordinate point='" +
-         points + "'/></IndexedFaceSet></Shape></HAnimSegment>\n";
+  return "<HAnimSegment name='" + name + "'><Shape><IndexedFaceSet coordIndex='0 1 2 -1 0 2 3 -1'><Coordinate point='" + points +
+         "'/></IndexedFaceSet></Shape></HAnimSegment>\n";
 }
 
 inline std::string replace(std::string s, const std::string& from, const std::string& to) {
@@ -73,8 +73,7 @@ inline std::vector<HostileInput> hostile_inputs() {
                                    "<Group><Transform DEF='t'><Transform USE='t'/></Transform></Group></HAnimJoint>\n")),
                 "a cycle"});
   in.push_back({"x3d", "scene_use_of_own_ancestor.x3d",
-                x3d_scene("<Transform DEF='t'><Group><Transform USE='t'/></Group></Transform>\n" + humanoid("")),
-                "a cycle"});
+                x3d_scene("<Transform DEF='t'><Group><Transform USE='t'/></Group></Transform>\n" + humanoid("")), "a cycle"});
   {
     std::string deep;
     for (int i = 0; i < 9000; ++i) deep += "<Group>";
@@ -100,33 +99,35 @@ inline std::vector<HostileInput> hostile_inputs() {
                   sample_glb(replace(json, "\"asset\":", "\"extras\":" + extras + ",\"asset\":"), buffer), "nested deeper"});
   }
   in.push_back({"hfm", "block_without_vertices.hfm", model_with([](FaceModel& m) {
-                   m.blocks[0].vertices.clear();
-                   m.blocks[0].num_boundary = 0;
-                   m.blocks[0].A.resize(0, m.blocks[0].A.cols());
-                 }),
+                  m.blocks[0].vertices.clear();
+                  m.blocks[0].num_boundary = 0;
+                  m.blocks[0].A.resize(0, m.blocks[0].A.cols());
+                }),
                 "no vertices"});
   in.push_back({"hfm", "block_without_drivers.hfm", model_with([](FaceModel& m) {
-                   m.blocks[0].drivers.clear();
-                   m.blocks[0].A.resize(m.blocks[0].A.rows(), 0);
-                 }),
+                  m.blocks[0].drivers.clear();
+                  m.blocks[0].A.resize(m.blocks[0].A.rows(), 0);
+                }),
                 "first driver"});
 
   // ---- Out of memory from a tiny file -------------------------------------------------------
   // 1824726041 points x 842443544 samples x 12 bytes is 2^64 + 32: it wrapped to 32 data bytes.
-  in.push_back({"pc2", "size_wraps_64_bits.pc2",
-                std::string("POINTCACHE2\0", 12) + u32(1) + u32(1824726041u) + f32(0) + f32(1) + u32(842443544u) +
-                    std::string(32, '\0'),
-                "truncated"});
+  in.push_back(
+      {"pc2", "size_wraps_64_bits.pc2",
+       std::string("POINTCACHE2\0", 12) + u32(1) + u32(1824726041u) + f32(0) + f32(1) + u32(842443544u) + std::string(32, '\0'),
+       "truncated"});
   {
     const std::string x = sample_x3d_export();
     const std::string vc = "name='vertex_count' value='5'", pc = "name='polygon_count' value='2'";
     const std::string vc2 = "name=\"vertex_count\" value=\"5\"", pc2 = "name=\"polygon_count\" value=\"2\"";
     const bool single = x.find(vc) != std::string::npos;
     in.push_back({"x3d", "metadata_2e9_vertices.x3d",
-                  replace(x, single ? vc : vc2, single ? "name='vertex_count' value='2000000000'" : "name=\"vertex_count\" value=\"2000000000\""),
+                  replace(x, single ? vc : vc2,
+                          single ? "name='vertex_count' value='2000000000'" : "name=\"vertex_count\" value=\"2000000000\""),
                   "but the geometry has"});
     in.push_back({"x3d", "metadata_2e9_polygons.x3d",
-                  replace(x, single ? pc : pc2, single ? "name='polygon_count' value='2000000000'" : "name=\"polygon_count\" value=\"2000000000\""),
+                  replace(x, single ? pc : pc2,
+                          single ? "name='polygon_count' value='2000000000'" : "name=\"polygon_count\" value=\"2000000000\""),
                   "but the geometry has"});
   }
   {
@@ -144,12 +145,17 @@ inline std::vector<HostileInput> hostile_inputs() {
   // The weld's cells came from coordinates / tolerance: near 1e12 and 1e130 the float-to-integer
   // conversion overflowed. Coordinates past ±1e9 are now refused as every mesh reader refuses them;
   // a tiny face near that bound is valid and must be welded (coordinates / tolerance pass 2^32).
-  in.push_back({"x3d", "weld_far_from_origin_9e8.x3d",
-                x3d_scene(humanoid(segment("Left_cheek", "9e8 9e8 9e8, 900000000.001 9e8 9e8, 900000000.001 900000000.001 9e8, 9e8 900000000.001 9e8") +
-                                   segment("Right_cheek", "900000000.001 9e8 9e8, 900000000.002 9e8 9e8, 900000000.002 900000000.001 9e8, 900000000.001 900000000.001 9e8"))),
-                ""});
+  in.push_back(
+      {"x3d", "weld_far_from_origin_9e8.x3d",
+       x3d_scene(humanoid(
+           segment("Left_cheek", "9e8 9e8 9e8, 900000000.001 9e8 9e8, 900000000.001 900000000.001 9e8, 9e8 900000000.001 9e8") +
+           segment("Right_cheek",
+                   "900000000.001 9e8 9e8, 900000000.002 9e8 9e8, 900000000.002 900000000.001 9e8, 900000000.001 900000000.001 "
+                   "9e8"))),
+       ""});
   in.push_back({"x3d", "points_1e12_from_origin.x3d",
-                x3d_scene(humanoid(segment("Left_cheek", "1e12 1e12 1e12, 1.000001e12 1e12 1e12, 1.000001e12 1.000001e12 1e12, 1e12 1.000001e12 1e12"))),
+                x3d_scene(humanoid(segment(
+                    "Left_cheek", "1e12 1e12 1e12, 1.000001e12 1e12 1e12, 1.000001e12 1.000001e12 1e12, 1e12 1.000001e12 1e12"))),
                 "expected finite values within"});
   in.push_back({"x3d", "points_1e130.x3d",
                 x3d_scene(humanoid(segment("Left_cheek", "0 0 0, 1 0 0, 1 1 0, 0 1 0") +
@@ -158,10 +164,11 @@ inline std::vector<HostileInput> hostile_inputs() {
   // A joint's scale of 1e61 turns a displacement of 0.5 into 5e60, past the float the deltas are
   // stored in (fuzz_x3d found it: infinities in an accepted expression).
   in.push_back({"x3d", "displacer_scaled_past_float.x3d",
-                x3d_scene(humanoid("<HAnimJoint name='skullbase' scale='1 1 1e61'><HAnimSegment name='Nasal_tip'><Shape><IndexedFaceSet "
-                                   "coordIndex='0 1 2 -1 0 2 3 -1'><Coordinate DEF='C' point='0 0 0, 1 0 0, 1 1 0, 0 1 0'/></IndexedFaceSet>"
-                                   "</Shape><Coordinate USE='C' containerField='coord'/><HAnimDisplacer name='wrinkle' coordIndex='0' "
-                                   "displacements='0 0 0.5'/></HAnimSegment></HAnimJoint>")),
+                x3d_scene(humanoid(
+                    "<HAnimJoint name='skullbase' scale='1 1 1e61'><HAnimSegment name='Nasal_tip'><Shape><IndexedFaceSet "
+                    "coordIndex='0 1 2 -1 0 2 3 -1'><Coordinate DEF='C' point='0 0 0, 1 0 0, 1 1 0, 0 1 0'/></IndexedFaceSet>"
+                    "</Shape><Coordinate USE='C' containerField='coord'/><HAnimDisplacer name='wrinkle' coordIndex='0' "
+                    "displacements='0 0 0.5'/></HAnimSegment></HAnimJoint>")),
                 "expected finite values within"});
   in.push_back({"hfm", "polygon_offset_int_max.hfm", model_with([](FaceModel& m) { m.mesh.poly_offsets.back() = 2147483647; }),
                 "exceeds"});
@@ -170,7 +177,8 @@ inline std::vector<HostileInput> hostile_inputs() {
   {
     std::string buffer;
     nlohmann::json doc = sample_gltf_json(buffer);
-    for (const char* uri : {"../../../../../../../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "%2e%2e/%2e%2e/etc/passwd"}) {
+    for (const char* uri :
+         {"../../../../../../../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "%2e%2e/%2e%2e/etc/passwd"}) {
       doc["buffers"][0]["uri"] = uri;
       doc["buffers"][0]["byteLength"] = 48;
       std::string name = uri;

@@ -71,7 +71,8 @@ int main(int argc, char** argv) {
     copy(out, "tracks_csv", "sample.csv", tmp / "t.csv");
     put(out, "tracks_csv", "no_pose.csv", "frame,a_x,a_y,a_z,b_x,b_y,b_z\n0,1,2,3,4,5,6\n1, 1.5 ,2,3,4,5,6\r\n");
     put(out, "landmarks_csv", "two.csv",
-        "frame,width,height,face,lm0_x,lm0_y,lm0_z,lm1_x,lm1_y,lm1_z\n0,64,48,1,0.25,0.5,-0.01,0.75,0.5,0.02\n2,64,48,0,,,,,,\r\n");
+        "frame,width,height,face,lm0_x,lm0_y,lm0_z,lm1_x,lm1_y,lm1_z\n0,64,48,1,0.25,0.5,-0.01,0.75,0.5,0.02\n2,64,48,0,,,,,,"
+        "\r\n");
     put(out, "landmark_map", "two.json",
         R"({"format":"hanimface-landmark-map","version":1,"mesh_hash":"0","num_vertices":3,"diagonal":1.5,"image":[64,64],)"
         R"("camera":{"right":[1,0,0],"up":[0,1,0],"toward":[0,0,1],"scale":20,"u_centre":0,"v_centre":0,"x_centre":32,"y_centre":32},)"
@@ -95,7 +96,8 @@ int main(int argc, char** argv) {
     }
     for (const fuzz::HostileInput& h : fuzz::hostile_inputs()) {
       put(out, h.target, "hostile_" + h.name, h.bytes);
-      if (h.target == "hfm" && h.bytes.size() >= 28) put(out, "hfm_payload", "hostile_" + h.name, h.bytes.substr(20, h.bytes.size() - 28));
+      if (h.target == "hfm" && h.bytes.size() >= 28)
+        put(out, "hfm_payload", "hostile_" + h.name, h.bytes.substr(20, h.bytes.size() - 28));
     }
     fs::remove_all(tmp);
   } catch (const std::exception& e) {

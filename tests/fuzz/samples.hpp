@@ -160,11 +160,12 @@ inline std::string sample_x3d_export() {
 /// displacers, a clock and an interpolator routed to their weights (the weld and mapping path),
 /// under transforms.
 inline std::string sample_x3d_segments() {
-  std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<X3D profile='Immersive' version='3.3'><Scene>\n"
-                  "<TimeSensor DEF='T' cycleInterval='3' loop='true'/>\n"
-                  "<ScalarInterpolator DEF='S' key='0 0.25 1' keyValue='0 0.5 1'/>\n"
-                  "<Transform translation='0 1 0' rotation='0 0 1 0.25'><HAnimHumanoid DEF='H' name='jin' version='2.0'>\n"
-                  "<HAnimJoint DEF='J' name='skullbase' containerField='skeleton' center='0 1 0' scale='1 1 2'>\n";
+  std::string x =
+      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<X3D profile='Immersive' version='3.3'><Scene>\n"
+      "<TimeSensor DEF='T' cycleInterval='3' loop='true'/>\n"
+      "<ScalarInterpolator DEF='S' key='0 0.25 1' keyValue='0 0.5 1'/>\n"
+      "<Transform translation='0 1 0' rotation='0 0 1 0.25'><HAnimHumanoid DEF='H' name='jin' version='2.0'>\n"
+      "<HAnimJoint DEF='J' name='skullbase' containerField='skeleton' center='0 1 0' scale='1 1 2'>\n";
   // Two segments meeting along x = 1; the second one's triangles by index, its points USE'd.
   x += "<HAnimSegment DEF='hanim_Nasal_tip' name='nasal_tip'><Shape><IndexedFaceSet coordIndex='3 2 1 0 -1' ccw='false' "
        "texCoordIndex='0 1 2 3 -1'><Coordinate DEF='C1' point='0 0 0 1 0 0 1 1 0 0 1 0'/>"
@@ -227,9 +228,13 @@ inline nlohmann::json sample_gltf_json(std::string& buffer) {
   accessors[a_times]["max"] = {1};
   add(sparse_index, sizeof sparse_index, 5121, "SCALAR", 2);
   add(sparse_values, sizeof sparse_values, 5126, "VEC3", 2);
-  accessors.push_back({{"componentType", 5126}, {"type", "VEC3"}, {"count", 4},
-                       {"sparse", {{"count", 2}, {"indices", {{"bufferView", views.size() - 2}, {"componentType", 5121}}},
-                                   {"values", {{"bufferView", views.size() - 1}}}}}});
+  accessors.push_back({{"componentType", 5126},
+                       {"type", "VEC3"},
+                       {"count", 4},
+                       {"sparse",
+                        {{"count", 2},
+                         {"indices", {{"bufferView", views.size() - 2}, {"componentType", 5121}}},
+                         {"values", {{"bufferView", views.size() - 1}}}}}});
   const size_t a_d1 = accessors.size() - 1;
   json doc = {
       {"asset", {{"version", "2.0"}, {"generator", "hanimface fuzz seeds"}}},

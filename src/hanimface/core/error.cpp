@@ -14,12 +14,12 @@ std::size_t printable_utf8(std::string_view s, std::size_t i) {
   const unsigned char c = b(0);
   if (c >= 0xC2 && c <= 0xDF && cont(1)) return (c == 0xC2 && b(1) < 0xA0) ? 0 : 2;  // U+0080..9F: C1 controls
   if (c >= 0xE0 && c <= 0xEF && cont(1) && cont(2)) {
-    if (c == 0xE0 && b(1) < 0xA0) return 0;  // overlong
+    if (c == 0xE0 && b(1) < 0xA0) return 0;   // overlong
     if (c == 0xED && b(1) >= 0xA0) return 0;  // surrogates
     return 3;
   }
   if (c >= 0xF0 && c <= 0xF4 && cont(1) && cont(2) && cont(3)) {
-    if (c == 0xF0 && b(1) < 0x90) return 0;  // overlong
+    if (c == 0xF0 && b(1) < 0x90) return 0;   // overlong
     if (c == 0xF4 && b(1) >= 0x90) return 0;  // above U+10FFFF
     return 4;
   }
@@ -89,7 +89,9 @@ std::string json_error_message(std::string_view what, bool drop_line_column) {
     constexpr std::string_view kAt = " at line ";
     if (const std::size_t a = out.find(kAt); a != std::string::npos) {
       std::size_t e = a + kAt.size();
-      const auto digits = [&] { while (e < out.size() && out[e] >= '0' && out[e] <= '9') ++e; };
+      const auto digits = [&] {
+        while (e < out.size() && out[e] >= '0' && out[e] <= '9') ++e;
+      };
       digits();
       if (out.compare(e, 9, ", column ") == 0) {
         e += 9;

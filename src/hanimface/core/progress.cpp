@@ -2,15 +2,18 @@
 
 #include <fmt/format.h>
 
+#include <unistd.h>
 #include <algorithm>
 #include <cstdio>
-#include <unistd.h>
 
 namespace hanimface {
 
 Progress::Progress(std::string label, std::int64_t total, bool enabled)
-    : label_(std::move(label)), total_(std::max<std::int64_t>(total, 1)), active_(enabled && ::isatty(2) != 0),
-      start_(std::chrono::steady_clock::now()), last_(start_) {}
+    : label_(std::move(label)),
+      total_(std::max<std::int64_t>(total, 1)),
+      active_(enabled && ::isatty(2) != 0),
+      start_(std::chrono::steady_clock::now()),
+      last_(start_) {}
 
 Progress::~Progress() {
   if (active_ && !finished_) std::fputs("\n", stderr);
@@ -39,8 +42,7 @@ void Progress::draw(bool final) {
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   std::string bar(static_cast<size_t>(filled), '#');
   bar.resize(width, '.');
-  fmt::print(stderr, "\r{} [{}] {:3.0f}% {}/{} {:.1f}s{}", label_, bar, frac * 100.0, count_, total_, secs,
-             final ? "\n" : "");
+  fmt::print(stderr, "\r{} [{}] {:3.0f}% {}/{} {:.1f}s{}", label_, bar, frac * 100.0, count_, total_, secs, final ? "\n" : "");
   std::fflush(stderr);
 }
 

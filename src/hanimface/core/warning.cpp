@@ -35,8 +35,7 @@ WarningHandler set_warning_handler(WarningHandler handler) {
   return previous;
 }
 
-WarningCollector::WarningCollector()
-    : previous_(set_warning_handler([this](const std::string& w) { warnings_.push_back(w); })) {}
+WarningCollector::WarningCollector() : previous_(set_warning_handler([this](const std::string& w) { warnings_.push_back(w); })) {}
 
 WarningCollector::~WarningCollector() { set_warning_handler(std::move(previous_)); }
 

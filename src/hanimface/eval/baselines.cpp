@@ -17,15 +17,15 @@ namespace {
 
 void check_frames(const MatrixXfR& frames, const Eigen::MatrixXd& rest, const char* what) {
   if (rest.cols() != 3 || frames.cols() != 3 * rest.rows())
-    throw Error(fmt::format("{}: frames have {} columns, rest {} vertices: expected 3 columns per vertex", what,
-                            frames.cols(), rest.rows()));
+    throw Error(fmt::format("{}: frames have {} columns, rest {} vertices: expected 3 columns per vertex", what, frames.cols(),
+                            rest.rows()));
 }
 
 void check_features(const std::vector<int>& features, Eigen::Index vertices, const char* what) {
   for (size_t i = 0; i < features.size(); ++i)
     if (features[i] < 0 || features[i] >= vertices)
-      throw Error(fmt::format("{}: feature point {} is vertex {}, outside the mesh's {} vertices", what, i,
-                              features[i], vertices));
+      throw Error(
+          fmt::format("{}: feature point {} is vertex {}, outside the mesh's {} vertices", what, i, features[i], vertices));
 }
 
 }  // namespace
@@ -37,8 +37,7 @@ MatrixXfR feature_displacements(const MatrixXfR& frames, const Eigen::MatrixXd& 
   MatrixXfR X(frames.rows(), 3 * K);
   for (Eigen::Index f = 0; f < frames.rows(); ++f)
     for (Eigen::Index k = 0; k < K; ++k)
-      for (int d = 0; d < 3; ++d)
-        X(f, 3 * k + d) = static_cast<float>(frames(f, 3 * features[k] + d) - rest(features[k], d));
+      for (int d = 0; d < 3; ++d) X(f, 3 * k + d) = static_cast<float>(frames(f, 3 * features[k] + d) - rest(features[k], d));
   return X;
 }
 
@@ -86,8 +85,7 @@ void RidgeRegression::fit(const Eigen::MatrixXd& rest, const std::vector<int>& f
 }
 
 MatrixXfR RidgeRegression::predict(const MatrixXfR& X) const {
-  if (X.cols() != C_.rows())
-    throw Error(fmt::format("ridge regression: {} feature columns, expected {}", X.cols(), C_.rows()));
+  if (X.cols() != C_.rows()) throw Error(fmt::format("ridge regression: {} feature columns, expected {}", X.cols(), C_.rows()));
   const Eigen::MatrixXf coeff = X * C_;  // #F by #F_train
   MatrixXfR Y(X.rows(), R_.cols());
   Y.noalias() = coeff * R_;

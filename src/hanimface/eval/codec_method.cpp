@@ -39,9 +39,7 @@ std::size_t RegionCodecMethod::model_bytes() const {
   return bytes;
 }
 
-double RegionCodecMethod::stream_bytes_per_frame() const {
-  return model_ ? 12.0 * model_->num_features() : 0.0;
-}
+double RegionCodecMethod::stream_bytes_per_frame() const { return model_ ? 12.0 * model_->num_features() : 0.0; }
 
 std::string RegionCodecMethod::details() const {
   if (!model_) return {};
@@ -55,15 +53,17 @@ std::string RegionCodecMethod::details() const {
   for (const CorrectionMode& m : model_->correction.modes) mode_entries += m.vertices.size();
   const bool improved = options_.variant == CodecVariant::Region;
   const bool cage = !improved || options_.skin_prior == CodecOptions::SkinPrior::Cage;
-  std::string s = fmt::format("{} variant, {}, {} regions, {:.1f} drivers per region, {} operator floats, ",
-                              variant_name(options_.variant), improved && options_.isotropic ? "isotropic weights" : "3x3 matrices",
-                              model_->blocks.size(), model_->blocks.empty() ? 0.0 : static_cast<double>(drivers) / model_->blocks.size(),
-                              floats);
-  s += cage ? fmt::format("cage interior (apex lift {}, {} vertices by distance instead of mean value coordinates)", options_.apex_lift, fallbacks)
+  std::string s =
+      fmt::format("{} variant, {}, {} regions, {:.1f} drivers per region, {} operator floats, ", variant_name(options_.variant),
+                  improved && options_.isotropic ? "isotropic weights" : "3x3 matrices", model_->blocks.size(),
+                  model_->blocks.empty() ? 0.0 : static_cast<double>(drivers) / model_->blocks.size(), floats);
+  s += cage ? fmt::format("cage interior (apex lift {}, {} vertices by distance instead of mean value coordinates)",
+                          options_.apex_lift, fallbacks)
             : std::string("skin rows towards a local RBF");
   if (improved)
-    s += model_->correction.empty() ? ", no in-span correction"
-                                    : fmt::format(", in-span correction: {} modes, {} vertex entries", model_->correction.num_modes(), mode_entries);
+    s += model_->correction.empty()
+             ? ", no in-span correction"
+             : fmt::format(", in-span correction: {} modes, {} vertex entries", model_->correction.num_modes(), mode_entries);
   return s;
 }
 

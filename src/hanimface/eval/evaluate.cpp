@@ -94,9 +94,7 @@ class RbfMethod final : public EvalMethod {
  public:
   explicit RbfMethod(RbfOptions o) : o_(o) {}
   bool needs_training() const override { return false; }
-  std::string name() const override {
-    return o_.kernel == RbfKernel::Biharmonic ? "rbf-biharmonic" : "rbf-thin-plate";
-  }
+  std::string name() const override { return o_.kernel == RbfKernel::Biharmonic ? "rbf-biharmonic" : "rbf-thin-plate"; }
   bool feature_driven() const override { return true; }
   void fit(const EvalInput& in, const MatrixXfR&) override {
     rest_ = in.mesh.V;
@@ -112,7 +110,7 @@ class RbfMethod final : public EvalMethod {
   std::size_t model_bytes() const override { return 4 * fv_.size() + 4; }
   double stream_bytes_per_frame() const override { return 12.0 * fv_.size(); }
   std::string details() const override {
-    return fmt::format("{} kernel + affine part, Euclidean distances, no training", 
+    return fmt::format("{} kernel + affine part, Euclidean distances, no training",
                        o_.kernel == RbfKernel::Biharmonic ? "phi=r" : "phi=r^2 log r");
   }
 
@@ -156,9 +154,8 @@ class PcaMethod final : public EvalMethod {
   void set_budget(const SizeBudget& b) override { budget_ = b; }
   void fit(const EvalInput& in, const MatrixXfR& train) override {
     const int dim = 3 * in.mesh.num_vertices();
-    requested_ = budget_.total_bytes > 0
-                     ? PcaCodec::components_for_budget(budget_.total_bytes, dim, std::max(budget_.frames, 1))
-                     : static_cast<int>(std::floor(budget_.stream_bytes_per_frame / 4.0));
+    requested_ = budget_.total_bytes > 0 ? PcaCodec::components_for_budget(budget_.total_bytes, dim, std::max(budget_.frames, 1))
+                                         : static_cast<int>(std::floor(budget_.stream_bytes_per_frame / 4.0));
     codec_.fit(train, requested_);
   }
   MatrixXfR reconstruct(const MatrixXfR& test) override { return codec_.decode(codec_.encode(test)); }
@@ -184,8 +181,7 @@ class CpcaMethod final : public EvalMethod {
     const int V = in.mesh.num_vertices();
     int clusters = sattler_ ? static_cast<int>(in.feature_vertices.size()) : in.num_regions;
     requested_ = budget_.total_bytes > 0
-                     ? ClusteredPcaCodec::components_for_budget(budget_.total_bytes, V, clusters,
-                                                                std::max(budget_.frames, 1))
+                     ? ClusteredPcaCodec::components_for_budget(budget_.total_bytes, V, clusters, std::max(budget_.frames, 1))
                      : static_cast<int>(std::floor(budget_.stream_bytes_per_frame / 4.0 / std::max(clusters, 1)));
     Eigen::VectorXi labels = in.labels;
     if (sattler_) {
@@ -266,18 +262,17 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
                     std::vector<std::unique_ptr<EvalMethod>>& methods, const EvalOptions& o) {
   const int V = in.mesh.num_vertices();
   if (train.cols() != 3 * V || test.cols() != 3 * V)
-    throw Error(fmt::format("evaluate: training frames have {} columns and test frames {}, the mesh {} vertices "
-                            "(3 columns each)",
-                            train.cols(), test.cols(), V));
+    throw Error(
+        fmt::format("evaluate: training frames have {} columns and test frames {}, the mesh {} vertices "
+                    "(3 columns each)",
+                    train.cols(), test.cols(), V));
   if (train.rows() < 1 || test.rows() < 1)
-    throw Error(fmt::format("evaluate: {} training and {} test frames, expected at least 1 each", train.rows(),
-                            test.rows()));
+    throw Error(fmt::format("evaluate: {} training and {} test frames, expected at least 1 each", train.rows(), test.rows()));
   for (size_t i = 0; i < in.feature_vertices.size(); ++i)
     if (in.feature_vertices[i] < 0 || in.feature_vertices[i] >= V)
-      throw Error(fmt::format("evaluate: feature point {} is vertex {}, outside the mesh's {} vertices", i,
-                              in.feature_vertices[i], V));
-  if (in.labels.size() != V)
-    throw Error(fmt::format("evaluate: {} labels for {} vertices", in.labels.size(), V));
+      throw Error(
+          fmt::format("evaluate: feature point {} is vertex {}, outside the mesh's {} vertices", i, in.feature_vertices[i], V));
+  if (in.labels.size() != V) throw Error(fmt::format("evaluate: {} labels for {} vertices", in.labels.size(), V));
 
   EvalReport r;
   r.dataset = o.dataset;
@@ -311,8 +306,7 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
       const MatrixXfR out = m.reconstruct(row.feature_driven ? masked : test);
       row.decode_ms_per_frame = ms_since(t0) / double(test.rows());
       if (out.rows() != test.rows() || out.cols() != test.cols())
-        throw Error(fmt::format("reconstructed {} by {}, expected {} by {}", out.rows(), out.cols(), test.rows(),
-                                test.cols()));
+        throw Error(fmt::format("reconstructed {} by {}, expected {} by {}", out.rows(), out.cols(), test.rows(), test.cols()));
       row.details = m.details();
       row.error = compare_frames(test, out, in.mesh.V, o.metrics);
       row.vertex_rms = vertex_rms_error(test, out);
@@ -337,8 +331,8 @@ EvalReport evaluate(const EvalInput& in, const MatrixXfR& train, const MatrixXfR
       if (row.feature_driven) names += (names.empty() ? "" : ", ") + row.name;
     }
     if (r.budget.total_bytes <= 0)
-      throw Error(fmt::format("evaluate: no feature-driven row named '{}' to take the budget from (rows: {})",
-                              o.budget_like, names));
+      throw Error(
+          fmt::format("evaluate: no feature-driven row named '{}' to take the budget from (rows: {})", o.budget_like, names));
   }
   for (size_t i = 0; i < methods.size(); ++i)
     if (!methods[i]->feature_driven()) {
@@ -411,18 +405,19 @@ nlohmann::json report_json(const EvalReport& r) {
 
 std::string report_markdown(const EvalReport& r) {
   std::string s = fmt::format("### {}, split {}\n\n", r.dataset.empty() ? "evaluation" : r.dataset, r.split);
-  s += fmt::format("{} vertices, {} feature points (LOE {}, {} regions), {} training and {} test frames; bounding-box "
-                   "diagonal {:.4g}; {} vertices move in the test frames (displacement above {:.3g}). ",
-                   r.vertices, r.feature_points, r.loe, r.regions, r.train_frames, r.test_frames, r.diagonal,
-                   r.moving_vertices, r.moving_threshold);
-  if (r.budget.total_bytes > 0)
-    s += fmt::format("Compression rows sized to {:.0f} bytes in total.\n\n", r.budget.total_bytes);
+  s += fmt::format(
+      "{} vertices, {} feature points (LOE {}, {} regions), {} training and {} test frames; bounding-box "
+      "diagonal {:.4g}; {} vertices move in the test frames (displacement above {:.3g}). ",
+      r.vertices, r.feature_points, r.loe, r.regions, r.train_frames, r.test_frames, r.diagonal, r.moving_vertices,
+      r.moving_threshold);
+  if (r.budget.total_bytes > 0) s += fmt::format("Compression rows sized to {:.0f} bytes in total.\n\n", r.budget.total_bytes);
   else
     s += fmt::format("Compression rows sized to the feature stream ({:.0f} bytes per frame).\n\n",
                      r.budget.stream_bytes_per_frame);
   s += fmt::format("Skin: {}.\n\n", r.skin_vertices > 0 ? fmt::format("{} moving vertices of {}", r.skin_vertices, r.skin_mask)
-                                                            : std::string("no skin mask, every moving vertex"));
-  s += "| method | regime | trains | RMSE | max | RMSE % diag | max % diag | KG | moving RMSE | moving max | skin RMSE | model bytes | "
+                                                        : std::string("no skin mask, every moving vertex"));
+  s += "| method | regime | trains | RMSE | max | RMSE % diag | max % diag | KG | moving RMSE | moving max | skin RMSE | model "
+       "bytes | "
        "stream bpvf | total bpvf | fit ms | decode ms/frame |\n";
   s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::string notes;
@@ -433,11 +428,12 @@ std::string report_markdown(const EvalReport& r) {
       continue;
     }
     const ErrorMetrics& e = m.error;
-    s += fmt::format("| {} | {} | {} | {:.4g} | {:.4g} | {:.3g} | {:.3g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.0f} | {:.3g} | "
-                     "{:.3g} | {:.3g} | {:.3g} |\n",
-                     m.name, regime, m.trains ? "yes" : "no", e.rmse, e.max_error, e.rmse_pct, e.max_pct, e.kg, e.moving_rmse,
-                     e.moving_max, e.mask_vertices > 0 ? e.mask_rmse : e.moving_rmse, m.size.model_bytes, m.size.stream_bpvf,
-                     m.size.total_bpvf, m.fit_ms, m.decode_ms_per_frame);
+    s += fmt::format(
+        "| {} | {} | {} | {:.4g} | {:.4g} | {:.3g} | {:.3g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.0f} | {:.3g} | "
+        "{:.3g} | {:.3g} | {:.3g} |\n",
+        m.name, regime, m.trains ? "yes" : "no", e.rmse, e.max_error, e.rmse_pct, e.max_pct, e.kg, e.moving_rmse, e.moving_max,
+        e.mask_vertices > 0 ? e.mask_rmse : e.moving_rmse, m.size.model_bytes, m.size.stream_bpvf, m.size.total_bpvf, m.fit_ms,
+        m.decode_ms_per_frame);
     if (!m.details.empty()) notes += fmt::format("- {}: {}\n", m.name, m.details);
   }
   if (!notes.empty()) s += "\n" + notes;
@@ -457,8 +453,8 @@ double shared_heatmap_max(const std::vector<const MethodResult*>& rows) {
 }
 
 std::vector<fs::path> write_error_heatmaps(const fs::path& dir, const std::string& prefix, const Mesh& mesh,
-                                           const EvalReport& report, const MethodResult& row,
-                                           const Eigen::VectorXi& labels, double value_max) {
+                                           const EvalReport& report, const MethodResult& row, const Eigen::VectorXi& labels,
+                                           double value_max) {
   if (!row.failure.empty() || row.vertex_rms.size() != mesh.num_vertices()) return {};
   Eigen::VectorXd by_region = Eigen::VectorXd::Zero(mesh.num_vertices());
   for (Eigen::Index v = 0; v < labels.size() && v < by_region.size(); ++v)

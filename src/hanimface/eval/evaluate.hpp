@@ -95,8 +95,8 @@ struct EvalReport {
   double diagonal = 0.0;
   double moving_threshold = 0.0;
   int moving_vertices = 0;
-  int skin_vertices = 0;   ///< moving vertices in the skin mask (0: no mask)
-  std::string skin_mask;   ///< what the mask is, for the report
+  int skin_vertices = 0;  ///< moving vertices in the skin mask (0: no mask)
+  std::string skin_mask;  ///< what the mask is, for the report
   SizeBudget budget;
   std::vector<std::string> region_names;
   std::vector<MethodResult> rows;
@@ -108,10 +108,10 @@ struct EvalOptions {
   /// name (run first), or neither: equal per-frame stream.
   double budget_bytes = 0.0;
   std::string budget_like;
-  std::string dataset;  ///< label for the report
-  std::string split;    ///< label for the report
+  std::string dataset;           ///< label for the report
+  std::string split;             ///< label for the report
   Progress* progress = nullptr;  ///< ticked once per method fitted and judged, when set
-  std::string skin_mask_name;  ///< how metrics.mask was made, for the report
+  std::string skin_mask_name;    ///< how metrics.mask was made, for the report
 };
 
 /// Fit and judge every method. A method that throws gets a row with `failure` set (the run goes
@@ -124,12 +124,12 @@ struct BaselineOptions {
   RidgeOptions ridge;                ///< the plain ridge row (prior Zero)
   bool ridge_with_rbf_prior = true;  ///< also a ridge row shrunk towards the RBF operator
   RbfOptions rbf;
-  bool thin_plate_too = false;       ///< also a thin-plate RBF row
+  bool thin_plate_too = false;  ///< also a thin-plate RBF row
   /// Clustered PCA clusters: Sattler's iteration (partition_mesh ClusteredPca on the training
   /// frames, seeded at the feature points) or the given labels.
   bool cpca_sattler = true;
-  int cpca_iterations = 10;          ///< cap on Sattler's iterations (each costs a PCA per cluster)
-  bool raw_float32 = true;           ///< the "raw float32" row: the frames as they are, 96 bpvf
+  int cpca_iterations = 10;  ///< cap on Sattler's iterations (each costs a PCA per cluster)
+  bool raw_float32 = true;   ///< the "raw float32" row: the frames as they are, 96 bpvf
 };
 
 /// The rows every table has: "no motion" (the rest pose: the floor to beat), "ridge",
@@ -152,8 +152,7 @@ double shared_heatmap_max(const std::vector<const MethodResult*>& rows);
 /// by its region's RMSE) and `-vertices.png` (its own RMS error), all with the range
 /// [0, value_max] (value_max <= 0: the row's own maximum). Returns the files written.
 std::vector<std::filesystem::path> write_error_heatmaps(const std::filesystem::path& dir, const std::string& prefix,
-                                                        const Mesh& mesh, const EvalReport& report,
-                                                        const MethodResult& row, const Eigen::VectorXi& labels,
-                                                        double value_max = 0.0);
+                                                        const Mesh& mesh, const EvalReport& report, const MethodResult& row,
+                                                        const Eigen::VectorXi& labels, double value_max = 0.0);
 
 }  // namespace hanimface

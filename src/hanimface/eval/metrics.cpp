@@ -1,5 +1,5 @@
-#include <cctype>
 #include "hanimface/eval/metrics.hpp"
+#include <cctype>
 
 #include "hanimface/core/error.hpp"
 
@@ -16,10 +16,9 @@ namespace {
 
 void check_same_shape(const MatrixXfR& truth, const MatrixXfR& approx, const char* what) {
   if (truth.rows() != approx.rows() || truth.cols() != approx.cols())
-    throw Error(fmt::format("{}: truth is {} by {}, approximation {} by {}: expected the same shape", what,
-                            truth.rows(), truth.cols(), approx.rows(), approx.cols()));
-  if (truth.cols() % 3 != 0)
-    throw Error(fmt::format("{}: {} columns is not 3 per vertex", what, truth.cols()));
+    throw Error(fmt::format("{}: truth is {} by {}, approximation {} by {}: expected the same shape", what, truth.rows(),
+                            truth.cols(), approx.rows(), approx.cols()));
+  if (truth.cols() % 3 != 0) throw Error(fmt::format("{}: {} columns is not 3 per vertex", what, truth.cols()));
 }
 
 double sq_err(const float* a, const float* b) {
@@ -79,7 +78,8 @@ ErrorMetrics compare_frames(const MatrixXfR& truth, const MatrixXfR& approx, con
   if (masked && static_cast<Eigen::Index>(options.mask.size()) != nv)
     throw Error(fmt::format("compare_frames: the vertex mask has {} entries for {} vertices", options.mask.size(), nv));
   std::vector<char> in_mask(static_cast<size_t>(nv), 0);
-  for (Eigen::Index v = 0; v < nv; ++v) in_mask[static_cast<size_t>(v)] = moving[static_cast<size_t>(v)] && (!masked || options.mask[static_cast<size_t>(v)]);
+  for (Eigen::Index v = 0; v < nv; ++v)
+    in_mask[static_cast<size_t>(v)] = moving[static_cast<size_t>(v)] && (!masked || options.mask[static_cast<size_t>(v)]);
   m.mask_vertices = masked ? static_cast<int>(std::count(in_mask.begin(), in_mask.end(), 1)) : 0;
 
   double sum = 0.0, sum_moving = 0.0, max2 = 0.0, max2_moving = 0.0, sum_mask = 0.0, max2_mask = 0.0;
@@ -157,8 +157,7 @@ Eigen::VectorXd vertex_rms_error(const MatrixXfR& truth, const MatrixXfR& approx
   return acc.cwiseSqrt();
 }
 
-Eigen::VectorXd region_rmse_from_vertex_rms(const Eigen::VectorXd& vertex_rms, const Eigen::VectorXi& labels,
-                                            int num_regions) {
+Eigen::VectorXd region_rmse_from_vertex_rms(const Eigen::VectorXd& vertex_rms, const Eigen::VectorXi& labels, int num_regions) {
   if (labels.size() != vertex_rms.size())
     throw Error(fmt::format("region_rmse: {} labels for {} vertices", labels.size(), vertex_rms.size()));
   if (num_regions < 0) throw Error(fmt::format("region_rmse: {} regions", num_regions));
@@ -177,8 +176,7 @@ Eigen::VectorXd region_rmse_from_vertex_rms(const Eigen::VectorXd& vertex_rms, c
   return sum;
 }
 
-Eigen::VectorXd region_rmse(const MatrixXfR& truth, const MatrixXfR& approx, const Eigen::VectorXi& labels,
-                            int num_regions) {
+Eigen::VectorXd region_rmse(const MatrixXfR& truth, const MatrixXfR& approx, const Eigen::VectorXi& labels, int num_regions) {
   return region_rmse_from_vertex_rms(vertex_rms_error(truth, approx), labels, num_regions);
 }
 

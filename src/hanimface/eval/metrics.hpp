@@ -47,8 +47,8 @@ struct ErrorMetrics {
   double moving_max = 0.0;
   double moving_rmse_pct = 0.0;
   double moving_max_pct = 0.0;
-  int mask_vertices = 0;          ///< vertices in MetricsOptions::mask and moving (0: no mask given)
-  double mask_rmse = 0.0;         ///< over those vertices ("skin RMSE"); the moving RMSE without a mask
+  int mask_vertices = 0;   ///< vertices in MetricsOptions::mask and moving (0: no mask given)
+  double mask_rmse = 0.0;  ///< over those vertices ("skin RMSE"); the moving RMSE without a mask
   double mask_max = 0.0;
   double mask_rmse_pct = 0.0;
 };
@@ -66,12 +66,10 @@ Eigen::VectorXd vertex_rms_error(const MatrixXfR& truth, const MatrixXfR& approx
 
 /// #regions: RMSE over the vertices labelled r (labels #V, -1 skipped) and all frames; 0 for an
 /// empty region. Error when a label is outside [-1, num_regions-1] or sizes disagree.
-Eigen::VectorXd region_rmse(const MatrixXfR& truth, const MatrixXfR& approx, const Eigen::VectorXi& labels,
-                            int num_regions);
+Eigen::VectorXd region_rmse(const MatrixXfR& truth, const MatrixXfR& approx, const Eigen::VectorXi& labels, int num_regions);
 
 /// The same from per-vertex RMS errors (vertex_rms_error), so both need one pass over the frames.
-Eigen::VectorXd region_rmse_from_vertex_rms(const Eigen::VectorXd& vertex_rms, const Eigen::VectorXi& labels,
-                                            int num_regions);
+Eigen::VectorXd region_rmse_from_vertex_rms(const Eigen::VectorXd& vertex_rms, const Eigen::VectorXi& labels, int num_regions);
 
 /// Size of a coded animation: a static model plus a per-frame stream.
 struct SizeMetrics {

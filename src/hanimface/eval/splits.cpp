@@ -72,18 +72,18 @@ void fill(Split& s, const BlendshapeSet& set, const MatrixXfR& Wtrain, const Mat
 void check_set(const BlendshapeSet& set, const char* what) {
   if (set.num_shapes() < 1) throw Error(fmt::format("{}: the blendshape set has no shapes", what));
   if (set.deltas.rows() != set.num_shapes() || set.deltas.cols() != 3 * set.neutral.V.rows())
-    throw Error(fmt::format("{}: {} shape names, deltas {} by {}, neutral {} vertices", what, set.num_shapes(),
-                            set.deltas.rows(), set.deltas.cols(), set.neutral.V.rows()));
+    throw Error(fmt::format("{}: {} shape names, deltas {} by {}, neutral {} vertices", what, set.num_shapes(), set.deltas.rows(),
+                            set.deltas.cols(), set.neutral.V.rows()));
 }
 
 void check_options(const ComboOptions& o, const char* what) {
   if (o.test_frames < 1 || o.train_mixes < 0 || o.min_active < 1 || o.max_active < o.min_active)
-    throw Error(fmt::format("{}: {} test frames, {} training mixes, {}..{} active shapes: expected at least 1 test "
-                            "frame, no negative count and 1 <= min_active <= max_active",
-                            what, o.test_frames, o.train_mixes, o.min_active, o.max_active));
+    throw Error(
+        fmt::format("{}: {} test frames, {} training mixes, {}..{} active shapes: expected at least 1 test "
+                    "frame, no negative count and 1 <= min_active <= max_active",
+                    what, o.test_frames, o.train_mixes, o.min_active, o.max_active));
   if (!(o.min_weight >= 0 && o.min_weight <= o.max_weight))
-    throw Error(fmt::format("{}: weights in [{}, {}]: expected 0 <= min_weight <= max_weight", what, o.min_weight,
-                            o.max_weight));
+    throw Error(fmt::format("{}: weights in [{}, {}]: expected 0 <= min_weight <= max_weight", what, o.min_weight, o.max_weight));
 }
 
 bool contains(const std::string& s, const char* word) { return s.find(word) != std::string::npos; }
@@ -133,10 +133,8 @@ Split leave_out_split(const BlendshapeSet& set, const std::string& group, const 
   }
   std::string present;
   for (const auto& g : groups) present += (present.empty() ? "" : ", ") + g;
-  if (in.empty())
-    throw Error(fmt::format("leave-out split: no shape of group '{}' (groups present: {})", group, present));
-  if (out.empty())
-    throw Error(fmt::format("leave-out split: every shape is in group '{}', none is left to train on", group));
+  if (in.empty()) throw Error(fmt::format("leave-out split: no shape of group '{}' (groups present: {})", group, present));
+  if (out.empty()) throw Error(fmt::format("leave-out split: every shape is in group '{}', none is left to train on", group));
   std::mt19937 rng(o.seed);
   const int nout = static_cast<int>(out.size());
   MatrixXfR Wtrain = MatrixXfR::Zero(nout + o.train_mixes, S);
@@ -153,8 +151,7 @@ Split temporal_split(const Animation& anim, double train_fraction) {
   const int F = anim.num_frames();
   const int ntrain = static_cast<int>(std::floor(train_fraction * F));
   if (!(train_fraction > 0 && train_fraction < 1) || ntrain < 1 || ntrain >= F)
-    throw Error(fmt::format("temporal split: {} frames with training fraction {} leave an empty part", F,
-                            train_fraction));
+    throw Error(fmt::format("temporal split: {} frames with training fraction {} leave an empty part", F, train_fraction));
   Split s;
   s.name = "temporal";
   s.train = anim.frames.topRows(ntrain);

@@ -15,12 +15,12 @@ namespace hanimface {
 
 /// Frames (absolute positions, #F by 3#V) to fit on and frames to judge on.
 struct Split {
-  std::string name;                      ///< "combos", "leave-out:mouth", "temporal"
+  std::string name;  ///< "combos", "leave-out:mouth", "temporal"
   MatrixXfR train, test;
-  std::vector<std::string> train_names;  ///< one per training frame
-  std::vector<std::string> test_names;   ///< one per test frame
-  std::vector<std::string> shape_names;  ///< the shapes the weights refer to (empty for temporal)
-  MatrixXfR train_weights, test_weights; ///< #frames by #shapes (empty for temporal)
+  std::vector<std::string> train_names;   ///< one per training frame
+  std::vector<std::string> test_names;    ///< one per test frame
+  std::vector<std::string> shape_names;   ///< the shapes the weights refer to (empty for temporal)
+  MatrixXfR train_weights, test_weights;  ///< #frames by #shapes (empty for temporal)
 };
 
 struct ComboOptions {
@@ -57,9 +57,9 @@ Split temporal_split(const Animation& anim, double train_fraction = 0.5);
 
 /// The Jin LOE 1 action units as one blendshape set over the welded mesh of `reference`.
 struct JinExpressions {
-  BlendshapeSet set;                  ///< neutral = reference mesh; names = file stems without "Jin"
-  Eigen::VectorXi labels;             ///< the reference's LOE 1 segment labels (catalog order)
-  std::vector<std::string> skipped;   ///< files left out, each with the reason
+  BlendshapeSet set;                 ///< neutral = reference mesh; names = file stems without "Jin"
+  Eigen::VectorXi labels;            ///< the reference's LOE 1 segment labels (catalog order)
+  std::vector<std::string> skipped;  ///< files left out, each with the reason
 };
 
 /// Import every Jin*.x3d of `folder` (import_x3d, default options) and take each file's expressions
@@ -67,7 +67,6 @@ struct JinExpressions {
 /// is matched vertex by vertex by position (within 3e-4 of the diagonal, 0.02 on Jin); a file where some
 /// reference vertex finds no match is skipped with its reason. Error when the folder or the
 /// reference cannot be read.
-JinExpressions load_jin_expressions(const std::filesystem::path& folder,
-                                    const std::string& reference = "JinJawDrop.x3d");
+JinExpressions load_jin_expressions(const std::filesystem::path& folder, const std::string& reference = "JinJawDrop.x3d");
 
 }  // namespace hanimface

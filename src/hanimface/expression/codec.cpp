@@ -8,11 +8,11 @@
 #include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/mesh/topology.hpp"
 
-#include <Eigen/Cholesky>
-#include <Eigen/LU>
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include <algorithm>
 #include <type_traits>
@@ -57,15 +57,15 @@ struct RegionInput {
   const Adjacency& adj;
   const Eigen::VectorXi& labels;
   const std::vector<int>& features;
-  const Eigen::MatrixXd& X;      ///< #F by 3#K feature displacements (head frame)
-  const MatrixXfR& D;            ///< #F by 3#V vertex displacements (head frame)
+  const Eigen::MatrixXd& X;  ///< #F by 3#K feature displacements (head frame)
+  const MatrixXfR& D;        ///< #F by 3#V vertex displacements (head frame)
   const std::vector<std::vector<int>>& region_neighbors;
   const std::vector<std::vector<int>>& mesh_neighbors;  ///< regions sharing a mesh edge (the local RBF's centres)
   const std::vector<std::vector<int>>& region_triangles;
   const CodecOptions& options;
-  double floor;                  ///< absolute ridge floor (units: squared length times frames)
-  const JawBinding& jaw;         ///< inactive unless the improved variant binds the mouth interior
-  const Eigen::MatrixXf* rbf;    ///< RBF operator (#V by K), the prior of the mouth's lining, or null
+  double floor;                ///< absolute ridge floor (units: squared length times frames)
+  const JawBinding& jaw;       ///< inactive unless the improved variant binds the mouth interior
+  const Eigen::MatrixXf* rbf;  ///< RBF operator (#V by K), the prior of the mouth's lining, or null
 };
 
 RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
@@ -117,7 +117,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     if (v == rep) continue;
     // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
     // priors (below) instead of the cage's interpolation.
-    bool is_boundary = local_rbf || loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
+    bool is_boundary =
+        local_rbf || loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
     if (!is_boundary)
       for (int u : in.adj.of(v))
         if (in.labels[u] != r) {
@@ -178,7 +179,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     const int c = static_cast<int>(rbf_slots.size());
     rbf_centres.resize(c, 3);
     for (int a = 0; a < c; ++a)
-      rbf_centres.row(a) = V.row(in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(rbf_slots[static_cast<size_t>(a)])])]);
+      rbf_centres.row(a) =
+          V.row(in.features[static_cast<size_t>(block.drivers[static_cast<size_t>(rbf_slots[static_cast<size_t>(a)])])]);
     Eigen::MatrixXd M = Eigen::MatrixXd::Zero(c + 1, c + 1);
     for (int a = 0; a < c; ++a) {
       for (int b = 0; b < c; ++b) M(a, b) = (rbf_centres.row(a) - rbf_centres.row(b)).norm();
@@ -210,7 +212,9 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
       // The lining: the share of the RBF interpolant that this row's drivers carry, not
       // renormalised. It moves less than its lips where teeth and tongue points hold the RBF back.
       for (int a = 0; a < s; ++a)
-        prior.block(3 * a, 0, 3, 3) = Eigen::Matrix3d::Identity() * static_cast<double>((*in.rbf)(v, block.drivers[static_cast<size_t>(slots[static_cast<size_t>(a)])]));
+        prior.block(3 * a, 0, 3, 3) =
+            Eigen::Matrix3d::Identity() *
+            static_cast<double>((*in.rbf)(v, block.drivers[static_cast<size_t>(slots[static_cast<size_t>(a)])]));
     } else if (const Bone bone = bone_of(v); bone != Bone::None) {
       // The skull does not move in the head frame (prior zero; a row that never moves in training
       // fits to exactly zero). The mandible moves as its fitted rigid motion.
@@ -229,7 +233,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
       rhs[c] = 1.0;
       const Eigen::VectorXd w = rbf_lu.solve(rhs);
       for (int a = 0; a < c; ++a) {
-        const int pos = static_cast<int>(std::find(slots.begin(), slots.end(), rbf_slots[static_cast<size_t>(a)]) - slots.begin());
+        const int pos =
+            static_cast<int>(std::find(slots.begin(), slots.end(), rbf_slots[static_cast<size_t>(a)]) - slots.begin());
         prior.block(3 * pos, 0, 3, 3) += Eigen::Matrix3d::Identity() * w[a];
       }
     } else {
@@ -267,8 +272,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const double lambda = in.options.boundary_ridge * Gs.trace() / (3 * s) + in.floor;
     const Eigen::MatrixXd M = ridge_solve(Gs, lambda, Xs.transpose() * targets(v) + lambda * prior);  // 3s by 3
-    for (int a = 0; a < s; ++a)
-      A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = M.block(3 * a, 0, 3, 3).transpose();
+    for (int a = 0; a < s; ++a) A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = M.block(3 * a, 0, 3, 3).transpose();
   }
 
   // Interior vertices: mean value coordinates on the closed cage over the loops and the
@@ -346,13 +350,13 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     // Every 3 by 3 block is a multiple of the identity: keep one number per vertex and driver.
     block.A.resize(n, d);
     for (int i = 0; i < n; ++i)
-      for (int j = 0; j < d; ++j) block.A(i, j) = std::abs(A(3 * i, 3 * j)) < kNegligibleWeight ? 0.0f : static_cast<float>(A(3 * i, 3 * j));
+      for (int j = 0; j < d; ++j)
+        block.A(i, j) = std::abs(A(3 * i, 3 * j)) < kNegligibleWeight ? 0.0f : static_cast<float>(A(3 * i, 3 * j));
   } else {
     block.A = A.cast<float>();
   }
   return block;
 }
-
 
 /// The in-span correction from the training frames: X #F by 3K feature and Y #F by 3#V vertex
 /// displacements (head frame), the region operator already fitted.
@@ -465,20 +469,19 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
                          const CodecOptions& options) {
   const int nv = static_cast<int>(mesh.V.rows());
   const int K = static_cast<int>(feature_vertices.size());
-  if (labels.size() != nv)
-    throw Error(fmt::format("encode: {} labels for a mesh of {} vertices", labels.size(), nv));
-  if (frames.cols() != 3 * nv)
-    throw Error(fmt::format("encode: animation has {} vertices, the mesh {}", frames.cols() / 3, nv));
+  if (labels.size() != nv) throw Error(fmt::format("encode: {} labels for a mesh of {} vertices", labels.size(), nv));
+  if (frames.cols() != 3 * nv) throw Error(fmt::format("encode: animation has {} vertices, the mesh {}", frames.cols() / 3, nv));
   if (region_names.size() != feature_vertices.size())
     throw Error(fmt::format("encode: {} region names for {} feature points", region_names.size(), K));
   if (K == 0) throw Error("encode: no feature points");
   for (int k = 0; k < K; ++k) {
     const int f = feature_vertices[static_cast<size_t>(k)];
     if (f < 0 || f >= nv)
-      throw Error(fmt::format("encode: feature point {} ({}) vertex {} out of range [0, {})", k, region_names[static_cast<size_t>(k)], f, nv));
+      throw Error(fmt::format("encode: feature point {} ({}) vertex {} out of range [0, {})", k,
+                              region_names[static_cast<size_t>(k)], f, nv));
     if (labels[f] != k)
-      throw Error(fmt::format("encode: feature point {} ({}) lies on vertex {} labelled {}, not in its own region",
-                              k, region_names[static_cast<size_t>(k)], f, labels[f]));
+      throw Error(fmt::format("encode: feature point {} ({}) lies on vertex {} labelled {}, not in its own region", k,
+                              region_names[static_cast<size_t>(k)], f, labels[f]));
   }
   for (int v = 0; v < nv; ++v)
     if (labels[v] < -1 || labels[v] >= K)
@@ -525,7 +528,8 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
   }
   for (Eigen::Index t = 0; t < tri.F.rows(); ++t) {
     const int l = labels[tri.F(t, 0)];
-    if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l) region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
+    if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l)
+      region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
   }
   std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K)), mesh_neighbors(static_cast<size_t>(K));
   for (int k = 0; k < K; ++k) {
@@ -538,9 +542,13 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
       std::vector<std::pair<double, int>> by_distance;
       for (int j = 0; j < K; ++j)
         if (j != k && std::find(nb.begin(), nb.end(), j) == nb.end())
-          by_distance.emplace_back((mesh.V.row(feature_vertices[static_cast<size_t>(j)]) - mesh.V.row(feature_vertices[static_cast<size_t>(k)])).norm(), j);
+          by_distance.emplace_back(
+              (mesh.V.row(feature_vertices[static_cast<size_t>(j)]) - mesh.V.row(feature_vertices[static_cast<size_t>(k)]))
+                  .norm(),
+              j);
       std::sort(by_distance.begin(), by_distance.end());
-      for (size_t i = 0; i < by_distance.size() && static_cast<int>(nb.size()) + 1 < options.min_drivers; ++i) nb.push_back(by_distance[i].second);
+      for (size_t i = 0; i < by_distance.size() && static_cast<int>(nb.size()) + 1 < options.min_drivers; ++i)
+        nb.push_back(by_distance[i].second);
     }
   }
 
@@ -552,9 +560,11 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     if (jaw.active())
       for (int k = 0; k < K; ++k) {
         const auto& mk = members[static_cast<size_t>(k)];
-        const bool has_jaw = std::any_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] == Bone::Jaw; });
+        const bool has_jaw =
+            std::any_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] == Bone::Jaw; });
         if (!has_jaw) continue;
-        const bool all_bound = std::all_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] != Bone::None; });
+        const bool all_bound =
+            std::all_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] != Bone::None; });
         auto& nb = region_neighbors[static_cast<size_t>(k)];
         if (all_bound) nb.clear();
         for (int j : jaw.jaw_features)
@@ -571,7 +581,8 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
 
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
-  const RegionInput in{tri, adj, labels, feature_vertices, X, D, region_neighbors, mesh_neighbors, region_triangles, options, floor, jaw, rbf ? &*rbf : nullptr};
+  const RegionInput in{tri,     adj,   labels, feature_vertices,     X, D, region_neighbors, mesh_neighbors, region_triangles,
+                       options, floor, jaw,    rbf ? &*rbf : nullptr};
 
   model.blocks.resize(static_cast<size_t>(K));
   std::mutex progress_mutex;
@@ -582,8 +593,7 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
       options.progress->tick();
     }
   };
-  if (options.parallel)
-    tbb::parallel_for(0, K, one);
+  if (options.parallel) tbb::parallel_for(0, K, one);
   else
     for (int k = 0; k < K; ++k) one(k);
   index_blocks(model);
@@ -633,7 +643,8 @@ void index_blocks(FaceModel& model) {
       for (size_t j = 0; j < blk.drivers.size(); ++j) {
         const size_t e = static_cast<size_t>(std::lower_bound(drivers.begin(), drivers.end(), blk.drivers[j]) - drivers.begin());
         // += : a driver listed twice in a block adds up, as in decoder_operator
-        model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] += blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
+        model.entry_weights[first + e * L + static_cast<size_t>(v - v0)] +=
+            blk.A(row_of[static_cast<size_t>(v)], static_cast<Eigen::Index>(j));
       }
     }
     // Entries whose 8 weights are all zero (rows of vertices on the skull, say) would cost a
@@ -694,7 +705,8 @@ Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, doubl
   if (!model.rigid_vertices.empty()) {
     t.poses.resize(static_cast<size_t>(frames.rows()));
     tbb::parallel_for(0, static_cast<int>(frames.rows()), [&](int k) {
-      t.poses[static_cast<size_t>(k)] = fit_rigid_pose(model.mesh.V, ConstFrameMap(frames.row(k).data(), nv, 3), model.rigid_vertices);
+      t.poses[static_cast<size_t>(k)] =
+          fit_rigid_pose(model.mesh.V, ConstFrameMap(frames.row(k).data(), nv, 3), model.rigid_vertices);
     });
   }
   return t;
@@ -707,13 +719,15 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
   if (!tracks.poses.empty() && static_cast<int>(tracks.poses.size()) != tracks.num_frames())
     throw Error("decode: the tracks' poses and positions differ in frame count");
   if (!tracks.observed.empty() && static_cast<int>(tracks.observed.size()) != K)
-    throw Error(fmt::format("decode: the tracks flag {} feature points as observed or not, the model has {}", tracks.observed.size(), K));
+    throw Error(
+        fmt::format("decode: the tracks flag {} feature points as observed or not, the model has {}", tracks.observed.size(), K));
   MatrixXfR dr(tracks.num_frames(), 3 * K);
   for (int k = 0; k < tracks.num_frames(); ++k)
     for (int j = 0; j < K; ++j) {
       Eigen::Vector3d p = tracks.positions.block(k, 3 * j, 1, 3).transpose().cast<double>();
       if (!tracks.poses.empty()) p = tracks.poses[static_cast<size_t>(k)].unapply(p);
-      dr.block(k, 3 * j, 1, 3) = (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(j)]).transpose()).transpose().cast<float>();
+      dr.block(k, 3 * j, 1, 3) =
+          (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(j)]).transpose()).transpose().cast<float>();
     }
   if (!tracks.observes_all()) fill_missing_points(model, tracks.observed, dr);
   return dr;
@@ -793,12 +807,12 @@ void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, 
 /// x, y, z of 8 consecutive vertices to 24 interleaved floats: an in-lane 3 by 4 transpose on both
 /// 128-bit halves at once (unpacks and shufps), then the halves put in place.
 inline void store_xyz8(float* p, __m256 x, __m256 y, __m256 z) {
-  const __m256 xy_lo = _mm256_unpacklo_ps(x, y);  // x0 y0 x1 y1 | x4 y4 x5 y5
-  const __m256 xy_hi = _mm256_unpackhi_ps(x, y);  // x2 y2 x3 y3 | x6 ...
-  const __m256 zx_lo = _mm256_unpacklo_ps(z, x);  // z0 x0 z1 x1
-  const __m256 zx_hi = _mm256_unpackhi_ps(z, x);  // z2 x2 z3 x3
-  const __m256 yz_lo = _mm256_unpacklo_ps(y, z);  // y0 z0 y1 z1
-  const __m256 yz_hi = _mm256_unpackhi_ps(y, z);  // y2 z2 y3 z3
+  const __m256 xy_lo = _mm256_unpacklo_ps(x, y);                              // x0 y0 x1 y1 | x4 y4 x5 y5
+  const __m256 xy_hi = _mm256_unpackhi_ps(x, y);                              // x2 y2 x3 y3 | x6 ...
+  const __m256 zx_lo = _mm256_unpacklo_ps(z, x);                              // z0 x0 z1 x1
+  const __m256 zx_hi = _mm256_unpackhi_ps(z, x);                              // z2 x2 z3 x3
+  const __m256 yz_lo = _mm256_unpacklo_ps(y, z);                              // y0 z0 y1 z1
+  const __m256 yz_hi = _mm256_unpackhi_ps(y, z);                              // y2 z2 y3 z3
   const __m256 a = _mm256_shuffle_ps(xy_lo, zx_lo, _MM_SHUFFLE(3, 0, 1, 0));  // x0 y0 z0 x1 | x4 y4 z4 x5
   const __m256 b = _mm256_shuffle_ps(yz_lo, xy_hi, _MM_SHUFFLE(1, 0, 3, 2));  // y1 z1 x2 y2 | y5 z5 x6 y6
   const __m256 c = _mm256_shuffle_ps(zx_hi, yz_hi, _MM_SHUFFLE(3, 2, 3, 0));  // z2 x3 y3 z3 | z6 x7 y7 z7
@@ -923,8 +937,7 @@ void add_correction(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out)
 void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options) {
   const int K = model.num_features();
   const int nv = model.num_vertices();
-  if (dr.cols() != 3 * K)
-    throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
+  if (dr.cols() != 3 * K) throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
   const Eigen::Index F = dr.rows();
   if (out.rows() != F || out.cols() != 3 * nv) out.resize(F, 3 * nv);
   const Eigen::Index batch = std::max(1, options.batch);
@@ -934,8 +947,7 @@ void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR
     if (options.parallel && F > 1)
       tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, F, std::max<Eigen::Index>(1, batch)),
                         [&](const tbb::blocked_range<Eigen::Index>& r) { decode_isotropic(model, dr, r.begin(), r.end(), out); });
-    else
-      decode_isotropic(model, dr, 0, F, out);
+    else decode_isotropic(model, dr, 0, F, out);
     return;
   }
   // Vertices in no region (static) stay at zero; the blocks overwrite all others.
@@ -983,8 +995,7 @@ MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptio
       for (int v = 0; v < nv; ++v) f.row(v) = f.row(v) * R.transpose() + t;
     }
   };
-  if (options.parallel)
-    tbb::parallel_for(0, static_cast<int>(out.rows()), frame);
+  if (options.parallel) tbb::parallel_for(0, static_cast<int>(out.rows()), frame);
   else
     for (int k = 0; k < out.rows(); ++k) frame(k);
   return out;
@@ -1038,7 +1049,8 @@ BlendshapeSet decoder_columns(const FaceModel& model) {
   for (int m = 0; m < M; ++m) {
     const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
     for (size_t i = 0; i < mode.vertices.size(); ++i)
-      for (int c = 0; c < 3; ++c) set.deltas(3 * K + m, 3 * mode.vertices[i] + c) = mode.displacements(static_cast<Eigen::Index>(i), c);
+      for (int c = 0; c < 3; ++c)
+        set.deltas(3 * K + m, 3 * mode.vertices[i] + c) = mode.displacements(static_cast<Eigen::Index>(i), c);
     set.names.push_back(mode.name);
   }
   return set;
@@ -1051,8 +1063,10 @@ WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, dou
   for (size_t k = 0; k < tracks.poses.size(); ++k) {
     const RigidPose& p = tracks.poses[k];
     if (p.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || p.translation.norm() > 1e-6 * diag)
-      throw Error(fmt::format("the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
-                              "without it", k));
+      throw Error(
+          fmt::format("the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
+                      "without it",
+                      k));
   }
   WeightCurves c;
   c.fps = fps;

@@ -136,11 +136,11 @@ struct SpanCorrection {
 struct FaceModel {
   int loe = 0;
   CodecVariant variant = CodecVariant::Region;
-  Mesh mesh;                               ///< rest mesh (positions and polygons)
-  std::vector<std::string> region_names;   ///< #K, index = region = feature point
-  std::vector<int> feature_vertices;       ///< #K
-  std::vector<RegionBlock> blocks;         ///< one per region with vertices
-  std::vector<int> rigid_vertices;         ///< the vertices the head pose is fitted on
+  Mesh mesh;                              ///< rest mesh (positions and polygons)
+  std::vector<std::string> region_names;  ///< #K, index = region = feature point
+  std::vector<int> feature_vertices;      ///< #K
+  std::vector<RegionBlock> blocks;        ///< one per region with vertices
+  std::vector<int> rigid_vertices;        ///< the vertices the head pose is fitted on
   /// Derived (index_blocks), when every block is isotropic: the operator in chunks of kDecodeLanes
   /// consecutive vertices, chunk c starting at vertex c kDecodeLanes. Chunk c has entries
   /// chunk_begin[c] .. chunk_begin[c+1], one per driver any of its vertices uses: the driver's
@@ -150,7 +150,7 @@ struct FaceModel {
   std::vector<int> chunk_begin;
   std::vector<int> entry_driver;
   std::vector<float> entry_weights;
-  SpanCorrection correction;               ///< empty for the paper variant or without training
+  SpanCorrection correction;  ///< empty for the paper variant or without training
   /// The training frames' feature motion (missing_points.hpp): principal directions of their
   /// feature displacements scaled by their RMS (#directions by 3#K). Fills the feature points a set
   /// of tracks leaves out; no rows without training.
@@ -190,8 +190,7 @@ struct Tracks {
 
 /// The tracks of full frames: the head pose by Kabsch on the model's rigid vertices, and the feature
 /// vertices' positions.
-Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame = 0.0,
-                          double frame_step = 1.0);
+Tracks tracks_from_frames(const FaceModel& model, const MatrixXfR& frames, double start_frame = 0.0, double frame_step = 1.0);
 
 /// dr: #F by 3#K feature displacements in the head frame (pose removed, rest subtracted), the points
 /// the tracks leave out filled from the others (missing_points.hpp).

@@ -109,7 +109,8 @@ JawBinding bind_jaw(const Mesh& mesh, const Adjacency& adjacency, const Eigen::V
 
   // Every other vertex of a teeth or tongue region: the bone of the nearest tooth vertex.
   for (int v = 0; v < nv; ++v) {
-    if (labels[v] < 0 || region_bone[static_cast<size_t>(labels[v])] == Bone::None || out.bone[static_cast<size_t>(v)] != Bone::None)
+    if (labels[v] < 0 || region_bone[static_cast<size_t>(labels[v])] == Bone::None ||
+        out.bone[static_cast<size_t>(v)] != Bone::None)
       continue;
     double best = std::numeric_limits<double>::infinity();
     int nearest = tooth_vertices.front();
@@ -136,9 +137,8 @@ JawBinding bind_jaw(const Mesh& mesh, const Adjacency& adjacency, const Eigen::V
     const double to_rep = options.lining_factor * options.lining_factor *
                           (mesh.V.row(v) - mesh.V.row(feature_vertices[static_cast<size_t>(labels[v])])).squaredNorm();
     if (box.squaredExteriorDistance(mesh.V.row(v).transpose()) >= to_rep) continue;  // no bound vertex is nearer
-    out.lining[static_cast<size_t>(v)] = std::any_of(bound.begin(), bound.end(), [&](int u) {
-      return (mesh.V.row(u) - mesh.V.row(v)).squaredNorm() < to_rep;
-    });
+    out.lining[static_cast<size_t>(v)] =
+        std::any_of(bound.begin(), bound.end(), [&](int u) { return (mesh.V.row(u) - mesh.V.row(v)).squaredNorm() < to_rep; });
   }
 
   // Least squares for [a0; A] in d(x) = a0 + A^T (x - c) over the jaw features: (B^T B)^-1 B^T.

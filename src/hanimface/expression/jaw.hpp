@@ -33,8 +33,8 @@ namespace hanimface {
 enum class Bone : signed char { None = -1, Skull = 0, Jaw = 1 };
 
 struct JawBinding {
-  std::vector<Bone> bone;        ///< per vertex; None outside teeth and tongue regions
-  std::vector<int> jaw_features; ///< feature point (region) indices on the mandible
+  std::vector<Bone> bone;         ///< per vertex; None outside teeth and tongue regions
+  std::vector<int> jaw_features;  ///< feature point (region) indices on the mandible
   /// Per vertex: lines the mouth (not on a bone, and much nearer to a bone-bound vertex than to its
   /// region's representative: the mouth socket behind the lips, the inner lips; lining_factor).
   std::vector<char> lining;

@@ -3,9 +3,9 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
 
+#include <fmt/format.h>
 #include <Eigen/Cholesky>
 #include <Eigen/SVD>
-#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
@@ -58,9 +58,10 @@ MissingPointsMap missing_points_map(const FaceModel& model, const std::vector<ch
   try {
     rbf.fit(centres, map.observed);
   } catch (const Error& e) {
-    throw Error(fmt::format("decode: the {} observed feature points cannot carry the missing ones ({}); observe at "
-                            "least 4 points that are not all in one plane",
-                            no, e.what()));
+    throw Error(
+        fmt::format("decode: the {} observed feature points cannot carry the missing ones ({}); observe at "
+                    "least 4 points that are not all in one plane",
+                    no, e.what()));
   }
   Eigen::MatrixXd R = Eigen::MatrixXd::Zero(3 * nm, 3 * no);
   for (int i = 0; i < nm; ++i)

@@ -56,7 +56,9 @@ class Writer {
 class Reader {
  public:
   Reader(std::string_view bytes, const std::filesystem::path& name, size_t base) : b_(bytes), name_(name), base_(base) {}
-  [[noreturn]] void fail(const std::string& what) const { throw ParseError(name_, at_byte(static_cast<std::int64_t>(base_ + pos_)), what); }
+  [[noreturn]] void fail(const std::string& what) const {
+    throw ParseError(name_, at_byte(static_cast<std::int64_t>(base_ + pos_)), what);
+  }
   void need(size_t n, const char* what) const {
     if (b_.size() - pos_ < n) fail(fmt::format("file ends inside {} ({} bytes needed, {} left)", what, n, b_.size() - pos_));
   }
@@ -174,12 +176,14 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
   head.bytes(magic, 8, "the magic");
   const std::uint32_t version = head.u32("the version");
   if (version < 1 || version > kVersion)
-    throw ParseError(name, at_byte(8), fmt::format("model version {} is not supported (this build reads versions 1 to {})", version, kVersion));
+    throw ParseError(name, at_byte(8),
+                     fmt::format("model version {} is not supported (this build reads versions 1 to {})", version, kVersion));
   const std::uint64_t size = head.get<std::uint64_t>("the payload size");
   if (bytes.size() - header < size || bytes.size() - header - size < 8)
-    throw ParseError(name, at_byte(static_cast<std::int64_t>(bytes.size())),
-                     fmt::format("file is truncated: header announces {} payload bytes plus an 8-byte checksum, {} bytes follow the header",
-                                 size, bytes.size() - header));
+    throw ParseError(
+        name, at_byte(static_cast<std::int64_t>(bytes.size())),
+        fmt::format("file is truncated: header announces {} payload bytes plus an 8-byte checksum, {} bytes follow the header",
+                    size, bytes.size() - header));
   if (bytes.size() - header - size > 8)
     throw ParseError(name, at_byte(static_cast<std::int64_t>(header + size + 8)),
                      fmt::format("{} unexpected bytes after the checksum", bytes.size() - header - size - 8));
@@ -215,7 +219,8 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     // Bounded by the corners the payload can hold before the cast to int (an offset near 2^31
     // would overflow it, and offset + 3 below).
     const std::uint32_t o = r.u32("the polygon offsets");
-    if (o > payload.size() / 4) r.fail(fmt::format("polygon offset {} exceeds the {} corners the file can hold", o, payload.size() / 4));
+    if (o > payload.size() / 4)
+      r.fail(fmt::format("polygon offset {} exceeds the {} corners the file can hold", o, payload.size() / 4));
     m.mesh.poly_offsets[p] = static_cast<int>(o);
     if (p > 0 && m.mesh.poly_offsets[p] < m.mesh.poly_offsets[p - 1] + 3)
       r.fail(fmt::format("polygon {} has fewer than 3 corners", p - 1));
@@ -242,7 +247,8 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     if (n == 0) r.fail(fmt::format("block {} has no vertices", b));
     const std::uint32_t d = r.count("a block driver count", 4);
     blk.num_boundary = static_cast<int>(r.u32("a block boundary count"));
-    if (static_cast<std::uint32_t>(blk.num_boundary) > n) r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
+    if (static_cast<std::uint32_t>(blk.num_boundary) > n)
+      r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
     const std::uint32_t kind = r.u32("a block kind");
     if (kind > 1) r.fail(fmt::format("block {} has unknown kind {} (0 matrices, 1 isotropic)", b, kind));
     blk.isotropic = kind == 1;
@@ -402,8 +408,9 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
   if (rigid) {
     for (int i = 0; i < 7; ++i)
       if (header[header.size() - 7 + static_cast<size_t>(i)] != rigid_names[i])
-        throw ParseError(path, at_line(1), fmt::format("expected rigid column '{}', found '{}'", rigid_names[i],
-                                                              excerpt(header[header.size() - 7 + static_cast<size_t>(i)])));
+        throw ParseError(path, at_line(1),
+                         fmt::format("expected rigid column '{}', found '{}'", rigid_names[i],
+                                     excerpt(header[header.size() - 7 + static_cast<size_t>(i)])));
     cols -= 7;
   }
   if (cols % 3 != 0 || cols == 0)
@@ -415,11 +422,13 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
       throw ParseError(path, at_line(1), fmt::format("column {} '{}' should be <region>_x", 2 + 3 * j, excerpt(x)));
     const std::string name = x.substr(0, x.size() - 2);
     if (header[2 + 3 * j] != name + "_y" || header[3 + 3 * j] != name + "_z")
-      throw ParseError(path, at_line(1), fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, excerpt(name), excerpt(name)));
+      throw ParseError(path, at_line(1),
+                       fmt::format("columns {}-{} should be {}_y,{}_z", 3 + 3 * j, 4 + 3 * j, excerpt(name), excerpt(name)));
     // A region named twice is malformed whether or not a model is given (its columns would
     // disagree).
     if (std::find(t.names.begin(), t.names.end(), name) != t.names.end())
-      throw ParseError(path, at_line(1), fmt::format("column {} '{}_x': region '{}' has columns twice", 2 + 3 * j, excerpt(name), excerpt(name)));
+      throw ParseError(path, at_line(1),
+                       fmt::format("column {} '{}_x': region '{}' has columns twice", 2 + 3 * j, excerpt(name), excerpt(name)));
     t.names.push_back(name);
   }
   // Against a model: the columns may name its regions in any order and leave some out (what a
@@ -431,7 +440,8 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     for (size_t j = 0; j < t.names.size(); ++j) {
       const auto it = index.find(t.names[j]);
       if (it == index.end())
-        throw ParseError(path, at_line(1), fmt::format("column {} '{}_x' names no region of the model", 2 + 3 * j, excerpt(t.names[j])));
+        throw ParseError(path, at_line(1),
+                         fmt::format("column {} '{}_x' names no region of the model", 2 + 3 * j, excerpt(t.names[j])));
       slot.push_back(it->second);
     }
   }
@@ -446,13 +456,13 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     for (size_t i = 0; i < f.size(); ++i) {
       const auto res = std::from_chars(f[i].data(), f[i].data() + f[i].size(), vals[i]);
       if (res.ec != std::errc() || res.ptr != f[i].data() + f[i].size() || !std::isfinite(vals[i]))
-        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): '{}' is not a finite number", i + 1,
-                                                             excerpt(header[i]), excerpt(f[i])));
+        throw ParseError(path, at_line(line_no),
+                         fmt::format("column {} ('{}'): '{}' is not a finite number", i + 1, excerpt(header[i]), excerpt(f[i])));
       // Positions are stored as float (1e39 would silently become infinity); the pose is held to
       // the same range so that products with it stay finite.
       if (i >= 1 && std::abs(vals[i]) > std::numeric_limits<float>::max())
-        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): {} is outside the float range", i + 1,
-                                                             excerpt(header[i]), vals[i]));
+        throw ParseError(path, at_line(line_no),
+                         fmt::format("column {} ('{}'): {} is outside the float range", i + 1, excerpt(header[i]), vals[i]));
     }
     t.frames.push_back(vals[0]);
     rows.emplace_back(vals.begin() + 1, vals.begin() + 1 + static_cast<std::ptrdiff_t>(cols));
@@ -482,7 +492,8 @@ Tracks read_tracks_csv(const std::filesystem::path& path, const std::vector<std:
     observed[static_cast<size_t>(slot[j])] = 1;
     for (size_t k = 0; k < rows.size(); ++k)
       for (size_t c = 0; c < 3; ++c)
-        t.positions(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(3 * slot[j] + static_cast<int>(c))) = rows[k][3 * j + c];
+        t.positions(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(3 * slot[j] + static_cast<int>(c))) =
+            rows[k][3 * j + c];
   }
   if (std::find(observed.begin(), observed.end(), 0) != observed.end()) t.observed = std::move(observed);
   return t;

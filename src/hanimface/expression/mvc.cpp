@@ -8,8 +8,7 @@
 
 namespace hanimface {
 
-Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::MatrixXd& cage_V,
-                                       const Eigen::MatrixXi& cage_F) {
+Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::MatrixXd& cage_V, const Eigen::MatrixXi& cage_F) {
   const int n = static_cast<int>(cage_V.rows());
   Eigen::VectorXd w = Eigen::VectorXd::Zero(n);
   if (n == 0) return w;
@@ -41,8 +40,7 @@ Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::Ma
     if (std::numbers::pi - h < eps) {
       // x lies on this triangle: mean value coordinates degenerate to barycentric ones there.
       w.setZero();
-      for (int i = 0; i < 3; ++i)
-        w[id[i]] = std::sin(theta[i]) * d[id[(i + 2) % 3]] * d[id[(i + 1) % 3]];
+      for (int i = 0; i < 3; ++i) w[id[i]] = std::sin(theta[i]) * d[id[(i + 2) % 3]] * d[id[(i + 1) % 3]];
       return w / w.sum();
     }
     double c[3], s[3];
@@ -50,9 +48,7 @@ Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::Ma
     const double sign = u0.dot(u1.cross(u2)) < 0 ? -1.0 : 1.0;
     bool coplanar = false;
     for (int i = 0; i < 3; ++i) {
-      c[i] = 2.0 * std::sin(h) * std::sin(h - theta[i]) /
-                 (std::sin(theta[(i + 1) % 3]) * std::sin(theta[(i + 2) % 3])) -
-             1.0;
+      c[i] = 2.0 * std::sin(h) * std::sin(h - theta[i]) / (std::sin(theta[(i + 1) % 3]) * std::sin(theta[(i + 2) % 3])) - 1.0;
       c[i] = std::clamp(c[i], -1.0, 1.0);
       s[i] = sign * std::sqrt(1.0 - c[i] * c[i]);
       if (std::abs(s[i]) <= eps || !std::isfinite(c[i])) coplanar = true;
@@ -61,8 +57,7 @@ Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::Ma
     if (coplanar) continue;
     for (int i = 0; i < 3; ++i) {
       const int ip = (i + 1) % 3, im = (i + 2) % 3;
-      w[id[i]] += (theta[i] - c[ip] * theta[im] - c[im] * theta[ip]) /
-                  (d[id[i]] * std::sin(theta[ip]) * s[im]);
+      w[id[i]] += (theta[i] - c[ip] * theta[im] - c[im] * theta[ip]) / (d[id[i]] * std::sin(theta[ip]) * s[im]);
     }
   }
   const double sum = w.sum();
@@ -70,8 +65,7 @@ Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::Ma
   return w;
 }
 
-RegionCage make_region_cage(const Eigen::MatrixXd& V, const std::vector<std::vector<int>>& loops,
-                            const Eigen::Vector3d& apex) {
+RegionCage make_region_cage(const Eigen::MatrixXd& V, const std::vector<std::vector<int>>& loops, const Eigen::Vector3d& apex) {
   RegionCage cage;
   std::vector<const std::vector<int>*> used;
   for (const auto& loop : loops)

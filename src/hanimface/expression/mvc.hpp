@@ -12,8 +12,7 @@ namespace hanimface {
 /// cage (`cage_V` #C by 3, `cage_F` #T by 3). The weights sum to one and reproduce linear functions:
 /// sum_j w_j cage_V.row(j) == x for every x not on a degenerate part of the cage (inside or
 /// outside). A point on a cage vertex gets that vertex; on a cage triangle, its barycentric weights.
-Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::MatrixXd& cage_V,
-                                       const Eigen::MatrixXi& cage_F);
+Eigen::VectorXd mean_value_coordinates(const Eigen::Vector3d& x, const Eigen::MatrixXd& cage_V, const Eigen::MatrixXi& cage_F);
 
 /// A closed cage around an open surface patch: the patch's border loops, a cone from an apex to
 /// every loop and a flat fan cap over every loop from the loop's centroid.
@@ -33,7 +32,6 @@ struct RegionCage {
 /// Build the cage for border loops (each a cycle of mesh vertex indices, in the patch's boundary
 /// orientation) of a patch whose representative point is `apex` (rest position). Loops with fewer
 /// than three vertices are skipped.
-RegionCage make_region_cage(const Eigen::MatrixXd& V, const std::vector<std::vector<int>>& loops,
-                            const Eigen::Vector3d& apex);
+RegionCage make_region_cage(const Eigen::MatrixXd& V, const std::vector<std::vector<int>>& loops, const Eigen::Vector3d& apex);
 
 }  // namespace hanimface

@@ -34,8 +34,7 @@ RigidPose fit_rigid_pose(const Eigen::MatrixXd& rest, const ConstFrameMap& frame
   return kabsch(P, Q);
 }
 
-std::vector<int> choose_rigid_vertices(const Eigen::MatrixXd& rest, const MatrixXfR& frames,
-                                       const RigidVertexOptions& options) {
+std::vector<int> choose_rigid_vertices(const Eigen::MatrixXd& rest, const MatrixXfR& frames, const RigidVertexOptions& options) {
   const int n = static_cast<int>(rest.rows());
   std::vector<int> chosen(n);
   std::iota(chosen.begin(), chosen.end(), 0);

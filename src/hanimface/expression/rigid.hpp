@@ -17,9 +17,7 @@ struct RigidPose {
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
   Eigen::Vector3d apply(const Eigen::Vector3d& x) const { return rotation * x + translation; }
   Eigen::Vector3d unapply(const Eigen::Vector3d& y) const { return rotation.conjugate() * (y - translation); }
-  bool is_identity() const {
-    return rotation.coeffs() == Eigen::Quaterniond::Identity().coeffs() && translation.isZero();
-  }
+  bool is_identity() const { return rotation.coeffs() == Eigen::Quaterniond::Identity().coeffs() && translation.isZero(); }
 };
 
 /// The proper rotation and translation minimising sum_i |R p_i + t - q_i|^2 (Kabsch 1976, via an
@@ -33,7 +31,7 @@ RigidPose fit_rigid_pose(const Eigen::MatrixXd& rest, const ConstFrameMap& frame
 struct RigidVertexOptions {
   double fraction = 0.2;  ///< share of the vertices kept (those moving least beyond rigid motion)
   int min_vertices = 16;
-  int rounds = 6;         ///< alternations of per-frame Kabsch and re-selection, trimming each time
+  int rounds = 6;  ///< alternations of per-frame Kabsch and re-selection, trimming each time
 };
 
 /// Vertices that follow the head rigidly in `frames` (#F by 3#V): start from all vertices, fit a

@@ -74,11 +74,10 @@ JsonText json_text(const std::string& bytes, bool glb, const fs::path& path) {
   if (bytes.size() < 20 || bytes.compare(0, 4, "glTF") != 0)
     throw ParseError(path, at_byte(0), "not a GLB file: expected the magic 'glTF' and a 20-byte header");
   if (u32(4) != 2) throw ParseError(path, at_byte(4), fmt::format("GLB version {} is not supported (expected 2)", u32(4)));
-  if (u32(16) != 0x4E4F534Au)
-    throw ParseError(path, at_byte(16), "the first GLB chunk is not of type JSON");
+  if (u32(16) != 0x4E4F534Au) throw ParseError(path, at_byte(16), "the first GLB chunk is not of type JSON");
   if (u32(12) > bytes.size() - 20)
-    throw ParseError(path, at_byte(12), fmt::format("the JSON chunk announces {} bytes, {} follow its header", u32(12),
-                                                    bytes.size() - 20));
+    throw ParseError(path, at_byte(12),
+                     fmt::format("the JSON chunk announces {} bytes, {} follow its header", u32(12), bytes.size() - 20));
   return {std::string_view(bytes).substr(20, u32(12)), 20};
 }
 
@@ -149,8 +148,7 @@ void check_buffer_uris(const JsonText& json, const fs::path& path, const fs::pat
     const bool scheme = colon != std::string::npos && (slash == std::string::npos || colon < slash);
     if (scheme || name.empty() || name[0] == '/' || name[0] == '\\')
       throw ParseError(path, fmt::format("buffers[{}].uri", i),
-                       fmt::format("'{}' is not a relative path: only files inside the glTF's folder are read",
-                                   excerpt(uri)));
+                       fmt::format("'{}' is not a relative path: only files inside the glTF's folder are read", excerpt(uri)));
     if (!inside(folder / name, folder))
       throw ParseError(path, fmt::format("buffers[{}].uri", i),
                        fmt::format("'{}' leads outside the glTF's folder: only files inside it are read", excerpt(uri)));
@@ -199,38 +197,56 @@ bool no_write(std::string* err, const std::string&, const std::vector<unsigned c
 
 const char* type_name(int type) {
   switch (type) {
-    case TINYGLTF_TYPE_SCALAR: return "SCALAR";
-    case TINYGLTF_TYPE_VEC2: return "VEC2";
-    case TINYGLTF_TYPE_VEC3: return "VEC3";
-    case TINYGLTF_TYPE_VEC4: return "VEC4";
-    case TINYGLTF_TYPE_MAT2: return "MAT2";
-    case TINYGLTF_TYPE_MAT3: return "MAT3";
-    case TINYGLTF_TYPE_MAT4: return "MAT4";
-    default: return "unknown type";
+    case TINYGLTF_TYPE_SCALAR:
+      return "SCALAR";
+    case TINYGLTF_TYPE_VEC2:
+      return "VEC2";
+    case TINYGLTF_TYPE_VEC3:
+      return "VEC3";
+    case TINYGLTF_TYPE_VEC4:
+      return "VEC4";
+    case TINYGLTF_TYPE_MAT2:
+      return "MAT2";
+    case TINYGLTF_TYPE_MAT3:
+      return "MAT3";
+    case TINYGLTF_TYPE_MAT4:
+      return "MAT4";
+    default:
+      return "unknown type";
   }
 }
 
 int component_size(int ct) {
   switch (ct) {
     case TINYGLTF_COMPONENT_TYPE_BYTE:
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return 1;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+      return 1;
     case TINYGLTF_COMPONENT_TYPE_SHORT:
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: return 2;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+      return 2;
     case TINYGLTF_COMPONENT_TYPE_INT:
     case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
-    case TINYGLTF_COMPONENT_TYPE_FLOAT: return 4;
-    case TINYGLTF_COMPONENT_TYPE_DOUBLE: return 8;
-    default: return 0;
+    case TINYGLTF_COMPONENT_TYPE_FLOAT:
+      return 4;
+    case TINYGLTF_COMPONENT_TYPE_DOUBLE:
+      return 8;
+    default:
+      return 0;
   }
 }
 
 int type_components(int type) {
   switch (type) {
-    case TINYGLTF_TYPE_SCALAR: return 1;
-    case TINYGLTF_TYPE_VEC2: return 2;
-    case TINYGLTF_TYPE_VEC3: return 3;
-    case TINYGLTF_TYPE_VEC4: return 4;
-    default: return 0;
+    case TINYGLTF_TYPE_SCALAR:
+      return 1;
+    case TINYGLTF_TYPE_VEC2:
+      return 2;
+    case TINYGLTF_TYPE_VEC3:
+      return 3;
+    case TINYGLTF_TYPE_VEC4:
+      return 4;
+    default:
+      return 0;
   }
 }
 
@@ -268,17 +284,23 @@ double component(const unsigned char* p, int ct, bool normalized) {
       const double c = le(std::uint32_t{});
       return normalized ? c / 4294967295.0 : c;
     }
-    case TINYGLTF_COMPONENT_TYPE_FLOAT: return le(float{});
-    case TINYGLTF_COMPONENT_TYPE_DOUBLE: return le(double{});
-    default: return 0.0;
+    case TINYGLTF_COMPONENT_TYPE_FLOAT:
+      return le(float{});
+    case TINYGLTF_COMPONENT_TYPE_DOUBLE:
+      return le(double{});
+    default:
+      return 0.0;
   }
 }
 
 class Reader {
  public:
   Reader(const fs::path& path, const tinygltf::Model& model, std::string warn, size_t data_bytes)
-      : path_(path), m_(model), warn_(trim(std::move(warn))),
-        budget_(4 * data_bytes + (size_t{1} << 20)), no_view_limit_(std::max<size_t>(data_bytes, 4096)) {}
+      : path_(path),
+        m_(model),
+        warn_(trim(std::move(warn))),
+        budget_(4 * data_bytes + (size_t{1} << 20)),
+        no_view_limit_(std::max<size_t>(data_bytes, 4096)) {}
 
   [[noreturn]] void fail(const std::string& where, const std::string& what) const {
     throw ParseError(path_, where, warn_.empty() ? what : fmt::format("{} (tinygltf warnings: {})", what, warn_));
@@ -300,8 +322,7 @@ class Reader {
     const int nc = type_components(a.type);
     const int cs = component_size(a.componentType);
     if (cs == 0) fail(where, fmt::format("{} has an invalid componentType {}", what, a.componentType));
-    const bool is_float = a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT ||
-                          a.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE;
+    const bool is_float = a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT || a.componentType == TINYGLTF_COMPONENT_TYPE_DOUBLE;
     if (!is_float && !integers)
       fail(where, fmt::format("{} must have float components, not componentType {}", what, a.componentType));
     if (components) *components = nc;
@@ -311,20 +332,22 @@ class Reader {
     // to the file's size (a sparse morph target has as many elements as POSITION, whose data is in
     // the file).
     if (a.bufferView < 0 && a.count > no_view_limit_)
-      fail(where, fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count,
-                              no_view_limit_));
+      fail(where,
+           fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count, no_view_limit_));
     // Elements read over all accessors (several primitives may read one large accessor) stay
     // within a multiple of the file's bytes, so a small file cannot ask for gigabytes.
     if (a.count > budget_ / static_cast<size_t>(nc) - spent_ / static_cast<size_t>(nc))
       fail(where, fmt::format("{} ({} elements) would take the values read from this file beyond {}, 4 per byte of "
-                              "its data", what, a.count, budget_));
+                              "its data",
+                              what, a.count, budget_));
     spent_ += a.count * static_cast<size_t>(nc);
     std::vector<double> out;
     if (a.bufferView < 0) {
       out.assign(a.count * static_cast<size_t>(nc), 0.0);
     } else {
       const auto [data, avail, stride] = view(a.bufferView, what, where, elem);
-      if (a.byteOffset > avail) fail(where, fmt::format("{} byteOffset {} is past the end of its bufferView", what, a.byteOffset));
+      if (a.byteOffset > avail)
+        fail(where, fmt::format("{} byteOffset {} is past the end of its bufferView", what, a.byteOffset));
       const size_t room = avail - a.byteOffset;
       if (a.count > 0 && (room < elem || (a.count - 1) > (room - elem) / stride))
         fail(where, fmt::format("{} ({} elements of {} bytes, stride {}, at offset {}) runs past the end of its "
@@ -402,9 +425,8 @@ class Reader {
            fmt::format("refers to buffer {}, but there are {}", bv.buffer, m_.buffers.size()));
     const std::vector<unsigned char>& buf = m_.buffers[static_cast<size_t>(bv.buffer)].data;
     if (bv.byteOffset > buf.size() || bv.byteLength > buf.size() - bv.byteOffset)
-      fail(fmt::format("bufferView {}", index),
-           fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)", bv.byteOffset,
-                       bv.byteOffset + bv.byteLength, bv.buffer, buf.size()));
+      fail(fmt::format("bufferView {}", index), fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)",
+                                                            bv.byteOffset, bv.byteOffset + bv.byteLength, bv.buffer, buf.size()));
     size_t stride = elem;
     if (bv.byteStride != 0) {
       if (bv.byteStride < elem || bv.byteStride > 252)
@@ -446,7 +468,8 @@ class Reader {
     if (buffer >= m_.buffers.size()) fail(where, fmt::format("refers to buffer {}, but there are {}", buffer, m_.buffers.size()));
     const std::vector<unsigned char>& src = m_.buffers[buffer].data;
     if (offset > src.size() || length > src.size() - offset)
-      fail(where, fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)", offset, offset + length, buffer, src.size()));
+      fail(where,
+           fmt::format("bytes {}..{} are out of range of buffer {} ({} bytes)", offset, offset + length, buffer, src.size()));
     // The decoders' own preconditions (they assert rather than fail).
     if (mode == "ATTRIBUTES") {
       if (stride == 0 || stride > 256 || stride % 4 != 0)
@@ -657,8 +680,9 @@ GltfScene read_gltf(const fs::path& path) {
   const Reader r(path, model, warn, data_bytes);
   for (const std::string& e : model.extensionsRequired)
     if (e == "KHR_draco_mesh_compression")
-      r.fail("extensionsRequired", "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
-                                   "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
+      r.fail("extensionsRequired",
+             "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
+             "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
 
   // ---- Which mesh ----------------------------------------------------------------------------
   if (model.meshes.empty()) r.fail("", "the file has no mesh");
@@ -710,16 +734,14 @@ GltfScene read_gltf(const fs::path& path) {
     const size_t offset = pos.size() / 3;
     if (offset + nvp > static_cast<size_t>(INT_MAX)) r.fail(where, "too many vertices");
     for (size_t i = 0; i < p.size(); ++i)
-      if (!std::isfinite(p[i]))
-        r.fail(where, fmt::format("POSITION of vertex {} is not finite ({})", i / 3, p[i]));
+      if (!std::isfinite(p[i])) r.fail(where, fmt::format("POSITION of vertex {} is not finite ({})", i / 3, p[i]));
     pos.insert(pos.end(), p.begin(), p.end());
 
     // Texture coordinates.
     auto uit = prim.attributes.find("TEXCOORD_0");
     if (uit != prim.attributes.end()) {
       const std::vector<double> t = r.read(uit->second, where + " TEXCOORD_0", {TINYGLTF_TYPE_VEC2}, true);
-      if (t.size() / 2 != nvp)
-        r.fail(where, fmt::format("TEXCOORD_0 has {} elements for {} vertices", t.size() / 2, nvp));
+      if (t.size() / 2 != nvp) r.fail(where, fmt::format("TEXCOORD_0 has {} elements for {} vertices", t.size() / 2, nvp));
       for (size_t i = 0; i < nvp; ++i) {
         if (!std::isfinite(t[2 * i]) || !std::isfinite(t[2 * i + 1]))
           r.fail(where, fmt::format("TEXCOORD_0 of vertex {} is not finite", i));
@@ -736,8 +758,8 @@ GltfScene read_gltf(const fs::path& path) {
       num_targets = static_cast<int>(prim.targets.size());
       deltas.resize(prim.targets.size());
     } else if (static_cast<size_t>(num_targets) != prim.targets.size()) {
-      r.fail(where, fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(),
-                                num_targets));
+      r.fail(where,
+             fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(), num_targets));
     }
     for (size_t t = 0; t < prim.targets.size(); ++t) {
       std::vector<float>& d = deltas[t];
@@ -753,8 +775,7 @@ GltfScene read_gltf(const fs::path& path) {
       for (size_t i = 0; i < dp.size(); ++i) {
         const bool fits = std::isfinite(dp[i]) && std::abs(dp[i]) <= std::numeric_limits<float>::max();
         const float f = fits ? static_cast<float>(dp[i]) : 0.0f;
-        if (!fits)
-          r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
+        if (!fits) r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
         d.push_back(f);
       }
     }
@@ -767,8 +788,7 @@ GltfScene read_gltf(const fs::path& path) {
       if (ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
           ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
         r.fail(where, fmt::format("indices must be unsigned byte, short or int, not componentType {}", ct));
-      if (model.accessors[static_cast<size_t>(prim.indices)].normalized)
-        r.fail(where, "indices must not be normalized");
+      if (model.accessors[static_cast<size_t>(prim.indices)].normalized) r.fail(where, "indices must not be normalized");
       idx.reserve(id.size());
       for (size_t i = 0; i < id.size(); ++i) {
         if (id[i] >= static_cast<double>(nvp))
@@ -871,8 +891,8 @@ GltfScene read_gltf(const fs::path& path) {
       const size_t T = static_cast<size_t>(num_targets);
       const size_t per_key = interp == "CUBICSPLINE" ? 3 * T : T;
       if (out.size() != keys * per_key)
-        r.fail(where, fmt::format("weights output has {} values, expected {} keys x {} targets{} = {}", out.size(), keys,
-                                  T, interp == "CUBICSPLINE" ? " x 3 (CUBICSPLINE)" : "", keys * per_key));
+        r.fail(where, fmt::format("weights output has {} values, expected {} keys x {} targets{} = {}", out.size(), keys, T,
+                                  interp == "CUBICSPLINE" ? " x 3 (CUBICSPLINE)" : "", keys * per_key));
       for (size_t k = 0; k < keys; ++k) {
         if (!std::isfinite(times[k])) r.fail(where, fmt::format("key time {} is not finite", k));
         if (k > 0 && times[k] < times[k - 1])
@@ -886,7 +906,8 @@ GltfScene read_gltf(const fs::path& path) {
       for (size_t k = 0; k < keys; ++k)
         for (size_t t = 0; t < T; ++t) {
           const double w = out[k * per_key + first + t];
-          if (!std::isfinite(w) || std::abs(w) > std::numeric_limits<float>::max()) r.fail(where, fmt::format("weight of target {} at key {} is not finite", t, k));
+          if (!std::isfinite(w) || std::abs(w) > std::numeric_limits<float>::max())
+            r.fail(where, fmt::format("weight of target {} at key {} is not finite", t, k));
           curves.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(t)) = static_cast<float>(w);
         }
       curves.fps = 30.0;

@@ -46,8 +46,8 @@
 namespace hanimface {
 
 struct GltfScene {
-  BlendshapeSet shapes;                 ///< neutral = the merged mesh; one shape per morph target
-  std::optional<WeightCurves> curves;   ///< the weights animation of that mesh's node, if any
+  BlendshapeSet shapes;                ///< neutral = the merged mesh; one shape per morph target
+  std::optional<WeightCurves> curves;  ///< the weights animation of that mesh's node, if any
 };
 
 /// Read a .gltf (external or embedded buffers) or .glb file, chosen by extension.

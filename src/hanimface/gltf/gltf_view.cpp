@@ -7,9 +7,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <cstdlib>
 #include <fstream>
-#include <unistd.h>
 
 namespace hanimface {
 
@@ -17,9 +17,14 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const char* kNeeded[] = {"index.html", "viewer.js", "lib/three.module.js", "lib/three.core.js",
-                         "lib/addons/loaders/GLTFLoader.js", "lib/addons/controls/OrbitControls.js",
-                         "lib/addons/renderers/CSS2DRenderer.js", "lib/addons/utils/BufferGeometryUtils.js",
+const char* kNeeded[] = {"index.html",
+                         "viewer.js",
+                         "lib/three.module.js",
+                         "lib/three.core.js",
+                         "lib/addons/loaders/GLTFLoader.js",
+                         "lib/addons/controls/OrbitControls.js",
+                         "lib/addons/renderers/CSS2DRenderer.js",
+                         "lib/addons/utils/BufferGeometryUtils.js",
                          "lib/addons/utils/SkeletonUtils.js"};
 
 std::string missing_in(const fs::path& dir) {
@@ -49,11 +54,13 @@ fs::path viewer_assets_dir() {
   }
   for (const fs::path& d : tried)
     if (missing_in(d).empty()) return d;
-  const std::string where = tried.empty() ? std::string("(no folder: the executable's location is unknown)") : tried.front().string();
+  const std::string where =
+      tried.empty() ? std::string("(no folder: the executable's location is unknown)") : tried.front().string();
   const std::string what = tried.empty() ? std::string() : missing_in(tried.front());
-  throw Error(fmt::format("view: the viewer's files are not in {} ({} is missing): run `npm ci` in the source's viewer/ "
-                          "folder and build again (scripts/install-deps.sh runs npm ci), or set HANIMFACE_VIEWER_DIR",
-                          where, what));
+  throw Error(
+      fmt::format("view: the viewer's files are not in {} ({} is missing): run `npm ci` in the source's viewer/ "
+                  "folder and build again (scripts/install-deps.sh runs npm ci), or set HANIMFACE_VIEWER_DIR",
+                  where, what));
 }
 
 ViewStats write_view_folder(const fs::path& dir, const ViewFolder& view, const fs::path& assets) {
@@ -93,10 +100,16 @@ ViewStats write_view_folder(const fs::path& dir, const ViewFolder& view, const f
     j["models"] = models;
     if (view.error) {
       write_file_atomic(tmp / "error.bin", [&](std::ostream& os) {
-        os.write(reinterpret_cast<const char*>(view.error->data()), static_cast<std::streamsize>(view.error->size() * sizeof(float)));
+        os.write(reinterpret_cast<const char*>(view.error->data()),
+                 static_cast<std::streamsize>(view.error->size() * sizeof(float)));
       });
-      j["error"] = {{"file", "error.bin"}, {"model", 1}, {"keys", view.error->rows()}, {"vertices", view.error->cols()},
-                    {"min", 0.0}, {"max", static_cast<double>(view.error->maxCoeff())}, {"units", view.units}};
+      j["error"] = {{"file", "error.bin"},
+                    {"model", 1},
+                    {"keys", view.error->rows()},
+                    {"vertices", view.error->cols()},
+                    {"min", 0.0},
+                    {"max", static_cast<double>(view.error->maxCoeff())},
+                    {"units", view.units}};
     }
     // The colour map of our pictures (render's colormap), so the heatmap reads the same.
     nlohmann::json cmap = nlohmann::json::array();

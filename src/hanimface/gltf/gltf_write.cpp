@@ -12,13 +12,13 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <set>
-#include <unistd.h>
 
 namespace hanimface {
 
@@ -63,8 +63,8 @@ struct Level {
 };
 
 struct Checked {
-  int loe = 0;                  ///< the labels' catalog level, 0 when the names are not catalog regions
-  std::vector<Level> levels;    ///< coarsest first; one level (the labels as given) without a catalog level
+  int loe = 0;                   ///< the labels' catalog level, 0 when the names are not catalog regions
+  std::vector<Level> levels;     ///< coarsest first; one level (the labels as given) without a catalog level
   std::vector<int> curve_shape;  ///< per curve, its shape
 };
 
@@ -83,10 +83,12 @@ Checked check(const GltfFace& face, const GltfExportOptions& o) {
   if (!labelled && o.layout == GltfLayout::Segments) fail("the segments layout needs region labels");
   if (labelled) {
     if (L.labels.size() != nv) fail(fmt::format("{} region labels for a mesh of {} vertices", L.labels.size(), nv));
-    if (L.num_regions() >= kGltfNoRegion) fail(fmt::format("{} regions; _REGION holds at most {}", L.num_regions(), kGltfNoRegion - 1));
+    if (L.num_regions() >= kGltfNoRegion)
+      fail(fmt::format("{} regions; _REGION holds at most {}", L.num_regions(), kGltfNoRegion - 1));
     for (Eigen::Index v = 0; v < L.labels.size(); ++v)
       if (L.labels[v] < -1 || L.labels[v] >= L.num_regions())
-        fail(fmt::format("label {} of vertex {} out of range (there are {} regions; -1 = none)", L.labels[v], v, L.num_regions()));
+        fail(
+            fmt::format("label {} of vertex {} out of range (there are {} regions; -1 = none)", L.labels[v], v, L.num_regions()));
     // The catalog level: the labels' own, else the finest one that names every region.
     auto all_found = [&](int loe) {
       for (const std::string& n : L.region_names)
@@ -141,8 +143,8 @@ Checked check(const GltfFace& face, const GltfExportOptions& o) {
     const FeaturePoints& P = *face.points;
     if (static_cast<int>(P.vertices.size()) != P.size() || P.positions.rows() != P.size() ||
         (P.size() > 0 && P.positions.cols() != 3))
-      fail(fmt::format("feature points disagree in count ({} names, {} vertices, {} positions)", P.size(),
-                       P.vertices.size(), P.positions.rows()));
+      fail(fmt::format("feature points disagree in count ({} names, {} vertices, {} positions)", P.size(), P.vertices.size(),
+                       P.positions.rows()));
     if (!P.positions.allFinite()) fail("a feature point position is NaN or infinite");
     for (int i = 0; i < P.size(); ++i)
       if (P.vertices[static_cast<size_t>(i)] < 0 || P.vertices[static_cast<size_t>(i)] >= nv)
@@ -152,8 +154,8 @@ Checked check(const GltfFace& face, const GltfExportOptions& o) {
   if (face.expressions) {
     const BlendshapeSet& S = *face.expressions;
     if (S.deltas.rows() != S.num_shapes() || S.deltas.cols() != 3 * static_cast<Eigen::Index>(nv))
-      fail(fmt::format("expression deltas are {} by {}, expected {} shapes by 3 x {} vertices", S.deltas.rows(),
-                       S.deltas.cols(), S.num_shapes(), nv));
+      fail(fmt::format("expression deltas are {} by {}, expected {} shapes by 3 x {} vertices", S.deltas.rows(), S.deltas.cols(),
+                       S.num_shapes(), nv));
     if (!S.deltas.allFinite()) fail("an expression delta is NaN or infinite");
     std::set<std::string> seen;
     for (const std::string& n : S.names) {
@@ -397,9 +399,10 @@ tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Ch
       const int view = b.view(reg.data(), reg.size() * 2, TINYGLTF_TARGET_ARRAY_BUFFER);
       b.set_stride(view, 4);
       prim.attributes["_REGION"] = b.accessor(view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, n);
-      nlohmann::json pe = {{"region", piece.label >= 0 ? nlohmann::json(face.labels.region_names[static_cast<size_t>(piece.label)])
-                                                       : nlohmann::json(nullptr)},
-                           {"owned_vertices", piece.owned}};
+      nlohmann::json pe = {
+          {"region", piece.label >= 0 ? nlohmann::json(face.labels.region_names[static_cast<size_t>(piece.label)])
+                                      : nlohmann::json(nullptr)},
+          {"owned_vertices", piece.owned}};
       if (o.layout == GltfLayout::Segments) prim.extras = to_value(pe);
     }
     // Triangles: polygons fanned from their first corner, as triangulate() does.
@@ -418,8 +421,8 @@ tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Ch
                                 TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
     }
     for (int s = 0; s < nshapes; ++s)
-      prim.targets.push_back(
-          {{"POSITION", target_accessor(b, face.expressions->deltas.row(s).data(), piece.vertices, o.min_displacement, o.sparse, stats)}});
+      prim.targets.push_back({{"POSITION", target_accessor(b, face.expressions->deltas.row(s).data(), piece.vertices,
+                                                           o.min_displacement, o.sparse, stats)}});
     for (int v : piece.vertices) local[static_cast<size_t>(v)] = -1;
     stats.vertices += static_cast<int>(n);
     stats.triangles += static_cast<int>(idx.size() / 3);
@@ -435,8 +438,11 @@ tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Ch
     gm.weights.assign(static_cast<size_t>(nshapes), 0.0);
   }
   if (labelled) {
-    nlohmann::json h = {{"format", "hanimface-gltf"}, {"version", 1}, {"loe", c.loe},
-                        {"catalog_version", kCatalogVersion}, {"no_region", kGltfNoRegion},
+    nlohmann::json h = {{"format", "hanimface-gltf"},
+                        {"version", 1},
+                        {"loe", c.loe},
+                        {"catalog_version", kCatalogVersion},
+                        {"no_region", kGltfNoRegion},
                         {"regions", face.labels.region_names}};
     if (!face.labels.method.empty()) h["method"] = face.labels.method;
     nlohmann::json levels = nlohmann::json::array();
@@ -570,7 +576,8 @@ FeaturePoints model_feature_points(const FaceModel& model) {
   P.names = model.region_names;
   P.vertices = model.feature_vertices;
   P.positions.resize(model.num_features(), 3);
-  for (int k = 0; k < model.num_features(); ++k) P.positions.row(k) = model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]);
+  for (int k = 0; k < model.num_features(); ++k)
+    P.positions.row(k) = model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]);
   return P;
 }
 

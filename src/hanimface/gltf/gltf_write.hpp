@@ -27,7 +27,7 @@
 namespace hanimface {
 
 enum class GltfLayout {
-  Single,    ///< one primitive with every vertex
+  Single,  ///< one primitive with every vertex
   /// One primitive per region (and one for unlabelled vertices), border vertices copied; a region
   /// none of whose polygons it holds most corners of has no primitive.
   Segments,
@@ -71,16 +71,16 @@ struct GltfFace {
 
 struct GltfExportStats {
   int primitives = 0;
-  int vertices = 0;        ///< over all primitives (border copies counted)
+  int vertices = 0;  ///< over all primitives (border copies counted)
   int triangles = 0;
   int targets = 0;
   int sparse_targets = 0;  ///< target accessors written sparse (per primitive)
   int dense_targets = 0;
-  int empty_targets = 0;   ///< target accessors that move nothing (no data at all)
+  int empty_targets = 0;         ///< target accessors that move nothing (no data at all)
   long long target_entries = 0;  ///< vertex deltas stored over all targets and primitives
   int nodes = 0;
   int keys = 0;
-  std::size_t bytes = 0;   ///< size of the written file
+  std::size_t bytes = 0;  ///< size of the written file
 };
 
 /// Write `face` to `path` (.glb or .gltf, by extension) atomically. Throws Error naming what is

@@ -136,7 +136,7 @@ struct Checked {
   int loe = 0;
   std::vector<const Region*> regions;  // per label index
   std::vector<const Region*> point_regions;
-  std::vector<int> curve_shape;        // per curve, its shape
+  std::vector<int> curve_shape;  // per curve, its shape
 };
 
 Checked check(const X3dFace& face) {
@@ -154,8 +154,8 @@ Checked check(const X3dFace& face) {
     throw Error(fmt::format("export-x3d: {} region labels for a mesh of {} vertices", L.labels.size(), nv));
   for (Eigen::Index v = 0; v < L.labels.size(); ++v)
     if (L.labels[v] < -1 || L.labels[v] >= L.num_regions())
-      throw Error(fmt::format("export-x3d: label {} of vertex {} out of range (there are {} regions; -1 = none)",
-                              L.labels[v], v, L.num_regions()));
+      throw Error(fmt::format("export-x3d: label {} of vertex {} out of range (there are {} regions; -1 = none)", L.labels[v], v,
+                              L.num_regions()));
   if (L.loe < 0 || L.loe > kMaxLoe) throw Error(fmt::format("export-x3d: labels LOE {} is not 1, 2 or 3", L.loe));
   auto all_found = [&](int loe) {
     for (const std::string& n : L.region_names)
@@ -170,16 +170,18 @@ Checked check(const X3dFace& face) {
   for (size_t r = 0; r < L.region_names.size(); ++r) {
     const Region* region = find_region(c.loe, L.region_names[r]);
     if (!region)
-      throw Error(fmt::format("export-x3d: region '{}' (label {}) is not a region of the LOE {} catalog "
-                              "(docs/regions.md)", L.region_names[r], r, c.loe));
+      throw Error(
+          fmt::format("export-x3d: region '{}' (label {}) is not a region of the LOE {} catalog "
+                      "(docs/regions.md)",
+                      L.region_names[r], r, c.loe));
     c.regions.push_back(region);
   }
   if (face.points) {
     const FeaturePoints& P = *face.points;
     if (static_cast<int>(P.vertices.size()) != P.size() || P.positions.rows() != P.size() ||
         (P.size() > 0 && P.positions.cols() != 3))
-      throw Error(fmt::format("export-x3d: feature points disagree in count ({} names, {} vertices, {} positions)",
-                              P.size(), P.vertices.size(), P.positions.rows()));
+      throw Error(fmt::format("export-x3d: feature points disagree in count ({} names, {} vertices, {} positions)", P.size(),
+                              P.vertices.size(), P.positions.rows()));
     if (!P.positions.allFinite()) throw Error("export-x3d: a feature point position is NaN or infinite");
     for (int i = 0; i < P.size(); ++i) {
       if (P.vertices[static_cast<size_t>(i)] < 0 || P.vertices[static_cast<size_t>(i)] >= nv)
@@ -189,7 +191,8 @@ Checked check(const X3dFace& face) {
       for (int loe : {P.loe, c.loe, 1, 2, 3})
         if (loe >= 1 && loe <= kMaxLoe && !region) region = find_region(loe, P.names[static_cast<size_t>(i)]);
       if (!region)
-        throw Error(fmt::format("export-x3d: feature point '{}' is not named after a catalog region", P.names[static_cast<size_t>(i)]));
+        throw Error(
+            fmt::format("export-x3d: feature point '{}' is not named after a catalog region", P.names[static_cast<size_t>(i)]));
       c.point_regions.push_back(region);
     }
   }
@@ -209,14 +212,15 @@ Checked check(const X3dFace& face) {
     const WeightCurves& W = *face.curves;
     if (!face.expressions) throw Error("export-x3d: weight curves given without expressions");
     if (W.W.rows() != static_cast<Eigen::Index>(W.times.size()) || W.W.cols() != static_cast<Eigen::Index>(W.names.size()))
-      throw Error(fmt::format("export-x3d: weight curves are {} by {}, expected {} times by {} names", W.W.rows(),
-                              W.W.cols(), W.times.size(), W.names.size()));
+      throw Error(fmt::format("export-x3d: weight curves are {} by {}, expected {} times by {} names", W.W.rows(), W.W.cols(),
+                              W.times.size(), W.names.size()));
     if (W.times.empty()) throw Error("export-x3d: weight curves without frames");
     if (!W.W.allFinite()) throw Error("export-x3d: a weight is NaN or infinite");
     for (size_t k = 0; k < W.times.size(); ++k) {
       if (!std::isfinite(W.times[k])) throw Error(fmt::format("export-x3d: time {} of the weight curves is not finite", k));
       if (k > 0 && W.times[k] < W.times[k - 1])
-        throw Error(fmt::format("export-x3d: weight curve times decrease at frame {} ({} after {})", k, W.times[k], W.times[k - 1]));
+        throw Error(
+            fmt::format("export-x3d: weight curve times decrease at frame {} ({} after {})", k, W.times[k], W.times[k - 1]));
     }
     std::set<std::string> seen;
     for (const std::string& n : W.names) {
@@ -239,7 +243,7 @@ class Writer {
   struct Segment {
     int label = -1;  // -1: the unlabelled vertices
     std::string name, def, coord_def;
-    std::vector<int> points;    // original vertex per local point; owned vertices first
+    std::vector<int> points;  // original vertex per local point; owned vertices first
     int owned = 0;
     std::vector<int> polygons;  // original polygon indices
     pugi::xml_node node;
@@ -475,15 +479,18 @@ std::string Writer::run(X3dExportStats& stats) {
     build_segments();
     std::map<const Region*, int> seg_of_region;
     for (size_t s = 0; s < segments_.size(); ++s)
-      if (segments_[s].label >= 0) seg_of_region.emplace(c_.regions[static_cast<size_t>(segments_[s].label)], static_cast<int>(s));
+      if (segments_[s].label >= 0)
+        seg_of_region.emplace(c_.regions[static_cast<size_t>(segments_[s].label)], static_cast<int>(s));
     std::vector<int> seg_of_vertex(static_cast<size_t>(nv_));
     for (size_t s = 0; s < segments_.size(); ++s)
-      for (int k = 0; k < segments_[s].owned; ++k) seg_of_vertex[static_cast<size_t>(segments_[s].points[static_cast<size_t>(k)])] = static_cast<int>(s);
+      for (int k = 0; k < segments_[s].owned; ++k)
+        seg_of_vertex[static_cast<size_t>(segments_[s].points[static_cast<size_t>(k)])] = static_cast<int>(s);
     std::vector<std::vector<int>> sites_of(segments_.size());
     for (int i = 0; i < np; ++i) {
       const auto it = seg_of_region.find(c_.point_regions[static_cast<size_t>(i)]);
-      sites_of[static_cast<size_t>(it != seg_of_region.end() ? it->second
-                                                             : seg_of_vertex[static_cast<size_t>(face_.points->vertices[static_cast<size_t>(i)])])]
+      sites_of[static_cast<size_t>(it != seg_of_region.end()
+                                       ? it->second
+                                       : seg_of_vertex[static_cast<size_t>(face_.points->vertices[static_cast<size_t>(i)])])]
           .push_back(i);
     }
     // Copies of a vertex: (segment, local index), the owner first.
@@ -572,9 +579,12 @@ std::string Writer::run(X3dExportStats& stats) {
 
   // Reference lists, then the skin (its Coordinate DEF'd inside the skin geometry and USE'd as
   // skinCoord, so the DEF precedes the USE as X3D requires).
-  for (const std::string& d : joint_defs_) attr(add(humanoid, "HAnimJoint"), "USE", d), attr(humanoid.last_child(), "containerField", "joints");
-  for (const std::string& d : segment_defs_) attr(add(humanoid, "HAnimSegment"), "USE", d), attr(humanoid.last_child(), "containerField", "segments");
-  for (const std::string& d : site_defs_) attr(add(humanoid, "HAnimSite"), "USE", d), attr(humanoid.last_child(), "containerField", "sites");
+  for (const std::string& d : joint_defs_)
+    attr(add(humanoid, "HAnimJoint"), "USE", d), attr(humanoid.last_child(), "containerField", "joints");
+  for (const std::string& d : segment_defs_)
+    attr(add(humanoid, "HAnimSegment"), "USE", d), attr(humanoid.last_child(), "containerField", "segments");
+  for (const std::string& d : site_defs_)
+    attr(add(humanoid, "HAnimSite"), "USE", d), attr(humanoid.last_child(), "containerField", "sites");
   if (skin) {
     std::vector<int> all(static_cast<size_t>(nv_)), polys(static_cast<size_t>(m.num_polygons()));
     for (int v = 0; v < nv_; ++v) all[static_cast<size_t>(v)] = v;

@@ -6,8 +6,8 @@
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/mesh/weld.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 #include <pugixml.hpp>
 
 #include <algorithm>
@@ -69,7 +69,7 @@ std::vector<std::string> mf_strings(std::string_view v) {
 
 // One geometry's vertices (already in scene coordinates) and polygons (local indices).
 struct Block {
-  pugi::xml_node coord;                // the resolved Coordinate node (identity for displacers)
+  pugi::xml_node coord;                                  // the resolved Coordinate node (identity for displacers)
   Eigen::Matrix3d linear = Eigen::Matrix3d::Identity();  // applied to displacements
   Eigen::Affine3d xf = Eigen::Affine3d::Identity();
   std::vector<Eigen::Vector3d> points;
@@ -80,10 +80,10 @@ struct Block {
 };
 
 struct DisplacerRef {
-  pugi::xml_node node;   // resolved
-  pugi::xml_node where;  // the element as written (for the line)
-  std::string owner;     // segment or joint name (a prefix to strip)
-  std::string owner_alt; // another spelling of the owner (DEF without hanim_, region name)
+  pugi::xml_node node;    // resolved
+  pugi::xml_node where;   // the element as written (for the line)
+  std::string owner;      // segment or joint name (a prefix to strip)
+  std::string owner_alt;  // another spelling of the owner (DEF without hanim_, region name)
 };
 
 struct Seg {
@@ -185,8 +185,7 @@ class Importer {
       }
       long long x = 0;
       const auto r = std::from_chars(digits.data(), digits.data() + digits.size(), x, base);
-      if (digits.empty() || r.ec != std::errc() || r.ptr != digits.data() + digits.size() ||
-          x > std::numeric_limits<int>::max())
+      if (digits.empty() || r.ec != std::errc() || r.ptr != digits.data() + digits.size() || x > std::numeric_limits<int>::max())
         fail_at(n, field, k, fmt::format("{} {}: '{}' is not an integer", label(n), field, excerpt(tok)));
       out.push_back(static_cast<int>(negative ? -x : x));
       ++k;
@@ -231,10 +230,11 @@ class Importer {
     const pugi::xml_attribute use = n.attribute("USE");
     if (!use) return n;
     const auto it = defs_.find(use.value());
-    if (it == defs_.end()) fail(line_of(n), fmt::format("{} USE='{}' names no DEF'd node", excerpt(n.name()), excerpt(use.value())));
+    if (it == defs_.end())
+      fail(line_of(n), fmt::format("{} USE='{}' names no DEF'd node", excerpt(n.name()), excerpt(use.value())));
     if (std::strcmp(it->second.name(), n.name()) != 0)
-      fail(line_of(n), fmt::format("{} USE='{}' refers to a {} node", excerpt(n.name()), excerpt(use.value()),
-                                   excerpt(it->second.name())));
+      fail(line_of(n),
+           fmt::format("{} USE='{}' refers to a {} node", excerpt(n.name()), excerpt(use.value()), excerpt(it->second.name())));
     return it->second;
   }
   pugi::xml_node child_of_type(pugi::xml_node n, std::initializer_list<const char*> types) const {
@@ -326,11 +326,11 @@ class Importer {
     Level(Importer& im, pugi::xml_node raw, pugi::xml_node node) : im_(im) {
       if (std::find(im.walk_.begin(), im.walk_.end(), node) != im.walk_.end())
         im.fail(im.line_of(raw), fmt::format("a USE of {} inside {} itself (a cycle)", im.label(node), im.label(node)));
-      if (im.walk_.size() >= kMaxDepth)
-        im.fail(im.line_of(raw), fmt::format("nodes nested deeper than {} levels", kMaxDepth));
+      if (im.walk_.size() >= kMaxDepth) im.fail(im.line_of(raw), fmt::format("nodes nested deeper than {} levels", kMaxDepth));
       if (++im.visits_ > 64 * im.elements_ + 4096)
         im.fail(im.line_of(raw), fmt::format("USE references expand the {} elements of the file into more than {} "
-                                             "node visits", im.elements_, 64 * im.elements_ + 4096));
+                                             "node visits",
+                                             im.elements_, 64 * im.elements_ + 4096));
       im.walk_.push_back(node);
     }
     ~Level() { im_.walk_.pop_back(); }
@@ -346,16 +346,16 @@ class Importer {
     const size_t limit = original_.size() + (size_t{1} << 20);
     values_ += values;
     if (values_ > limit)
-      fail(line_of(where), fmt::format("USE references expand the geometry of this {}-byte file beyond {} values",
-                                       original_.size(), limit));
+      fail(line_of(where),
+           fmt::format("USE references expand the geometry of this {}-byte file beyond {} values", original_.size(), limit));
   }
   // A dense table (expressions x vertices, curve keys x curves) from counts the file sets: refused
   // beyond 2^26 entries or 16 per byte of the file, whichever is more.
   void check_table(size_t rows, size_t cols, const char* what) const {
     const double limit = std::max(67108864.0, 16.0 * static_cast<double>(original_.size()));
     if (static_cast<double>(rows) * static_cast<double>(cols) > limit)
-      fail(0, fmt::format("{} would need {} x {} values, more than the {} allowed for a file of {} bytes", what, rows,
-                          cols, limit, original_.size()));
+      fail(0, fmt::format("{} would need {} x {} values, more than the {} allowed for a file of {} bytes", what, rows, cols,
+                          limit, original_.size()));
   }
   void visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf);
   bool read_inlined();
@@ -416,8 +416,8 @@ void Importer::visit_scene(pugi::xml_node n, const Eigen::Affine3d& xf) {
     } else if (type == "Transform") {
       const pugi::xml_node node = resolve(raw);
       visit_scene(node, xf * local_transform(node));
-    } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" ||
-               type == "Switch" || type == "LOD" || type == "Billboard" || type == "LayerSet" || type == "Layer") {
+    } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" || type == "Switch" ||
+               type == "LOD" || type == "Billboard" || type == "LayerSet" || type == "Layer") {
       visit_scene(resolve(raw), xf);
     } else if (type == "Inline") {
       inlines_.push_back({resolve(raw), xf});
@@ -434,8 +434,8 @@ bool Importer::read_inlined() {
       if (name.empty() || fs::path(url) != name || lower(name.extension().string()) != ".x3d") continue;
       const fs::path file = path_.parent_path() / name;
       if (!fs::is_regular_file(file)) {
-        result_.warnings.push_back(fmt::format("line {}: Inline url '{}': no such file beside {}", line_of(node), url,
-                                               path_.filename().string()));
+        result_.warnings.push_back(
+            fmt::format("line {}: Inline url '{}': no such file beside {}", line_of(node), url, path_.filename().string()));
         continue;
       }
       if (inline_depth_ >= kMaxInlineDepth)
@@ -508,8 +508,8 @@ void Importer::visit(pugi::xml_node raw, const Eigen::Affine3d& xf, int seg, boo
     walk(x, seg, skin, joint);
   } else if (type == "Transform") {
     walk(xf * local_transform(n), seg, skin, joint);
-  } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" ||
-             type == "Switch" || type == "LOD" || type == "Billboard") {
+  } else if (type == "Group" || type == "StaticGroup" || type == "Collision" || type == "Anchor" || type == "Switch" ||
+             type == "LOD" || type == "Billboard") {
     walk(xf, seg, skin, joint);
   } else if (type == "HAnimSegment") {
     if (seg >= 0) fail(line_of(raw), "HAnimSegment inside another HAnimSegment");
@@ -549,16 +549,16 @@ void Importer::add_shape(pugi::xml_node shape, const Eigen::Affine3d& xf, int se
     for (pugi::xml_node c : shape.children())
       if (c.type() == pugi::node_element && std::strcmp(c.name(), "Appearance") != 0 &&
           std::strstr(c.name(), "Metadata") != c.name())
-        warn_once(std::string("geom:") + c.name(),
-                  fmt::format("line {}: {} geometry is not read (only IndexedFaceSet and IndexedTriangleSet)",
-                              line_of(c), c.name()));
+        warn_once(
+            std::string("geom:") + c.name(),
+            fmt::format("line {}: {} geometry is not read (only IndexedFaceSet and IndexedTriangleSet)", line_of(c), c.name()));
     return;
   }
   if (seg >= 0) add_geometry(geometry, xf, segs_[static_cast<size_t>(seg)]);
   else if (skin) add_geometry(geometry, xf, skin_);
   else
-    warn_once("loose-shape", fmt::format("line {}: Shape outside any HAnimSegment and the humanoid skin is ignored",
-                                         line_of(shape)));
+    warn_once("loose-shape",
+              fmt::format("line {}: Shape outside any HAnimSegment and the humanoid skin is ignored", line_of(shape)));
 }
 
 void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& target) {
@@ -586,7 +586,8 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
       const Eigen::Vector3d& q = b.points.back();
       if (!q.allFinite())
         fail(line_of(coord), fmt::format("{} point {} is not finite in scene coordinates (the transforms above it "
-                                         "overflow)", label(coord), b.points.size() - 1));
+                                         "overflow)",
+                                         label(coord), b.points.size() - 1));
       if (q.cwiseAbs().maxCoeff() > 1e9)
         fail(line_of(coord), fmt::format("{} point {} is {} {} {} in scene coordinates (expected finite values within ±1e9)",
                                          label(coord), b.points.size() - 1, q.x(), q.y(), q.z()));
@@ -611,21 +612,23 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
     if (uv_index.empty()) uv_index = index;
     if (uv_index.size() != index.size()) {
       warn_once(fmt::format("uvcount:{}", line_of(g)),
-                fmt::format("line {}: {} has {} texCoordIndex values for {} coordIndex values; UVs dropped",
-                            line_of(g), label(g), uv_index.size(), index.size()));
+                fmt::format("line {}: {} has {} texCoordIndex values for {} coordIndex values; UVs dropped", line_of(g), label(g),
+                            uv_index.size(), index.size()));
       uv.clear();
       uv_index.clear();
     }
     for (size_t i = 0; i < uv_index.size(); ++i)
-      if (uv_index[i] >= static_cast<int>(uv.size()) || uv_index[i] < -1 || (uv_index[i] == -1) != (index[i] == -1 && !triangles)) {
-        const std::string what = fmt::format("{} texCoordIndex: value {} at position {} out of range or not matching "
-                                             "coordIndex (the TextureCoordinate has {} points)",
-                                             label(g), uv_index[i], i, uv.size());
+      if (uv_index[i] >= static_cast<int>(uv.size()) || uv_index[i] < -1 ||
+          (uv_index[i] == -1) != (index[i] == -1 && !triangles)) {
+        const std::string what = fmt::format(
+            "{} texCoordIndex: value {} at position {} out of range or not matching "
+            "coordIndex (the TextureCoordinate has {} points)",
+            label(g), uv_index[i], i, uv.size());
         if (options_.strict) fail_at(g, triangles ? index_field : "texCoordIndex", i, what);
         // The texture coordinates of this geometry are unusable; its polygons stay.
-        result_.warnings.push_back(fmt::format("line {}: {}: this geometry's texture coordinates dropped",
-                                               line_of_offset(token_offset(g, g.attribute(triangles ? index_field : "texCoordIndex"), i)),
-                                               what));
+        result_.warnings.push_back(
+            fmt::format("line {}: {}: this geometry's texture coordinates dropped",
+                        line_of_offset(token_offset(g, g.attribute(triangles ? index_field : "texCoordIndex"), i)), what));
         uv.clear();
         uv_index.clear();
         break;
@@ -685,7 +688,8 @@ void Importer::add_geometry(pugi::xml_node g, const Eigen::Affine3d& xf, Seg& ta
     result_.warnings.push_back(fmt::format("{}: {} polygon{} with an index out of range dropped", first_bad, bad_polygons,
                                            bad_polygons == 1 ? "" : "s"));
   if (dropped > 0)
-    result_.warnings.push_back(fmt::format("line {}: {}: {} polygons with fewer than 3 corners dropped", line_of(g), label(g), dropped));
+    result_.warnings.push_back(
+        fmt::format("line {}: {}: {} polygons with fewer than 3 corners dropped", line_of(g), label(g), dropped));
 }
 
 // ---- region mapping -------------------------------------------------------------------------
@@ -738,9 +742,10 @@ void Importer::map_regions() {
   auto assign = [&](Seg& s, int r, const std::string& why) {
     s.region = r;
     ++covered[static_cast<size_t>(r)];
-    result_.warnings.push_back(fmt::format("line {}: segment '{}' is not an LOE 1 region name (exporter glitch): "
-                                           "mapped to {}, {}", line_of(s.element), s.out.name,
-                                           catalog[static_cast<size_t>(r)].name, why));
+    result_.warnings.push_back(
+        fmt::format("line {}: segment '{}' is not an LOE 1 region name (exporter glitch): "
+                    "mapped to {}, {}",
+                    line_of(s.element), s.out.name, catalog[static_cast<size_t>(r)].name, why));
   };
   auto unmatched = [&] {
     std::vector<Seg*> out;
@@ -764,8 +769,10 @@ void Importer::map_regions() {
       assign(*s, b, fmt::format("its name without the copy suffix ({} has no other geometry)", br.name));
     } else if (m >= 0 && covered[static_cast<size_t>(m)] == 0 &&
                (region_centroid(b).x() - mid_x) * (s->centroid.x() - mid_x) < 0.0) {
-      assign(*s, m, fmt::format("the mirror of {} (its geometry lies on the other side of the midline and "
-                                "{} has no geometry)", br.name, catalog[static_cast<size_t>(m)].name));
+      assign(*s, m,
+             fmt::format("the mirror of {} (its geometry lies on the other side of the midline and "
+                         "{} has no geometry)",
+                         br.name, catalog[static_cast<size_t>(m)].name));
     } else {
       assign(*s, b, "its name without the copy suffix (a second piece of that region)");
     }
@@ -779,7 +786,11 @@ void Importer::map_regions() {
   // 4. Regions without geometry: by the mirrored position of their mirror partner, then the last
   // one left.
   {
-    struct Candidate { double distance; Seg* seg; int region; };
+    struct Candidate {
+      double distance;
+      Seg* seg;
+      int region;
+    };
     std::vector<Candidate> candidates;
     for (Seg* s : unmatched())
       for (int r = 0; r < nr; ++r) {
@@ -791,7 +802,8 @@ void Importer::map_regions() {
         const double d = (expected - s->centroid).norm();
         if (d <= 0.05 * diagonal) candidates.push_back({d, s, r});
       }
-    std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
+    std::sort(candidates.begin(), candidates.end(),
+              [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
     for (const Candidate& c : candidates)
       if (c.seg->region < 0 && covered[static_cast<size_t>(c.region)] == 0)
         assign(*c.seg, c.region,
@@ -833,8 +845,8 @@ void Importer::map_regions() {
   // Report the rest: regions with two segments, segments without geometry and region.
   for (int r = 0; r < nr; ++r)
     if (covered[static_cast<size_t>(r)] > 1)
-      result_.warnings.push_back(fmt::format("region {} is made of {} segments", catalog[static_cast<size_t>(r)].name,
-                                             covered[static_cast<size_t>(r)]));
+      result_.warnings.push_back(
+          fmt::format("region {} is made of {} segments", catalog[static_cast<size_t>(r)].name, covered[static_cast<size_t>(r)]));
   std::string empty;
   int empty_count = 0;
   for (const Seg& s : segs_)
@@ -928,7 +940,8 @@ void Importer::build_mesh() {
   result_.labels = Eigen::VectorXi::Constant(nw, -1);
   for (int v = 0; v < nw; ++v) {
     int best = -1, best_size = std::numeric_limits<int>::max();
-    for (int k = weld_.new_to_old_offsets[static_cast<size_t>(v)]; k < weld_.new_to_old_offsets[static_cast<size_t>(v) + 1]; ++k) {
+    for (int k = weld_.new_to_old_offsets[static_cast<size_t>(v)]; k < weld_.new_to_old_offsets[static_cast<size_t>(v) + 1];
+         ++k) {
       const int old = weld_.new_to_old[static_cast<size_t>(k)];
       if (unwelded_label_[old] < 0) continue;
       const int size = all[static_cast<size_t>(unwelded_segment_[old])]->out.vertex_count;
@@ -960,7 +973,8 @@ void Importer::build_exact() {
   const int nv = meta_int(hm, "vertex_count"), np = meta_int(hm, "polygon_count");
   result_.loe = meta_int(hm, "loe");
   if (nv < 0 || np < 0 || result_.loe < 1 || result_.loe > kMaxLoe)
-    fail(line_of(hm), fmt::format("hanimface metadata: vertex_count {}, polygon_count {}, loe {} out of range", nv, np, result_.loe));
+    fail(line_of(hm),
+         fmt::format("hanimface metadata: vertex_count {}, polygon_count {}, loe {} out of range", nv, np, result_.loe));
   result_.region_names = meta_strings(hm, "region_names").value_or(std::vector<std::string>{});
   const int nr = static_cast<int>(result_.region_names.size());
   auto check_label = [&](int label, pugi::xml_node where) {
@@ -969,7 +983,14 @@ void Importer::build_exact() {
   };
 
   // The pieces of geometry in document order with, per local point, the vertex it is.
-  struct Piece { Seg* seg; Block* block; std::vector<int> vertices; int owned; int label; std::vector<int> polygons; };
+  struct Piece {
+    Seg* seg;
+    Block* block;
+    std::vector<int> vertices;
+    int owned;
+    int label;
+    std::vector<int> polygons;
+  };
   std::vector<Piece> pieces;
   // The counts size the tables below: they must not exceed what the geometry holds.
   size_t geometry_points = skin_.count() > 0 && !skin_.blocks.empty() ? skin_.blocks.front().points.size() : 0;
@@ -981,15 +1002,21 @@ void Importer::build_exact() {
     }
   if (static_cast<size_t>(std::max(nv, 0)) > geometry_points || static_cast<size_t>(std::max(np, 0)) > geometry_polygons)
     fail(line_of(hm), fmt::format("hanimface metadata: vertex_count {} and polygon_count {}, but the geometry has {} "
-                                  "points and {} polygons", nv, np, geometry_points, geometry_polygons));
+                                  "points and {} polygons",
+                                  nv, np, geometry_points, geometry_polygons));
   std::vector<int> vertex_labels;
   const bool has_skin = skin_.count() > 0;
   for (Seg& s : segs_) {
     if (s.blocks.empty()) continue;
     if (!s.meta) fail(line_of(s.element), fmt::format("segment '{}' has geometry but no hanimface metadata", s.out.name));
     if (s.blocks.size() != 1)
-      fail(line_of(s.element), fmt::format("segment '{}': {} geometries with different coordinates, expected 1", s.out.name, s.blocks.size()));
-    Piece p{&s, &s.blocks.front(), meta_ints(s.meta, "vertices", true), meta_int(s.meta, "owned"), meta_int(s.meta, "region"),
+      fail(line_of(s.element),
+           fmt::format("segment '{}': {} geometries with different coordinates, expected 1", s.out.name, s.blocks.size()));
+    Piece p{&s,
+            &s.blocks.front(),
+            meta_ints(s.meta, "vertices", true),
+            meta_int(s.meta, "owned"),
+            meta_int(s.meta, "region"),
             meta_ints(s.meta, "polygons", true)};
     check_label(p.label, s.meta);
     s.region = p.label;
@@ -997,7 +1024,8 @@ void Importer::build_exact() {
     pieces.push_back(std::move(p));
   }
   if (has_skin) {
-    if (skin_.blocks.size() != 1) fail(line_of(hm), fmt::format("the skin has {} coordinate sets, expected 1", skin_.blocks.size()));
+    if (skin_.blocks.size() != 1)
+      fail(line_of(hm), fmt::format("the skin has {} coordinate sets, expected 1", skin_.blocks.size()));
     vertex_labels = meta_ints(hm, "labels", true);
     if (static_cast<int>(vertex_labels.size()) != nv)
       fail(line_of(hm), fmt::format("hanimface metadata: {} labels for {} vertices", vertex_labels.size(), nv));
@@ -1033,7 +1061,8 @@ void Importer::build_exact() {
     p.seg->out.vertex_count = static_cast<int>(b.points.size());
     for (size_t k = 0; k < p.vertices.size(); ++k) {
       const int v = p.vertices[k];
-      if (v < 0 || v >= nv) fail(line_of(where), fmt::format("'{}': hanimface vertex {} out of range ({} vertices)", p.seg->out.name, v, nv));
+      if (v < 0 || v >= nv)
+        fail(line_of(where), fmt::format("'{}': hanimface vertex {} out of range ({} vertices)", p.seg->out.name, v, nv));
       old_to_new.push_back(v);
       unwelded_.push_back(b.points[k]);
       if (static_cast<int>(k) < p.owned) {
@@ -1054,9 +1083,11 @@ void Importer::build_exact() {
     next += static_cast<int>(b.points.size());
   }
   for (int v = 0; v < nv; ++v)
-    if (owner_old[static_cast<size_t>(v)] < 0) fail(line_of(hm), fmt::format("hanimface metadata: vertex {} is in no piece of geometry", v));
+    if (owner_old[static_cast<size_t>(v)] < 0)
+      fail(line_of(hm), fmt::format("hanimface metadata: vertex {} is in no piece of geometry", v));
   for (int pi = 0; pi < np; ++pi) {
-    if (!polygon_seen[static_cast<size_t>(pi)]) fail(line_of(hm), fmt::format("hanimface metadata: polygon {} is in no geometry", pi));
+    if (!polygon_seen[static_cast<size_t>(pi)])
+      fail(line_of(hm), fmt::format("hanimface metadata: polygon {} is in no geometry", pi));
     mesh.add_polygon(corners[static_cast<size_t>(pi)]);
   }
   triangulate(mesh);
@@ -1067,10 +1098,12 @@ void Importer::build_exact() {
   weld_.old_to_new = Eigen::Map<Eigen::VectorXi>(old_to_new.data(), n_old);
   weld_.new_to_old_offsets.assign(static_cast<size_t>(nv) + 1, 0);
   for (int old = 0; old < n_old; ++old) ++weld_.new_to_old_offsets[static_cast<size_t>(old_to_new[static_cast<size_t>(old)]) + 1];
-  for (int v = 0; v < nv; ++v) weld_.new_to_old_offsets[static_cast<size_t>(v) + 1] += weld_.new_to_old_offsets[static_cast<size_t>(v)];
+  for (int v = 0; v < nv; ++v)
+    weld_.new_to_old_offsets[static_cast<size_t>(v) + 1] += weld_.new_to_old_offsets[static_cast<size_t>(v)];
   weld_.new_to_old.assign(static_cast<size_t>(n_old), -1);
   std::vector<int> fill(weld_.new_to_old_offsets.begin(), weld_.new_to_old_offsets.end() - 1);
-  for (int v = 0; v < nv; ++v) weld_.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(v)]++)] = owner_old[static_cast<size_t>(v)];
+  for (int v = 0; v < nv; ++v)
+    weld_.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(v)]++)] = owner_old[static_cast<size_t>(v)];
   for (int old = 0; old < n_old; ++old) {
     const int v = old_to_new[static_cast<size_t>(old)];
     if (old != owner_old[static_cast<size_t>(v)]) weld_.new_to_old[static_cast<size_t>(fill[static_cast<size_t>(v)]++)] = old;
@@ -1085,7 +1118,8 @@ void Importer::build_exact() {
     if (site_meta_[i]) {
       site.vertex = meta_int(site_meta_[i], "vertex");
       if (site.vertex < 0 || site.vertex >= nv)
-        fail(line_of(site_meta_[i]), fmt::format("site '{}': hanimface vertex {} out of range ({} vertices)", site.name, site.vertex, nv));
+        fail(line_of(site_meta_[i]),
+             fmt::format("site '{}': hanimface vertex {} out of range ({} vertices)", site.name, site.vertex, nv));
       continue;
     }
     double best = std::numeric_limits<double>::max();
@@ -1161,7 +1195,8 @@ void Importer::build_expressions() {
     const auto it = defs_.find(from);
     if (it == defs_.end() || std::strcmp(it->second.name(), "ScalarInterpolator") != 0) {
       warn_once("route:" + from, fmt::format("line {}: ROUTE to a displacer weight from '{}', which is not a DEF'd "
-                                             "ScalarInterpolator: ignored", line_of(r), from));
+                                             "ScalarInterpolator: ignored",
+                                             line_of(r), from));
       continue;
     }
     driver[r.attribute("toNode").value()] = from;
@@ -1208,7 +1243,8 @@ void Importer::build_expressions() {
       return;
     }
     if (!block) {
-      const std::string what = fmt::format("{}: no coordinates to displace (its segment has no geometry using its coord)", label(n));
+      const std::string what =
+          fmt::format("{}: no coordinates to displace (its segment has no geometry using its coord)", label(n));
       if (options_.strict && !index.empty()) fail(line_of(d.where), what);
       no_coordinates.push_back(fmt::format("{} (line {})", label(n), line_of(d.where)));
       return;
@@ -1221,8 +1257,8 @@ void Importer::build_expressions() {
     std::string first;
     for (size_t i = 0; i < index.size(); ++i) {
       if (index[i] < 0 || index[i] >= static_cast<int>(block->points.size())) {
-        const std::string what = fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)",
-                                             label(n), index[i], block->points.size());
+        const std::string what = fmt::format("{} coordIndex: index {} out of range (the coordinates have {} points)", label(n),
+                                             index[i], block->points.size());
         if (options_.strict) fail_at(n, "coordIndex", i, what);
         if (out_of_range++ == 0)
           first = fmt::format("line {}: {}", line_of_offset(token_offset(n, n.attribute("coordIndex"), i)), what);
@@ -1235,12 +1271,13 @@ void Importer::build_expressions() {
       // are held to (io/formats.cpp).
       const Eigen::Vector3d& moved = g.moves.back().second;
       if (!moved.allFinite() || moved.cwiseAbs().maxCoeff() > 1e9)
-        fail_at(n, "displacements", 3 * i, fmt::format("{} displacement {} is {} {} {} in scene coordinates (expected finite values within ±1e9)",
-                                                        label(n), i, moved.x(), moved.y(), moved.z()));
+        fail_at(n, "displacements", 3 * i,
+                fmt::format("{} displacement {} is {} {} {} in scene coordinates (expected finite values within ±1e9)", label(n),
+                            i, moved.x(), moved.y(), moved.z()));
     }
     if (out_of_range > 0)
-      result_.warnings.push_back(fmt::format("{}: {} of its {} displacements dropped (indices past its coordinates)",
-                                             first, out_of_range, index.size()));
+      result_.warnings.push_back(fmt::format("{}: {} of its {} displacements dropped (indices past its coordinates)", first,
+                                             out_of_range, index.size()));
   };
   for (Seg& s : segs_) {
     const Block* block = nullptr;
@@ -1255,7 +1292,8 @@ void Importer::build_expressions() {
       if (!block && !s.displacers.empty() && !s.blocks.empty())
         warn_once("coordfield:" + s.out.name,
                   fmt::format("line {}: segment '{}': its coord is not the Coordinate of its geometry; displacers index "
-                              "the first geometry", line_of(s.element), s.out.name));
+                              "the first geometry",
+                              line_of(s.element), s.out.name));
     }
     if (!block && !s.blocks.empty()) block = &s.blocks.front();
     for (const DisplacerRef& d : s.displacers) collect(d, block, s.out.region);
@@ -1387,10 +1425,10 @@ void Importer::build_expressions() {
     }
     for (const int v : touched_new) seen_new[static_cast<size_t>(v)] = 0;
     if (disagree > 0)
-      result_.warnings.push_back(fmt::format(
-          "expression '{}': {} welded vertices whose copies have disagreeing displacements (up to {:.4g}, "
-          "{:.2g}% of the diagonal; a copy not listed by its displacer counts as 0): averaged",
-          set.names.back(), disagree, worst, 100.0 * worst / diagonal));
+      result_.warnings.push_back(
+          fmt::format("expression '{}': {} welded vertices whose copies have disagreeing displacements (up to {:.4g}, "
+                      "{:.2g}% of the diagonal; a copy not listed by its displacer counts as 0): averaged",
+                      set.names.back(), disagree, worst, 100.0 * worst / diagonal));
   }
 }
 
@@ -1405,7 +1443,11 @@ void Importer::build_curves() {
     if (it == defs_.end() || std::strcmp(it->second.name(), "TimeSensor") != 0) continue;
     clock[r.attribute("toNode").value()] = it->first;
   }
-  struct Curve { int shape; std::vector<double> key, value; double cycle; };
+  struct Curve {
+    int shape;
+    std::vector<double> key, value;
+    double cycle;
+  };
   std::vector<Curve> curves;
   std::vector<std::string> unclocked;
   for (size_t s = 0; s < shape_interpolator_.size(); ++s) {
@@ -1425,7 +1467,8 @@ void Importer::build_curves() {
       if (cv.key[i] < cv.key[i - 1]) fail(line_of(in), fmt::format("{}: key is not non-decreasing", label(in)));
     if (ts.attribute("cycleInterval")) {
       const std::vector<double> ci = doubles(ts, "cycleInterval");
-      if (ci.size() != 1 || ci[0] <= 0.0) fail(line_of(ts), fmt::format("{}: cycleInterval must be one positive number", label(ts)));
+      if (ci.size() != 1 || ci[0] <= 0.0)
+        fail(line_of(ts), fmt::format("{}: cycleInterval must be one positive number", label(ts)));
       cv.cycle = ci[0];
     }
     curves.push_back(std::move(cv));
@@ -1435,18 +1478,18 @@ void Importer::build_curves() {
     std::string list;
     for (size_t i = 0; i < unclocked.size() && i < 4; ++i) list += (i ? ", " : "") + unclocked[i];
     if (unclocked.size() > 4) list += fmt::format(", ... ({} more)", unclocked.size() - 4);
-    result_.warnings.push_back(fmt::format("{} ScalarInterpolator{} drive{} displacers but no TimeSensor drives {}: no curve "
-                                           "for {}",
-                                           unclocked.size(), unclocked.size() == 1 ? "" : "s",
-                                           unclocked.size() == 1 ? "s" : "", unclocked.size() == 1 ? "it" : "them", list));
+    result_.warnings.push_back(
+        fmt::format("{} ScalarInterpolator{} drive{} displacers but no TimeSensor drives {}: no curve "
+                    "for {}",
+                    unclocked.size(), unclocked.size() == 1 ? "" : "s", unclocked.size() == 1 ? "s" : "",
+                    unclocked.size() == 1 ? "it" : "them", list));
   }
   if (curves.empty()) return;
   std::vector<double> times;
   for (const Curve& c : curves)
     for (double k : c.key) {
       times.push_back(k * c.cycle);
-      if (!std::isfinite(times.back()))
-        fail(0, fmt::format("key {} times cycleInterval {} is not a finite time", k, c.cycle));
+      if (!std::isfinite(times.back())) fail(0, fmt::format("key {} times cycleInterval {} is not a finite time", k, c.cycle));
     }
   for (const Curve& c : curves)
     for (double v : c.value)
@@ -1503,10 +1546,11 @@ X3dImport Importer::run() {
   if (!found_humanoid_ && read_inlined()) return std::move(result_);
   if (!found_humanoid_) fail(line_of(scene), "no HAnimHumanoid in the Scene (expected an H-Anim humanoid)");
   if (const size_t n = doc_.select_nodes("//CoordinateInterpolator").size(); n > 0)
-    result_.warnings.push_back(fmt::format("{} CoordinateInterpolator node{} not read: only HAnimDisplacer expressions are "
-                                           "imported", n, n == 1 ? " is" : "s are"));
-  if (segs_.empty() && skin_.count() == 0)
-    result_.warnings.push_back("the humanoid has no segment or skin geometry");
+    result_.warnings.push_back(
+        fmt::format("{} CoordinateInterpolator node{} not read: only HAnimDisplacer expressions are "
+                    "imported",
+                    n, n == 1 ? " is" : "s are"));
+  if (segs_.empty() && skin_.count() == 0) result_.warnings.push_back("the humanoid has no segment or skin geometry");
   if (humanoid_meta_) {
     result_.exact = true;
     build_exact();
@@ -1529,8 +1573,6 @@ X3dImport Importer::run() {
 
 }  // namespace
 
-X3dImport import_x3d(const fs::path& path, const X3dImportOptions& options) {
-  return Importer(path, options).run();
-}
+X3dImport import_x3d(const fs::path& path, const X3dImportOptions& options) { return Importer(path, options).run(); }
 
 }  // namespace hanimface

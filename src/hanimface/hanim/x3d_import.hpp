@@ -36,8 +36,8 @@ struct X3dImportOptions {
 
 /// One HAnimSegment of the file, in document order (segments without geometry included).
 struct X3dSegment {
-  std::string name;    ///< the `name` field as in the file (the DEF when `name` is empty)
-  std::string region;  ///< LOE 1 catalog name (original spelling) it maps to, empty if none
+  std::string name;      ///< the `name` field as in the file (the DEF when `name` is empty)
+  std::string region;    ///< LOE 1 catalog name (original spelling) it maps to, empty if none
   int first_vertex = 0;  ///< first vertex in the UNWELDED concatenation
   int vertex_count = 0;  ///< vertices of the segment's geometry (0 for an empty segment)
 };

@@ -39,8 +39,7 @@ std::string type_of(const json& j) {
 
 const json& member(const json& object, const char* key, const fs::path& path, const std::string& where) {
   const auto it = object.find(key);
-  if (it == object.end())
-    throw ParseError(path, where.empty() ? "top level" : where, fmt::format("missing member \"{}\"", key));
+  if (it == object.end()) throw ParseError(path, where.empty() ? "top level" : where, fmt::format("missing member \"{}\"", key));
   return *it;
 }
 
@@ -117,9 +116,9 @@ RegionLabels read_labels_json(const fs::path& path) {
     const std::string where = fmt::format("labels[{}]", v);
     const int label = as_int(labels[v], path, where);
     if (label < -1 || label >= num_regions)
-      throw ParseError(path, where,
-                       fmt::format("region index {} is outside [-1, {}] ({} regions listed)", label, num_regions - 1,
-                                   num_regions));
+      throw ParseError(
+          path, where,
+          fmt::format("region index {} is outside [-1, {}] ({} regions listed)", label, num_regions - 1, num_regions));
     out.labels[static_cast<Eigen::Index>(v)] = label;
   }
   return out;
@@ -151,9 +150,9 @@ FeaturePoints read_points_json(const fs::path& path) {
     out.vertices.push_back(vertex);
     const json& position = member(point, "position", path, where);
     if (!position.is_array() || position.size() != 3)
-      throw ParseError(path, where + ".position", fmt::format("expected an array of 3 numbers, got {}",
-                                                              position.is_array() ? fmt::format("{} elements", position.size())
-                                                                                  : type_of(position)));
+      throw ParseError(path, where + ".position",
+                       fmt::format("expected an array of 3 numbers, got {}",
+                                   position.is_array() ? fmt::format("{} elements", position.size()) : type_of(position)));
     for (int k = 0; k < 3; ++k)
       out.positions(static_cast<Eigen::Index>(p), k) = as_number(position[k], path, fmt::format("{}.position[{}]", where, k));
   }
@@ -162,8 +161,7 @@ FeaturePoints read_points_json(const fs::path& path) {
 
 void write_points_json(const fs::path& path, const FeaturePoints& points) {
   const size_t n = points.names.size();
-  if (points.vertices.size() != n || static_cast<size_t>(points.positions.rows()) != n ||
-      (n > 0 && points.positions.cols() != 3))
+  if (points.vertices.size() != n || static_cast<size_t>(points.positions.rows()) != n || (n > 0 && points.positions.cols() != 3))
     throw Error(fmt::format("{}: feature points disagree: {} names, {} vertices, {}x{} positions", path.string(), n,
                             points.vertices.size(), points.positions.rows(), points.positions.cols()));
   json doc;
@@ -219,9 +217,9 @@ void check_labels(const RegionLabels& labels, const Mesh& mesh, const fs::path& 
                      fmt::format("{} labels for a mesh with {} vertices", labels.labels.size(), mesh.num_vertices()));
   for (size_t r = 0; r < labels.feature_vertices.size(); ++r)
     if (labels.feature_vertices[r] >= mesh.num_vertices())
-      throw ParseError(file, fmt::format("regions[{}].feature_vertex", r),
-                       fmt::format("vertex {} is out of range for a mesh with {} vertices", labels.feature_vertices[r],
-                                   mesh.num_vertices()));
+      throw ParseError(
+          file, fmt::format("regions[{}].feature_vertex", r),
+          fmt::format("vertex {} is out of range for a mesh with {} vertices", labels.feature_vertices[r], mesh.num_vertices()));
 }
 
 void check_points(const FeaturePoints& points, const Mesh& mesh, const fs::path& file) {
@@ -231,16 +229,16 @@ void check_points(const FeaturePoints& points, const Mesh& mesh, const fs::path&
                                  mesh.num_vertices()));
   for (size_t p = 0; p < points.vertices.size(); ++p)
     if (points.vertices[p] < 0 || points.vertices[p] >= mesh.num_vertices())
-      throw ParseError(file, fmt::format("points[{}].vertex", p),
-                       fmt::format("vertex {} is out of range for a mesh with {} vertices", points.vertices[p],
-                                   mesh.num_vertices()));
+      throw ParseError(
+          file, fmt::format("points[{}].vertex", p),
+          fmt::format("vertex {} is out of range for a mesh with {} vertices", points.vertices[p], mesh.num_vertices()));
 }
 
 void check_values(const Eigen::VectorXd& values, const Mesh& mesh, const fs::path& file) {
   if (values.size() != mesh.num_vertices())
-    throw ParseError(file, "",
-                     fmt::format("{} values for a mesh with {} vertices (expected one per vertex)", values.size(),
-                                 mesh.num_vertices()));
+    throw ParseError(
+        file, "",
+        fmt::format("{} values for a mesh with {} vertices (expected one per vertex)", values.size(), mesh.num_vertices()));
 }
 
 bool points_hash_matches(const FeaturePoints& points, const Mesh& mesh) {

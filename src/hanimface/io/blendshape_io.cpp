@@ -6,8 +6,8 @@
 #include "hanimface/io/obj.hpp"
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <charconv>
@@ -37,8 +37,8 @@ fs::path find_neutral_mesh(const fs::path& folder) {
         lower(e.path().filename().string()).find("neutral") != std::string::npos)
       found.push_back(e.path());
   if (found.size() != 1)
-    throw Error(fmt::format("{}: expected exactly one neutral mesh named *neutral*.obj, found {}", folder.string(),
-                            found.size()));
+    throw Error(
+        fmt::format("{}: expected exactly one neutral mesh named *neutral*.obj, found {}", folder.string(), found.size()));
   return found[0];
 }
 
@@ -75,20 +75,21 @@ BlendshapeSet read_blendshape_folder(const fs::path& folder, const BlendshapeFol
   set.deltas.resize(static_cast<Eigen::Index>(set.names.size()), nv * 3);
   const auto load = [&](size_t s) {
     const fs::path file = folder / (set.names[s] + ".obj");
-    if (!fs::exists(file)) throw IoError(fmt::format("{}: shape '{}' is listed but its file is missing", file.string(), set.names[s]));
+    if (!fs::exists(file))
+      throw IoError(fmt::format("{}: shape '{}' is listed but its file is missing", file.string(), set.names[s]));
     const ObjPositions shape = parse_obj_positions(read_file_bytes(file), file);
     if (shape.V.rows() != nv)
-      throw ParseError(file, "", fmt::format("{} vertices, but the neutral mesh {} has {}", shape.V.rows(),
-                                             neutral.filename().string(), nv));
+      throw ParseError(
+          file, "", fmt::format("{} vertices, but the neutral mesh {} has {}", shape.V.rows(), neutral.filename().string(), nv));
     if (shape.num_faces != set.neutral.num_polygons())
-      throw ParseError(file, "", fmt::format("{} faces, but the neutral mesh {} has {}", shape.num_faces,
-                                             neutral.filename().string(), set.neutral.num_polygons()));
+      throw ParseError(file, "",
+                       fmt::format("{} faces, but the neutral mesh {} has {}", shape.num_faces, neutral.filename().string(),
+                                   set.neutral.num_polygons()));
     auto row = set.deltas.row(static_cast<Eigen::Index>(s));
     for (Eigen::Index v = 0; v < nv; ++v)
       for (int c = 0; c < 3; ++c) row[v * 3 + c] = static_cast<float>(shape.V(v, c) - set.neutral.V(v, c));
   };
-  if (options.parallel)
-    tbb::parallel_for(size_t{0}, set.names.size(), load);
+  if (options.parallel) tbb::parallel_for(size_t{0}, set.names.size(), load);
   else
     for (size_t s = 0; s < set.names.size(); ++s) load(s);
   return set;
@@ -149,11 +150,11 @@ double parse_cell(std::string_view cell, const fs::path& name, std::int64_t line
   if (b < e && *b == '+') ++b;
   auto [q, ec] = std::from_chars(b, e, x);
   if (cell.empty() || ec != std::errc() || q != e)
-    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): expected a number, found '{}'", column + 1,
-                                                      excerpt(header), excerpt(cell)));
+    throw ParseError(name, at_line(line),
+                     fmt::format("column {} ('{}'): expected a number, found '{}'", column + 1, excerpt(header), excerpt(cell)));
   if (!std::isfinite(x))
-    throw ParseError(name, at_line(line), fmt::format("column {} ('{}'): '{}' is not finite", column + 1, excerpt(header),
-                                                      excerpt(cell)));
+    throw ParseError(name, at_line(line),
+                     fmt::format("column {} ('{}'): '{}' is not finite", column + 1, excerpt(header), excerpt(cell)));
   return x;
 }
 
@@ -180,7 +181,7 @@ std::pair<double, double> parse_timecode(std::string_view cell, const fs::path& 
 // The ARKit face-tracking channels that are rotations, not blendshapes: their column in
 // WeightCurves::head_rotation (0..2) or eye_rotation (3..8 -> 0..5), -1 for a blendshape.
 int arkit_rotation(const std::string& name) {
-  static const char* const rotations[] = {"headyaw",     "headpitch",    "headroll",     "lefteyeyaw", "lefteyepitch",
+  static const char* const rotations[] = {"headyaw",     "headpitch",   "headroll",      "lefteyeyaw",  "lefteyepitch",
                                           "lefteyeroll", "righteyeyaw", "righteyepitch", "righteyeroll"};
   const std::string n = lower(name);
   for (int i = 0; i < 9; ++i)
@@ -236,8 +237,7 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     if (row.cells.size() != header.size())
       throw ParseError(name, at_line(row.line),
                        fmt::format("{} cells, but the header has {} columns", row.cells.size(), header.size()));
-    if (arkit)
-      timecodes.push_back(parse_timecode(row.cells[0], name, row.line));
+    if (arkit) timecodes.push_back(parse_timecode(row.cells[0], name, row.line));
     else
       curves.times[static_cast<size_t>(k)] =
           parse_cell(row.cells[0], name, row.line, 0, std::string(header[0])) / (first == "frame" ? fps : 1.0);
@@ -245,8 +245,9 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
       const double w = parse_cell(row.cells[columns[c]], name, row.line, columns[c], std::string(header[columns[c]]));
       // Weights are stored as float: 1e39 would silently become infinity.
       if (std::abs(w) > std::numeric_limits<float>::max())
-        throw ParseError(name, at_line(row.line), fmt::format("column {} ('{}'): weight {} is outside the float range",
-                                                              columns[c] + 1, excerpt(header[columns[c]]), w));
+        throw ParseError(name, at_line(row.line),
+                         fmt::format("column {} ('{}'): weight {} is outside the float range", columns[c] + 1,
+                                     excerpt(header[columns[c]]), w));
       curves.W(k, static_cast<Eigen::Index>(c)) = static_cast<float>(w);
     }
     for (int r = 0; r < 9; ++r) {
@@ -296,8 +297,7 @@ WeightCurves parse_weights_csv(std::string_view text, const fs::path& name, doub
     // Timecodes carry milliseconds at most: round the rate to 0.001 fps.
     curves.fps = std::round(1000.0 / step) / 1000.0;
     if (!std::isnormal(curves.fps))
-      throw ParseError(name, at_line(rows.back().line),
-                       fmt::format("rows {} s apart give no usable frame rate", step));
+      throw ParseError(name, at_line(rows.back().line), fmt::format("rows {} s apart give no usable frame rate", step));
   }
   return curves;
 }
@@ -348,9 +348,9 @@ WeightCurves match_weights_to_shapes(const WeightCurves& curves, const Blendshap
   if (!unknown.empty()) {
     std::string list;
     for (const auto& u : unknown) list += (list.empty() ? "'" : ", '") + u + "'";
-    const std::string what = fmt::format("{} {} no shape of the blendshape set ({} shapes, e.g. '{}')", list,
-                                         unknown.size() == 1 ? "names" : "name", set.num_shapes(),
-                                         set.names.empty() ? "" : set.names[0]);
+    const std::string what =
+        fmt::format("{} {} no shape of the blendshape set ({} shapes, e.g. '{}')", list, unknown.size() == 1 ? "names" : "name",
+                    set.num_shapes(), set.names.empty() ? "" : set.names[0]);
     if (options.strict) throw ParseError(csv_name, at_line(1), "column " + what);
     warn(fmt::format("{}:{}: {} skipped: {} (--strict makes this an error)", csv_name.string(), at_line(1),
                      unknown.size() == 1 ? "a column" : fmt::format("{} columns", unknown.size()), what));

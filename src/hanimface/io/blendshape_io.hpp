@@ -56,8 +56,8 @@ struct WeightMatchOptions {
 /// that match no shape (Live Link Face always writes `TongueOut`, which ICT-FaceKit lacks) are
 /// skipped with one warning naming them all; with `options.strict` they are a ParseError naming
 /// the CSV and the columns. The head and eye rotations are carried over.
-WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set,
-                                     const std::filesystem::path& csv_name, const WeightMatchOptions& options = {});
+WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const std::filesystem::path& csv_name,
+                                     const WeightMatchOptions& options = {});
 
 /// Write weights as a `frame,...` CSV, atomically.
 void write_weights_csv(const std::filesystem::path& path, const WeightCurves& curves);

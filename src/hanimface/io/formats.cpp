@@ -2,8 +2,8 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
-#include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
+#include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
@@ -31,8 +31,8 @@ void check_mesh(const Mesh& mesh, const fs::path& name, const MeshReadOptions& o
     for (int c = 0; c < 3; ++c) {
       const double x = mesh.V(v, c);
       if (!std::isfinite(x) || std::abs(x) > kAbsurd)
-        throw ParseError(name, "", fmt::format("vertex {} coordinate {} is {} (expected a finite number within ±1e9)", v,
-                                               "xyz"[c], x));
+        throw ParseError(name, "",
+                         fmt::format("vertex {} coordinate {} is {} (expected a finite number within ±1e9)", v, "xyz"[c], x));
     }
 }
 
@@ -93,17 +93,18 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
                                  match_weights_to_shapes(read_weights_csv(weights_csv), scene.shapes, weights_csv, wo));
     }
   } else if (ext == ".csv") {
-    throw Error(fmt::format("{}: a weights CSV needs its blendshapes: pass the shape folder as the animation and "
-                            "this file as the weights",
-                            anim.string()));
+    throw Error(
+        fmt::format("{}: a weights CSV needs its blendshapes: pass the shape folder as the animation and "
+                    "this file as the weights",
+                    anim.string()));
   } else {
-    throw Error(fmt::format("{}: unknown animation type '{}' (expected .pc2, .gltf, .glb or a blendshape folder)",
-                            anim.string(), ext));
+    throw Error(
+        fmt::format("{}: unknown animation type '{}' (expected .pc2, .gltf, .glb or a blendshape folder)", anim.string(), ext));
   }
   if (rest) {
     if (rest->num_vertices() != out.num_vertices())
-      throw Error(fmt::format("{}: the animation has {} vertices but the mesh has {}", anim.string(),
-                              out.num_vertices(), rest->num_vertices()));
+      throw Error(fmt::format("{}: the animation has {} vertices but the mesh has {}", anim.string(), out.num_vertices(),
+                              rest->num_vertices()));
     out.rest = rest->V;
   }
   return out;
@@ -112,7 +113,8 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
 void write_animation(const fs::path& path, const Animation& anim, const Mesh* topology) {
   const std::string ext = lower_extension(path);
   if (ext == ".pc2") return write_pc2(path, anim);
-  if (!ext.empty()) throw Error(fmt::format("{}: cannot write animation type '{}' (expected .pc2 or a folder)", path.string(), ext));
+  if (!ext.empty())
+    throw Error(fmt::format("{}: cannot write animation type '{}' (expected .pc2 or a folder)", path.string(), ext));
   if (!topology) throw Error(fmt::format("{}: writing OBJ frames needs the mesh's polygons", path.string()));
   if (topology->num_vertices() != anim.num_vertices())
     throw Error(fmt::format("{}: the mesh has {} vertices, the animation {}", path.string(), topology->num_vertices(),

@@ -87,7 +87,8 @@ struct LineParser {
     auto [q, ec] = parse_double(b, end, x);
     if (ec != std::errc() || (q < end && *q != ' ' && *q != '\t' && *q != '\r'))
       fail(fmt::format("expected {}, found '{}'", what, excerpt(std::string_view(p, static_cast<size_t>(end - p)), 24)));
-    if (!std::isfinite(x)) fail(fmt::format("{} is not finite ('{}')", what, excerpt(std::string_view(p, static_cast<size_t>(q - p)))));
+    if (!std::isfinite(x))
+      fail(fmt::format("{} is not finite ('{}')", what, excerpt(std::string_view(p, static_cast<size_t>(q - p)))));
     p = q;
     return x;
   }
@@ -107,17 +108,18 @@ long parse_index(LineParser& lp, const char*& p, const char* token_end, const ch
   long value = 0;
   auto [q, ec] = std::from_chars(p, token_end, value);
   if (ec != std::errc() || q == p)
-    lp.fail(fmt::format("expected a {} index in face corner '{}'", what, excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
-  if (value == 0) lp.fail(fmt::format("{} index 0 in face corner '{}' (OBJ indices start at 1)", what,
-                                      excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
+    lp.fail(fmt::format("expected a {} index in face corner '{}'", what,
+                        excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
+  if (value == 0)
+    lp.fail(fmt::format("{} index 0 in face corner '{}' (OBJ indices start at 1)", what,
+                        excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
   p = q;
   return value;
 }
 
 int resolve(LineParser& lp, long idx, long count, const char* what) {
   const long r = idx > 0 ? idx - 1 : count + idx;
-  if (r < 0)
-    lp.fail(fmt::format("relative {} index {} reaches before the first {} ({} defined so far)", what, idx, what, count));
+  if (r < 0) lp.fail(fmt::format("relative {} index {} reaches before the first {} ({} defined so far)", what, idx, what, count));
   if (r > 2147483646L) lp.fail(fmt::format("{} index {} is too large", what, idx));
   return static_cast<int>(r);
 }
@@ -136,7 +138,8 @@ Corner parse_corner(LineParser& lp, long nv, long nt, long nn) {
       c.n = resolve(lp, parse_index(lp, p, token_end, "normal"), nn, "normal");
     }
   }
-  if (p != token_end) lp.fail(fmt::format("malformed face corner '{}'", excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
+  if (p != token_end)
+    lp.fail(fmt::format("malformed face corner '{}'", excerpt(std::string_view(lp.p, static_cast<size_t>(token_end - lp.p)))));
   lp.p = token_end;
   return c;
 }
@@ -257,8 +260,8 @@ Mesh parse_obj(std::string_view text, const fs::path& name) {
       for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k)
         if (idx[static_cast<size_t>(k)] >= count)
           throw ParseError(name, at_line(poly_line[static_cast<size_t>(poly)]),
-                           fmt::format("{} index {} is out of range (the file has {} {})", what,
-                                       idx[static_cast<size_t>(k)] + 1, count, plural));
+                           fmt::format("{} index {} is out of range (the file has {} {})", what, idx[static_cast<size_t>(k)] + 1,
+                                       count, plural));
   };
   check(mesh.poly_vertices, nv, "vertex", "vertices");
   if (any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(uv.size() / 2), "texture", "texture coordinates");
@@ -311,8 +314,8 @@ ObjPositions parse_obj_positions(std::string_view text, const fs::path& name) {
     }
   }
   ObjPositions out;
-  out.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
-      pos.data(), static_cast<Eigen::Index>(pos.size() / 3), 3);
+  out.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(pos.data(),
+                                                                                static_cast<Eigen::Index>(pos.size() / 3), 3);
   out.num_faces = faces;
   return out;
 }
@@ -326,14 +329,12 @@ std::string obj_text(const Mesh& mesh, const Eigen::MatrixXd& V) {
   for (Eigen::Index v = 0; v < V.rows(); ++v) {
     // {} gives the shortest decimal that reads back to the same double: exact round trips.
     if (colour)
-      fmt::format_to(it, "v {} {} {} {} {} {}\n", V(v, 0), V(v, 1), V(v, 2), mesh.C(v, 0) / 255.0,
-                     mesh.C(v, 1) / 255.0, mesh.C(v, 2) / 255.0);
-    else
-      fmt::format_to(it, "v {} {} {}\n", V(v, 0), V(v, 1), V(v, 2));
+      fmt::format_to(it, "v {} {} {} {} {} {}\n", V(v, 0), V(v, 1), V(v, 2), mesh.C(v, 0) / 255.0, mesh.C(v, 1) / 255.0,
+                     mesh.C(v, 2) / 255.0);
+    else fmt::format_to(it, "v {} {} {}\n", V(v, 0), V(v, 1), V(v, 2));
   }
   for (Eigen::Index t = 0; t < mesh.UV.rows(); ++t) fmt::format_to(it, "vt {} {}\n", mesh.UV(t, 0), mesh.UV(t, 1));
-  for (Eigen::Index n = 0; n < mesh.N.rows(); ++n)
-    fmt::format_to(it, "vn {} {} {}\n", mesh.N(n, 0), mesh.N(n, 1), mesh.N(n, 2));
+  for (Eigen::Index n = 0; n < mesh.N.rows(); ++n) fmt::format_to(it, "vn {} {} {}\n", mesh.N(n, 0), mesh.N(n, 1), mesh.N(n, 2));
   const bool uv = mesh.poly_uv.size() == mesh.poly_vertices.size();
   const bool nrm = mesh.poly_normal.size() == mesh.poly_vertices.size();
   PolygonPart current;
@@ -350,12 +351,9 @@ std::string obj_text(const Mesh& mesh, const Eigen::MatrixXd& V) {
       const size_t ks = static_cast<size_t>(k);
       const int t = uv ? mesh.poly_uv[ks] : -1, n = nrm ? mesh.poly_normal[ks] : -1;
       fmt::format_to(it, " {}", mesh.poly_vertices[ks] + 1);
-      if (t >= 0 && n >= 0)
-        fmt::format_to(it, "/{}/{}", t + 1, n + 1);
-      else if (t >= 0)
-        fmt::format_to(it, "/{}", t + 1);
-      else if (n >= 0)
-        fmt::format_to(it, "//{}", n + 1);
+      if (t >= 0 && n >= 0) fmt::format_to(it, "/{}/{}", t + 1, n + 1);
+      else if (t >= 0) fmt::format_to(it, "/{}", t + 1);
+      else if (n >= 0) fmt::format_to(it, "//{}", n + 1);
     }
     fmt::format_to(it, "\n");
   }

@@ -43,7 +43,8 @@ Animation parse_pc2(std::string_view bytes, const fs::path& name, const Eigen::M
   if (points <= 0) throw ParseError(name, at_byte(16), fmt::format("point count {} must be positive", points));
   if (samples < 0) throw ParseError(name, at_byte(28), fmt::format("sample count {} is negative", samples));
   if (!std::isfinite(start) || !std::isfinite(rate) || rate <= 0.0f)
-    throw ParseError(name, at_byte(20), fmt::format("start frame {} and sample rate {} must be finite, the rate positive", start, rate));
+    throw ParseError(name, at_byte(20),
+                     fmt::format("start frame {} and sample rate {} must be finite, the rate positive", start, rate));
   // points x samples x 12 can exceed 64 bits (2^31 x 2^31 x 12): compare by division first.
   const std::uint64_t frame_bytes = static_cast<std::uint64_t>(points) * 12u;
   const std::uint64_t data_bytes = bytes.size() - kHeader;
@@ -53,17 +54,16 @@ Animation parse_pc2(std::string_view bytes, const fs::path& name, const Eigen::M
                                  frame_bytes, samples, bytes.size()));
   const std::uint64_t expected = kHeader + frame_bytes * static_cast<std::uint64_t>(samples);
   if (bytes.size() < expected)
-    throw ParseError(name, at_byte(static_cast<std::int64_t>(bytes.size())),
-                     fmt::format("truncated: {} points x {} samples need {} bytes, the file has {}", points, samples,
-                                 expected, bytes.size()));
+    throw ParseError(
+        name, at_byte(static_cast<std::int64_t>(bytes.size())),
+        fmt::format("truncated: {} points x {} samples need {} bytes, the file has {}", points, samples, expected, bytes.size()));
   if (bytes.size() > expected)
     throw ParseError(name, at_byte(static_cast<std::int64_t>(expected)),
                      fmt::format("{} unexpected bytes after the last sample", bytes.size() - expected));
   if (rest && rest->rows() != points)
-    throw Error(fmt::format("{}: the point cache has {} points but the mesh has {} vertices", name.string(), points,
-                            rest->rows()));
-  if (!rest && samples == 0)
-    throw ParseError(name, at_byte(28), "no samples and no mesh given: the rest pose is unknown");
+    throw Error(
+        fmt::format("{}: the point cache has {} points but the mesh has {} vertices", name.string(), points, rest->rows()));
+  if (!rest && samples == 0) throw ParseError(name, at_byte(28), "no samples and no mesh given: the rest pose is unknown");
 
   Animation anim;
   anim.frames.resize(samples, static_cast<Eigen::Index>(points) * 3);
@@ -87,8 +87,8 @@ Animation read_pc2(const fs::path& path, const Eigen::MatrixXd* rest) { return p
 
 void write_pc2(const fs::path& path, const Animation& anim) {
   if (anim.frames.cols() != anim.rest.rows() * 3)
-    throw Error(fmt::format("{}: frames have {} values per frame, expected 3 x {} vertices", path.string(),
-                            anim.frames.cols(), anim.rest.rows()));
+    throw Error(fmt::format("{}: frames have {} values per frame, expected 3 x {} vertices", path.string(), anim.frames.cols(),
+                            anim.rest.rows()));
   write_file_atomic(path, [&](std::ostream& out) {
     char header[kHeader];
     std::memcpy(header, kMagic, 12);

@@ -9,8 +9,8 @@
 #include <bit>
 #include <charconv>
 #include <climits>
-#include <cstdlib>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <optional>
@@ -41,13 +41,17 @@ std::optional<PType> ptype_from_name(std::string_view s) {
 size_t ptype_size(PType t) {
   switch (t) {
     case PType::Int8:
-    case PType::UInt8: return 1;
+    case PType::UInt8:
+      return 1;
     case PType::Int16:
-    case PType::UInt16: return 2;
+    case PType::UInt16:
+      return 2;
     case PType::Int32:
     case PType::UInt32:
-    case PType::Float32: return 4;
-    case PType::Float64: return 8;
+    case PType::Float32:
+      return 4;
+    case PType::Float64:
+      return 8;
   }
   return 1;
 }
@@ -56,34 +60,53 @@ bool ptype_is_integer(PType t) { return t != PType::Float32 && t != PType::Float
 
 double ptype_min(PType t) {
   switch (t) {
-    case PType::Int8: return -128.0;
-    case PType::Int16: return -32768.0;
-    case PType::Int32: return -2147483648.0;
-    default: return 0.0;
+    case PType::Int8:
+      return -128.0;
+    case PType::Int16:
+      return -32768.0;
+    case PType::Int32:
+      return -2147483648.0;
+    default:
+      return 0.0;
   }
 }
 double ptype_max(PType t) {
   switch (t) {
-    case PType::Int8: return 127.0;
-    case PType::UInt8: return 255.0;
-    case PType::Int16: return 32767.0;
-    case PType::UInt16: return 65535.0;
-    case PType::Int32: return 2147483647.0;
-    case PType::UInt32: return 4294967295.0;
-    default: return std::numeric_limits<double>::infinity();
+    case PType::Int8:
+      return 127.0;
+    case PType::UInt8:
+      return 255.0;
+    case PType::Int16:
+      return 32767.0;
+    case PType::UInt16:
+      return 65535.0;
+    case PType::Int32:
+      return 2147483647.0;
+    case PType::UInt32:
+      return 4294967295.0;
+    default:
+      return std::numeric_limits<double>::infinity();
   }
 }
 
 const char* ptype_name(PType t) {
   switch (t) {
-    case PType::Int8: return "char";
-    case PType::UInt8: return "uchar";
-    case PType::Int16: return "short";
-    case PType::UInt16: return "ushort";
-    case PType::Int32: return "int";
-    case PType::UInt32: return "uint";
-    case PType::Float32: return "float";
-    case PType::Float64: return "double";
+    case PType::Int8:
+      return "char";
+    case PType::UInt8:
+      return "uchar";
+    case PType::Int16:
+      return "short";
+    case PType::UInt16:
+      return "ushort";
+    case PType::Int32:
+      return "int";
+    case PType::UInt32:
+      return "uint";
+    case PType::Float32:
+      return "float";
+    case PType::Float64:
+      return "double";
   }
   return "?";
 }
@@ -140,8 +163,7 @@ std::optional<double> parse_double(std::string_view s) {
 /// Reads the values of the data section, ASCII (one element instance per line) or binary.
 class DataReader {
  public:
-  DataReader(const fs::path& file, std::string_view data, std::int64_t base_offset, std::int64_t first_line,
-             Encoding enc)
+  DataReader(const fs::path& file, std::string_view data, std::int64_t base_offset, std::int64_t first_line, Encoding enc)
       : file_(file), data_(data), base_(base_offset), line_(first_line - 1), enc_(enc) {}
 
   /// Start one element instance; `what` names it for messages ("vertex 3").
@@ -170,8 +192,8 @@ class DataReader {
     if (enc_ != Encoding::Ascii) return;
     if (next_token_ < tokens_.size())
       throw ParseError(file_, at_line(line_),
-                       fmt::format("{} has {} values, more than its properties declare (extra value '{}')", what_,
-                                   tokens_.size(), excerpt(tokens_[next_token_])));
+                       fmt::format("{} has {} values, more than its properties declare (extra value '{}')", what_, tokens_.size(),
+                                   excerpt(tokens_[next_token_])));
   }
 
   /// Place of the current record for messages.
@@ -212,8 +234,9 @@ class DataReader {
         v = *d;
         if (t == PType::Float32 && std::isfinite(v)) {
           if (std::abs(v) > static_cast<double>(std::numeric_limits<float>::max()))
-            throw ParseError(file_, at_line(line_),
-                             fmt::format("{}: property '{}' value {} is out of range for float", what_, excerpt(prop), excerpt(tok)));
+            throw ParseError(
+                file_, at_line(line_),
+                fmt::format("{}: property '{}' value {} is out of range for float", what_, excerpt(prop), excerpt(tok)));
           v = static_cast<double>(static_cast<float>(v));
         }
       }
@@ -223,22 +246,54 @@ class DataReader {
     value_start_ = pos_;
     if (data_.size() - pos_ < n)
       throw ParseError(file_, at_byte(base_ + static_cast<std::int64_t>(pos_)),
-                       fmt::format("unexpected end of file in {}, property '{}' ({} bytes needed, {} left)", what_,
-                                   prop, n, data_.size() - pos_));
+                       fmt::format("unexpected end of file in {}, property '{}' ({} bytes needed, {} left)", what_, prop, n,
+                                   data_.size() - pos_));
     unsigned char b[8];
     std::memcpy(b, data_.data() + pos_, n);
     pos_ += n;
     const bool file_le = enc_ == Encoding::BinaryLE;
     if (file_le != (std::endian::native == std::endian::little)) std::reverse(b, b + n);
     switch (t) {
-      case PType::Int8: { std::int8_t x; std::memcpy(&x, b, 1); return x; }
-      case PType::UInt8: { std::uint8_t x; std::memcpy(&x, b, 1); return x; }
-      case PType::Int16: { std::int16_t x; std::memcpy(&x, b, 2); return x; }
-      case PType::UInt16: { std::uint16_t x; std::memcpy(&x, b, 2); return x; }
-      case PType::Int32: { std::int32_t x; std::memcpy(&x, b, 4); return x; }
-      case PType::UInt32: { std::uint32_t x; std::memcpy(&x, b, 4); return x; }
-      case PType::Float32: { float x; std::memcpy(&x, b, 4); return x; }
-      case PType::Float64: { double x; std::memcpy(&x, b, 8); return x; }
+      case PType::Int8: {
+        std::int8_t x;
+        std::memcpy(&x, b, 1);
+        return x;
+      }
+      case PType::UInt8: {
+        std::uint8_t x;
+        std::memcpy(&x, b, 1);
+        return x;
+      }
+      case PType::Int16: {
+        std::int16_t x;
+        std::memcpy(&x, b, 2);
+        return x;
+      }
+      case PType::UInt16: {
+        std::uint16_t x;
+        std::memcpy(&x, b, 2);
+        return x;
+      }
+      case PType::Int32: {
+        std::int32_t x;
+        std::memcpy(&x, b, 4);
+        return x;
+      }
+      case PType::UInt32: {
+        std::uint32_t x;
+        std::memcpy(&x, b, 4);
+        return x;
+      }
+      case PType::Float32: {
+        float x;
+        std::memcpy(&x, b, 4);
+        return x;
+      }
+      case PType::Float64: {
+        double x;
+        std::memcpy(&x, b, 8);
+        return x;
+      }
     }
     return 0;
   }
@@ -264,8 +319,7 @@ class DataReader {
         ++line_;
         auto toks = split_ws(data_.substr(pos_, end - pos_));
         if (!toks.empty())
-          throw ParseError(file_, at_line(line_),
-                           fmt::format("unexpected data '{}' after the last element", excerpt(toks[0])));
+          throw ParseError(file_, at_line(line_), fmt::format("unexpected data '{}' after the last element", excerpt(toks[0])));
         pos_ = end >= data_.size() ? data_.size() : end + 1;
       }
     }
@@ -323,8 +377,7 @@ Mesh read_ply(const fs::path& path) {
     ++line;
     auto tok = split_ws(text);
     if (line == 1) {
-      if (tok.size() != 1 || tok[0] != "ply")
-        throw ParseError(path, at_line(1), "not a PLY file: the first line must be 'ply'");
+      if (tok.size() != 1 || tok[0] != "ply") throw ParseError(path, at_line(1), "not a PLY file: the first line must be 'ply'");
       continue;
     }
     if (tok.empty()) continue;
@@ -338,9 +391,9 @@ Mesh read_ply(const fs::path& path) {
       else if (tok[1] == "binary_little_endian") enc = Encoding::BinaryLE;
       else if (tok[1] == "binary_big_endian") enc = Encoding::BinaryBE;
       else
-        throw ParseError(path, at_line(line),
-                         fmt::format("unknown format '{}', expected ascii, binary_little_endian or binary_big_endian",
-                                     excerpt(tok[1])));
+        throw ParseError(
+            path, at_line(line),
+            fmt::format("unknown format '{}', expected ascii, binary_little_endian or binary_big_endian", excerpt(tok[1])));
       auto version = parse_double(tok[2]);
       if (!version || *version != 1.0)
         throw ParseError(path, at_line(line), fmt::format("unsupported PLY version '{}', expected 1.0", excerpt(tok[2])));
@@ -367,7 +420,8 @@ Mesh read_ply(const fs::path& path) {
         if (!ct) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[2])));
         if (!it) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[3])));
         if (!ptype_is_integer(*ct))
-          throw ParseError(path, at_line(line), fmt::format("list length type must be an integer type, not '{}'", excerpt(tok[2])));
+          throw ParseError(path, at_line(line),
+                           fmt::format("list length type must be an integer type, not '{}'", excerpt(tok[2])));
         p.is_list = true;
         p.count_type = *ct;
         p.type = *it;
@@ -419,8 +473,7 @@ Mesh read_ply(const fs::path& path) {
     return i;
   };
   const int px = scalar_prop({"x"}), py = scalar_prop({"y"}), pz = scalar_prop({"z"});
-  if (px < 0 || py < 0 || pz < 0)
-    throw ParseError(path, at_line(ve.line), "element 'vertex' needs properties x, y and z");
+  if (px < 0 || py < 0 || pz < 0) throw ParseError(path, at_line(ve.line), "element 'vertex' needs properties x, y and z");
   int pn[3] = {scalar_prop({"nx"}), scalar_prop({"ny"}), scalar_prop({"nz"})};
   const bool has_normals = pn[0] >= 0 && pn[1] >= 0 && pn[2] >= 0;
   int puv[2] = {scalar_prop({"s", "u", "texture_u", "texture_s"}), scalar_prop({"t", "v", "texture_v", "texture_t"})};
@@ -495,7 +548,8 @@ Mesh read_ply(const fs::path& path) {
       }
       const auto finite = [&](int pidx) {
         if (!std::isfinite(values[pidx]))
-          throw ParseError(path, in.where(), fmt::format("{} has a non-finite {} = {}", what, excerpt(e.props[pidx].name), values[pidx]));
+          throw ParseError(path, in.where(),
+                           fmt::format("{} has a non-finite {} = {}", what, excerpt(e.props[pidx].name), values[pidx]));
         return values[pidx];
       };
       if (has_normals)
@@ -558,12 +612,11 @@ void write_ply(const fs::path& path, const Mesh& mesh, PlyFormat format) {
   for (int p = 0; p < np; ++p) {
     auto poly = mesh.polygon(p);
     if (poly.size() < 3 || poly.size() > 255)
-      throw Error(fmt::format("{}: polygon {} has {} corners, PLY faces are written with 3 to 255", path.string(), p,
-                              poly.size()));
+      throw Error(
+          fmt::format("{}: polygon {} has {} corners, PLY faces are written with 3 to 255", path.string(), p, poly.size()));
     for (int v : poly)
       if (v < 0 || v >= nv)
-        throw Error(fmt::format("{}: polygon {} has vertex index {}, out of range for {} vertices", path.string(), p,
-                                v, nv));
+        throw Error(fmt::format("{}: polygon {} has vertex index {}, out of range for {} vertices", path.string(), p, v, nv));
   }
   const bool normals = mesh.N.rows() == nv && nv > 0 && mesh.N.cols() == 3 && mesh.poly_normal == mesh.poly_vertices;
   const bool uvs = mesh.UV.rows() == nv && nv > 0 && mesh.UV.cols() == 2 && mesh.poly_uv == mesh.poly_vertices;
@@ -588,8 +641,7 @@ void write_ply(const fs::path& path, const Mesh& mesh, PlyFormat format) {
         if (normals) fmt::format_to(std::back_inserter(buf), " {} {} {}", mesh.N(v, 0), mesh.N(v, 1), mesh.N(v, 2));
         if (uvs) fmt::format_to(std::back_inserter(buf), " {} {}", mesh.UV(v, 0), mesh.UV(v, 1));
         if (colours)
-          fmt::format_to(std::back_inserter(buf), " {} {} {} {}", mesh.C(v, 0), mesh.C(v, 1), mesh.C(v, 2),
-                         mesh.C(v, 3));
+          fmt::format_to(std::back_inserter(buf), " {} {} {} {}", mesh.C(v, 0), mesh.C(v, 1), mesh.C(v, 2), mesh.C(v, 3));
         buf += '\n';
         out << buf;
       }

@@ -122,9 +122,12 @@ const Catalog& catalog() {
 
 std::string_view to_string(Side side) {
   switch (side) {
-    case Side::Left: return "left";
-    case Side::Right: return "right";
-    case Side::Mid: return "mid";
+    case Side::Left:
+      return "left";
+    case Side::Right:
+      return "right";
+    case Side::Mid:
+      return "mid";
   }
   return "mid";
 }
@@ -134,13 +137,15 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
   try {
     doc = json::parse(json_text.begin(), json_text.end());
   } catch (const json::parse_error& e) {
-    throw ParseError(source_name, at_byte(static_cast<std::int64_t>(e.byte)), fmt::format("not valid JSON ({})", json_error_message(e.what())));
+    throw ParseError(source_name, at_byte(static_cast<std::int64_t>(e.byte)),
+                     fmt::format("not valid JSON ({})", json_error_message(e.what())));
   }
   if (!doc.is_object()) throw ParseError(source_name, "", "expected a JSON object at the top level");
   if (doc.value("format", std::string()) != "hanimface-region-catalog")
     throw ParseError(source_name, "", "\"format\" must be \"hanimface-region-catalog\"");
   if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"].get<int>() != kCatalogVersion)
-    throw ParseError(source_name, "", fmt::format("\"version\" must be {} (the only catalog version this library reads)", kCatalogVersion));
+    throw ParseError(source_name, "",
+                     fmt::format("\"version\" must be {} (the only catalog version this library reads)", kCatalogVersion));
   if (!doc.contains("regions") || !doc["regions"].is_array())
     throw ParseError(source_name, "", "\"regions\" must be an array of region objects");
 
@@ -167,7 +172,8 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
     if (!is_identifier(region.name, false)) named.fail("\"name\" must be letters, digits and '_'");
     if (region.loe < 1 || region.loe > kMaxLoe) named.fail(fmt::format("\"loe\" is {}, expected 1, 2 or 3", region.loe));
     if (region.hanim_name != lower(region.name))
-      named.fail(fmt::format("\"hanim_name\" is \"{}\", expected the lower-case name \"{}\"", region.hanim_name, lower(region.name)));
+      named.fail(
+          fmt::format("\"hanim_name\" is \"{}\", expected the lower-case name \"{}\"", region.hanim_name, lower(region.name)));
     if (region.area.empty() || !is_identifier(region.area, true)) named.fail("\"area\" must be a non-empty lower-case word");
     if (!region.hanim_feature.empty() && !is_identifier(region.hanim_feature, true))
       named.fail(fmt::format("\"hanim_feature\" \"{}\" is not an H-Anim name (lower case, digits, '_')", region.hanim_feature));
@@ -188,17 +194,21 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
   // Counts: the method's three levels.
   for (int l = 0; l < kMaxLoe; ++l)
     if (static_cast<int>(levels[static_cast<size_t>(l)].size()) != kRegionsPerLoe[l])
-      throw ParseError(source_name, "", fmt::format("LOE {} has {} regions, expected {}", l + 1, levels[static_cast<size_t>(l)].size(),
-                                                    kRegionsPerLoe[l]));
+      throw ParseError(
+          source_name, "",
+          fmt::format("LOE {} has {} regions, expected {}", l + 1, levels[static_cast<size_t>(l)].size(), kRegionsPerLoe[l]));
   if (doc.contains("levels")) {
     const json& declared = doc["levels"];
     if (!declared.is_array()) throw ParseError(source_name, "", "\"levels\" must be an array of {loe, count}");
     for (const json& d : declared) {
-      if (!d.is_object() || !d.contains("loe") || !d.contains("count") || !d["loe"].is_number_integer() || !d["count"].is_number_integer())
+      if (!d.is_object() || !d.contains("loe") || !d.contains("count") || !d["loe"].is_number_integer() ||
+          !d["count"].is_number_integer())
         throw ParseError(source_name, "", "\"levels\" entries must be {\"loe\": N, \"count\": N}");
       const int l = d["loe"].get<int>(), n = d["count"].get<int>();
       if (l < 1 || l > kMaxLoe || n != kRegionsPerLoe[l - 1])
-        throw ParseError(source_name, "", fmt::format("\"levels\" declares LOE {} with {} regions; the catalog has LOE 1-3 with 43, 70, 122", l, n));
+        throw ParseError(
+            source_name, "",
+            fmt::format("\"levels\" declares LOE {} with {} regions; the catalog has LOE 1-3 with 43, 70, 122", l, n));
     }
   }
 
@@ -209,12 +219,13 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
       const auto [it, inserted] = by_name[l].emplace(lower(r.name), r.index);
       if (!inserted)
         throw ParseError(source_name, places[l][static_cast<size_t>(r.index)],
-                         fmt::format("name \"{}\" is used twice at LOE {} (also {}, names compare case-insensitively)", r.name, l + 1,
-                                     places[l][static_cast<size_t>(it->second)]));
+                         fmt::format("name \"{}\" is used twice at LOE {} (also {}, names compare case-insensitively)", r.name,
+                                     l + 1, places[l][static_cast<size_t>(it->second)]));
     }
   auto lookup = [&](size_t l, const std::string& name) -> const Region* {
     const auto it = by_name[l].find(lower(name));
-    if (it == by_name[l].end() || levels[l][static_cast<size_t>(it->second)].name != name) return nullptr;  // exact spelling in the file
+    if (it == by_name[l].end() || levels[l][static_cast<size_t>(it->second)].name != name)
+      return nullptr;  // exact spelling in the file
     return &levels[l][static_cast<size_t>(it->second)];
   };
 
@@ -224,7 +235,8 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
     for (const Region& r : levels[l]) {
       const std::string& where = places[l][static_cast<size_t>(r.index)];
       if (l == 0) {
-        if (!r.parent.empty()) throw ParseError(source_name, where, fmt::format("LOE 1 regions have no parent, found \"{}\"", r.parent));
+        if (!r.parent.empty())
+          throw ParseError(source_name, where, fmt::format("LOE 1 regions have no parent, found \"{}\"", r.parent));
         continue;
       }
       const Region* p = lookup(l - 1, r.parent);
@@ -238,8 +250,9 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
         if (const Region* p = lookup(l, c.parent)) ++child_count[static_cast<size_t>(p->index)];
       for (const Region& r : levels[l])
         if (child_count[static_cast<size_t>(r.index)] == 0)
-          throw ParseError(source_name, places[l][static_cast<size_t>(r.index)],
-                           fmt::format("no region of LOE {} refines it (a region that is not split keeps itself as its only child)", l + 2));
+          throw ParseError(
+              source_name, places[l][static_cast<size_t>(r.index)],
+              fmt::format("no region of LOE {} refines it (a region that is not split keeps itself as its only child)", l + 2));
     }
   }
 
@@ -248,24 +261,28 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
     for (const Region& r : levels[l]) {
       const std::string& where = places[l][static_cast<size_t>(r.index)];
       if (r.side == Side::Mid) {
-        if (!r.mirror.empty()) throw ParseError(source_name, where, fmt::format("mid regions have no mirror, found \"{}\"", r.mirror));
+        if (!r.mirror.empty())
+          throw ParseError(source_name, where, fmt::format("mid regions have no mirror, found \"{}\"", r.mirror));
         continue;
       }
       const Region* m = lookup(l, r.mirror);
       if (!m) throw ParseError(source_name, where, fmt::format("mirror \"{}\" is not a region of LOE {}", r.mirror, l + 1));
       if (m->mirror != r.name)
-        throw ParseError(source_name, where, fmt::format("mirror \"{}\" names \"{}\" as its mirror, not this region", m->name, m->mirror));
+        throw ParseError(source_name, where,
+                         fmt::format("mirror \"{}\" names \"{}\" as its mirror, not this region", m->name, m->mirror));
       if (m->side == r.side || m->side == Side::Mid)
-        throw ParseError(source_name, where, fmt::format("mirror \"{}\" is on side {}, expected the opposite side", m->name, to_string(m->side)));
+        throw ParseError(source_name, where,
+                         fmt::format("mirror \"{}\" is on side {}, expected the opposite side", m->name, to_string(m->side)));
       if (m->area != r.area)
-        throw ParseError(source_name, where, fmt::format("mirror \"{}\" has area \"{}\", expected \"{}\"", m->name, m->area, r.area));
+        throw ParseError(source_name, where,
+                         fmt::format("mirror \"{}\" has area \"{}\", expected \"{}\"", m->name, m->area, r.area));
       if (l > 0) {
         const Region* p = lookup(l - 1, r.parent);
         const std::string mirrored_parent = p->side == Side::Mid ? p->name : p->mirror;
         if (m->parent != mirrored_parent)
           throw ParseError(source_name, where,
-                           fmt::format("mirror \"{}\" has parent \"{}\", expected \"{}\" (the mirror of this region's parent)", m->name,
-                                       m->parent, mirrored_parent));
+                           fmt::format("mirror \"{}\" has parent \"{}\", expected \"{}\" (the mirror of this region's parent)",
+                                       m->name, m->parent, mirrored_parent));
       }
     }
 
@@ -290,14 +307,16 @@ const Region* parent_of(const Region& region) {
   const Catalog& c = catalog();
   const Region& r = c.own(region, "parent_of");
   if (r.loe == 1) return nullptr;
-  return &c.levels[static_cast<size_t>(r.loe - 2)][static_cast<size_t>(c.parent[static_cast<size_t>(r.loe - 1)][static_cast<size_t>(r.index)])];
+  return &c.levels[static_cast<size_t>(r.loe - 2)]
+                  [static_cast<size_t>(c.parent[static_cast<size_t>(r.loe - 1)][static_cast<size_t>(r.index)])];
 }
 
 const Region& ancestor_at(const Region& region, int loe) {
   const Catalog& c = catalog();
   const Region* r = &c.own(region, "ancestor_at");
   if (loe < 1 || loe > r->loe)
-    throw Error(fmt::format("ancestor_at: \"{}\" is a region of LOE {}; its ancestors are at LOE 1..{}, not {}", r->name, r->loe, r->loe, loe));
+    throw Error(fmt::format("ancestor_at: \"{}\" is a region of LOE {}; its ancestors are at LOE 1..{}, not {}", r->name, r->loe,
+                            r->loe, loe));
   while (r->loe > loe) r = parent_of(*r);
   return *r;
 }
@@ -316,7 +335,8 @@ std::vector<const Region*> descendants_at(const Region& region, int loe) {
   const Catalog& c = catalog();
   const Region& r = c.own(region, "descendants_at");
   if (loe < r.loe || loe > kMaxLoe)
-    throw Error(fmt::format("descendants_at: \"{}\" is a region of LOE {}; its descendants are at LOE {}..3, not {}", r.name, r.loe, r.loe, loe));
+    throw Error(fmt::format("descendants_at: \"{}\" is a region of LOE {}; its descendants are at LOE {}..3, not {}", r.name,
+                            r.loe, r.loe, loe));
   std::vector<const Region*> out{&r};
   for (int l = r.loe; l < loe; ++l) {
     std::vector<const Region*> next;
@@ -338,7 +358,8 @@ std::vector<int> coarsening_map(int fine_loe, int coarse_loe) {
   check_loe(fine_loe, "coarsening_map");
   check_loe(coarse_loe, "coarsening_map");
   if (coarse_loe > fine_loe)
-    throw Error(fmt::format("coarsening_map: LOE {} is finer than LOE {}; a coarsening goes from a fine level to a coarser one", coarse_loe, fine_loe));
+    throw Error(fmt::format("coarsening_map: LOE {} is finer than LOE {}; a coarsening goes from a fine level to a coarser one",
+                            coarse_loe, fine_loe));
   std::vector<int> map;
   for (const Region& r : regions_at_loe(fine_loe)) map.push_back(ancestor_at(r, coarse_loe).index);
   return map;

@@ -28,17 +28,17 @@ inline constexpr int kRegionsPerLoe[3] = {43, 70, 122};
 inline constexpr int kMaxLoe = 3;
 
 struct Region {
-  std::string name;         ///< catalog name: the LOE 1 original spelling (`Left_upper_eyelid`) or our term
-  std::string hanim_name;   ///< HAnim segment-style name, lower case (`left_upper_eyelid`)
-  int loe = 1;              ///< 1, 2 or 3
-  int index = 0;            ///< position within its level, 0-based, catalog order
-  std::string parent;       ///< name of the region one level down (empty at LOE 1)
+  std::string name;        ///< catalog name: the LOE 1 original spelling (`Left_upper_eyelid`) or our term
+  std::string hanim_name;  ///< HAnim segment-style name, lower case (`left_upper_eyelid`)
+  int loe = 1;             ///< 1, 2 or 3
+  int index = 0;           ///< position within its level, 0-based, catalog order
+  std::string parent;      ///< name of the region one level down (empty at LOE 1)
   Side side = Side::Mid;
-  std::string mirror;       ///< name of the mirror partner at the same level (empty for Mid)
-  std::string area;         ///< eye, nose, mouth, forehead, cheek, ear, scalp, neck, teeth, tongue, ...
+  std::string mirror;         ///< name of the mirror partner at the same level (empty for Mid)
+  std::string area;           ///< eye, nose, mouth, forehead, cheek, ear, scalp, neck, teeth, tongue, ...
   std::string hanim_feature;  ///< related H-Anim 2.0 feature point, joint or segment name, or empty
-  std::string source;       ///< "web3d-loe1" for the published 43, "hanimface" for our refinements
-  std::string description;  ///< surface anatomy of the region and how it moves in expressions
+  std::string source;         ///< "web3d-loe1" for the published 43, "hanimface" for our refinements
+  std::string description;    ///< surface anatomy of the region and how it moves in expressions
 };
 
 /// All regions of a level in catalog order (loe 1, 2 or 3; Error otherwise).

@@ -32,24 +32,23 @@ FeaturePointReport check_feature_points(const FeaturePoints& points, const Mesh&
     if (!r) {
       report.errors.push_back(fmt::format("{}: points[{}]: '{}' is not a region of LOE {}", name, i, region, level));
     } else if (seen[static_cast<size_t>(r->index)] >= 0) {
-      report.errors.push_back(fmt::format("{}: points[{}]: region '{}' appears again (first at points[{}])", name, i,
-                                          r->name, seen[static_cast<size_t>(r->index)]));
+      report.errors.push_back(fmt::format("{}: points[{}]: region '{}' appears again (first at points[{}])", name, i, r->name,
+                                          seen[static_cast<size_t>(r->index)]));
     } else {
       seen[static_cast<size_t>(r->index)] = i;
     }
     const int v = points.vertices[static_cast<size_t>(i)];
     if (v < 0 || v >= mesh.num_vertices()) {
-      report.errors.push_back(fmt::format("{}: points[{}] ('{}'): vertex {} is outside 0..{}", name, i, region, v,
-                                          mesh.num_vertices() - 1));
+      report.errors.push_back(
+          fmt::format("{}: points[{}] ('{}'): vertex {} is outside 0..{}", name, i, region, v, mesh.num_vertices() - 1));
       continue;
     }
     if (auto [it, fresh] = vertex_use.emplace(v, i); !fresh)
-      report.errors.push_back(fmt::format("{}: points[{}] ('{}') and points[{}] ('{}') are both on vertex {}", name,
-                                          it->second, points.names[static_cast<size_t>(it->second)], i, region, v));
-    if (points.positions.rows() == points.size() &&
-        (points.positions.row(i) - mesh.V.row(v)).norm() > tol)
-      report.errors.push_back(fmt::format("{}: points[{}] ('{}'): position differs from vertex {} by {:.3g}", name, i,
-                                          region, v, (points.positions.row(i) - mesh.V.row(v)).norm()));
+      report.errors.push_back(fmt::format("{}: points[{}] ('{}') and points[{}] ('{}') are both on vertex {}", name, it->second,
+                                          points.names[static_cast<size_t>(it->second)], i, region, v));
+    if (points.positions.rows() == points.size() && (points.positions.row(i) - mesh.V.row(v)).norm() > tol)
+      report.errors.push_back(fmt::format("{}: points[{}] ('{}'): position differs from vertex {} by {:.3g}", name, i, region, v,
+                                          (points.positions.row(i) - mesh.V.row(v)).norm()));
   }
   for (size_t r = 0; r < regions.size(); ++r)
     // A region the mesh lacks (teeth, the mouth's lining, ears on a face mask) may be left out:
@@ -57,11 +56,11 @@ FeaturePointReport check_feature_points(const FeaturePoints& points, const Mesh&
     if (seen[r] < 0)
       report.warnings.push_back(fmt::format("{}: region '{}' of LOE {} has no point (left out)", name, regions[r].name, level));
   if (points.mesh_vertices >= 0 && points.mesh_vertices != mesh.num_vertices())
-    report.errors.push_back(fmt::format("{}: made for a mesh of {} vertices, this mesh has {}", name, points.mesh_vertices,
-                                        mesh.num_vertices()));
+    report.errors.push_back(
+        fmt::format("{}: made for a mesh of {} vertices, this mesh has {}", name, points.mesh_vertices, mesh.num_vertices()));
   else if (!points_hash_matches(points, mesh)) {
-    const std::string msg = fmt::format("{}: mesh hash {} differs from this mesh's {} (other positions)", name,
-                                        points.mesh_hash, position_hash_hex(mesh.V));
+    const std::string msg = fmt::format("{}: mesh hash {} differs from this mesh's {} (other positions)", name, points.mesh_hash,
+                                        position_hash_hex(mesh.V));
     (force ? report.warnings : report.errors).push_back(force ? msg : msg + "; --force accepts it");
   }
   return report;
@@ -72,7 +71,8 @@ FeaturePoints to_catalog_order(const FeaturePoints& points, int loe, const fs::p
   std::vector<int> slot(regions.size(), -1);
   for (int i = 0; i < points.size(); ++i) {
     const Region* r = find_region(loe, points.names[static_cast<size_t>(i)]);
-    if (!r) throw Error(fmt::format("{}: '{}' is not a region of LOE {}", file.string(), points.names[static_cast<size_t>(i)], loe));
+    if (!r)
+      throw Error(fmt::format("{}: '{}' is not a region of LOE {}", file.string(), points.names[static_cast<size_t>(i)], loe));
     slot[static_cast<size_t>(r->index)] = i;
   }
   FeaturePoints out = points;

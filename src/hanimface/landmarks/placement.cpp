@@ -53,7 +53,8 @@ struct Model {
 
   Vec3 pos(int v) const { return mesh->V.row(v).transpose(); }
   void at(const std::string& name, int v) {
-    if (v < 0 || v >= mesh->num_vertices()) throw Error(fmt::format("feature placement: anchor '{}' not found on the mesh", name));
+    if (v < 0 || v >= mesh->num_vertices())
+      throw Error(fmt::format("feature placement: anchor '{}' not found on the mesh", name));
     anchors[name] = {pos(v), v};
   }
   void point(const std::string& name, const Vec3& p) { anchors[name] = {p, -1}; }
@@ -257,16 +258,27 @@ std::vector<int> candidates(const Model& m, const Recipe& r, double side, bool m
       for (int v : set) scored.push_back({(m.pos(v) - c).squaredNorm(), v});
       return ranked();
     }
-    default: break;
+    default:
+      break;
   }
   // Casts: the outermost vertices near a line through the target.
   Vec3 origin = target, dir;
   switch (r.op) {
-    case Op::Front: dir = Vec3::UnitZ(); break;
-    case Op::Back: dir = -Vec3::UnitZ(); break;
-    case Op::Up: dir = Vec3::UnitY(); break;
-    case Op::Down: dir = -Vec3::UnitY(); break;
-    case Op::Lateral: dir = side * Vec3::UnitX(); break;
+    case Op::Front:
+      dir = Vec3::UnitZ();
+      break;
+    case Op::Back:
+      dir = -Vec3::UnitZ();
+      break;
+    case Op::Up:
+      dir = Vec3::UnitY();
+      break;
+    case Op::Down:
+      dir = -Vec3::UnitY();
+      break;
+    case Op::Lateral:
+      dir = side * Vec3::UnitX();
+      break;
     default:  // Radial
       origin = m.head_centre;
       dir = (target - m.head_centre).normalized();
@@ -467,24 +479,23 @@ std::vector<int> ear_set(const Model& m, double side, double y_lo, double y_hi, 
 // extended jawline. Subject's left is +X in ICT-FaceKit too (Multi-PIE 0-7 lie at -X).
 
 constexpr int kIctVertices = 26719;
-constexpr int kIctLandmarks[68] = {
-    1225, 1888, 1052, 367,  1719, 1722, 2199, 1447, 966,  3661, 4390, 3927, 3924, 2608, 3272, 4088, 3443,
-    268,  493,  1914, 2044, 1401, 3615, 4240, 4114, 2734, 2509, 978,  4527, 4942, 4857, 1140, 2075, 1147,
-    4269, 3360, 1507, 1542, 1537, 1528, 1518, 1511, 3742, 3751, 3756, 3721, 3725, 3732, 5708, 5695, 2081,
-    0,    4275, 6200, 6213, 6346, 6461, 5518, 5957, 5841, 5702, 5711, 5533, 6216, 6207, 6470, 5517, 5966};
+constexpr int kIctLandmarks[68] = {1225, 1888, 1052, 367,  1719, 1722, 2199, 1447, 966,  3661, 4390, 3927, 3924, 2608,
+                                   3272, 4088, 3443, 268,  493,  1914, 2044, 1401, 3615, 4240, 4114, 2734, 2509, 978,
+                                   4527, 4942, 4857, 1140, 2075, 1147, 4269, 3360, 1507, 1542, 1537, 1528, 1518, 1511,
+                                   3742, 3751, 3756, 3721, 3725, 3732, 5708, 5695, 2081, 0,    4275, 6200, 6213, 6346,
+                                   6461, 5518, 5957, 5841, 5702, 5711, 5533, 6216, 6207, 6470, 5517, 5966};
 constexpr int kIctLeftExtendedJawline[17] = {3041, 3661, 3042, 4390, 3880, 3022, 3085, 2484, 4102,
                                              4036, 3061, 2253, 3466, 3490, 3493, 3496, 3498};
-constexpr int kIctRightExtendedJawline[17] = {1280, 1278, 1275, 1272, 1248, 12,   820,  1834, 1902,
-                                              243,  844,  781,  1673, 2199, 801,  1447, 800};
+constexpr int kIctRightExtendedJawline[17] = {1280, 1278, 1275, 1272, 1248, 12,  820,  1834, 1902,
+                                              243,  844,  781,  1673, 2199, 801, 1447, 800};
 // Teeth Details, #0..#31: upper left 3rd molar .. upper left central incisor, upper right central
 // incisor .. upper right 3rd molar, then the lower arch in the same order.
-constexpr int kIctTeeth[32][2] = {
-    {17039, 17229}, {17230, 17415}, {17416, 17606}, {17607, 17729}, {17730, 17894}, {17895, 17990},
-    {17991, 18066}, {18067, 18142}, {18143, 18218}, {18219, 18294}, {18295, 18390}, {18391, 18555},
-    {18556, 18678}, {18679, 18869}, {18870, 19055}, {19056, 19246}, {19247, 19425}, {19426, 19601},
-    {19602, 19813}, {19814, 19951}, {19952, 20078}, {20079, 20168}, {20169, 20262}, {20263, 20348},
-    {20349, 20434}, {20435, 20528}, {20529, 20618}, {20619, 20745}, {20746, 20883}, {20884, 21095},
-    {21096, 21271}, {21272, 21450}};
+constexpr int kIctTeeth[32][2] = {{17039, 17229}, {17230, 17415}, {17416, 17606}, {17607, 17729}, {17730, 17894}, {17895, 17990},
+                                  {17991, 18066}, {18067, 18142}, {18143, 18218}, {18219, 18294}, {18295, 18390}, {18391, 18555},
+                                  {18556, 18678}, {18679, 18869}, {18870, 19055}, {19056, 19246}, {19247, 19425}, {19426, 19601},
+                                  {19602, 19813}, {19814, 19951}, {19952, 20078}, {20079, 20168}, {20169, 20262}, {20263, 20348},
+                                  {20349, 20434}, {20435, 20528}, {20529, 20618}, {20619, 20745}, {20746, 20883}, {20884, 21095},
+                                  {21096, 21271}, {21272, 21450}};
 
 // The vertices of the UV chart (texture island) of the polygons within [first, last] that holds
 // `seed`: ICT's "Gums and tongue" part is one connected surface whose tongue is its own chart.
@@ -494,7 +505,8 @@ std::vector<int> uv_chart(const Mesh& mesh, int first, int last, int seed) {
   std::vector<int> parent(static_cast<size_t>(mesh.UV.rows()));
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](int x) {
-    while (parent[static_cast<size_t>(x)] != x) x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
+    while (parent[static_cast<size_t>(x)] != x)
+      x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
     return x;
   };
   std::vector<int> polys;
@@ -567,7 +579,8 @@ Model ict_model(const Mesh& mesh) {
   {  // menton: the lowest midline point of the chin, behind landmark 8
     std::vector<int> chin;
     for (int v : skin)
-      if (std::abs(m.pos(v).x()) < 0.3 * m.unit && m.pos(v).z() > L(8).z() - 3.0 * m.unit && m.pos(v).y() > L(8).y() - 3.0 * m.unit)
+      if (std::abs(m.pos(v).x()) < 0.3 * m.unit && m.pos(v).z() > L(8).z() - 3.0 * m.unit &&
+          m.pos(v).y() > L(8).y() - 3.0 * m.unit)
         chin.push_back(v);
     m.at("menton", extreme(m, chin, -Vec3::UnitY()));
   }
@@ -658,8 +671,8 @@ Model procedural_model(const ProceduralHead& head) {
   }
   const auto& skin = m.sets["skin"];
   m.unit = (m.pos(lm("l_exocanthion")) - m.pos(lm("r_exocanthion"))).norm() / 9.0;
-  for (const char* n : {"sellion", "pronasale", "subnasale", "labiale_superius", "stomion", "labiale_inferius", "pogonion",
-                        "menton", "glabella"})
+  for (const char* n :
+       {"sellion", "pronasale", "subnasale", "labiale_superius", "stomion", "labiale_inferius", "pogonion", "menton", "glabella"})
     m.at(n, lm(n));
   for (const char* sf : {"_l", "_r"}) {
     const std::string s(sf), pre = s == "_l" ? "l_" : "r_";
@@ -668,7 +681,9 @@ Model procedural_model(const ProceduralHead& head) {
     m.point("palpebrale_superius" + s, m.pos(lm(pre + "palpebrale_superius")));
     m.point("palpebrale_inferius" + s, m.pos(lm(pre + "palpebrale_inferius")));
     // Brows: head.cpp colours them along y = 2.45 + 0.35 sin(pi (|x| - 1.2) / 3.6), |x| in 1.2..4.8.
-    auto brow = [&](double x) { return Vec3(side * x, 2.45 + 0.35 * std::sin(M_PI * std::clamp((x - 1.2) / 3.6, 0.0, 1.0)), 8.0); };
+    auto brow = [&](double x) {
+      return Vec3(side * x, 2.45 + 0.35 * std::sin(M_PI * std::clamp((x - 1.2) / 3.6, 0.0, 1.0)), 8.0);
+    };
     m.point("brow_head" + s, brow(1.45));
     m.point("brow_peak" + s, brow(3.0));
     m.point("brow_tail" + s, brow(4.55));
@@ -709,7 +724,8 @@ Model procedural_model(const ProceduralHead& head) {
       std::sort(sorted[s].begin(), sorted[s].end());
       for (auto& [z, verts] : sorted[s]) teeth[s].push_back(verts);
       if (teeth[s].size() < 6)
-        throw Error(fmt::format("procedural-head placement: {} teeth on one side of the {} arch (6 expected)", teeth[s].size(), arch));
+        throw Error(
+            fmt::format("procedural-head placement: {} teeth on one side of the {} arch (6 expected)", teeth[s].size(), arch));
     }
     add_teeth(m, arch, teeth);
   }
@@ -732,7 +748,8 @@ std::vector<int> points_from_labels(const Mesh& mesh, const Eigen::VectorXi& lab
   if (labels.size() != n) throw Error(fmt::format("points_from_labels: {} labels for {} vertices", labels.size(), n));
   for (int v = 0; v < n; ++v)
     if (labels[v] < -1 || labels[v] >= num_regions)
-      throw Error(fmt::format("points_from_labels: vertex {} has label {} (regions 0..{}, -1 = none)", v, labels[v], num_regions - 1));
+      throw Error(
+          fmt::format("points_from_labels: vertex {} has label {} (regions 0..{}, -1 = none)", v, labels[v], num_regions - 1));
   Eigen::VectorXd area = Eigen::VectorXd::Zero(n);
   for (int f = 0; f < mesh.num_triangles(); ++f) {
     const Vec3 a = mesh.V.row(mesh.F(f, 0)), b = mesh.V.row(mesh.F(f, 1)), c = mesh.V.row(mesh.F(f, 2));
@@ -808,15 +825,15 @@ FeaturePoints place_feature_points(const Mesh& mesh, PlacementPreset preset, int
     // README ranges: Face, Head and Neck [0:11247]; Gums and tongue [14062:17038]; Teeth and the
     // eyeballs [17039:24590]. Not the sockets, lacrimal fluid, eye blend/occlusion or lashes.
     eligible.assign(static_cast<size_t>(mesh.num_vertices()), false);
-    for (int v = 0; v < mesh.num_vertices(); ++v)
-      eligible[static_cast<size_t>(v)] = v <= 11247 || (v >= 14062 && v <= 24590);
+    for (int v = 0; v < mesh.num_vertices(); ++v) eligible[static_cast<size_t>(v)] = v <= 11247 || (v >= 14062 && v <= 24590);
   } else {
     const ProceduralHead head = make_procedural_head();
     const Mesh& ref = head.shapes.neutral;
     if (ref.num_vertices() != mesh.num_vertices() || position_hash(ref.V) != position_hash(mesh.V))
-      throw Error(fmt::format("procedural-head placement: the mesh ({} vertices, hash {}) is not the default procedural head "
-                              "({} vertices, hash {})",
-                              mesh.num_vertices(), position_hash_hex(mesh.V), ref.num_vertices(), position_hash_hex(ref.V)));
+      throw Error(
+          fmt::format("procedural-head placement: the mesh ({} vertices, hash {}) is not the default procedural head "
+                      "({} vertices, hash {})",
+                      mesh.num_vertices(), position_hash_hex(mesh.V), ref.num_vertices(), position_hash_hex(ref.V)));
     loe3 = place_procedural_head_loe3(head);
   }
   return make_feature_points(mesh, loe, coarsen_feature_vertices(mesh, loe3, loe, eligible));
@@ -842,7 +859,8 @@ FeaturePoints feature_points_from_labels(const Mesh& mesh, const RegionLabels& l
   Eigen::VectorXi mapped(labels.labels.size());
   for (Eigen::Index v = 0; v < labels.labels.size(); ++v) {
     const int l = labels.labels[v];
-    if (l < -1 || l >= labels.num_regions()) throw Error(fmt::format("vertex {} has label {} (0..{}, -1)", v, l, labels.num_regions() - 1));
+    if (l < -1 || l >= labels.num_regions())
+      throw Error(fmt::format("vertex {} has label {} (0..{}, -1)", v, l, labels.num_regions() - 1));
     mapped[v] = l < 0 ? -1 : to_catalog[static_cast<size_t>(l)];
   }
   std::vector<int> pts;

@@ -5,11 +5,11 @@
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/topology.hpp"
 
+#include <fmt/format.h>
+#include <tbb/parallel_for.h>
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
-#include <fmt/format.h>
 #include <nanoflann.hpp>
-#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cctype>
@@ -137,7 +137,8 @@ class SurfaceIndex {
     triangles_.resize(static_cast<size_t>(offsets_.back()));
     std::vector<int> fill(offsets_.begin(), offsets_.end() - 1);
     for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-      for (int k = 0; k < 3; ++k) triangles_[static_cast<size_t>(fill[static_cast<size_t>(mesh.F(f, k))]++)] = static_cast<int>(f);
+      for (int k = 0; k < 3; ++k)
+        triangles_[static_cast<size_t>(fill[static_cast<size_t>(mesh.F(f, k))]++)] = static_cast<int>(f);
   }
   /// The vertices triangles use (the only ones nearest() returns).
   const std::vector<Eigen::Index>& surface_vertices() const { return vertex_of_; }
@@ -269,8 +270,9 @@ FaceFrame face_frame(const FeaturePoints& points, const Mesh& mesh, const Compon
     low = extreme(*chin, (f.front - f.up).normalized());
   }
   if ((*nose - mid).dot(f.front) < 0)
-    throw Error("transfer: the source's nose tip lies behind its face (the left points are on the face's right): the "
-                "source points are mirrored");
+    throw Error(
+        "transfer: the source's nose tip lies behind its face (the left points are on the face's right): the "
+        "source points are mirrored");
   const Eigen::Vector3d tip = extreme(*nose, f.front);
   f.size = 1.7 * (tip - mid).norm();
   // Below the eyes, a third of the way to the chin: the middle of the eyes-to-mouth area.
@@ -305,7 +307,7 @@ struct Fit {
   Similarity T;
   double coverage = 0.0;
   bool plausible = true;  // the scale lies within the size hypotheses' range
-  int against = 0;  // inliers whose normals point against the target's
+  int against = 0;        // inliers whose normals point against the target's
 };
 
 // Samples (#S by 3, source coordinates) and their normals; the similarity is fitted by trimmed
@@ -379,8 +381,8 @@ struct Candidate {
 // further): a depth buffer of cells 1/40 of the face size on the face's plane, filled with every
 // vertex in the sphere (any component occludes: the lips hide the mouth's socket, the eyeballs
 // the eyes').
-std::vector<int> face_surface(const Mesh& source, const FaceFrame& frame, const Components& comps,
-                              const FeaturePoints& points, const std::vector<char>& face_point) {
+std::vector<int> face_surface(const Mesh& source, const FaceFrame& frame, const Components& comps, const FeaturePoints& points,
+                              const std::vector<char>& face_point) {
   std::vector<int> face_vertices;
   std::vector<int> votes(static_cast<size_t>(comps.count()), 0);
   for (int i = 0; i < points.size(); ++i)
@@ -388,7 +390,8 @@ std::vector<int> face_surface(const Mesh& source, const FaceFrame& frame, const 
   const int face_comp = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
   const double cell = frame.size / 40.0;
   const auto key = [&](const Eigen::Vector3d& d) {
-    return std::pair<long, long>(std::lround(std::floor(d.dot(frame.left) / cell)), std::lround(std::floor(d.dot(frame.up) / cell)));
+    return std::pair<long, long>(std::lround(std::floor(d.dot(frame.left) / cell)),
+                                 std::lround(std::floor(d.dot(frame.up) / cell)));
   };
   std::map<std::pair<long, long>, double> nearest;
   std::vector<int> candidates;
@@ -458,9 +461,9 @@ Eigen::Vector3d closest_off_skin(const Mesh& target, const std::vector<char>& sk
     if (skin[static_cast<size_t>(target.F(f, 0))] && skin[static_cast<size_t>(target.F(f, 1))] &&
         skin[static_cast<size_t>(target.F(f, 2))])
       continue;
-    const Eigen::Vector3d c = closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(),
-                                                  target.V.row(target.F(f, 1)).transpose(),
-                                                  target.V.row(target.F(f, 2)).transpose());
+    const Eigen::Vector3d c =
+        closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(), target.V.row(target.F(f, 1)).transpose(),
+                            target.V.row(target.F(f, 2)).transpose());
     if (const double d = (c - p).squaredNorm(); d < nearest) nearest = d, out = c;
   }
   return out;
@@ -543,7 +546,11 @@ std::pair<Fit, double> search_orientation(const Mesh& source, const Mesh& target
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_s(Xs.transpose() * Xs);
   Eigen::Matrix3d Es = eig_s.eigenvectors();
   if (Es.determinant() < 0) Es.col(0) *= -1;
-  struct Hypothesis { Eigen::Matrix3d axes; double scale; Eigen::RowVector3d centre; };
+  struct Hypothesis {
+    Eigen::Matrix3d axes;
+    double scale;
+    Eigen::RowVector3d centre;
+  };
   const Hypothesis hypotheses[2] = {{Es, rt / rs, cs}, {A, rt / rf, cf}};
   std::vector<std::pair<Eigen::Matrix3d, const Hypothesis*>> rotations;
   if (o.target_up && o.target_front) {
@@ -594,9 +601,8 @@ std::pair<Fit, double> search_orientation(const Mesh& source, const Mesh& target
   // The best few distinct orientations are refined on all samples.
   for (const Candidate& c : tried) {
     if (refined.size() >= 4) break;
-    const bool seen = std::any_of(refined.begin(), refined.end(), [&](const Candidate& r) {
-      return rotation_angle(r.fit.T.R, c.fit.T.R) < 20.0 * M_PI / 180.0;
-    });
+    const bool seen = std::any_of(refined.begin(), refined.end(),
+                                  [&](const Candidate& r) { return rotation_angle(r.fit.T.R, c.fit.T.R) < 20.0 * M_PI / 180.0; });
     if (!seen) refined.push_back({c.fit.T, {}});
   }
   tbb::parallel_for(size_t{0}, refined.size(),
@@ -839,21 +845,21 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
                                result.median_face_residual, 100 * result.median_face_residual / result.target_diagonal,
                                100 * o.max_median_residual));
   if (result.confidence < o.min_confidence)
-    poor.push_back(fmt::format("the confidence is {:.2f} (limit {:.2f}): {:.0f}% of the fitted face lies on the target "
-                               "surface; rigidly {:.0f}%, the best other orientation {:.0f}%",
-                               result.confidence, o.min_confidence, 100 * result.fitted_coverage, 100 * result.coverage,
-                               100 * runner_up));
+    poor.push_back(
+        fmt::format("the confidence is {:.2f} (limit {:.2f}): {:.0f}% of the fitted face lies on the target "
+                    "surface; rigidly {:.0f}%, the best other orientation {:.0f}%",
+                    result.confidence, o.min_confidence, 100 * result.fitted_coverage, 100 * result.coverage, 100 * runner_up));
   if (!poor.empty()) {
     std::string why;
     for (const auto& p : poor) why += (why.empty() ? "" : "; ") + p;
     if (!o.accept_poor)
-      throw Error(fmt::format("transfer: poor fit: {}; give anchor points on the target (--anchors) or its axes (--up, "
-                              "--front), or accept it (--accept-poor)",
-                              why));
+      throw Error(
+          fmt::format("transfer: poor fit: {}; give anchor points on the target (--anchors) or its axes (--up, "
+                      "--front), or accept it (--accept-poor)",
+                      why));
     result.poor = why;
   }
   return result;
 }
-
 
 }  // namespace hanimface

@@ -29,10 +29,10 @@
 namespace hanimface {
 
 struct TransferOptions {
-  int icp_iterations = 30;        ///< similarity ICP rounds when refining the chosen orientation
-  int nonrigid_iterations = 6;    ///< rounds of the smooth non-rigid fit
-  int samples = 1500;             ///< source face-surface vertices used for the fits
-  double smoothing = 0.08;        ///< Gaussian radius of the non-rigid field, fraction of the target diagonal
+  int icp_iterations = 30;      ///< similarity ICP rounds when refining the chosen orientation
+  int nonrigid_iterations = 6;  ///< rounds of the smooth non-rigid fit
+  int samples = 1500;           ///< source face-surface vertices used for the fits
+  double smoothing = 0.08;      ///< Gaussian radius of the non-rigid field, fraction of the target diagonal
   /// Refuse (Error) when the median face-area residual exceeds this fraction of the target diagonal.
   double max_median_residual = 0.02;
   /// Face-area points whose residual exceeds this fraction are reported as poor.
@@ -64,9 +64,9 @@ struct TransferOptions {
 
 struct TransferredPoint {
   std::string region;
-  int vertex = -1;          ///< on the target
-  double residual = 0.0;    ///< distance from the fitted source point to the target surface, target units
-  bool face_area = true;    ///< region area is eye, eyebrow, nose, mouth, forehead, cheek, chin or temple
+  int vertex = -1;        ///< on the target
+  double residual = 0.0;  ///< distance from the fitted source point to the target surface, target units
+  bool face_area = true;  ///< region area is eye, eyebrow, nose, mouth, forehead, cheek, chin or temple
   /// 1 / (1 + (residual / (3% of the face size))^2): 1 on the surface, 0.5 at 3% of the face away.
   double confidence = 1.0;
   /// Placed where the ray from the head's centre leaves the target (TransferOptions::outer_reach);
@@ -81,12 +81,12 @@ struct LeftOutPoint {
 };
 
 struct TransferResult {
-  FeaturePoints points;                 ///< on the target, the input's regions and order minus left_out
-  std::vector<TransferredPoint> report; ///< one per point of `points`
+  FeaturePoints points;                  ///< on the target, the input's regions and order minus left_out
+  std::vector<TransferredPoint> report;  ///< one per point of `points`
   std::vector<LeftOutPoint> left_out;
-  double scale = 1.0;                   ///< of the similarity
+  double scale = 1.0;                                      ///< of the similarity
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  ///< of the similarity (source to target)
-  double median_face_residual = 0.0;    ///< target units
+  double median_face_residual = 0.0;                       ///< target units
   double max_face_residual = 0.0;
   double target_diagonal = 0.0;
   bool used_anchors = false;

@@ -4,9 +4,9 @@
 #include "hanimface/core/warning.hpp"
 #include "hanimface/mesh/topology.hpp"
 
+#include <fmt/format.h>
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
-#include <fmt/format.h>
 
 #include <algorithm>
 #include <cctype>
@@ -41,8 +41,8 @@ std::string lower(std::string s) {
 int eyeball_part_side(const PolygonPart& part) {
   for (const std::string& raw : {part.group, part.object, part.material}) {
     const std::string n = lower(raw);
-    if (n.find("eyeball") == std::string::npos && n.find("sclera") == std::string::npos &&
-        n.find("iris") == std::string::npos && n.find("cornea") == std::string::npos)
+    if (n.find("eyeball") == std::string::npos && n.find("sclera") == std::string::npos && n.find("iris") == std::string::npos &&
+        n.find("cornea") == std::string::npos)
       continue;
     if (n.find("left") != std::string::npos || n.rfind("l_", 0) == 0 || n.find("_l") == n.size() - 2) return 1;
     if (n.find("right") != std::string::npos || n.rfind("r_", 0) == 0 || n.find("_r") == n.size() - 2) return -1;
@@ -112,7 +112,11 @@ std::vector<Eyeball> find_eyeballs(const Mesh& mesh) {
   std::vector<std::vector<int>> members(static_cast<size_t>(comps.count()));
   for (Eigen::Index v = 0; v < V.rows(); ++v) members[static_cast<size_t>(comps.label[v])].push_back(static_cast<int>(v));
   const double diagonal = bounding_box(V).diagonal();
-  struct Sphere { Eigen::Vector3d centre; double radius; std::vector<int> vertices; };
+  struct Sphere {
+    Eigen::Vector3d centre;
+    double radius;
+    std::vector<int> vertices;
+  };
   std::vector<Sphere> spheres;
   for (const auto& vs : members) {
     Eigen::Vector3d c;
@@ -158,9 +162,8 @@ std::vector<Eyeball> find_eyeballs(const Mesh& mesh) {
     for (int v : vs) in[static_cast<size_t>(v)] = 1;
     for (const auto& other : members) {
       if (other.empty() || in[static_cast<size_t>(other[0])]) continue;
-      const bool inside = std::all_of(other.begin(), other.end(), [&](int v) {
-        return (V.row(v).transpose() - s->centre).norm() <= 1.001 * s->radius;
-      });
+      const bool inside = std::all_of(other.begin(), other.end(),
+                                      [&](int v) { return (V.row(v).transpose() - s->centre).norm() <= 1.001 * s->radius; });
       if (inside) vs.insert(vs.end(), other.begin(), other.end());
     }
     std::sort(vs.begin(), vs.end());
@@ -199,8 +202,9 @@ Animation evaluate_blendshapes(const BlendshapeSet& set, const WeightCurves& cur
   if (curves.eye_rotation.size() != 0 && curves.eye_rotation.cwiseAbs().maxCoeff() > 0) {
     const std::vector<Eyeball> eyes = find_eyeballs(set.neutral);
     if (eyes.size() != 2) {
-      warn("the weight curves turn the eyes, but the mesh has no pair of eyeballs (spheres, or parts named "
-           "eyeball): eye rotations skipped");
+      warn(
+          "the weight curves turn the eyes, but the mesh has no pair of eyeballs (spheres, or parts named "
+          "eyeball): eye rotations skipped");
     } else {
       // A shape that already moves an eyeball (ICT-FaceKit's eyeLook shapes) turns it: rotating
       // again would double the gaze.
@@ -215,9 +219,10 @@ Animation evaluate_blendshapes(const BlendshapeSet& set, const WeightCurves& cur
         if (moves) movers += (movers.empty() ? "" : ", ") + set.names[static_cast<size_t>(s)];
       }
       if (!movers.empty()) {
-        warn(fmt::format("the weight curves turn the eyes, but shapes they drive already move the eyeballs ({}): "
-                         "eye rotations skipped",
-                         movers));
+        warn(
+            fmt::format("the weight curves turn the eyes, but shapes they drive already move the eyeballs ({}): "
+                        "eye rotations skipped",
+                        movers));
       } else {
         for (Eigen::Index k = 0; k < nf; ++k) {
           FrameMap f = anim.frame(static_cast<int>(k));

@@ -27,21 +27,21 @@ struct PolygonPart {
 /// A polygon mesh with the triangulation the algorithms use. The original polygons, UVs, normals,
 /// colours and part names are kept so that writing back loses nothing.
 struct Mesh {
-  Eigen::MatrixXd V;  ///< #V by 3 positions
-  Eigen::MatrixXi F;  ///< #F by 3 triangles (polygons fan-split), filled by triangulate()
+  Eigen::MatrixXd V;          ///< #V by 3 positions
+  Eigen::MatrixXi F;          ///< #F by 3 triangles (polygons fan-split), filled by triangulate()
   Eigen::VectorXi F_polygon;  ///< #F: the polygon each triangle came from
 
   std::vector<int> poly_offsets{0};  ///< #P+1 offsets into poly_vertices
   std::vector<int> poly_vertices;    ///< corner vertex indices of all polygons
 
-  Eigen::MatrixXd UV;                ///< #UV by 2 texture coordinates (may be empty)
-  std::vector<int> poly_uv;          ///< per corner UV index, empty or same size as poly_vertices
-  Eigen::MatrixXd N;                 ///< #N by 3 normals as read (may be empty)
-  std::vector<int> poly_normal;      ///< per corner normal index, empty or same size as poly_vertices
+  Eigen::MatrixXd UV;            ///< #UV by 2 texture coordinates (may be empty)
+  std::vector<int> poly_uv;      ///< per corner UV index, empty or same size as poly_vertices
+  Eigen::MatrixXd N;             ///< #N by 3 normals as read (may be empty)
+  std::vector<int> poly_normal;  ///< per corner normal index, empty or same size as poly_vertices
   Eigen::Matrix<std::uint8_t, Eigen::Dynamic, 4, Eigen::RowMajor> C;  ///< #V by 4 RGBA colours, or empty
 
-  std::vector<PolygonPart> parts;    ///< distinct parts in order of first use
-  std::vector<int> poly_part;        ///< per polygon index into parts, empty when there are no parts
+  std::vector<PolygonPart> parts;               ///< distinct parts in order of first use
+  std::vector<int> poly_part;                   ///< per polygon index into parts, empty when there are no parts
   std::vector<std::string> material_libraries;  ///< OBJ `mtllib` names, written back as they were
 
   int num_vertices() const { return static_cast<int>(V.rows()); }
@@ -78,14 +78,14 @@ std::uint64_t position_hash(const Eigen::MatrixXd& V);
 
 /// An expression animation: rest positions plus frames of absolute positions.
 struct Animation {
-  Eigen::MatrixXd rest;   ///< #V by 3
-  MatrixXfR frames;       ///< #frames by 3#V, frame k row k laid out x0 y0 z0 x1 ...
+  Eigen::MatrixXd rest;  ///< #V by 3
+  MatrixXfR frames;      ///< #frames by 3#V, frame k row k laid out x0 y0 z0 x1 ...
   double fps = 30.0;
-  double start_frame = 0.0;                ///< first frame number (PC2 start frame)
-  double frame_step = 1.0;                 ///< frames between samples (PC2 "sample rate")
-  std::vector<std::string> frame_names;    ///< optional, one per frame
-  std::vector<std::string> shape_names;    ///< optional, the blendshapes the frames were made of
-  MatrixXfR weights;                       ///< optional #frames by #shapes weights that made the frames
+  double start_frame = 0.0;              ///< first frame number (PC2 start frame)
+  double frame_step = 1.0;               ///< frames between samples (PC2 "sample rate")
+  std::vector<std::string> frame_names;  ///< optional, one per frame
+  std::vector<std::string> shape_names;  ///< optional, the blendshapes the frames were made of
+  MatrixXfR weights;                     ///< optional #frames by #shapes weights that made the frames
 
   int num_frames() const { return static_cast<int>(frames.rows()); }
   int num_vertices() const { return static_cast<int>(rest.rows()); }

@@ -22,8 +22,7 @@ double kernel(RbfKernel k, double r) {
 void RbfInterpolator::fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const RbfOptions& o) {
   for (size_t i = 0; i < features.size(); ++i)
     if (features[i] < 0 || features[i] >= rest.rows())
-      throw Error(fmt::format("RBF: feature point {} is vertex {}, outside the mesh's {} vertices", i, features[i],
-                              rest.rows()));
+      throw Error(fmt::format("RBF: feature point {} is vertex {}, outside the mesh's {} vertices", i, features[i], rest.rows()));
   const Eigen::Index K = static_cast<Eigen::Index>(features.size());
   if (K < 4) throw Error(fmt::format("RBF: {} feature points, the affine part needs at least 4", K));
   Eigen::MatrixXd c(K, 3);
@@ -37,9 +36,10 @@ void RbfInterpolator::fit(const Eigen::MatrixXd& rest, const std::vector<int>& f
   }
   Eigen::FullPivLU<Eigen::MatrixXd> lu(M);
   if (!lu.isInvertible())
-    throw Error(fmt::format("RBF: the {} feature points' rest positions make a singular system (coincident "
-                            "points, or all in one plane)",
-                            K));
+    throw Error(
+        fmt::format("RBF: the {} feature points' rest positions make a singular system (coincident "
+                    "points, or all in one plane)",
+                    K));
   // Only the right-hand side's first K rows are non-zero, so the first K columns of M^-1 suffice.
   const Eigen::MatrixXd Minv = lu.inverse().leftCols(K);
   B_.resize(rest.rows(), K);
@@ -54,8 +54,7 @@ void RbfInterpolator::fit(const Eigen::MatrixXd& rest, const std::vector<int>& f
 
 MatrixXfR RbfInterpolator::predict(const MatrixXfR& X) const {
   const Eigen::Index K = B_.cols();
-  if (X.cols() != 3 * K)
-    throw Error(fmt::format("RBF: {} feature columns, expected {} (3 per feature point)", X.cols(), 3 * K));
+  if (X.cols() != 3 * K) throw Error(fmt::format("RBF: {} feature columns, expected {} (3 per feature point)", X.cols(), 3 * K));
   return apply_point_operator(B_, X);
 }
 

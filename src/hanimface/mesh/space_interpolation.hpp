@@ -16,7 +16,6 @@ namespace hanimface {
 /// feature k's displacement, the same for x, y and z): #F by 3K in, #F by 3#V out.
 MatrixXfR apply_point_operator(const Eigen::MatrixXf& B, const MatrixXfR& feature_displacements);
 
-
 enum class RbfKernel {
   Biharmonic,  ///< phi(r) = r, the biharmonic spline in 3D
   ThinPlate,   ///< phi(r) = r^2 log r

@@ -3,10 +3,10 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/mesh/topology.hpp"
 
+#include <fmt/format.h>
 #include <Eigen/Geometry>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
-#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>

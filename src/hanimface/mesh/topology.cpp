@@ -147,7 +147,8 @@ std::vector<LabelPiece> split_by_labels(const Mesh& mesh, const Eigen::VectorXi&
       piece_of[static_cast<size_t>(l)] = static_cast<int>(pieces.size());
       pieces.push_back({l < nr ? l : -1, {}, 0, {}});
     }
-  for (int v = 0; v < static_cast<int>(labels.size()); ++v) pieces[static_cast<size_t>(piece_of[slot(labels[v])])].vertices.push_back(v);
+  for (int v = 0; v < static_cast<int>(labels.size()); ++v)
+    pieces[static_cast<size_t>(piece_of[slot(labels[v])])].vertices.push_back(v);
   for (LabelPiece& p : pieces) p.owned = static_cast<int>(p.vertices.size());
   std::vector<int> count(static_cast<size_t>(nr) + 1, 0);
   for (int p = 0; p < mesh.num_polygons(); ++p) {

@@ -18,7 +18,8 @@ struct UnionFind {
   std::vector<int> parent;
   explicit UnionFind(int n) : parent(static_cast<size_t>(n)) { std::iota(parent.begin(), parent.end(), 0); }
   int find(int x) {
-    while (parent[static_cast<size_t>(x)] != x) x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
+    while (parent[static_cast<size_t>(x)] != x)
+      x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
     return x;
   }
 };
@@ -51,7 +52,8 @@ WeldResult weld(const Mesh& mesh, const WeldOptions& options) {
     // tolerance) whatever the coordinates; the clamp keeps the conversion defined even for
     // coordinates near 1e308, whose differences overflow. The hash mixes in unsigned arithmetic,
     // where wrapping is defined.
-    const Eigen::RowVector3d lo = mesh.V.size() > 0 ? Eigen::RowVector3d(mesh.V.colwise().minCoeff()) : Eigen::RowVector3d::Zero();
+    const Eigen::RowVector3d lo =
+        mesh.V.size() > 0 ? Eigen::RowVector3d(mesh.V.colwise().minCoeff()) : Eigen::RowVector3d::Zero();
     const auto cell_of = [tol](double x, double low) {
       const double c = std::floor((x - low) / tol);
       constexpr double kMax = 4.0e18;  // below 2^62: c + 1 cannot overflow either
@@ -106,7 +108,8 @@ WeldResult weld(const Mesh& mesh, const WeldOptions& options) {
   }
   result.new_to_old_offsets.assign(static_cast<size_t>(count) + 1, 0);
   for (int v = 0; v < n; ++v) ++result.new_to_old_offsets[static_cast<size_t>(result.old_to_new[v]) + 1];
-  for (int i = 0; i < count; ++i) result.new_to_old_offsets[static_cast<size_t>(i) + 1] += result.new_to_old_offsets[static_cast<size_t>(i)];
+  for (int i = 0; i < count; ++i)
+    result.new_to_old_offsets[static_cast<size_t>(i) + 1] += result.new_to_old_offsets[static_cast<size_t>(i)];
   result.new_to_old.resize(static_cast<size_t>(n));
   {
     std::vector<int> fill(result.new_to_old_offsets.begin(), result.new_to_old_offsets.end() - 1);
@@ -115,10 +118,12 @@ WeldResult weld(const Mesh& mesh, const WeldOptions& options) {
 
   Mesh& out = result.mesh;
   out.V.resize(count, 3);
-  for (int i = 0; i < count; ++i) out.V.row(i) = mesh.V.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
+  for (int i = 0; i < count; ++i)
+    out.V.row(i) = mesh.V.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
   if (mesh.C.rows() == n) {
     out.C.resize(count, 4);
-    for (int i = 0; i < count; ++i) out.C.row(i) = mesh.C.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
+    for (int i = 0; i < count; ++i)
+      out.C.row(i) = mesh.C.row(result.new_to_old[static_cast<size_t>(result.new_to_old_offsets[static_cast<size_t>(i)])]);
   }
   out.UV = mesh.UV;
   out.N = mesh.N;

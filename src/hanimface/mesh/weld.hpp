@@ -20,12 +20,12 @@ struct WeldOptions {
 };
 
 struct WeldResult {
-  Mesh mesh;                   ///< welded mesh; each new vertex takes the position of its first old vertex
-  Eigen::VectorXi old_to_new;  ///< #V_old
+  Mesh mesh;                            ///< welded mesh; each new vertex takes the position of its first old vertex
+  Eigen::VectorXi old_to_new;           ///< #V_old
   std::vector<int> new_to_old_offsets;  ///< #V_new+1, CSR rows into new_to_old
   std::vector<int> new_to_old;          ///< old vertices of each new vertex, ascending
-  int dropped_polygons = 0;    ///< polygons left with fewer than 3 distinct corners
-  double tolerance = 0.0;      ///< the absolute distance used
+  int dropped_polygons = 0;             ///< polygons left with fewer than 3 distinct corners
+  double tolerance = 0.0;               ///< the absolute distance used
 };
 
 /// Weld by position. Deterministic: new vertices are numbered in order of their first old vertex.

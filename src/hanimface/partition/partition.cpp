@@ -5,13 +5,13 @@
 #include "hanimface/io/file.hpp"
 #include "hanimface/mesh/topology.hpp"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 #include <Spectra/MatOp/DenseSymMatProd.h>
 #include <Spectra/SymEigsSolver.h>
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <array>
@@ -34,10 +34,14 @@ PartitionMethod parse_partition_method(const std::string& name) {
 
 std::string method_name(PartitionMethod method) {
   switch (method) {
-    case PartitionMethod::Expand: return "expand";
-    case PartitionMethod::Geodesic: return "geodesic";
-    case PartitionMethod::ClusteredPca: return "cpca";
-    case PartitionMethod::Hybrid: return "hybrid";
+    case PartitionMethod::Expand:
+      return "expand";
+    case PartitionMethod::Geodesic:
+      return "geodesic";
+    case PartitionMethod::ClusteredPca:
+      return "cpca";
+    case PartitionMethod::Hybrid:
+      return "hybrid";
   }
   return "?";
 }
@@ -105,7 +109,8 @@ Eigen::MatrixXd top_eigenvectors(const Eigen::MatrixXd& G, Eigen::Index k, const
   const Eigen::Index m = G.rows();
   if (m > 3 * k + 16 && G.squaredNorm() > 0) {
     Spectra::DenseSymMatProd<double> op(G);
-    Spectra::SymEigsSolver<Spectra::DenseSymMatProd<double>> eigs(op, k, std::min<Eigen::Index>(m, std::max<Eigen::Index>(2 * k + 1, 20)));
+    Spectra::SymEigsSolver<Spectra::DenseSymMatProd<double>> eigs(
+        op, k, std::min<Eigen::Index>(m, std::max<Eigen::Index>(2 * k + 1, 20)));
     try {
       // A region that changed by a few vertices has nearly the eigenvectors it had: starting the
       // Krylov space from their sum (weighted, plus a fixed spread over all coordinates so that no
@@ -170,8 +175,8 @@ RegionBasis fit_basis(const RowMatrixXd& A, const std::vector<int>& rows, int k)
 // Per-region first and second moments of the trajectory rows, kept up to date as vertices move so
 // that a region's basis is refitted from D by D sums instead of from all its rows.
 struct RegionMoments {
-  Eigen::RowVectorXd sum;   // D
-  Eigen::MatrixXd outer;    // D by D, lower triangle used
+  Eigen::RowVectorXd sum;  // D
+  Eigen::MatrixXd outer;   // D by D, lower triangle used
   int count = 0;
 };
 
@@ -277,7 +282,8 @@ double moments_residual(const RegionMoments& g, const RegionBasis& b) {
 std::vector<RegionBasis> fit_all(const RowMatrixXd& A, const Eigen::VectorXi& labels, int num_regions, int k) {
   const auto members = members_of(labels, num_regions);
   std::vector<RegionBasis> bases(static_cast<size_t>(num_regions));
-  tbb::parallel_for(0, num_regions, [&](int r) { bases[static_cast<size_t>(r)] = fit_basis(A, members[static_cast<size_t>(r)], k); });
+  tbb::parallel_for(0, num_regions,
+                    [&](int r) { bases[static_cast<size_t>(r)] = fit_basis(A, members[static_cast<size_t>(r)], k); });
   return bases;
 }
 
@@ -374,7 +380,8 @@ void label_orphans(const Mesh& mesh, const Adjacency& adj, const std::vector<int
   constexpr int kMinSeededComponents = 3;
   std::vector<int> seeded_in_part(mesh.parts.size(), 0);
   for (int c = 0; c < comps.count(); ++c)
-    if (has_seed[static_cast<size_t>(c)] && comp_part[static_cast<size_t>(c)] >= 0) ++seeded_in_part[static_cast<size_t>(comp_part[static_cast<size_t>(c)])];
+    if (has_seed[static_cast<size_t>(c)] && comp_part[static_cast<size_t>(c)] >= 0)
+      ++seeded_in_part[static_cast<size_t>(comp_part[static_cast<size_t>(c)])];
   std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(comps.count()), Eigen::Vector3d::Zero());
   for (int c = 0; c < comps.count(); ++c) {
     for (int v : verts[static_cast<size_t>(c)]) centroid[static_cast<size_t>(c)] += mesh.V.row(v).transpose();
@@ -451,12 +458,11 @@ void check_inputs(const Mesh& mesh, const std::vector<int>& seeds, const Animati
     seen[static_cast<size_t>(v)] = static_cast<int>(r);
   }
   const bool needs_anim = o.method == PartitionMethod::ClusteredPca || o.method == PartitionMethod::Hybrid;
-  if (needs_anim && !anim)
-    throw Error(fmt::format("partition: method '{}' needs an animation (--anim)", method_name(o.method)));
+  if (needs_anim && !anim) throw Error(fmt::format("partition: method '{}' needs an animation (--anim)", method_name(o.method)));
   if (anim) {
     if (anim->num_vertices() != mesh.num_vertices() || anim->frames.cols() != 3 * static_cast<Eigen::Index>(mesh.num_vertices()))
-      throw Error(fmt::format("partition: the animation has {} vertices, the mesh {}", anim->frames.cols() / 3,
-                              mesh.num_vertices()));
+      throw Error(
+          fmt::format("partition: the animation has {} vertices, the mesh {}", anim->frames.cols() / 3, mesh.num_vertices()));
     if (needs_anim && anim->num_frames() < o.basis)
       throw Error(fmt::format("partition: {} frames are fewer than the basis size {}", anim->num_frames(), o.basis));
   }
@@ -478,10 +484,12 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
       if (active[v]) candidates.push_back(static_cast<int>(v));
     std::uniform_int_distribution<size_t> pick(0, candidates.size() - 1);
     centres.row(0) = A.row(candidates[pick(rng)]);
-    Eigen::VectorXd d2 = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(candidates.size()), std::numeric_limits<double>::infinity());
+    Eigen::VectorXd d2 =
+        Eigen::VectorXd::Constant(static_cast<Eigen::Index>(candidates.size()), std::numeric_limits<double>::infinity());
     for (int r = 1; r < K; ++r) {
       for (size_t i = 0; i < candidates.size(); ++i)
-        d2[static_cast<Eigen::Index>(i)] = std::min(d2[static_cast<Eigen::Index>(i)], (A.row(candidates[i]) - centres.row(r - 1)).squaredNorm());
+        d2[static_cast<Eigen::Index>(i)] =
+            std::min(d2[static_cast<Eigen::Index>(i)], (A.row(candidates[i]) - centres.row(r - 1)).squaredNorm());
       std::discrete_distribution<size_t> weighted(d2.data(), d2.data() + d2.size());
       centres.row(r) = A.row(candidates[d2.sum() > 0 ? weighted(rng) : pick(rng)]);
     }
@@ -642,7 +650,8 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
       const double margin = least + 1e-5 * a2[v];
       for (int r = 0; r < K; ++r) {
         if (valid(v, r)) value[r] = E(v, r);
-        else if (L(v, r) > 0 && static_cast<double>(L(v, r)) * L(v, r) > margin + 1e-5 * mm[r]) value[r] = std::numeric_limits<double>::infinity();
+        else if (L(v, r) > 0 && static_cast<double>(L(v, r)) * L(v, r) > margin + 1e-5 * mm[r])
+          value[r] = std::numeric_limits<double>::infinity();
         else value[r] = exact(v, r);
       }
       double best = std::numeric_limits<double>::infinity();
@@ -696,8 +705,7 @@ bool removable(const Adjacency& adj, const Adjacency& rings, const Eigen::Vector
       }
   }
   for (int w : adj.of(v))
-    if (label[w] == r && !seen[static_cast<size_t>(std::lower_bound(ring.begin(), ring.end(), w) - ring.begin())])
-      return false;
+    if (label[w] == r && !seen[static_cast<size_t>(std::lower_bound(ring.begin(), ring.end(), w) - ring.begin())]) return false;
   return true;
 }
 
@@ -782,7 +790,9 @@ void hybrid(const Mesh& mesh, const Adjacency& adj, const RowMatrixXd& A, const 
     changed = update_moments(A, start, label, moments);
     // This iteration's bases, after its moves.
     std::vector<double> region_error(static_cast<size_t>(K));
-    tbb::parallel_for(0, K, [&](int r) { region_error[static_cast<size_t>(r)] = moments_residual(moments[static_cast<size_t>(r)], bases[static_cast<size_t>(r)]); });
+    tbb::parallel_for(0, K, [&](int r) {
+      region_error[static_cast<size_t>(r)] = moments_residual(moments[static_cast<size_t>(r)], bases[static_cast<size_t>(r)]);
+    });
     double error = 0;
     for (double e : region_error) error += e;
     history.push_back({error, moved, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});

@@ -29,15 +29,15 @@ enum class OrphanRule {
   /// part (OBJ object, group and material) holds feature points on other components, the region of
   /// the seeded component of that part whose centroid is nearest (a tooth joins a tooth).
   NearestFeature,
-  Static,          ///< the component gets label -1 ("static") and takes no part in the motion model
+  Static,  ///< the component gets label -1 ("static") and takes no part in the motion model
 };
 
 struct PartitionOptions {
   PartitionMethod method = PartitionMethod::Expand;
   OrphanRule orphans = OrphanRule::NearestFeature;
-  int basis = 4;               ///< PCA basis vectors per region (cpca, hybrid)
-  int max_iterations = 50;     ///< cpca and hybrid iteration limit
-  double tolerance = 1e-3;     ///< stop when the relative change of the total error is below this
+  int basis = 4;                  ///< PCA basis vectors per region (cpca, hybrid)
+  int max_iterations = 50;        ///< cpca and hybrid iteration limit
+  double tolerance = 1e-3;        ///< stop when the relative change of the total error is below this
   bool kmeans_plus_plus = false;  ///< cpca: k-means++ centres instead of the feature points
   /// cpca: skip the residuals of regions that a bound proves cannot be a vertex's least (the bound
   /// follows how far each region's mean and subspace moved since the residual was computed). The
@@ -45,20 +45,20 @@ struct PartitionOptions {
   bool prune = true;
   /// cpca, hybrid: start each region's eigen-solve from its previous basis (same convergence test).
   bool warm_start = true;
-  unsigned seed = 1;           ///< for k-means++
-  bool progress = true;        ///< progress bar on a terminal
+  unsigned seed = 1;             ///< for k-means++
+  bool progress = true;          ///< progress bar on a terminal
   bool measure_recovery = true;  ///< fill Partition::recovery_rmse when an animation is given
 };
 
 /// One iteration of cpca or hybrid.
 struct PartitionIteration {
-  double error = 0.0;   ///< total squared reconstruction error after the iteration
-  int moved = 0;        ///< vertices that changed region
+  double error = 0.0;  ///< total squared reconstruction error after the iteration
+  int moved = 0;       ///< vertices that changed region
   double seconds = 0.0;
 };
 
 struct Partition {
-  Eigen::VectorXi labels;          ///< #V region index (index into the feature points), -1 static
+  Eigen::VectorXi labels;  ///< #V region index (index into the feature points), -1 static
   std::vector<int> feature_vertices;
   std::vector<PartitionIteration> history;  ///< empty for expansion
   /// Linear PCA recovery error with `basis` vectors per region: RMSE per vertex and frame in mesh

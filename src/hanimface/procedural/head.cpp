@@ -203,11 +203,11 @@ enum class Kind : std::uint8_t { Grid, EyeBag, MouthBag, NoseBag, Eyeball, Teeth
 
 struct VInfo {
   Kind kind = Kind::Grid;
-  int side = 0;   // +1 subject's left, -1 right, 0 middle
-  int lip = 0;    // rim vertices and bag rings: +1 made from the upper margin, -1 the lower one
-  int ring = 0;   // bags: 0 on the rim, growing inward
+  int side = 0;            // +1 subject's left, -1 right, 0 middle
+  int lip = 0;             // rim vertices and bag rings: +1 made from the upper margin, -1 the lower one
+  int ring = 0;            // bags: 0 on the rim, growing inward
   int col = -1, row = -1;  // grid position
-  int rim = -1;   // bags: the rim (grid) vertex the ring vertex was made from
+  int rim = -1;            // bags: the rim (grid) vertex the ring vertex was made from
   double theta = 0, phi = 0, psi = 0;
 };
 
@@ -223,10 +223,9 @@ struct Slit {
 };
 
 struct Colors {
-  static constexpr std::array<std::uint8_t, 4> skin{226, 178, 152, 255}, lip{186, 96, 96, 255},
-      brow{96, 68, 50, 255}, mouth{150, 62, 68, 255}, socket{196, 112, 112, 255}, nostril{110, 58, 52, 255},
-      sclera{242, 240, 232, 255}, iris{62, 104, 140, 255}, pupil{12, 12, 16, 255}, teeth{238, 232, 212, 255},
-      tongue{192, 88, 92, 255};
+  static constexpr std::array<std::uint8_t, 4> skin{226, 178, 152, 255}, lip{186, 96, 96, 255}, brow{96, 68, 50, 255},
+      mouth{150, 62, 68, 255}, socket{196, 112, 112, 255}, nostril{110, 58, 52, 255}, sclera{242, 240, 232, 255},
+      iris{62, 104, 140, 255}, pupil{12, 12, 16, 255}, teeth{238, 232, 212, 255}, tongue{192, 88, 92, 255};
 };
 std::array<std::uint8_t, 4> mix(const std::array<std::uint8_t, 4>& a, const std::array<std::uint8_t, 4>& b, double t) {
   std::array<std::uint8_t, 4> out{};
@@ -267,8 +266,8 @@ class Builder {
   void build_grid();
   std::vector<int> slit_rim(int i0, int n, int j) const;
   using RingFn = std::function<Vec3(int k, int m, double psi)>;
-  void add_bag(const std::vector<int>& rim, const std::vector<double>& psi, int rings, const RingFn& ring,
-               const Vec3& apex, Kind kind, int side, int part);
+  void add_bag(const std::vector<int>& rim, const std::vector<double>& psi, int rings, const RingFn& ring, const Vec3& apex,
+               Kind kind, int side, int part);
   void build_bags();
   int add_latlong(int n_lat, int n_lon, const std::function<Vec3(double, double)>& pos, Kind kind, int side,
                   const std::function<int(int ring)>& part_of_ring);
@@ -357,9 +356,7 @@ void Builder::build_grid() {
   nv_ = o_.resolution;
   nu_ = 2 * ((o_.resolution * 17 + 10) / 20);
   // Dense on the face and the ears, sparse over the back of the skull and the neck.
-  auto theta_density = [](double t) {
-    return 0.32 + 1.0 * falloff(t, 0.9, 1.3) + 0.75 * falloff(std::abs(t - 1.75), 0.2, 0.45);
-  };
+  auto theta_density = [](double t) { return 0.32 + 1.0 * falloff(t, 0.9, 1.3) + 0.75 * falloff(std::abs(t - 1.75), 0.2, 0.45); };
   const double phi_nose = phi_of(kNostril);
   auto phi_density = [phi_nose](double p) {
     return 0.3 + smoothstep(0.6, 0.9, p) * falloff(p, 2.6, 2.85) + 0.8 * falloff(std::abs(p - phi_nose), 0.05, 0.1);
@@ -421,8 +418,7 @@ void Builder::build_grid() {
       vi.col = i;
       vi.row = j;
       vi.theta = theta_[i];
-      vi.phi = phi_[j] + slit_delta(eye_[0], theta_[i], j) + slit_delta(eye_[1], theta_[i], j) +
-               slit_delta(mouth_, theta_[i], j);
+      vi.phi = phi_[j] + slit_delta(eye_[0], theta_[i], j) + slit_delta(eye_[1], theta_[i], j) + slit_delta(mouth_, theta_[i], j);
       vi.side = theta_[i] > 1e-9 ? 1 : (theta_[i] < -1e-9 ? -1 : 0);
       add_vertex(skin_point(vi.theta, vi.phi), vi);
     }
@@ -446,12 +442,9 @@ void Builder::build_grid() {
     for (int i = 0; i < nu_; ++i) {
       if (removed[static_cast<size_t>(j) * nu_ + i]) continue;
       const int a = grid(i, j), b = grid(i, j + 1), c = grid(i + 1, j + 1), d = grid(i + 1, j);
-      if (j == 0)
-        add_poly({a, b, c}, skin);
-      else if (j == nv_ - 1)
-        add_poly({a, b, d}, skin);
-      else
-        add_poly({a, b, c, d}, skin);
+      if (j == 0) add_poly({a, b, c}, skin);
+      else if (j == nv_ - 1) add_poly({a, b, d}, skin);
+      else add_poly({a, b, c, d}, skin);
     }
 }
 
@@ -562,9 +555,7 @@ void Builder::build_bags() {
     centre /= static_cast<double>(rim.size());
     const Vec3 up = Vec3(e == 0 ? -0.1 : 0.1, 1.0, -0.35).normalized();
     constexpr std::array<double, 3> shrink{0.8, 0.62, 0.42}, depth{0.12, 0.3, 0.5};
-    auto ring = [&](int k, int q, double) {
-      return Vec3(centre + (V_[rim[q]] - centre) * shrink[k - 1] + up * depth[k - 1]);
-    };
+    auto ring = [&](int k, int q, double) { return Vec3(centre + (V_[rim[q]] - centre) * shrink[k - 1] + up * depth[k - 1]); };
     std::vector<double> psi(rim.size(), 0.0);
     for (size_t q = 0; q < rim.size(); ++q) psi[q] = 2 * kPi * q / rim.size();
     add_bag(rim, psi, 3, ring, centre + up * 0.7, Kind::NoseBag, e == 0 ? 1 : -1, nostril);
@@ -615,9 +606,21 @@ void Builder::build_teeth() {
     std::array<double, 6> width, height, depth;
   };
   const std::array<Arch, 2> arches{{
-      {"teeth_upper", 2.2, 3.4, 4.2, 1.0, {0.68, 0.53, 0.61, 0.57, 0.53, 0.8}, {0.88, 0.76, 0.9, 0.74, 0.7, 0.64},
+      {"teeth_upper",
+       2.2,
+       3.4,
+       4.2,
+       1.0,
+       {0.68, 0.53, 0.61, 0.57, 0.53, 0.8},
+       {0.88, 0.76, 0.9, 0.74, 0.7, 0.64},
        {0.52, 0.48, 0.66, 0.72, 0.72, 0.84}},
-      {"teeth_lower", 2.0, 3.3, 4.1, -1.0, {0.43, 0.48, 0.55, 0.57, 0.57, 0.86}, {0.72, 0.72, 0.78, 0.68, 0.64, 0.6},
+      {"teeth_lower",
+       2.0,
+       3.3,
+       4.1,
+       -1.0,
+       {0.43, 0.48, 0.55, 0.57, 0.57, 0.86},
+       {0.72, 0.72, 0.78, 0.68, 0.64, 0.6},
        {0.48, 0.5, 0.62, 0.68, 0.7, 0.8}},
   }};
   for (const Arch& arch : arches) {
@@ -669,7 +672,7 @@ void Builder::build_tongue() {
   const int first = static_cast<int>(V_.size());
   const Vec3 c(0.0, -6.95, 4.6);
   auto pos = [&](double a, double p) {
-    const double ry = 0.65 - 0.17 * std::sin(p);  // flat on top, round below
+    const double ry = 0.65 - 0.17 * std::sin(p);                            // flat on top, round below
     const double rx = 1.4 * (1.0 - 0.25 * sq(std::max(0.0, std::cos(a))));  // narrower toward the tip
     return Vec3(c + Vec3(rx * std::sin(a) * std::cos(p), ry * std::sin(a) * std::sin(p), 2.35 * std::cos(a)));
   };
@@ -690,14 +693,20 @@ void Builder::build_colors() {
         col = mix(Colors::skin, Colors::lip, falloff(lip, 0.75, 1.0) * smoothstep(7.8, 8.4, p.z()));
         const double x = std::abs(p.x());
         const double brow_y = 2.45 + 0.35 * std::sin(kPi * clamp01((x - 1.2) / 3.6));
-        const double brow = falloff(std::abs(p.y() - brow_y), 0.16, 0.3) * falloff(std::abs(x - 2.9), 1.5, 1.9) *
-                            smoothstep(6.0, 6.8, p.z());
+        const double brow =
+            falloff(std::abs(p.y() - brow_y), 0.16, 0.3) * falloff(std::abs(x - 2.9), 1.5, 1.9) * smoothstep(6.0, 6.8, p.z());
         col = mix(col, Colors::brow, brow);
         break;
       }
-      case Kind::EyeBag: col = mix(Colors::skin, Colors::socket, info_[v].ring / 2.0); break;
-      case Kind::MouthBag: col = mix(Colors::lip, Colors::mouth, info_[v].ring / 2.0); break;
-      case Kind::NoseBag: col = mix(Colors::skin, Colors::nostril, info_[v].ring / 2.0); break;
+      case Kind::EyeBag:
+        col = mix(Colors::skin, Colors::socket, info_[v].ring / 2.0);
+        break;
+      case Kind::MouthBag:
+        col = mix(Colors::lip, Colors::mouth, info_[v].ring / 2.0);
+        break;
+      case Kind::NoseBag:
+        col = mix(Colors::skin, Colors::nostril, info_[v].ring / 2.0);
+        break;
       case Kind::Eyeball: {
         const Vec3 c = info_[v].side > 0 ? kEyeCentre : mirror_x(kEyeCentre);
         const double a = std::acos(std::clamp((p - c).normalized().z(), -1.0, 1.0));
@@ -705,8 +714,12 @@ void Builder::build_colors() {
         break;
       }
       case Kind::TeethUpper:
-      case Kind::TeethLower: col = Colors::teeth; break;
-      case Kind::Tongue: col = Colors::tongue; break;
+      case Kind::TeethLower:
+        col = Colors::teeth;
+        break;
+      case Kind::Tongue:
+        col = Colors::tongue;
+        break;
     }
     for (int c = 0; c < 4; ++c) mesh_.C(v, c) = col[c];
   }
@@ -845,15 +858,19 @@ void Builder::build_landmarks(ProceduralHead& head) const {
 double Builder::jaw_weight(int v) const {
   const VInfo& vi = info_[v];
   switch (vi.kind) {
-    case Kind::TeethLower: return 1.0;
-    case Kind::Tongue: return smoothstep(1.8, 4.5, V_[v].z());
+    case Kind::TeethLower:
+      return 1.0;
+    case Kind::Tongue:
+      return smoothstep(1.8, 4.5, V_[v].z());
     case Kind::MouthBag: {
       if (vi.rim < 0) return 0.0;  // the apex at the throat stays
       const double lower = vi.ring <= 0 ? (vi.lip < 0 ? 1.0 : 0.0) : smoothstep(0.15, -0.35, std::sin(vi.psi));
       return lower * smoothstep(1.8, 4.5, V_[v].z());
     }
-    case Kind::Grid: break;
-    default: return 0.0;
+    case Kind::Grid:
+      break;
+    default:
+      return 0.0;
   }
   if (vi.row <= 0 || vi.row >= nv_) return 0.0;
   const double at = std::abs(vi.theta);
@@ -878,9 +895,8 @@ double Builder::jaw_weight(int v) const {
 
 void Builder::build_shapes(ProceduralHead& head) const {
   const int n = static_cast<int>(V_.size());
-  const std::vector<std::string> names{"jawOpen",      "mouthSmile_L", "mouthSmile_R", "mouthPucker",
-                                       "cheekPuff_L",  "cheekPuff_R",  "browInnerUp",  "browRaise_L",
-                                       "browRaise_R",  "eyeBlink_L",   "eyeBlink_R"};
+  const std::vector<std::string> names{"jawOpen",     "mouthSmile_L", "mouthSmile_R", "mouthPucker", "cheekPuff_L", "cheekPuff_R",
+                                       "browInnerUp", "browRaise_L",  "browRaise_R",  "eyeBlink_L",  "eyeBlink_R"};
   BlendshapeSet& set = head.shapes;
   set.names = names;
   set.deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(names.size()), 3 * static_cast<Eigen::Index>(n));
@@ -1015,11 +1031,21 @@ WeightCurves procedural_head_curves(const ProceduralHead& head, int frames, doub
   };
   // Fractions of the clip. Left and right sides peak at different times; several shapes overlap.
   static constexpr std::array<Bump, 16> bumps{{
-      {"jawOpen", 0.04, 0.42, 0.85},      {"jawOpen", 0.62, 0.92, 0.5},       {"eyeBlink_L", 0.14, 0.24, 1.0},
-      {"eyeBlink_R", 0.17, 0.27, 1.0},    {"eyeBlink_L", 0.70, 0.79, 1.0},    {"eyeBlink_R", 0.55, 0.64, 1.0},
-      {"mouthSmile_L", 0.30, 0.72, 0.9},  {"mouthSmile_R", 0.38, 0.80, 0.75}, {"browRaise_L", 0.08, 0.42, 0.8},
-      {"browRaise_R", 0.48, 0.82, 0.8},   {"browInnerUp", 0.36, 0.66, 0.9},   {"mouthPucker", 0.76, 0.99, 0.9},
-      {"cheekPuff_L", 0.44, 0.70, 0.8},   {"cheekPuff_R", 0.56, 0.86, 0.8},   {"mouthPucker", 0.0, 0.2, 0.4},
+      {"jawOpen", 0.04, 0.42, 0.85},
+      {"jawOpen", 0.62, 0.92, 0.5},
+      {"eyeBlink_L", 0.14, 0.24, 1.0},
+      {"eyeBlink_R", 0.17, 0.27, 1.0},
+      {"eyeBlink_L", 0.70, 0.79, 1.0},
+      {"eyeBlink_R", 0.55, 0.64, 1.0},
+      {"mouthSmile_L", 0.30, 0.72, 0.9},
+      {"mouthSmile_R", 0.38, 0.80, 0.75},
+      {"browRaise_L", 0.08, 0.42, 0.8},
+      {"browRaise_R", 0.48, 0.82, 0.8},
+      {"browInnerUp", 0.36, 0.66, 0.9},
+      {"mouthPucker", 0.76, 0.99, 0.9},
+      {"cheekPuff_L", 0.44, 0.70, 0.8},
+      {"cheekPuff_R", 0.56, 0.86, 0.8},
+      {"mouthPucker", 0.0, 0.2, 0.4},
       {"browInnerUp", 0.84, 1.0, 0.5},
   }};
   WeightCurves curves;

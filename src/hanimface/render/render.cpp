@@ -3,8 +3,8 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include <stb_easy_font.h>
 #include <stb_image_write.h>
@@ -78,12 +78,24 @@ Rgb hsv(double h, double s, double v) {
   const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
   double r = 0, g = 0, b = 0;
   switch (i) {
-    case 0: r = v, g = t, b = p; break;
-    case 1: r = q, g = v, b = p; break;
-    case 2: r = p, g = v, b = t; break;
-    case 3: r = p, g = q, b = v; break;
-    case 4: r = t, g = p, b = v; break;
-    default: r = v, g = p, b = q; break;
+    case 0:
+      r = v, g = t, b = p;
+      break;
+    case 1:
+      r = q, g = v, b = p;
+      break;
+    case 2:
+      r = p, g = v, b = t;
+      break;
+    case 3:
+      r = p, g = q, b = v;
+      break;
+    case 4:
+      r = t, g = p, b = v;
+      break;
+    default:
+      r = v, g = p, b = q;
+      break;
   }
   return {to_byte(r * 255), to_byte(g * 255), to_byte(b * 255)};
 }
@@ -158,26 +170,23 @@ Projection fit_projection(const BoundingBox& box, View view, const Rect& area, d
 void validate(const Mesh& mesh, const Eigen::MatrixXi& F, const Eigen::MatrixXd& V, const RenderLayers& layers,
               const RenderOptions& options) {
   if (options.width < 16 || options.height < 16 || options.width > kMaxImageSide || options.height > kMaxImageSide)
-    throw Error(fmt::format("render: image size {}x{} is outside 16..{} pixels per side", options.width,
-                            options.height, kMaxImageSide));
+    throw Error(
+        fmt::format("render: image size {}x{} is outside 16..{} pixels per side", options.width, options.height, kMaxImageSide));
   const Eigen::Index n = mesh.num_vertices();
   if (V.cols() != 3 || V.rows() != n)
-    throw Error(fmt::format("render: positions are {}x{}, expected {}x3 (the mesh's vertex count)", V.rows(),
-                            V.cols(), n));
+    throw Error(fmt::format("render: positions are {}x{}, expected {}x3 (the mesh's vertex count)", V.rows(), V.cols(), n));
   if (!V.allFinite()) throw Error("render: positions contain NaN or infinite coordinates");
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k)
       if (F(f, k) < 0 || F(f, k) >= n)
         throw Error(fmt::format("render: triangle {} uses vertex {}, the mesh has {} vertices", f, F(f, k), n));
   if (layers.labels.size() != 0) {
-    if (layers.labels.size() != n)
-      throw Error(fmt::format("render: {} region labels for {} vertices", layers.labels.size(), n));
+    if (layers.labels.size() != n) throw Error(fmt::format("render: {} region labels for {} vertices", layers.labels.size(), n));
     if (layers.labels.minCoeff() < -1)
       throw Error(fmt::format("render: region label {} is below -1 (the no-region label)", layers.labels.minCoeff()));
   }
   if (layers.values.size() != 0) {
-    if (layers.values.size() != n)
-      throw Error(fmt::format("render: {} heatmap values for {} vertices", layers.values.size(), n));
+    if (layers.values.size() != n) throw Error(fmt::format("render: {} heatmap values for {} vertices", layers.values.size(), n));
     if (!layers.values.allFinite()) throw Error("render: heatmap values contain NaN or infinity");
   }
   for (const FeaturePoint& p : layers.points)
@@ -207,10 +216,14 @@ View parse_view(const std::string& name) {
 
 std::string view_name(View view) {
   switch (view) {
-    case View::Front: return "front";
-    case View::Left: return "left";
-    case View::Right: return "right";
-    case View::Top: return "top";
+    case View::Front:
+      return "front";
+    case View::Left:
+      return "left";
+    case View::Right:
+      return "right";
+    case View::Top:
+      return "top";
   }
   return "front";
 }
@@ -218,10 +231,14 @@ std::string view_name(View view) {
 ViewAxes view_axes(View view) {
   using V3 = Eigen::Vector3d;
   switch (view) {
-    case View::Left: return {V3(0, 0, -1), V3(0, 1, 0), V3(1, 0, 0)};
-    case View::Right: return {V3(0, 0, 1), V3(0, 1, 0), V3(-1, 0, 0)};
-    case View::Top: return {V3(1, 0, 0), V3(0, 0, -1), V3(0, 1, 0)};
-    case View::Front: break;
+    case View::Left:
+      return {V3(0, 0, -1), V3(0, 1, 0), V3(1, 0, 0)};
+    case View::Right:
+      return {V3(0, 0, 1), V3(0, 1, 0), V3(-1, 0, 0)};
+    case View::Top:
+      return {V3(1, 0, 0), V3(0, 0, -1), V3(0, 1, 0)};
+    case View::Front:
+      break;
   }
   return {V3(1, 0, 0), V3(0, 1, 0), V3(0, 0, 1)};
 }
@@ -349,8 +366,10 @@ void draw_text(Image& image, int x, int y, const std::string& text, int scale, R
     float v0[2], v2[2];
     std::memcpy(v0, vbuf.data() + q * 64, sizeof v0);
     std::memcpy(v2, vbuf.data() + q * 64 + 32, sizeof v2);
-    const int qx0 = static_cast<int>(std::lround(std::min(v0[0], v2[0]))), qx1 = static_cast<int>(std::lround(std::max(v0[0], v2[0])));
-    const int qy0 = static_cast<int>(std::lround(std::min(v0[1], v2[1]))), qy1 = static_cast<int>(std::lround(std::max(v0[1], v2[1])));
+    const int qx0 = static_cast<int>(std::lround(std::min(v0[0], v2[0]))),
+              qx1 = static_cast<int>(std::lround(std::max(v0[0], v2[0])));
+    const int qy0 = static_cast<int>(std::lround(std::min(v0[1], v2[1]))),
+              qy1 = static_cast<int>(std::lround(std::max(v0[1], v2[1])));
     fill_rect(image, x + qx0 * scale, y + qy0 * scale, x + qx1 * scale, y + qy1 * scale, color);
   }
 }
@@ -493,8 +512,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       legend_rows = (n + legend_columns - 1) / legend_columns;
       total_h = H + legend_rows * row_h + 2 * pad;
       if (total_h > kMaxImageSide)
-        throw Error(fmt::format("render: a legend of {} regions needs a {}-pixel tall image (at most {})", n, total_h,
-                                kMaxImageSide));
+        throw Error(
+            fmt::format("render: a legend of {} regions needs a {}-pixel tall image (at most {})", n, total_h, kMaxImageSide));
     }
   }
   if (area.width() < 8 || area.height() < 8) area = Rect{0, 0, W, H};  // too small for panels: draw over them
@@ -637,10 +656,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       for (int px = area.x0; px < area.x1; ++px) {
         const size_t i = static_cast<size_t>(py) * W + px;
         if (pixel_label[i] == -2) continue;
-        if (px + 1 < area.x1 && pixel_label[i + 1] != -2 && pixel_label[i + 1] != pixel_label[i])
-          border[i] = border[i + 1] = 1;
-        if (py + 1 < area.y1 && pixel_label[i + W] != -2 && pixel_label[i + W] != pixel_label[i])
-          border[i] = border[i + W] = 1;
+        if (px + 1 < area.x1 && pixel_label[i + 1] != -2 && pixel_label[i + 1] != pixel_label[i]) border[i] = border[i + 1] = 1;
+        if (py + 1 < area.y1 && pixel_label[i + W] != -2 && pixel_label[i + W] != pixel_label[i]) border[i] = border[i + W] = 1;
       }
     for (int py = area.y0; py < area.y1; ++py)
       for (int px = area.x0; px < area.x1; ++px)
@@ -694,7 +711,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
   LabelPlacer placer(Rect{0, area.y0, W, H});
   for (const Placed& p : visible) {
     const int r = static_cast<int>(std::ceil(ring_r));
-    placer.take({static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1, static_cast<int>(p.y) + r + 1});
+    placer.take(
+        {static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1, static_cast<int>(p.y) + r + 1});
   }
   struct Label {
     Rect rect;
@@ -734,23 +752,27 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     std::vector<double> best(static_cast<size_t>(num_regions), std::numeric_limits<double>::infinity());
     std::vector<std::array<double, 2>> anchor(static_cast<size_t>(num_regions));
     for (int l = 0; l < num_regions; ++l)
-      if (count[static_cast<size_t>(l)] > 0) sx[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)], sy[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)];
+      if (count[static_cast<size_t>(l)] > 0)
+        sx[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)], sy[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)];
     for (int py = area.y0; py < area.y1; ++py)
       for (int px = area.x0; px < area.x1; ++px) {
         const int l = pixel_label[static_cast<size_t>(py) * W + px];
         if (l < 0) continue;
         const double d = std::hypot(px + 0.5 - sx[static_cast<size_t>(l)], py + 0.5 - sy[static_cast<size_t>(l)]);
-        if (d < best[static_cast<size_t>(l)]) best[static_cast<size_t>(l)] = d, anchor[static_cast<size_t>(l)] = {px + 0.5, py + 0.5};
+        if (d < best[static_cast<size_t>(l)])
+          best[static_cast<size_t>(l)] = d, anchor[static_cast<size_t>(l)] = {px + 0.5, py + 0.5};
       }
     std::vector<int> order;
     for (int l = 0; l < static_cast<int>(layers.region_names.size()); ++l)
       if (count[static_cast<size_t>(l)] > 0) order.push_back(l);
-    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return count[static_cast<size_t>(a)] < count[static_cast<size_t>(b)]; });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int a, int b) { return count[static_cast<size_t>(a)] < count[static_cast<size_t>(b)]; });
     for (int l : order) {
       const std::string text = std::to_string(l + 1);
       const auto [tw, th] = text_size(text, S);
       const auto [ax, ay] = anchor[static_cast<size_t>(l)];
-      const int x = static_cast<int>(std::lround(ax)) - tw / 2 - box_pad, y = static_cast<int>(std::lround(ay)) - th / 2 - box_pad;
+      const int x = static_cast<int>(std::lround(ax)) - tw / 2 - box_pad,
+                y = static_cast<int>(std::lround(ay)) - th / 2 - box_pad;
       add_label(text, ax, ay, {{x, y}}, false);
     }
   }
@@ -849,8 +871,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     const int rows = (static_cast<int>(point_entries.size()) + cols - 1) / cols;
     const int extra = rows * row_h + 2 * pad;
     if (img.height + extra > kMaxImageSide)
-      throw Error(fmt::format("render: the names of {} points need a {}-pixel tall image (at most {})",
-                              point_entries.size(), img.height + extra, kMaxImageSide));
+      throw Error(fmt::format("render: the names of {} points need a {}-pixel tall image (at most {})", point_entries.size(),
+                              img.height + extra, kMaxImageSide));
     Image full(W, img.height + extra, options.background);
     std::copy(img.pixels.begin(), img.pixels.end(), full.pixels.begin());
     for (int k = 0; k < static_cast<int>(point_entries.size()); ++k)
@@ -862,10 +884,8 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
 }
 
 void write_png(const std::filesystem::path& path, const Image& image) {
-  if (image.width <= 0 || image.height <= 0 ||
-      image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3)
-    throw Error(fmt::format("{}: cannot write an empty or inconsistent {}x{} image", path.string(), image.width,
-                            image.height));
+  if (image.width <= 0 || image.height <= 0 || image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3)
+    throw Error(fmt::format("{}: cannot write an empty or inconsistent {}x{} image", path.string(), image.width, image.height));
   write_file_atomic(path, [&](std::ostream& os) {
     auto sink = [](void* context, void* data, int size) {
       static_cast<std::ostream*>(context)->write(static_cast<const char*>(data), size);

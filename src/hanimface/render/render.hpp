@@ -88,9 +88,9 @@ struct RenderOptions {
   /// With the legend: each region's number on its visible part and before its name in the legend
   /// (colours repeat between regions that do not touch; the numbers tell them apart).
   bool draw_region_numbers = true;
-  bool smooth_shading = true;    ///< interpolate vertex normals; false = flat per triangle
-  std::string title;             ///< drawn at the top when not empty
-  double margin = 0.05;          ///< fraction of the drawing area left empty around the mesh
+  bool smooth_shading = true;  ///< interpolate vertex normals; false = flat per triangle
+  std::string title;           ///< drawn at the top when not empty
+  double margin = 0.05;        ///< fraction of the drawing area left empty around the mesh
   /// Box to fit the view to instead of the drawn positions' box, so that frames of one animation
   /// share the framing.
   std::optional<BoundingBox> fit_box;
@@ -126,8 +126,7 @@ struct RenderCamera {
   }
   /// The point at pixel position (x, y) and depth `depth` along `toward`.
   Eigen::Vector3d unproject(double x, double y, double depth) const {
-    return axes.right * ((x - x_centre) / scale + u_centre) + axes.up * ((y_centre - y) / scale + v_centre) +
-           axes.toward * depth;
+    return axes.right * ((x - x_centre) / scale + u_centre) + axes.up * ((y_centre - y) / scale + v_centre) + axes.toward * depth;
   }
 };
 
@@ -136,11 +135,11 @@ struct RenderInfo {
   RenderCamera camera;                    ///< how mesh positions map to the picture's pixels
   std::optional<ValueRange> value_range;  ///< set when a heatmap was drawn
   int points_drawn = 0;
-  int points_hidden = 0;                  ///< behind the surface, or outside the picture
-  int pixels_covered = 0;                 ///< pixels showing the mesh
-  int labels_placed = 0;                  ///< point names and region numbers drawn, none over another
-  int labels_unplaced = 0;                ///< left out: no free place within a third of the picture
-  int legend_entries = 0;                 ///< regions listed in the legend
+  int points_hidden = 0;    ///< behind the surface, or outside the picture
+  int pixels_covered = 0;   ///< pixels showing the mesh
+  int labels_placed = 0;    ///< point names and region numbers drawn, none over another
+  int labels_unplaced = 0;  ///< left out: no free place within a third of the picture
+  int legend_entries = 0;   ///< regions listed in the legend
   /// The point names did not all fit beside their dots: the points carry numbers and their names
   /// are listed below the picture.
   bool point_names_numbered = false;

@@ -12,12 +12,12 @@
 
 #include <fmt/format.h>
 
+#include <unistd.h>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <numbers>
 #include <random>
-#include <unistd.h>
 
 namespace hanimface {
 
@@ -54,7 +54,8 @@ WeightCurves smooth_performance(const BlendshapeSet& set, const std::vector<std:
     const double a = o.head_degrees * std::numbers::pi / 180.0, p1 = u(rng) * 6.28, p2 = u(rng) * 6.28;
     for (int f = 0; f < o.frames; ++f) {
       const double t = f / o.fps;
-      c.head_rotation.row(f) << a * std::sin(2 * std::numbers::pi * t / T + p1), 0.6 * a * std::sin(2 * std::numbers::pi * 1.5 * t / T + p2), 0.0;
+      c.head_rotation.row(f) << a * std::sin(2 * std::numbers::pi * t / T + p1),
+          0.6 * a * std::sin(2 * std::numbers::pi * 1.5 * t / T + p2), 0.0;
     }
   }
   return c;
@@ -263,7 +264,8 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
       const Eigen::Vector3d c = head_pivot(mesh);
       for (size_t i = 0; i < kept.size(); ++i) {
         const int f = kept[i];
-        const Eigen::Matrix3d R = yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
+        const Eigen::Matrix3d R =
+            yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
         true_poses[i].rotation = Eigen::Quaterniond(R);
         true_poses[i].translation = c - R * c;
       }
@@ -273,7 +275,9 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
       for (size_t j = 0; j < observed.size(); ++j) {
         const int v = features[static_cast<size_t>(observed[j])];
         const Eigen::Vector3d t = res.truth.block(static_cast<Eigen::Index>(i), 3 * v, 1, 3).transpose().cast<double>();
-        const Eigen::Vector3d x = tracks.positions.block(static_cast<Eigen::Index>(i), 3 * static_cast<Eigen::Index>(j), 1, 3).transpose().cast<double>();
+        const Eigen::Vector3d x = tracks.positions.block(static_cast<Eigen::Index>(i), 3 * static_cast<Eigen::Index>(j), 1, 3)
+                                      .transpose()
+                                      .cast<double>();
         motion += (true_poses[i].unapply(t) - rest.row(v).transpose()).squaredNorm();
         err += (x - t).squaredNorm();
         res.observed_axis_rms += (tracks.poses[i].unapply(x) - true_poses[i].unapply(t)).cwiseAbs2();
@@ -362,7 +366,8 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
       for (Eigen::Index s = 0; s < S; ++s)
         for (int c = 0; c < 3; ++c) {
           double v = 0;
-          for (int k = 0; k < 3; ++k) v += map.barycentric(l, k) * set.deltas(s, 3 * (*F)(map.triangle[static_cast<size_t>(l)], k) + c);
+          for (int k = 0; k < 3; ++k)
+            v += map.barycentric(l, k) * set.deltas(s, 3 * (*F)(map.triangle[static_cast<size_t>(l)], k) + c);
           A(3 * i + c, s) = v;
         }
     }
@@ -370,7 +375,8 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     MatrixXfR W(tracks.num_frames(), S);
     for (int f = 0; f < tracks.num_frames(); ++f) {
       Eigen::VectorXd b(3 * U);
-      for (Eigen::Index i = 0; i < U; ++i) b.segment<3>(3 * i) = info.landmark_displacements.block(f, 3 * use[static_cast<size_t>(i)], 1, 3).transpose();
+      for (Eigen::Index i = 0; i < U; ++i)
+        b.segment<3>(3 * i) = info.landmark_displacements.block(f, 3 * use[static_cast<size_t>(i)], 1, 3).transpose();
       W.row(f) = bounded_least_squares(A, b, ridge, 0.0, 1.0).transpose().cast<float>();
     }
     MatrixXfR d = W * set.deltas;
@@ -403,7 +409,10 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     MatrixXfR out = frames;
     for (Eigen::Index f = 0; f < out.rows(); ++f)
       for (Eigen::Index v = 0; v < rest.rows(); ++v)
-        out.block(f, 3 * v, 1, 3) = poses[static_cast<size_t>(f)].unapply(frames.block(f, 3 * v, 1, 3).transpose().cast<double>()).transpose().cast<float>();
+        out.block(f, 3 * v, 1, 3) = poses[static_cast<size_t>(f)]
+                                        .unapply(frames.block(f, 3 * v, 1, 3).transpose().cast<double>())
+                                        .transpose()
+                                        .cast<float>();
     return out;
   };
   const MatrixXfR truth_head = unposed(res.truth, true_poses);
@@ -434,7 +443,8 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     const Eigen::VectorXd vr = vertex_rms_error(truth_head, head);
     std::vector<double> sum(res.areas.size(), 0.0), count(res.areas.size(), 0.0);
     for (Eigen::Index v = 0; v < rest.rows(); ++v)
-      if (const int a = vertex_area[static_cast<size_t>(v)]; a >= 0) sum[static_cast<size_t>(a)] += vr[v] * vr[v], count[static_cast<size_t>(a)] += 1;
+      if (const int a = vertex_area[static_cast<size_t>(v)]; a >= 0)
+        sum[static_cast<size_t>(a)] += vr[v] * vr[v], count[static_cast<size_t>(a)] += 1;
     for (size_t a = 0; a < sum.size(); ++a) row.area_rmse.push_back(std::sqrt(sum[a] / count[a]));
     row.world = compare_frames(res.truth, d.frames, rest, mo);
     res.rows.push_back(std::move(row));
@@ -465,11 +475,13 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
 }
 
 std::string closed_loop_markdown(const ClosedLoopResult& r) {
-  std::string s = fmt::format("Split `{}`: {} frames, a face found in {}; {} of {} feature points observed; MediaPipe {:.1f} s; {} training frames tracked for the calibration. "
-                              "The observed points move by {:.3g} RMS (head pose removed); their tracked positions are {:.3g} RMS off (in the head frame x {:.3g}, y {:.3g}, z {:.3g}).\n\n",
-                              r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds, r.calibration_frames,
-                              r.observed_motion_rms, r.observed_error_rms, r.observed_axis_rms.x(), r.observed_axis_rms.y(),
-                              r.observed_axis_rms.z());
+  std::string s = fmt::format(
+      "Split `{}`: {} frames, a face found in {}; {} of {} feature points observed; MediaPipe {:.1f} s; {} training frames "
+      "tracked for the calibration. "
+      "The observed points move by {:.3g} RMS (head pose removed); their tracked positions are {:.3g} RMS off (in the head frame "
+      "x {:.3g}, y {:.3g}, z {:.3g}).\n\n",
+      r.split, r.frames, r.frames_with_face, r.observed, r.features, r.track_seconds, r.calibration_frames, r.observed_motion_rms,
+      r.observed_error_rms, r.observed_axis_rms.x(), r.observed_axis_rms.y(), r.observed_axis_rms.z());
   s += fmt::format("Head pose: rotation off by {:.3g} degrees RMS, the head's pivot by {:.3g} across the image.\n\n",
                    r.pose_rotation_rms_degrees, r.pose_translation_rms);
   s += "| method | skin RMSE | skin max | moving RMSE | moving max | world skin RMSE |\n|---|---|---|---|---|---|\n";

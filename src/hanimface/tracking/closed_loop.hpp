@@ -15,10 +15,10 @@
 
 #include "hanimface/eval/metrics.hpp"
 #include "hanimface/expression/codec.hpp"
-#include "hanimface/tracking/tracker_fill.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
+#include "hanimface/tracking/tracker_fill.hpp"
 
 #include <filesystem>
 #include <string>
@@ -33,7 +33,7 @@ class Progress;
 struct PerformanceOptions {
   int frames = 60;
   double fps = 30.0;
-  int active_shapes = 12;  ///< shapes taking part (all when fewer are given)
+  int active_shapes = 12;                     ///< shapes taking part (all when fewer are given)
   double min_length = 0.4, max_length = 1.2;  ///< seconds a shape's bump lasts
   double min_peak = 0.5, max_peak = 1.0;
   /// Head turns: yaw and pitch swing by up to this many degrees (slow sines), so that the pose
@@ -73,8 +73,8 @@ struct ClosedLoopOptions {
 
 struct ClosedLoopRow {
   std::string method;
-  ErrorMetrics error;  ///< in the head frame: the truth without its pose, the decode without the pose it was given
-  ErrorMetrics world;  ///< world positions, the head pose's error included
+  ErrorMetrics error;             ///< in the head frame: the truth without its pose, the decode without the pose it was given
+  ErrorMetrics world;             ///< world positions, the head pose's error included
   std::vector<double> area_rmse;  ///< head frame, per ClosedLoopResult::areas, over its moving skin vertices
 };
 
@@ -82,9 +82,9 @@ struct ClosedLoopResult {
   std::string split;
   std::vector<ClosedLoopRow> rows;
   int frames = 0, frames_with_face = 0;
-  int features = 0, observed = 0;  ///< the model's feature points, those the landmarks observe
-  double track_seconds = 0.0;      ///< MediaPipe over the performance's frames
-  int calibration_frames = 0;      ///< training frames tracked for the calibration (with a face)
+  int features = 0, observed = 0;    ///< the model's feature points, those the landmarks observe
+  double track_seconds = 0.0;        ///< MediaPipe over the performance's frames
+  int calibration_frames = 0;        ///< training frames tracked for the calibration (with a face)
   std::vector<int> rigid_landmarks;  ///< the landmarks the head pose was fitted on
   /// The catalog areas (eye, mouth, cheek, ...) of the regions whose skin moves, for area_rmse.
   std::vector<std::string> areas;

@@ -7,16 +7,16 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <sys/wait.h>
+#include <unistd.h>
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
 #include <sstream>
-#include <cstdint>
-#include <sys/wait.h>
-#include <unistd.h>
 
 namespace hanimface {
 
@@ -35,8 +35,8 @@ void write_landmarks_csv(const fs::path& path, const LandmarkFrames& lm) {
   const int F = lm.num_frames();
   if (static_cast<int>(lm.widths.size()) != F || static_cast<int>(lm.heights.size()) != F ||
       static_cast<int>(lm.found.size()) != F || lm.coords.rows() != F || lm.coords.cols() != 3 * lm.num_landmarks)
-    throw Error(fmt::format("{}: inconsistent landmark frames ({} frames, coords {} by {})", path.string(), F,
-                            lm.coords.rows(), lm.coords.cols()));
+    throw Error(fmt::format("{}: inconsistent landmark frames ({} frames, coords {} by {})", path.string(), F, lm.coords.rows(),
+                            lm.coords.cols()));
   write_file_atomic(path, [&](std::ostream& os) {
     os << "frame,width,height,face";
     for (int l = 0; l < lm.num_landmarks; ++l) os << fmt::format(",lm{0}_x,lm{0}_y,lm{0}_z", l);
@@ -44,10 +44,8 @@ void write_landmarks_csv(const fs::path& path, const LandmarkFrames& lm) {
     for (int f = 0; f < F; ++f) {
       os << fmt::format("{},{},{},{}", lm.frames[f], lm.widths[f], lm.heights[f], lm.found[f] ? 1 : 0);
       for (int c = 0; c < 3 * lm.num_landmarks; ++c) {
-        if (lm.found[f])
-          os << ',' << fmt::format("{:.7g}", lm.coords(f, c));
-        else
-          os << ',';
+        if (lm.found[f]) os << ',' << fmt::format("{:.7g}", lm.coords(f, c));
+        else os << ',';
       }
       os << '\n';
     }
@@ -110,7 +108,8 @@ LandmarkFrames read_landmarks_csv(const fs::path& path) {
       const std::string want = fmt::format("lm{}_{}", l, "xyz"[c]);
       const auto& got = header[4 + 3 * static_cast<size_t>(l) + static_cast<size_t>(c)];
       if (got != want)
-        throw ParseError(path, at_line(1), fmt::format("column {} should be '{}', found '{}'", 5 + 3 * l + c, want, excerpt(got)));
+        throw ParseError(path, at_line(1),
+                         fmt::format("column {} should be '{}', found '{}'", 5 + 3 * l + c, want, excerpt(got)));
     }
   std::vector<std::vector<double>> rows;
   for (size_t i = 1; i < lines.size(); ++i) {
@@ -122,27 +121,33 @@ LandmarkFrames read_landmarks_csv(const fs::path& path) {
       throw ParseError(path, at_line(line_no), fmt::format("{} fields, the header has {}", f.size(), header.size()));
     int frame = 0, w = 0, h = 0, face = 0;
     if (!parse_number(f[0], frame) || frame < 0)
-      throw ParseError(path, at_line(line_no), fmt::format("column 1 (frame): expected a frame index >= 0, found '{}'", excerpt(f[0])));
+      throw ParseError(path, at_line(line_no),
+                       fmt::format("column 1 (frame): expected a frame index >= 0, found '{}'", excerpt(f[0])));
     if (!lm.frames.empty() && frame <= lm.frames.back())
-      throw ParseError(path, at_line(line_no), fmt::format("frame {} after frame {}: frames must increase", frame, lm.frames.back()));
+      throw ParseError(path, at_line(line_no),
+                       fmt::format("frame {} after frame {}: frames must increase", frame, lm.frames.back()));
     if (!parse_number(f[1], w) || !parse_number(f[2], h) || w <= 0 || h <= 0 || w > 65536 || h > 65536)
-      throw ParseError(path, at_line(line_no), fmt::format("columns 2-3 (width, height): expected an image size of 1..65536 pixels, found '{}', '{}'",
-                                                           excerpt(f[1]), excerpt(f[2])));
+      throw ParseError(path, at_line(line_no),
+                       fmt::format("columns 2-3 (width, height): expected an image size of 1..65536 pixels, found '{}', '{}'",
+                                   excerpt(f[1]), excerpt(f[2])));
     if (!parse_number(f[3], face) || (face != 0 && face != 1))
-      throw ParseError(path, at_line(line_no), fmt::format("column 4 (face): expected 1 (found) or 0 (no face), found '{}'", excerpt(f[3])));
+      throw ParseError(path, at_line(line_no),
+                       fmt::format("column 4 (face): expected 1 (found) or 0 (no face), found '{}'", excerpt(f[3])));
     std::vector<double> vals(cols, std::numeric_limits<double>::quiet_NaN());
     for (size_t c = 0; c < cols; ++c) {
       const std::string_view cell = f[4 + c];
       if (face == 0) {
         if (!cell.empty())
-          throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): a frame without a face (face 0) has empty landmark fields, found '{}'",
-                                                               5 + c, excerpt(header[4 + c]), excerpt(cell)));
+          throw ParseError(path, at_line(line_no),
+                           fmt::format("column {} ('{}'): a frame without a face (face 0) has empty landmark fields, found '{}'",
+                                       5 + c, excerpt(header[4 + c]), excerpt(cell)));
         continue;
       }
       double v = 0;
       if (!parse_number(cell, v) || !std::isfinite(v) || std::abs(v) > 1e6)
-        throw ParseError(path, at_line(line_no), fmt::format("column {} ('{}'): expected a finite coordinate, found '{}'", 5 + c,
-                                                             excerpt(header[4 + c]), excerpt(cell)));
+        throw ParseError(path, at_line(line_no),
+                         fmt::format("column {} ('{}'): expected a finite coordinate, found '{}'", 5 + c, excerpt(header[4 + c]),
+                                     excerpt(cell)));
       vals[c] = v;
     }
     lm.frames.push_back(frame);
@@ -206,8 +211,10 @@ std::string tracker_unavailable(const fs::path& dir_in) {
   const fs::path dir = dir_in.empty() ? tracker_dir() : dir_in;
   if (!fs::exists(dir / "track.mjs")) return fmt::format("{} has no track.mjs (set HANIMFACE_TRACKER_DIR)", dir.string());
   if (!has_tracker_files(dir))
-    return fmt::format("{}/node_modules lacks @mediapipe/face_mesh or playwright-core: run `npm ci` there "
-                       "(scripts/install-deps.sh does)", dir.string());
+    return fmt::format(
+        "{}/node_modules lacks @mediapipe/face_mesh or playwright-core: run `npm ci` there "
+        "(scripts/install-deps.sh does)",
+        dir.string());
   if (run_status("node --version >/dev/null 2>&1") != 0) return "node is not installed (Debian package nodejs)";
   const char* chromium = std::getenv("HANIMFACE_CHROMIUM");
   const std::string browser = chromium && *chromium ? chromium : "/usr/bin/chromium";
@@ -220,8 +227,8 @@ LandmarkFrames track_images(const std::vector<fs::path>& images, const TrackerOp
   const fs::path dir = options.tracker_dir.empty() ? tracker_dir() : options.tracker_dir;
   if (const std::string why = tracker_unavailable(dir); !why.empty()) throw Error("track: the tracker cannot run: " + why);
   // The file list goes through a file: thousands of frames overflow no command line that way.
-  const fs::path list = fs::temp_directory_path() / fmt::format("hanimface_track_{}_{}.txt", ::getpid(),
-                                                                 reinterpret_cast<std::uintptr_t>(&images));
+  const fs::path list =
+      fs::temp_directory_path() / fmt::format("hanimface_track_{}_{}.txt", ::getpid(), reinterpret_cast<std::uintptr_t>(&images));
   write_file_atomic(list, [&](std::ostream& os) {
     for (const auto& p : images) os << fs::absolute(p).string() << '\n';
   });
@@ -292,7 +299,8 @@ LandmarkFrames track_images(const std::vector<fs::path>& images, const TrackerOp
   lm.coords = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(rows.size()), 3 * lm.num_landmarks,
                                         std::numeric_limits<double>::quiet_NaN());
   for (size_t r = 0; r < rows.size(); ++r)
-    for (size_t c = 0; c < rows[r].size(); ++c) lm.coords(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = rows[r][c];
+    for (size_t c = 0; c < rows[r].size(); ++c)
+      lm.coords(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = rows[r][c];
   return lm;
 }
 

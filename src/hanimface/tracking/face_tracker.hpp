@@ -21,11 +21,11 @@ class Progress;
 
 /// Per-frame landmarks of one face.
 struct LandmarkFrames {
-  int num_landmarks = 0;                    ///< L: 478 with MediaPipe's iris refinement, 468 without
-  std::vector<int> frames;                  ///< #F frame indices
-  std::vector<int> widths, heights;         ///< #F image sizes in pixels
-  std::vector<bool> found;                  ///< #F: a face was found
-  Eigen::MatrixXd coords;                   ///< #F by 3L (x, y, z per landmark), NaN where not found
+  int num_landmarks = 0;             ///< L: 478 with MediaPipe's iris refinement, 468 without
+  std::vector<int> frames;           ///< #F frame indices
+  std::vector<int> widths, heights;  ///< #F image sizes in pixels
+  std::vector<bool> found;           ///< #F: a face was found
+  Eigen::MatrixXd coords;            ///< #F by 3L (x, y, z per landmark), NaN where not found
   int num_frames() const { return static_cast<int>(frames.size()); }
   int num_found() const;
   /// Landmarks of frame f as L by 3.
@@ -75,7 +75,6 @@ LandmarkFrames track_still(const std::filesystem::path& image, int repeats = 3, 
 
 /// Frames of a video extracted by ffmpeg (when installed) into `folder` as PNGs; Error when ffmpeg
 /// is missing or fails. Returns the files in order.
-std::vector<std::filesystem::path> extract_video_frames(const std::filesystem::path& video,
-                                                        const std::filesystem::path& folder);
+std::vector<std::filesystem::path> extract_video_frames(const std::filesystem::path& video, const std::filesystem::path& folder);
 
 }  // namespace hanimface

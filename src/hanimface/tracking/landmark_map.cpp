@@ -1,12 +1,12 @@
 #include "hanimface/tracking/landmark_map.hpp"
 
 #include "hanimface/core/error.hpp"
-#include "hanimface/io/file.hpp"
 #include "hanimface/io/annotations.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/transfer.hpp"
 
-#include <Eigen/QR>
 #include <fmt/format.h>
+#include <Eigen/QR>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -20,8 +20,8 @@ namespace fs = std::filesystem;
 
 const std::vector<int>& mediapipe_rigid_landmarks() {
   // Forehead (upper rows, above the brows' reach), the nose bridge between the eyes, the temples.
-  static const std::vector<int> ids = {10,  151, 109, 338, 67, 297, 103, 332, 54,  284, 21,
-                                       251, 168, 6,   197, 195, 162, 389, 127, 356};
+  static const std::vector<int> ids = {10, 151, 109, 338, 67,  297, 103, 332, 54,  284,
+                                       21, 251, 168, 6,   197, 195, 162, 389, 127, 356};
   return ids;
 }
 
@@ -155,7 +155,8 @@ LandmarkMap map_landmarks(const Mesh& mesh, const Eigen::MatrixXd& lm, const Ren
   std::vector<Eigen::Index> use;
   for (Eigen::Index l = 0; l < L; ++l)
     if (map.hit[static_cast<size_t>(l)]) use.push_back(l);
-  if (use.size() < 3) throw Error(fmt::format("landmark map: only {} of {} landmarks fall on the mesh in its render", use.size(), L));
+  if (use.size() < 3)
+    throw Error(fmt::format("landmark map: only {} of {} landmarks fall on the mesh in its render", use.size(), L));
   auto fit = [&](const std::vector<Eigen::Index>& ids) {
     Eigen::MatrixXd A(static_cast<Eigen::Index>(ids.size()), 2);
     Eigen::VectorXd b(static_cast<Eigen::Index>(ids.size()));
@@ -190,9 +191,9 @@ LandmarkMap map_landmarks(const Mesh& mesh, const Eigen::MatrixXd& lm, const Ren
       const Eigen::Vector3d q = closest_point_on_mesh(mesh, p, &tri);
       if (tri < 0 || tri >= F.rows()) throw Error("landmark map: no closest point on the mesh");
       map.triangle[static_cast<size_t>(l)] = tri;
-      map.barycentric.row(l) =
-          barycentric_of(q, mesh.V.row(F(tri, 0)).transpose(), mesh.V.row(F(tri, 1)).transpose(), mesh.V.row(F(tri, 2)).transpose())
-              .transpose();
+      map.barycentric.row(l) = barycentric_of(q, mesh.V.row(F(tri, 0)).transpose(), mesh.V.row(F(tri, 1)).transpose(),
+                                              mesh.V.row(F(tri, 2)).transpose())
+                                   .transpose();
       map.surface.row(l) = q.transpose();
     }
     map.residual[l] = (map.rest.row(l) - map.surface.row(l)).norm();
@@ -212,12 +213,14 @@ void observe_features(LandmarkMap& map, const Mesh& mesh, const std::vector<std:
   const double R = options.radius * map.diagonal;
   for (size_t i = 0; i < names.size(); ++i) {
     const int v = vertices[i];
-    if (v < 0 || v >= mesh.num_vertices()) throw Error(fmt::format("observe features: point '{}' has vertex {} outside the mesh", names[i], v));
+    if (v < 0 || v >= mesh.num_vertices())
+      throw Error(fmt::format("observe features: point '{}' has vertex {} outside the mesh", names[i], v));
     const Eigen::Vector3d p = mesh.V.row(v).transpose();
     const Eigen::Vector2d px = map.camera.pixel(p);
     double front = 0;
     if (screen.cast(px.x(), px.y(), nullptr, &front) < 0) continue;
-    if (front - p.dot(map.camera.axes.toward) > options.hidden_tolerance * map.diagonal) continue;  // behind the lips, the back of the head
+    if (front - p.dot(map.camera.axes.toward) > options.hidden_tolerance * map.diagonal)
+      continue;  // behind the lips, the back of the head
     std::vector<std::pair<double, int>> near;
     for (int l = 0; l < map.num_landmarks(); ++l) {
       if (map.residual[l] > options.max_residual * map.diagonal) continue;
@@ -275,7 +278,8 @@ void write_landmark_map(const fs::path& path, const LandmarkMap& map) {
   j["rigid"] = map.rigid;
   nlohmann::json feats = nlohmann::json::array();
   for (const auto& o : map.features)
-    feats.push_back({{"name", o.name}, {"vertex", o.vertex}, {"landmarks", o.landmarks}, {"weights", o.weights}, {"distance", o.distance}});
+    feats.push_back(
+        {{"name", o.name}, {"vertex", o.vertex}, {"landmarks", o.landmarks}, {"weights", o.weights}, {"distance", o.distance}});
   j["features"] = std::move(feats);
   write_file_atomic(path, [&](std::ostream& os) { os << j.dump(1) << '\n'; });
 }
@@ -310,7 +314,8 @@ LandmarkMap read_landmark_map(const fs::path& path) {
     m.diagonal = j.at("diagonal").get<double>();
     m.image_width = j.at("image").at(0).get<int>();
     m.image_height = j.at("image").at(1).get<int>();
-    if (m.image_width <= 0 || m.image_height <= 0 || !(m.diagonal > 0)) throw std::runtime_error("expected a positive image size and diagonal");
+    if (m.image_width <= 0 || m.image_height <= 0 || !(m.diagonal > 0))
+      throw std::runtime_error("expected a positive image size and diagonal");
     where = "camera";
     const auto& c = j.at("camera");
     m.camera.axes.right = vec3(c.at("right"));
@@ -353,10 +358,12 @@ LandmarkMap read_landmark_map(const fs::path& path) {
       o.landmarks = f.at("landmarks").get<std::vector<int>>();
       o.weights = f.at("weights").get<std::vector<double>>();
       o.distance = f.at("distance").get<double>();
-      if (o.landmarks.empty() || o.landmarks.size() != o.weights.size()) throw std::runtime_error("expected as many weights as landmarks");
+      if (o.landmarks.empty() || o.landmarks.size() != o.weights.size())
+        throw std::runtime_error("expected as many weights as landmarks");
       for (int l : o.landmarks)
         if (l < 0 || l >= L) throw std::runtime_error(fmt::format("landmark {} is outside 0..{}", l, L - 1));
-      if (o.vertex < 0 || o.vertex >= m.num_vertices) throw std::runtime_error(fmt::format("vertex {} is outside the mesh", o.vertex));
+      if (o.vertex < 0 || o.vertex >= m.num_vertices)
+        throw std::runtime_error(fmt::format("vertex {} is outside the mesh", o.vertex));
       m.features.push_back(std::move(o));
     }
   } catch (const nlohmann::json::exception& e) {

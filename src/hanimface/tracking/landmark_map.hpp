@@ -34,12 +34,12 @@ struct ObservedFeature {
 };
 
 struct LandmarkMap {
-  std::string mesh_hash;        ///< position_hash of the mesh, hex
+  std::string mesh_hash;  ///< position_hash of the mesh, hex
   int num_vertices = 0;
-  double diagonal = 0.0;        ///< bounding-box diagonal of the mesh
+  double diagonal = 0.0;  ///< bounding-box diagonal of the mesh
   int image_width = 0, image_height = 0;
-  RenderCamera camera;          ///< of the rest render the landmarks were found on
-  double depth_offset = 0.0;    ///< depth along camera.toward = offset + scale * (-z * width / camera.scale)
+  RenderCamera camera;        ///< of the rest render the landmarks were found on
+  double depth_offset = 0.0;  ///< depth along camera.toward = offset + scale * (-z * width / camera.scale)
   double depth_scale = 1.0;
   std::vector<int> triangle;    ///< #L triangle of mesh.F per landmark
   Eigen::MatrixXd barycentric;  ///< #L by 3
@@ -66,8 +66,8 @@ Image tracking_render(const Mesh& mesh, const Eigen::MatrixXd& V, const Bounding
 /// Landmarks (#L by 3, MediaPipe's normalised coordinates) of a render `width` by `height` made
 /// with `camera`, cast onto `mesh` (triangulated). Error when the mesh has no triangles or the
 /// landmarks are not finite.
-LandmarkMap map_landmarks(const Mesh& mesh, const Eigen::MatrixXd& landmarks, const RenderCamera& camera, int width,
-                          int height, const LandmarkMapOptions& options = {});
+LandmarkMap map_landmarks(const Mesh& mesh, const Eigen::MatrixXd& landmarks, const RenderCamera& camera, int width, int height,
+                          const LandmarkMapOptions& options = {});
 
 /// Landmarks of one frame in the map's mesh coordinates (#L by 3): pixel positions unprojected
 /// through the map's camera, z to depth as fitted. The frame's pixels are read as the render's: a
@@ -78,14 +78,14 @@ struct ObserveOptions {
   /// A feature point is observed when a landmark's surface point lies within this fraction of the
   /// diagonal of it and it is not hidden behind other surface in the front view.
   double radius = 0.03;
-  int neighbours = 3;           ///< landmarks per observed feature point (inverse-square distance weights)
-  double max_residual = 0.03;   ///< landmarks farther than this fraction of the diagonal from the surface are not used
+  int neighbours = 3;               ///< landmarks per observed feature point (inverse-square distance weights)
+  double max_residual = 0.03;       ///< landmarks farther than this fraction of the diagonal from the surface are not used
   double hidden_tolerance = 0.005;  ///< a feature point is hidden when surface lies this fraction of the diagonal in front of it
 };
 
 /// Which feature points (name, vertex) the map's landmarks observe; sets map.features.
-void observe_features(LandmarkMap& map, const Mesh& mesh, const std::vector<std::string>& names,
-                      const std::vector<int>& vertices, const ObserveOptions& options = {});
+void observe_features(LandmarkMap& map, const Mesh& mesh, const std::vector<std::string>& names, const std::vector<int>& vertices,
+                      const ObserveOptions& options = {});
 
 void write_landmark_map(const std::filesystem::path& path, const LandmarkMap& map);
 /// ParseError naming the file and what is wrong.

@@ -2,8 +2,8 @@
 
 #include "hanimface/core/error.hpp"
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <cmath>
@@ -52,7 +52,8 @@ Eigen::MatrixXd one_euro_filter(const Eigen::MatrixXd& X, double fps, const OneE
 
 std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFrames& still, int count, double max_residual) {
   if (still.num_landmarks != map.num_landmarks())
-    throw Error(fmt::format("rigid landmarks: the frames have {} landmarks, the map {}", still.num_landmarks, map.num_landmarks()));
+    throw Error(
+        fmt::format("rigid landmarks: the frames have {} landmarks, the map {}", still.num_landmarks, map.num_landmarks()));
   if (still.num_found() == 0) throw Error("rigid landmarks: no frame has a face");
   std::vector<double> ms(static_cast<size_t>(map.num_landmarks()), 0.0);
   for (int f = 0; f < still.num_frames(); ++f) {
@@ -75,12 +76,15 @@ std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFr
 Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, const LandmarkFrames& frames,
                        const LandmarkTrackOptions& options, LandmarkTrackInfo* info) {
   if (frames.num_landmarks != map.num_landmarks())
-    throw Error(fmt::format("landmark tracks: the frames have {} landmarks, the map {}", frames.num_landmarks, map.num_landmarks()));
+    throw Error(
+        fmt::format("landmark tracks: the frames have {} landmarks, the map {}", frames.num_landmarks, map.num_landmarks()));
   if (map.features.empty()) throw Error("landmark tracks: the map observes no feature point (give the map feature points)");
-  if (map.rigid.size() < 3) throw Error(fmt::format("landmark tracks: {} rigid landmarks on the map; the pose needs 3", map.rigid.size()));
+  if (map.rigid.size() < 3)
+    throw Error(fmt::format("landmark tracks: {} rigid landmarks on the map; the pose needs 3", map.rigid.size()));
   if (frames.num_found() == 0) throw Error("landmark tracks: no frame has a face");
   for (const auto& o : map.features)
-    if (o.vertex < 0 || o.vertex >= rest.rows()) throw Error(fmt::format("landmark tracks: feature '{}' has vertex {} outside the mesh", o.name, o.vertex));
+    if (o.vertex < 0 || o.vertex >= rest.rows())
+      throw Error(fmt::format("landmark tracks: feature '{}' has vertex {} outside the mesh", o.name, o.vertex));
   LandmarkTrackInfo local;
   LandmarkTrackInfo& inf = info ? *info : local;
   inf = {};

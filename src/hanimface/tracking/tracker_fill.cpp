@@ -39,7 +39,8 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
     const Eigen::MatrixXf& B = rbf.operator_matrix();  // #V by O
     for (Eigen::Index m = 0; m < M; ++m)
       for (Eigen::Index o = 0; o < O; ++o)
-        for (int c = 0; c < 3; ++c) W_(3 * m + c, 3 * o + c) = B(features[static_cast<size_t>(missing_[static_cast<size_t>(m)])], o);
+        for (int c = 0; c < 3; ++c)
+          W_(3 * m + c, 3 * o + c) = B(features[static_cast<size_t>(missing_[static_cast<size_t>(m)])], o);
   }
   if (!training || training->rows() == 0) {
     if (measured) throw Error("missing points: measured displacements need the training frames they were measured on");
@@ -69,7 +70,8 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
   W0.bottomRows(3 * M) = W_;
   const double diag = (rest.colwise().maxCoeff() - rest.colwise().minCoeff()).norm();
   const double floor = options.ridge_floor * diag;
-  const double lambda = std::max(options.ridge_relative * X.squaredNorm() / static_cast<double>(3 * O), floor * floor * static_cast<double>(F));
+  const double lambda =
+      std::max(options.ridge_relative * X.squaredNorm() / static_cast<double>(3 * O), floor * floor * static_cast<double>(F));
   const Eigen::MatrixXd W = ridge_towards(X, Y, W0, lambda);
   if (measured) Wobs_ = W.topRows(3 * O);
   W_ = W.bottomRows(3 * M);
@@ -78,10 +80,12 @@ void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& 
 
 MatrixXfR MissingPointFill::fill(const MatrixXfR& obs) const {
   const Eigen::Index O = static_cast<Eigen::Index>(observed_.size()), M = static_cast<Eigen::Index>(missing_.size());
-  if (obs.cols() != 3 * O) throw Error(fmt::format("missing points: {} columns given, {} observed points expected", obs.cols(), O));
+  if (obs.cols() != 3 * O)
+    throw Error(fmt::format("missing points: {} columns given, {} observed points expected", obs.cols(), O));
   MatrixXfR out(obs.rows(), 3 * K_);
   const Eigen::MatrixXd seen = obs.cast<double>() * Wobs_.transpose();
-  for (Eigen::Index o = 0; o < O; ++o) out.middleCols(3 * observed_[static_cast<size_t>(o)], 3) = seen.middleCols(3 * o, 3).cast<float>();
+  for (Eigen::Index o = 0; o < O; ++o)
+    out.middleCols(3 * observed_[static_cast<size_t>(o)], 3) = seen.middleCols(3 * o, 3).cast<float>();
   if (M > 0) {
     const Eigen::MatrixXd filled = obs.cast<double>() * W_.transpose();
     for (Eigen::Index m = 0; m < M; ++m)
@@ -96,7 +100,8 @@ std::vector<int> observed_regions(const FaceModel& model, const std::vector<std:
   std::vector<int> out;
   for (const auto& n : names) {
     const auto it = index.find(n);
-    if (it == index.end()) throw Error(fmt::format("tracks: region '{}' is not one of the model's {} regions", n, model.region_names.size()));
+    if (it == index.end())
+      throw Error(fmt::format("tracks: region '{}' is not one of the model's {} regions", n, model.region_names.size()));
     out.push_back(it->second);
   }
   std::vector<int> sorted = out;
@@ -124,7 +129,8 @@ Tracks complete_tracks(const FaceModel& model, const Tracks& partial, const Miss
       const int k = fill.observed()[static_cast<size_t>(o)];
       Eigen::Vector3d p = partial.positions.block(f, 3 * column[static_cast<size_t>(k)], 1, 3).transpose().cast<double>();
       if (!partial.poses.empty()) p = partial.poses[static_cast<size_t>(f)].unapply(p);
-      obs.block(f, 3 * o, 1, 3) = (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]).transpose()).transpose().cast<float>();
+      obs.block(f, 3 * o, 1, 3) =
+          (p - model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]).transpose()).transpose().cast<float>();
     }
   const MatrixXfR dr = fill.fill(obs);
   Tracks t;
