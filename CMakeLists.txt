@@ -1,5 +1,7 @@
 cmake_minimum_required(VERSION 3.22)
 project(hanimface VERSION 0.1.0 LANGUAGES CXX)
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -11,8 +13,9 @@ endif()
 option(HANIMFACE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(HANIMFACE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(HANIMFACE_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(HANIMFACE_BUILD_EXPERIMENTS "Build the research programs of experiments/ (measurements behind docs/codec.md)" OFF)
 option(HANIMFACE_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; combine with HANIMFACE_SANITIZE)" OFF)
-option(HANIMFACE_NATIVE "Optimise for this machine's processor (-march=native without AVX-512): Eigen then uses AVX2/FMA" ON)
+option(HANIMFACE_NATIVE "Optimise for this machine's processor (-march=native without AVX-512): Eigen then uses AVX2/FMA; programs linking the library get the same flags" ON)
 
 add_compile_options(-Wall -Wextra -Wshadow -pedantic)
 if(HANIMFACE_NATIVE)
@@ -20,7 +23,9 @@ if(HANIMFACE_NATIVE)
   check_cxx_compiler_flag("-march=native -mno-avx512f" HANIMFACE_HAS_MARCH_NATIVE)
   if(HANIMFACE_HAS_MARCH_NATIVE)
     # AVX-512 adds little for these matrix sizes and GCC 12 warns inside its intrinsics headers.
-    add_compile_options(-march=native -mno-avx512f)
+    # The flags reach everything that links the library (target_compile_options below): Eigen's
+    # alignment, and so the layout of the types at the interfaces, follows the instruction set.
+    set(HANIMFACE_ARCH_FLAGS -march=native -mno-avx512f)
   endif()
 endif()
 if(HANIMFACE_SANITIZE)
@@ -59,11 +64,32 @@ add_custom_command(OUTPUT ${HANIMFACE_EMBEDDED_CPP}
   DEPENDS ${HANIMFACE_EMBEDDED} ${PROJECT_SOURCE_DIR}/cmake/embed.cmake
   COMMENT "Embedding data/embedded")
 add_library(hanimface STATIC ${HANIMFACE_SOURCES} ${HANIMFACE_EMBEDDED_CPP})
-target_include_directories(hanimface PUBLIC ${PROJECT_SOURCE_DIR}/src)
+add_library(hanimface::hanimface ALIAS hanimface)
+target_compile_options(hanimface PUBLIC ${HANIMFACE_ARCH_FLAGS})
+target_include_directories(hanimface PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_include_directories(hanimface SYSTEM PRIVATE /usr/include/stb ${NANOFLANN_INCLUDE_DIR})
-target_compile_definitions(hanimface PUBLIC HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The tracker's node scripts are found beside the executable, through HANIMFACE_TRACKER_DIR, or
+# in this source tree (tracker/).
+target_compile_definitions(hanimface PRIVATE HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The include layering (README, Layout): checked on every build, before the library compiles.
+add_custom_target(hanimface_layers
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR}/src/hanimface -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake
+  COMMENT "Checking the include layering of src/hanimface")
+add_dependencies(hanimface hanimface_layers)
 target_link_libraries(hanimface PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json TBB::tbb Threads::Threads
                       PRIVATE TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer pugixml::pugixml stb)
+
+# find_package(hanimface) from an installed tree: the library, its headers, the CLI and the
+# viewer's files it copies (hanimfaceConfig.cmake finds the dependencies again).
+install(TARGETS hanimface EXPORT hanimfaceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/src/hanimface DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+install(EXPORT hanimfaceTargets NAMESPACE hanimface:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hanimface)
+configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/hanimfaceConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/hanimfaceConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hanimface)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/hanimfaceConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/hanimfaceConfig.cmake ${PROJECT_BINARY_DIR}/hanimfaceConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hanimface)
+export(EXPORT hanimfaceTargets NAMESPACE hanimface:: FILE ${PROJECT_BINARY_DIR}/hanimfaceTargets.cmake)
 
 file(GLOB HANIMFACE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/cli/*.cpp)
 add_executable(hanimface_cli ${HANIMFACE_CLI_SOURCES})
@@ -75,6 +101,8 @@ add_custom_target(viewer_assets ALL
           -P ${PROJECT_SOURCE_DIR}/cmake/copy_viewer.cmake
   COMMENT "Copying the viewer's files")
 add_dependencies(hanimface_cli viewer_assets)
+install(TARGETS hanimface_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY ${PROJECT_BINARY_DIR}/viewer DESTINATION ${CMAKE_INSTALL_BINDIR} OPTIONAL)
 
 if(HANIMFACE_BUILD_TESTS)
   enable_testing()
@@ -86,7 +114,8 @@ if(HANIMFACE_BUILD_TESTS)
                         TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer)
   include(GoogleTest)
   # CLI tests run the real executable; the path is compiled in so discovery does not need it.
-  target_compile_definitions(hanimface_tests PRIVATE HANIMFACE_CLI="$<TARGET_FILE:hanimface_cli>")
+  target_compile_definitions(hanimface_tests PRIVATE HANIMFACE_CLI="$<TARGET_FILE:hanimface_cli>"
+                             HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(hanimface_tests hanimface_cli)
   gtest_discover_tests(hanimface_tests DISCOVERY_TIMEOUT 60)
 endif()
@@ -99,6 +128,19 @@ if(HANIMFACE_BUILD_BENCH)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE hanimface benchmark::benchmark tinyobjloader::tinyobjloader)
+    target_compile_definitions(${name} PRIVATE HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endforeach()
+endif()
+
+if(HANIMFACE_BUILD_EXPERIMENTS)
+  # Programs that print the measurements behind design choices (docs/codec.md); not benchmarks.
+  file(GLOB HANIMFACE_EXPERIMENT_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/experiments/*.cpp)
+  foreach(src ${HANIMFACE_EXPERIMENT_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/bench)
+    target_link_libraries(${name} PRIVATE hanimface)
+    target_compile_definitions(${name} PRIVATE HANIMFACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
 endif()
 

@@ -5,8 +5,8 @@
 // Run: build/bench_decode   (prints the Google Benchmark table, then the ratios)
 #include "bench_support.hpp"
 #include "hanimface/expression/codec.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/partition/partition.hpp"
 
 #include <benchmark/benchmark.h>

@@ -4,10 +4,10 @@
 // export will write. The document is built in memory (x3d_document) so the disk is not measured;
 // counters: MB/s of XML written or read, displacers, displaced-vertex entries.
 // Run: build/bench_x3d --benchmark_counters_tabular=true
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/hanim/x3d_export.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -23,9 +23,9 @@ using namespace hanimface;
 
 namespace {
 
-X3dFace make_face(bool decoder) {
+ExportFace make_face(bool decoder) {
   const ProceduralHead head = make_procedural_head();
-  X3dFace face;
+  ExportFace face;
   face.mesh = head.shapes.neutral;
   const std::vector<int> vertices = place_procedural_head_loe3(head);
   FeaturePoints P;
@@ -72,8 +72,8 @@ X3dFace make_face(bool decoder) {
   return face;
 }
 
-const X3dFace& face(bool decoder) {
-  static const X3dFace shapes = make_face(false), columns = make_face(true);
+const ExportFace& face(bool decoder) {
+  static const ExportFace shapes = make_face(false), columns = make_face(true);
   return decoder ? columns : shapes;
 }
 
@@ -81,7 +81,7 @@ void BM_Export(benchmark::State& state) {
   const bool decoder = state.range(1) != 0;
   X3dExportOptions o;
   o.layout = state.range(0) ? X3dLayout::Skin : X3dLayout::Segments;
-  const X3dFace& f = face(decoder);
+  const ExportFace& f = face(decoder);
   X3dExportStats stats;
   for (auto _ : state) {
     std::string text = x3d_document(f, o, &stats);

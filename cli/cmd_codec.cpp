@@ -5,8 +5,8 @@
 #include "hanimface/core/progress.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
 
 #include <fmt/format.h>
 #include <algorithm>

@@ -1,9 +1,9 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 
 #include <fmt/format.h>
 

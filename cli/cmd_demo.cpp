@@ -5,12 +5,13 @@
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_export.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/gltf/gltf_view.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
 #include "hanimface/landmarks/placement.hpp"
@@ -140,7 +141,7 @@ void add_demo_command(CLI::App& app) {
         view.face.points = points;
         view.face.expressions = head.shapes;
         view.face.curves = curves;
-        view.decoded = gltf_face_of_model(model, tracks, anim.fps);
+        view.decoded = export_face_of_model(model, tracks, anim.fps);
         view.decoded->labels = view.face.labels;
         view.decoded->points = points;
         view.error = MatrixXfR(diff.rows(), mesh.num_vertices());

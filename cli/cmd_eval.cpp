@@ -5,11 +5,11 @@
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/evaluate.hpp"
 #include "hanimface/eval/splits.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/partition/partition.hpp"
 
 #include <fmt/format.h>
@@ -63,7 +63,7 @@ std::string safe_prefix(const std::string& s) {
 
 void add_eval_command(CLI::App& app) {
   auto* cmd = app.add_subcommand(
-      "eval", "Evaluate feature-driven reconstruction and compression methods on a train/test split (GUIDE §3)");
+      "eval", "Evaluate feature-driven reconstruction and compression methods on a train/test split (docs/eval.md)");
   auto a = std::make_shared<EvalArgs>();
   cmd->add_option("--mesh", a->mesh, "rest mesh (.obj .ply .gltf .glb .x3d); default: the blendshape folder's neutral");
   cmd->add_option("--anim", a->anim,

@@ -12,21 +12,6 @@
 
 namespace hanimface::cli {
 
-GltfFace gltf_face_of_inputs(FaceInputs in) {
-  GltfFace face;
-  if (in.model) {
-    face = gltf_face_of_model(*in.model, *in.tracks, in.fps);
-    face.mesh = std::move(in.mesh);  // the model's rest mesh, or --mesh with the same vertices
-  } else {
-    face.mesh = std::move(in.mesh);
-    face.expressions = std::move(in.expressions);
-    face.curves = std::move(in.curves);
-  }
-  if (in.labels) face.labels = std::move(*in.labels);
-  if (in.points) face.points = std::move(in.points);
-  return face;
-}
-
 void print_gltf_stats(const std::string& path, const GltfExportStats& s, double seconds) {
   fmt::print(
       "{}: {} primitives, {} vertices, {} triangles, {} morph targets ({} sparse, {} dense, {} empty accessors; "
@@ -44,7 +29,7 @@ void write_model_gltf(const std::string& path, const FaceModel& model, const Tra
   GltfExportOptions o;
   o.generator = "hanimface decode";
   const auto t0 = std::chrono::steady_clock::now();
-  const GltfExportStats s = export_gltf(path, gltf_face_of_model(model, tracks, fps), o);
+  const GltfExportStats s = export_gltf(path, export_face_of_model(model, tracks, fps), o);
   print_gltf_stats(path, s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 }
 
@@ -69,7 +54,7 @@ void add_export_gltf_command(CLI::App& app) {
     o.name = a->name;
     o.sparse = !a->dense;
     o.generator = "hanimface export-gltf";
-    const GltfFace face = gltf_face_of_inputs(load_face_inputs(a->face, "export-gltf", false));
+    const ExportFace face = export_face_of_inputs(load_face_inputs(a->face, "export-gltf", false));
     const auto t0 = std::chrono::steady_clock::now();
     const GltfExportStats s = export_gltf(a->out, face, o);
     print_gltf_stats(a->out, s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());

@@ -32,17 +32,7 @@ void add_export_x3d_command(CLI::App& app) {
     o.layout = parse_x3d_layout(a->layout);
     o.humanoid_name = a->name;
     o.segment_coord = !a->no_segment_coord;
-    FaceInputs in = load_face_inputs(a->face, "export-x3d", true);
-    X3dFace face;
-    face.mesh = std::move(in.mesh);
-    face.labels = std::move(*in.labels);
-    face.points = std::move(in.points);
-    face.expressions = std::move(in.expressions);
-    face.curves = std::move(in.curves);
-    if (in.model) {
-      face.expressions = decoder_columns(*in.model);
-      face.curves = tracks_as_weights(*in.model, *in.tracks, a->face.fps);
-    }
+    const ExportFace face = export_face_of_inputs(load_face_inputs(a->face, "export-x3d", true));
     const X3dExportStats s = export_x3d(a->out, face, o);
     fmt::print(
         "{}: {} layout, {} vertices, {} polygons, {} segments, {} joints, {} sites, {} displacers ({} displaced "

@@ -1,5 +1,6 @@
 #include "commands.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
@@ -7,7 +8,6 @@
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/partition/partition.hpp"

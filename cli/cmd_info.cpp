@@ -3,9 +3,9 @@
 #include "hanimface/expression/model_io.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>

@@ -2,13 +2,13 @@
 
 #include "commands.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"

@@ -2,8 +2,8 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/landmarks/transfer.hpp"
 
 #include <fmt/format.h>

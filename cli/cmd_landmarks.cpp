@@ -1,7 +1,7 @@
 #include "commands.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 
 #include <fmt/format.h>
 

@@ -1,11 +1,12 @@
 #include "commands.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
+#include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/render/render.hpp"
 

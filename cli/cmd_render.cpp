@@ -1,8 +1,8 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/render/render.hpp"
 
 #include <fmt/format.h>

@@ -39,7 +39,7 @@ ViewFolder original_and_decoded(const FaceArgs& args) {
   for (int k = 0; k < tracks.num_frames(); ++k)
     tracks.frames[static_cast<size_t>(k)] = (original.curves->times[static_cast<size_t>(k)] - t0) * args.fps;
   ViewFolder view;
-  view.decoded = gltf_face_of_model(model, tracks, args.fps);
+  view.decoded = export_face_of_model(model, tracks, args.fps);
   const MatrixXfR decoded = decode(model, tracks);
   MatrixXfR error(truth.num_frames(), model.num_vertices());
   for (int k = 0; k < truth.num_frames(); ++k)
@@ -48,7 +48,7 @@ ViewFolder original_and_decoded(const FaceArgs& args) {
   view.error = std::move(error);
   if (original.labels) view.decoded->labels = *original.labels;
   if (original.points) view.decoded->points = *original.points;
-  view.face = gltf_face_of_inputs(std::move(original));
+  view.face = export_face_of_inputs(std::move(original));
   if (view.face.labels.labels.size() == 0) view.face.labels = view.decoded->labels;
   if (!view.face.points) view.face.points = view.decoded->points;
   return view;
@@ -77,7 +77,7 @@ void add_view_command(CLI::App& app) {
       view = original_and_decoded(a->face);
       view.title = fmt::format("{}: original and decoded by {}", a->face.anim, a->face.model);
     } else {
-      view.face = gltf_face_of_inputs(load_face_inputs(a->face, "view", false));
+      view.face = export_face_of_inputs(load_face_inputs(a->face, "view", false));
       view.title = !a->face.model.empty() ? a->face.model : !a->face.anim.empty() ? a->face.anim : a->face.mesh;
     }
     if (!a->title.empty()) view.title = a->title;

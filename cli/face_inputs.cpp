@@ -2,8 +2,8 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/blendshape_io.hpp"
-#include "hanimface/io/formats.hpp"
 
 #include <fmt/format.h>
 
@@ -14,51 +14,6 @@
 namespace hanimface::cli {
 
 namespace fs = std::filesystem;
-
-namespace {
-
-// Without a weights CSV every shape plays once, in turn: one second each, weight 0 -> 1 -> 0, so
-// that a player shows all of them.
-WeightCurves each_shape_in_turn(const BlendshapeSet& set, double fps) {
-  WeightCurves c;
-  c.names = set.names;
-  c.fps = fps;
-  const int per_shape = std::max(2, static_cast<int>(std::lround(fps)));
-  const int frames = per_shape * set.num_shapes() + 1;
-  c.W = MatrixXfR::Zero(frames, set.num_shapes());
-  for (int k = 0; k < frames; ++k) {
-    c.times.push_back(k / fps);
-    const int s = k / per_shape;
-    if (s >= set.num_shapes()) continue;
-    const double u = static_cast<double>(k % per_shape) / per_shape;
-    c.W(k, s) = static_cast<float>(u < 0.5 ? 2.0 * u : 2.0 - 2.0 * u);
-  }
-  return c;
-}
-
-// An animation of absolute frames (.pc2, glTF) as one shape per frame (frame minus rest), each at
-// weight 1 at its own time and 0 at the others: a player's linear interpolation of the weights
-// then blends neighbouring frames exactly as linear interpolation of the positions would.
-std::pair<BlendshapeSet, WeightCurves> frames_as_shapes(const Animation& anim, const Mesh& mesh) {
-  BlendshapeSet set;
-  set.neutral = mesh;
-  const int nf = anim.num_frames(), nv = anim.num_vertices();
-  set.deltas.resize(nf, 3 * nv);
-  WeightCurves c;
-  c.fps = anim.fps;
-  c.W = MatrixXfR::Zero(nf, nf);
-  for (int k = 0; k < nf; ++k) {
-    set.names.push_back(fmt::format("frame_{:04d}", k));
-    for (int v = 0; v < nv; ++v)
-      for (int j = 0; j < 3; ++j) set.deltas(k, 3 * v + j) = anim.frames(k, 3 * v + j) - static_cast<float>(anim.rest(v, j));
-    c.times.push_back((anim.start_frame + k * anim.frame_step) / anim.fps);
-    c.W(k, k) = 1.0f;
-  }
-  c.names = set.names;
-  return {std::move(set), std::move(c)};
-}
-
-}  // namespace
 
 void add_face_options(CLI::App* cmd, FaceArgs& a) {
   cmd->add_option("--from", a.from,
@@ -156,6 +111,21 @@ FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_
     throw Error("--weights needs --anim (the expression set they drive)");
   }
   return in;
+}
+
+ExportFace export_face_of_inputs(FaceInputs in) {
+  ExportFace face;
+  if (in.model) {
+    face = export_face_of_model(*in.model, *in.tracks, in.fps);
+    face.mesh = std::move(in.mesh);  // the model's rest mesh, or --mesh with the same vertices
+  } else {
+    face.mesh = std::move(in.mesh);
+    face.expressions = std::move(in.expressions);
+    face.curves = std::move(in.curves);
+  }
+  if (in.labels) face.labels = std::move(*in.labels);
+  if (in.points) face.points = std::move(in.points);
+  return face;
 }
 
 }  // namespace hanimface::cli

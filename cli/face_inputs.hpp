@@ -4,6 +4,7 @@
 // written by import-x3d).
 
 #include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_export.hpp"
 #include "hanimface/gltf/gltf_write.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
@@ -38,14 +39,14 @@ struct FaceInputs {
 /// Reads and checks what `args` names; Error naming `command` and the option otherwise.
 FaceInputs load_face_inputs(FaceArgs args, const std::string& command, bool labels_required);
 
-/// The inputs as a glTF face: a model as its decoder's columns driven by the tracks
-/// (gltf_face_of_model), with the given labels and points instead of the model's when given.
-GltfFace gltf_face_of_inputs(FaceInputs inputs);
+/// The inputs as a face to export: a model as its decoder's columns driven by the tracks
+/// (export_face_of_model), with the given labels and points instead of the model's when given.
+ExportFace export_face_of_inputs(FaceInputs inputs);
 
 /// True for a .glb or .gltf file name.
 bool is_gltf_output(const std::string& path);
 
-/// decode -o OUT.glb: the model and its tracks as glTF (gltf_face_of_model), with a line of stats.
+/// decode -o OUT.glb: the model and its tracks as glTF (export_face_of_model), with a line of stats.
 void write_model_gltf(const std::string& path, const FaceModel& model, const Tracks& tracks, double fps);
 
 /// One line of what export_gltf wrote.

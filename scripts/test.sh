@@ -29,8 +29,11 @@ fi
 echo "== Release build"
 # Tests and benchmarks named explicitly: scripts/demo.sh configures the same folder without them,
 # and CMake would keep that choice.
-bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release -DHANIMFACE_BUILD_TESTS=ON -DHANIMFACE_BUILD_BENCH=ON
+bash "$here/scripts/build.sh" "$here/build" -DCMAKE_BUILD_TYPE=Release -DHANIMFACE_BUILD_TESTS=ON -DHANIMFACE_BUILD_BENCH=ON \
+  -DHANIMFACE_BUILD_EXPERIMENTS=ON
 (cd "$here/build" && ctest --output-on-failure --no-tests=error -j "$(nproc)")
+echo "== find_package(hanimface) from an installed tree, and the README's C++ example"
+bash "$here/scripts/test-install.sh" "$here/build"
 
 if [ "$sanitize" = 1 ]; then
   echo "== ASan + UBSan build (clang; also the fuzz targets)"

@@ -18,10 +18,10 @@ namespace hanimface::test {
 
 /// The embedded head with LOE 3 points, expansion regions, its 11 expressions and 24 frames of
 /// their animation.
-inline const GltfFace& procedural_gltf_face() {
-  static const GltfFace face = [] {
+inline const ExportFace& procedural_gltf_face() {
+  static const ExportFace face = [] {
     const ProceduralHead head = make_procedural_head();
-    GltfFace f;
+    ExportFace f;
     f.mesh = head.shapes.neutral;
     f.points = place_feature_points(f.mesh, PlacementPreset::ProceduralHead, 3);
     f.labels = expansion_labels(f.mesh, *f.points);

@@ -1,7 +1,7 @@
 #include "hanimface/core/warning.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"

@@ -1,7 +1,7 @@
 // The anatomical region catalog: the published LOE 1 names, the nesting LOE 1 <- LOE 2 <- LOE 3,
 // mirrors, H-Anim names, lookups, and the load-time validation of broken catalogs.
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/embedded.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "test_support.hpp"
 
 #include <nlohmann/json.hpp>

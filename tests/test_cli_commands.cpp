@@ -6,12 +6,12 @@
 #include "fuzz/samples.hpp"
 #include "test_support.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -263,7 +263,7 @@ TEST_F(DemoCommands, InfoAndConvertOnGltf) {
 }
 
 // The codec on real data, in the same run as the eval's baselines: ICT-FaceKit and the Jin action
-// units. The bars are the GUIDE's (unseen combinations: the region codec far below no motion).
+// units. The bars are docs/eval.md's (unseen combinations: the region codec far below no motion).
 TEST(RealData, EvalOnIctFaceKitAndJin) {
   HANIMFACE_SKIP_WHEN_SANITIZED("two evaluations on real data take many minutes there");
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");

@@ -6,12 +6,12 @@
 #include "hanimface/expression/missing_points.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/expression/mvc.hpp"
-#include "hanimface/expression/rigid.hpp"
 #include "hanimface/hanim/x3d_export.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/mesh/rigid.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -815,7 +815,7 @@ TEST(Codec, DecoderColumnsAsX3dDisplacersPlayTheDecode) {
   Tracks tracks = tracks_from_frames(model, some);
   const MatrixXfR decoded = decode(model, tracks);
 
-  X3dFace face;
+  ExportFace face;
   face.mesh = mesh;
   face.labels.loe = 1;
   face.labels.labels = part.labels;

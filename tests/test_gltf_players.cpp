@@ -7,6 +7,7 @@
 
 #include "gltf_test_support.hpp"
 #include "hanimface/expression/codec.hpp"
+#include "hanimface/expression/model_export.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/gltf/gltf_view.hpp"
 #include "hanimface/gltf/gltf_write.hpp"
@@ -135,7 +136,7 @@ std::string without_material(std::string x3d) { return std::regex_replace(x3d, s
 TEST(GltfValidator, ProceduralHeadInBothLayoutsAndItsCodec) {
   REQUIRE_NODE(false);
   TempDir dir;
-  const GltfFace& face = test::procedural_gltf_face();
+  const ExportFace& face = test::procedural_gltf_face();
   export_gltf(dir / "head.glb", face);
   GltfExportOptions o;
   o.layout = GltfLayout::Segments;
@@ -150,7 +151,7 @@ TEST(GltfValidator, ProceduralHeadInBothLayoutsAndItsCodec) {
   tracks.poses.assign(static_cast<size_t>(tracks.num_frames()), RigidPose{});
   for (size_t k = 0; k < tracks.poses.size(); ++k)
     tracks.poses[k].rotation = Eigen::AngleAxisd(0.02 * static_cast<double>(k), Eigen::Vector3d::UnitY());
-  export_gltf(dir / "codec.glb", gltf_face_of_model(model, tracks, 24.0));
+  export_gltf(dir / "codec.glb", export_face_of_model(model, tracks, 24.0));
   EXPECT_GLTF_VALID(dir / "codec.glb");
 }
 
@@ -159,7 +160,7 @@ TEST(GltfValidator, IctFaceKitShapesAnimationAndEncodedModel) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
   TempDir dir;
   const BlendshapeSet set = read_blendshape_folder(data_path);
-  GltfFace face;
+  ExportFace face;
   face.mesh = set.neutral;
   face.points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
   face.labels = test::expansion_labels(face.mesh, *face.points);
@@ -169,7 +170,7 @@ TEST(GltfValidator, IctFaceKitShapesAnimationAndEncodedModel) {
   EXPECT_EQ(s.targets, 53);
   EXPECT_GLTF_VALID(dir / "ict.glb");
   const Encoded e = ict_encoded(3);
-  GltfFace f = gltf_face_of_model(e.model, e.tracks, 30.0);
+  ExportFace f = export_face_of_model(e.model, e.tracks, 30.0);
   f.points = face.points;
   export_gltf(dir / "ict_codec.glb", f);
   EXPECT_GLTF_VALID(dir / "ict_codec.glb");
@@ -186,7 +187,7 @@ TEST(GltfValidator, JinImportAndItsEncodedModel) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_GLTF_VALID(dir / "jin.glb");
   const Encoded e = jin_encoded();
-  export_gltf(dir / "jin_codec.glb", gltf_face_of_model(e.model, e.tracks, 30.0));
+  export_gltf(dir / "jin_codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
   EXPECT_GLTF_VALID(dir / "jin_codec.glb");
 }
 
@@ -215,14 +216,14 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
     for (int c = 0; c < 3; ++c) frame.V(v, c) = decoded(key, 3 * v + c);
   TempDir dir;
   // (a) the codec as morph targets, (c) the decoded frame as a static mesh: glTF ...
-  GltfFace a = gltf_face_of_model(e.model, e.tracks, 30.0);
+  ExportFace a = export_face_of_model(e.model, e.tracks, 30.0);
   a.mesh = mesh;
   export_gltf(dir / "a.glb", a);
-  GltfFace c;
+  ExportFace c;
   c.mesh = frame;
   export_gltf(dir / "c.glb", c);
   // ... and X3D (one skin, unlit, the same Viewpoint).
-  X3dFace xa;
+  ExportFace xa;
   xa.mesh = mesh;
   xa.labels = e.labels;
   xa.expressions = decoder_columns(e.model);
@@ -231,7 +232,7 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
   xo.layout = X3dLayout::Skin;
   const std::string xa_text = without_material(x3d_document(xa, xo));
   test::write_text(dir / "a.x3d", xa_text);
-  X3dFace xc;
+  ExportFace xc;
   xc.mesh = frame;
   xc.labels = e.labels;
   std::string xc_text = without_material(x3d_document(xc, xo));
@@ -283,7 +284,7 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     e = ict_encoded(long_run() ? 3 : 1);
   } else {
     // Without the real data: the embedded head at LOE 1.
-    const GltfFace& f = test::procedural_gltf_face();
+    const ExportFace& f = test::procedural_gltf_face();
     const ProceduralHead head = make_procedural_head();
     const FeaturePoints points = place_feature_points(f.mesh, PlacementPreset::ProceduralHead, 1);
     e.labels = test::expansion_labels(f.mesh, points);
@@ -292,7 +293,7 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     e.tracks = head_frame_tracks(e.model, evaluate_blendshapes(head.shapes, *f.curves).frames.topRows(8));
   }
   TempDir dir;
-  export_gltf(dir / "codec.glb", gltf_face_of_model(e.model, e.tracks, 30.0));
+  export_gltf(dir / "codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
   const MatrixXfR decoded = decode(e.model, e.tracks);
   const int key = e.tracks.num_frames() - 1;
   const auto r =
@@ -337,7 +338,7 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
     GTEST_SKIP() << e.what();
   }
   // The head's 4 s animation at 30 fps: the jaw opens from 0.3 s on and most at 1 s.
-  GltfFace face = test::procedural_gltf_face();
+  ExportFace face = test::procedural_gltf_face();
   const ProceduralHead head = make_procedural_head();
   face.curves = procedural_head_curves(head);
   const FaceModel model = fit_face_model(face.mesh, shapes_as_frames(head.shapes).frames, face.labels.feature_vertices,
@@ -347,7 +348,7 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
   ViewFolder view;
   view.title = "procedural head: original and decoded";
   view.face = face;
-  view.decoded = gltf_face_of_model(model, tracks, 30.0);
+  view.decoded = export_face_of_model(model, tracks, 30.0);
   view.decoded->labels = face.labels;
   view.decoded->points = face.points;
   const MatrixXfR decoded = decode(model, tracks);

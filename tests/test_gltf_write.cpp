@@ -1,18 +1,19 @@
 // glTF export: round trips through our reader, what the file holds (tinygltf's view of it), an
 // encoded model played as morph targets, malformed input, and the Khronos validator.
 
+#include "hanimface/expression/model_export.hpp"
 #include "hanimface/gltf/gltf_write.hpp"
 
 #include "gltf_test_support.hpp"
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
@@ -80,7 +81,7 @@ Eigen::MatrixXd triangle_corners(const Mesh& m) {
 }  // namespace
 
 TEST(GltfWrite, ProceduralHeadRoundTripsThroughTheReader) {
-  const GltfFace& face = test::procedural_gltf_face();
+  const ExportFace& face = test::procedural_gltf_face();
   TempDir dir;
   for (const char* name : {"head.glb", "head.gltf"}) {
     SCOPED_TRACE(name);
@@ -107,7 +108,7 @@ TEST(GltfWrite, ProceduralHeadRoundTripsThroughTheReader) {
 }
 
 TEST(GltfWrite, TheFileHoldsRegionsPointsBoundsAndSparseTargets) {
-  const GltfFace& face = test::procedural_gltf_face();
+  const ExportFace& face = test::procedural_gltf_face();
   TempDir dir;
   export_gltf(dir / "head.glb", face);
   const tinygltf::Model m = load(dir / "head.glb");
@@ -176,7 +177,7 @@ TEST(GltfWrite, TheFileHoldsRegionsPointsBoundsAndSparseTargets) {
 }
 
 TEST(GltfWrite, SegmentsLayoutHasOnePrimitivePerRegionAndTheSameSurface) {
-  const GltfFace& face = test::procedural_gltf_face();
+  const ExportFace& face = test::procedural_gltf_face();
   GltfExportOptions o;
   o.layout = GltfLayout::Segments;
   TempDir dir;
@@ -236,7 +237,7 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
     }
   }
   const MatrixXfR decoded = decode(model, tracks);
-  const GltfFace face = gltf_face_of_model(model, tracks, 30.0);
+  const ExportFace face = export_face_of_model(model, tracks, 30.0);
   EXPECT_EQ(face.expressions->num_shapes(), 3 * model.num_features() + static_cast<int>(model.correction.modes.size()));
   ASSERT_EQ(face.poses.size(), 10u);
   TempDir dir;
@@ -276,65 +277,65 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
 }
 
 TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
-  const GltfFace& good = test::procedural_gltf_face();
+  const ExportFace& good = test::procedural_gltf_face();
   TempDir dir;
   const fs::path out = dir / "bad.glb";
-  auto expect_error = [&](const GltfFace& f, const char* expected, GltfExportOptions o = {}) {
+  auto expect_error = [&](const ExportFace& f, const char* expected, GltfExportOptions o = {}) {
     EXPECT_THROW_MSG(export_gltf(out, f, o), Error, expected);
     EXPECT_FALSE(fs::exists(out)) << "an output file was left after: " << expected;
   };
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.labels.labels.conservativeResize(f.labels.labels.size() - 1);
     expect_error(f, "region labels for a mesh of");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.labels.labels[3] = f.labels.num_regions();
     expect_error(f, "label 122 of vertex 3 out of range");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.points->vertices[0] = f.mesh.num_vertices();
     expect_error(f, "out of range");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.expressions->deltas.conservativeResize(Eigen::NoChange, f.expressions->deltas.cols() - 3);
     expect_error(f, "expression deltas are");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.expressions->deltas(2, 5) = std::numeric_limits<float>::quiet_NaN();
     expect_error(f, "expression delta is NaN");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.curves->names[0] = "smile_that_is_not_there";
     expect_error(f, "weight curve 'smile_that_is_not_there' names no expression");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.curves->times[2] = f.curves->times[1];
     expect_error(f, "times do not increase at frame 2");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.curves->W(0, 0) = std::nanf("");
     expect_error(f, "weight is NaN");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.mesh.V(0, 0) = std::numeric_limits<double>::infinity();
     expect_error(f, "NaN or infinite position");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.poses.resize(3);
     expect_error(f, "3 head poses for");
   }
   {
-    GltfFace f = good;
+    ExportFace f = good;
     f.labels = RegionLabels{};
     GltfExportOptions o;
     o.layout = GltfLayout::Segments;
@@ -343,7 +344,7 @@ TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
   EXPECT_THROW_MSG(export_gltf(dir / "head.obj", good), Error, "expected a .glb or .gltf");
   EXPECT_THROW_MSG(parse_gltf_layout("layers"), Error, "unknown glTF layout 'layers'", "single or segments");
   // A mesh alone is a valid export.
-  GltfFace plain_mesh;
+  ExportFace plain_mesh;
   plain_mesh.mesh = good.mesh;
   const GltfExportStats s = export_gltf(dir / "plain.glb", plain_mesh);
   EXPECT_EQ(s.targets, 0);
@@ -355,7 +356,7 @@ TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
 namespace hanimface {
 
 TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
-  const GltfFace& face = test::procedural_gltf_face();
+  const ExportFace& face = test::procedural_gltf_face();
   test::TempDir dir;
   const std::string d = dir.path().string();
   write_obj(dir / "head.obj", face.mesh);

@@ -1,3 +1,4 @@
+#include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "test_support.hpp"
 

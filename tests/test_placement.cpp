@@ -1,11 +1,12 @@
 #include <algorithm>
 #include "hanimface/landmarks/placement.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/obj.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
+#include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"

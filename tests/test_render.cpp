@@ -1,5 +1,5 @@
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/io/formats.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/render/render.hpp"
 #include "test_support.hpp"

@@ -2,10 +2,10 @@
 // filter and landmarks -> tracks.
 #include "test_support.hpp"
 
-#include "hanimface/io/formats.hpp"
+#include "hanimface/eval/closed_loop.hpp"
+#include "hanimface/formats/formats.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"
-#include "hanimface/tracking/closed_loop.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"

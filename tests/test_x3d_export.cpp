@@ -1,12 +1,12 @@
 #include "hanimface/hanim/x3d_export.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/hanim/x3d_import.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -48,11 +48,11 @@ FeaturePoints points_at(const Mesh& mesh, const std::vector<int>& vertices, int 
   return P;
 }
 
-X3dFace procedural_face(int resolution = 112, int frames = 24) {
+ExportFace procedural_face(int resolution = 112, int frames = 24) {
   HeadOptions ho;
   ho.resolution = resolution;
   const ProceduralHead head = make_procedural_head(ho);
-  X3dFace face;
+  ExportFace face;
   face.mesh = head.shapes.neutral;
   face.points = points_at(face.mesh, place_procedural_head_loe3(head), 3);
   face.labels = test::expansion_labels(face.mesh, *face.points);
@@ -61,8 +61,8 @@ X3dFace procedural_face(int resolution = 112, int frames = 24) {
   return face;
 }
 
-const X3dFace& default_procedural_face() {
-  static const X3dFace face = procedural_face();
+const ExportFace& default_procedural_face() {
+  static const ExportFace face = procedural_face();
   return face;
 }
 
@@ -72,7 +72,7 @@ const X3dFace& default_procedural_face() {
 // they round to the same floats.
 Eigen::MatrixXf as_float(const Eigen::MatrixXd& m) { return m.cast<float>(); }
 
-void expect_round_trip(const X3dFace& face, const X3dImport& x) {
+void expect_round_trip(const ExportFace& face, const X3dImport& x) {
   EXPECT_TRUE(x.exact);
   ASSERT_EQ(x.mesh.num_vertices(), face.mesh.num_vertices());
   EXPECT_TRUE(as_float(x.mesh.V) == as_float(face.mesh.V)) << "positions differ from float(V)";
@@ -115,8 +115,8 @@ void expect_round_trip(const X3dFace& face, const X3dImport& x) {
 }
 
 /// What an import holds, as a face to export again.
-X3dFace face_of(const X3dImport& x) {
-  X3dFace face;
+ExportFace face_of(const X3dImport& x) {
+  ExportFace face;
   face.mesh = x.mesh;
   face.labels.loe = x.loe;
   face.labels.labels = x.labels;
@@ -126,7 +126,7 @@ X3dFace face_of(const X3dImport& x) {
   return face;
 }
 
-X3dImport export_import(const X3dFace& face, X3dLayout layout, const fs::path& path, X3dExportStats* stats = nullptr) {
+X3dImport export_import(const ExportFace& face, X3dLayout layout, const fs::path& path, X3dExportStats* stats = nullptr) {
   X3dExportOptions o;
   o.layout = layout;
   const X3dExportStats s = export_x3d(path, face, o);
@@ -240,7 +240,7 @@ BrowserResult run_browser(const fs::path& file, double f0, double f1, const fs::
 // ---- round trips ---------------------------------------------------------------------------------
 
 TEST(X3dExport, ProceduralHeadRoundTripsInBothLayouts) {
-  const X3dFace& face = default_procedural_face();
+  const ExportFace& face = default_procedural_face();
   TempDir dir;
   for (X3dLayout layout : {X3dLayout::Segments, X3dLayout::Skin}) {
     SCOPED_TRACE(layout == X3dLayout::Skin ? "skin" : "segments");
@@ -257,7 +257,7 @@ TEST(X3dExport, ProceduralHeadRoundTripsInBothLayouts) {
 }
 
 TEST(X3dExport, SegmentsFollowTheCatalogAndTheFaceJointsExist) {
-  const X3dFace& face = default_procedural_face();
+  const ExportFace& face = default_procedural_face();
   TempDir dir;
   export_x3d(dir / "head.x3d", face);
   pugi::xml_document doc;
@@ -281,7 +281,7 @@ TEST(X3dExport, SegmentsFollowTheCatalogAndTheFaceJointsExist) {
 
 // The decoder operator's columns: hundreds of sparse shapes, weights far outside [0, 1].
 TEST(X3dExport, ManySparseDisplacersWithLargeSignedWeightsRoundTrip) {
-  X3dFace face = procedural_face(40, 2);
+  ExportFace face = procedural_face(40, 2);
   const int nv = face.mesh.num_vertices();
   const int shapes = 3 * 122;
   std::mt19937 rng(7);
@@ -333,7 +333,7 @@ void strip_hanimface_metadata(const fs::path& in, const fs::path& out) {
 /// Import of the segments export with its metadata stripped: the face is rebuilt by segment names
 /// (LOE 1 catalog) and by welding the segments' copies of border vertices. The vertices come back
 /// in another order, so they are matched by position (float, as the file holds them).
-void expect_rebuilt_without_metadata(const X3dFace& face, const fs::path& dir, const X3dImportOptions& options = {},
+void expect_rebuilt_without_metadata(const ExportFace& face, const fs::path& dir, const X3dImportOptions& options = {},
                                      int unwelded_copies = 0) {
   export_x3d(dir / "with.x3d", face);
   strip_hanimface_metadata(dir / "with.x3d", dir / "without.x3d");
@@ -404,7 +404,7 @@ TEST(X3dExport, WithoutItsMetadataAFaceIsRebuiltBySegmentNamesAndWelding) {
       F.row(t) << i * n + j, (i + 1) * n + j, i * n + j + 1;
       F.row(t + 1) << i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1;
     }
-  X3dFace face;
+  ExportFace face;
   face.mesh = mesh_from_triangles(V, F);
   face.labels.loe = 1;
   face.labels.region_names = {"Left_cheek", "Right_cheek", "Chin", "Nasal_tip"};
@@ -428,7 +428,7 @@ TEST(X3dExport, WithoutItsMetadataAFaceIsRebuiltBySegmentNamesAndWelding) {
 
 TEST(X3dExport, JinWithoutItsMetadataIsRebuiltTheSame) {
   HANIMFACE_REQUIRE_DATA("web3d-jin-loe1/JinJawDrop.x3d");
-  const X3dFace face = face_of(import_x3d(data_path));
+  const ExportFace face = face_of(import_x3d(data_path));
   TempDir dir;
   // The exported copies of a vertex carry the same numbers, so a weld of exact copies rebuilds
   // the face; the default tolerance (1e-3 of the diagonal) would also join 4 pairs of the
@@ -439,7 +439,7 @@ TEST(X3dExport, JinWithoutItsMetadataIsRebuiltTheSame) {
 }
 
 TEST(X3dExport, UnlabelledVerticesAndNoOptionalPartsRoundTrip) {
-  X3dFace face;
+  ExportFace face;
   face.mesh = default_procedural_face().mesh;
   face.labels = default_procedural_face().labels;
   for (int v = 0; v < face.mesh.num_vertices(); v += 7) face.labels.labels[v] = -1;
@@ -453,7 +453,7 @@ TEST(X3dExport, UnlabelledVerticesAndNoOptionalPartsRoundTrip) {
 TEST(X3dExport, IctFaceKitLoe3WithItsExpressionsRoundTrips) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
   const BlendshapeSet set = read_blendshape_folder(data_path);
-  X3dFace face;
+  ExportFace face;
   face.mesh = set.neutral;
   face.points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
   face.labels = test::expansion_labels(face.mesh, *face.points);
@@ -473,7 +473,7 @@ TEST(X3dExport, IctFaceKitLoe3WithItsExpressionsRoundTrips) {
 
 TEST(X3dExport, JinReExportedFromItsImportRoundTrips) {
   HANIMFACE_REQUIRE_DATA("web3d-jin-loe1/JinJawDrop.x3d");
-  const X3dFace face = face_of(import_x3d(data_path));
+  const ExportFace face = face_of(import_x3d(data_path));
   TempDir dir;
   for (X3dLayout layout : {X3dLayout::Segments, X3dLayout::Skin}) {
     SCOPED_TRACE(layout == X3dLayout::Skin ? "skin" : "segments");
@@ -513,7 +513,7 @@ TEST(X3dExport, CliReExportsAJinImportFolder) {
 }
 
 TEST(X3dExport, CliExportsAProceduralHeadWithAnExpressionFolder) {
-  const X3dFace& face = default_procedural_face();
+  const ExportFace& face = default_procedural_face();
   TempDir dir;
   write_obj(dir / "head.obj", face.mesh);
   write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names, face.labels.feature_vertices, 3,
@@ -547,7 +547,7 @@ TEST(X3dExport, CliExportsAProceduralHeadWithAnExpressionFolder) {
 }
 
 TEST(X3dExport, CliExportsAPointCacheAsOneDisplacerPerFrame) {
-  const X3dFace face = procedural_face(40, 6);
+  const ExportFace face = procedural_face(40, 6);
   TempDir dir;
   write_obj(dir / "head.obj", face.mesh);
   write_labels_json(dir / "labels.json", face.mesh, face.labels.labels, face.labels.region_names, face.labels.feature_vertices, 3,
@@ -570,60 +570,60 @@ TEST(X3dExport, CliExportsAPointCacheAsOneDisplacerPerFrame) {
 // ---- malformed input ------------------------------------------------------------------------------
 
 TEST(X3dExport, MalformedInputsGiveClearErrors) {
-  const X3dFace& good = default_procedural_face();
+  const ExportFace& good = default_procedural_face();
   TempDir dir;
   const fs::path out = dir / "bad.x3d";
-  auto expect_error = [&](const X3dFace& f, const char* expected) {
+  auto expect_error = [&](const ExportFace& f, const char* expected) {
     EXPECT_THROW_MSG(export_x3d(out, f), Error, expected);
     EXPECT_FALSE(fs::exists(out)) << "an output file was left after: " << expected;
   };
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.labels.labels.conservativeResize(f.labels.labels.size() - 1);
     expect_error(f, "region labels for a mesh of");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.labels.labels[3] = f.labels.num_regions();
     expect_error(f, "label 122 of vertex 3 out of range");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.labels.region_names[5] = "Left_elbow";
     expect_error(f, "region 'Left_elbow' (label 5) is not a region of the LOE 3 catalog");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.points->vertices[0] = f.mesh.num_vertices();
     expect_error(f, "out of range");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.points->names[1] = "nowhere";
     expect_error(f, "feature point 'nowhere' is not named after a catalog region");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.expressions->deltas.conservativeResize(Eigen::NoChange, f.expressions->deltas.cols() - 3);
     expect_error(f, "expression deltas are");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.curves->names[0] = "smile_that_is_not_there";
     expect_error(f, "weight curve 'smile_that_is_not_there' names no expression");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.curves->times[2] = -1.0;
     expect_error(f, "times decrease at frame 2");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.curves->W(0, 0) = std::nanf("");
     expect_error(f, "weight is NaN");
   }
   {
-    X3dFace f = good;
+    ExportFace f = good;
     f.mesh.V(0, 0) = std::numeric_limits<double>::infinity();
     expect_error(f, "NaN or infinite position");
   }
@@ -631,7 +631,7 @@ TEST(X3dExport, MalformedInputsGiveClearErrors) {
 }
 
 TEST(X3dExport, CliRejectsAMismatchedLabelsFile) {
-  const X3dFace& face = default_procedural_face();
+  const ExportFace& face = default_procedural_face();
   TempDir dir;
   write_obj(dir / "head.obj", face.mesh);
   test::write_text(dir / "labels.json", R"({"loe": 3, "labels": [0, 0, 0], "regions": [{"name": "Mid_forehead"}]})");
@@ -652,7 +652,7 @@ TEST(X3dExport, CliRejectsAMismatchedLabelsFile) {
 }
 
 TEST(X3dExport, ImportRejectsMetadataThatDisagreesWithTheGeometry) {
-  X3dFace face;
+  ExportFace face;
   face.mesh = mesh_from_triangles((Eigen::MatrixXd(4, 3) << 0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0).finished(),
                                   (Eigen::MatrixXi(2, 3) << 0, 1, 2, 1, 3, 2).finished());
   face.labels.loe = 1;
@@ -679,7 +679,7 @@ TEST(X3dExport, ImportRejectsMetadataThatDisagreesWithTheGeometry) {
 
 TEST(X3dExport, ProceduralHeadPassesTheX3dSchema) {
   REQUIRE_XMLLINT();
-  const X3dFace& face = default_procedural_face();
+  const ExportFace& face = default_procedural_face();
   TempDir dir;
   for (X3dLayout layout : {X3dLayout::Segments, X3dLayout::Skin}) {
     X3dExportOptions o;
@@ -695,7 +695,7 @@ TEST(X3dExport, ProceduralHeadPassesTheX3dSchema) {
   export_x3d(dir / "nocoord.x3d", face, o);
   const CliRun r = xmllint(dir / "nocoord.x3d", false);
   EXPECT_EQ(r.code, 0) << r.out.substr(0, 2000);
-  X3dFace still = face;
+  ExportFace still = face;
   still.expressions.reset();
   still.curves.reset();
   o.layout = X3dLayout::Skin;
@@ -712,7 +712,7 @@ TEST_P(X3dBrowser, XiteShowsTheAnimationMovingOnlyTheMovingPart) {
   const std::string missing = browser_missing();
   if (!missing.empty()) GTEST_SKIP() << "X_ITE browser test skipped: " << missing;
   const std::string which = GetParam();
-  X3dFace face;
+  ExportFace face;
   X3dExportOptions o;
   if (which.rfind("procedural", 0) == 0) {
     face = default_procedural_face();

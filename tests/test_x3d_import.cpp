@@ -1,6 +1,6 @@
 #include "hanimface/hanim/x3d_import.hpp"
 
-#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "test_support.hpp"
 

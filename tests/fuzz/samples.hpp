@@ -138,7 +138,7 @@ inline std::string sample_values_text() { return "# one value per vertex\n0\n0.5
 /// The quad of sample_mesh over two LOE 1 regions with one expression and a weight curve, as
 /// export_x3d writes it (with its hanimface metadata: the exact import path).
 inline std::string sample_x3d_export() {
-  X3dFace face;
+  ExportFace face;
   face.mesh = sample_mesh();
   face.labels.loe = 1;
   face.labels.region_names = {"Left_cheek", "Right_cheek"};

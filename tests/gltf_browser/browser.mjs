@@ -1,5 +1,5 @@
 // What the glTF browser checks share: a local HTTP server with the MIME types X_ITE and ES modules
-// need (GUIDE §4: text/css, text/javascript), headless Debian chromium through playwright-core
+// need (docs/method.md: text/css, text/javascript), headless Debian chromium through playwright-core
 // (never a downloaded browser), and pixel statistics of two screenshots.
 import { chromium } from "playwright-core";
 import http from "node:http";

@@ -2,7 +2,7 @@
 // animated file at one key of its animation, (c) our CPU decode of that key written as a static
 // mesh, unlit with the same per-vertex colours, and compares the pictures; it also compares (a)
 // with the rest pose to show how much the motion itself changes. three.js loads .glb files,
-// X_ITE .x3d files (its lit renders keep rest-pose normals under displacers: GUIDE §4).
+// X_ITE .x3d files (its lit renders keep rest-pose normals under displacers: docs/method.md).
 //
 //   node compare.mjs [--three A.glb,C.glb --time T] [--x3d A.x3d,C.x3d --fraction F] --out DIR [--size W,H]
 //

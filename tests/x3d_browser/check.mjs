@@ -33,7 +33,7 @@ function parseArgs(argv) {
   return a;
 }
 
-// X_ITE refuses its stylesheet and modules when the types are wrong (GUIDE §4).
+// X_ITE refuses its stylesheet and modules when the types are wrong (docs/method.md).
 const TYPES = {
   ".html": "text/html", ".js": "text/javascript", ".mjs": "text/javascript", ".css": "text/css",
   ".x3d": "model/x3d+xml", ".json": "application/json", ".wasm": "application/wasm", ".png": "image/png",

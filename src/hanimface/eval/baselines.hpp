@@ -1,5 +1,5 @@
 #pragma once
-/// \file Baselines the region codec is measured against (GUIDE §3), each fitted on training
+/// \file Baselines the region codec is measured against (docs/method.md, "How it is measured"), each fitted on training
 /// frames only and then applied to frames it never saw:
 /// - feature-driven (they read only the feature vertices of a frame): global ridge regression from
 ///   feature displacements to all vertex displacements, and RBF interpolation of the feature
@@ -41,7 +41,7 @@ enum class RidgePrior {
 struct RidgeOptions {
   /// lambda = max(relative * trace(X^T X) / 3K, (floor * diagonal)^2): a floor in mesh units keeps
   /// a direction in which training moved a feature point by noise only from getting a huge
-  /// coefficient (GUIDE §2: errors of 500 cm otherwise).
+  /// coefficient (docs/method.md, "Design points"; the test RidgeFloorKeepsUnseenDirectionsBounded).
   double relative = 1e-3;
   double floor = 1e-3;  ///< fraction of the rest bounding-box diagonal
   RidgePrior prior = RidgePrior::Zero;

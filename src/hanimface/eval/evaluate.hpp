@@ -1,7 +1,7 @@
 #pragma once
 /// \file The evaluation driver: every method (the baselines here, the region codec's variants from
 /// expression/) is fitted on the same training frames with the same feature points and judged on
-/// the same test frames; one row per method with errors, sizes and times (GUIDE §3).
+/// the same test frames; one row per method with errors, sizes and times (docs/eval.md).
 ///
 /// Two regimes:
 /// - feature-driven rows get the test frames with every coordinate outside the feature vertices

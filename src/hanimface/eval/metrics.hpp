@@ -1,6 +1,6 @@
 #pragma once
 /// \file Error and size measures for comparing approximated animation frames with the truth
-/// (GUIDE §3): RMSE and maximum per-vertex error, in mesh units and in % of the bounding-box
+/// (docs/method.md, "How it is measured"): RMSE and maximum per-vertex error, in mesh units and in % of the bounding-box
 /// diagonal, over all vertices and over the vertices that move; the KG error (Karni & Gotsman
 /// 2004); per-region and per-vertex errors; bytes and bits per vertex per frame.
 ///

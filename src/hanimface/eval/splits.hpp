@@ -1,5 +1,5 @@
 #pragma once
-/// \file Training / test splits for the evaluation (GUIDE §3): unseen random combinations of the
+/// \file Training / test splits for the evaluation (docs/eval.md): unseen random combinations of the
 /// shapes, leave-expressions-out (train without a group of shapes, test on that group), and a
 /// temporal split of a sequence; plus the Web3D Jin LOE 1 action units as one blendshape set.
 

@@ -7,9 +7,9 @@
 /// dr(t) the feature-point displacements in the head frame and (R, T) the rigid head pose.
 /// D is stored and evaluated as one dense block per region (its vertices by its drivers).
 
-#include "hanimface/expression/rigid.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/mesh.hpp"
+#include "hanimface/mesh/rigid.hpp"
 
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
@@ -41,7 +41,7 @@ struct CodecOptions {
   double interior_ridge = 1e-2;
   /// Absolute ridge floor: as if every driver had moved this fraction of the bounding-box diagonal
   /// in every training frame. Directions training never excited fall back to the geometric prior
-  /// instead of exploding (GUIDE §2).
+  /// instead of exploding (docs/method.md, "Design points").
   double ridge_floor = 1e-3;
   /// The cage apex sits this fraction of the region's radius above the representative vertex, along
   /// the region's mean normal, so that a bulging patch lies inside its cage (docs/codec.md). The

@@ -1,6 +1,6 @@
 #include "hanimface/expression/jaw.hpp"
 
-#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/catalog/catalog.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>

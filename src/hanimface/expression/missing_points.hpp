@@ -27,7 +27,7 @@ Eigen::MatrixXf feature_motion_basis(const Eigen::MatrixXd& X);
 
 /// W (q by p) = argmin |X W^T - Y|^2 + lambda |W - W0|^2 for samples X (n by p), Y (n by q) and a
 /// prior W0 (q by p): ridge regression shrunk towards W0, so that directions the samples never
-/// excite keep the prior (GUIDE §2). Solved in the smaller form: p by p, or n by n through
+/// excite keep the prior (docs/method.md, "Design points"). Solved in the smaller form: p by p, or n by n through
 /// (X^T X + lambda I)^-1 X^T = X^T (X X^T + lambda I)^-1. The fill below is this with X the
 /// observed points' columns of B, Y the missing ones', W0 the interpolation and lambda = s; the
 /// tracker's fill (tracking/tracker_fill.hpp) with training frames as the samples.

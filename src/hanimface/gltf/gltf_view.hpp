@@ -20,8 +20,8 @@ namespace hanimface {
 
 struct ViewFolder {
   std::string title = "hanimface";
-  GltfFace face;                    ///< the face (the original, when `decoded` is given)
-  std::optional<GltfFace> decoded;  ///< an encoded model's decode, shown beside `face`
+  ExportFace face;                    ///< the face (the original, when `decoded` is given)
+  std::optional<ExportFace> decoded;  ///< an encoded model's decode, shown beside `face`
   /// #keys by #V distances between the two at each animation key; needs `decoded`.
   std::optional<MatrixXfR> error;
   std::string units;  ///< unit of the positions, for the colour bar ("cm"), may be empty

@@ -1,8 +1,8 @@
 #include "hanimface/gltf/gltf_write.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/render/render.hpp"
 
@@ -68,7 +68,7 @@ struct Checked {
   std::vector<int> curve_shape;  ///< per curve, its shape
 };
 
-Checked check(const GltfFace& face, const GltfExportOptions& o) {
+Checked check(const ExportFace& face, const GltfExportOptions& o) {
   Checked c;
   const Mesh& m = face.mesh;
   const int nv = m.num_vertices();
@@ -310,7 +310,7 @@ nlohmann::json rgb_json(const std::vector<Rgb>& colors) {
   return out;
 }
 
-tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Checked& c, GltfExportStats& stats) {
+tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const Checked& c, GltfExportStats& stats) {
   const Mesh& m = face.mesh;
   const int nv = m.num_vertices();
   const bool labelled = face.labels.labels.size() > 0;
@@ -525,7 +525,7 @@ tinygltf::Model build(const GltfFace& face, const GltfExportOptions& o, const Ch
 
 }  // namespace
 
-GltfExportStats export_gltf(const fs::path& path, const GltfFace& face, const GltfExportOptions& options) {
+GltfExportStats export_gltf(const fs::path& path, const ExportFace& face, const GltfExportOptions& options) {
   const std::string ext = lower_extension(path);
   if (ext != ".glb" && ext != ".gltf") fail(fmt::format("{}: expected a .glb or .gltf file name", path.string()));
   const Checked checked = check(face, options);
@@ -554,54 +554,6 @@ GltfExportStats export_gltf(const fs::path& path, const GltfFace& face, const Gl
   }
   stats.bytes = static_cast<size_t>(fs::file_size(path));
   return stats;
-}
-
-RegionLabels model_region_labels(const FaceModel& model) {
-  RegionLabels L;
-  L.loe = model.loe;
-  L.method = "model";
-  L.labels = Eigen::VectorXi::Constant(model.num_vertices(), -1);
-  for (const RegionBlock& b : model.blocks)
-    for (int v : b.vertices) L.labels[v] = b.region;
-  L.region_names = model.region_names;
-  L.feature_vertices = model.feature_vertices;
-  return L;
-}
-
-FeaturePoints model_feature_points(const FaceModel& model) {
-  FeaturePoints P;
-  P.loe = model.loe;
-  P.mesh_vertices = model.num_vertices();
-  P.mesh_hash = position_hash_hex(model.mesh.V);
-  P.names = model.region_names;
-  P.vertices = model.feature_vertices;
-  P.positions.resize(model.num_features(), 3);
-  for (int k = 0; k < model.num_features(); ++k)
-    P.positions.row(k) = model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]);
-  return P;
-}
-
-GltfFace gltf_face_of_model(const FaceModel& model, const Tracks& tracks, double fps) {
-  GltfFace f;
-  f.mesh = model.mesh;
-  f.labels = model_region_labels(model);
-  f.points = model_feature_points(model);
-  f.expressions = decoder_columns(model);
-  // The weights in the head frame; the pose goes to the node.
-  Tracks head = tracks;
-  head.poses.clear();
-  bool moving = false;
-  for (size_t k = 0; k < tracks.poses.size(); ++k) {
-    const RigidPose& p = tracks.poses[k];
-    moving |= !p.is_identity();
-    for (int j = 0; j < static_cast<int>(tracks.positions.cols() / 3); ++j) {
-      const Eigen::Vector3d world = tracks.positions.block(static_cast<Eigen::Index>(k), 3 * j, 1, 3).transpose().cast<double>();
-      head.positions.block(static_cast<Eigen::Index>(k), 3 * j, 1, 3) = p.unapply(world).transpose().cast<float>();
-    }
-  }
-  f.curves = tracks_as_weights(model, head, fps);
-  if (moving) f.poses = tracks.poses;
-  return f;
 }
 
 }  // namespace hanimface

@@ -11,11 +11,7 @@
 /// where that is smaller than the dense array, which it is for the columns of a decoder: a column
 /// touches the few vertices its feature point drives.
 
-#include "hanimface/expression/codec.hpp"
-#include "hanimface/expression/rigid.hpp"
-#include "hanimface/io/annotations.hpp"
-#include "hanimface/mesh/blendshapes.hpp"
-#include "hanimface/mesh/mesh.hpp"
+#include "hanimface/io/export_face.hpp"
 
 #include <cstddef>
 #include <cstdint>
@@ -53,22 +49,6 @@ struct GltfExportOptions {
   std::string generator = "hanimface";
 };
 
-/// What is exported: only `mesh` is required.
-struct GltfFace {
-  Mesh mesh;
-  /// #V labels into region_names, or empty (no `_REGION`, no region extras). Region names that are
-  /// catalog names of level `labels.loe` (or of the finest level holding all of them) also get the
-  /// coarser levels in the extras, for an LOE switch.
-  RegionLabels labels;
-  std::optional<FeaturePoints> points;
-  /// Shapes over `mesh` (deltas #shapes by 3#V).
-  std::optional<BlendshapeSet> expressions;
-  /// Weights over time for (some of) the expressions; shapes without a curve stay at 0.
-  std::optional<WeightCurves> curves;
-  /// Head pose per key of `curves` (world = R x + t), or empty: no pose channels.
-  std::vector<RigidPose> poses;
-};
-
 struct GltfExportStats {
   int primitives = 0;
   int vertices = 0;  ///< over all primitives (border copies counted)
@@ -89,19 +69,6 @@ struct GltfExportStats {
 /// delta width is not 3#V, non-finite deltas or weights, curves naming an unknown shape, curve
 /// weights not #times by #names, times that are not finite or decrease, poses not one per time,
 /// the segments layout without labels.
-GltfExportStats export_gltf(const std::filesystem::path& path, const GltfFace& face, const GltfExportOptions& options = {});
-
-/// An encoded model as a glTF face: the rest mesh, the region of every vertex (from the decoder's
-/// blocks; -1 for the vertices no block holds), the feature points, decoder_columns() as the
-/// morph targets and tracks_as_weights() of the tracks as their curves (time = frame / fps). Head
-/// motion in the tracks becomes `poses` (the weights are taken in the head frame), so a player
-/// reproduces decode() exactly.
-GltfFace gltf_face_of_model(const FaceModel& model, const Tracks& tracks, double fps);
-
-/// The regions of the decoder's blocks as labels (LOE and names of the model).
-RegionLabels model_region_labels(const FaceModel& model);
-
-/// The model's feature points (vertex and rest position per region).
-FeaturePoints model_feature_points(const FaceModel& model);
+GltfExportStats export_gltf(const std::filesystem::path& path, const ExportFace& face, const GltfExportOptions& options = {});
 
 }  // namespace hanimface

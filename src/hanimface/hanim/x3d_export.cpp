@@ -1,8 +1,8 @@
 #include "hanimface/hanim/x3d_export.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>
@@ -139,7 +139,7 @@ struct Checked {
   std::vector<int> curve_shape;  // per curve, its shape
 };
 
-Checked check(const X3dFace& face) {
+Checked check(const ExportFace& face) {
   Checked c;
   const Mesh& m = face.mesh;
   const int nv = m.num_vertices();
@@ -196,6 +196,17 @@ Checked check(const X3dFace& face) {
       c.point_regions.push_back(region);
     }
   }
+  // Kabsch on still vertices gives the identity only to rounding: allow a micro-radian and a
+  // millionth of the diagonal, as tracks_as_weights does.
+  const double diag = bounding_box(m.V).diagonal();
+  for (size_t k = 0; k < face.poses.size(); ++k) {
+    const RigidPose& p = face.poses[k];
+    if (p.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || p.translation.norm() > 1e-6 * diag)
+      throw Error(
+          fmt::format("export-x3d: the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
+                      "without it",
+                      k));
+  }
   if (face.expressions) {
     const BlendshapeSet& S = *face.expressions;
     if (S.deltas.rows() != S.num_shapes() || S.deltas.cols() != 3 * static_cast<Eigen::Index>(nv))
@@ -235,7 +246,7 @@ Checked check(const X3dFace& face) {
 
 class Writer {
  public:
-  Writer(const X3dFace& face, const X3dExportOptions& options, const Checked& checked)
+  Writer(const ExportFace& face, const X3dExportOptions& options, const Checked& checked)
       : face_(face), o_(options), c_(checked), nv_(face.mesh.num_vertices()) {}
   std::string run(X3dExportStats& stats);
 
@@ -256,7 +267,7 @@ class Writer {
   pugi::xml_node write_displacer(pugi::xml_node parent, const std::string& owner, int shape,
                                  const std::vector<std::pair<int, int>>& entries);  // (local index, vertex)
 
-  const X3dFace& face_;
+  const ExportFace& face_;
   const X3dExportOptions& o_;
   const Checked& c_;
   int nv_;
@@ -646,7 +657,7 @@ std::string Writer::run(X3dExportStats& stats) {
 
 }  // namespace
 
-std::string x3d_document(const X3dFace& face, const X3dExportOptions& options, X3dExportStats* stats) {
+std::string x3d_document(const ExportFace& face, const X3dExportOptions& options, X3dExportStats* stats) {
   const Checked checked = check(face);
   X3dExportStats s;
   std::string text = Writer(face, options, checked).run(s);
@@ -654,7 +665,7 @@ std::string x3d_document(const X3dFace& face, const X3dExportOptions& options, X
   return text;
 }
 
-X3dExportStats export_x3d(const fs::path& path, const X3dFace& face, const X3dExportOptions& options) {
+X3dExportStats export_x3d(const fs::path& path, const ExportFace& face, const X3dExportOptions& options) {
   X3dExportStats stats;
   const std::string text = x3d_document(face, options, &stats);
   write_file_atomic(path, [&](std::ostream& os) { os.write(text.data(), static_cast<std::streamsize>(text.size())); });

@@ -8,9 +8,7 @@
 /// sites (vertex indices, polygon order, per-vertex regions), so that import_x3d gives back the
 /// exact mesh, labels and points; any X3D browser simply ignores the metadata (docs/x3d-export.md).
 
-#include "hanimface/io/annotations.hpp"
-#include "hanimface/mesh/blendshapes.hpp"
-#include "hanimface/mesh/mesh.hpp"
+#include "hanimface/io/export_face.hpp"
 
 #include <filesystem>
 #include <optional>
@@ -47,20 +45,6 @@ struct X3dExportOptions {
   bool loop = true;
 };
 
-/// What is exported. `mesh` and `labels` are required; the rest is optional.
-struct X3dFace {
-  Mesh mesh;
-  /// #V labels into region_names; region names are catalog names (either spelling) of level
-  /// `labels.loe` (0: the finest level that has all of them).
-  RegionLabels labels;
-  std::optional<FeaturePoints> points;
-  /// Shapes over `mesh` (deltas #shapes by 3#V; `neutral` is not used).
-  std::optional<BlendshapeSet> expressions;
-  /// Weights over time for (some of) the expressions; times should start at 0 (the TimeSensor's
-  /// cycle is times.back() - times.front(), keys are (t - times.front()) / cycle).
-  std::optional<WeightCurves> curves;
-};
-
 /// Counts of what was written, for the CLI and the tests.
 struct X3dExportStats {
   int segments = 0;
@@ -78,10 +62,11 @@ struct X3dExportStats {
 /// position, a polygon corner out of range, a label count different from the vertex count, a
 /// label out of range, a region name that is not a catalog region, a point out of range or with an
 /// unknown region, shapes whose delta width is not 3#V, a non-finite delta or weight, curves
-/// naming an unknown shape, curve weights not #times by #names, or times that decrease.
-X3dExportStats export_x3d(const std::filesystem::path& path, const X3dFace& face, const X3dExportOptions& options = {});
+/// naming an unknown shape, curve weights not #times by #names, times that decrease, or a head pose
+/// other than the identity (displacers cannot carry head motion).
+X3dExportStats export_x3d(const std::filesystem::path& path, const ExportFace& face, const X3dExportOptions& options = {});
 
 /// The document as text (what export_x3d writes).
-std::string x3d_document(const X3dFace& face, const X3dExportOptions& options = {}, X3dExportStats* stats = nullptr);
+std::string x3d_document(const ExportFace& face, const X3dExportOptions& options = {}, X3dExportStats* stats = nullptr);
 
 }  // namespace hanimface

@@ -1,8 +1,8 @@
 #include "hanimface/hanim/x3d_import.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/mesh/weld.hpp"
 

@@ -21,7 +21,7 @@ struct X3dImportOptions {
   /// Weld distance as a fraction of the bounding-box diagonal. Only mesh-border vertices of
   /// different segments are merged. Measured on JinJawDrop.x3d (docs/jin-import.md): every real
   /// border pair lies within 1.5e-4 of the diagonal, so 1e-3 stitches the face completely, while
-  /// 3e-3 (GUIDE §2's figure) also joins the teeth and the tongue through 5 pairs 0.07-0.198 apart.
+  /// 3e-3 also joins the teeth and the tongue through 5 pairs 0.07-0.198 apart.
   double weld_tolerance = 1e-3;
   /// Weld the segments into one mesh; false keeps the plain concatenation (unwelded_to_welded is
   /// then the identity).

@@ -2,6 +2,7 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -209,8 +210,6 @@ Eigen::VectorXd read_values_text(const fs::path& path) {
   return Eigen::Map<const Eigen::VectorXd>(values.data(), static_cast<Eigen::Index>(values.size()));
 }
 
-std::string position_hash_hex(const Eigen::MatrixXd& V) { return fmt::format("{:016x}", position_hash(V)); }
-
 void check_labels(const RegionLabels& labels, const Mesh& mesh, const fs::path& file) {
   if (labels.labels.size() != mesh.num_vertices())
     throw ParseError(file, "labels",
@@ -241,15 +240,29 @@ void check_values(const Eigen::VectorXd& values, const Mesh& mesh, const fs::pat
         fmt::format("{} values for a mesh with {} vertices (expected one per vertex)", values.size(), mesh.num_vertices()));
 }
 
-bool points_hash_matches(const FeaturePoints& points, const Mesh& mesh) {
-  if (points.mesh_hash.empty()) return true;
-  // Compare as numbers so that "0x" prefixes, upper case or dropped leading zeros still match.
-  std::string_view hex = trim(points.mesh_hash);
-  if (hex.size() > 2 && hex[0] == '0' && (hex[1] == 'x' || hex[1] == 'X')) hex.remove_prefix(2);
-  std::uint64_t recorded = 0;
-  const auto [ptr, ec] = std::from_chars(hex.data(), hex.data() + hex.size(), recorded, 16);
-  if (ec != std::errc() || ptr != hex.data() + hex.size()) return false;
-  return recorded == position_hash(mesh.V);
+void write_labels_json(const std::filesystem::path& path, const Mesh& mesh, const Eigen::VectorXi& labels,
+                       const std::vector<std::string>& region_names, const std::vector<int>& feature_vertices, int loe,
+                       const std::string& method) {
+  const int K = static_cast<int>(region_names.size());
+  if (labels.size() != mesh.num_vertices())
+    throw Error(fmt::format("{}: {} labels for {} vertices", path.string(), labels.size(), mesh.num_vertices()));
+  if (feature_vertices.size() != region_names.size())
+    throw Error(fmt::format("{}: {} feature vertices for {} regions", path.string(), feature_vertices.size(), K));
+  const RegionGraph g = region_graph(mesh, labels, K);
+  nlohmann::json doc;
+  doc["loe"] = loe;
+  doc["method"] = method;
+  doc["labels"] = std::vector<int>(labels.data(), labels.data() + labels.size());
+  nlohmann::json regions = nlohmann::json::array();
+  for (int r = 0; r < K; ++r)
+    regions.push_back({{"name", region_names[static_cast<size_t>(r)]},
+                       {"feature_vertex", feature_vertices[static_cast<size_t>(r)]},
+                       {"size", g.sizes[static_cast<size_t>(r)]},
+                       {"neighbors", g.neighbors[static_cast<size_t>(r)]},
+                       {"boundary_vertices", g.boundary_vertices[static_cast<size_t>(r)]}});
+  doc["regions"] = regions;
+  const std::string text = doc.dump();
+  write_file_atomic(path, [&](std::ostream& o) { o << text << '\n'; });
 }
 
 }  // namespace hanimface

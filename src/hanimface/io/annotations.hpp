@@ -1,5 +1,6 @@
 #pragma once
-/// \file Overlay files drawn over a mesh: region labels, feature points and per-vertex values.
+/// \file Overlay files drawn over a mesh: region labels, feature points and per-vertex values
+/// (the types are in mesh/annotations.hpp).
 ///
 /// Labels JSON:
 ///   {"loe": 2, "method": "...", "labels": [0, 0, 1, -1, ...],
@@ -16,6 +17,7 @@
 ///
 /// Values text: one number per line; blank lines and lines starting with '#' are skipped.
 
+#include "hanimface/mesh/annotations.hpp"
 #include "hanimface/mesh/mesh.hpp"
 
 #include <Eigen/Core>
@@ -26,27 +28,6 @@
 #include <vector>
 
 namespace hanimface {
-
-/// Per-vertex region labels as a segmentation writes them.
-struct RegionLabels {
-  int loe = 0;                            ///< level of expression detail, 0 when absent
-  std::string method;                     ///< how the labels were made, "" when absent
-  Eigen::VectorXi labels;                 ///< #V region index per vertex, -1 = none
-  std::vector<std::string> region_names;  ///< index = label
-  std::vector<int> feature_vertices;      ///< per region, -1 when absent
-  int num_regions() const { return static_cast<int>(region_names.size()); }
-};
-
-/// Named feature points on a mesh.
-struct FeaturePoints {
-  int loe = 0;
-  int mesh_vertices = -1;          ///< vertex count of the mesh they were placed on, -1 = unknown
-  std::string mesh_hash;           ///< hex position_hash of that mesh, "" = unknown
-  std::vector<std::string> names;  ///< the region each point belongs to
-  std::vector<int> vertices;       ///< vertex index per point
-  Eigen::MatrixXd positions;       ///< #P by 3
-  int size() const { return static_cast<int>(names.size()); }
-};
 
 /// ParseError (file + byte for bad JSON, file + member path such as "labels[12]" otherwise) on
 /// malformed input; labels must be integers in [-1, regions-1].
@@ -62,17 +43,17 @@ void write_points_json(const std::filesystem::path& path, const FeaturePoints& p
 /// One finite number per line; ParseError with the line number otherwise.
 Eigen::VectorXd read_values_text(const std::filesystem::path& path);
 
-/// The hash string the feature-points file records for `V`: position_hash as 16 hex digits.
-std::string position_hash_hex(const Eigen::MatrixXd& V);
-
 /// Checks against the mesh the overlay is drawn on; ParseError naming `file` on a count mismatch
 /// or an out-of-range vertex index.
 void check_labels(const RegionLabels& labels, const Mesh& mesh, const std::filesystem::path& file);
 void check_points(const FeaturePoints& points, const Mesh& mesh, const std::filesystem::path& file);
 void check_values(const Eigen::VectorXd& values, const Mesh& mesh, const std::filesystem::path& file);
 
-/// True when the points record no hash or the hash of `mesh`'s positions (a mismatch with a
-/// matching vertex count is worth a warning, not an error: the mesh may just have been moved).
-bool points_hash_matches(const FeaturePoints& points, const Mesh& mesh);
+/// Write a labels JSON (the format read_labels_json reads) atomically:
+/// `{"loe", "method", "labels": [#V], "regions": [{"name", "feature_vertex", "size", "neighbors",
+/// "boundary_vertices"}]}`, with sizes, neighbours and boundaries computed on `mesh`.
+void write_labels_json(const std::filesystem::path& path, const Mesh& mesh, const Eigen::VectorXi& labels,
+                       const std::vector<std::string>& region_names, const std::vector<int>& feature_vertices, int loe,
+                       const std::string& method);
 
 }  // namespace hanimface

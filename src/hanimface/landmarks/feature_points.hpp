@@ -1,7 +1,7 @@
 #pragma once
 /// \file Feature-point files checked against the region catalog and the mesh they belong to.
 
-#include "hanimface/io/annotations.hpp"
+#include "hanimface/mesh/annotations.hpp"
 #include "hanimface/mesh/mesh.hpp"
 
 #include <filesystem>

@@ -1,7 +1,7 @@
 #include "hanimface/landmarks/placement.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"

@@ -14,7 +14,7 @@
 /// the vertex nearest to its area-weighted centroid (points_from_labels). The same rule places the
 /// points of any labelled mesh, e.g. the Web3D LOE 1 Jin model (one segment per region).
 
-#include "hanimface/io/annotations.hpp"
+#include "hanimface/mesh/annotations.hpp"
 #include "hanimface/mesh/mesh.hpp"
 #include "hanimface/procedural/head.hpp"
 

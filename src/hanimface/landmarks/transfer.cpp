@@ -1,7 +1,7 @@
 #include "hanimface/landmarks/transfer.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/mesh/topology.hpp"
 

@@ -17,7 +17,7 @@
 /// No reflection is ever considered, and a result whose left points land on the target's right is
 /// refused.
 
-#include "hanimface/io/annotations.hpp"
+#include "hanimface/mesh/annotations.hpp"
 #include "hanimface/mesh/mesh.hpp"
 
 #include <Eigen/Core>

@@ -179,4 +179,54 @@ std::vector<LabelPiece> split_by_labels(const Mesh& mesh, const Eigen::VectorXi&
   return pieces;
 }
 
+RegionGraph region_graph(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions) {
+  const Adjacency adj = vertex_adjacency(mesh);
+  RegionGraph g;
+  g.neighbors.resize(static_cast<size_t>(num_regions));
+  g.boundary_vertices.resize(static_cast<size_t>(num_regions));
+  g.sizes.assign(static_cast<size_t>(num_regions), 0);
+  for (int v = 0; v < mesh.num_vertices(); ++v) {
+    const int r = labels[v];
+    if (r < 0) continue;
+    ++g.sizes[static_cast<size_t>(r)];
+    bool boundary = false;
+    for (int w : adj.of(v)) {
+      const int s = labels[w];
+      if (s != r) {
+        boundary = true;
+        if (s >= 0) g.neighbors[static_cast<size_t>(r)].push_back(s);
+      }
+    }
+    if (boundary) g.boundary_vertices[static_cast<size_t>(r)].push_back(v);
+  }
+  for (auto& n : g.neighbors) {
+    std::sort(n.begin(), n.end());
+    n.erase(std::unique(n.begin(), n.end()), n.end());
+  }
+  return g;
+}
+
+bool regions_connected(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions) {
+  const Adjacency adj = vertex_adjacency(mesh);
+  std::vector<int> pieces(static_cast<size_t>(num_regions), 0);
+  std::vector<char> seen(static_cast<size_t>(mesh.num_vertices()), 0);
+  std::vector<int> stack;
+  for (int v = 0; v < mesh.num_vertices(); ++v) {
+    if (seen[static_cast<size_t>(v)] || labels[v] < 0) continue;
+    ++pieces[static_cast<size_t>(labels[v])];
+    seen[static_cast<size_t>(v)] = 1;
+    stack.push_back(v);
+    while (!stack.empty()) {
+      const int u = stack.back();
+      stack.pop_back();
+      for (int w : adj.of(u))
+        if (!seen[static_cast<size_t>(w)] && labels[w] == labels[v]) {
+          seen[static_cast<size_t>(w)] = 1;
+          stack.push_back(w);
+        }
+    }
+  }
+  return std::all_of(pieces.begin(), pieces.end(), [](int p) { return p == 1; });
+}
+
 }  // namespace hanimface

@@ -53,4 +53,16 @@ std::vector<LabelPiece> split_by_labels(const Mesh& mesh, const Eigen::VectorXi&
 /// exactly one triangle. Non-manifold boundary vertices are walked deterministically.
 std::vector<std::vector<int>> boundary_loops(const Eigen::MatrixXi& F, int num_vertices);
 
+/// Per region: the regions it shares a mesh edge with, and its vertices that have a neighbour in
+/// another region (its boundary), both sorted.
+struct RegionGraph {
+  std::vector<std::vector<int>> neighbors;
+  std::vector<std::vector<int>> boundary_vertices;
+  std::vector<int> sizes;
+};
+RegionGraph region_graph(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions);
+
+/// True when every region's vertices form one connected piece of the mesh (by mesh edges).
+bool regions_connected(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions);
+
 }  // namespace hanimface

@@ -82,23 +82,4 @@ Eigen::MatrixXd trajectory_matrix(const Animation& anim);
 /// trajectory matrix: RMSE per vertex and frame.
 double pca_recovery_rmse(const Eigen::MatrixXd& trajectories, const Eigen::VectorXi& labels, int num_regions, int basis);
 
-/// Per region: the regions it shares a mesh edge with, and its vertices that have a neighbour in
-/// another region (its boundary), both sorted.
-struct RegionGraph {
-  std::vector<std::vector<int>> neighbors;
-  std::vector<std::vector<int>> boundary_vertices;
-  std::vector<int> sizes;
-};
-RegionGraph region_graph(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions);
-
-/// True when every region's vertices form one connected piece of the mesh (by mesh edges).
-bool regions_connected(const Mesh& mesh, const Eigen::VectorXi& labels, int num_regions);
-
-/// Write a labels JSON (the format read_labels_json reads) atomically:
-/// `{"loe", "method", "labels": [#V], "regions": [{"name", "feature_vertex", "size", "neighbors",
-/// "boundary_vertices"}]}`, with sizes, neighbours and boundaries computed on `mesh`.
-void write_labels_json(const std::filesystem::path& path, const Mesh& mesh, const Eigen::VectorXi& labels,
-                       const std::vector<std::string>& region_names, const std::vector<int>& feature_vertices, int loe,
-                       const std::string& method);
-
 }  // namespace hanimface

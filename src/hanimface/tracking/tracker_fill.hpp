@@ -10,7 +10,7 @@
 ///   displacements over the feature points' rest positions, the same for x, y and z;
 /// - training, where given: a ridge regression of the missing displacements on the observed ones
 ///   over training frames, shrunk towards the geometric map, so that directions the training never
-///   excited fall back to geometry instead of to zero (GUIDE §2), with an absolute floor;
+///   excited fall back to geometry instead of to zero (docs/method.md, "Design points"), with an absolute floor;
 /// - training seen through the tracker, where given: the observed displacements are measurements
 ///   (a tracker's landmarks underestimate motion, most of all along the camera axis), so every
 ///   feature point, the observed ones too, is regressed on the measured ones of the training

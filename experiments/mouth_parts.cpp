@@ -4,15 +4,15 @@
 // feature points and regions as `hanimface eval --split leave-out:mouth` at LOE 3 (expansion
 // regions of the training frames, seed 1). Last, a diagnostic that is not a method: the mouth
 // socket's decoder rows scaled by a constant chosen on the test frames, to show how far the codec
-// over-moves the socket. Run: build/mouth_parts  (prints Markdown tables)
-#include "bench_support.hpp"
+// over-moves the socket. Run: build/mouth_parts (configured with -DHANIMFACE_BUILD_EXPERIMENTS=ON)  (prints Markdown tables)
+#include "experiment_support.hpp"
 #include "hanimface/eval/baselines.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/jaw.hpp"
-#include "hanimface/expression/rigid.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/mesh/rigid.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 

@@ -1,4 +1,4 @@
-#include "hanimface/landmarks/catalog.hpp"
+#include "hanimface/catalog/catalog.hpp"
 
 #include "hanimface/core/embedded.hpp"
 #include "hanimface/core/error.hpp"

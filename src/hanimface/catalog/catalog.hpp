@@ -16,9 +16,8 @@
 
 namespace hanimface {
 
-/// Version of the embedded catalog (data/embedded/regions.json). Version 2 reallocated LOE 3: six
-/// teeth regions instead of fourteen, two ear regions per side instead of five, and fourteen new
-/// regions of the mouth's lining, the jowls and the submandibular skin (docs/regions.md).
+/// Version of the embedded catalog (data/embedded/regions.json); docs/regions.md describes the
+/// current one.
 inline constexpr int kCatalogVersion = 2;
 
 enum class Side { Left, Right, Mid };

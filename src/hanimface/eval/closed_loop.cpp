@@ -1,11 +1,11 @@
-#include "hanimface/tracking/closed_loop.hpp"
+#include "hanimface/eval/closed_loop.hpp"
 
+#include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/eval/baselines.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/model_io.hpp"
-#include "hanimface/landmarks/catalog.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/tracking/face_tracker.hpp"

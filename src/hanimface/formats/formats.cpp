@@ -1,4 +1,4 @@
-#include "hanimface/io/formats.hpp"
+#include "hanimface/formats/formats.hpp"
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"

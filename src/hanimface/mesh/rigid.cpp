@@ -1,4 +1,4 @@
-#include "hanimface/expression/rigid.hpp"
+#include "hanimface/mesh/rigid.hpp"
 
 #include "hanimface/core/error.hpp"
 
