@@ -1057,17 +1057,9 @@ BlendshapeSet decoder_columns(const FaceModel& model) {
 }
 
 WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, double fps) {
-  // Kabsch on still vertices gives the identity only to rounding: allow a micro-radian and a
-  // millionth of the diagonal.
-  const double diag = bounding_box(model.mesh.V).diagonal();
-  for (size_t k = 0; k < tracks.poses.size(); ++k) {
-    const RigidPose& p = tracks.poses[k];
-    if (p.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || p.translation.norm() > 1e-6 * diag)
-      throw Error(
-          fmt::format("the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
-                      "without it",
-                      k));
-  }
+  if (const int k = first_moving_pose(tracks.poses, bounding_box(model.mesh.V).diagonal()); k >= 0)
+    throw Error(
+        fmt::format("the tracks carry head motion (frame {}), which displacers cannot express; export tracks without it", k));
   WeightCurves c;
   c.fps = fps;
   const MatrixXfR dr = feature_displacements(model, tracks);

@@ -196,17 +196,11 @@ Checked check(const ExportFace& face) {
       c.point_regions.push_back(region);
     }
   }
-  // Kabsch on still vertices gives the identity only to rounding: allow a micro-radian and a
-  // millionth of the diagonal, as tracks_as_weights does.
-  const double diag = bounding_box(m.V).diagonal();
-  for (size_t k = 0; k < face.poses.size(); ++k) {
-    const RigidPose& p = face.poses[k];
-    if (p.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || p.translation.norm() > 1e-6 * diag)
-      throw Error(
-          fmt::format("export-x3d: the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
-                      "without it",
-                      k));
-  }
+  if (const int k = first_moving_pose(face.poses, bounding_box(m.V).diagonal()); k >= 0)
+    throw Error(
+        fmt::format("export-x3d: the tracks carry head motion (frame {}), which displacers cannot express; export tracks "
+                    "without it",
+                    k));
   if (face.expressions) {
     const BlendshapeSet& S = *face.expressions;
     if (S.deltas.rows() != S.num_shapes() || S.deltas.cols() != 3 * static_cast<Eigen::Index>(nv))

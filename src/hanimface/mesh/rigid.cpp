@@ -61,4 +61,11 @@ std::vector<int> choose_rigid_vertices(const Eigen::MatrixXd& rest, const Matrix
   return chosen;
 }
 
+int first_moving_pose(const std::vector<RigidPose>& poses, double diagonal) {
+  for (size_t k = 0; k < poses.size(); ++k)
+    if (poses[k].rotation.angularDistance(Eigen::Quaterniond::Identity()) > 1e-6 || poses[k].translation.norm() > 1e-6 * diagonal)
+      return static_cast<int>(k);
+  return -1;
+}
+
 }  // namespace hanimface

@@ -20,6 +20,10 @@ struct RigidPose {
   bool is_identity() const { return rotation.coeffs() == Eigen::Quaterniond::Identity().coeffs() && translation.isZero(); }
 };
 
+/// The first pose that is not the identity beyond rounding (a micro-radian, or a millionth of
+/// `diagonal` in translation: Kabsch on still vertices gives the identity only to rounding), or -1.
+int first_moving_pose(const std::vector<RigidPose>& poses, double diagonal);
+
 /// The proper rotation and translation minimising sum_i |R p_i + t - q_i|^2 (Kabsch 1976, via an
 /// SVD of the cross-covariance with the reflection removed). `P`, `Q` #N by 3, N >= 3 not collinear
 /// for a unique answer (otherwise a valid but arbitrary minimiser).
