@@ -303,6 +303,28 @@ TEST(Partition, ClusteredPcaMatchesThePlainIteration) {
   EXPECT_EQ(p.labels, ref.labels);
 }
 
+// The basis size is what clustered PCA fits: on the jittered two patches more vectors per region
+// reconstruct strictly better, in the iteration's own error and in the recovery error, and one
+// vector against four changes the result.
+TEST(Partition, ClusteredPcaUsesTheBasisSizeItIsGiven) {
+  const TwoPatches t = jittered_patches();
+  const std::vector<int> seeds = {vid(2, 4), vid(12, 4), vid(5, 1), vid(17, 7), vid(9, 6)};
+  PartitionOptions o;
+  o.method = PartitionMethod::ClusteredPca;
+  o.progress = false;
+  std::vector<Partition> by_k;
+  for (int k : {1, 2, 4}) {
+    o.basis = k;
+    by_k.push_back(partition_mesh(t.mesh, seeds, &t.anim, o));
+    ASSERT_FALSE(by_k.back().history.empty());
+  }
+  for (size_t i = 1; i < by_k.size(); ++i) {
+    EXPECT_LT(by_k[i].recovery_rmse, by_k[i - 1].recovery_rmse) << i;
+    EXPECT_LT(by_k[i].history.back().error, by_k[i - 1].history.back().error) << i;
+  }
+  EXPECT_TRUE(by_k[0].labels != by_k[2].labels || by_k[0].recovery_rmse != by_k[2].recovery_rmse);
+}
+
 TEST(Partition, PruningAndWarmStartsChangeNoChoice) {
   // The bound-based skipping of residuals and the warm-started eigen-solves are shortcuts: with
   // them off, every residual is computed and every basis solved from scratch, to the same answer.

@@ -16,6 +16,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <random>
 
 using namespace hanimface;
 namespace fs = std::filesystem;
@@ -337,6 +338,116 @@ TEST(TrackLandmarkTracks, RecoversThePoseAndTheHeadFrameDisplacement) {
   EXPECT_LT((head - (mesh.V.row(221).transpose() + d)).norm(), 1e-5);
   const Eigen::Vector3d x0(tr.positions(0, 0), tr.positions(0, 1), tr.positions(0, 2));
   EXPECT_LT((x0 - mesh.V.row(221).transpose()).norm(), 1e-5);
+}
+
+namespace {
+
+// The bump mesh seen by a camera, 7 landmarks on vertices (0..5 rigid, 6 on the feature point
+// "mover"), and `n` frames at 30 fps: the head turned and shifted by a slow similarity, the mover
+// displaced in the head frame by `d(f)`, every landmark coordinate with deterministic jitter of
+// `jitter` (normalised image units) added.
+struct MovingHead {
+  Mesh mesh;
+  LandmarkMap map;
+  LandmarkFrames frames;
+  std::vector<Eigen::Vector3d> displacement;  // per frame, the mover's head-frame displacement
+};
+
+MovingHead moving_head(int n, double jitter, double turn) {
+  MovingHead h;
+  h.mesh = bump_mesh(20);
+  RenderCamera camera;
+  tracking_render(h.mesh, h.mesh.V, bounding_box(h.mesh.V), 256, &camera);
+  const std::vector<int> verts = {0, 20, 420, 440, 210, 105, 221};
+  Eigen::MatrixXd P(7, 3);
+  for (int i = 0; i < 7; ++i) P.row(i) = h.mesh.V.row(verts[static_cast<size_t>(i)]);
+  h.map = map_landmarks(h.mesh, fake_landmarks(P, camera, 256, 1.0, 0.0), camera, 256, 256);
+  h.map.rigid = {0, 1, 2, 3, 4, 5};
+  observe_features(h.map, h.mesh, {"mover"}, {221}, {});
+  h.frames.num_landmarks = 7;
+  h.frames.coords.resize(n, 21);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, jitter);
+  for (int f = 0; f < n; ++f) {
+    const double u = static_cast<double>(f) / n;
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(turn * u, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+    const Eigen::Vector3d t(0.05 * u, -0.03 * u, 0.0);
+    const Eigen::Vector3d d(0.04 * std::sin(2 * M_PI * u), -0.03 * u, 0.0);
+    h.displacement.push_back(d);
+    Eigen::MatrixXd Q(7, 3);
+    for (int i = 0; i < 7; ++i) {
+      Eigen::Vector3d p = P.row(i).transpose();
+      if (i == 6) p += d;
+      Q.row(i) = (R * p + t).transpose();
+    }
+    const Eigen::MatrixXd L = fake_landmarks(Q, camera, 256, 1.0, 0.0);
+    for (int i = 0; i < 7; ++i)
+      for (int c = 0; c < 3; ++c) h.frames.coords(f, 3 * i + c) = L(i, c) + noise(rng);
+    h.frames.frames.push_back(f);
+    h.frames.widths.push_back(256);
+    h.frames.heights.push_back(256);
+    h.frames.found.push_back(true);
+  }
+  return h;
+}
+
+// The mover's head-frame position per frame (the pose undone), #frames by 3.
+Eigen::MatrixXd head_frame_track(const Tracks& tr) {
+  Eigen::MatrixXd X(tr.num_frames(), 3);
+  for (int f = 0; f < tr.num_frames(); ++f)
+    X.row(f) = tr.poses[static_cast<size_t>(f)]
+                   .unapply(Eigen::Vector3d(tr.positions(f, 0), tr.positions(f, 1), tr.positions(f, 2)))
+                   .transpose();
+  return X;
+}
+
+// RMS of the second difference over the frames: what jitter adds, what slow motion hardly has.
+double jitter_of(const Eigen::MatrixXd& X) {
+  double s = 0;
+  for (Eigen::Index f = 1; f + 1 < X.rows(); ++f) s += (X.row(f + 1) - 2 * X.row(f) + X.row(f - 1)).squaredNorm();
+  return std::sqrt(s / static_cast<double>(X.rows() - 2));
+}
+
+}  // namespace
+
+// The default options filter the landmarks with the One Euro filter before anything else: the
+// tracks equal those of the unfiltered path fed the filtered landmarks, and they jitter clearly
+// less than the unfiltered tracks of the same frames.
+TEST(TrackLandmarkTracks, TheDefaultFilterSmoothsTheLandmarksBeforeThePoseFit) {
+  const MovingHead h = moving_head(60, 0.002, 0.15);
+  const LandmarkTrackOptions defaults;
+  ASSERT_TRUE(defaults.filter.enabled);
+  const Tracks filtered = landmark_tracks(h.map, h.mesh.V, h.frames, defaults);
+  LandmarkTrackOptions off = defaults;
+  off.filter.enabled = false;
+  LandmarkFrames pre = h.frames;
+  pre.coords = one_euro_filter(h.frames.coords, defaults.fps, defaults.filter);
+  const Tracks by_hand = landmark_tracks(h.map, h.mesh.V, pre, off);
+  ASSERT_EQ(filtered.num_frames(), by_hand.num_frames());
+  EXPECT_LT((filtered.positions - by_hand.positions).cwiseAbs().maxCoeff(), 1e-6);
+  const Tracks raw = landmark_tracks(h.map, h.mesh.V, h.frames, off);
+  const double j_filtered = jitter_of(head_frame_track(filtered)), j_raw = jitter_of(head_frame_track(raw));
+  EXPECT_LT(j_filtered, 0.5 * j_raw) << "filtered " << j_filtered << ", raw " << j_raw;
+}
+
+// A head that turns by 0.4 rad and shifts over the frames while one point moves in the head frame:
+// with the default pose fit (trimmed to the best 80% of the rigid landmarks), every frame's pose
+// comes back and, undone, leaves the point's own displacement; the world track itself is far
+// from it.
+TEST(TrackLandmarkTracks, TheHeadPoseIsRemovedFromEveryFrameOfATurningHead) {
+  const MovingHead h = moving_head(30, 0.0, 0.4);
+  LandmarkTrackOptions o;
+  o.filter.enabled = false;
+  const Tracks tr = landmark_tracks(h.map, h.mesh.V, h.frames, o);
+  ASSERT_EQ(tr.num_frames(), 30);
+  const Eigen::MatrixXd head = head_frame_track(tr);
+  double world_off = 0;
+  for (int f = 0; f < tr.num_frames(); ++f) {
+    const Eigen::Vector3d want = h.mesh.V.row(221).transpose() + h.displacement[static_cast<size_t>(f)];
+    EXPECT_LT((head.row(f).transpose() - want).norm(), 1e-4) << "frame " << f;
+    world_off = std::max(world_off, (Eigen::Vector3d(tr.positions(f, 0), tr.positions(f, 1), tr.positions(f, 2)) - want).norm());
+  }
+  EXPECT_GT(world_off, 0.1);  // the pose was real: without removing it the point would be far off
 }
 
 // ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual

@@ -103,6 +103,56 @@ TEST(Transfer, ProceduralHeadToACoarserRemeshOfItself) {
   EXPECT_LT(r.median_face_residual, 0.02 * r.target_diagonal);
 }
 
+// The procedural head onto a copy of itself bent smoothly out of shape: the answer is each recipe
+// vertex's bent position. A similarity alone cannot follow the bend. The non-rigid fit brings the
+// fitted face at least 5 times closer to the target surface than the rigid fit (measured: 8 times,
+// 0.017 against 0.137 cm median), covers more of it, and lands the points closer to the answer
+// (measured: 0.213 against 0.247 cm median; both are held back by the shift along the surface,
+// which surface fitting cannot see).
+TEST(Transfer, TheNonRigidFitFollowsASmoothBendThatARigidFitCannot) {
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& a = head.shapes.neutral;
+  const FeaturePoints pa = make_feature_points(a, 3, place_procedural_head_loe3(head));
+  const BoundingBox box = bounding_box(a.V);
+  // Face coordinates: the nose tip at 0, the outer eye corners 1 apart.
+  const Eigen::Vector3d nose = a.V.row(head.landmark("pronasale")).transpose();
+  const double s = (a.V.row(head.landmark("l_exocanthion")) - a.V.row(head.landmark("r_exocanthion"))).norm();
+  Mesh b = a;
+  for (int v = 0; v < b.num_vertices(); ++v) {
+    const Eigen::Vector3d p = a.V.row(v).transpose(), u = (p - nose) / s;
+    // A bend out of the face's shape: the chin and jaw pushed forward (2.5 cm at the chin), the
+    // sides of the face drawn back, the nose tip lifted, the lower face a little longer.
+    Eigen::Vector3d q = p;
+    q.z() += 0.28 * s * std::pow(std::max(0.0, -u.y()), 2) - 0.25 * s * u.x() * u.x();
+    q.y() += 0.08 * s * std::exp(-(u.x() * u.x() + u.y() * u.y()) / 0.02) - 0.2 * s * std::pow(std::max(0.0, -u.y()), 2);
+    b.V.row(v) = q.transpose();
+  }
+  auto median_error = [&](const TransferResult& r) {
+    std::vector<double> e;
+    for (int i = 0; i < r.points.size(); ++i) {
+      if (!r.report[static_cast<size_t>(i)].face_area) continue;
+      const int k = static_cast<int>(std::find(pa.names.begin(), pa.names.end(), r.points.names[static_cast<size_t>(i)]) -
+                                     pa.names.begin());
+      e.push_back((r.points.positions.row(i) - b.V.row(pa.vertices[static_cast<size_t>(k)])).norm());
+    }
+    std::sort(e.begin(), e.end());
+    return e.empty() ? 1e9 : e[e.size() / 2];
+  };
+  TransferOptions rigid;
+  rigid.nonrigid_iterations = 0;
+  rigid.accept_poor = true;
+  const TransferResult fitted = transfer_points(a, pa, b);
+  const TransferResult stiff = transfer_points(a, pa, b, std::nullopt, rigid);
+  const double e_fit = median_error(fitted), e_rigid = median_error(stiff);
+  std::printf(
+      "bent head: median face-point error %.3f cm after the non-rigid fit, %.3f cm rigid; median residual %.3f, %.3f cm; "
+      "coverage %.2f, %.2f\n",
+      e_fit, e_rigid, fitted.median_face_residual, stiff.median_face_residual, fitted.fitted_coverage, stiff.fitted_coverage);
+  EXPECT_GT(fitted.fitted_coverage, stiff.fitted_coverage);
+  EXPECT_LT(5.0 * fitted.median_face_residual, stiff.median_face_residual);
+  EXPECT_LT(1.1 * e_fit, e_rigid);
+}
+
 // A head whose skull is larger than the source's (hair, say): the scalp lies further out than the
 // absent distance, and is found outwards; a face mask has nothing out there and leaves it out.
 TEST(Transfer, ScalpPointsAreFoundOutwardsOnALargerSkullAndLeftOutOnAMask) {
@@ -292,6 +342,11 @@ TEST(Transfer, IctOntoTheJinFace) {
     const FeaturePoints points = read_points_json(shipped_points(loe));
     const TransferResult r = transfer_points(ict, points, jin.mesh);
     EXPECT_GT(r.confidence, 0.5);
+    // What the non-rigid fit achieves (docs/landmarks.md): a rigid fit covers about 70% of the
+    // face, the fit above 90%, and the median face point ends within 0.3% of the diagonal.
+    EXPECT_GT(r.fitted_coverage, 0.9);
+    EXPECT_GT(r.fitted_coverage, r.coverage + 0.15);
+    EXPECT_LT(r.median_face_residual, 0.003 * r.target_diagonal);
     // Per LOE 1 region, the mean of its transferred points against Jin's own point: within 15% of
     // the face up or down on average (no longer a quarter of the face too high), the median point
     // within a fifth of the face.
