@@ -355,13 +355,77 @@ std::uint8_t colour_byte(double v, PType t) {
   return static_cast<std::uint8_t>(std::clamp(v, 0.0, 255.0));
 }
 
-}  // namespace
+// ---- Header -------------------------------------------------------------------------------
 
-Mesh read_ply(const fs::path& path) {
-  const std::string bytes = read_file_bytes(path);
-  const std::string_view all(bytes);
+/// The header: the data's encoding, its elements in file order, and where the data starts.
+struct Header {
+  Encoding enc = Encoding::Ascii;
+  std::vector<Element> elements;
+  size_t data_pos = 0;    ///< byte offset of the data section
+  std::int64_t line = 0;  ///< the header's last line ('end_header')
+};
 
-  // ---- Header -------------------------------------------------------------------------------
+Encoding parse_format(const fs::path& path, std::int64_t line, const std::vector<std::string_view>& tok) {
+  if (tok.size() != 3)
+    throw ParseError(path, at_line(line), "expected 'format <ascii|binary_little_endian|binary_big_endian> 1.0'");
+  Encoding enc;
+  if (tok[1] == "ascii") enc = Encoding::Ascii;
+  else if (tok[1] == "binary_little_endian") enc = Encoding::BinaryLE;
+  else if (tok[1] == "binary_big_endian") enc = Encoding::BinaryBE;
+  else
+    throw ParseError(
+        path, at_line(line),
+        fmt::format("unknown format '{}', expected ascii, binary_little_endian or binary_big_endian", excerpt(tok[1])));
+  auto version = parse_double(tok[2]);
+  if (!version || *version != 1.0)
+    throw ParseError(path, at_line(line), fmt::format("unsupported PLY version '{}', expected 1.0", excerpt(tok[2])));
+  return enc;
+}
+
+Element parse_element(const fs::path& path, std::int64_t line, const std::vector<std::string_view>& tok,
+                      const std::vector<Element>& elements) {
+  if (tok.size() != 3) throw ParseError(path, at_line(line), "expected 'element <name> <count>'");
+  auto count = parse_int(tok[2]);
+  if (!count || *count < 0)
+    throw ParseError(path, at_line(line),
+                     fmt::format("element '{}' has an invalid count '{}'", excerpt(tok[1]), excerpt(tok[2])));
+  for (const Element& e : elements)
+    if (e.name == tok[1]) throw ParseError(path, at_line(line), fmt::format("a second element '{}'", excerpt(tok[1])));
+  return Element{std::string(tok[1]), *count, line, {}};
+}
+
+/// A 'property' line, added to the last element.
+void add_property(const fs::path& path, std::int64_t line, const std::vector<std::string_view>& tok,
+                  std::vector<Element>& elements) {
+  if (elements.empty()) throw ParseError(path, at_line(line), "'property' before any 'element'");
+  Property p;
+  if (tok.size() >= 2 && tok[1] == "list") {
+    if (tok.size() != 5) throw ParseError(path, at_line(line), "expected 'property list <count type> <item type> <name>'");
+    auto ct = ptype_from_name(tok[2]);
+    auto it = ptype_from_name(tok[3]);
+    if (!ct) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[2])));
+    if (!it) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[3])));
+    if (!ptype_is_integer(*ct))
+      throw ParseError(path, at_line(line), fmt::format("list length type must be an integer type, not '{}'", excerpt(tok[2])));
+    p.is_list = true;
+    p.count_type = *ct;
+    p.type = *it;
+    p.name = std::string(tok[4]);
+  } else {
+    if (tok.size() != 3) throw ParseError(path, at_line(line), "expected 'property <type> <name>'");
+    auto t = ptype_from_name(tok[1]);
+    if (!t) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[1])));
+    p.type = *t;
+    p.name = std::string(tok[2]);
+  }
+  for (const Property& q : elements.back().props)
+    if (q.name == p.name)
+      throw ParseError(path, at_line(line),
+                       fmt::format("a second property '{}' in element '{}'", excerpt(p.name), excerpt(elements.back().name)));
+  elements.back().props.push_back(p);
+}
+
+Header read_header(const fs::path& path, std::string_view all) {
   std::optional<Encoding> enc;
   std::vector<Element> elements;
   size_t pos = 0;
@@ -385,59 +449,15 @@ Mesh read_ply(const fs::path& path) {
     if (kw == "comment" || kw == "obj_info") continue;
     if (kw == "format") {
       if (enc) throw ParseError(path, at_line(line), "a second 'format' line");
-      if (tok.size() != 3)
-        throw ParseError(path, at_line(line), "expected 'format <ascii|binary_little_endian|binary_big_endian> 1.0'");
-      if (tok[1] == "ascii") enc = Encoding::Ascii;
-      else if (tok[1] == "binary_little_endian") enc = Encoding::BinaryLE;
-      else if (tok[1] == "binary_big_endian") enc = Encoding::BinaryBE;
-      else
-        throw ParseError(
-            path, at_line(line),
-            fmt::format("unknown format '{}', expected ascii, binary_little_endian or binary_big_endian", excerpt(tok[1])));
-      auto version = parse_double(tok[2]);
-      if (!version || *version != 1.0)
-        throw ParseError(path, at_line(line), fmt::format("unsupported PLY version '{}', expected 1.0", excerpt(tok[2])));
+      enc = parse_format(path, line, tok);
       continue;
     }
     if (kw == "element") {
-      if (tok.size() != 3) throw ParseError(path, at_line(line), "expected 'element <name> <count>'");
-      auto count = parse_int(tok[2]);
-      if (!count || *count < 0)
-        throw ParseError(path, at_line(line),
-                         fmt::format("element '{}' has an invalid count '{}'", excerpt(tok[1]), excerpt(tok[2])));
-      for (const Element& e : elements)
-        if (e.name == tok[1]) throw ParseError(path, at_line(line), fmt::format("a second element '{}'", excerpt(tok[1])));
-      elements.push_back(Element{std::string(tok[1]), *count, line, {}});
+      elements.push_back(parse_element(path, line, tok, elements));
       continue;
     }
     if (kw == "property") {
-      if (elements.empty()) throw ParseError(path, at_line(line), "'property' before any 'element'");
-      Property p;
-      if (tok.size() >= 2 && tok[1] == "list") {
-        if (tok.size() != 5) throw ParseError(path, at_line(line), "expected 'property list <count type> <item type> <name>'");
-        auto ct = ptype_from_name(tok[2]);
-        auto it = ptype_from_name(tok[3]);
-        if (!ct) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[2])));
-        if (!it) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[3])));
-        if (!ptype_is_integer(*ct))
-          throw ParseError(path, at_line(line),
-                           fmt::format("list length type must be an integer type, not '{}'", excerpt(tok[2])));
-        p.is_list = true;
-        p.count_type = *ct;
-        p.type = *it;
-        p.name = std::string(tok[4]);
-      } else {
-        if (tok.size() != 3) throw ParseError(path, at_line(line), "expected 'property <type> <name>'");
-        auto t = ptype_from_name(tok[1]);
-        if (!t) throw ParseError(path, at_line(line), fmt::format("unknown property type '{}'", excerpt(tok[1])));
-        p.type = *t;
-        p.name = std::string(tok[2]);
-      }
-      for (const Property& q : elements.back().props)
-        if (q.name == p.name)
-          throw ParseError(path, at_line(line),
-                           fmt::format("a second property '{}' in element '{}'", excerpt(p.name), excerpt(elements.back().name)));
-      elements.back().props.push_back(p);
+      add_property(path, line, tok, elements);
       continue;
     }
     if (kw == "end_header") {
@@ -451,139 +471,201 @@ Mesh read_ply(const fs::path& path) {
   if (!ended) throw ParseError(path, at_line(line + 1), "unexpected end of file in the header, expected 'end_header'");
   if (!enc) throw ParseError(path, at_line(line), "the header has no 'format' line");
   if (*enc == Encoding::Ascii) reject_bare_cr(all, path);
+  return Header{*enc, std::move(elements), pos, line};
+}
 
-  // ---- Roles of the vertex and face properties -----------------------------------------------
-  const Element* vertex_el = nullptr;
-  const Element* face_el = nullptr;
-  for (const Element& e : elements) {
-    if (e.name == "vertex") vertex_el = &e;
-    if (e.name == "face") face_el = &e;
-  }
-  if (!vertex_el) throw ParseError(path, at_line(line), "the header declares no 'element vertex'");
-  if (vertex_el->count > INT_MAX)
-    throw ParseError(path, at_line(vertex_el->line), fmt::format("too many vertices ({})", vertex_el->count));
-  if (face_el && face_el->count > INT_MAX)
-    throw ParseError(path, at_line(face_el->line), fmt::format("too many faces ({})", face_el->count));
+// ---- Roles of the vertex and face properties -----------------------------------------------
 
-  const Element& ve = *vertex_el;
-  auto scalar_prop = [&](std::initializer_list<const char*> names) {
-    const int i = find_prop(ve, names);
-    if (i >= 0 && ve.props[i].is_list)
-      throw ParseError(path, at_line(ve.line), fmt::format("vertex property '{}' must not be a list", excerpt(ve.props[i].name)));
-    return i;
-  };
-  const int px = scalar_prop({"x"}), py = scalar_prop({"y"}), pz = scalar_prop({"z"});
-  if (px < 0 || py < 0 || pz < 0) throw ParseError(path, at_line(ve.line), "element 'vertex' needs properties x, y and z");
-  int pn[3] = {scalar_prop({"nx"}), scalar_prop({"ny"}), scalar_prop({"nz"})};
-  const bool has_normals = pn[0] >= 0 && pn[1] >= 0 && pn[2] >= 0;
-  int puv[2] = {scalar_prop({"s", "u", "texture_u", "texture_s"}), scalar_prop({"t", "v", "texture_v", "texture_t"})};
-  const bool has_uv = puv[0] >= 0 && puv[1] >= 0;
-  int pc[4] = {scalar_prop({"red", "diffuse_red"}), scalar_prop({"green", "diffuse_green"}),
-               scalar_prop({"blue", "diffuse_blue"}), scalar_prop({"alpha", "diffuse_alpha"})};
-  const bool has_colour = pc[0] >= 0 && pc[1] >= 0 && pc[2] >= 0;
-
+/// The properties the mesh is read from, as indices into their element's properties (-1: absent).
+struct Roles {
+  const Element* vertex = nullptr;
+  const Element* face = nullptr;
+  int px = -1, py = -1, pz = -1;
+  int pn[3] = {-1, -1, -1};
+  int puv[2] = {-1, -1};
+  int pc[4] = {-1, -1, -1, -1};
   int pf = -1;
-  if (face_el) {
-    pf = find_prop(*face_el, {"vertex_indices", "vertex_index"});
-    if (pf < 0) throw ParseError(path, at_line(face_el->line), "element 'face' has no list property 'vertex_indices'");
-    const Property& p = face_el->props[pf];
+  bool has_normals = false, has_uv = false, has_colour = false;
+};
+
+int scalar_prop(const fs::path& path, const Element& ve, std::initializer_list<const char*> names) {
+  const int i = find_prop(ve, names);
+  if (i >= 0 && ve.props[i].is_list)
+    throw ParseError(path, at_line(ve.line), fmt::format("vertex property '{}' must not be a list", excerpt(ve.props[i].name)));
+  return i;
+}
+
+Roles find_roles(const fs::path& path, const Header& header) {
+  Roles r;
+  for (const Element& e : header.elements) {
+    if (e.name == "vertex") r.vertex = &e;
+    if (e.name == "face") r.face = &e;
+  }
+  if (!r.vertex) throw ParseError(path, at_line(header.line), "the header declares no 'element vertex'");
+  if (r.vertex->count > INT_MAX)
+    throw ParseError(path, at_line(r.vertex->line), fmt::format("too many vertices ({})", r.vertex->count));
+  if (r.face && r.face->count > INT_MAX)
+    throw ParseError(path, at_line(r.face->line), fmt::format("too many faces ({})", r.face->count));
+
+  const Element& ve = *r.vertex;
+  r.px = scalar_prop(path, ve, {"x"});
+  r.py = scalar_prop(path, ve, {"y"});
+  r.pz = scalar_prop(path, ve, {"z"});
+  if (r.px < 0 || r.py < 0 || r.pz < 0) throw ParseError(path, at_line(ve.line), "element 'vertex' needs properties x, y and z");
+  r.pn[0] = scalar_prop(path, ve, {"nx"});
+  r.pn[1] = scalar_prop(path, ve, {"ny"});
+  r.pn[2] = scalar_prop(path, ve, {"nz"});
+  r.has_normals = r.pn[0] >= 0 && r.pn[1] >= 0 && r.pn[2] >= 0;
+  r.puv[0] = scalar_prop(path, ve, {"s", "u", "texture_u", "texture_s"});
+  r.puv[1] = scalar_prop(path, ve, {"t", "v", "texture_v", "texture_t"});
+  r.has_uv = r.puv[0] >= 0 && r.puv[1] >= 0;
+  r.pc[0] = scalar_prop(path, ve, {"red", "diffuse_red"});
+  r.pc[1] = scalar_prop(path, ve, {"green", "diffuse_green"});
+  r.pc[2] = scalar_prop(path, ve, {"blue", "diffuse_blue"});
+  r.pc[3] = scalar_prop(path, ve, {"alpha", "diffuse_alpha"});
+  r.has_colour = r.pc[0] >= 0 && r.pc[1] >= 0 && r.pc[2] >= 0;
+
+  if (r.face) {
+    r.pf = find_prop(*r.face, {"vertex_indices", "vertex_index"});
+    if (r.pf < 0) throw ParseError(path, at_line(r.face->line), "element 'face' has no list property 'vertex_indices'");
+    const Property& p = r.face->props[r.pf];
     if (!p.is_list || !ptype_is_integer(p.type))
-      throw ParseError(path, at_line(face_el->line),
+      throw ParseError(path, at_line(r.face->line),
                        fmt::format("face property '{}' must be a list of an integer type", excerpt(p.name)));
   }
+  return r;
+}
 
-  // ---- Data ----------------------------------------------------------------------------------
-  Mesh mesh;
-  const int nv = static_cast<int>(ve.count);
-  DataReader in(path, all.substr(pos), static_cast<std::int64_t>(pos), line + 1, *enc);
+// ---- Data ----------------------------------------------------------------------------------
+
+/// The vertex attributes in file order: 3 values a vertex (positions, normals), 2 (uv), 4 (colour).
+struct VertexValues {
+  std::vector<double> pos, norm, uv;
+  std::vector<std::uint8_t> col;
+};
+
+/// The corner list of one face (its length `n` already read), checked and added to the mesh.
+void read_face(const fs::path& path, DataReader& in, const Property& p, std::int64_t n, int nv, const std::string& what,
+               std::vector<int>& corners, Mesh& mesh) {
+  if (n < 3) throw ParseError(path, in.where(), fmt::format("{} has {} corners, a face needs at least 3", what, n));
+  corners.clear();
+  for (std::int64_t j = 0; j < n; ++j) {
+    const double x = in.read(p.type, p.name);
+    if (x < 0 || x >= nv)
+      throw ParseError(path, in.where_value(), fmt::format("{} has vertex index {}, out of range for {} vertices", what, x, nv));
+    corners.push_back(static_cast<int>(x));
+  }
+  if (mesh.poly_vertices.size() + corners.size() > static_cast<size_t>(INT_MAX))
+    throw ParseError(path, in.where(), "too many face corners");
+  mesh.add_polygon(corners);
+}
+
+/// The properties of one element instance: scalars into `values`, the list `keep_list` (the face
+/// corners) into the mesh, other lists read and dropped.
+void read_record(const fs::path& path, DataReader& in, const Element& e, int keep_list, int nv, const std::string& what,
+                 std::vector<double>& values, std::vector<int>& corners, Mesh& mesh) {
+  for (size_t pi = 0; pi < e.props.size(); ++pi) {
+    const Property& p = e.props[pi];
+    if (!p.is_list) {
+      values[pi] = in.read(p.type, p.name);
+      continue;
+    }
+    const std::int64_t n = in.read_count(p.count_type, p.name);
+    if (static_cast<int>(pi) != keep_list) {
+      for (std::int64_t j = 0; j < n; ++j) in.read(p.type, p.name);
+      continue;
+    }
+    read_face(path, in, p, n, nv, what, corners, mesh);
+  }
+}
+
+/// The attributes of one vertex record, from its property `values`.
+void store_vertex(const fs::path& path, const DataReader& in, const Element& e, const Roles& r, const std::vector<double>& values,
+                  const std::string& what, VertexValues& out) {
+  for (int pidx : {r.px, r.py, r.pz}) {
+    const double x = values[pidx];
+    if (!std::isfinite(x))
+      throw ParseError(path, in.where(),
+                       fmt::format("{} has a non-finite coordinate {} = {}", what, excerpt(e.props[pidx].name), x));
+    out.pos.push_back(x);
+  }
+  const auto finite = [&](int pidx) {
+    if (!std::isfinite(values[pidx]))
+      throw ParseError(path, in.where(),
+                       fmt::format("{} has a non-finite {} = {}", what, excerpt(e.props[pidx].name), values[pidx]));
+    return values[pidx];
+  };
+  if (r.has_normals)
+    for (int c = 0; c < 3; ++c) out.norm.push_back(finite(r.pn[c]));
+  if (r.has_uv)
+    for (int c = 0; c < 2; ++c) out.uv.push_back(finite(r.puv[c]));
+  if (r.has_colour) {
+    for (int c = 0; c < 3; ++c) out.col.push_back(colour_byte(values[r.pc[c]], e.props[r.pc[c]].type));
+    out.col.push_back(r.pc[3] >= 0 ? colour_byte(values[r.pc[3]], e.props[r.pc[3]].type) : std::uint8_t{255});
+  }
+}
+
+/// Every element's records: the faces go to `mesh`, the vertex attributes are returned.
+VertexValues read_data(const fs::path& path, const Header& header, const Roles& roles, DataReader& in, Mesh& mesh) {
+  const int nv = static_cast<int>(roles.vertex->count);
   // Values are collected in growing vectors, so a count in the header larger than the data can
   // hold never allocates more than the data itself (every value takes at least one byte).
-  std::vector<double> vpos, vnorm, vuv;
-  std::vector<std::uint8_t> vcol;
+  VertexValues out;
   std::vector<double> values;
   std::vector<int> corners;
   std::string what;
-
-  for (const Element& e : elements) {
+  for (const Element& e : header.elements) {
     if (e.props.empty()) continue;  // instances without properties occupy nothing
-    const bool is_vertex = &e == vertex_el;
-    const bool is_face = &e == face_el;
+    const bool is_vertex = &e == roles.vertex;
+    const int keep_list = &e == roles.face ? roles.pf : -1;
     values.resize(e.props.size());
     for (std::int64_t k = 0; k < e.count; ++k) {
       what = fmt::format("{} {}", excerpt(e.name), k);
       in.begin_record(what);
-      for (size_t pi = 0; pi < e.props.size(); ++pi) {
-        const Property& p = e.props[pi];
-        if (!p.is_list) {
-          values[pi] = in.read(p.type, p.name);
-          continue;
-        }
-        const std::int64_t n = in.read_count(p.count_type, p.name);
-        const bool keep = is_face && static_cast<int>(pi) == pf;
-        if (!keep) {
-          for (std::int64_t j = 0; j < n; ++j) in.read(p.type, p.name);
-          continue;
-        }
-        if (n < 3) throw ParseError(path, in.where(), fmt::format("{} has {} corners, a face needs at least 3", what, n));
-        corners.clear();
-        for (std::int64_t j = 0; j < n; ++j) {
-          const double x = in.read(p.type, p.name);
-          if (x < 0 || x >= nv)
-            throw ParseError(path, in.where_value(),
-                             fmt::format("{} has vertex index {}, out of range for {} vertices", what, x, nv));
-          corners.push_back(static_cast<int>(x));
-        }
-        if (mesh.poly_vertices.size() + corners.size() > static_cast<size_t>(INT_MAX))
-          throw ParseError(path, in.where(), "too many face corners");
-        mesh.add_polygon(corners);
-      }
+      read_record(path, in, e, keep_list, nv, what, values, corners, mesh);
       in.end_record();
-      if (!is_vertex) continue;
-      for (int pidx : {px, py, pz}) {
-        const double x = values[pidx];
-        if (!std::isfinite(x))
-          throw ParseError(path, in.where(),
-                           fmt::format("{} has a non-finite coordinate {} = {}", what, excerpt(e.props[pidx].name), x));
-        vpos.push_back(x);
-      }
-      const auto finite = [&](int pidx) {
-        if (!std::isfinite(values[pidx]))
-          throw ParseError(path, in.where(),
-                           fmt::format("{} has a non-finite {} = {}", what, excerpt(e.props[pidx].name), values[pidx]));
-        return values[pidx];
-      };
-      if (has_normals)
-        for (int c = 0; c < 3; ++c) vnorm.push_back(finite(pn[c]));
-      if (has_uv)
-        for (int c = 0; c < 2; ++c) vuv.push_back(finite(puv[c]));
-      if (has_colour) {
-        for (int c = 0; c < 3; ++c) vcol.push_back(colour_byte(values[pc[c]], e.props[pc[c]].type));
-        vcol.push_back(pc[3] >= 0 ? colour_byte(values[pc[3]], e.props[pc[3]].type) : std::uint8_t{255});
-      }
+      if (is_vertex) store_vertex(path, in, e, roles, values, what, out);
     }
   }
   in.finish();
+  return out;
+}
 
+/// The vertex matrices of `mesh` from the attributes read.
+void assemble(const Roles& r, int nv, const VertexValues& in, Mesh& mesh) {
   mesh.V.resize(nv, 3);
   for (int v = 0; v < nv; ++v)
-    for (int c = 0; c < 3; ++c) mesh.V(v, c) = vpos[static_cast<size_t>(v) * 3 + c];
-  if (has_normals) {
+    for (int c = 0; c < 3; ++c) mesh.V(v, c) = in.pos[static_cast<size_t>(v) * 3 + c];
+  if (r.has_normals) {
     mesh.N.resize(nv, 3);
     for (int v = 0; v < nv; ++v)
-      for (int c = 0; c < 3; ++c) mesh.N(v, c) = vnorm[static_cast<size_t>(v) * 3 + c];
+      for (int c = 0; c < 3; ++c) mesh.N(v, c) = in.norm[static_cast<size_t>(v) * 3 + c];
   }
-  if (has_uv) {
+  if (r.has_uv) {
     mesh.UV.resize(nv, 2);
     for (int v = 0; v < nv; ++v)
-      for (int c = 0; c < 2; ++c) mesh.UV(v, c) = vuv[static_cast<size_t>(v) * 2 + c];
+      for (int c = 0; c < 2; ++c) mesh.UV(v, c) = in.uv[static_cast<size_t>(v) * 2 + c];
   }
-  if (has_colour) {
+  if (r.has_colour) {
     mesh.C.resize(nv, 4);
     for (int v = 0; v < nv; ++v)
-      for (int c = 0; c < 4; ++c) mesh.C(v, c) = vcol[static_cast<size_t>(v) * 4 + c];
+      for (int c = 0; c < 4; ++c) mesh.C(v, c) = in.col[static_cast<size_t>(v) * 4 + c];
   }
-  if (has_uv) mesh.poly_uv = mesh.poly_vertices;
-  if (has_normals) mesh.poly_normal = mesh.poly_vertices;
+  if (r.has_uv) mesh.poly_uv = mesh.poly_vertices;
+  if (r.has_normals) mesh.poly_normal = mesh.poly_vertices;
+}
+
+}  // namespace
+
+Mesh read_ply(const fs::path& path) {
+  const std::string bytes = read_file_bytes(path);
+  const std::string_view all(bytes);
+  const Header header = read_header(path, all);
+  const Roles roles = find_roles(path, header);
+  Mesh mesh;
+  DataReader in(path, all.substr(header.data_pos), static_cast<std::int64_t>(header.data_pos), header.line + 1, header.enc);
+  const VertexValues values = read_data(path, header, roles, in, mesh);
+  assemble(roles, static_cast<int>(roles.vertex->count), values, mesh);
   triangulate(mesh);
   return mesh;
 }
