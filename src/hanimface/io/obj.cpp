@@ -144,19 +144,126 @@ Corner parse_corner(LineParser& lp, long nv, long nt, long nn) {
   return c;
 }
 
+/// What parse_obj collects line by line besides the mesh's polygons.
+struct ObjState {
+  std::vector<double> pos, uv, nrm;
+  std::vector<std::uint8_t> colour;
+  bool any_colour = false, any_uv = false, any_normal = false;
+  std::vector<std::int64_t> poly_line;  // for range errors found after the whole file is read
+  PolygonPart current;
+  int current_part = -1;
+  std::vector<int> corners_v, corners_t, corners_n;
+};
+
+// "v x y z [w | r g b]".
+void read_vertex(LineParser& lp, ObjState& s) {
+  for (int c = 0; c < 3; ++c) s.pos.push_back(lp.number(c == 0 ? "x" : c == 1 ? "y" : "z"));
+  std::uint8_t rgb[3] = {255, 255, 255};
+  bool has_rgb = false;
+  if (lp.has_number()) {
+    const double w_or_r = lp.number("w or red");
+    if (lp.has_number()) {
+      const double g = lp.number("green"), b = lp.number("blue");
+      const double in[3] = {w_or_r, g, b};
+      for (int c = 0; c < 3; ++c) {
+        if (in[c] < 0.0 || in[c] > 1.0) lp.fail(fmt::format("vertex colour {} is outside 0..1", in[c]));
+        rgb[c] = static_cast<std::uint8_t>(std::lround(in[c] * 255.0));
+      }
+      has_rgb = true;
+    }
+  }
+  if (has_rgb && !s.any_colour) {
+    s.any_colour = true;
+    s.colour.assign(s.pos.size() / 3 * 3 - 3, 255);
+  }
+  if (s.any_colour) s.colour.insert(s.colour.end(), rgb, rgb + 3);
+  if (!lp.at_end()) lp.fail("expected 3 coordinates (optionally w, or r g b) after 'v'");
+}
+
+// "f c1 c2 c3 ...": the polygon, its texture and normal corners, and its part.
+void read_face(LineParser& lp, ObjState& s, Mesh& mesh) {
+  s.corners_v.clear();
+  s.corners_t.clear();
+  s.corners_n.clear();
+  const long nv = static_cast<long>(s.pos.size() / 3), nt = static_cast<long>(s.uv.size() / 2),
+             nn = static_cast<long>(s.nrm.size() / 3);
+  while (!lp.at_end()) {
+    const Corner c = parse_corner(lp, nv, nt, nn);
+    s.corners_v.push_back(c.v);
+    s.corners_t.push_back(c.t);
+    s.corners_n.push_back(c.n);
+  }
+  if (s.corners_v.size() < 3) lp.fail(fmt::format("a face needs at least 3 corners, found {}", s.corners_v.size()));
+  bool has_t = false, has_n = false;
+  for (size_t k = 0; k < s.corners_v.size(); ++k) {
+    has_t |= s.corners_t[k] >= 0;
+    has_n |= s.corners_n[k] >= 0;
+  }
+  // UV and normal columns are filled lazily so files without them stay small.
+  if (has_t && !s.any_uv) {
+    s.any_uv = true;
+    mesh.poly_uv.assign(mesh.poly_vertices.size(), -1);
+  }
+  if (has_n && !s.any_normal) {
+    s.any_normal = true;
+    mesh.poly_normal.assign(mesh.poly_vertices.size(), -1);
+  }
+  mesh.poly_vertices.insert(mesh.poly_vertices.end(), s.corners_v.begin(), s.corners_v.end());
+  if (s.any_uv) mesh.poly_uv.insert(mesh.poly_uv.end(), s.corners_t.begin(), s.corners_t.end());
+  if (s.any_normal) mesh.poly_normal.insert(mesh.poly_normal.end(), s.corners_n.begin(), s.corners_n.end());
+  mesh.poly_offsets.push_back(static_cast<int>(mesh.poly_vertices.size()));
+  s.poly_line.push_back(lp.line);
+  if (s.current_part < 0 || !(mesh.parts[static_cast<size_t>(s.current_part)] == s.current)) {
+    s.current_part = -1;
+    for (size_t i = 0; i < mesh.parts.size(); ++i)
+      if (mesh.parts[i] == s.current) s.current_part = static_cast<int>(i);
+    if (s.current_part < 0) {
+      s.current_part = static_cast<int>(mesh.parts.size());
+      mesh.parts.push_back(s.current);
+    }
+  }
+  mesh.poly_part.push_back(s.current_part);
+}
+
+// Every corner index against the final counts, reported at its face's line.
+void check_ranges(const Mesh& mesh, const ObjState& s, const fs::path& name) {
+  const auto check = [&](const std::vector<int>& idx, Eigen::Index count, const char* what, const char* plural) {
+    for (int poly = 0; poly < mesh.num_polygons(); ++poly)
+      for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k)
+        if (idx[static_cast<size_t>(k)] >= count)
+          throw ParseError(name, at_line(s.poly_line[static_cast<size_t>(poly)]),
+                           fmt::format("{} index {} is out of range (the file has {} {})", what, idx[static_cast<size_t>(k)] + 1,
+                                       count, plural));
+  };
+  check(mesh.poly_vertices, static_cast<Eigen::Index>(s.pos.size() / 3), "vertex", "vertices");
+  if (s.any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(s.uv.size() / 2), "texture", "texture coordinates");
+  if (s.any_normal) check(mesh.poly_normal, static_cast<Eigen::Index>(s.nrm.size() / 3), "normal", "normals");
+}
+
+// The vertex matrices from the collected attributes.
+void store_attributes(ObjState& s, Mesh& mesh) {
+  const Eigen::Index nv = static_cast<Eigen::Index>(s.pos.size() / 3);
+  mesh.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(s.pos.data(), nv, 3);
+  mesh.UV = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>>(s.uv.data(),
+                                                                                  static_cast<Eigen::Index>(s.uv.size() / 2), 2);
+  mesh.N = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(s.nrm.data(),
+                                                                                 static_cast<Eigen::Index>(s.nrm.size() / 3), 3);
+  if (s.any_colour) {
+    mesh.C.resize(nv, 4);
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      for (int c = 0; c < 3; ++c) mesh.C(v, c) = s.colour[static_cast<size_t>(v * 3 + c)];
+      mesh.C(v, 3) = 255;
+    }
+  }
+}
+
 }  // namespace
 
 Mesh parse_obj(std::string_view text, const fs::path& name) {
   reject_bare_cr(text, name);
   Mesh mesh;
-  std::vector<double> pos, uv, nrm;
-  std::vector<std::uint8_t> colour;
-  bool any_colour = false, any_uv = false, any_normal = false;
-  pos.reserve(text.size() / 24);
-  std::vector<std::int64_t> poly_line;  // for range errors found after the whole file is read
-  PolygonPart current;
-  int current_part = -1;
-  std::vector<int> corners_v, corners_t, corners_n;
+  ObjState s;
+  s.pos.reserve(text.size() / 24);
 
   const char* p = text.data();
   const char* const end = p + text.size();
@@ -171,114 +278,31 @@ Mesh parse_obj(std::string_view text, const fs::path& name) {
     if (lp.p >= lp.end || *lp.p == '#') continue;
     const std::string_view kw = lp.word();
     if (kw == "v") {
-      for (int c = 0; c < 3; ++c) pos.push_back(lp.number(c == 0 ? "x" : c == 1 ? "y" : "z"));
-      std::uint8_t rgb[3] = {255, 255, 255};
-      bool has_rgb = false;
-      if (lp.has_number()) {
-        const double w_or_r = lp.number("w or red");
-        if (lp.has_number()) {
-          const double g = lp.number("green"), b = lp.number("blue");
-          const double in[3] = {w_or_r, g, b};
-          for (int c = 0; c < 3; ++c) {
-            if (in[c] < 0.0 || in[c] > 1.0) lp.fail(fmt::format("vertex colour {} is outside 0..1", in[c]));
-            rgb[c] = static_cast<std::uint8_t>(std::lround(in[c] * 255.0));
-          }
-          has_rgb = true;
-        }
-      }
-      if (has_rgb && !any_colour) {
-        any_colour = true;
-        colour.assign(pos.size() / 3 * 3 - 3, 255);
-      }
-      if (any_colour) colour.insert(colour.end(), rgb, rgb + 3);
-      if (!lp.at_end()) lp.fail("expected 3 coordinates (optionally w, or r g b) after 'v'");
+      read_vertex(lp, s);
     } else if (kw == "vt") {
-      uv.push_back(lp.number("u"));
-      uv.push_back(lp.has_number() ? lp.number("v") : 0.0);
+      s.uv.push_back(lp.number("u"));
+      s.uv.push_back(lp.has_number() ? lp.number("v") : 0.0);
       if (lp.has_number()) lp.number("w");
       if (!lp.at_end()) lp.fail("expected 'vt u [v [w]]'");
     } else if (kw == "vn") {
-      for (int c = 0; c < 3; ++c) nrm.push_back(lp.number(c == 0 ? "normal x" : c == 1 ? "normal y" : "normal z"));
+      for (int c = 0; c < 3; ++c) s.nrm.push_back(lp.number(c == 0 ? "normal x" : c == 1 ? "normal y" : "normal z"));
       if (!lp.at_end()) lp.fail("expected 'vn x y z'");
     } else if (kw == "f") {
-      corners_v.clear();
-      corners_t.clear();
-      corners_n.clear();
-      const long nv = static_cast<long>(pos.size() / 3), nt = static_cast<long>(uv.size() / 2),
-                 nn = static_cast<long>(nrm.size() / 3);
-      while (!lp.at_end()) {
-        const Corner c = parse_corner(lp, nv, nt, nn);
-        corners_v.push_back(c.v);
-        corners_t.push_back(c.t);
-        corners_n.push_back(c.n);
-      }
-      if (corners_v.size() < 3) lp.fail(fmt::format("a face needs at least 3 corners, found {}", corners_v.size()));
-      bool has_t = false, has_n = false;
-      for (size_t k = 0; k < corners_v.size(); ++k) {
-        has_t |= corners_t[k] >= 0;
-        has_n |= corners_n[k] >= 0;
-      }
-      // UV and normal columns are filled lazily so files without them stay small.
-      if (has_t && !any_uv) {
-        any_uv = true;
-        mesh.poly_uv.assign(mesh.poly_vertices.size(), -1);
-      }
-      if (has_n && !any_normal) {
-        any_normal = true;
-        mesh.poly_normal.assign(mesh.poly_vertices.size(), -1);
-      }
-      mesh.poly_vertices.insert(mesh.poly_vertices.end(), corners_v.begin(), corners_v.end());
-      if (any_uv) mesh.poly_uv.insert(mesh.poly_uv.end(), corners_t.begin(), corners_t.end());
-      if (any_normal) mesh.poly_normal.insert(mesh.poly_normal.end(), corners_n.begin(), corners_n.end());
-      mesh.poly_offsets.push_back(static_cast<int>(mesh.poly_vertices.size()));
-      poly_line.push_back(line);
-      if (current_part < 0 || !(mesh.parts[static_cast<size_t>(current_part)] == current)) {
-        current_part = -1;
-        for (size_t i = 0; i < mesh.parts.size(); ++i)
-          if (mesh.parts[i] == current) current_part = static_cast<int>(i);
-        if (current_part < 0) {
-          current_part = static_cast<int>(mesh.parts.size());
-          mesh.parts.push_back(current);
-        }
-      }
-      mesh.poly_part.push_back(current_part);
+      read_face(lp, s, mesh);
     } else if (kw == "o") {
-      current.object = lp.rest();
+      s.current.object = lp.rest();
     } else if (kw == "g") {
-      current.group = lp.rest();
+      s.current.group = lp.rest();
     } else if (kw == "usemtl") {
-      current.material = lp.rest();
+      s.current.material = lp.rest();
     } else if (kw == "mtllib") {
       mesh.material_libraries.push_back(lp.rest());
     }
     // Everything else (s, l, p, vp, curves, surfaces) carries nothing this toolkit uses.
   }
 
-  const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
-  const auto check = [&](const std::vector<int>& idx, Eigen::Index count, const char* what, const char* plural) {
-    for (int poly = 0; poly < mesh.num_polygons(); ++poly)
-      for (int k = mesh.poly_offsets[poly]; k < mesh.poly_offsets[poly + 1]; ++k)
-        if (idx[static_cast<size_t>(k)] >= count)
-          throw ParseError(name, at_line(poly_line[static_cast<size_t>(poly)]),
-                           fmt::format("{} index {} is out of range (the file has {} {})", what, idx[static_cast<size_t>(k)] + 1,
-                                       count, plural));
-  };
-  check(mesh.poly_vertices, nv, "vertex", "vertices");
-  if (any_uv) check(mesh.poly_uv, static_cast<Eigen::Index>(uv.size() / 2), "texture", "texture coordinates");
-  if (any_normal) check(mesh.poly_normal, static_cast<Eigen::Index>(nrm.size() / 3), "normal", "normals");
-
-  mesh.V = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(pos.data(), nv, 3);
-  mesh.UV = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>>(uv.data(),
-                                                                                  static_cast<Eigen::Index>(uv.size() / 2), 2);
-  mesh.N = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(nrm.data(),
-                                                                                 static_cast<Eigen::Index>(nrm.size() / 3), 3);
-  if (any_colour) {
-    mesh.C.resize(nv, 4);
-    for (Eigen::Index v = 0; v < nv; ++v) {
-      for (int c = 0; c < 3; ++c) mesh.C(v, c) = colour[static_cast<size_t>(v * 3 + c)];
-      mesh.C(v, 3) = 255;
-    }
-  }
+  check_ranges(mesh, s, name);
+  store_attributes(s, mesh);
   // A file with no o/g/usemtl at all has one anonymous part: store none.
   if (mesh.parts.size() == 1 && mesh.parts[0] == PolygonPart{}) {
     mesh.parts.clear();
