@@ -167,8 +167,18 @@ std::string model_file_bytes(std::string_view payload) {
   return std::move(file.str());
 }
 
-FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name) {
-  constexpr size_t header = sizeof kMagic + 4 + 8;
+namespace {
+
+constexpr size_t kHeaderBytes = sizeof kMagic + 4 + 8;
+
+/// The checked envelope of a model file: its payload and format version.
+struct Envelope {
+  std::string_view payload;
+  std::uint32_t version = 0;
+};
+
+Envelope open_envelope(std::string_view bytes, const std::filesystem::path& name) {
+  constexpr size_t header = kHeaderBytes;
   if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
     throw ParseError(name, at_byte(0), "not a hanimface model (.hfm magic \"HANIMFM\\x1a\" missing)");
   Reader head(bytes.substr(0, std::min(bytes.size(), header)), name, 0);
@@ -192,26 +202,35 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
   std::memcpy(&stored, bytes.data() + header + size, 8);
   if (stored != fnv1a(payload))
     throw ParseError(name, at_byte(static_cast<std::int64_t>(header + size)), "checksum mismatch: the file is corrupt");
+  return {payload, version};
+}
 
-  Reader r(payload, name, header);
-  FaceModel m;
+/// The counts at the head of the payload: vertices, polygons, features, blocks, rigid vertices.
+struct Counts {
+  std::uint32_t nv = 0, np = 0, nk = 0, nb = 0, nr = 0;
+};
+
+/// LOE, variant, the counts and the rest mesh (positions checked against the recorded hash).
+Counts read_mesh(Reader& r, size_t payload_size, FaceModel& m) {
   m.loe = static_cast<int>(r.u32("the LOE"));
   if (m.loe < 0 || m.loe > 3) r.fail(fmt::format("LOE {} outside 0..3", m.loe));
   const std::uint32_t variant = r.u32("the variant");
   if (variant > 1) r.fail(fmt::format("unknown variant {}", variant));
   m.variant = variant == 0 ? CodecVariant::Paper : CodecVariant::Region;
-  const std::uint32_t nv = r.count("the vertex count", 24);
-  const std::uint32_t np = r.count("the polygon count", 4);
-  const std::uint32_t nk = r.count("the feature count", 8);
-  const std::uint32_t nb = r.count("the block count", 16);
-  const std::uint32_t nr = r.count("the rigid vertex count", 4);
+  Counts c;
+  c.nv = r.count("the vertex count", 24);
+  c.np = r.count("the polygon count", 4);
+  c.nk = r.count("the feature count", 8);
+  c.nb = r.count("the block count", 16);
+  c.nr = r.count("the rigid vertex count", 4);
+  const std::uint32_t nv = c.nv, np = c.np;
   const std::uint64_t hash = r.get<std::uint64_t>("the mesh hash");
   m.mesh.V.resize(nv, 3);
   for (std::uint32_t v = 0; v < nv; ++v)
-    for (int c = 0; c < 3; ++c) {
+    for (int k = 0; k < 3; ++k) {
       const double x = r.get<double>("the rest positions");
       if (!std::isfinite(x)) r.fail(fmt::format("rest position of vertex {} is not finite", v));
-      m.mesh.V(v, c) = x;
+      m.mesh.V(v, k) = x;
     }
   if (position_hash(m.mesh.V) != hash) r.fail("rest positions do not match the recorded mesh hash");
   m.mesh.poly_offsets.assign(np + 1, 0);
@@ -219,89 +238,108 @@ FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name)
     // Bounded by the corners the payload can hold before the cast to int (an offset near 2^31
     // would overflow it, and offset + 3 below).
     const std::uint32_t o = r.u32("the polygon offsets");
-    if (o > payload.size() / 4)
-      r.fail(fmt::format("polygon offset {} exceeds the {} corners the file can hold", o, payload.size() / 4));
+    if (o > payload_size / 4)
+      r.fail(fmt::format("polygon offset {} exceeds the {} corners the file can hold", o, payload_size / 4));
     m.mesh.poly_offsets[p] = static_cast<int>(o);
     if (p > 0 && m.mesh.poly_offsets[p] < m.mesh.poly_offsets[p - 1] + 3)
       r.fail(fmt::format("polygon {} has fewer than 3 corners", p - 1));
   }
   if (m.mesh.poly_offsets[0] != 0) r.fail("the first polygon offset is not 0");
   const std::uint64_t corners = static_cast<std::uint64_t>(m.mesh.poly_offsets[np]);
-  if (corners * 4 > payload.size() - r.pos()) r.fail(fmt::format("{} polygon corners do not fit", corners));
+  if (corners * 4 > payload_size - r.pos()) r.fail(fmt::format("{} polygon corners do not fit", corners));
   m.mesh.poly_vertices.resize(corners);
   for (auto& i : m.mesh.poly_vertices) i = static_cast<int>(r.index("a polygon corner vertex", nv));
   triangulate(m.mesh);
-  for (std::uint32_t k = 0; k < nk; ++k) {
+  return c;
+}
+
+/// Block `b`; `covered` marks the vertices earlier blocks hold.
+RegionBlock read_block(Reader& r, size_t payload_size, const Counts& c, std::uint32_t b, std::vector<char>& covered) {
+  RegionBlock blk;
+  blk.region = static_cast<int>(r.index("a block region", c.nk));
+  const std::uint32_t n = r.count("a block vertex count", 4);
+  if (n == 0) r.fail(fmt::format("block {} has no vertices", b));
+  const std::uint32_t d = r.count("a block driver count", 4);
+  blk.num_boundary = static_cast<int>(r.u32("a block boundary count"));
+  if (static_cast<std::uint32_t>(blk.num_boundary) > n)
+    r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
+  const std::uint32_t kind = r.u32("a block kind");
+  if (kind > 1) r.fail(fmt::format("block {} has unknown kind {} (0 matrices, 1 isotropic)", b, kind));
+  blk.isotropic = kind == 1;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const int v = static_cast<int>(r.index("a block vertex", c.nv));
+    if (covered[static_cast<size_t>(v)]) r.fail(fmt::format("vertex {} appears in two blocks", v));
+    covered[static_cast<size_t>(v)] = 1;
+    blk.vertices.push_back(v);
+  }
+  for (std::uint32_t j = 0; j < d; ++j) blk.drivers.push_back(static_cast<int>(r.index("a block driver", c.nk)));
+  // The decoder takes drivers[0] as the block's own feature point.
+  if (d == 0 || blk.drivers[0] != blk.region)
+    r.fail(fmt::format("block {} of region {} does not list its own feature point as its first driver", b, blk.region));
+  const std::uint64_t entries = (blk.isotropic ? 1ull : 9ull) * n * d;
+  if (entries * 4 > payload_size - r.pos()) r.fail(fmt::format("block {} operator ({} floats) does not fit", b, entries));
+  const std::uint32_t rows = blk.isotropic ? n : 3 * n, cols = blk.isotropic ? d : 3 * d;
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A(rows, cols);
+  if (entries > 0) r.bytes(A.data(), entries * 4, "a block operator");
+  if (!A.allFinite()) r.fail(fmt::format("block {} operator has a non-finite entry", b));
+  blk.A = A;
+  return blk;
+}
+
+/// The in-span correction (version 2 on): the weight matrix, then the modes.
+void read_correction(Reader& r, size_t payload_size, const Counts& c, FaceModel& m) {
+  const std::uint32_t nv = c.nv, nk = c.nk;
+  const std::uint32_t modes = r.count("the correction mode count", 16);
+  if (modes > 0) {
+    if (static_cast<std::uint64_t>(modes) * 3 * nk * 4 > payload_size - r.pos())
+      r.fail(fmt::format("the correction's weight matrix ({} by {}) does not fit", modes, 3 * nk));
+    MatrixXfR G(modes, 3 * nk);
+    r.bytes(G.data(), static_cast<size_t>(G.size()) * 4, "the correction's weight matrix");
+    if (!G.allFinite()) r.fail("the correction's weight matrix has a non-finite entry");
+    m.correction.G = G;
+  }
+  for (std::uint32_t j = 0; j < modes; ++j) {
+    CorrectionMode mode;
+    const std::uint32_t len = r.count("a correction mode name length", 1);
+    mode.name.assign(len, '\0');
+    r.bytes(mode.name.data(), len, "a correction mode name");
+    const std::uint32_t n = r.count("a correction mode's vertex count", 16);
+    int last = -1;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const int v = static_cast<int>(r.index("a correction mode vertex", nv));
+      if (v <= last) r.fail(fmt::format("correction mode {} lists vertex {} after {} (expected ascending)", j, v, last));
+      mode.vertices.push_back(last = v);
+    }
+    mode.displacements.resize(n, 3);
+    r.bytes(mode.displacements.data(), static_cast<size_t>(n) * 12, "a correction mode's displacements");
+    if (!mode.displacements.allFinite()) r.fail(fmt::format("correction mode {} has a non-finite displacement", j));
+    m.correction.modes.push_back(std::move(mode));
+  }
+}
+
+}  // namespace
+
+FaceModel parse_model(std::string_view bytes, const std::filesystem::path& name) {
+  const Envelope env = open_envelope(bytes, name);
+  const size_t payload_size = env.payload.size();
+  Reader r(env.payload, name, kHeaderBytes);
+  FaceModel m;
+  const Counts c = read_mesh(r, payload_size, m);
+  for (std::uint32_t k = 0; k < c.nk; ++k) {
     const std::uint32_t len = r.count("a region name length", 1);
     std::string s(len, '\0');
     r.bytes(s.data(), len, "a region name");
     m.region_names.push_back(std::move(s));
   }
-  for (std::uint32_t k = 0; k < nk; ++k) m.feature_vertices.push_back(static_cast<int>(r.index("a feature vertex", nv)));
-  for (std::uint32_t k = 0; k < nr; ++k) m.rigid_vertices.push_back(static_cast<int>(r.index("a rigid vertex", nv)));
-  std::vector<char> covered(nv, 0);
-  for (std::uint32_t b = 0; b < nb; ++b) {
-    RegionBlock blk;
-    blk.region = static_cast<int>(r.index("a block region", nk));
-    const std::uint32_t n = r.count("a block vertex count", 4);
-    if (n == 0) r.fail(fmt::format("block {} has no vertices", b));
-    const std::uint32_t d = r.count("a block driver count", 4);
-    blk.num_boundary = static_cast<int>(r.u32("a block boundary count"));
-    if (static_cast<std::uint32_t>(blk.num_boundary) > n)
-      r.fail(fmt::format("block {} boundary count exceeds its {} vertices", b, n));
-    const std::uint32_t kind = r.u32("a block kind");
-    if (kind > 1) r.fail(fmt::format("block {} has unknown kind {} (0 matrices, 1 isotropic)", b, kind));
-    blk.isotropic = kind == 1;
-    for (std::uint32_t i = 0; i < n; ++i) {
-      const int v = static_cast<int>(r.index("a block vertex", nv));
-      if (covered[static_cast<size_t>(v)]) r.fail(fmt::format("vertex {} appears in two blocks", v));
-      covered[static_cast<size_t>(v)] = 1;
-      blk.vertices.push_back(v);
-    }
-    for (std::uint32_t j = 0; j < d; ++j) blk.drivers.push_back(static_cast<int>(r.index("a block driver", nk)));
-    // The decoder takes drivers[0] as the block's own feature point.
-    if (d == 0 || blk.drivers[0] != blk.region)
-      r.fail(fmt::format("block {} of region {} does not list its own feature point as its first driver", b, blk.region));
-    const std::uint64_t entries = (blk.isotropic ? 1ull : 9ull) * n * d;
-    if (entries * 4 > payload.size() - r.pos()) r.fail(fmt::format("block {} operator ({} floats) does not fit", b, entries));
-    const std::uint32_t rows = blk.isotropic ? n : 3 * n, cols = blk.isotropic ? d : 3 * d;
-    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> A(rows, cols);
-    if (entries > 0) r.bytes(A.data(), entries * 4, "a block operator");
-    if (!A.allFinite()) r.fail(fmt::format("block {} operator has a non-finite entry", b));
-    blk.A = A;
-    m.blocks.push_back(std::move(blk));
-  }
-  m.correction.G.resize(0, 3 * nk);
-  if (version >= 2) {
-    const std::uint32_t modes = r.count("the correction mode count", 16);
-    if (modes > 0) {
-      if (static_cast<std::uint64_t>(modes) * 3 * nk * 4 > payload.size() - r.pos())
-        r.fail(fmt::format("the correction's weight matrix ({} by {}) does not fit", modes, 3 * nk));
-      MatrixXfR G(modes, 3 * nk);
-      r.bytes(G.data(), static_cast<size_t>(G.size()) * 4, "the correction's weight matrix");
-      if (!G.allFinite()) r.fail("the correction's weight matrix has a non-finite entry");
-      m.correction.G = G;
-    }
-    for (std::uint32_t j = 0; j < modes; ++j) {
-      CorrectionMode mode;
-      const std::uint32_t len = r.count("a correction mode name length", 1);
-      mode.name.assign(len, '\0');
-      r.bytes(mode.name.data(), len, "a correction mode name");
-      const std::uint32_t n = r.count("a correction mode's vertex count", 16);
-      int last = -1;
-      for (std::uint32_t i = 0; i < n; ++i) {
-        const int v = static_cast<int>(r.index("a correction mode vertex", nv));
-        if (v <= last) r.fail(fmt::format("correction mode {} lists vertex {} after {} (expected ascending)", j, v, last));
-        mode.vertices.push_back(last = v);
-      }
-      mode.displacements.resize(n, 3);
-      r.bytes(mode.displacements.data(), static_cast<size_t>(n) * 12, "a correction mode's displacements");
-      if (!mode.displacements.allFinite()) r.fail(fmt::format("correction mode {} has a non-finite displacement", j));
-      m.correction.modes.push_back(std::move(mode));
-    }
-  }
-  m.feature_motion.resize(0, 3 * nk);
-  if (version >= 3) {
+  for (std::uint32_t k = 0; k < c.nk; ++k) m.feature_vertices.push_back(static_cast<int>(r.index("a feature vertex", c.nv)));
+  for (std::uint32_t k = 0; k < c.nr; ++k) m.rigid_vertices.push_back(static_cast<int>(r.index("a rigid vertex", c.nv)));
+  std::vector<char> covered(c.nv, 0);
+  for (std::uint32_t b = 0; b < c.nb; ++b) m.blocks.push_back(read_block(r, payload_size, c, b, covered));
+  m.correction.G.resize(0, 3 * c.nk);
+  if (env.version >= 2) read_correction(r, payload_size, c, m);
+  m.feature_motion.resize(0, 3 * c.nk);
+  if (env.version >= 3) {
+    const std::uint32_t nk = c.nk;
     const std::uint32_t rows = r.count("the feature motion's direction count", static_cast<size_t>(12) * nk);
     if (rows > 3 * nk) r.fail(fmt::format("{} feature motion directions for {} feature coordinates", rows, 3 * nk));
     MatrixXfR B(rows, 3 * nk);
