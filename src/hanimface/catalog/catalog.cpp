@@ -132,7 +132,10 @@ std::string_view to_string(Side side) {
   return "mid";
 }
 
-std::vector<Region> parse_region_catalog(std::string_view json_text, const std::string& source_name) {
+namespace {
+
+/// The document, parsed, with its top-level fields checked.
+json parse_document(std::string_view json_text, const std::string& source_name) {
   json doc;
   try {
     doc = json::parse(json_text.begin(), json_text.end());
@@ -148,50 +151,72 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
                      fmt::format("\"version\" must be {} (the only catalog version this library reads)", kCatalogVersion));
   if (!doc.contains("regions") || !doc["regions"].is_array())
     throw ParseError(source_name, "", "\"regions\" must be an array of region objects");
+  return doc;
+}
 
-  // Fields of every region, grouped by level in file order.
+/// One region of the file with its own fields checked, and its place for later messages.
+struct PlacedRegion {
+  Region region;
+  std::string place;  // "region N (\"name\")", N 1-based
+};
+
+/// Region `i` (0-based) of the file.
+PlacedRegion read_region(const json& object, size_t i, const std::string& source_name) {
+  const std::string where = fmt::format("region {}", i + 1);
+  if (!object.is_object()) throw ParseError(source_name, where, "expected a region object");
+  const RegionReader r{object, source_name, where};
+  Region region;
+  region.name = r.text("name");
+  region.hanim_name = r.text("hanim_name");
+  region.loe = r.integer("loe");
+  region.parent = r.text("parent");
+  region.side = parse_side(r, r.text("side"));
+  region.mirror = r.text("mirror");
+  region.area = r.text("area");
+  region.hanim_feature = r.text("hanim_feature");
+  region.source = r.text("source");
+  region.description = r.text("description", false);
+  const RegionReader named{object, source_name, fmt::format("region {} (\"{}\")", i + 1, region.name)};
+  if (!is_identifier(region.name, false)) named.fail("\"name\" must be letters, digits and '_'");
+  if (region.loe < 1 || region.loe > kMaxLoe) named.fail(fmt::format("\"loe\" is {}, expected 1, 2 or 3", region.loe));
+  if (region.hanim_name != lower(region.name))
+    named.fail(
+        fmt::format("\"hanim_name\" is \"{}\", expected the lower-case name \"{}\"", region.hanim_name, lower(region.name)));
+  if (region.area.empty() || !is_identifier(region.area, true)) named.fail("\"area\" must be a non-empty lower-case word");
+  if (!region.hanim_feature.empty() && !is_identifier(region.hanim_feature, true))
+    named.fail(fmt::format("\"hanim_feature\" \"{}\" is not an H-Anim name (lower case, digits, '_')", region.hanim_feature));
+  const char* expected_source = region.loe == 1 ? "web3d-loe1" : "hanimface";
+  if (region.source != expected_source)
+    named.fail(fmt::format("\"source\" is \"{}\", expected \"{}\" at LOE {}", region.source, expected_source, region.loe));
+  const bool left = starts_with(region.name, "Left_"), right = starts_with(region.name, "Right_");
+  const Side named_side = left ? Side::Left : right ? Side::Right : Side::Mid;
+  if (region.side != named_side)
+    named.fail(fmt::format("side is {}, but the name says {} (Left_..., Right_..., or neither for mid)", to_string(region.side),
+                           to_string(named_side)));
+  return {std::move(region), named.where};
+}
+
+/// The regions of the file grouped by level in file order, each with its place in the file.
+struct FileRegions {
   std::array<std::vector<Region>, kMaxLoe> levels;
   std::array<std::vector<std::string>, kMaxLoe> places;  // "region N" (1-based place in the file)
-  const json& list = doc["regions"];
+};
+
+FileRegions read_regions(const json& list, const std::string& source_name) {
+  FileRegions f;
   for (size_t i = 0; i < list.size(); ++i) {
-    const std::string where = fmt::format("region {}", i + 1);
-    if (!list[i].is_object()) throw ParseError(source_name, where, "expected a region object");
-    const RegionReader r{list[i], source_name, where};
-    Region region;
-    region.name = r.text("name");
-    region.hanim_name = r.text("hanim_name");
-    region.loe = r.integer("loe");
-    region.parent = r.text("parent");
-    region.side = parse_side(r, r.text("side"));
-    region.mirror = r.text("mirror");
-    region.area = r.text("area");
-    region.hanim_feature = r.text("hanim_feature");
-    region.source = r.text("source");
-    region.description = r.text("description", false);
-    const RegionReader named{list[i], source_name, fmt::format("region {} (\"{}\")", i + 1, region.name)};
-    if (!is_identifier(region.name, false)) named.fail("\"name\" must be letters, digits and '_'");
-    if (region.loe < 1 || region.loe > kMaxLoe) named.fail(fmt::format("\"loe\" is {}, expected 1, 2 or 3", region.loe));
-    if (region.hanim_name != lower(region.name))
-      named.fail(
-          fmt::format("\"hanim_name\" is \"{}\", expected the lower-case name \"{}\"", region.hanim_name, lower(region.name)));
-    if (region.area.empty() || !is_identifier(region.area, true)) named.fail("\"area\" must be a non-empty lower-case word");
-    if (!region.hanim_feature.empty() && !is_identifier(region.hanim_feature, true))
-      named.fail(fmt::format("\"hanim_feature\" \"{}\" is not an H-Anim name (lower case, digits, '_')", region.hanim_feature));
-    const char* expected_source = region.loe == 1 ? "web3d-loe1" : "hanimface";
-    if (region.source != expected_source)
-      named.fail(fmt::format("\"source\" is \"{}\", expected \"{}\" at LOE {}", region.source, expected_source, region.loe));
-    const bool left = starts_with(region.name, "Left_"), right = starts_with(region.name, "Right_");
-    const Side named_side = left ? Side::Left : right ? Side::Right : Side::Mid;
-    if (region.side != named_side)
-      named.fail(fmt::format("side is {}, but the name says {} (Left_..., Right_..., or neither for mid)", to_string(region.side),
-                             to_string(named_side)));
-    auto& level = levels[static_cast<size_t>(region.loe - 1)];
+    auto [region, place] = read_region(list[i], i, source_name);
+    auto& level = f.levels[static_cast<size_t>(region.loe - 1)];
     region.index = static_cast<int>(level.size());
-    places[static_cast<size_t>(region.loe - 1)].push_back(named.where);
+    f.places[static_cast<size_t>(region.loe - 1)].push_back(std::move(place));
     level.push_back(std::move(region));
   }
+  return f;
+}
 
-  // Counts: the method's three levels.
+// Counts: the method's three levels.
+void check_counts(const json& doc, const FileRegions& f, const std::string& source_name) {
+  const auto& levels = f.levels;
   for (int l = 0; l < kMaxLoe; ++l)
     if (static_cast<int>(levels[static_cast<size_t>(l)].size()) != kRegionsPerLoe[l])
       throw ParseError(
@@ -211,25 +236,39 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
             fmt::format("\"levels\" declares LOE {} with {} regions; the catalog has LOE 1-3 with 43, 70, 122", l, n));
     }
   }
+}
 
-  // Names unique per level in both spellings (hanim_name is the lower-case name, so one map serves).
+/// The file's regions by name, per level.
+struct NameIndex {
+  const FileRegions& file;
   std::array<std::unordered_map<std::string, int>, kMaxLoe> by_name;
-  for (size_t l = 0; l < levels.size(); ++l)
-    for (const Region& r : levels[l]) {
-      const auto [it, inserted] = by_name[l].emplace(lower(r.name), r.index);
-      if (!inserted)
-        throw ParseError(source_name, places[l][static_cast<size_t>(r.index)],
-                         fmt::format("name \"{}\" is used twice at LOE {} (also {}, names compare case-insensitively)", r.name,
-                                     l + 1, places[l][static_cast<size_t>(it->second)]));
-    }
-  auto lookup = [&](size_t l, const std::string& name) -> const Region* {
-    const auto it = by_name[l].find(lower(name));
-    if (it == by_name[l].end() || levels[l][static_cast<size_t>(it->second)].name != name)
-      return nullptr;  // exact spelling in the file
-    return &levels[l][static_cast<size_t>(it->second)];
-  };
 
-  // Parents one level down with the same area; children for every region below LOE 3.
+  const Region* lookup(size_t l, const std::string& name) const {
+    const auto it = by_name[l].find(lower(name));
+    if (it == by_name[l].end() || file.levels[l][static_cast<size_t>(it->second)].name != name)
+      return nullptr;  // exact spelling in the file
+    return &file.levels[l][static_cast<size_t>(it->second)];
+  }
+};
+
+// Names unique per level in both spellings (hanim_name is the lower-case name, so one map serves).
+NameIndex index_names(const FileRegions& f, const std::string& source_name) {
+  NameIndex index{f, {}};
+  for (size_t l = 0; l < f.levels.size(); ++l)
+    for (const Region& r : f.levels[l]) {
+      const auto [it, inserted] = index.by_name[l].emplace(lower(r.name), r.index);
+      if (!inserted)
+        throw ParseError(source_name, f.places[l][static_cast<size_t>(r.index)],
+                         fmt::format("name \"{}\" is used twice at LOE {} (also {}, names compare case-insensitively)", r.name,
+                                     l + 1, f.places[l][static_cast<size_t>(it->second)]));
+    }
+  return index;
+}
+
+// Parents one level down with the same area; children for every region below LOE 3.
+void check_parents(const NameIndex& index, const std::string& source_name) {
+  const auto& levels = index.file.levels;
+  const auto& places = index.file.places;
   for (size_t l = 0; l < levels.size(); ++l) {
     std::vector<int> child_count(l + 1 < levels.size() ? levels[l].size() : 0, 0);
     for (const Region& r : levels[l]) {
@@ -239,7 +278,7 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
           throw ParseError(source_name, where, fmt::format("LOE 1 regions have no parent, found \"{}\"", r.parent));
         continue;
       }
-      const Region* p = lookup(l - 1, r.parent);
+      const Region* p = index.lookup(l - 1, r.parent);
       if (!p) throw ParseError(source_name, where, fmt::format("parent \"{}\" is not a region of LOE {}", r.parent, l));
       if (p->area != r.area)
         throw ParseError(source_name, where,
@@ -247,7 +286,7 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
     }
     if (l + 1 < levels.size()) {
       for (const Region& c : levels[l + 1])
-        if (const Region* p = lookup(l, c.parent)) ++child_count[static_cast<size_t>(p->index)];
+        if (const Region* p = index.lookup(l, c.parent)) ++child_count[static_cast<size_t>(p->index)];
       for (const Region& r : levels[l])
         if (child_count[static_cast<size_t>(r.index)] == 0)
           throw ParseError(
@@ -255,8 +294,12 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
               fmt::format("no region of LOE {} refines it (a region that is not split keeps itself as its only child)", l + 2));
     }
   }
+}
 
-  // Mirrors: symmetric, same level and area, opposite sides, mirrored parents.
+// Mirrors: symmetric, same level and area, opposite sides, mirrored parents.
+void check_mirrors(const NameIndex& index, const std::string& source_name) {
+  const auto& levels = index.file.levels;
+  const auto& places = index.file.places;
   for (size_t l = 0; l < levels.size(); ++l)
     for (const Region& r : levels[l]) {
       const std::string& where = places[l][static_cast<size_t>(r.index)];
@@ -265,7 +308,7 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
           throw ParseError(source_name, where, fmt::format("mid regions have no mirror, found \"{}\"", r.mirror));
         continue;
       }
-      const Region* m = lookup(l, r.mirror);
+      const Region* m = index.lookup(l, r.mirror);
       if (!m) throw ParseError(source_name, where, fmt::format("mirror \"{}\" is not a region of LOE {}", r.mirror, l + 1));
       if (m->mirror != r.name)
         throw ParseError(source_name, where,
@@ -277,7 +320,7 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
         throw ParseError(source_name, where,
                          fmt::format("mirror \"{}\" has area \"{}\", expected \"{}\"", m->name, m->area, r.area));
       if (l > 0) {
-        const Region* p = lookup(l - 1, r.parent);
+        const Region* p = index.lookup(l - 1, r.parent);
         const std::string mirrored_parent = p->side == Side::Mid ? p->name : p->mirror;
         if (m->parent != mirrored_parent)
           throw ParseError(source_name, where,
@@ -285,10 +328,22 @@ std::vector<Region> parse_region_catalog(std::string_view json_text, const std::
                                        m->name, m->parent, mirrored_parent));
       }
     }
+}
+
+}  // namespace
+
+std::vector<Region> parse_region_catalog(std::string_view json_text, const std::string& source_name) {
+  const json doc = parse_document(json_text, source_name);
+  // Fields of every region, grouped by level in file order.
+  FileRegions file = read_regions(doc["regions"], source_name);
+  check_counts(doc, file, source_name);
+  const NameIndex index = index_names(file, source_name);
+  check_parents(index, source_name);
+  check_mirrors(index, source_name);
 
   std::vector<Region> all;
   all.reserve(static_cast<size_t>(kRegionsPerLoe[0] + kRegionsPerLoe[1] + kRegionsPerLoe[2]));
-  for (auto& level : levels)
+  for (auto& level : file.levels)
     for (Region& r : level) all.push_back(std::move(r));
   return all;
 }
