@@ -1,6 +1,7 @@
 #include "hanimface/procedural/head.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/procedural/head_shapes.hpp"
 
 #include <Eigen/Geometry>
 
@@ -12,7 +13,6 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
-#include <numbers>
 
 namespace hanimface {
 
@@ -30,47 +30,7 @@ const HeadPart* ProceduralHead::part(const std::string& name) const {
 
 namespace {
 
-using Vec3 = Eigen::Vector3d;
-constexpr double kPi = std::numbers::pi;
-
-double sq(double x) { return x * x; }
-double clamp01(double x) { return std::clamp(x, 0.0, 1.0); }
-double smoothstep(double e0, double e1, double x) {
-  const double t = clamp01((x - e0) / (e1 - e0));
-  return t * t * (3.0 - 2.0 * t);
-}
-// 1 up to `inner`, exactly 0 from `outer` on, C1 between: every expression is built from it, so the
-// deltas are exactly zero outside the region an expression acts on.
-double falloff(double t, double inner, double outer) { return 1.0 - smoothstep(inner, outer, t); }
-
-// ---------------------------------------------------------------------------------------------------
-// Anatomy, in cm. Paired features are given for the left side (+X) and mirrored.
-
-const Vec3 kEyeCentre{3.2, 1.0, 6.9};
-constexpr double kEyeRadius = 1.2;
-constexpr double kCorneaBulge = 0.04;
-constexpr double kLidRadius = 1.42;     // lids wrap the eyeball on this sphere
-constexpr double kSocketRadius = 1.29;  // the conjunctival sac behind the lids
-constexpr double kEyeHalfWidth = 1.3;
-constexpr double kCanthalTilt = 0.012;  // rad: outer eye corners sit a little higher
-
-constexpr double kMouthY = -6.0;
-constexpr double kMouthHalfWidth = 2.4;
-const Vec3 kCavityCentre{0.0, -6.1, 4.9};
-const Vec3 kCavityRadii{3.0, 2.1, 3.5};
-const Vec3 kJawHinge{0.0, -0.5, 0.3};
-const Vec3 kJawGlide{0.0, -0.15, 0.45};  // the condyles slide forward as the jaw opens
-
-const Vec3 kNostril{0.5, -3.4, 9.8};
-constexpr double kNeckBottom = -12.5;
-
-// Ear: centre in (y, z), half length along its tilted axis, half width, tilt back from vertical.
-constexpr double kEarY = 0.2, kEarZ = -1.4, kEarA = 3.2, kEarB = 1.9, kEarTilt = 0.26;
-
-Vec3 mirror_x(Vec3 p) {
-  p.x() = -p.x();
-  return p;
-}
+using namespace head_detail;
 
 // ---------------------------------------------------------------------------------------------------
 // Signed distance of the head without ears, eye openings and the mouth: smooth unions of a few
@@ -193,35 +153,6 @@ std::vector<double> distribute(const std::function<double(double)>& density, dou
   return out;
 }
 
-Vec3 direction(double theta, double phi) {
-  return {std::sin(phi) * std::sin(theta), std::cos(phi), std::sin(phi) * std::cos(theta)};
-}
-double theta_of(const Vec3& p) { return std::atan2(p.x(), p.z()); }
-double phi_of(const Vec3& p) { return std::acos(std::clamp(p.y() / p.norm(), -1.0, 1.0)); }
-
-enum class Kind : std::uint8_t { Grid, EyeBag, MouthBag, NoseBag, Eyeball, TeethUpper, TeethLower, Tongue };
-
-struct VInfo {
-  Kind kind = Kind::Grid;
-  int side = 0;            // +1 subject's left, -1 right, 0 middle
-  int lip = 0;             // rim vertices and bag rings: +1 made from the upper margin, -1 the lower one
-  int ring = 0;            // bags: 0 on the rim, growing inward
-  int col = -1, row = -1;  // grid position
-  int rim = -1;            // bags: the rim (grid) vertex the ring vertex was made from
-  double theta = 0, phi = 0, psi = 0;
-};
-
-// A slit opening cut as one row of grid cells between rows j and j+1, opened by moving the
-// neighbouring rows apart in phi.
-struct Slit {
-  int i0 = 0, n = 0, j = 0;  // first column, cells, upper margin row
-  double theta_mid = 0, half = 0, phi_centre = 0;
-  double h_max = 0, h_min = 0, radius = 1, tilt = 0;
-  int out_sign = 1;  // which way of theta is outward (for the canthal tilt)
-  int rows = 4;      // rows on each side that absorb the opening
-  double spread = 0.5;
-};
-
 struct Colors {
   static constexpr std::array<std::uint8_t, 4> skin{226, 178, 152, 255}, lip{186, 96, 96, 255}, brow{96, 68, 50, 255},
       mouth{150, 62, 68, 255}, socket{196, 112, 112, 255}, nostril{110, 58, 52, 255}, sclera{242, 240, 232, 255},
@@ -239,7 +170,7 @@ class Builder {
   ProceduralHead build();
 
  private:
-  int col(int i) const { return ((i % nu_) + nu_) % nu_; }
+  int col(int i) const { return wrap_col(i, nu_); }
   double theta_col(int i) const { return theta_[col(i)]; }
   int grid(int i, int j) const {
     if (j <= 0) return 0;
@@ -276,9 +207,6 @@ class Builder {
   void build_tongue();
   void build_colors();
   void build_landmarks(ProceduralHead& head) const;
-  void build_shapes(ProceduralHead& head) const;
-
-  double jaw_weight(int v) const;
 
   HeadOptions o_;
   int nu_ = 0, nv_ = 0;
@@ -753,7 +681,7 @@ ProceduralHead Builder::build() {
   std::sort(head.parts.begin(), head.parts.end(),
             [](const HeadPart& a, const HeadPart& b) { return a.first_vertex < b.first_vertex; });
   build_landmarks(head);
-  build_shapes(head);
+  build_shapes(HeadGeometry{o_, nu_, nv_, V_, info_, eye_, mouth_, upper_rim_, lower_rim_, skin_end_}, head);
   head.shapes.neutral = std::move(mesh_);
   return head;
 }
@@ -849,172 +777,6 @@ void Builder::build_landmarks(ProceduralHead& head) const {
     }
     lm.push_back({pre + "tragion", tragion});
     lm.push_back({pre + "eyeball_front", eyeball_front_[e]});
-  }
-}
-
-// ---------------------------------------------------------------------------------------------------
-// Expressions
-
-double Builder::jaw_weight(int v) const {
-  const VInfo& vi = info_[v];
-  switch (vi.kind) {
-    case Kind::TeethLower:
-      return 1.0;
-    case Kind::Tongue:
-      return smoothstep(1.8, 4.5, V_[v].z());
-    case Kind::MouthBag: {
-      if (vi.rim < 0) return 0.0;  // the apex at the throat stays
-      const double lower = vi.ring <= 0 ? (vi.lip < 0 ? 1.0 : 0.0) : smoothstep(0.15, -0.35, std::sin(vi.psi));
-      return lower * smoothstep(1.8, 4.5, V_[v].z());
-    }
-    case Kind::Grid:
-      break;
-    default:
-      return 0.0;
-  }
-  if (vi.row <= 0 || vi.row >= nv_) return 0.0;
-  const double at = std::abs(vi.theta);
-  const double theta_c = mouth_.half, theta_h = 1.52;
-  const double phi_h = phi_of(Vec3(6.0, kJawHinge.y() - 1.0, kJawHinge.z()));  // stay below the joint
-  double w;
-  const int i = vi.col > nu_ / 2 ? vi.col - nu_ : vi.col;
-  if (std::abs(i) <= mouth_.n / 2 && std::abs(vi.phi - mouth_.phi_centre) < 0.5) {
-    w = vi.row > mouth_.j ? 1.0 : 0.0;  // the lips split exactly at the mouth opening
-  } else {
-    const double s = smoothstep(theta_c, theta_h, at);
-    const double line = mouth_.phi_centre + (phi_h - mouth_.phi_centre) * s;
-    const double band = 0.001 + 0.18 * s;
-    w = smoothstep(-band, band, vi.phi - line);
-  }
-  // Under the chin the skin goes with the jaw down to the throat; the neck and the back stay.
-  const double neck0 = 2.62 - 0.44 * smoothstep(0.3, 1.4, at);
-  w *= falloff(vi.phi, neck0, neck0 + 0.21);
-  w *= falloff(at, theta_h - 0.1, theta_h + 0.35);
-  return w;
-}
-
-void Builder::build_shapes(ProceduralHead& head) const {
-  const int n = static_cast<int>(V_.size());
-  const std::vector<std::string> names{"jawOpen",     "mouthSmile_L", "mouthSmile_R", "mouthPucker", "cheekPuff_L", "cheekPuff_R",
-                                       "browInnerUp", "browRaise_L",  "browRaise_R",  "eyeBlink_L",  "eyeBlink_R"};
-  BlendshapeSet& set = head.shapes;
-  set.names = names;
-  set.deltas = MatrixXfR::Zero(static_cast<Eigen::Index>(names.size()), 3 * static_cast<Eigen::Index>(n));
-  auto put = [&](int s, int v, const Vec3& d) {
-    for (int c = 0; c < 3; ++c) set.deltas(s, 3 * v + c) = static_cast<float>(d[c]);
-  };
-
-  // jawOpen: rotation about the hinge axis through both jaw joints, with the forward glide.
-  const double angle = o_.jaw_open_degrees * kPi / 180.0;
-  for (int v = 0; v < n; ++v) {
-    const double w = jaw_weight(v);
-    if (w <= 0.0) continue;
-    const double a = w * angle;
-    const Vec3 r = V_[v] - kJawHinge;
-    const Vec3 rotated(r.x(), r.y() * std::cos(a) - r.z() * std::sin(a), r.y() * std::sin(a) + r.z() * std::cos(a));
-    put(0, v, kJawHinge + rotated + w * kJawGlide - V_[v]);
-  }
-
-  // Mouth corners pulled up and back, the cheek lifted with them.
-  const Vec3 cheilion = V_[head.landmark("l_cheilion")];
-  for (int e = 0; e < 2; ++e) {
-    const int sgn = e == 0 ? 1 : -1;
-    const Vec3 corner = e == 0 ? cheilion : mirror_x(cheilion);
-    const Vec3 cheek(sgn * 3.6, -3.4, 7.4);
-    for (int v = 0; v < skin_end_; ++v) {
-      if (info_[v].kind != Kind::Grid && info_[v].kind != Kind::MouthBag) continue;
-      const Vec3& p = V_[v];
-      const double w1 = sq(falloff((p - corner).norm(), 0.0, 2.6));
-      const double w2 = falloff((p - cheek).norm(), 0.4, 2.2);
-      if (w1 <= 0 && w2 <= 0) continue;
-      put(1 + e, v, w1 * Vec3(sgn * 0.45, 0.55, -0.35) + w2 * Vec3(sgn * 0.08, 0.3, 0.18));
-    }
-  }
-
-  // Pucker: lips pushed forward and gathered toward the middle.
-  for (int v = 0; v < skin_end_; ++v) {
-    if (info_[v].kind != Kind::Grid && info_[v].kind != Kind::MouthBag) continue;
-    const Vec3& p = V_[v];
-    const double t = std::sqrt(sq(p.x() / 3.2) + sq((p.y() - kMouthY) / 1.9) + sq((p.z() - 9.3) / 2.5));
-    const double w = falloff(t, 0.55, 1.0);
-    if (w <= 0) continue;
-    put(3, v, w * Vec3(-0.55 * std::clamp(p.x() / kMouthHalfWidth, -1.0, 1.0), 0.0, 0.6));
-  }
-
-  // Cheek puff: the cheek blown out from inside the mouth.
-  for (int e = 0; e < 2; ++e) {
-    const int sgn = e == 0 ? 1 : -1;
-    const Vec3 centre(sgn * 4.0, -4.8, 6.0), source(sgn * 1.0, -5.0, 4.2);
-    for (int v = 0; v < skin_end_; ++v) {
-      if (info_[v].kind != Kind::Grid && info_[v].kind != Kind::MouthBag) continue;
-      const Vec3& p = V_[v];
-      const double w = falloff((p - centre).norm(), 0.8, 2.8);
-      if (w <= 0) continue;
-      put(4 + e, v, w * 0.8 * (p - source).normalized());
-    }
-  }
-
-  // Brows: the skin above the eyes slides up the forehead. The support stops above the lid margins.
-  auto brow_weight = [](const Vec3& p, const Vec3& c, double rx, double up, double down, double rz) {
-    const double ry = p.y() > c.y() ? up : down;
-    const double t = std::sqrt(sq((p.x() - c.x()) / rx) + sq((p.y() - c.y()) / ry) + sq((p.z() - c.z()) / rz));
-    return falloff(t, 0.35, 1.0);
-  };
-  for (int v = 0; v < skin_end_; ++v) {
-    if (info_[v].kind != Kind::Grid) continue;
-    const Vec3& p = V_[v];
-    const double wl = brow_weight(p, Vec3(1.3, 2.9, 8.6), 1.6, 2.5, 1.1, 2.5);
-    const double wr = brow_weight(p, Vec3(-1.3, 2.9, 8.6), 1.6, 2.5, 1.1, 2.5);
-    const double inner = 1.0 - (1.0 - wl) * (1.0 - wr);
-    if (inner > 0) put(6, v, inner * Vec3(0, 0.5, -0.05));
-    for (int e = 0; e < 2; ++e) {
-      const double w = brow_weight(p, Vec3((e == 0 ? 1 : -1) * 3.1, 3.0, 8.0), 2.6, 3.0, 1.3, 3.0);
-      if (w > 0) put(7 + e, v, w * Vec3(0, 0.55, -0.08));
-    }
-  }
-
-  // Blinks: the upper lid rotates about the eyeball centre down onto the lower lid, which rises a
-  // little; the eyeballs stay. Per column, the angle closes that column's opening.
-  for (int e = 0; e < 2; ++e) {
-    const Slit& s = eye_[e];
-    const Vec3 c = e == 0 ? kEyeCentre : mirror_x(kEyeCentre);
-    auto elevation = [&](int v) { return std::atan2(V_[v].y() - c.y(), V_[v].z() - c.z()); };
-    const int ncols = static_cast<int>(upper_rim_[e].size());
-    std::vector<double> gap(ncols);
-    for (int k = 0; k < ncols; ++k) gap[k] = elevation(upper_rim_[e][k]) - elevation(lower_rim_[e][k]);
-    auto column_of = [&](int grid_col) {
-      const int k = ((grid_col - col(s.i0)) % nu_ + nu_) % nu_;
-      return k < ncols ? k : -1;
-    };
-    auto rotate = [&](int v, double a) {
-      const Vec3 r = V_[v] - c;
-      const Vec3 q(r.x(), r.y() * std::cos(a) - r.z() * std::sin(a), r.y() * std::sin(a) + r.z() * std::cos(a));
-      return Vec3(c + q - V_[v]);
-    };
-    for (int v = 0; v < skin_end_; ++v) {
-      const VInfo& vi = info_[v];
-      int k = -1;
-      double w = 0;
-      bool upper = true;
-      if (vi.kind == Kind::Grid && vi.row > 0 && vi.row < nv_) {
-        k = column_of(vi.col);
-        if (k < 0) continue;
-        upper = vi.row <= s.j;
-        const int margin = upper ? upper_rim_[e][k] : lower_rim_[e][k];
-        const double dist = std::abs(vi.phi - info_[margin].phi);
-        w = upper ? falloff(dist, 0.0, 0.13) : falloff(dist, 0.0, 0.06);
-      } else if (vi.kind == Kind::EyeBag && vi.side == (e == 0 ? 1 : -1) && vi.rim >= 0) {
-        k = column_of(info_[vi.rim].col);
-        if (k < 0) continue;
-        upper = vi.lip > 0;
-        w = falloff(vi.ring - 1.0, 0.0, 3.0);
-      } else {
-        continue;
-      }
-      if (w <= 0) continue;
-      const double a = upper ? 0.86 * gap[k] * w : -0.12 * gap[k] * w;  // positive turns down
-      put(9 + e, v, rotate(v, a));
-    }
   }
 }
 
