@@ -437,106 +437,110 @@ std::array<double, 2> nearest_on_rect(const Rect& r, double ax, double ay) {
           std::clamp(ay, static_cast<double>(r.y0), static_cast<double>(r.y1))};
 }
 
-}  // namespace
+// What the stages of render_mesh share: the picture's size, the text scale and what is drawn.
+struct RenderSetup {
+  int W = 0, H = 0;
+  int S = 1;    // text scale: 2 at 1024
+  int pad = 4;  // 4 S
+  bool heatmap = false, labelled = false;
+  ValueRange range;  // the heatmap's
+  int num_regions = 0;
+};
 
-Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers& layers, const RenderOptions& options,
-                  RenderInfo* info) {
-  // Meshes built by hand may carry polygons only; the rasterizer needs triangles.
-  Mesh triangulated;
-  const Eigen::MatrixXi* Fp = &mesh.F;
-  if (mesh.F.rows() == 0 && mesh.num_polygons() > 0) {
-    triangulated = mesh;
-    triangulate(triangulated);
-    Fp = &triangulated.F;
-  }
-  const Eigen::MatrixXi& F = *Fp;
-  validate(mesh, F, V, layers, options);
-
-  const int W = options.width, H = options.height;
-  const int S = std::max(1, static_cast<int>(std::lround(std::min(W, H) / 512.0)));  // text scale: 2 at 1024
-  const int pad = 4 * S;
-  RenderInfo local;
-  RenderInfo& out = info ? *info : local;
-  out = RenderInfo{};
-
-  const bool heatmap = layers.values.size() != 0;
-  const bool labelled = layers.labels.size() != 0;
-  ValueRange range;
-  if (heatmap) {
-    range = heatmap_range(layers.values, options);
-    out.value_range = range;
-  }
-  const int num_regions = labelled ? std::max(static_cast<int>(layers.region_names.size()), layers.labels.maxCoeff() + 1) : 0;
-
-  // Layout: title strip on top, colour bar or legend on the right, the mesh in the rest. A legend
-  // that does not fit in one column on the right goes below the picture, in as many columns as
-  // the width takes, and the image grows to hold it: every region is listed.
-  Rect area{0, 0, W, H};
-  // The title shrinks, then loses its end, rather than running off the picture.
-  int title_scale = S + 1;
-  std::string title = printable(options.title);
-  while (title_scale > 1 && text_size(title, title_scale)[0] > W - 2 * pad) --title_scale;
-  if (text_size(title, title_scale)[0] > W - 2 * pad) {
-    while (!title.empty() && text_size(title + "...", title_scale)[0] > W - 2 * pad) title.pop_back();
-    title += "...";
-  }
-  if (!title.empty()) area.y0 = text_size(title, title_scale)[1] + 2 * pad;
-  const std::string max_text = heatmap ? format_value(range.max) : "", min_text = heatmap ? format_value(range.min) : "";
-  const int bar_w = 14 * S;
-  const int row_h = (kGlyphHeight + 4) * S;
-  const int swatch = kGlyphHeight * S;
-  const bool legend = !heatmap && labelled && options.draw_legend && !layers.region_names.empty();
-  const bool numbers = legend && options.draw_region_numbers;
-  std::vector<std::string> entries;
-  int legend_columns = 0, legend_rows = 0, column_w = 0, total_h = H;
+// Where render_mesh puts the mesh and the panels around it.
+struct Layout {
+  Rect area;  // the mesh's part of the picture
+  int title_scale = 1;
+  std::string title;               // shortened to fit
+  std::string max_text, min_text;  // the colour bar's ends
+  int bar_w = 0, row_h = 0, swatch = 0;
+  bool numbers = false;              // region numbers on the surface and in the legend
+  std::vector<std::string> entries;  // the legend's lines
+  int legend_columns = 0, legend_rows = 0, column_w = 0;
+  int total_h = 0;  // the image's height: taller than H with the legend below
   bool legend_below = false;
-  if (heatmap) {
-    const int text_w = std::max(text_size(max_text, S)[0], text_size(min_text, S)[0]);
-    area.x1 = W - (pad + bar_w + pad + text_w + 2 * pad);
+};
+
+// Layout: title strip on top, colour bar or legend on the right, the mesh in the rest. A legend
+// that does not fit in one column on the right goes below the picture, in as many columns as
+// the width takes, and the image grows to hold it: every region is listed.
+Layout plan_layout(const RenderSetup& s, const RenderLayers& layers, const RenderOptions& options) {
+  const int W = s.W, H = s.H, S = s.S, pad = s.pad;
+  Layout l;
+  l.area = Rect{0, 0, W, H};
+  // The title shrinks, then loses its end, rather than running off the picture.
+  l.title_scale = S + 1;
+  l.title = printable(options.title);
+  while (l.title_scale > 1 && text_size(l.title, l.title_scale)[0] > W - 2 * pad) --l.title_scale;
+  if (text_size(l.title, l.title_scale)[0] > W - 2 * pad) {
+    while (!l.title.empty() && text_size(l.title + "...", l.title_scale)[0] > W - 2 * pad) l.title.pop_back();
+    l.title += "...";
+  }
+  if (!l.title.empty()) l.area.y0 = text_size(l.title, l.title_scale)[1] + 2 * pad;
+  l.max_text = s.heatmap ? format_value(s.range.max) : "";
+  l.min_text = s.heatmap ? format_value(s.range.min) : "";
+  l.bar_w = 14 * S;
+  l.row_h = (kGlyphHeight + 4) * S;
+  l.swatch = kGlyphHeight * S;
+  const bool legend = !s.heatmap && s.labelled && options.draw_legend && !layers.region_names.empty();
+  l.numbers = legend && options.draw_region_numbers;
+  l.total_h = H;
+  if (s.heatmap) {
+    const int text_w = std::max(text_size(l.max_text, S)[0], text_size(l.min_text, S)[0]);
+    l.area.x1 = W - (pad + l.bar_w + pad + text_w + 2 * pad);
   } else if (legend) {
     const int n = static_cast<int>(layers.region_names.size());
     for (int r = 0; r < n; ++r)
-      entries.push_back(numbers ? fmt::format("{:>3} {}", r + 1, layers.region_names[static_cast<size_t>(r)])
-                                : layers.region_names[static_cast<size_t>(r)]);
+      l.entries.push_back(l.numbers ? fmt::format("{:>3} {}", r + 1, layers.region_names[static_cast<size_t>(r)])
+                                    : layers.region_names[static_cast<size_t>(r)]);
     int text_w = 0;
-    for (const auto& e : entries) text_w = std::max(text_w, text_size(e, S)[0]);
-    column_w = swatch + pad + text_w + 3 * pad;
-    if (n * row_h <= H - area.y0 - 2 * pad && column_w <= W / 3) {
-      legend_columns = 1;
-      legend_rows = n;
-      area.x1 = W - column_w;
+    for (const auto& e : l.entries) text_w = std::max(text_w, text_size(e, S)[0]);
+    l.column_w = l.swatch + pad + text_w + 3 * pad;
+    if (n * l.row_h <= H - l.area.y0 - 2 * pad && l.column_w <= W / 3) {
+      l.legend_columns = 1;
+      l.legend_rows = n;
+      l.area.x1 = W - l.column_w;
     } else {
-      legend_below = true;
-      column_w = std::min(column_w, W - 2 * pad);
-      legend_columns = std::max(1, (W - 2 * pad) / column_w);
-      legend_rows = (n + legend_columns - 1) / legend_columns;
-      total_h = H + legend_rows * row_h + 2 * pad;
-      if (total_h > kMaxImageSide)
+      l.legend_below = true;
+      l.column_w = std::min(l.column_w, W - 2 * pad);
+      l.legend_columns = std::max(1, (W - 2 * pad) / l.column_w);
+      l.legend_rows = (n + l.legend_columns - 1) / l.legend_columns;
+      l.total_h = H + l.legend_rows * l.row_h + 2 * pad;
+      if (l.total_h > kMaxImageSide)
         throw Error(
-            fmt::format("render: a legend of {} regions needs a {}-pixel tall image (at most {})", n, total_h, kMaxImageSide));
+            fmt::format("render: a legend of {} regions needs a {}-pixel tall image (at most {})", n, l.total_h, kMaxImageSide));
     }
   }
-  if (area.width() < 8 || area.height() < 8) area = Rect{0, 0, W, H};  // too small for panels: draw over them
-  Image img(W, total_h, options.background);
+  if (l.area.width() < 8 || l.area.height() < 8) l.area = Rect{0, 0, W, H};  // too small for panels: draw over them
+  return l;
+}
 
-  const BoundingBox box = options.fit_box ? *options.fit_box : bounding_box(V);
-  const Projection proj = fit_projection(box, options.view, area, options.margin);
-  out.camera.axes = proj.axes;
-  out.camera.scale = proj.scale;
-  out.camera.u_centre = proj.u_centre;
-  out.camera.v_centre = proj.v_centre;
-  out.camera.x_centre = proj.x_centre;
-  out.camera.y_centre = proj.y_centre;
-  const Eigen::Index n = V.rows();
-  Eigen::MatrixXd P(n, 3);  // x, y in pixels, depth (larger = nearer)
-  for (Eigen::Index v = 0; v < n; ++v) P.row(v) = proj.screen(V.row(v).transpose()).transpose();
+// The mesh as drawn: its triangles, positions and their projection P (x, y in pixels, depth,
+// larger = nearer).
+struct ScreenMesh {
+  const Eigen::MatrixXi& F;
+  const Eigen::MatrixXd& V;
+  const Eigen::MatrixXd& P;
+};
 
-  // Z-buffer pass: keep the nearest triangle per pixel, shade afterwards so each pixel is shaded
-  // once. Barycentrics are recomputed then rather than stored: the buffers' page faults cost more
-  // than the arithmetic.
+// Per pixel of the picture: the nearest triangle (-1 = none), its depth, and its region (-2 = no
+// surface; empty without labels).
+struct PixelBuffers {
+  std::vector<float> depth;
+  std::vector<int> tri;
+  std::vector<int> label;
+};
+
+// Z-buffer pass: keep the nearest triangle per pixel, shade afterwards so each pixel is shaded
+// once. Barycentrics are recomputed then rather than stored: the buffers' page faults cost more
+// than the arithmetic.
+PixelBuffers rasterize(const ScreenMesh& m, const Rect& area, int W, int H) {
+  const Eigen::MatrixXi& F = m.F;
+  const Eigen::MatrixXd& P = m.P;
   const size_t npix = static_cast<size_t>(W) * H;
-  std::vector<float> depth(npix, -std::numeric_limits<float>::infinity());
-  std::vector<int> tri(npix, -1);
+  PixelBuffers buffers{std::vector<float>(npix, -std::numeric_limits<float>::infinity()), std::vector<int>(npix, -1), {}};
+  std::vector<float>& depth = buffers.depth;
+  std::vector<int>& tri = buffers.tri;
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     const int a = F(f, 0), b = F(f, 1), c = F(f, 2);
     const double x0 = P(a, 0), y0 = P(a, 1), x1 = P(b, 0), y1 = P(b, 1), x2 = P(c, 0), y2 = P(c, 1);
@@ -568,67 +572,78 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       }
     }
   }
+  return buffers;
+}
 
-  // Barycentric weights of a covered pixel in its triangle.
-  const auto weights = [&](int px, int py, int f, double w[3]) {
-    const int c0 = F(f, 0), c1 = F(f, 1), c2 = F(f, 2);
-    const double x0 = P(c0, 0), y0 = P(c0, 1), x1 = P(c1, 0), y1 = P(c1, 1), x2 = P(c2, 0), y2 = P(c2, 1);
-    const double cx = px + 0.5, cy = py + 0.5;
-    const double inv = 1.0 / ((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0));
-    // Clamped: the inside test allowed a hair of negative weight.
-    w[0] = std::max(0.0, ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) * inv);
-    w[1] = std::max(0.0, ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) * inv);
-    w[2] = std::max(0.0, 1.0 - w[0] - w[1]);
-  };
+// Barycentric weights of a covered pixel in its triangle.
+void pixel_weights(const ScreenMesh& m, int px, int py, int f, double w[3]) {
+  const Eigen::MatrixXd& P = m.P;
+  const int c0 = m.F(f, 0), c1 = m.F(f, 1), c2 = m.F(f, 2);
+  const double x0 = P(c0, 0), y0 = P(c0, 1), x1 = P(c1, 0), y1 = P(c1, 1), x2 = P(c2, 0), y2 = P(c2, 1);
+  const double cx = px + 0.5, cy = py + 0.5;
+  const double inv = 1.0 / ((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0));
+  // Clamped: the inside test allowed a hair of negative weight.
+  w[0] = std::max(0.0, ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) * inv);
+  w[1] = std::max(0.0, ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) * inv);
+  w[2] = std::max(0.0, 1.0 - w[0] - w[1]);
+}
 
-  // Region of every pixel: its triangle's corner nearest the pixel.
-  std::vector<int> pixel_label(labelled ? npix : 0, -2);  // -2 = no surface
-  if (labelled)
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px) {
-        const size_t i = static_cast<size_t>(py) * W + px;
-        const int f = tri[i];
-        if (f < 0) continue;
-        double w[3];
-        weights(px, py, f, w);
-        const int nearest = w[0] >= w[1] ? (w[0] >= w[2] ? 0 : 2) : (w[1] >= w[2] ? 1 : 2);
-        pixel_label[i] = layers.labels[F(f, nearest)];
-      }
-  // Colours: regions that share a mesh edge or touch in the picture (the lips and the teeth of a
-  // face are separate meshes) are neighbours.
-  std::vector<Rgb> colours;
-  if (labelled) {
-    std::vector<std::set<int>> neighbours(static_cast<size_t>(num_regions));
-    add_mesh_adjacency(F, layers.labels, neighbours);
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px) {
-        const size_t i = static_cast<size_t>(py) * W + px;
-        const int a = pixel_label[i];
-        if (a < 0) continue;
-        for (const size_t j : {i + 1, i + static_cast<size_t>(W)}) {
-          if ((j == i + 1 && px + 1 >= area.x1) || (j != i + 1 && py + 1 >= area.y1)) continue;
-          const int b = pixel_label[j];
-          if (b < 0 || b == a) continue;
-          neighbours[static_cast<size_t>(a)].insert(b);
-          neighbours[static_cast<size_t>(b)].insert(a);
-        }
-      }
-    colours = colour_region_graph(neighbours);
-  }
-
-  // Shading pass.
-  const Eigen::MatrixXd N = options.smooth_shading ? vertex_normals(V, F) : Eigen::MatrixXd();
-  const Eigen::Vector3d light = proj.axes.toward;  // headlight
-  const double span = range.max - range.min;
+// Region of every pixel: its triangle's corner nearest the pixel.
+std::vector<int> label_pixels(const ScreenMesh& m, const std::vector<int>& tri, const Eigen::VectorXi& labels, const Rect& area,
+                              int W) {
+  std::vector<int> pixel_label(tri.size(), -2);  // -2 = no surface
   for (int py = area.y0; py < area.y1; ++py)
     for (int px = area.x0; px < area.x1; ++px) {
       const size_t i = static_cast<size_t>(py) * W + px;
       const int f = tri[i];
       if (f < 0) continue;
+      double w[3];
+      pixel_weights(m, px, py, f, w);
+      const int nearest = w[0] >= w[1] ? (w[0] >= w[2] ? 0 : 2) : (w[1] >= w[2] ? 1 : 2);
+      pixel_label[i] = labels[m.F(f, nearest)];
+    }
+  return pixel_label;
+}
+
+// Colours: regions that share a mesh edge or touch in the picture (the lips and the teeth of a
+// face are separate meshes) are neighbours.
+std::vector<Rgb> picture_region_colours(const Eigen::MatrixXi& F, const Eigen::VectorXi& labels, int num_regions,
+                                        const std::vector<int>& pixel_label, const Rect& area, int W) {
+  std::vector<std::set<int>> neighbours(static_cast<size_t>(num_regions));
+  add_mesh_adjacency(F, labels, neighbours);
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px) {
+      const size_t i = static_cast<size_t>(py) * W + px;
+      const int a = pixel_label[i];
+      if (a < 0) continue;
+      for (const size_t j : {i + 1, i + static_cast<size_t>(W)}) {
+        if ((j == i + 1 && px + 1 >= area.x1) || (j != i + 1 && py + 1 >= area.y1)) continue;
+        const int b = pixel_label[j];
+        if (b < 0 || b == a) continue;
+        neighbours[static_cast<size_t>(a)].insert(b);
+        neighbours[static_cast<size_t>(b)].insert(a);
+      }
+    }
+  return colour_region_graph(neighbours);
+}
+
+// Shading pass: headlight Lambert over the region, heatmap or base colour of every covered pixel.
+void shade_pixels(Image& img, const ScreenMesh& m, const PixelBuffers& buffers, const std::vector<Rgb>& colours,
+                  const RenderSetup& s, const RenderLayers& layers, const RenderOptions& options, const Eigen::Vector3d& light,
+                  const Rect& area, RenderInfo& out) {
+  const Eigen::MatrixXi& F = m.F;
+  const Eigen::MatrixXd& V = m.V;
+  const Eigen::MatrixXd N = options.smooth_shading ? vertex_normals(V, F) : Eigen::MatrixXd();
+  const double span = s.range.max - s.range.min;
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px) {
+      const size_t i = static_cast<size_t>(py) * s.W + px;
+      const int f = buffers.tri[i];
+      if (f < 0) continue;
       ++out.pixels_covered;
       const int corner[3] = {F(f, 0), F(f, 1), F(f, 2)};
       double w[3];
-      weights(px, py, f, w);
+      pixel_weights(m, px, py, f, w);
       Eigen::Vector3d normal = Eigen::Vector3d::Zero();
       if (options.smooth_shading)
         for (int k = 0; k < 3; ++k) normal += w[k] * N.row(corner[k]).transpose();
@@ -640,44 +655,50 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       const double lambert = len > 0 ? std::abs(normal.dot(light)) / len : 1.0;
       const double shade = options.ambient + (1.0 - options.ambient) * lambert;
       Rgb colour = options.base_color;
-      if (labelled && !heatmap && pixel_label[i] >= 0) colour = colours[static_cast<size_t>(pixel_label[i])];
-      if (heatmap) {
+      if (s.labelled && !s.heatmap && buffers.label[i] >= 0) colour = colours[static_cast<size_t>(buffers.label[i])];
+      if (s.heatmap) {
         double value = 0;
         for (int k = 0; k < 3; ++k) value += w[k] * layers.values[corner[k]];
-        colour = colormap(span > 0 ? (value - range.min) / span : 0.5);
+        colour = colormap(span > 0 ? (value - s.range.min) / span : 0.5);
       }
       img.set(px, py, scale_rgb(colour, shade));
     }
+}
 
-  // Region borders: darken both sides where the nearest vertex's label changes between pixels.
-  if (labelled && options.draw_borders) {
-    std::vector<char> border(npix, 0);
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px) {
-        const size_t i = static_cast<size_t>(py) * W + px;
-        if (pixel_label[i] == -2) continue;
-        if (px + 1 < area.x1 && pixel_label[i + 1] != -2 && pixel_label[i + 1] != pixel_label[i]) border[i] = border[i + 1] = 1;
-        if (py + 1 < area.y1 && pixel_label[i + W] != -2 && pixel_label[i + W] != pixel_label[i]) border[i] = border[i + W] = 1;
-      }
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px)
-        if (border[static_cast<size_t>(py) * W + px]) img.set(px, py, scale_rgb(img.at(px, py), 0.3));
-  }
+// Region borders: darken both sides where the nearest vertex's label changes between pixels.
+void draw_borders(Image& img, const std::vector<int>& pixel_label, const Rect& area, int W) {
+  std::vector<char> border(pixel_label.size(), 0);
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px) {
+      const size_t i = static_cast<size_t>(py) * W + px;
+      if (pixel_label[i] == -2) continue;
+      if (px + 1 < area.x1 && pixel_label[i + 1] != -2 && pixel_label[i + 1] != pixel_label[i]) border[i] = border[i + 1] = 1;
+      if (py + 1 < area.y1 && pixel_label[i + W] != -2 && pixel_label[i + W] != pixel_label[i]) border[i] = border[i + W] = 1;
+    }
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px)
+      if (border[static_cast<size_t>(py) * W + px]) img.set(px, py, scale_rgb(img.at(px, py), 0.3));
+}
 
-  // Feature points: visible when, somewhere in the 3x3 pixels around the projected vertex, the
-  // nearest surface is not in front of it by more than the tolerance. Beside empty pixels (a
-  // silhouette, where the surface is seen at a grazing angle and its depth changes fast between
-  // pixels) a looser bound applies, still strict enough that a point on a far rim seen past a
-  // near one stays hidden.
+// A feature point seen from the camera, at its pixel position.
+struct Placed {
+  double x, y;
+  const FeaturePoint* point;
+};
+
+// Feature points: visible when, somewhere in the 3x3 pixels around the projected vertex, the
+// nearest surface is not in front of it by more than the tolerance. Beside empty pixels (a
+// silhouette, where the surface is seen at a grazing angle and its depth changes fast between
+// pixels) a looser bound applies, still strict enough that a point on a far rim seen past a
+// near one stays hidden.
+std::vector<Placed> visible_points(const Eigen::MatrixXd& P, const PixelBuffers& buffers, const std::vector<FeaturePoint>& points,
+                                   const BoundingBox& box, double point_depth_tolerance, const Rect& area, int W, int H,
+                                   RenderInfo& out) {
   const double diagonal = box.diagonal() > 0 ? box.diagonal() : 1.0;
-  const double tolerance = options.point_depth_tolerance * diagonal;
+  const double tolerance = point_depth_tolerance * diagonal;
   const double silhouette_tolerance = std::max(tolerance, 0.1 * diagonal);
-  struct Placed {
-    double x, y;
-    const FeaturePoint* point;
-  };
   std::vector<Placed> visible;
-  for (const FeaturePoint& p : layers.points) {
+  for (const FeaturePoint& p : points) {
     const double sx = P(p.vertex, 0), sy = P(p.vertex, 1), sd = P(p.vertex, 2);
     const int ix = static_cast<int>(std::floor(std::clamp(sx, -2.0, W + 2.0)));
     const int iy = static_cast<int>(std::floor(std::clamp(sy, -2.0, H + 2.0)));
@@ -690,12 +711,12 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
           const int qx = ix + dx, qy = iy + dy;
           if (qx < area.x0 || qx >= area.x1 || qy < area.y0 || qy >= area.y1) continue;
           const size_t i = static_cast<size_t>(qy) * W + qx;
-          if (tri[i] < 0) {
+          if (buffers.tri[i] < 0) {
             empty_beside = true;
             continue;
           }
-          if (depth[i] <= sd + tolerance) seen = true;
-          nearest = std::max(nearest, depth[i]);
+          if (buffers.depth[i] <= sd + tolerance) seen = true;
+          nearest = std::max(nearest, buffers.depth[i]);
         }
       if (!seen && empty_beside) seen = !std::isfinite(nearest) || nearest - sd <= silhouette_tolerance;
     }
@@ -706,21 +727,38 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
       ++out.points_hidden;
     }
   }
-  const double dot_r = 2.5 * S + 0.5, ring_r = dot_r + 1.5 * S;
-  const int box_pad = 2 * S;
-  LabelPlacer placer(Rect{0, area.y0, W, H});
-  for (const Placed& p : visible) {
-    const int r = static_cast<int>(std::ceil(ring_r));
-    placer.take(
-        {static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1, static_cast<int>(p.y) + r + 1});
-  }
-  struct Label {
-    Rect rect;
-    std::string text;
-    double ax, ay;  // what it names; a leader line joins them when the label is not beside it
-    bool leader;
-  };
-  std::vector<Label> labels_drawn;
+  return visible;
+}
+
+// Sizes of the point marks and label boxes.
+struct LabelStyle {
+  int S = 1;            // text scale
+  double dot_r = 0.0;   // the red dot
+  double ring_r = 0.0;  // its dark ring
+  int box_pad = 0;      // around a label's text
+};
+
+LabelStyle label_style(int S) {
+  LabelStyle st;
+  st.S = S;
+  st.dot_r = 2.5 * S + 0.5;
+  st.ring_r = st.dot_r + 1.5 * S;
+  st.box_pad = 2 * S;
+  return st;
+}
+
+struct Label {
+  Rect rect;
+  std::string text;
+  double ax, ay;  // what it names; a leader line joins them when the label is not beside it
+  bool leader;
+};
+
+// Region numbers, each on its region's visible part (the pixel nearest the part's centroid),
+// smallest regions first: they have the least room.
+void place_region_numbers(LabelPlacer& placer, std::vector<Label>& labels_drawn, const std::vector<int>& pixel_label,
+                          int num_regions, int num_names, const Rect& area, int W, int H, const LabelStyle& st, RenderInfo& out) {
+  const int S = st.S, box_pad = st.box_pad;
   const auto add_label = [&](const std::string& text, double ax, double ay, const std::vector<std::array<int, 2>>& preferred,
                              bool beside_first) {
     const auto [tw, th] = text_size(text, S);
@@ -733,112 +771,128 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     placer.take(*r);
     const auto [lx, ly] = nearest_on_rect(*r, ax, ay);
     const double gap = std::hypot(lx - ax, ly - ay);
-    const bool leader = !(beside_first && gap <= ring_r + 4 * S) && gap > 1.0;
+    const bool leader = !(beside_first && gap <= st.ring_r + 4 * S) && gap > 1.0;
     labels_drawn.push_back({*r, text, ax, ay, leader});
     ++out.labels_placed;
   };
+  std::vector<double> sx(static_cast<size_t>(num_regions), 0), sy(static_cast<size_t>(num_regions), 0);
+  std::vector<long long> count(static_cast<size_t>(num_regions), 0);
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px) {
+      const int l = pixel_label[static_cast<size_t>(py) * W + px];
+      if (l < 0) continue;
+      sx[static_cast<size_t>(l)] += px + 0.5, sy[static_cast<size_t>(l)] += py + 0.5, ++count[static_cast<size_t>(l)];
+    }
+  std::vector<double> best(static_cast<size_t>(num_regions), std::numeric_limits<double>::infinity());
+  std::vector<std::array<double, 2>> anchor(static_cast<size_t>(num_regions));
+  for (int l = 0; l < num_regions; ++l)
+    if (count[static_cast<size_t>(l)] > 0)
+      sx[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)], sy[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)];
+  for (int py = area.y0; py < area.y1; ++py)
+    for (int px = area.x0; px < area.x1; ++px) {
+      const int l = pixel_label[static_cast<size_t>(py) * W + px];
+      if (l < 0) continue;
+      const double d = std::hypot(px + 0.5 - sx[static_cast<size_t>(l)], py + 0.5 - sy[static_cast<size_t>(l)]);
+      if (d < best[static_cast<size_t>(l)])
+        best[static_cast<size_t>(l)] = d, anchor[static_cast<size_t>(l)] = {px + 0.5, py + 0.5};
+    }
+  std::vector<int> order;
+  for (int l = 0; l < num_names; ++l)
+    if (count[static_cast<size_t>(l)] > 0) order.push_back(l);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return count[static_cast<size_t>(a)] < count[static_cast<size_t>(b)]; });
+  for (int l : order) {
+    const std::string text = std::to_string(l + 1);
+    const auto [tw, th] = text_size(text, S);
+    const auto [ax, ay] = anchor[static_cast<size_t>(l)];
+    const int x = static_cast<int>(std::lround(ax)) - tw / 2 - box_pad, y = static_cast<int>(std::lround(ay)) - th / 2 - box_pad;
+    add_label(text, ax, ay, {{x, y}}, false);
+  }
+}
 
-  // Region numbers, each on its region's visible part (the pixel nearest the part's centroid),
-  // smallest regions first: they have the least room.
-  if (numbers) {
-    std::vector<double> sx(static_cast<size_t>(num_regions), 0), sy(static_cast<size_t>(num_regions), 0);
-    std::vector<long long> count(static_cast<size_t>(num_regions), 0);
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px) {
-        const int l = pixel_label[static_cast<size_t>(py) * W + px];
-        if (l < 0) continue;
-        sx[static_cast<size_t>(l)] += px + 0.5, sy[static_cast<size_t>(l)] += py + 0.5, ++count[static_cast<size_t>(l)];
-      }
-    std::vector<double> best(static_cast<size_t>(num_regions), std::numeric_limits<double>::infinity());
-    std::vector<std::array<double, 2>> anchor(static_cast<size_t>(num_regions));
-    for (int l = 0; l < num_regions; ++l)
-      if (count[static_cast<size_t>(l)] > 0)
-        sx[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)], sy[static_cast<size_t>(l)] /= count[static_cast<size_t>(l)];
-    for (int py = area.y0; py < area.y1; ++py)
-      for (int px = area.x0; px < area.x1; ++px) {
-        const int l = pixel_label[static_cast<size_t>(py) * W + px];
-        if (l < 0) continue;
-        const double d = std::hypot(px + 0.5 - sx[static_cast<size_t>(l)], py + 0.5 - sy[static_cast<size_t>(l)]);
-        if (d < best[static_cast<size_t>(l)])
-          best[static_cast<size_t>(l)] = d, anchor[static_cast<size_t>(l)] = {px + 0.5, py + 0.5};
-      }
-    std::vector<int> order;
-    for (int l = 0; l < static_cast<int>(layers.region_names.size()); ++l)
-      if (count[static_cast<size_t>(l)] > 0) order.push_back(l);
-    std::stable_sort(order.begin(), order.end(),
-                     [&](int a, int b) { return count[static_cast<size_t>(a)] < count[static_cast<size_t>(b)]; });
-    for (int l : order) {
-      const std::string text = std::to_string(l + 1);
-      const auto [tw, th] = text_size(text, S);
-      const auto [ax, ay] = anchor[static_cast<size_t>(l)];
-      const int x = static_cast<int>(std::lround(ax)) - tw / 2 - box_pad,
-                y = static_cast<int>(std::lround(ay)) - th / 2 - box_pad;
-      add_label(text, ax, ay, {{x, y}}, false);
+// Places every visible point's name (or, `numbered`, its number) in `trial`, where place_point_names
+// says; `placed` gets the labels. Returns how many found no place.
+int place_point_labels(bool numbered, const std::vector<Placed>& visible, const std::vector<FeaturePoint>& points,
+                       const LabelStyle& st, LabelPlacer& trial, std::vector<Label>& placed) {
+  const int S = st.S, box_pad = st.box_pad;
+  const double ring_r = st.ring_r;
+  int missed = 0;
+  for (size_t k = 0; k < visible.size(); ++k) {
+    const Placed& p = visible[k];
+    if (p.point->name.empty()) continue;
+    const std::string text = numbered ? std::to_string(static_cast<int>(p.point - points.data()) + 1) : p.point->name;
+    const auto [tw, th] = text_size(text, S);
+    const int right_x = static_cast<int>(std::lround(p.x + ring_r + 3 * S)) - box_pad;
+    const int left_x = static_cast<int>(std::lround(p.x - ring_r - 3 * S)) - tw - box_pad;
+    const int mid_y = static_cast<int>(std::lround(p.y)) - th / 2 - box_pad;
+    const int step = th + 2 * box_pad + 1;
+    std::vector<std::array<int, 2>> preferred;
+    for (int dy : {0, -step, step, -2 * step, 2 * step})
+      for (int x : {right_x, left_x}) preferred.push_back({x, mid_y + dy});
+    const int w = tw + 2 * box_pad, h = th + 2 * box_pad;
+    const std::optional<Rect> r = trial.find(p.x, p.y, w, h, preferred, 6 * step);
+    if (!r) {
+      ++missed;
+      continue;
     }
+    trial.take(*r);
+    const auto [lx, ly] = nearest_on_rect(*r, p.x, p.y);
+    placed.push_back({*r, text, p.x, p.y, std::hypot(lx - p.x, ly - p.y) > ring_r + 4 * S});
   }
-  // Point names: beside the dot on the right, else on the left, else a row or two up or down, else
-  // a little further out with a leader line. When that leaves a name without a place (a crowded
-  // face), every point gets its number instead, and the names go to a list below the picture.
+  return missed;
+}
+
+// Point names: beside the dot on the right, else on the left, else a row or two up or down, else
+// a little further out with a leader line. When that leaves a name without a place (a crowded
+// face), every point gets its number instead, and the names go to a list below the picture:
+// returns the list's entries (empty when every name found a place).
+std::vector<std::string> place_point_names(LabelPlacer& placer, std::vector<Label>& labels_drawn,
+                                           const std::vector<Placed>& visible, const std::vector<FeaturePoint>& points,
+                                           const LabelStyle& st, RenderInfo& out) {
   std::vector<std::string> point_entries;
-  if (options.draw_point_names) {
-    const auto place_all = [&](bool numbered, LabelPlacer& trial, std::vector<Label>& placed) {
-      int missed = 0;
-      for (size_t k = 0; k < visible.size(); ++k) {
-        const Placed& p = visible[k];
-        if (p.point->name.empty()) continue;
-        const std::string text = numbered ? std::to_string(static_cast<int>(p.point - layers.points.data()) + 1) : p.point->name;
-        const auto [tw, th] = text_size(text, S);
-        const int right_x = static_cast<int>(std::lround(p.x + ring_r + 3 * S)) - box_pad;
-        const int left_x = static_cast<int>(std::lround(p.x - ring_r - 3 * S)) - tw - box_pad;
-        const int mid_y = static_cast<int>(std::lround(p.y)) - th / 2 - box_pad;
-        const int step = th + 2 * box_pad + 1;
-        std::vector<std::array<int, 2>> preferred;
-        for (int dy : {0, -step, step, -2 * step, 2 * step})
-          for (int x : {right_x, left_x}) preferred.push_back({x, mid_y + dy});
-        const int w = tw + 2 * box_pad, h = th + 2 * box_pad;
-        const std::optional<Rect> r = trial.find(p.x, p.y, w, h, preferred, 6 * step);
-        if (!r) {
-          ++missed;
-          continue;
-        }
-        trial.take(*r);
-        const auto [lx, ly] = nearest_on_rect(*r, p.x, p.y);
-        placed.push_back({*r, text, p.x, p.y, std::hypot(lx - p.x, ly - p.y) > ring_r + 4 * S});
-      }
-      return missed;
-    };
-    LabelPlacer trial = placer;
-    std::vector<Label> named;
-    if (place_all(false, trial, named) == 0) {
-      placer = trial;
-      labels_drawn.insert(labels_drawn.end(), named.begin(), named.end());
-      out.labels_placed += static_cast<int>(named.size());
-    } else {
-      std::vector<Label> numbered;
-      out.labels_unplaced += place_all(true, placer, numbered);
-      labels_drawn.insert(labels_drawn.end(), numbered.begin(), numbered.end());
-      out.labels_placed += static_cast<int>(numbered.size());
-      out.point_names_numbered = true;
-      for (const Placed& p : visible)
-        if (!p.point->name.empty())
-          point_entries.push_back(fmt::format("{:>3} {}", static_cast<int>(p.point - layers.points.data()) + 1, p.point->name));
-    }
+  LabelPlacer trial = placer;
+  std::vector<Label> named;
+  if (place_point_labels(false, visible, points, st, trial, named) == 0) {
+    placer = trial;
+    labels_drawn.insert(labels_drawn.end(), named.begin(), named.end());
+    out.labels_placed += static_cast<int>(named.size());
+  } else {
+    std::vector<Label> numbered;
+    out.labels_unplaced += place_point_labels(true, visible, points, st, placer, numbered);
+    labels_drawn.insert(labels_drawn.end(), numbered.begin(), numbered.end());
+    out.labels_placed += static_cast<int>(numbered.size());
+    out.point_names_numbered = true;
+    for (const Placed& p : visible)
+      if (!p.point->name.empty())
+        point_entries.push_back(fmt::format("{:>3} {}", static_cast<int>(p.point - points.data()) + 1, p.point->name));
   }
+  return point_entries;
+}
+
+// Leader lines, then the labels, then the dots.
+void draw_labels(Image& img, const std::vector<Label>& labels_drawn, const std::vector<Placed>& visible, const LabelStyle& st) {
   for (const Label& l : labels_drawn)
     if (l.leader) {
       const auto [lx, ly] = nearest_on_rect(l.rect, l.ax, l.ay);
-      draw_line(img, l.ax, l.ay, lx, ly, std::max(1, S / 2), {255, 255, 255});
+      draw_line(img, l.ax, l.ay, lx, ly, std::max(1, st.S / 2), {255, 255, 255});
     }
-  for (const Label& l : labels_drawn) draw_text(img, l.rect.x0 + box_pad, l.rect.y0 + box_pad, l.text, S, {255, 255, 255}, true);
+  for (const Label& l : labels_drawn)
+    draw_text(img, l.rect.x0 + st.box_pad, l.rect.y0 + st.box_pad, l.text, st.S, {255, 255, 255}, true);
   // Dots last so no name box covers a neighbouring point.
   for (const Placed& p : visible) {
-    fill_disc(img, p.x, p.y, ring_r, {10, 10, 10});
-    fill_disc(img, p.x, p.y, dot_r, {255, 64, 64});
+    fill_disc(img, p.x, p.y, st.ring_r, {10, 10, 10});
+    fill_disc(img, p.x, p.y, st.dot_r, {255, 64, 64});
   }
+}
 
-  // Panels.
-  if (heatmap) {
-    const int bx0 = area.x1 + pad, bx1 = bx0 + bar_w;
+// Panels: the colour bar or the legend, the title, and the names of numbered points (which make
+// the image taller).
+Image draw_panels(Image img, const RenderSetup& s, const Layout& l, const std::vector<Rgb>& colours,
+                  const std::vector<std::string>& point_entries, Rgb background, RenderInfo& out) {
+  const int W = s.W, H = s.H, S = s.S, pad = s.pad;
+  const Rect& area = l.area;
+  if (s.heatmap) {
+    const int bx0 = area.x1 + pad, bx1 = bx0 + l.bar_w;
     const int top = area.y0 + 4 * pad, bottom = H - 4 * pad;
     if (bottom - top > 2) {
       fill_rect(img, bx0 - 1, top - 1, bx1 + 1, bottom + 1, {230, 230, 230});
@@ -846,22 +900,22 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
         const Rgb c = colormap(1.0 - static_cast<double>(y - top) / (bottom - top - 1));
         fill_rect(img, bx0, y, bx1, y + 1, c);
       }
-      const int th = text_size(max_text, S)[1];
-      draw_text(img, bx1 + 2 * pad, top, max_text, S, {255, 255, 255}, false);
-      draw_text(img, bx1 + 2 * pad, bottom - th, min_text, S, {255, 255, 255}, false);
+      const int th = text_size(l.max_text, S)[1];
+      draw_text(img, bx1 + 2 * pad, top, l.max_text, S, {255, 255, 255}, false);
+      draw_text(img, bx1 + 2 * pad, bottom - th, l.min_text, S, {255, 255, 255}, false);
     }
-  } else if (legend_columns > 0) {
-    const int x_start = legend_below ? pad : area.x1 + pad;
-    const int y_start = legend_below ? H + pad : area.y0 + pad;
-    for (int r = 0; r < static_cast<int>(entries.size()); ++r) {
-      const int x0 = x_start + (r / legend_rows) * column_w, y = y_start + (r % legend_rows) * row_h;
-      fill_rect(img, x0, y, x0 + swatch, y + swatch, {10, 10, 10});
-      fill_rect(img, x0 + 1, y + 1, x0 + swatch - 1, y + swatch - 1, colours[static_cast<size_t>(r)]);
-      draw_text(img, x0 + swatch + pad, y, entries[static_cast<size_t>(r)], S, {255, 255, 255}, false);
+  } else if (l.legend_columns > 0) {
+    const int x_start = l.legend_below ? pad : area.x1 + pad;
+    const int y_start = l.legend_below ? H + pad : area.y0 + pad;
+    for (int r = 0; r < static_cast<int>(l.entries.size()); ++r) {
+      const int x0 = x_start + (r / l.legend_rows) * l.column_w, y = y_start + (r % l.legend_rows) * l.row_h;
+      fill_rect(img, x0, y, x0 + l.swatch, y + l.swatch, {10, 10, 10});
+      fill_rect(img, x0 + 1, y + 1, x0 + l.swatch - 1, y + l.swatch - 1, colours[static_cast<size_t>(r)]);
+      draw_text(img, x0 + l.swatch + pad, y, l.entries[static_cast<size_t>(r)], S, {255, 255, 255}, false);
     }
-    out.legend_entries = static_cast<int>(entries.size());
+    out.legend_entries = static_cast<int>(l.entries.size());
   }
-  if (!title.empty()) draw_text(img, pad, pad, title, title_scale, {255, 255, 255}, false);
+  if (!l.title.empty()) draw_text(img, pad, pad, l.title, l.title_scale, {255, 255, 255}, false);
   if (!point_entries.empty()) {
     // The names of the numbered points, in columns below everything else.
     int text_w = 0;
@@ -869,18 +923,95 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     const int col_w = std::min(text_w + 3 * pad, W - 2 * pad);
     const int cols = std::max(1, (W - 2 * pad) / col_w);
     const int rows = (static_cast<int>(point_entries.size()) + cols - 1) / cols;
-    const int extra = rows * row_h + 2 * pad;
+    const int extra = rows * l.row_h + 2 * pad;
     if (img.height + extra > kMaxImageSide)
       throw Error(fmt::format("render: the names of {} points need a {}-pixel tall image (at most {})", point_entries.size(),
                               img.height + extra, kMaxImageSide));
-    Image full(W, img.height + extra, options.background);
+    Image full(W, img.height + extra, background);
     std::copy(img.pixels.begin(), img.pixels.end(), full.pixels.begin());
     for (int k = 0; k < static_cast<int>(point_entries.size()); ++k)
-      draw_text(full, pad + (k / rows) * col_w, img.height + pad + (k % rows) * row_h, point_entries[static_cast<size_t>(k)], S,
+      draw_text(full, pad + (k / rows) * col_w, img.height + pad + (k % rows) * l.row_h, point_entries[static_cast<size_t>(k)], S,
                 {255, 255, 255}, false);
     return full;
   }
   return img;
+}
+
+}  // namespace
+
+Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers& layers, const RenderOptions& options,
+                  RenderInfo* info) {
+  // Meshes built by hand may carry polygons only; the rasterizer needs triangles.
+  Mesh triangulated;
+  const Eigen::MatrixXi* Fp = &mesh.F;
+  if (mesh.F.rows() == 0 && mesh.num_polygons() > 0) {
+    triangulated = mesh;
+    triangulate(triangulated);
+    Fp = &triangulated.F;
+  }
+  const Eigen::MatrixXi& F = *Fp;
+  validate(mesh, F, V, layers, options);
+
+  RenderSetup s;
+  s.W = options.width, s.H = options.height;
+  s.S = std::max(1, static_cast<int>(std::lround(std::min(s.W, s.H) / 512.0)));  // text scale: 2 at 1024
+  s.pad = 4 * s.S;
+  RenderInfo local;
+  RenderInfo& out = info ? *info : local;
+  out = RenderInfo{};
+
+  s.heatmap = layers.values.size() != 0;
+  s.labelled = layers.labels.size() != 0;
+  if (s.heatmap) {
+    s.range = heatmap_range(layers.values, options);
+    out.value_range = s.range;
+  }
+  s.num_regions = s.labelled ? std::max(static_cast<int>(layers.region_names.size()), layers.labels.maxCoeff() + 1) : 0;
+
+  const Layout layout = plan_layout(s, layers, options);
+  const Rect& area = layout.area;
+  Image img(s.W, layout.total_h, options.background);
+
+  const BoundingBox box = options.fit_box ? *options.fit_box : bounding_box(V);
+  const Projection proj = fit_projection(box, options.view, area, options.margin);
+  out.camera.axes = proj.axes;
+  out.camera.scale = proj.scale;
+  out.camera.u_centre = proj.u_centre;
+  out.camera.v_centre = proj.v_centre;
+  out.camera.x_centre = proj.x_centre;
+  out.camera.y_centre = proj.y_centre;
+  const Eigen::Index n = V.rows();
+  Eigen::MatrixXd P(n, 3);  // x, y in pixels, depth (larger = nearer)
+  for (Eigen::Index v = 0; v < n; ++v) P.row(v) = proj.screen(V.row(v).transpose()).transpose();
+  const ScreenMesh m{F, V, P};
+
+  PixelBuffers buffers = rasterize(m, area, s.W, s.H);
+  std::vector<Rgb> colours;
+  if (s.labelled) {
+    buffers.label = label_pixels(m, buffers.tri, layers.labels, area, s.W);
+    colours = picture_region_colours(F, layers.labels, s.num_regions, buffers.label, area, s.W);
+  }
+  shade_pixels(img, m, buffers, colours, s, layers, options, proj.axes.toward, area, out);  // headlight
+  if (s.labelled && options.draw_borders) draw_borders(img, buffers.label, area, s.W);
+
+  const std::vector<Placed> visible =
+      visible_points(P, buffers, layers.points, box, options.point_depth_tolerance, area, s.W, s.H, out);
+  const LabelStyle st = label_style(s.S);
+  LabelPlacer placer(Rect{0, area.y0, s.W, s.H});
+  for (const Placed& p : visible) {
+    const int r = static_cast<int>(std::ceil(st.ring_r));
+    placer.take(
+        {static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1, static_cast<int>(p.y) + r + 1});
+  }
+  std::vector<Label> labels_drawn;
+  if (layout.numbers)
+    place_region_numbers(placer, labels_drawn, buffers.label, s.num_regions, static_cast<int>(layers.region_names.size()), area,
+                         s.W, s.H, st, out);
+  std::vector<std::string> point_entries;
+  if (options.draw_point_names) point_entries = place_point_names(placer, labels_drawn, visible, layers.points, st, out);
+  draw_labels(img, labels_drawn, visible, st);
+
+  return draw_panels(std::move(img), s, layout, colours, point_entries, options.background, out);
 }
 
 void write_png(const std::filesystem::path& path, const Image& image) {
