@@ -192,18 +192,7 @@ void add_demo_command(CLI::App& app) {
         po_panel.title = fmt::format("{}{}: {:.3g} cm", r->name, r->trains ? " (trained)" : "", r->error.moving_rmse);
         panels.push_back(render_mesh(mesh, mesh.V, panel_layers, po_panel));
       }
-      if (!panels.empty()) {
-        int width = 0, height = 0;
-        for (const Image& im : panels) width += im.width, height = std::max(height, im.height);
-        Image sheet(width, height);
-        int x0 = 0;
-        for (const Image& im : panels) {
-          for (int y = 0; y < im.height; ++y)
-            for (int x = 0; x < im.width; ++x) sheet.set(x0 + x, y, im.at(x, y));
-          x0 += im.width;
-        }
-        write_png(dir / "error_codec_rbf_ridge.png", sheet);
-      }
+      if (!panels.empty()) write_png(dir / "error_codec_rbf_ridge.png", join_side_by_side(panels));
     }
     write_file_atomic(dir / "eval_loe3.md", [&](std::ostream& os) { os << report_markdown(report); });
     write_file_atomic(dir / "eval_loe3.json", [&](std::ostream& os) { os << report_json(report).dump(2) << "\n"; });

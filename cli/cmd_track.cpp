@@ -8,6 +8,7 @@
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/render/render.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
@@ -180,22 +181,6 @@ struct EvalArgs {
   bool no_filter = false, keep = false, no_scale = false;
 };
 
-/// The pictures side by side, each with its caption above.
-Image side_by_side(const std::vector<std::pair<std::string, Image>>& pictures) {
-  int w = 0, h = 0;
-  for (const auto& [caption, img] : pictures) w += img.width, h = std::max(h, img.height);
-  const int strip = 28;
-  Image out(w, h + strip, {34, 38, 46});
-  int x0 = 0;
-  for (const auto& [caption, img] : pictures) {
-    for (int y = 0; y < img.height; ++y)
-      for (int x = 0; x < img.width; ++x) out.set(x0 + x, strip + y, img.at(x, y));
-    draw_text(out, x0 + 6, 6, caption, 2, {255, 255, 255}, false);
-    x0 += img.width;
-  }
-  return out;
-}
-
 void run_eval(const EvalArgs& a) {
   const BlendshapeSet set = read_blendshape_folder(a.anim);
   Mesh mesh = set.neutral;
@@ -264,7 +249,8 @@ void run_eval(const EvalArgs& a) {
     for (int v = 0; v < mesh.num_vertices(); ++v) V.row(v) = frames.block(f, 3 * v, 1, 3).cast<double>();
     return tracking_render(mesh, V, box, 400);
   };
-  std::vector<std::pair<std::string, Image>> pics = {{"truth", frame_of(r.truth)}};
+  std::vector<Image> pics = {frame_of(r.truth)};
+  std::vector<std::string> captions = {"truth"};
   // Captions and the start of the row names they show.
   const std::pair<const char*, const char*> shown[] = {{"codec, calibrated", "codec, tracker calibrated"},
                                                        {"codec, RBF fill", "codec, missing points by RBF"},
@@ -272,8 +258,15 @@ void run_eval(const EvalArgs& a) {
                                                        {"rig solve", "rig solve"}};
   for (const auto& [caption, prefix] : shown)
     for (size_t i = 0; i < r.rows.size(); ++i)
-      if (r.rows[i].method.rfind(prefix, 0) == 0) pics.emplace_back(caption, frame_of(r.decoded[i]));
-  write_png(fs::path(a.out) / "tracking-frame.png", side_by_side(pics));
+      if (r.rows[i].method.rfind(prefix, 0) == 0) {
+        pics.push_back(frame_of(r.decoded[i]));
+        captions.emplace_back(caption);
+      }
+  // Each picture with its caption above.
+  JoinOptions join;
+  join.background = {34, 38, 46};
+  join.caption_height = 28;
+  write_png(fs::path(a.out) / "tracking-frame.png", join_side_by_side(pics, captions, join));
   fmt::print("{}\nwrote {}/tracking.md, tracking.json, tracking-frame.png (frame {})\n", md, a.out, f);
 }
 

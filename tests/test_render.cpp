@@ -540,6 +540,44 @@ TEST(Render, TextIsDrawnWithinItsMeasuredBox) {
   EXPECT_LE(maxy, 10 + h);
 }
 
+TEST(Render, JoinSideBySidePutsEachPictureAfterTheLastOnTheBackground) {
+  const Rgb red{255, 0, 0}, green{0, 255, 0}, background{1, 2, 3}, white{255, 255, 255};
+  JoinOptions o;
+  o.background = background;
+  o.caption_height = 7;
+  const Image joined = join_side_by_side({Image(3, 2, red), Image(4, 5, green)}, {}, o);
+  ASSERT_EQ(joined.width, 3 + 4);
+  ASSERT_EQ(joined.height, 7 + 5);
+  for (int y = 0; y < joined.height; ++y)
+    for (int x = 0; x < joined.width; ++x) {
+      // The strip on top, then the red picture at x 0..2 (2 rows, the background below it) and the
+      // green one at x 3..6.
+      const Rgb want = y < 7 ? background : x >= 3 ? green : y < 7 + 2 ? red : background;
+      EXPECT_EQ(joined.at(x, y), want) << x << "," << y;
+    }
+  const Image plain = join_side_by_side({Image(2, 2, red)});
+  EXPECT_EQ(plain.pixels, Image(2, 2, red).pixels);
+
+  // Captions in white in the strip, each from the inset beside its own picture's left edge.
+  JoinOptions c;
+  c.caption_height = 28;
+  const Image captioned = join_side_by_side({Image(60, 10), Image(60, 10)}, {"A", "B"}, c);
+  ASSERT_EQ(captioned.height, 38);
+  const int th = text_size("A", c.caption_scale)[1];
+  int inside[2] = {0, 0};
+  for (int y = 0; y < captioned.height; ++y)
+    for (int x = 0; x < captioned.width; ++x) {
+      if (captioned.at(x, y) != white) continue;
+      const int k = x / 60, cx = x - 60 * k - c.caption_inset, cy = y - c.caption_inset;
+      EXPECT_TRUE(cx >= 0 && cx < text_size(k ? "B" : "A", c.caption_scale)[0] && cy >= 0 && cy < th) << x << "," << y;
+      ++inside[k];
+    }
+  EXPECT_GT(inside[0], 0);
+  EXPECT_GT(inside[1], 0);
+  EXPECT_THROW(join_side_by_side({}), Error);
+  EXPECT_THROW(join_side_by_side({Image(2, 2)}, {"a", "b"}), Error);
+}
+
 // A mesh of about the face mesh's size at the CLI's default image size, with every layer.
 TEST(Render, LargeMeshWithValuesAndLabels) {
   const Mesh m = sphere(120, 240);  // ~57k triangles, about the face mesh's count

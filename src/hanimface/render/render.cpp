@@ -1014,6 +1014,30 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
   return draw_panels(std::move(img), s, layout, colours, point_entries, options.background, out);
 }
 
+Image join_side_by_side(const std::vector<Image>& pictures, const std::vector<std::string>& captions,
+                        const JoinOptions& options) {
+  if (pictures.empty()) throw Error("join_side_by_side: no pictures to join");
+  if (!captions.empty() && captions.size() != pictures.size())
+    throw Error(fmt::format("join_side_by_side: {} captions for {} pictures", captions.size(), pictures.size()));
+  if (options.caption_height < 0)
+    throw Error(fmt::format("join_side_by_side: caption strip height {} is negative", options.caption_height));
+  int w = 0, h = 0;
+  for (const Image& img : pictures) w += img.width, h = std::max(h, img.height);
+  const int strip = options.caption_height;
+  Image out(w, h + strip, options.background);
+  int x0 = 0;
+  for (size_t k = 0; k < pictures.size(); ++k) {
+    const Image& img = pictures[k];
+    for (int y = 0; y < img.height; ++y)
+      for (int x = 0; x < img.width; ++x) out.set(x0 + x, strip + y, img.at(x, y));
+    if (!captions.empty())
+      draw_text(out, x0 + options.caption_inset, options.caption_inset, captions[k], options.caption_scale, {255, 255, 255},
+                false);
+    x0 += img.width;
+  }
+  return out;
+}
+
 void write_png(const std::filesystem::path& path, const Image& image) {
   if (image.width <= 0 || image.height <= 0 || image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3)
     throw Error(fmt::format("{}: cannot write an empty or inconsistent {}x{} image", path.string(), image.width, image.height));

@@ -176,6 +176,22 @@ void draw_text(Image& image, int x, int y, const std::string& text, int scale, R
 /// Size in pixels draw_text covers (without the box padding).
 std::array<int, 2> text_size(const std::string& text, int scale);
 
+/// How join_side_by_side lays its pictures out.
+struct JoinOptions {
+  Rgb background{0, 0, 0};  ///< the caption strip and the room below pictures shorter than the tallest
+  int caption_height = 0;   ///< height of a strip above the pictures for their captions (0 = none)
+  int caption_scale = 2;    ///< draw_text scale of the captions
+  int caption_inset = 6;    ///< a caption's top-left corner from its picture's left edge and the image's top
+};
+
+/// The pictures left to right in their order, top-aligned, without gaps, below a caption strip:
+/// the result is as wide as their widths together and `caption_height` taller than the tallest,
+/// picture k's pixel (x, y) landing at (x + the widths of pictures 0..k-1, y + caption_height).
+/// `captions` is empty or one per picture, each drawn in white without a box (draw_text).
+/// Error when there are no pictures, the caption count differs, or caption_height is negative.
+Image join_side_by_side(const std::vector<Image>& pictures, const std::vector<std::string>& captions = {},
+                        const JoinOptions& options = {});
+
 /// Write a PNG atomically (write_file_atomic); IoError when it cannot be written.
 void write_png(const std::filesystem::path& path, const Image& image);
 
