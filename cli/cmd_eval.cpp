@@ -59,6 +59,173 @@ std::string safe_prefix(const std::string& s) {
   return out;
 }
 
+void check_eval_args(const EvalArgs& a) {
+  if (a.test_frames < 1) throw Error(fmt::format("--test-frames {}: expected at least 1", a.test_frames));
+  if (a.train_mixes < 0) throw Error(fmt::format("--train-mixes {}: expected 0 or more", a.train_mixes));
+  if (a.max_active < 1) throw Error(fmt::format("--max-active {}: expected at least 1", a.max_active));
+  if (!(a.train_fraction > 0 && a.train_fraction < 1))
+    throw Error(fmt::format("--train-fraction {}: expected a fraction between 0 and 1", a.train_fraction));
+  if (!(a.moving_threshold >= 0 && a.moving_threshold < 1))
+    throw Error(fmt::format("--moving-threshold {}: expected a fraction of the diagonal in 0..1", a.moving_threshold));
+  if (a.budget_bytes < 0) throw Error(fmt::format("--budget-bytes {}: expected 0 or more", a.budget_bytes));
+}
+
+// What --mesh and --anim give: the rest mesh (triangulated), and the shapes (combos, leave-out)
+// or the animation (temporal).
+struct EvalData {
+  Mesh mesh;
+  std::optional<BlendshapeSet> set;
+  std::optional<Animation> anim;
+};
+
+EvalData read_eval_data(const EvalArgs& a) {
+  const fs::path anim_path(a.anim);
+  std::optional<Mesh> mesh;
+  if (!a.mesh.empty()) mesh = read_mesh(a.mesh);
+  EvalData d;
+  std::optional<BlendshapeSet>& set = d.set;
+  if (a.split == "temporal") {
+    if (!mesh) {
+      if (fs::is_directory(anim_path)) mesh = read_mesh(find_neutral_mesh(anim_path));
+      else throw Error("--split temporal: give --mesh for the rest pose");
+    }
+    d.anim = read_animation(anim_path, a.weights, &*mesh);
+  } else {
+    if (!fs::is_directory(anim_path))
+      throw Error(
+          fmt::format("--anim {}: --split {} needs a blendshape folder (or a folder of Jin*.x3d files)", a.anim, a.split));
+    if (has_x3d_files(anim_path)) {
+      JinExpressions jin = load_jin_expressions(anim_path);
+      for (const auto& s : jin.skipped) fmt::print(stderr, "warning: {}\n", printable(s));
+      set = std::move(jin.set);
+    } else {
+      set = read_blendshape_folder(anim_path);
+    }
+    if (!mesh) mesh = set->neutral;
+    if (mesh->num_vertices() != set->neutral.num_vertices())
+      throw Error(fmt::format("--mesh {} has {} vertices, the shapes of {} {}", a.mesh, mesh->num_vertices(), a.anim,
+                              set->neutral.num_vertices()));
+    const double diff = (mesh->V - set->neutral.V).cwiseAbs().maxCoeff();
+    if (diff > 1e-6 * bounding_box(mesh->V).diagonal())
+      throw Error(fmt::format("--mesh {} is not the neutral of {} (positions differ by up to {:.3g})", a.mesh, a.anim, diff));
+  }
+  if (mesh->F.rows() == 0) triangulate(*mesh);
+  d.mesh = std::move(*mesh);
+  return d;
+}
+
+FeaturePoints read_eval_points(const EvalArgs& a, const Mesh& mesh) {
+  FeaturePoints points = read_points_json(a.points);
+  check_points(points, mesh, a.points);
+  if (!points_hash_matches(points, mesh)) {
+    if (!a.force)
+      throw Error(
+          fmt::format("{}: the feature points were placed on a mesh with other positions (hash differs); "
+                      "pass --force to use them anyway",
+                      a.points));
+    fmt::print(stderr, "warning: {}: mesh hash differs, used because of --force\n", a.points);
+  }
+  return points;
+}
+
+// The rows --heatmap-rows names, each checked to be one of `methods`.
+std::vector<std::string> wanted_heatmap_rows(const std::string& heatmap_rows,
+                                             const std::vector<std::unique_ptr<EvalMethod>>& methods) {
+  std::vector<std::string> wanted;
+  std::stringstream ss(heatmap_rows);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) wanted.push_back(item);
+  std::string known;
+  for (const auto& m : methods) known += (known.empty() ? "" : ", ") + m->name();
+  for (const auto& w : wanted)
+    if (std::none_of(methods.begin(), methods.end(), [&](const auto& m) { return m->name() == w; }))
+      throw Error(fmt::format("--heatmap-rows: no row named '{}' (rows: {})", w, known));
+  return wanted;
+}
+
+Split make_split(const EvalArgs& a, const EvalData& d) {
+  ComboOptions co;
+  co.seed = a.seed;
+  co.test_frames = a.test_frames;
+  co.train_mixes = a.train_mixes;
+  co.max_active = a.max_active;
+  co.min_active = std::min(co.min_active, std::max(a.max_active, 1));
+  if (a.split == "combos") return combination_split(*d.set, co);
+  if (a.split.rfind("leave-out:", 0) == 0) return leave_out_split(*d.set, a.split.substr(10), co);
+  if (a.split == "temporal") return temporal_split(*d.anim, a.train_fraction);
+  throw Error(fmt::format("--split '{}': expected combos, leave-out:GROUP or temporal", a.split));
+}
+
+// The region labels and where they came from: --labels, else a partition of the training frames.
+struct EvalLabels {
+  Eigen::VectorXi labels;
+  std::string source;
+};
+
+EvalLabels eval_labels(const EvalArgs& a, const Mesh& mesh, const FeaturePoints& points, const Split& split) {
+  EvalLabels l;
+  if (!a.labels.empty()) {
+    const RegionLabels rl = read_labels_json(a.labels);
+    check_labels(rl, mesh, a.labels);
+    if (rl.num_regions() != points.size())
+      throw Error(fmt::format("{}: {} regions, but {} has {} feature points: the regions must be the points", a.labels,
+                              rl.num_regions(), a.points, points.size()));
+    for (int i = 0; i < points.size(); ++i)
+      if (rl.region_names[i] != points.names[i])
+        throw Error(
+            fmt::format("{}: region {} is '{}', but feature point {} of {} is '{}': the regions must be "
+                        "the points, in their order",
+                        a.labels, i, rl.region_names[i], i, a.points, points.names[i]));
+    l.labels = rl.labels;
+    l.source = a.labels;
+  } else {
+    // Fitted on the training frames only: the test frames must not shape the regions.
+    Animation train;
+    train.rest = mesh.V;
+    train.frames = split.train;
+    PartitionOptions po;
+    po.method = parse_partition_method(a.partition);
+    po.progress = false;
+    po.measure_recovery = false;
+    l.labels = partition_mesh(mesh, points.vertices, &train, po).labels;
+    l.source = a.partition + " partition of the training frames";
+  }
+  return l;
+}
+
+// The table's options: the skin mask of --mask, the thresholds and budgets, the names shown.
+EvalOptions eval_options(const EvalArgs& a, const Mesh& mesh, const Split& split) {
+  EvalOptions eo;
+  if (a.mask == "auto") {
+    eo.metrics.mask = visible_skin_mask(mesh);
+    eo.skin_mask_name = "the parts named face or skin";
+  } else if (a.mask != "none") {
+    const Eigen::VectorXd values = read_values_text(a.mask);
+    check_values(values, mesh, a.mask);
+    eo.metrics.mask.resize(static_cast<size_t>(values.size()));
+    for (Eigen::Index v = 0; v < values.size(); ++v) eo.metrics.mask[static_cast<size_t>(v)] = values[v] != 0.0;
+    eo.skin_mask_name = a.mask;
+  }
+  eo.metrics.moving_threshold = a.moving_threshold;
+  eo.budget_bytes = a.budget_bytes;
+  eo.budget_like = a.budget_like;
+  eo.dataset = a.dataset.empty() ? fs::path(a.anim).filename().string() : a.dataset;
+  eo.split = split.name;
+  return eo;
+}
+
+// The per-region and per-vertex error pictures of the wanted rows (all when none is named), on
+// one colour range.
+void write_heatmaps(const fs::path& dir, const std::vector<std::string>& wanted, const Mesh& mesh, const EvalReport& report,
+                    const Eigen::VectorXi& labels, const std::string& prefix) {
+  std::vector<const MethodResult*> rows;
+  for (const auto& row : report.rows)
+    if (wanted.empty() || std::find(wanted.begin(), wanted.end(), row.name) != wanted.end()) rows.push_back(&row);
+  const double top = shared_heatmap_max(rows);
+  for (const MethodResult* r : rows)
+    for (const auto& p : write_error_heatmaps(dir, prefix, mesh, report, *r, labels, top)) fmt::print("wrote {}\n", p.string());
+}
+
 }  // namespace
 
 void add_eval_command(CLI::App& app) {
@@ -101,152 +268,34 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--heatmap", a->heatmap, "folder for per-region and per-vertex error pictures");
   cmd->add_option("--heatmap-rows", a->heatmap_rows, "comma-separated rows to draw (default: all)");
   cmd->callback([a] {
-    if (a->test_frames < 1) throw Error(fmt::format("--test-frames {}: expected at least 1", a->test_frames));
-    if (a->train_mixes < 0) throw Error(fmt::format("--train-mixes {}: expected 0 or more", a->train_mixes));
-    if (a->max_active < 1) throw Error(fmt::format("--max-active {}: expected at least 1", a->max_active));
-    if (!(a->train_fraction > 0 && a->train_fraction < 1))
-      throw Error(fmt::format("--train-fraction {}: expected a fraction between 0 and 1", a->train_fraction));
-    if (!(a->moving_threshold >= 0 && a->moving_threshold < 1))
-      throw Error(fmt::format("--moving-threshold {}: expected a fraction of the diagonal in 0..1", a->moving_threshold));
-    if (a->budget_bytes < 0) throw Error(fmt::format("--budget-bytes {}: expected 0 or more", a->budget_bytes));
-    const fs::path anim_path(a->anim);
-    std::optional<Mesh> mesh;
-    if (!a->mesh.empty()) mesh = read_mesh(a->mesh);
-    std::optional<BlendshapeSet> set;
-    std::optional<Animation> anim;
-    if (a->split == "temporal") {
-      if (!mesh) {
-        if (fs::is_directory(anim_path)) mesh = read_mesh(find_neutral_mesh(anim_path));
-        else throw Error("--split temporal: give --mesh for the rest pose");
-      }
-      anim = read_animation(anim_path, a->weights, &*mesh);
-    } else {
-      if (!fs::is_directory(anim_path))
-        throw Error(
-            fmt::format("--anim {}: --split {} needs a blendshape folder (or a folder of Jin*.x3d files)", a->anim, a->split));
-      if (has_x3d_files(anim_path)) {
-        JinExpressions jin = load_jin_expressions(anim_path);
-        for (const auto& s : jin.skipped) fmt::print(stderr, "warning: {}\n", printable(s));
-        set = std::move(jin.set);
-      } else {
-        set = read_blendshape_folder(anim_path);
-      }
-      if (!mesh) mesh = set->neutral;
-      if (mesh->num_vertices() != set->neutral.num_vertices())
-        throw Error(fmt::format("--mesh {} has {} vertices, the shapes of {} {}", a->mesh, mesh->num_vertices(), a->anim,
-                                set->neutral.num_vertices()));
-      const double diff = (mesh->V - set->neutral.V).cwiseAbs().maxCoeff();
-      if (diff > 1e-6 * bounding_box(mesh->V).diagonal())
-        throw Error(fmt::format("--mesh {} is not the neutral of {} (positions differ by up to {:.3g})", a->mesh, a->anim, diff));
-    }
-    if (mesh->F.rows() == 0) triangulate(*mesh);
-
-    const FeaturePoints points = read_points_json(a->points);
-    check_points(points, *mesh, a->points);
-    if (!points_hash_matches(points, *mesh)) {
-      if (!a->force)
-        throw Error(
-            fmt::format("{}: the feature points were placed on a mesh with other positions (hash differs); "
-                        "pass --force to use them anyway",
-                        a->points));
-      fmt::print(stderr, "warning: {}: mesh hash differs, used because of --force\n", a->points);
-    }
+    check_eval_args(*a);
+    const EvalData data = read_eval_data(*a);
+    const Mesh& mesh = data.mesh;
+    const FeaturePoints points = read_eval_points(*a, mesh);
 
     // Checked before the long part of the run.
     auto methods = eval_methods(*a);
-    std::vector<std::string> wanted;
-    {
-      std::stringstream ss(a->heatmap_rows);
-      for (std::string item; std::getline(ss, item, ',');)
-        if (!item.empty()) wanted.push_back(item);
-      std::string known;
-      for (const auto& m : methods) known += (known.empty() ? "" : ", ") + m->name();
-      for (const auto& w : wanted)
-        if (std::none_of(methods.begin(), methods.end(), [&](const auto& m) { return m->name() == w; }))
-          throw Error(fmt::format("--heatmap-rows: no row named '{}' (rows: {})", w, known));
-    }
+    const std::vector<std::string> wanted = wanted_heatmap_rows(a->heatmap_rows, methods);
 
-    ComboOptions co;
-    co.seed = a->seed;
-    co.test_frames = a->test_frames;
-    co.train_mixes = a->train_mixes;
-    co.max_active = a->max_active;
-    co.min_active = std::min(co.min_active, std::max(a->max_active, 1));
-    Split split;
-    if (a->split == "combos") split = combination_split(*set, co);
-    else if (a->split.rfind("leave-out:", 0) == 0) split = leave_out_split(*set, a->split.substr(10), co);
-    else if (a->split == "temporal") split = temporal_split(*anim, a->train_fraction);
-    else throw Error(fmt::format("--split '{}': expected combos, leave-out:GROUP or temporal", a->split));
-
-    Eigen::VectorXi labels;
-    std::string label_source;
-    if (!a->labels.empty()) {
-      const RegionLabels rl = read_labels_json(a->labels);
-      check_labels(rl, *mesh, a->labels);
-      if (rl.num_regions() != points.size())
-        throw Error(fmt::format("{}: {} regions, but {} has {} feature points: the regions must be the points", a->labels,
-                                rl.num_regions(), a->points, points.size()));
-      for (int i = 0; i < points.size(); ++i)
-        if (rl.region_names[i] != points.names[i])
-          throw Error(
-              fmt::format("{}: region {} is '{}', but feature point {} of {} is '{}': the regions must be "
-                          "the points, in their order",
-                          a->labels, i, rl.region_names[i], i, a->points, points.names[i]));
-      labels = rl.labels;
-      label_source = a->labels;
-    } else {
-      // Fitted on the training frames only: the test frames must not shape the regions.
-      Animation train;
-      train.rest = mesh->V;
-      train.frames = split.train;
-      PartitionOptions po;
-      po.method = parse_partition_method(a->partition);
-      po.progress = false;
-      po.measure_recovery = false;
-      labels = partition_mesh(*mesh, points.vertices, &train, po).labels;
-      label_source = a->partition + " partition of the training frames";
-    }
-
-    EvalInput in{*mesh, points.vertices, points.names, labels, points.size(), points.loe, split.train_names};
-    EvalOptions eo;
-    if (a->mask == "auto") {
-      eo.metrics.mask = visible_skin_mask(*mesh);
-      eo.skin_mask_name = "the parts named face or skin";
-    } else if (a->mask != "none") {
-      const Eigen::VectorXd values = read_values_text(a->mask);
-      check_values(values, *mesh, a->mask);
-      eo.metrics.mask.resize(static_cast<size_t>(values.size()));
-      for (Eigen::Index v = 0; v < values.size(); ++v) eo.metrics.mask[static_cast<size_t>(v)] = values[v] != 0.0;
-      eo.skin_mask_name = a->mask;
-    }
-    eo.metrics.moving_threshold = a->moving_threshold;
-    eo.budget_bytes = a->budget_bytes;
-    eo.budget_like = a->budget_like;
-    eo.dataset = a->dataset.empty() ? anim_path.filename().string() : a->dataset;
-    eo.split = split.name;
+    const Split split = make_split(*a, data);
+    const EvalLabels labels = eval_labels(*a, mesh, points, split);
+    EvalInput in{mesh, points.vertices, points.names, labels.labels, points.size(), points.loe, split.train_names};
+    EvalOptions eo = eval_options(*a, mesh, split);
     Progress progress(fmt::format("eval: {} rows", methods.size()), static_cast<std::int64_t>(methods.size()));
     eo.progress = &progress;
     const EvalReport report = evaluate(in, split.train, split.test, methods, eo);
     progress.done();
 
     nlohmann::json j = report_json(report);
-    j["labels"] = label_source;
+    j["labels"] = labels.source;
     j["points"] = a->points;
     j["seed"] = a->seed;
     write_file_atomic(a->out, [&](std::ostream& os) { os << j.dump(2) << "\n"; });
     const std::string md = report_markdown(report);
     if (!a->md.empty()) write_file_atomic(a->md, [&](std::ostream& os) { os << md; });
     fmt::print("{}", md);
-    if (!a->heatmap.empty()) {
-      std::vector<const MethodResult*> rows;
-      for (const auto& row : report.rows)
-        if (wanted.empty() || std::find(wanted.begin(), wanted.end(), row.name) != wanted.end()) rows.push_back(&row);
-      const double top = shared_heatmap_max(rows);
-      const std::string prefix = safe_prefix(eo.dataset + "-" + split.name + "-");
-      for (const MethodResult* r : rows)
-        for (const auto& p : write_error_heatmaps(a->heatmap, prefix, *mesh, report, *r, labels, top))
-          fmt::print("wrote {}\n", p.string());
-    }
+    if (!a->heatmap.empty())
+      write_heatmaps(a->heatmap, wanted, mesh, report, labels.labels, safe_prefix(eo.dataset + "-" + split.name + "-"));
     fmt::print("wrote {}{}\n", a->out, a->md.empty() ? "" : " and " + a->md);
   });
 }
