@@ -131,6 +131,345 @@ Tracks full_tracks(const FaceModel& model, const MatrixXfR& dr, const Tracks& li
   return t;
 }
 
+struct SplitChoice {
+  Split split;
+  std::vector<std::string> performed;  ///< the shapes the performance plays (empty: all)
+};
+
+SplitChoice choose_split(const BlendshapeSet& set, const std::string& name) {
+  SplitChoice c;
+  if (name == "combos") {
+    c.split = combination_split(set);
+  } else if (name.rfind("leave-out:", 0) == 0) {
+    const std::string group = name.substr(10);
+    c.split = leave_out_split(set, group);
+    for (const auto& n : set.names)
+      if (expression_group(n) == group) c.performed.push_back(n);
+  } else {
+    throw Error(fmt::format("closed loop: split '{}': expected combos or leave-out:GROUP", name));
+  }
+  return c;
+}
+
+struct Tracked {
+  LandmarkMap map;
+  LandmarkFrames lm;
+};
+
+// The rest render and its map, then the performance's frames on the same camera.
+Tracked track_performance(const Mesh& mesh, const Animation& truth_anim, const BoundingBox& box, const fs::path& work,
+                          const std::vector<std::string>& region_names, const std::vector<int>& features,
+                          const ClosedLoopOptions& o, ClosedLoopResult& res) {
+  const Eigen::MatrixXd& rest = mesh.V;
+  RenderCamera camera;
+  write_png(work / "rest.png", tracking_render(mesh, rest, box, o.image_size, &camera));
+  std::vector<fs::path> files;
+  for (int f = 0; f < res.frames; ++f) {
+    files.push_back(work / "frames" / fmt::format("frame_{:04d}.png", f));
+    write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size));
+  }
+  TrackerOptions to;
+  const LandmarkFrames rest_lm = track_still(work / "rest.png");
+  if (!rest_lm.found[0]) throw Error("closed loop: MediaPipe found no face in the rest render");
+  Tracked t{map_landmarks(mesh, rest_lm.frame(0), camera, o.image_size, o.image_size), {}};
+  observe_features(t.map, mesh, region_names, features, o.observe);
+  res.features = static_cast<int>(features.size());
+  res.observed = static_cast<int>(t.map.features.size());
+  to.reset_each = false;
+  to.passes = o.passes;
+  to.progress = o.progress;
+  const auto t0 = std::chrono::steady_clock::now();
+  t.lm = track_images(files, to);
+  res.track_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.frames_with_face = t.lm.num_found();
+  write_landmarks_csv(work / "landmarks.csv", t.lm);
+  return t;
+}
+
+// The calibration: training frames (no head motion) rendered on the same camera and tracked.
+LandmarkFrames track_calibration(const Mesh& mesh, const MatrixXfR& train, const BoundingBox& box, const fs::path& work,
+                                 const ClosedLoopOptions& o, LandmarkMap& map) {
+  const Eigen::MatrixXd& rest = mesh.V;
+  LandmarkFrames cal;
+  if (o.calibration_frames > 0) {
+    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, train.rows());
+    fs::create_directories(work / "calibration");
+    std::vector<fs::path> cal_files;
+    for (Eigen::Index f = 0; f < C; ++f) {
+      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
+      Eigen::MatrixXd V(rest.rows(), 3);
+      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = train.block(f, 3 * v, 1, 3).cast<double>();
+      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
+    }
+    TrackerOptions co_track;
+    co_track.passes = o.passes;
+    cal = track_images(cal_files, co_track);
+    if (o.calibrated_rigid > 0) map.rigid = choose_rigid_landmarks(map, cal, o.calibrated_rigid, o.observe.max_residual);
+  }
+  return cal;
+}
+
+// The region labels of the codec: the given ones, else fitted on the training frames only (the
+// performance must not shape the regions).
+Eigen::VectorXi codec_labels(const Mesh& mesh, const std::vector<int>& features, const Eigen::VectorXi& labels,
+                             const MatrixXfR& train_frames) {
+  Eigen::VectorXi region_labels = labels;
+  if (region_labels.size() == 0) {
+    Animation train;
+    train.rest = mesh.V;
+    train.frames = train_frames;
+    PartitionOptions po;
+    po.method = parse_partition_method("hybrid");
+    po.progress = false;
+    po.measure_recovery = false;
+    region_labels = partition_mesh(mesh, features, &train, po).labels;
+  }
+  return region_labels;
+}
+
+struct Decoded {
+  std::string name;
+  MatrixXfR frames;
+  bool true_pose = false;  // made with the true head pose (references), else the tracked one
+};
+
+void add(std::vector<Decoded>& decoded, std::string name, MatrixXfR frames, bool true_pose = false) {
+  decoded.push_back({std::move(name), std::move(frames), true_pose});
+}
+
+// True head poses of the kept frames (evaluate_blendshapes turns the head about head_pivot).
+std::vector<RigidPose> true_head_poses(const Mesh& mesh, const WeightCurves& weights, const std::vector<int>& kept) {
+  std::vector<RigidPose> true_poses(kept.size());
+  if (weights.head_rotation.rows() > 0) {
+    const Eigen::Vector3d c = head_pivot(mesh);
+    for (size_t i = 0; i < kept.size(); ++i) {
+      const int f = kept[i];
+      const Eigen::Matrix3d R =
+          yaw_pitch_roll(weights.head_rotation(f, 0), weights.head_rotation(f, 1), weights.head_rotation(f, 2));
+      true_poses[i].rotation = Eigen::Quaterniond(R);
+      true_poses[i].translation = c - R * c;
+    }
+  }
+  return true_poses;
+}
+
+// What the tracker delivers at the observed feature points, before any decode.
+void measure_observed(const Tracks& tracks, const std::vector<RigidPose>& true_poses, const Eigen::MatrixXd& rest,
+                      const std::vector<int>& features, const std::vector<int>& observed, ClosedLoopResult& res) {
+  const size_t kept = true_poses.size();
+  double motion = 0, err = 0;
+  for (size_t i = 0; i < kept; ++i)
+    for (size_t j = 0; j < observed.size(); ++j) {
+      const int v = features[static_cast<size_t>(observed[j])];
+      const Eigen::Vector3d t = res.truth.block(static_cast<Eigen::Index>(i), 3 * v, 1, 3).transpose().cast<double>();
+      const Eigen::Vector3d x =
+          tracks.positions.block(static_cast<Eigen::Index>(i), 3 * static_cast<Eigen::Index>(j), 1, 3).transpose().cast<double>();
+      motion += (true_poses[i].unapply(t) - rest.row(v).transpose()).squaredNorm();
+      err += (x - t).squaredNorm();
+      res.observed_axis_rms += (tracks.poses[i].unapply(x) - true_poses[i].unapply(t)).cwiseAbs2();
+    }
+  const double n = static_cast<double>(kept * std::max<size_t>(1, observed.size()));
+  res.observed_motion_rms = std::sqrt(motion / n);
+  res.observed_error_rms = std::sqrt(err / n);
+  res.observed_axis_rms = (res.observed_axis_rms / n).cwiseSqrt();
+}
+
+// The codec with the missing points filled by RBF, by the regression trained on the training
+// frames, and by the model's own fill.
+void add_codec_decodes(std::vector<Decoded>& decoded, const FaceModel& model, const Tracks& tracks, const Eigen::MatrixXd& rest,
+                       const std::vector<int>& features, const std::vector<int>& observed, const MatrixXfR& train_dr,
+                       const ClosedLoopOptions& o) {
+  {
+    MissingPointFill geo;
+    geo.fit(rest, features, observed, nullptr, o.missing);
+    add(decoded, "codec, missing points by RBF", decode(model, complete_tracks(model, tracks, geo)));
+    MissingPointFill trained;
+    trained.fit(rest, features, observed, &train_dr, o.missing);
+    add(decoded, "codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
+  }
+  {
+    // The model's own fill (expression/missing_points.hpp, the training's feature motion stored in
+    // the model): what `hanimface decode` does with these tracks.
+    Tracks partial;
+    partial.names = model.region_names;
+    partial.poses = tracks.poses;
+    partial.frames = tracks.frames;
+    partial.observed.assign(static_cast<size_t>(model.num_features()), 0);
+    partial.positions = MatrixXfR::Zero(tracks.num_frames(), 3 * model.num_features());
+    for (size_t i = 0; i < observed.size(); ++i) {
+      partial.observed[static_cast<size_t>(observed[i])] = 1;
+      partial.positions.middleCols(3 * observed[i], 3) = tracks.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3);
+    }
+    add(decoded, "codec, missing points by the model's feature motion (decode)", decode(model, partial));
+  }
+}
+
+// RBF from the observed points, and with the calibration the codec and RBF from the calibrated
+// feature points.
+void add_observed_decodes(std::vector<Decoded>& decoded, const FaceModel& model, const Tracks& tracks, const LandmarkMap& map,
+                          const LandmarkFrames& cal, const Eigen::MatrixXd& rest, const std::vector<int>& features,
+                          const std::vector<int>& observed, const MatrixXfR& train_dr, const ClosedLoopOptions& o,
+                          ClosedLoopResult& res) {
+  // Observed feature displacements in the head frame.
+  const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
+  std::vector<int> obs_vertices;
+  for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
+  RbfInterpolator rbf;
+  rbf.fit(rest, obs_vertices);
+  {
+    MatrixXfR d = rbf.predict(obs_dr);
+    add_rest(d, rest);
+    add(decoded, "RBF from the observed points", apply_poses(std::move(d), tracks.poses));
+  }
+  if (o.calibration_frames > 0) {
+    // Unfiltered: consecutive calibration frames are unrelated expressions.
+    LandmarkTrackOptions cal_opt = o.tracks;
+    cal_opt.filter.enabled = false;
+    const Tracks cal_tracks = landmark_tracks(map, rest, cal, cal_opt);
+    const MatrixXfR measured = head_frame_displacements(cal_tracks, rest, features, observed);
+    MatrixXfR truth_dr(cal_tracks.num_frames(), train_dr.cols());
+    Eigen::Index row = 0;
+    for (int f = 0; f < cal.num_frames(); ++f)
+      if (cal.found[f]) truth_dr.row(row++) = train_dr.row(f);
+    res.calibration_frames = static_cast<int>(row);
+    MissingPointFill calibrated;
+    calibrated.fit(rest, features, observed, &truth_dr, o.missing, &measured);
+    const MatrixXfR dr_all = calibrated.fill(obs_dr);
+    add(decoded, "codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
+    MatrixXfR seen(dr_all.rows(), obs_dr.cols());
+    for (size_t i = 0; i < observed.size(); ++i)
+      seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
+    MatrixXfR d = rbf.predict(seen);
+    add_rest(d, rest);
+    add(decoded, "RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
+  }
+}
+
+// The rig solve: every shape's response at the landmarks' surface points (head frame), the
+// landmarks that lie on the surface only. Returns the shapes' displacements played (#frames by 3#V).
+MatrixXfR rig_solve(const BlendshapeSet& set, const LandmarkMap& map, const LandmarkTrackInfo& info, const Tracks& tracks,
+                    const ClosedLoopOptions& o) {
+  const Mesh& mesh = set.neutral;
+  Mesh scratch;
+  const Eigen::MatrixXi* F = &mesh.F;
+  if (mesh.F.rows() == 0) {
+    scratch = mesh;
+    triangulate(scratch);
+    F = &scratch.F;
+  }
+  std::vector<int> use;
+  for (int l = 0; l < map.num_landmarks(); ++l)
+    if (map.residual[l] <= o.observe.max_residual * map.diagonal) use.push_back(l);
+  const Eigen::Index S = set.num_shapes(), U = static_cast<Eigen::Index>(use.size());
+  Eigen::MatrixXd A(3 * U, S);
+  for (Eigen::Index i = 0; i < U; ++i) {
+    const int l = use[static_cast<size_t>(i)];
+    for (Eigen::Index s = 0; s < S; ++s)
+      for (int c = 0; c < 3; ++c) {
+        double v = 0;
+        for (int k = 0; k < 3; ++k)
+          v += map.barycentric(l, k) * set.deltas(s, 3 * (*F)(map.triangle[static_cast<size_t>(l)], k) + c);
+        A(3 * i + c, s) = v;
+      }
+  }
+  const double ridge = o.rig_ridge * A.squaredNorm() / static_cast<double>(S);
+  MatrixXfR W(tracks.num_frames(), S);
+  for (int f = 0; f < tracks.num_frames(); ++f) {
+    Eigen::VectorXd b(3 * U);
+    for (Eigen::Index i = 0; i < U; ++i)
+      b.segment<3>(3 * i) = info.landmark_displacements.block(f, 3 * use[static_cast<size_t>(i)], 1, 3).transpose();
+    W.row(f) = bounded_least_squares(A, b, ridge, 0.0, 1.0).transpose().cast<float>();
+  }
+  return W * set.deltas;
+}
+
+// The codec fed the true feature points (head pose included): what the tracker loses.
+Tracks true_tracks(const FaceModel& model, const MatrixXfR& truth, const std::vector<RigidPose>& true_poses,
+                   const std::vector<int>& features) {
+  Tracks exact;
+  exact.names = model.region_names;
+  exact.positions.resize(truth.rows(), 3 * model.num_features());
+  exact.poses = true_poses;
+  for (Eigen::Index f = 0; f < truth.rows(); ++f)
+    for (int k = 0; k < model.num_features(); ++k)
+      exact.positions.block(f, 3 * k, 1, 3) = truth.block(f, 3 * features[static_cast<size_t>(k)], 1, 3);
+  return exact;
+}
+
+MatrixXfR unposed(const MatrixXfR& frames, const std::vector<RigidPose>& poses, const Eigen::MatrixXd& rest) {
+  MatrixXfR out = frames;
+  for (Eigen::Index f = 0; f < out.rows(); ++f)
+    for (Eigen::Index v = 0; v < rest.rows(); ++v)
+      out.block(f, 3 * v, 1, 3) = poses[static_cast<size_t>(f)]
+                                      .unapply(frames.block(f, 3 * v, 1, 3).transpose().cast<double>())
+                                      .transpose()
+                                      .cast<float>();
+  return out;
+}
+
+// Area of every moving skin vertex (its region's catalog area, an index into areas, which it
+// extends), -1 elsewhere.
+std::vector<int> vertex_areas(const MatrixXfR& truth_head, const Eigen::MatrixXd& rest, const Eigen::VectorXi& region_labels,
+                              const std::vector<std::string>& region_names, int loe, const MetricsOptions& mo,
+                              std::vector<std::string>& areas) {
+  std::vector<int> vertex_area(static_cast<size_t>(rest.rows()), -1);
+  const double threshold = mo.moving_threshold * bounding_box(rest).diagonal();
+  for (Eigen::Index v = 0; v < rest.rows(); ++v) {
+    if (!mo.mask.empty() && !mo.mask[static_cast<size_t>(v)]) continue;
+    const int label = region_labels[v];
+    if (label < 0 || label >= static_cast<int>(region_names.size())) continue;
+    double moved = 0;
+    for (Eigen::Index f = 0; f < truth_head.rows(); ++f)
+      moved = std::max(moved, (truth_head.block(f, 3 * v, 1, 3).cast<double>() - rest.row(v)).norm());
+    if (moved <= threshold) continue;
+    const Region* region = find_region(loe, region_names[static_cast<size_t>(label)]);
+    const std::string area = region ? region->area : "other";
+    auto it = std::find(areas.begin(), areas.end(), area);
+    if (it == areas.end()) it = areas.insert(areas.end(), area);
+    vertex_area[static_cast<size_t>(v)] = static_cast<int>(it - areas.begin());
+  }
+  return vertex_area;
+}
+
+// One row per decode, its frames moved into res.decoded.
+void score_decodes(std::vector<Decoded>& decoded, const MatrixXfR& truth_head, const std::vector<RigidPose>& true_poses,
+                   const std::vector<RigidPose>& tracked_poses, const std::vector<int>& vertex_area, const Eigen::MatrixXd& rest,
+                   const MetricsOptions& mo, ClosedLoopResult& res) {
+  for (auto& d : decoded) {
+    ClosedLoopRow row;
+    row.method = d.name;
+    const MatrixXfR head = unposed(d.frames, d.true_pose ? true_poses : tracked_poses, rest);
+    row.error = compare_frames(truth_head, head, rest, mo);
+    const Eigen::VectorXd vr = vertex_rms_error(truth_head, head);
+    std::vector<double> sum(res.areas.size(), 0.0), count(res.areas.size(), 0.0);
+    for (Eigen::Index v = 0; v < rest.rows(); ++v)
+      if (const int a = vertex_area[static_cast<size_t>(v)]; a >= 0)
+        sum[static_cast<size_t>(a)] += vr[v] * vr[v], count[static_cast<size_t>(a)] += 1;
+    for (size_t a = 0; a < sum.size(); ++a) row.area_rmse.push_back(std::sqrt(sum[a] / count[a]));
+    row.world = compare_frames(res.truth, d.frames, rest, mo);
+    res.rows.push_back(std::move(row));
+    res.decoded.push_back(std::move(d.frames));
+  }
+}
+
+// The pose's error: rotation angle, and translation across the image (its depth is not observable).
+void measure_pose_error(const Mesh& mesh, const LandmarkMap& map, const std::vector<RigidPose>& tracked_poses,
+                        const std::vector<RigidPose>& true_poses, ClosedLoopResult& res) {
+  const size_t kept = true_poses.size();
+  double rot = 0, trans = 0;
+  const Eigen::Vector3d toward = map.camera.axes.toward;
+  for (size_t i = 0; i < kept; ++i) {
+    rot += std::pow(tracked_poses[i].rotation.angularDistance(true_poses[i].rotation) * 180.0 / std::numbers::pi, 2);
+    // Compare where each pose puts the head pivot, across the image plane.
+    const Eigen::Vector3d c = head_pivot(mesh);
+    Eigen::Vector3d d = tracked_poses[i].apply(c) - true_poses[i].apply(c);
+    d -= d.dot(toward) * toward;
+    trans += d.squaredNorm();
+  }
+  res.pose_rotation_rms_degrees = std::sqrt(rot / static_cast<double>(kept));
+  res.pose_translation_rms = std::sqrt(trans / static_cast<double>(kept));
+}
+
 }  // namespace
 
 ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int>& features,
@@ -142,19 +481,9 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   ClosedLoopResult res;
   res.split = o.split;
   // The split: training frames for the codec and the missing-point regression, the shapes performed.
-  Split split;
-  std::vector<std::string> performed;
-  if (o.split == "combos") {
-    split = combination_split(set);
-  } else if (o.split.rfind("leave-out:", 0) == 0) {
-    const std::string group = o.split.substr(10);
-    split = leave_out_split(set, group);
-    for (const auto& n : set.names)
-      if (expression_group(n) == group) performed.push_back(n);
-  } else {
-    throw Error(fmt::format("closed loop: split '{}': expected combos or leave-out:GROUP", o.split));
-  }
-  res.weights = smooth_performance(set, performed, o.performance);
+  const SplitChoice choice = choose_split(set, o.split);
+  const Split& split = choice.split;
+  res.weights = smooth_performance(set, choice.performed, o.performance);
   const Animation truth_anim = evaluate_blendshapes(set, res.weights);
   res.frames = truth_anim.num_frames();
 
@@ -171,48 +500,11 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   } cleanup{work, temp};
   fs::create_directories(work / "frames");
 
-  // The rest render and its map, then the performance's frames on the same camera.
   const BoundingBox box = bounding_box(rest);
-  RenderCamera camera;
-  write_png(work / "rest.png", tracking_render(mesh, rest, box, o.image_size, &camera));
-  std::vector<fs::path> files;
-  for (int f = 0; f < res.frames; ++f) {
-    files.push_back(work / "frames" / fmt::format("frame_{:04d}.png", f));
-    write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size));
-  }
-  TrackerOptions to;
-  const LandmarkFrames rest_lm = track_still(work / "rest.png");
-  if (!rest_lm.found[0]) throw Error("closed loop: MediaPipe found no face in the rest render");
-  LandmarkMap map = map_landmarks(mesh, rest_lm.frame(0), camera, o.image_size, o.image_size);
-  observe_features(map, mesh, region_names, features, o.observe);
-  res.features = static_cast<int>(features.size());
-  res.observed = static_cast<int>(map.features.size());
-  to.reset_each = false;
-  to.passes = o.passes;
-  to.progress = o.progress;
-  const auto t0 = std::chrono::steady_clock::now();
-  const LandmarkFrames lm = track_images(files, to);
-  res.track_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  res.frames_with_face = lm.num_found();
-  write_landmarks_csv(work / "landmarks.csv", lm);
-
-  // The calibration: training frames (no head motion) rendered on the same camera and tracked.
-  LandmarkFrames cal;
-  if (o.calibration_frames > 0) {
-    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, split.train.rows());
-    fs::create_directories(work / "calibration");
-    std::vector<fs::path> cal_files;
-    for (Eigen::Index f = 0; f < C; ++f) {
-      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
-      Eigen::MatrixXd V(rest.rows(), 3);
-      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = split.train.block(f, 3 * v, 1, 3).cast<double>();
-      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
-    }
-    TrackerOptions co_track;
-    co_track.passes = o.passes;
-    cal = track_images(cal_files, co_track);
-    if (o.calibrated_rigid > 0) map.rigid = choose_rigid_landmarks(map, cal, o.calibrated_rigid, o.observe.max_residual);
-  }
+  Tracked tracked = track_performance(mesh, truth_anim, box, work, region_names, features, o, res);
+  LandmarkMap& map = tracked.map;
+  const LandmarkFrames& lm = tracked.lm;
+  const LandmarkFrames cal = track_calibration(mesh, split.train, box, work, o, map);
   res.rigid_landmarks = map.rigid;
   write_landmark_map(work / "map.json", map);
   LandmarkTrackInfo info;
@@ -228,18 +520,7 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   CodecOptions co = o.codec;
   co.remove_rigid = false;
   co.frame_names = &split.train_names;
-  Eigen::VectorXi region_labels = labels;
-  if (region_labels.size() == 0) {
-    // Fitted on the training frames only: the performance must not shape the regions.
-    Animation train;
-    train.rest = rest;
-    train.frames = split.train;
-    PartitionOptions po;
-    po.method = parse_partition_method("hybrid");
-    po.progress = false;
-    po.measure_recovery = false;
-    region_labels = partition_mesh(mesh, features, &train, po).labels;
-  }
+  const Eigen::VectorXi region_labels = codec_labels(mesh, features, labels, split.train);
   const FaceModel model = fit_face_model(mesh, split.train, features, region_labels, region_names, loe, co);
   const MatrixXfR train_dr = feature_displacements(split.train, rest, features);
   const std::vector<int> observed = observed_regions(model, tracks.names);
@@ -248,153 +529,26 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   // landmark_tracks lists the features in the map's order, which is the model's: ascending.
   if (obs_sorted != observed) throw Error("closed loop: the observed features are not in model order");
 
-  struct Decoded {
-    std::string name;
-    MatrixXfR frames;
-    bool true_pose = false;  // made with the true head pose (references), else the tracked one
-  };
   std::vector<Decoded> decoded;
-  const auto add = [&](std::string name, MatrixXfR frames, bool true_pose = false) {
-    decoded.push_back({std::move(name), std::move(frames), true_pose});
-  };
-  // True head poses of the kept frames (evaluate_blendshapes turns the head about head_pivot).
-  std::vector<RigidPose> true_poses(kept.size());
+  const std::vector<RigidPose> true_poses = true_head_poses(mesh, res.weights, kept);
+  measure_observed(tracks, true_poses, rest, features, observed, res);
   {
-    if (res.weights.head_rotation.rows() > 0) {
-      const Eigen::Vector3d c = head_pivot(mesh);
-      for (size_t i = 0; i < kept.size(); ++i) {
-        const int f = kept[i];
-        const Eigen::Matrix3d R =
-            yaw_pitch_roll(res.weights.head_rotation(f, 0), res.weights.head_rotation(f, 1), res.weights.head_rotation(f, 2));
-        true_poses[i].rotation = Eigen::Quaterniond(R);
-        true_poses[i].translation = c - R * c;
-      }
-    }
-    double motion = 0, err = 0;
-    for (size_t i = 0; i < kept.size(); ++i)
-      for (size_t j = 0; j < observed.size(); ++j) {
-        const int v = features[static_cast<size_t>(observed[j])];
-        const Eigen::Vector3d t = res.truth.block(static_cast<Eigen::Index>(i), 3 * v, 1, 3).transpose().cast<double>();
-        const Eigen::Vector3d x = tracks.positions.block(static_cast<Eigen::Index>(i), 3 * static_cast<Eigen::Index>(j), 1, 3)
-                                      .transpose()
-                                      .cast<double>();
-        motion += (true_poses[i].unapply(t) - rest.row(v).transpose()).squaredNorm();
-        err += (x - t).squaredNorm();
-        res.observed_axis_rms += (tracks.poses[i].unapply(x) - true_poses[i].unapply(t)).cwiseAbs2();
-      }
-    const double n = static_cast<double>(kept.size() * std::max<size_t>(1, observed.size()));
-    res.observed_motion_rms = std::sqrt(motion / n);
-    res.observed_error_rms = std::sqrt(err / n);
-    res.observed_axis_rms = (res.observed_axis_rms / n).cwiseSqrt();
     MatrixXfR d = MatrixXfR::Zero(static_cast<Eigen::Index>(kept.size()), 3 * rest.rows());
     add_rest(d, rest);
-    add("no motion (the motion to recover)", apply_poses(std::move(d), true_poses), true);
+    add(decoded, "no motion (the motion to recover)", apply_poses(std::move(d), true_poses), true);
   }
+  add_codec_decodes(decoded, model, tracks, rest, features, observed, train_dr, o);
+  add_observed_decodes(decoded, model, tracks, map, cal, rest, features, observed, train_dr, o, res);
   {
-    MissingPointFill geo;
-    geo.fit(rest, features, observed, nullptr, o.missing);
-    add("codec, missing points by RBF", decode(model, complete_tracks(model, tracks, geo)));
-    MissingPointFill trained;
-    trained.fit(rest, features, observed, &train_dr, o.missing);
-    add("codec, missing points by trained regression", decode(model, complete_tracks(model, tracks, trained)));
-  }
-  {
-    // The model's own fill (expression/missing_points.hpp, the training's feature motion stored in
-    // the model): what `hanimface decode` does with these tracks.
-    Tracks partial;
-    partial.names = model.region_names;
-    partial.poses = tracks.poses;
-    partial.frames = tracks.frames;
-    partial.observed.assign(static_cast<size_t>(model.num_features()), 0);
-    partial.positions = MatrixXfR::Zero(tracks.num_frames(), 3 * model.num_features());
-    for (size_t i = 0; i < observed.size(); ++i) {
-      partial.observed[static_cast<size_t>(observed[i])] = 1;
-      partial.positions.middleCols(3 * observed[i], 3) = tracks.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3);
-    }
-    add("codec, missing points by the model's feature motion (decode)", decode(model, partial));
-  }
-  // Observed feature displacements in the head frame.
-  const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
-  std::vector<int> obs_vertices;
-  for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
-  RbfInterpolator rbf;
-  rbf.fit(rest, obs_vertices);
-  {
-    MatrixXfR d = rbf.predict(obs_dr);
+    MatrixXfR d = rig_solve(set, map, info, tracks, o);
     add_rest(d, rest);
-    add("RBF from the observed points", apply_poses(std::move(d), tracks.poses));
-  }
-  if (o.calibration_frames > 0) {
-    // Unfiltered: consecutive calibration frames are unrelated expressions.
-    LandmarkTrackOptions cal_opt = o.tracks;
-    cal_opt.filter.enabled = false;
-    const Tracks cal_tracks = landmark_tracks(map, rest, cal, cal_opt);
-    const MatrixXfR measured = head_frame_displacements(cal_tracks, rest, features, observed);
-    MatrixXfR truth_dr(cal_tracks.num_frames(), train_dr.cols());
-    Eigen::Index row = 0;
-    for (int f = 0; f < cal.num_frames(); ++f)
-      if (cal.found[f]) truth_dr.row(row++) = train_dr.row(f);
-    res.calibration_frames = static_cast<int>(row);
-    MissingPointFill calibrated;
-    calibrated.fit(rest, features, observed, &truth_dr, o.missing, &measured);
-    const MatrixXfR dr_all = calibrated.fill(obs_dr);
-    add("codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
-    MatrixXfR seen(dr_all.rows(), obs_dr.cols());
-    for (size_t i = 0; i < observed.size(); ++i)
-      seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
-    MatrixXfR d = rbf.predict(seen);
-    add_rest(d, rest);
-    add("RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
-  }
-  {
-    // The rig solve: every shape's response at the landmarks' surface points (head frame), the
-    // landmarks that lie on the surface only.
-    Mesh scratch;
-    const Eigen::MatrixXi* F = &mesh.F;
-    if (mesh.F.rows() == 0) {
-      scratch = mesh;
-      triangulate(scratch);
-      F = &scratch.F;
-    }
-    std::vector<int> use;
-    for (int l = 0; l < map.num_landmarks(); ++l)
-      if (map.residual[l] <= o.observe.max_residual * map.diagonal) use.push_back(l);
-    const Eigen::Index S = set.num_shapes(), U = static_cast<Eigen::Index>(use.size());
-    Eigen::MatrixXd A(3 * U, S);
-    for (Eigen::Index i = 0; i < U; ++i) {
-      const int l = use[static_cast<size_t>(i)];
-      for (Eigen::Index s = 0; s < S; ++s)
-        for (int c = 0; c < 3; ++c) {
-          double v = 0;
-          for (int k = 0; k < 3; ++k)
-            v += map.barycentric(l, k) * set.deltas(s, 3 * (*F)(map.triangle[static_cast<size_t>(l)], k) + c);
-          A(3 * i + c, s) = v;
-        }
-    }
-    const double ridge = o.rig_ridge * A.squaredNorm() / static_cast<double>(S);
-    MatrixXfR W(tracks.num_frames(), S);
-    for (int f = 0; f < tracks.num_frames(); ++f) {
-      Eigen::VectorXd b(3 * U);
-      for (Eigen::Index i = 0; i < U; ++i)
-        b.segment<3>(3 * i) = info.landmark_displacements.block(f, 3 * use[static_cast<size_t>(i)], 1, 3).transpose();
-      W.row(f) = bounded_least_squares(A, b, ridge, 0.0, 1.0).transpose().cast<float>();
-    }
-    MatrixXfR d = W * set.deltas;
-    add_rest(d, rest);
-    add("rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
+    add(decoded, "rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
   }
   {
     MatrixXfR d = MatrixXfR::Zero(tracks.num_frames(), 3 * rest.rows());
     add_rest(d, rest);
-    // The codec fed the true feature points (head pose included): what the tracker loses.
-    Tracks exact;
-    exact.names = model.region_names;
-    exact.positions.resize(res.truth.rows(), 3 * model.num_features());
-    exact.poses = true_poses;
-    for (Eigen::Index f = 0; f < res.truth.rows(); ++f)
-      for (int k = 0; k < model.num_features(); ++k)
-        exact.positions.block(f, 3 * k, 1, 3) = res.truth.block(f, 3 * features[static_cast<size_t>(k)], 1, 3);
-    add("codec from the true feature points (no tracker)", decode(model, exact), true);
+    Tracks exact = true_tracks(model, res.truth, true_poses, features);
+    add(decoded, "codec from the true feature points (no tracker)", decode(model, exact), true);
     exact.frames.assign(kept.begin(), kept.end());
     write_tracks_csv(work / "true_tracks.csv", exact);
     write_tracks_csv(work / "tracks.csv", tracks);
@@ -405,64 +559,10 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   // pose), so the rows compare expressions; the pose's own error is reported apart. The depth of
   // the head is not observable in an orthographic front view, nor in MediaPipe's z (relative to
   // the face), so world positions carry the pose's depth error whatever the decode.
-  const auto unposed = [&](const MatrixXfR& frames, const std::vector<RigidPose>& poses) {
-    MatrixXfR out = frames;
-    for (Eigen::Index f = 0; f < out.rows(); ++f)
-      for (Eigen::Index v = 0; v < rest.rows(); ++v)
-        out.block(f, 3 * v, 1, 3) = poses[static_cast<size_t>(f)]
-                                        .unapply(frames.block(f, 3 * v, 1, 3).transpose().cast<double>())
-                                        .transpose()
-                                        .cast<float>();
-    return out;
-  };
-  const MatrixXfR truth_head = unposed(res.truth, true_poses);
-  // Area of every moving skin vertex (its region's catalog area), -1 elsewhere.
-  std::vector<int> vertex_area(static_cast<size_t>(rest.rows()), -1);
-  {
-    const double threshold = mo.moving_threshold * bounding_box(rest).diagonal();
-    for (Eigen::Index v = 0; v < rest.rows(); ++v) {
-      if (!mo.mask.empty() && !mo.mask[static_cast<size_t>(v)]) continue;
-      const int label = region_labels[v];
-      if (label < 0 || label >= static_cast<int>(region_names.size())) continue;
-      double moved = 0;
-      for (Eigen::Index f = 0; f < truth_head.rows(); ++f)
-        moved = std::max(moved, (truth_head.block(f, 3 * v, 1, 3).cast<double>() - rest.row(v)).norm());
-      if (moved <= threshold) continue;
-      const Region* region = find_region(loe, region_names[static_cast<size_t>(label)]);
-      const std::string area = region ? region->area : "other";
-      auto it = std::find(res.areas.begin(), res.areas.end(), area);
-      if (it == res.areas.end()) it = res.areas.insert(res.areas.end(), area);
-      vertex_area[static_cast<size_t>(v)] = static_cast<int>(it - res.areas.begin());
-    }
-  }
-  for (auto& d : decoded) {
-    ClosedLoopRow row;
-    row.method = d.name;
-    const MatrixXfR head = unposed(d.frames, d.true_pose ? true_poses : tracks.poses);
-    row.error = compare_frames(truth_head, head, rest, mo);
-    const Eigen::VectorXd vr = vertex_rms_error(truth_head, head);
-    std::vector<double> sum(res.areas.size(), 0.0), count(res.areas.size(), 0.0);
-    for (Eigen::Index v = 0; v < rest.rows(); ++v)
-      if (const int a = vertex_area[static_cast<size_t>(v)]; a >= 0)
-        sum[static_cast<size_t>(a)] += vr[v] * vr[v], count[static_cast<size_t>(a)] += 1;
-    for (size_t a = 0; a < sum.size(); ++a) row.area_rmse.push_back(std::sqrt(sum[a] / count[a]));
-    row.world = compare_frames(res.truth, d.frames, rest, mo);
-    res.rows.push_back(std::move(row));
-    res.decoded.push_back(std::move(d.frames));
-  }
-  // The pose's error: rotation angle, and translation across the image (its depth is not observable).
-  double rot = 0, trans = 0;
-  const Eigen::Vector3d toward = map.camera.axes.toward;
-  for (size_t i = 0; i < kept.size(); ++i) {
-    rot += std::pow(tracks.poses[i].rotation.angularDistance(true_poses[i].rotation) * 180.0 / std::numbers::pi, 2);
-    // Compare where each pose puts the head pivot, across the image plane.
-    const Eigen::Vector3d c = head_pivot(mesh);
-    Eigen::Vector3d d = tracks.poses[i].apply(c) - true_poses[i].apply(c);
-    d -= d.dot(toward) * toward;
-    trans += d.squaredNorm();
-  }
-  res.pose_rotation_rms_degrees = std::sqrt(rot / static_cast<double>(kept.size()));
-  res.pose_translation_rms = std::sqrt(trans / static_cast<double>(kept.size()));
+  const MatrixXfR truth_head = unposed(res.truth, true_poses, rest);
+  const std::vector<int> vertex_area = vertex_areas(truth_head, rest, region_labels, region_names, loe, mo, res.areas);
+  score_decodes(decoded, truth_head, true_poses, tracks.poses, vertex_area, rest, mo, res);
+  measure_pose_error(mesh, map, tracks.poses, true_poses, res);
   double best = -1;
   for (Eigen::Index f = 0; f < res.truth.rows(); ++f) {
     double m = 0;
