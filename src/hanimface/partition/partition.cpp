@@ -469,11 +469,14 @@ void check_inputs(const Mesh& mesh, const std::vector<int>& seeds, const Animati
   if (o.basis < 1) throw Error(fmt::format("partition: basis size {} must be at least 1", o.basis));
 }
 
-Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seeds, const Eigen::VectorXi& active,
-                              const PartitionOptions& o, std::vector<PartitionIteration>& history) {
+// Rows per block product of the residuals.
+constexpr Eigen::Index kRowBlock = 2048;
+
+// (a) centres: the feature points' trajectories, or k-means++.
+Eigen::MatrixXd initial_centres(const RowMatrixXd& A, const std::vector<int>& seeds, const Eigen::VectorXi& active,
+                                const PartitionOptions& o) {
   const Eigen::Index n = A.rows(), D = A.cols();
   const int K = static_cast<int>(seeds.size());
-  // (a) centres: the feature points' trajectories, or k-means++.
   Eigen::MatrixXd centres(K, D);
   if (!o.kmeans_plus_plus) {
     for (int r = 0; r < K; ++r) centres.row(r) = A.row(seeds[static_cast<size_t>(r)]);
@@ -494,12 +497,18 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
       centres.row(r) = A.row(candidates[d2.sum() > 0 ? weighted(rng) : pick(rng)]);
     }
   }
-  // (b) nearest centre.
+  return centres;
+}
+
+// (b) nearest centre.
+Eigen::VectorXi nearest_centre(const RowMatrixXd& A, const Eigen::MatrixXd& centres, const std::vector<int>& seeds,
+                               const Eigen::VectorXi& active) {
+  const Eigen::Index n = A.rows();
+  const int K = static_cast<int>(seeds.size());
   Eigen::VectorXi label = Eigen::VectorXi::Constant(n, -1);
   const Eigen::VectorXd cn = centres.rowwise().squaredNorm();
-  constexpr Eigen::Index kBlock = 2048;
-  for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
-    const Eigen::Index bn = std::min(kBlock, n - b0);
+  for (Eigen::Index b0 = 0; b0 < n; b0 += kRowBlock) {
+    const Eigen::Index bn = std::min(kRowBlock, n - b0);
     const Eigen::MatrixXd dots = A.middleRows(b0, bn) * centres.transpose();
     for (Eigen::Index i = 0; i < bn; ++i) {
       if (!active[b0 + i]) continue;
@@ -509,42 +518,72 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
     }
   }
   for (int r = 0; r < K; ++r) label[seeds[static_cast<size_t>(r)]] = r;
-  // (c)-(e): region means and bases, then reassignment by least reconstruction error, until no
-  // vertex moves or the error settles.
-  //
-  // What makes this affordable: the moments of each region are updated with the vertices that
-  // moved instead of being summed again, and only regions that a vertex entered or left get a new
-  // basis. A region that kept its basis keeps its residuals. For a changed region, most residuals
-  // need not be computed either: a lower bound (how far the region's subspace moved since the
-  // residual was last computed) shows that the region cannot be the vertex's least, and only the
-  // residuals the bound cannot rule out are computed. Regions that moved much, and all of them in
-  // the first iteration, get all their residuals from block products instead.
-  //
-  // The residual products dominate the cost; single precision halves it, and the residuals
-  // themselves are formed in double from them.
-  const Eigen::Index k = o.basis;
-  const RowMatrixXf Af = A.cast<float>();
-  const Eigen::VectorXd a2 = A.rowwise().squaredNorm();
+  return label;
+}
+
+// (c)-(e): region means and bases, then reassignment by least reconstruction error, until no
+// vertex moves or the error settles.
+//
+// What makes this affordable: the moments of each region are updated with the vertices that
+// moved instead of being summed again, and only regions that a vertex entered or left get a new
+// basis. A region that kept its basis keeps its residuals. For a changed region, most residuals
+// need not be computed either: a lower bound (how far the region's subspace moved since the
+// residual was last computed) shows that the region cannot be the vertex's least, and only the
+// residuals the bound cannot rule out are computed. Regions that moved much, and all of them in
+// the first iteration, get all their residuals from block products instead.
+//
+// The residual products dominate the cost; single precision halves it, and the residuals
+// themselves are formed in double from them.
+struct ClusteredPca {
+  const RowMatrixXd& A;
+  const PartitionOptions& o;
+  const Eigen::Index n, D;
+  const int K;
+  const Eigen::Index k;
+  const RowMatrixXf Af;
+  const Eigen::VectorXd a2;
   // Per vertex and region: E the residual when it was last computed, valid whether that was with
   // the region's current basis, and for the others a lower bound L on the residual's square root
   // and an upper bound U on the distance to the region's mean (see the pruning below).
   // Row-major: the assignment reads a vertex's row of every region.
-  RowMatrixXd E(n, K);
-  RowMatrixXf L(n, K), U(n, K);
-  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> valid(n, K);
-  std::vector<RegionMoments> moments(static_cast<size_t>(K));
-  {
+  RowMatrixXd E;
+  RowMatrixXf L, U;
+  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> valid;
+  std::vector<RegionMoments> moments;
+  std::vector<RegionBasis> bases;
+  // The products of a row with a region's model, in single precision like the block products:
+  // mean first, then the k basis rows (zero rows past the region's rank), plus |m|^2 and B m.
+  RowMatrixXf models;
+  Eigen::VectorXd mm, bm;
+  std::vector<char> changed;
+  std::vector<float> drift_angle, drift_mean;
+
+  ClusteredPca(const RowMatrixXd& rows, const Eigen::VectorXi& label, int num_regions, const PartitionOptions& options)
+      : A(rows),
+        o(options),
+        n(rows.rows()),
+        D(rows.cols()),
+        K(num_regions),
+        k(options.basis),
+        Af(rows.cast<float>()),
+        a2(rows.rowwise().squaredNorm()),
+        E(n, K),
+        L(n, K),
+        U(n, K),
+        valid(n, K),
+        moments(static_cast<size_t>(K)),
+        bases(static_cast<size_t>(K)),
+        models(RowMatrixXf::Zero(K * (1 + k), D)),
+        mm(Eigen::VectorXd::Zero(K)),
+        bm(Eigen::VectorXd::Zero(K * k)),
+        changed(static_cast<size_t>(K), 1),
+        drift_angle(static_cast<size_t>(K), 1.0f),
+        drift_mean(static_cast<size_t>(K), 0.0f) {
     const auto members = members_of(label, K);
     tbb::parallel_for(0, K, [&](int r) { moments[static_cast<size_t>(r)] = moments_of(A, members[static_cast<size_t>(r)]); });
   }
-  std::vector<RegionBasis> bases(static_cast<size_t>(K));
-  // The products of a row with a region's model, in single precision like the block products:
-  // mean first, then the k basis rows (zero rows past the region's rank), plus |m|^2 and B m.
-  RowMatrixXf models = RowMatrixXf::Zero(K * (1 + k), D);
-  Eigen::VectorXd mm = Eigen::VectorXd::Zero(K), bm = Eigen::VectorXd::Zero(K * k);
-  std::vector<char> changed(static_cast<size_t>(K), 1);
-  std::vector<float> drift_angle(static_cast<size_t>(K), 1.0f), drift_mean(static_cast<size_t>(K), 0.0f);
-  const auto exact = [&](Eigen::Index v, int r) {
+
+  double exact(Eigen::Index v, int r) {
     const auto row = Af.row(v);
     const auto model = models.middleRows(r * (1 + k), 1 + k);
     double e = a2[v] - 2.0 * static_cast<double>(row.dot(model.row(0))) + mm[r];
@@ -558,11 +597,10 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
     U(v, r) = static_cast<float>(std::sqrt(std::max(0.0, d2)));
     valid(v, r) = 1;
     return e;
-  };
-  double previous = std::numeric_limits<double>::infinity();
-  Progress progress("clustered PCA", o.max_iterations, o.progress);
-  for (int it = 0; it < o.max_iterations; ++it) {
-    const auto t0 = std::chrono::steady_clock::now();
+  }
+
+  // New bases for the changed regions, and how far each moved; returns those regions.
+  std::vector<int> refit_bases(int it) {
     std::vector<int> dirty;
     for (int r = 0; r < K; ++r)
       if (changed[static_cast<size_t>(r)]) dirty.push_back(r);
@@ -597,15 +635,12 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
         bm[ri * k + q] = nb.basis.row(q).dot(nb.mean);
       }
     });
-    // Which changed regions get a whole new column of residuals from block products (all of
-    // them at first, and those that moved much), and which only the residuals a bound cannot rule out.
-    std::vector<int> full, bounded;
-    for (int r : dirty) {
-      if (!o.prune || it == 0 || drift_angle[static_cast<size_t>(r)] > 0.5f) full.push_back(r);
-      else bounded.push_back(r);
-    }
-    // dist(a, S') >= dist(a, S) - |P' - P| |a - m| - |m' - m| for the old and new subspaces S, S',
-    // and |a - m'| <= |a - m| + |m' - m|.
+    return dirty;
+  }
+
+  // dist(a, S') >= dist(a, S) - |P' - P| |a - m| - |m' - m| for the old and new subspaces S, S',
+  // and |a - m'| <= |a - m| + |m' - m|.
+  void loosen_bounds(const std::vector<int>& bounded) {
     for (Eigen::Index v = 0; v < n; ++v)
       for (int r : bounded) {
         const auto ur = static_cast<size_t>(r);
@@ -614,14 +649,17 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
         U(v, r) += drift_mean[ur];
         valid(v, r) = 0;
       }
-    // residual(v, r) = |a - m_r|^2 - |B_r (a - m_r)|^2 for those regions, by blocks of rows.
+  }
+
+  // residual(v, r) = |a - m_r|^2 - |B_r (a - m_r)|^2 for those regions, by blocks of rows.
+  void full_residuals(const std::vector<int>& full) {
     const auto nfull = static_cast<Eigen::Index>(full.size());
     if (nfull > 0) {
       RowMatrixXf MB(nfull * (1 + k), D);
       for (Eigen::Index j = 0; j < nfull; ++j)
         MB.middleRows(j * (1 + k), 1 + k) = models.middleRows(full[static_cast<size_t>(j)] * (1 + k), 1 + k);
-      for (Eigen::Index b0 = 0; b0 < n; b0 += kBlock) {
-        const Eigen::Index bn = std::min(kBlock, n - b0);
+      for (Eigen::Index b0 = 0; b0 < n; b0 += kRowBlock) {
+        const Eigen::Index bn = std::min(kRowBlock, n - b0);
         const Eigen::MatrixXf P = Af.middleRows(b0, bn) * MB.transpose();  // bn by nfull (1 + k)
         for (Eigen::Index j = 0; j < nfull; ++j) {
           const int r = full[static_cast<size_t>(j)];
@@ -634,9 +672,11 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
         }
       }
     }
-    int moved = 0;
+  }
+
+  // Every active vertex to the region of least residual (next); returns the total error.
+  double reassign(const Eigen::VectorXi& label, const Eigen::VectorXi& active, Eigen::VectorXi& next) {
     double error = 0;
-    Eigen::VectorXi next = label;
     Eigen::VectorXd value(K);
     for (Eigen::Index v = 0; v < n; ++v) {
       if (!active[v]) continue;
@@ -665,10 +705,37 @@ Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seed
       next[v] = arg;
       error += std::max(0.0, best);
     }
+    return error;
+  }
+};
+
+Eigen::VectorXi clustered_pca(const RowMatrixXd& A, const std::vector<int>& seeds, const Eigen::VectorXi& active,
+                              const PartitionOptions& o, std::vector<PartitionIteration>& history) {
+  const Eigen::Index n = A.rows();
+  const int K = static_cast<int>(seeds.size());
+  Eigen::VectorXi label = nearest_centre(A, initial_centres(A, seeds, active, o), seeds, active);
+  ClusteredPca cpca(A, label, K, o);
+  double previous = std::numeric_limits<double>::infinity();
+  Progress progress("clustered PCA", o.max_iterations, o.progress);
+  for (int it = 0; it < o.max_iterations; ++it) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<int> dirty = cpca.refit_bases(it);
+    // Which changed regions get a whole new column of residuals from block products (all of
+    // them at first, and those that moved much), and which only the residuals a bound cannot rule out.
+    std::vector<int> full, bounded;
+    for (int r : dirty) {
+      if (!o.prune || it == 0 || cpca.drift_angle[static_cast<size_t>(r)] > 0.5f) full.push_back(r);
+      else bounded.push_back(r);
+    }
+    cpca.loosen_bounds(bounded);
+    cpca.full_residuals(full);
+    int moved = 0;
+    Eigen::VectorXi next = label;
+    const double error = cpca.reassign(label, active, next);
     // The feature points anchor their regions, so every region keeps a member.
     for (int r = 0; r < K; ++r) next[seeds[static_cast<size_t>(r)]] = r;
     for (Eigen::Index v = 0; v < n; ++v) moved += next[v] != label[v];
-    changed = update_moments(A, label, next, moments);
+    cpca.changed = update_moments(A, label, next, cpca.moments);
     label = next;
     history.push_back({error, moved, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
     progress.tick();
