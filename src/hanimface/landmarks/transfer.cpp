@@ -636,39 +636,43 @@ Fit search_scale(Fit chosen, const Eigen::MatrixXd& S, const IcpProblem& rigid, 
   return chosen;
 }
 
-}  // namespace
+// Each point's catalog region, and whether it lies in a face area.
+struct PointRegions {
+  std::vector<const Region*> region;
+  std::vector<char> face_point;
+};
 
-TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& points, const Mesh& target_in,
-                               const std::optional<FeaturePoints>& target_anchors, const TransferOptions& o) {
-  if (points.size() == 0) throw Error("transfer: no feature points to transfer");
-  Mesh source = source_in, target = target_in;
-  if (source.F.rows() == 0) triangulate(source);
-  if (target.F.rows() == 0) triangulate(target);
-  if (target.F.rows() == 0) throw Error("transfer: the target mesh has no triangles");
-  if (source.F.rows() == 0) throw Error("transfer: the source mesh has no triangles");
-  const int loe = points.loe;
-  if (loe < 1 || loe > 3) throw Error(fmt::format("transfer: the points' level of expression is {}, expected 1, 2 or 3", loe));
-  if (o.target_up && o.target_front && std::abs(o.target_up->normalized().dot(o.target_front->normalized())) > 1e-6)
-    throw Error("transfer: the target's up and front axes are not perpendicular");
-  TransferResult result;
-  result.target_diagonal = bounding_box(target.V).diagonal();
-
-  std::vector<const Region*> region(static_cast<size_t>(points.size()));
-  std::vector<char> face_point(static_cast<size_t>(points.size()), 0);
+PointRegions point_regions(const FeaturePoints& points, int loe) {
+  PointRegions pr;
+  pr.region.resize(static_cast<size_t>(points.size()));
+  pr.face_point.assign(static_cast<size_t>(points.size()), 0);
   for (int i = 0; i < points.size(); ++i) {
-    region[static_cast<size_t>(i)] = find_region(loe, points.names[static_cast<size_t>(i)]);
-    if (!region[static_cast<size_t>(i)])
+    pr.region[static_cast<size_t>(i)] = find_region(loe, points.names[static_cast<size_t>(i)]);
+    if (!pr.region[static_cast<size_t>(i)])
       throw Error(fmt::format("transfer: '{}' is not a region of LOE {}", points.names[static_cast<size_t>(i)], loe));
-    face_point[static_cast<size_t>(i)] = face_areas().count(region[static_cast<size_t>(i)]->area) > 0;
+    pr.face_point[static_cast<size_t>(i)] = face_areas().count(pr.region[static_cast<size_t>(i)]->area) > 0;
   }
-  // 1. The source's face surface: what a camera in front of the face sees of the skin component
-  // holding most face-area points, within 1.1 face sizes of the face centre and not further behind
-  // it than 0.4 (the ears are further). Seen from the front, so that the pockets of the skin
-  // (ICT-FaceKit's mouth and eye sockets belong to its face) stay out: behind the lips, the teeth
-  // and the eyeballs hide them.
+  return pr;
+}
+
+// The source's face frame and samples of its face surface with their normals: S (fine, at least
+// 30) and Sc (coarse, 300).
+struct FaceSamples {
+  FaceFrame frame;
+  Eigen::MatrixXd S, SN, Sc, ScN;
+};
+
+// 1. The source's face surface: what a camera in front of the face sees of the skin component
+// holding most face-area points, within 1.1 face sizes of the face centre and not further behind
+// it than 0.4 (the ears are further). Seen from the front, so that the pockets of the skin
+// (ICT-FaceKit's mouth and eye sockets belong to its face) stay out: behind the lips, the teeth
+// and the eyeballs hide them.
+FaceSamples sample_face(const Mesh& source, const FeaturePoints& points, const std::vector<char>& face_point,
+                        const TransferOptions& o) {
+  FaceSamples fs;
   const Components comps = connected_components(vertex_adjacency(source));
-  const FaceFrame frame = face_frame(points, source, comps);
-  const std::vector<int> face_vertices = face_surface(source, frame, comps, points, face_point);
+  fs.frame = face_frame(points, source, comps);
+  const std::vector<int> face_vertices = face_surface(source, fs.frame, comps, points, face_point);
   if (face_vertices.size() < 30) throw Error("transfer: the source mesh has no face surface around its points");
   const Eigen::MatrixXd source_normals = vertex_normals(source);
   const auto sample = [&](size_t count, Eigen::MatrixXd& S, Eigen::MatrixXd& N) {
@@ -682,23 +686,28 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
       N.row(static_cast<Eigen::Index>(i)) = source_normals.row(picked[i]);
     }
   };
-  Eigen::MatrixXd S, SN, Sc, ScN;
-  sample(static_cast<size_t>(std::max(o.samples, 30)), S, SN);
-  sample(300, Sc, ScN);
+  sample(static_cast<size_t>(std::max(o.samples, 30)), fs.S, fs.SN);
+  sample(300, fs.Sc, fs.ScN);
+  return fs;
+}
 
-  const SurfaceIndex index(target);
-  const IcpProblem fine{S, SN, index, frame.size}, coarse{Sc, ScN, index, frame.size};
-  IcpProblem rigid_fine{S, SN, index, frame.size};
+// 2. The similarity: fitted to the anchors, or searched over orientations; then the scale
+// searched. Returns the fit and the runner-up's coverage (0 with anchors).
+std::pair<Fit, double> align(const Mesh& source, const Mesh& target, const FeaturePoints& points,
+                             const std::optional<FeaturePoints>& target_anchors, const PointRegions& pr, const FaceSamples& fs,
+                             const SurfaceIndex& index, const TransferOptions& o, TransferResult& result) {
+  const int loe = points.loe;
+  const IcpProblem fine{fs.S, fs.SN, index, fs.frame.size}, coarse{fs.Sc, fs.ScN, index, fs.frame.size};
+  IcpProblem rigid_fine{fs.S, fs.SN, index, fs.frame.size};
   rigid_fine.with_scale = false;
 
-  // 2. The similarity: fitted to the anchors, or searched over orientations.
   Fit best_fit;
   double runner_up = 0.0;
   if (target_anchors && target_anchors->size() > 0) {
     std::vector<std::pair<int, int>> pairs;
     for (int j = 0; j < target_anchors->size(); ++j)
       for (int i = 0; i < points.size(); ++i)
-        if (region[static_cast<size_t>(i)] == find_region(loe, target_anchors->names[static_cast<size_t>(j)]))
+        if (pr.region[static_cast<size_t>(i)] == find_region(loe, target_anchors->names[static_cast<size_t>(j)]))
           pairs.emplace_back(i, j);
     if (pairs.size() < 3)
       throw Error(fmt::format("transfer: {} anchor regions match the source points; at least 3 are needed", pairs.size()));
@@ -710,59 +719,63 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     best_fit = fine.run(fit_similarity(A, B), o.icp_iterations);
     result.used_anchors = true;
   } else {
-    std::tie(best_fit, runner_up) = search_orientation(source, target, frame, S, coarse, fine, o);
+    std::tie(best_fit, runner_up) = search_orientation(source, target, fs.frame, fs.S, coarse, fine, o);
   }
-  best_fit = search_scale(best_fit, S, rigid_fine, o);
-  const Fit& best = best_fit;
-  const Similarity total = best.T;
-  result.scale = total.s;
-  result.rotation = total.R;
-  result.coverage = best.coverage;
-  result.runner_up_coverage = runner_up;
-  result.flipped_winding = best.coverage > 0 && best.against > static_cast<int>(best.coverage * S.rows()) / 2;
-  // A runner-up at 3/4 of the best coverage or less leaves no doubt about the orientation.
-  const double margin = best.coverage > 0 ? std::clamp(4.0 * (1.0 - runner_up / best.coverage), 0.0, 1.0) : 0.0;
+  best_fit = search_scale(best_fit, fs.S, rigid_fine, o);
+  return {best_fit, runner_up};
+}
 
+// The samples and the points moved onto the target: the similarity, then the non-rigid fit.
+struct Fitted {
+  Eigen::MatrixXd S, P;
+  Eigen::MatrixXd head_centre;  // 1 by 3
+  double face = 0.0;            // the face size in target units
+};
+
+// 3. Non-rigid; also the fitted coverage.
+Fitted fit_onto(const Mesh& source, const FeaturePoints& points, FaceSamples& fs, const Similarity& total,
+                const SurfaceIndex& index, const TransferOptions& o, TransferResult& result) {
   const auto apply = [](const Similarity& X, Eigen::MatrixXd& M) {
     M = ((X.s * X.R * M.transpose()).colwise() + X.t).transpose();
   };
-  Eigen::MatrixXd P = points.positions;
-  apply(total, S);
-  apply(total, P);
+  Fitted f;
+  f.S = std::move(fs.S);
+  f.P = points.positions;
+  apply(total, f.S);
+  apply(total, f.P);
   const BoundingBox source_box = bounding_box(source.V);
-  Eigen::MatrixXd head_centre = (0.5 * (source_box.min + source_box.max)).transpose();
-  apply(total, head_centre);
-  const double face = total.s * frame.size;  // the face size in target units
+  f.head_centre = (0.5 * (source_box.min + source_box.max)).transpose();
+  apply(total, f.head_centre);
+  f.face = total.s * fs.frame.size;
 
-  // 3. Non-rigid.
-  bend_onto(index, S, P, o, result.target_diagonal);
+  bend_onto(index, f.S, f.P, o, result.target_diagonal);
   {
     // How much of the face found the target surface once fitted: the same test as the orientation
     // score, on the deformed samples.
     Similarity none;
-    const Eigen::MatrixXd rotated = SN * total.R.transpose();
-    const IcpProblem fitted{S, rotated, index, face};
+    const Eigen::MatrixXd rotated = fs.SN * total.R.transpose();
+    const IcpProblem fitted{f.S, rotated, index, f.face};
     result.fitted_coverage = fitted.score(none).coverage;
   }
-  // A rigid fit that puts less than 65% of the face on the target lowers the confidence in
-  // proportion: bending anything onto anything can cover it afterwards.
-  result.confidence = std::min({result.fitted_coverage, margin, best.coverage / 0.65});
-  if (!best.plausible) result.confidence = 0.0;
+  return f;
+}
 
-  const std::vector<char> skin = skin_of(target, index, S);
+// 4. Project the points, each to its own target vertex; leave out those of anatomy the target
+// lacks.
+void project_points(const Mesh& target, const SurfaceIndex& index, const FeaturePoints& points, const PointRegions& pr,
+                    const Fitted& fit, const TransferOptions& o, TransferResult& result) {
+  const std::vector<char> skin = skin_of(target, index, fit.S);
   const auto closest_interior = [&](const Eigen::Vector3d& p) { return closest_off_skin(target, skin, p); };
-
-  // 4. Project the points, each to its own target vertex; leave out those of anatomy the target
-  // lacks.
-  result.points.loe = loe;
+  const double face = fit.face;
+  result.points.loe = points.loe;
   result.points.mesh_vertices = target.num_vertices();
   result.points.mesh_hash = position_hash_hex(target.V);
   std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
   std::vector<double> face_res;
   std::vector<Eigen::RowVector3d> kept;
   for (int i = 0; i < points.size(); ++i) {
-    const Eigen::Vector3d p = P.row(i).transpose();
-    const Placement where = placement_of(*region[static_cast<size_t>(i)]);
+    const Eigen::Vector3d p = fit.P.row(i).transpose();
+    const Placement where = placement_of(*pr.region[static_cast<size_t>(i)]);
     Eigen::Vector3d q = index.closest(p);
     if (where == Placement::Interior) {
       // Only surface the fitted face did not land on counts: on a face without a mouth cavity the
@@ -774,7 +787,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     // Only the head's outer anatomy is looked for outwards: an eyeball point would find the
     // eyelid of a face without eyeballs.
     if (where == Placement::OuterSkin && o.outer_reach > 0 && !(residual <= o.absent_distance * face))
-      if (const auto out = outermost_crossing(target, head_centre.row(0).transpose(), p);
+      if (const auto out = outermost_crossing(target, fit.head_centre.row(0).transpose(), p);
           out && (*out - p).norm() <= o.outer_reach * face) {
         q = *out;
         residual = (p - q).norm();
@@ -804,7 +817,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     tp.region = points.names[static_cast<size_t>(i)];
     tp.vertex = best_v;
     tp.residual = residual;
-    tp.face_area = face_point[static_cast<size_t>(i)] != 0;
+    tp.face_area = pr.face_point[static_cast<size_t>(i)] != 0;
     tp.outward = outward;
     tp.confidence = 1.0 / (1.0 + std::pow(residual / (0.03 * face), 2));
     if (tp.face_area) face_res.push_back(tp.residual);
@@ -821,11 +834,12 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
     result.median_face_residual = sorted[sorted.size() / 2];
     result.max_face_residual = sorted.back();
   }
+}
 
-  // 5. Is it a fit? Mirror pairs must keep their sides along the fitted left axis.
+// 5. Is it a fit? Mirror pairs must keep their sides along the fitted left axis.
+void judge_fit(int loe, const Eigen::Vector3d& left, double runner_up, const TransferOptions& o, TransferResult& result) {
   std::vector<std::string> poor;
   {
-    const Eigen::Vector3d left = total.R * frame.left;
     int pairs = 0, swapped = 0;
     for (int i = 0; i < result.points.size(); ++i) {
       const Region* r = find_region(loe, result.points.names[static_cast<size_t>(i)]);
@@ -859,6 +873,46 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
                       why));
     result.poor = why;
   }
+}
+
+}  // namespace
+
+TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& points, const Mesh& target_in,
+                               const std::optional<FeaturePoints>& target_anchors, const TransferOptions& o) {
+  if (points.size() == 0) throw Error("transfer: no feature points to transfer");
+  Mesh source = source_in, target = target_in;
+  if (source.F.rows() == 0) triangulate(source);
+  if (target.F.rows() == 0) triangulate(target);
+  if (target.F.rows() == 0) throw Error("transfer: the target mesh has no triangles");
+  if (source.F.rows() == 0) throw Error("transfer: the source mesh has no triangles");
+  const int loe = points.loe;
+  if (loe < 1 || loe > 3) throw Error(fmt::format("transfer: the points' level of expression is {}, expected 1, 2 or 3", loe));
+  if (o.target_up && o.target_front && std::abs(o.target_up->normalized().dot(o.target_front->normalized())) > 1e-6)
+    throw Error("transfer: the target's up and front axes are not perpendicular");
+  TransferResult result;
+  result.target_diagonal = bounding_box(target.V).diagonal();
+
+  const PointRegions pr = point_regions(points, loe);
+  FaceSamples fs = sample_face(source, points, pr.face_point, o);
+  const SurfaceIndex index(target);
+  const auto [best, runner_up] = align(source, target, points, target_anchors, pr, fs, index, o, result);
+  const Similarity total = best.T;
+  result.scale = total.s;
+  result.rotation = total.R;
+  result.coverage = best.coverage;
+  result.runner_up_coverage = runner_up;
+  result.flipped_winding = best.coverage > 0 && best.against > static_cast<int>(best.coverage * fs.S.rows()) / 2;
+  // A runner-up at 3/4 of the best coverage or less leaves no doubt about the orientation.
+  const double margin = best.coverage > 0 ? std::clamp(4.0 * (1.0 - runner_up / best.coverage), 0.0, 1.0) : 0.0;
+
+  const Fitted fit = fit_onto(source, points, fs, total, index, o, result);
+  // A rigid fit that puts less than 65% of the face on the target lowers the confidence in
+  // proportion: bending anything onto anything can cover it afterwards.
+  result.confidence = std::min({result.fitted_coverage, margin, best.coverage / 0.65});
+  if (!best.plausible) result.confidence = 0.0;
+
+  project_points(target, index, points, pr, fit, o, result);
+  judge_fit(loe, total.R * fs.frame.left, runner_up, o, result);
   return result;
 }
 
