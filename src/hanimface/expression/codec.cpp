@@ -9,19 +9,15 @@
 #include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>
-#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
 #include <algorithm>
-#include <type_traits>
-#if defined(__AVX2__) && defined(__FMA__)
-#include <immintrin.h>
-#endif
 #include <mutex>
 #include <optional>
 #include <set>
+#include <type_traits>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -68,111 +64,136 @@ struct RegionInput {
   const Eigen::MatrixXf* rbf;  ///< RBF operator (#V by K), the prior of the mouth's lining, or null
 };
 
-RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
-  const Eigen::MatrixXd& V = in.mesh.V;
-  const int rep = in.features[static_cast<size_t>(r)];
+/// One region's fit (fit_region): its vertices split into boundary and interior, its drivers'
+/// training displacements, and the operator A (3n by 3d) that the stages fill row by row.
+struct RegionFit {
+  const RegionInput& in;
+  const Eigen::MatrixXd& V;
+  const int r, rep;
   RegionBlock block;
-  block.region = r;
-  block.drivers.push_back(r);
-  for (int n : in.region_neighbors[static_cast<size_t>(r)]) block.drivers.push_back(n);
-  const int d = static_cast<int>(block.drivers.size());
-  std::vector<int> slot_of(in.features.size(), -1);
-  for (int j = 0; j < d; ++j) slot_of[static_cast<size_t>(block.drivers[static_cast<size_t>(j)])] = j;
-  const bool improved = in.options.variant == CodecVariant::Region;
-  const bool local_rbf = improved && in.options.skin_prior == CodecOptions::SkinPrior::LocalRbf;
+  int d = 0;
+  std::vector<int> slot_of;
+  bool improved = false, local_rbf = false, iso = false;
+  const std::vector<int>& tris;
+  std::unordered_set<int> component;
+  std::vector<std::vector<int>> loops;
+  std::set<int> loop_set;
+  std::vector<int> interior;
+  int n = 0;
+  Eigen::MatrixXd A;
+  std::unordered_map<int, int> row_of;
+  int F = 0;
+  Eigen::MatrixXd Xr, G, Xi, Gi;
+  std::vector<int> rbf_slots;
+  Eigen::MatrixXd rbf_centres;
+  Eigen::PartialPivLU<Eigen::MatrixXd> rbf_lu;
+
+  RegionFit(const RegionInput& input, int region)
+      : in(input),
+        V(input.mesh.V),
+        r(region),
+        rep(input.features[static_cast<size_t>(region)]),
+        tris(input.region_triangles[static_cast<size_t>(region)]) {
+    block.region = r;
+    block.drivers.push_back(r);
+    for (int nb : in.region_neighbors[static_cast<size_t>(r)]) block.drivers.push_back(nb);
+    d = static_cast<int>(block.drivers.size());
+    slot_of.assign(in.features.size(), -1);
+    for (int j = 0; j < d; ++j) slot_of[static_cast<size_t>(block.drivers[static_cast<size_t>(j)])] = j;
+    improved = in.options.variant == CodecVariant::Region;
+    local_rbf = improved && in.options.skin_prior == CodecOptions::SkinPrior::LocalRbf;
+  }
+
+  Bone bone_of(int v) const { return in.jaw.active() ? in.jaw.bone[static_cast<size_t>(v)] : Bone::None; }
+  bool lines_mouth(int v) const { return in.rbf && in.jaw.lining[static_cast<size_t>(v)]; }
 
   // Cage loops: the border of the triangles lying wholly inside the region (region borders and
   // mesh openings such as the eyes and the mouth alike).
-  const auto& tris = in.region_triangles[static_cast<size_t>(r)];
-  Eigen::MatrixXi subF(static_cast<int>(tris.size()), 3);
-  for (size_t t = 0; t < tris.size(); ++t) subF.row(static_cast<int>(t)) = in.mesh.F.row(tris[t]);
-  // Only the part of the region connected to its representative vertex gets a cage; other
-  // components that joined the region (teeth, eyelashes) are interpolated by distance below.
-  std::unordered_set<int> component{rep};
-  {
-    std::vector<int> stack{rep};
-    while (!stack.empty()) {
-      const int v = stack.back();
-      stack.pop_back();
-      for (int u : in.adj.of(v))
-        if (in.labels[u] == r && component.insert(u).second) stack.push_back(u);
+  void find_cage() {
+    Eigen::MatrixXi subF(static_cast<int>(tris.size()), 3);
+    for (size_t t = 0; t < tris.size(); ++t) subF.row(static_cast<int>(t)) = in.mesh.F.row(tris[t]);
+    // Only the part of the region connected to its representative vertex gets a cage; other
+    // components that joined the region (teeth, eyelashes) are interpolated by distance below.
+    component = {rep};
+    {
+      std::vector<int> stack{rep};
+      while (!stack.empty()) {
+        const int v = stack.back();
+        stack.pop_back();
+        for (int u : in.adj.of(v))
+          if (in.labels[u] == r && component.insert(u).second) stack.push_back(u);
+      }
     }
+    if (!tris.empty())
+      for (auto& l : boundary_loops(subF, static_cast<int>(V.rows())))
+        if (l.size() >= 3 && component.count(l.front())) loops.push_back(std::move(l));
+    for (const auto& l : loops)
+      if (l.size() >= 3) loop_set.insert(l.begin(), l.end());
   }
-  std::vector<std::vector<int>> loops;
-  if (!tris.empty())
-    for (auto& l : boundary_loops(subF, static_cast<int>(V.rows())))
-      if (l.size() >= 3 && component.count(l.front())) loops.push_back(std::move(l));
-  std::set<int> loop_set;
-  for (const auto& l : loops)
-    if (l.size() >= 3) loop_set.insert(l.begin(), l.end());
 
   // Boundary: on a cage loop, or next to another region, or outside every inner triangle.
-  std::vector<int> boundary, interior;
-  std::set<int> tri_vertices;
-  for (int t : tris)
-    for (int k = 0; k < 3; ++k) tri_vertices.insert(in.mesh.F(t, k));
-  auto bone_of = [&](int v) { return in.jaw.active() ? in.jaw.bone[static_cast<size_t>(v)] : Bone::None; };
-  auto lines_mouth = [&](int v) { return in.rbf && in.jaw.lining[static_cast<size_t>(v)]; };
-  for (int v : members) {
-    if (v == rep) continue;
-    // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
-    // priors (below) instead of the cage's interpolation.
-    bool is_boundary =
-        local_rbf || loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
-    if (!is_boundary)
-      for (int u : in.adj.of(v))
-        if (in.labels[u] != r) {
-          is_boundary = true;
-          break;
-        }
-    (is_boundary ? boundary : interior).push_back(v);
+  void split_vertices(const std::vector<int>& members) {
+    std::vector<int> boundary;
+    std::set<int> tri_vertices;
+    for (int t : tris)
+      for (int k = 0; k < 3; ++k) tri_vertices.insert(in.mesh.F(t, k));
+    for (int v : members) {
+      if (v == rep) continue;
+      // Vertices on a bone, and the mouth's lining, get ridge rows of their own towards their own
+      // priors (below) instead of the cage's interpolation.
+      bool is_boundary =
+          local_rbf || loop_set.count(v) > 0 || tri_vertices.count(v) == 0 || bone_of(v) != Bone::None || lines_mouth(v);
+      if (!is_boundary)
+        for (int u : in.adj.of(v))
+          if (in.labels[u] != r) {
+            is_boundary = true;
+            break;
+          }
+      (is_boundary ? boundary : interior).push_back(v);
+    }
+    block.vertices.push_back(rep);
+    block.vertices.insert(block.vertices.end(), boundary.begin(), boundary.end());
+    block.vertices.insert(block.vertices.end(), interior.begin(), interior.end());
+    block.num_boundary = 1 + static_cast<int>(boundary.size());
+    n = static_cast<int>(block.vertices.size());
+    A = Eigen::MatrixXd::Zero(3 * n, 3 * d);
+    for (int i = 0; i < n; ++i) row_of[block.vertices[static_cast<size_t>(i)]] = i;
   }
-  block.vertices.push_back(rep);
-  block.vertices.insert(block.vertices.end(), boundary.begin(), boundary.end());
-  block.vertices.insert(block.vertices.end(), interior.begin(), interior.end());
-  block.num_boundary = 1 + static_cast<int>(boundary.size());
-  const int n = static_cast<int>(block.vertices.size());
-  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(3 * n, 3 * d);
-  std::unordered_map<int, int> row_of;
-  for (int i = 0; i < n; ++i) row_of[block.vertices[static_cast<size_t>(i)]] = i;
-  auto local_row = [&](int v) { return row_of.at(v); };
 
   // Driver displacements and their Gram matrix over the training frames.
-  const int F = static_cast<int>(in.X.rows());
-  Eigen::MatrixXd Xr(F, 3 * d);
-  for (int j = 0; j < d; ++j) Xr.middleCols(3 * j, 3) = in.X.middleCols(3 * block.drivers[static_cast<size_t>(j)], 3);
-  const Eigen::MatrixXd G = Xr.transpose() * Xr;
-  // Isotropic fits treat the three coordinates of a frame as three samples of one scalar weight
-  // per driver: Xi (3F by d), Gi = Xi^T Xi.
-  const bool iso = improved && in.options.isotropic;
-  Eigen::MatrixXd Xi(3 * F, d);
-  for (int k = 0; k < F; ++k)
-    for (int c = 0; c < 3; ++c)
-      for (int j = 0; j < d; ++j) Xi(3 * k + c, j) = Xr(k, 3 * j + c);
-  const Eigen::MatrixXd Gi = Xi.transpose() * Xi;
-  auto stacked = [&](const Eigen::MatrixXd& Y) {  // F by 3m -> 3F by m
+  void gather_training() {
+    F = static_cast<int>(in.X.rows());
+    Xr.resize(F, 3 * d);
+    for (int j = 0; j < d; ++j) Xr.middleCols(3 * j, 3) = in.X.middleCols(3 * block.drivers[static_cast<size_t>(j)], 3);
+    G = Xr.transpose() * Xr;
+    // Isotropic fits treat the three coordinates of a frame as three samples of one scalar weight
+    // per driver: Xi (3F by d), Gi = Xi^T Xi.
+    iso = improved && in.options.isotropic;
+    Xi.resize(3 * F, d);
+    for (int k = 0; k < F; ++k)
+      for (int c = 0; c < 3; ++c)
+        for (int j = 0; j < d; ++j) Xi(3 * k + c, j) = Xr(k, 3 * j + c);
+    Gi = Xi.transpose() * Xi;
+  }
+
+  Eigen::MatrixXd stacked(const Eigen::MatrixXd& Y) const {  // F by 3m -> 3F by m
     Eigen::MatrixXd S(3 * F, Y.cols() / 3);
     for (int k = 0; k < F; ++k)
       for (int c = 0; c < 3; ++c)
         for (Eigen::Index m = 0; m < S.cols(); ++m) S(3 * k + c, m) = Y(k, 3 * m + c);
     return S;
-  };
-  auto targets = [&](int v) {
+  }
+
+  Eigen::MatrixXd targets(int v) const {
     Eigen::MatrixXd Y(F, 3);
     for (int k = 0; k < F; ++k)
       for (int c = 0; c < 3; ++c) Y(k, c) = in.D(k, 3 * v + c);
     return Y;
-  };
-
-  // The representative vertex moves with its feature point by definition.
-  A.block(0, 0, 3, 3).setIdentity();
+  }
 
   // The local RBF through the representatives of this region and its mesh neighbours: the (c+1)
   // system [Phi 1; 1^T 0] is factored once per region.
-  std::vector<int> rbf_slots;
-  Eigen::MatrixXd rbf_centres;
-  Eigen::PartialPivLU<Eigen::MatrixXd> rbf_lu;
-  if (local_rbf) {
+  void factor_local_rbf() {
     rbf_slots.push_back(0);
     for (int nb : in.mesh_neighbors[static_cast<size_t>(r)])
       if (slot_of[static_cast<size_t>(nb)] >= 0) rbf_slots.push_back(slot_of[static_cast<size_t>(nb)]);
@@ -189,23 +210,8 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     rbf_lu.compute(M);
   }
 
-  // Boundary vertices: ridge regression onto their drivers, shrunk towards an inverse-distance blend
-  // of the touched regions' representative motion (LocalRbf: every vertex, towards the local RBF).
-  for (int i = 1; i < block.num_boundary; ++i) {
-    const int v = block.vertices[static_cast<size_t>(i)];
-    std::vector<int> touched{0};
-    for (int u : in.adj.of(v)) {
-      const int l = in.labels[u];
-      if (l >= 0 && l != r && slot_of[static_cast<size_t>(l)] >= 0 &&
-          std::find(touched.begin(), touched.end(), slot_of[static_cast<size_t>(l)]) == touched.end())
-        touched.push_back(slot_of[static_cast<size_t>(l)]);
-    }
-    std::vector<int> slots;
-    if (in.options.variant == CodecVariant::Paper) {
-      slots = touched;
-    } else {
-      for (int j = 0; j < d; ++j) slots.push_back(j);
-    }
+  // The prior a boundary row is shrunk towards (3s by 3, over its slots).
+  Eigen::MatrixXd boundary_prior(int v, const std::vector<int>& touched, const std::vector<int>& slots) const {
     const int s = static_cast<int>(slots.size());
     Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(3 * s, 3);
     if (lines_mouth(v)) {
@@ -250,6 +256,28 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
         prior.block(3 * pos, 0, 3, 3) = Eigen::Matrix3d::Identity() * (w[t] / wsum);
       }
     }
+    return prior;
+  }
+
+  // Boundary vertices: ridge regression onto their drivers, shrunk towards an inverse-distance blend
+  // of the touched regions' representative motion (LocalRbf: every vertex, towards the local RBF).
+  void fit_boundary_row(int i) {
+    const int v = block.vertices[static_cast<size_t>(i)];
+    std::vector<int> touched{0};
+    for (int u : in.adj.of(v)) {
+      const int l = in.labels[u];
+      if (l >= 0 && l != r && slot_of[static_cast<size_t>(l)] >= 0 &&
+          std::find(touched.begin(), touched.end(), slot_of[static_cast<size_t>(l)]) == touched.end())
+        touched.push_back(slot_of[static_cast<size_t>(l)]);
+    }
+    std::vector<int> slots;
+    if (in.options.variant == CodecVariant::Paper) {
+      slots = touched;
+    } else {
+      for (int j = 0; j < d; ++j) slots.push_back(j);
+    }
+    const int s = static_cast<int>(slots.size());
+    const Eigen::MatrixXd prior = boundary_prior(v, touched, slots);
     if (iso) {
       Eigen::MatrixXd Gs(s, s), Xs(3 * F, s);
       Eigen::VectorXd p(s);
@@ -262,7 +290,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
       const double lambda = (skin ? in.options.skin_ridge : in.options.boundary_ridge) * Gs.trace() / s + in.floor;
       const Eigen::VectorXd m = ridge_solve(Gs, lambda, Xs.transpose() * stacked(targets(v)) + lambda * p);
       for (int a = 0; a < s; ++a) A.block(3 * i, 3 * slots[static_cast<size_t>(a)], 3, 3) = m[a] * Eigen::Matrix3d::Identity();
-      continue;
+      return;
     }
     Eigen::MatrixXd Gs(3 * s, 3 * s), Xs(F, 3 * s);
     for (int a = 0; a < s; ++a) {
@@ -277,7 +305,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
 
   // Interior vertices: mean value coordinates on the closed cage over the loops and the
   // representative vertex; their rows are the same blend of the cage vertices' rows.
-  if (!interior.empty()) {
+  void interpolate_interior() {
     // Region normal (area-weighted over its inner triangles) and radius (farthest loop vertex).
     Eigen::Vector3d normal = Eigen::Vector3d::Zero();
     for (int t : tris) {
@@ -299,7 +327,7 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
     }
     const RegionCage cage = make_region_cage(V, loops, apex);
     std::vector<int> cage_row(cage.loop_vertices.size() + 1);
-    for (size_t j = 0; j < cage.loop_vertices.size(); ++j) cage_row[j] = local_row(cage.loop_vertices[j]);
+    for (size_t j = 0; j < cage.loop_vertices.size(); ++j) cage_row[j] = row_of.at(cage.loop_vertices[j]);
     cage_row.back() = 0;  // the apex is the representative vertex
     const bool have_cage = !cage.loop_vertices.empty();
     for (int i = block.num_boundary; i < n; ++i) {
@@ -327,35 +355,56 @@ RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& mem
       for (Eigen::Index j = 0; j < w.size(); ++j)
         if (w[j] != 0.0) A.middleRows(3 * i, 3) += w[j] * A.middleRows(3 * cage_row[static_cast<size_t>(j)], 3);
     }
-    if (improved && F > 0) {
-      // Interior correction: what the cage interpolation misses in training, regressed on the drivers.
-      const int ni = n - block.num_boundary;
-      Eigen::MatrixXd R(F, 3 * ni);
-      for (int i = 0; i < ni; ++i) R.middleCols(3 * i, 3) = targets(block.vertices[static_cast<size_t>(block.num_boundary + i)]);
-      R -= Xr * A.bottomRows(3 * ni).transpose();
-      if (iso) {
-        const double lambda = in.options.interior_ridge * Gi.trace() / d + in.floor;
-        const Eigen::MatrixXd C = ridge_solve(Gi, lambda, Xi.transpose() * stacked(R));  // d by ni
-        for (int i = 0; i < ni; ++i)
-          for (int j = 0; j < d; ++j) A.block(3 * (block.num_boundary + i), 3 * j, 3, 3) += C(j, i) * Eigen::Matrix3d::Identity();
-      } else {
-        const double lambda = in.options.interior_ridge * G.trace() / (3 * d) + in.floor;
-        const Eigen::MatrixXd C = ridge_solve(G, lambda, Xr.transpose() * R);  // 3d by 3ni
-        A.bottomRows(3 * ni) += C.transpose();
-      }
+  }
+
+  // Interior correction: what the cage interpolation misses in training, regressed on the drivers.
+  void correct_interior() {
+    const int ni = n - block.num_boundary;
+    Eigen::MatrixXd R(F, 3 * ni);
+    for (int i = 0; i < ni; ++i) R.middleCols(3 * i, 3) = targets(block.vertices[static_cast<size_t>(block.num_boundary + i)]);
+    R -= Xr * A.bottomRows(3 * ni).transpose();
+    if (iso) {
+      const double lambda = in.options.interior_ridge * Gi.trace() / d + in.floor;
+      const Eigen::MatrixXd C = ridge_solve(Gi, lambda, Xi.transpose() * stacked(R));  // d by ni
+      for (int i = 0; i < ni; ++i)
+        for (int j = 0; j < d; ++j) A.block(3 * (block.num_boundary + i), 3 * j, 3, 3) += C(j, i) * Eigen::Matrix3d::Identity();
+    } else {
+      const double lambda = in.options.interior_ridge * G.trace() / (3 * d) + in.floor;
+      const Eigen::MatrixXd C = ridge_solve(G, lambda, Xr.transpose() * R);  // 3d by 3ni
+      A.bottomRows(3 * ni) += C.transpose();
     }
   }
-  block.isotropic = iso;
-  if (iso) {
-    // Every 3 by 3 block is a multiple of the identity: keep one number per vertex and driver.
-    block.A.resize(n, d);
-    for (int i = 0; i < n; ++i)
-      for (int j = 0; j < d; ++j)
-        block.A(i, j) = std::abs(A(3 * i, 3 * j)) < kNegligibleWeight ? 0.0f : static_cast<float>(A(3 * i, 3 * j));
-  } else {
-    block.A = A.cast<float>();
+
+  // The operator in the block's storage.
+  void store() {
+    block.isotropic = iso;
+    if (iso) {
+      // Every 3 by 3 block is a multiple of the identity: keep one number per vertex and driver.
+      block.A.resize(n, d);
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; j < d; ++j)
+          block.A(i, j) = std::abs(A(3 * i, 3 * j)) < kNegligibleWeight ? 0.0f : static_cast<float>(A(3 * i, 3 * j));
+    } else {
+      block.A = A.cast<float>();
+    }
   }
-  return block;
+};
+
+RegionBlock fit_region(const RegionInput& in, int r, const std::vector<int>& members) {
+  RegionFit f(in, r);
+  f.find_cage();
+  f.split_vertices(members);
+  f.gather_training();
+  // The representative vertex moves with its feature point by definition.
+  f.A.block(0, 0, 3, 3).setIdentity();
+  if (f.local_rbf) f.factor_local_rbf();
+  for (int i = 1; i < f.block.num_boundary; ++i) f.fit_boundary_row(i);
+  if (!f.interior.empty()) {
+    f.interpolate_interior();
+    if (f.improved && f.F > 0) f.correct_interior();
+  }
+  f.store();
+  return std::move(f.block);
 }
 
 /// The in-span correction from the training frames: X #F by 3K feature and Y #F by 3#V vertex
@@ -462,11 +511,8 @@ SpanCorrection fit_span_correction(const FaceModel& model, const Eigen::MatrixXd
   return out;
 }
 
-}  // namespace
-
-FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
-                         const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
-                         const CodecOptions& options) {
+void check_encode_inputs(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
+                         const Eigen::VectorXi& labels, const std::vector<std::string>& region_names) {
   const int nv = static_cast<int>(mesh.V.rows());
   const int K = static_cast<int>(feature_vertices.size());
   if (labels.size() != nv) throw Error(fmt::format("encode: {} labels for a mesh of {} vertices", labels.size(), nv));
@@ -486,21 +532,19 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
   for (int v = 0; v < nv; ++v)
     if (labels[v] < -1 || labels[v] >= K)
       throw Error(fmt::format("encode: label {} of vertex {} outside [-1, {})", labels[v], v, K));
+}
 
-  FaceModel model;
-  model.loe = loe;
-  model.variant = options.variant;
-  model.mesh = mesh;
-  model.region_names = region_names;
-  model.feature_vertices = feature_vertices;
-
-  // Head frame: the rigid pose of every training frame removed.
+/// Head frame: the rigid pose of every training frame removed (rigid_vertices receives the
+/// vertices it is fitted on), then the rest positions: #F by 3#V vertex displacements.
+MatrixXfR training_displacements(const Mesh& mesh, const MatrixXfR& frames, const CodecOptions& options,
+                                 std::vector<int>& rigid_vertices) {
+  const int nv = static_cast<int>(mesh.V.rows());
   MatrixXfR D = frames;
   if (options.remove_rigid && frames.rows() > 0) {
-    model.rigid_vertices = choose_rigid_vertices(mesh.V, frames, options.rigid);
+    rigid_vertices = choose_rigid_vertices(mesh.V, frames, options.rigid);
     for (int k = 0; k < frames.rows(); ++k) {
       const ConstFrameMap f(frames.row(k).data(), nv, 3);
-      const RigidPose pose = fit_rigid_pose(mesh.V, f, model.rigid_vertices);
+      const RigidPose pose = fit_rigid_pose(mesh.V, f, rigid_vertices);
       FrameMap out(D.row(k).data(), nv, 3);
       for (int v = 0; v < nv; ++v) out.row(v) = pose.unapply(f.row(v).transpose().cast<double>()).transpose().cast<float>();
     }
@@ -509,33 +553,46 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
     FrameMap out(D.row(k).data(), nv, 3);
     out -= mesh.V.cast<float>();
   }
-  Eigen::MatrixXd X(D.rows(), 3 * K);
-  // Without training frames D has no storage, and even an empty column of it is an offset from null.
-  if (D.rows() > 0)
-    for (int k = 0; k < K; ++k)
-      for (int c = 0; c < 3; ++c) X.col(3 * k + c) = D.col(3 * feature_vertices[static_cast<size_t>(k)] + c).cast<double>();
+  return D;
+}
 
-  Mesh tri = mesh;
-  if (tri.F.rows() == 0 && tri.num_polygons() > 0) triangulate(tri);
-  const Adjacency adj = vertex_adjacency(tri);
-  std::vector<std::vector<int>> members(static_cast<size_t>(K)), region_triangles(static_cast<size_t>(K));
+/// The regions on the triangulated mesh: members, inner triangles, and the regions driving each
+/// (its mesh neighbours, and for the improved variant nearby ones up to min_drivers).
+struct DriverGraph {
+  Mesh tri;
+  Adjacency adj;
+  std::vector<std::vector<int>> members, region_triangles;
+  std::vector<std::vector<int>> region_neighbors, mesh_neighbors;
+};
+
+DriverGraph driver_graph(const Mesh& mesh, const std::vector<int>& feature_vertices, const Eigen::VectorXi& labels,
+                         const CodecOptions& options) {
+  const int nv = static_cast<int>(mesh.V.rows());
+  const int K = static_cast<int>(feature_vertices.size());
+  DriverGraph g;
+  g.tri = mesh;
+  if (g.tri.F.rows() == 0 && g.tri.num_polygons() > 0) triangulate(g.tri);
+  g.adj = vertex_adjacency(g.tri);
+  g.members.resize(static_cast<size_t>(K));
+  g.region_triangles.resize(static_cast<size_t>(K));
   std::vector<std::set<int>> neighbor_sets(static_cast<size_t>(K));
   for (int v = 0; v < nv; ++v) {
     if (labels[v] < 0) continue;
-    members[static_cast<size_t>(labels[v])].push_back(v);
-    for (int u : adj.of(v))
+    g.members[static_cast<size_t>(labels[v])].push_back(v);
+    for (int u : g.adj.of(v))
       if (labels[u] >= 0 && labels[u] != labels[v]) neighbor_sets[static_cast<size_t>(labels[v])].insert(labels[u]);
   }
-  for (Eigen::Index t = 0; t < tri.F.rows(); ++t) {
-    const int l = labels[tri.F(t, 0)];
-    if (l >= 0 && labels[tri.F(t, 1)] == l && labels[tri.F(t, 2)] == l)
-      region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
+  for (Eigen::Index t = 0; t < g.tri.F.rows(); ++t) {
+    const int l = labels[g.tri.F(t, 0)];
+    if (l >= 0 && labels[g.tri.F(t, 1)] == l && labels[g.tri.F(t, 2)] == l)
+      g.region_triangles[static_cast<size_t>(l)].push_back(static_cast<int>(t));
   }
-  std::vector<std::vector<int>> region_neighbors(static_cast<size_t>(K)), mesh_neighbors(static_cast<size_t>(K));
+  g.region_neighbors.resize(static_cast<size_t>(K));
+  g.mesh_neighbors.resize(static_cast<size_t>(K));
   for (int k = 0; k < K; ++k) {
-    auto& nb = region_neighbors[static_cast<size_t>(k)];
+    auto& nb = g.region_neighbors[static_cast<size_t>(k)];
     nb.assign(neighbor_sets[static_cast<size_t>(k)].begin(), neighbor_sets[static_cast<size_t>(k)].end());
-    mesh_neighbors[static_cast<size_t>(k)] = nb;
+    g.mesh_neighbors[static_cast<size_t>(k)] = nb;
     // Regions with few mesh neighbours (a tooth, an eyeball) also take the nearest representative
     // vertices in space, so that their motion can follow a rotation.
     if (options.variant == CodecVariant::Region && static_cast<int>(nb.size()) + 1 < options.min_drivers) {
@@ -551,26 +608,59 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
         nb.push_back(by_distance[i].second);
     }
   }
+  return g;
+}
 
+/// The mouth on its bones (the improved variant with jaw_prior; inactive otherwise).
+JawBinding bind_mouth(DriverGraph& g, const Eigen::VectorXi& labels, const std::vector<int>& feature_vertices,
+                      const std::vector<std::string>& region_names, int loe, const CodecOptions& options) {
+  const int K = static_cast<int>(feature_vertices.size());
   JawBinding jaw;
   if (options.variant == CodecVariant::Region && options.jaw_prior) {
-    jaw = bind_jaw(tri, adj, labels, feature_vertices, region_names, loe);
+    jaw = bind_jaw(g.tri, g.adj, labels, feature_vertices, region_names, loe);
     // A region holding a jaw-bound vertex is driven by every jaw feature point too; one that lies
     // wholly on the bones only by them.
     if (jaw.active())
       for (int k = 0; k < K; ++k) {
-        const auto& mk = members[static_cast<size_t>(k)];
+        const auto& mk = g.members[static_cast<size_t>(k)];
         const bool has_jaw =
             std::any_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] == Bone::Jaw; });
         if (!has_jaw) continue;
         const bool all_bound =
             std::all_of(mk.begin(), mk.end(), [&](int v) { return jaw.bone[static_cast<size_t>(v)] != Bone::None; });
-        auto& nb = region_neighbors[static_cast<size_t>(k)];
+        auto& nb = g.region_neighbors[static_cast<size_t>(k)];
         if (all_bound) nb.clear();
         for (int j : jaw.jaw_features)
           if (j != k && std::find(nb.begin(), nb.end(), j) == nb.end()) nb.push_back(j);
       }
   }
+  return jaw;
+}
+
+}  // namespace
+
+FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::vector<int>& feature_vertices,
+                         const Eigen::VectorXi& labels, const std::vector<std::string>& region_names, int loe,
+                         const CodecOptions& options) {
+  check_encode_inputs(mesh, frames, feature_vertices, labels, region_names);
+  const int K = static_cast<int>(feature_vertices.size());
+
+  FaceModel model;
+  model.loe = loe;
+  model.variant = options.variant;
+  model.mesh = mesh;
+  model.region_names = region_names;
+  model.feature_vertices = feature_vertices;
+
+  const MatrixXfR D = training_displacements(mesh, frames, options, model.rigid_vertices);
+  Eigen::MatrixXd X(D.rows(), 3 * K);
+  // Without training frames D has no storage, and even an empty column of it is an offset from null.
+  if (D.rows() > 0)
+    for (int k = 0; k < K; ++k)
+      for (int c = 0; c < 3; ++c) X.col(3 * k + c) = D.col(3 * feature_vertices[static_cast<size_t>(k)] + c).cast<double>();
+
+  DriverGraph g = driver_graph(mesh, feature_vertices, labels, options);
+  const JawBinding jaw = bind_mouth(g, labels, feature_vertices, region_names, loe, options);
 
   std::optional<Eigen::MatrixXf> rbf;
   if (jaw.active() && std::find(jaw.lining.begin(), jaw.lining.end(), 1) != jaw.lining.end()) {
@@ -581,13 +671,14 @@ FaceModel fit_face_model(const Mesh& mesh, const MatrixXfR& frames, const std::v
 
   const double diag = bounding_box(mesh.V).diagonal();
   const double floor = std::max<double>(1.0, static_cast<double>(D.rows())) * std::pow(options.ridge_floor * diag, 2);
-  const RegionInput in{tri,     adj,   labels, feature_vertices,     X, D, region_neighbors, mesh_neighbors, region_triangles,
-                       options, floor, jaw,    rbf ? &*rbf : nullptr};
+  const RegionInput in{
+      g.tri,   g.adj, labels, feature_vertices,     X, D, g.region_neighbors, g.mesh_neighbors, g.region_triangles,
+      options, floor, jaw,    rbf ? &*rbf : nullptr};
 
   model.blocks.resize(static_cast<size_t>(K));
   std::mutex progress_mutex;
   auto one = [&](int k) {
-    model.blocks[static_cast<size_t>(k)] = fit_region(in, k, members[static_cast<size_t>(k)]);
+    model.blocks[static_cast<size_t>(k)] = fit_region(in, k, g.members[static_cast<size_t>(k)]);
     if (options.progress) {
       std::lock_guard lock(progress_mutex);
       options.progress->tick();
@@ -731,329 +822,6 @@ MatrixXfR feature_displacements(const FaceModel& model, const Tracks& tracks) {
     }
   if (!tracks.observes_all()) fill_missing_points(model, tracks.observed, dr);
   return dr;
-}
-
-namespace {
-
-/// One frame of an isotropic block: y_c = A x_c for the three coordinates in one pass over A's
-/// columns (A is a few KB and stays in L1 across frames).
-void isotropic_product(const RegionBlock& blk, const float* x, float* y0, float* y1, float* y2) {
-  const int n = static_cast<int>(blk.vertices.size());
-  const int d = static_cast<int>(blk.drivers.size());
-  for (int j = 0; j < d; ++j) {
-    const float* a = blk.A.col(j).data();
-    const int drv = 3 * blk.drivers[static_cast<size_t>(j)];
-    const float x0 = x[drv], x1 = x[drv + 1], x2 = x[drv + 2];
-    if (j == 0) {
-      for (int i = 0; i < n; ++i) {
-        y0[i] = a[i] * x0;
-        y1[i] = a[i] * x1;
-        y2[i] = a[i] * x2;
-      }
-    } else {
-      for (int i = 0; i < n; ++i) {
-        y0[i] += a[i] * x0;
-        y1[i] += a[i] * x1;
-        y2[i] += a[i] * x2;
-      }
-    }
-  }
-}
-
-/// Frames [f0, f0+m) of one region: gather the drivers' displacements, one dense product, scatter.
-void decode_block(const RegionBlock& blk, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index m, MatrixXfR& out,
-                  Eigen::MatrixXf& X, Eigen::MatrixXf& Y) {
-  const int n = static_cast<int>(blk.vertices.size());
-  const int d = static_cast<int>(blk.drivers.size());
-  if (blk.isotropic) {
-    // A model mixing block kinds (decode_isotropic takes all-isotropic ones): per frame, then
-    // each vertex's three values go to its place.
-    Y.resize(n, 3);
-    float* y0 = Y.col(0).data();
-    float* y1 = Y.col(1).data();
-    float* y2 = Y.col(2).data();
-    for (Eigen::Index k = 0; k < m; ++k) {
-      const float* x = dr.row(f0 + k).data();
-      isotropic_product(blk, x, y0, y1, y2);
-      float* row = out.row(f0 + k).data();
-      for (int i = 0; i < n; ++i) {
-        float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
-        p[0] = y0[i];
-        p[1] = y1[i];
-        p[2] = y2[i];
-      }
-    }
-    return;
-  }
-  // X: 3d by m; Y = A X: 3n by m.
-  X.resize(3 * d, m);
-  for (int j = 0; j < d; ++j)
-    for (int c = 0; c < 3; ++c)
-      for (Eigen::Index k = 0; k < m; ++k) X(3 * j + c, k) = dr(f0 + k, 3 * blk.drivers[static_cast<size_t>(j)] + c);
-  Y.noalias() = blk.A.lazyProduct(X);
-  for (Eigen::Index k = 0; k < m; ++k) {
-    float* row = out.row(f0 + k).data();
-    const float* y = Y.col(k).data();
-    for (int i = 0; i < n; ++i) {
-      float* p = row + 3 * blk.vertices[static_cast<size_t>(i)];
-      p[0] = y[3 * i];
-      p[1] = y[3 * i + 1];
-      p[2] = y[3 * i + 2];
-    }
-  }
-}
-
-#if defined(__AVX2__) && defined(__FMA__)
-/// x, y, z of 8 consecutive vertices to 24 interleaved floats: an in-lane 3 by 4 transpose on both
-/// 128-bit halves at once (unpacks and shufps), then the halves put in place.
-inline void store_xyz8(float* p, __m256 x, __m256 y, __m256 z) {
-  const __m256 xy_lo = _mm256_unpacklo_ps(x, y);                              // x0 y0 x1 y1 | x4 y4 x5 y5
-  const __m256 xy_hi = _mm256_unpackhi_ps(x, y);                              // x2 y2 x3 y3 | x6 ...
-  const __m256 zx_lo = _mm256_unpacklo_ps(z, x);                              // z0 x0 z1 x1
-  const __m256 zx_hi = _mm256_unpackhi_ps(z, x);                              // z2 x2 z3 x3
-  const __m256 yz_lo = _mm256_unpacklo_ps(y, z);                              // y0 z0 y1 z1
-  const __m256 yz_hi = _mm256_unpackhi_ps(y, z);                              // y2 z2 y3 z3
-  const __m256 a = _mm256_shuffle_ps(xy_lo, zx_lo, _MM_SHUFFLE(3, 0, 1, 0));  // x0 y0 z0 x1 | x4 y4 z4 x5
-  const __m256 b = _mm256_shuffle_ps(yz_lo, xy_hi, _MM_SHUFFLE(1, 0, 3, 2));  // y1 z1 x2 y2 | y5 z5 x6 y6
-  const __m256 c = _mm256_shuffle_ps(zx_hi, yz_hi, _MM_SHUFFLE(3, 2, 3, 0));  // z2 x3 y3 z3 | z6 x7 y7 z7
-  _mm256_storeu_ps(p, _mm256_permute2f128_ps(a, b, 0x20));
-  _mm256_storeu_ps(p + 8, _mm256_permute2f128_ps(c, a, 0x30));
-  _mm256_storeu_ps(p + 16, _mm256_permute2f128_ps(b, c, 0x31));
-}
-#endif
-
-/// One frame of an isotropic model (x: its displacement row, y: the output row), chunk after chunk
-/// of consecutive vertices, the chunk's sums in registers and written already interleaved.
-/// Measured on ICT-FaceKit (bench_decode): passing several frames over the weights at once was
-/// slower, not faster (the decode is bound by the FMA chains, not by reading the weights).
-void decode_chunks(const FaceModel& model, const float* x, const float* mw, float* y) {
-  constexpr int L = kDecodeLanes;
-  const int nv = model.num_vertices();
-  const int chunks = static_cast<int>(model.chunk_begin.size()) - 1;
-  const float* weights = model.entry_weights.data();
-  const int* column = model.entry_driver.data();
-  const int* begin = model.chunk_begin.data();
-  const bool modes = !model.mode_entry.empty();
-  const float* mdisp = model.mode_weights.data();
-  const int* mode = model.mode_entry.data();
-  const int* mbegin = model.mode_begin.data();
-  for (int c = 0; c < chunks; ++c) {
-    const int v0 = c * L;
-    const int e1 = begin[c + 1];
-    int e = begin[c];
-#if defined(__AVX2__) && defined(__FMA__)
-    static_assert(L == 8, "one AVX register per coordinate");
-    // Two sets of sums, for even and odd entries: three chains alone wait on the FMA latency.
-    // Named variables, not an array indexed in a helper: that sent the sums through the stack
-    // (about 2 ns per entry instead of 1, measured on ICT-FaceKit).
-    __m256 x0 = _mm256_setzero_ps(), y0 = x0, z0 = x0, x1 = x0, y1 = x0, z1 = x0;
-    auto weight = [&](int i) {
-      __m256 a = _mm256_loadu_ps(weights + static_cast<ptrdiff_t>(i) * L);
-      asm("" : "+x"(a));  // one load in a register, not one folded into each of the three FMAs
-      return a;
-    };
-    for (; e + 2 <= e1; e += 2) {
-      const __m256 a = weight(e), b = weight(e + 1);
-      const float* p = x + column[e];
-      const float* q = x + column[e + 1];
-      x0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p), x0);
-      y0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 1), y0);
-      z0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 2), z0);
-      x1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q), x1);
-      y1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q + 1), y1);
-      z1 = _mm256_fmadd_ps(b, _mm256_broadcast_ss(q + 2), z1);
-    }
-    if (e < e1) {
-      const __m256 a = weight(e);
-      const float* p = x + column[e];
-      x0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p), x0);
-      y0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 1), y0);
-      z0 = _mm256_fmadd_ps(a, _mm256_broadcast_ss(p + 2), z0);
-    }
-    if (modes)
-      for (int k = mbegin[c]; k < mbegin[c + 1]; ++k) {
-        const __m256 w = _mm256_broadcast_ss(mw + mode[k]);
-        const float* d = mdisp + static_cast<ptrdiff_t>(k) * 3 * L;
-        x1 = _mm256_fmadd_ps(_mm256_loadu_ps(d), w, x1);
-        y1 = _mm256_fmadd_ps(_mm256_loadu_ps(d + L), w, y1);
-        z1 = _mm256_fmadd_ps(_mm256_loadu_ps(d + 2 * L), w, z1);
-      }
-    x0 = _mm256_add_ps(x0, x1);
-    y0 = _mm256_add_ps(y0, y1);
-    z0 = _mm256_add_ps(z0, z1);
-    float* out = y + 3 * v0;
-    if (v0 + L <= nv) {
-      store_xyz8(out, x0, y0, z0);
-    } else {
-      alignas(32) float t[3][L];
-      _mm256_store_ps(t[0], x0);
-      _mm256_store_ps(t[1], y0);
-      _mm256_store_ps(t[2], z0);
-      for (int i = 0; i < nv - v0; ++i)
-        for (int k = 0; k < 3; ++k) out[3 * i + k] = t[k][i];
-    }
-#else
-    using Lanes = Eigen::Array<float, L, 1>;
-    Lanes acc[3] = {Lanes::Zero(), Lanes::Zero(), Lanes::Zero()};
-    for (; e < e1; ++e) {
-      const Lanes a = Eigen::Map<const Lanes>(weights + static_cast<ptrdiff_t>(e) * L);
-      for (int k = 0; k < 3; ++k) acc[k] += a * x[column[e] + k];
-    }
-    if (modes)
-      for (int j = mbegin[c]; j < mbegin[c + 1]; ++j)
-        for (int k = 0; k < 3; ++k)
-          acc[k] += Eigen::Map<const Lanes>(mdisp + (static_cast<ptrdiff_t>(j) * 3 + k) * L) * mw[mode[j]];
-    for (int i = 0; i < std::min(L, nv - v0); ++i)
-      for (int k = 0; k < 3; ++k) y[3 * (v0 + i) + k] = acc[k][i];
-#endif
-  }
-}
-
-void decode_isotropic(const FaceModel& model, const MatrixXfR& dr, Eigen::Index f0, Eigen::Index f1, MatrixXfR& out) {
-  Eigen::VectorXf w(model.correction.num_modes());
-  for (Eigen::Index k = f0; k < f1; ++k) {
-    if (w.size()) w.noalias() = model.correction.G * dr.row(k).transpose();
-    decode_chunks(model, dr.row(k).data(), w.data(), out.row(k).data());
-  }
-}
-
-/// out += M (G dr) for the models without the chunk layout.
-void add_correction(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out) {
-  if (model.correction.empty()) return;
-  const MatrixXfR W = dr * model.correction.G.transpose();  // #F by #modes
-  for (int m = 0; m < model.correction.num_modes(); ++m) {
-    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
-    for (Eigen::Index k = 0; k < out.rows(); ++k) {
-      const float w = W(k, m);
-      if (w == 0.0f) continue;
-      for (size_t i = 0; i < mode.vertices.size(); ++i)
-        for (int c = 0; c < 3; ++c) out(k, 3 * mode.vertices[i] + c) += w * mode.displacements(static_cast<Eigen::Index>(i), c);
-    }
-  }
-}
-
-}  // namespace
-
-void decode_displacements(const FaceModel& model, const MatrixXfR& dr, MatrixXfR& out, const DecodeOptions& options) {
-  const int K = model.num_features();
-  const int nv = model.num_vertices();
-  if (dr.cols() != 3 * K) throw Error(fmt::format("decode: {} displacement columns for {} feature points", dr.cols(), K));
-  const Eigen::Index F = dr.rows();
-  if (out.rows() != F || out.cols() != 3 * nv) out.resize(F, 3 * nv);
-  const Eigen::Index batch = std::max(1, options.batch);
-  const int R = static_cast<int>(model.blocks.size());
-  // The chunk layout writes every value (static vertices get zero weights).
-  if (static_cast<int>(model.chunk_begin.size()) == (nv + kDecodeLanes - 1) / kDecodeLanes + 1) {
-    if (options.parallel && F > 1)
-      tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, F, std::max<Eigen::Index>(1, batch)),
-                        [&](const tbb::blocked_range<Eigen::Index>& r) { decode_isotropic(model, dr, r.begin(), r.end(), out); });
-    else decode_isotropic(model, dr, 0, F, out);
-    return;
-  }
-  // Vertices in no region (static) stay at zero; the blocks overwrite all others.
-  std::vector<char> covered(static_cast<size_t>(nv), 0);
-  for (const RegionBlock& blk : model.blocks)
-    for (int v : blk.vertices) covered[static_cast<size_t>(v)] = 1;
-  if (std::find(covered.begin(), covered.end(), 0) != covered.end()) out.setZero();
-  // Frames outside, regions inside: a batch of output rows stays in cache while every region
-  // writes into it, and threads own disjoint frames.
-  auto frames = [&](Eigen::Index f0, Eigen::Index f1) {
-    Eigen::MatrixXf X, Y;
-    for (Eigen::Index b0 = f0; b0 < f1; b0 += batch) {
-      const Eigen::Index m = std::min(batch, f1 - b0);
-      for (int b = 0; b < R; ++b) decode_block(model.blocks[static_cast<size_t>(b)], dr, b0, m, out, X, Y);
-    }
-  };
-  if (!options.parallel) {
-    frames(0, F);
-  } else if (F >= 2 * batch) {
-    const Eigen::Index chunks = (F + batch - 1) / batch;
-    tbb::parallel_for(Eigen::Index{0}, chunks, [&](Eigen::Index c) { frames(c * batch, std::min(F, (c + 1) * batch)); });
-  } else {
-    // Few frames: split the regions instead.
-    tbb::parallel_for(0, R, [&](int b) {
-      Eigen::MatrixXf X, Y;
-      for (Eigen::Index b0 = 0; b0 < F; b0 += batch)
-        decode_block(model.blocks[static_cast<size_t>(b)], dr, b0, std::min(batch, F - b0), out, X, Y);
-    });
-  }
-  add_correction(model, dr, out);
-}
-
-MatrixXfR decode(const FaceModel& model, const Tracks& tracks, const DecodeOptions& options) {
-  MatrixXfR out;
-  decode_displacements(model, feature_displacements(model, tracks), out, options);
-  const int nv = model.num_vertices();
-  const Eigen::MatrixXf rest = model.mesh.V.cast<float>();
-  auto frame = [&](int k) {
-    FrameMap f(out.row(k).data(), nv, 3);
-    f += rest;
-    if (!tracks.poses.empty() && !tracks.poses[static_cast<size_t>(k)].is_identity()) {
-      const RigidPose& pose = tracks.poses[static_cast<size_t>(k)];
-      const Eigen::Matrix3f R = pose.rotation.toRotationMatrix().cast<float>();
-      const Eigen::RowVector3f t = pose.translation.transpose().cast<float>();
-      for (int v = 0; v < nv; ++v) f.row(v) = f.row(v) * R.transpose() + t;
-    }
-  };
-  if (options.parallel) tbb::parallel_for(0, static_cast<int>(out.rows()), frame);
-  else
-    for (int k = 0; k < out.rows(); ++k) frame(k);
-  return out;
-}
-
-Eigen::SparseMatrix<float, Eigen::RowMajor> decoder_operator(const FaceModel& model) {
-  std::vector<Eigen::Triplet<float>> entries;
-  for (const RegionBlock& blk : model.blocks)
-    for (size_t i = 0; i < blk.vertices.size(); ++i)
-      for (size_t j = 0; j < blk.drivers.size(); ++j)
-        for (int c = 0; c < 3; ++c) {
-          if (blk.isotropic) {
-            const float a = blk.A(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
-            if (a != 0.0f) entries.emplace_back(3 * blk.vertices[i] + c, 3 * blk.drivers[j] + c, a);
-            continue;
-          }
-          for (int c2 = 0; c2 < 3; ++c2) {
-            const float a = blk.A(static_cast<Eigen::Index>(3 * i + c), static_cast<Eigen::Index>(3 * j + c2));
-            if (a != 0.0f) entries.emplace_back(3 * blk.vertices[i] + c, 3 * blk.drivers[j] + c2, a);
-          }
-        }
-  Eigen::SparseMatrix<float, Eigen::RowMajor> D(3 * model.num_vertices(), 3 * model.num_features());
-  D.setFromTriplets(entries.begin(), entries.end());
-  return D;
-}
-
-Eigen::SparseMatrix<float, Eigen::RowMajor> correction_operator(const FaceModel& model) {
-  std::vector<Eigen::Triplet<float>> entries;
-  for (int m = 0; m < model.correction.num_modes(); ++m) {
-    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
-    for (size_t i = 0; i < mode.vertices.size(); ++i)
-      for (int c = 0; c < 3; ++c)
-        if (const float a = mode.displacements(static_cast<Eigen::Index>(i), c); a != 0.0f)
-          entries.emplace_back(3 * mode.vertices[i] + c, m, a);
-  }
-  Eigen::SparseMatrix<float, Eigen::RowMajor> M(3 * model.num_vertices(), model.correction.num_modes());
-  M.setFromTriplets(entries.begin(), entries.end());
-  return M;
-}
-
-BlendshapeSet decoder_columns(const FaceModel& model) {
-  BlendshapeSet set;
-  set.neutral = model.mesh;
-  const auto D = decoder_operator(model);
-  const int K = model.num_features(), M = model.correction.num_modes();
-  set.deltas = MatrixXfR::Zero(3 * K + M, 3 * model.num_vertices());
-  for (int r = 0; r < D.outerSize(); ++r)
-    for (Eigen::SparseMatrix<float, Eigen::RowMajor>::InnerIterator it(D, r); it; ++it) set.deltas(it.col(), r) = it.value();
-  for (int k = 0; k < K; ++k)
-    for (const char* axis : {"_x", "_y", "_z"}) set.names.push_back(model.region_names[static_cast<size_t>(k)] + axis);
-  for (int m = 0; m < M; ++m) {
-    const CorrectionMode& mode = model.correction.modes[static_cast<size_t>(m)];
-    for (size_t i = 0; i < mode.vertices.size(); ++i)
-      for (int c = 0; c < 3; ++c)
-        set.deltas(3 * K + m, 3 * mode.vertices[i] + c) = mode.displacements(static_cast<Eigen::Index>(i), c);
-    set.names.push_back(mode.name);
-  }
-  return set;
 }
 
 WeightCurves tracks_as_weights(const FaceModel& model, const Tracks& tracks, double fps) {
