@@ -260,6 +260,21 @@ class Writer {
   void write_site(pugi::xml_node parent, int i);
   pugi::xml_node write_displacer(pugi::xml_node parent, const std::string& owner, int shape,
                                  const std::vector<std::pair<int, int>>& entries);  // (local index, vertex)
+  pugi::xml_node write_head(pugi::xml_document& doc, bool skin);
+  void write_viewpoint(pugi::xml_node scene, const BoundingBox& box, const Eigen::Vector3d& mid);
+  pugi::xml_node write_humanoid(pugi::xml_node scene, bool skin);
+  struct Skeleton {
+    pugi::xml_node skullbase;
+    std::map<std::string, pugi::xml_node> joint_node;  // by joint name
+  };
+  Skeleton write_skeleton(pugi::xml_node humanoid, const BoundingBox& box, const Eigen::Vector3d& mid, bool skin);
+  void write_humanoid_meta(pugi::xml_node humanoid, bool skin);
+  void write_segments(const std::map<std::string, pugi::xml_node>& joint_node, int np, int nshapes);
+  std::vector<std::vector<int>> sites_per_segment(int np) const;
+  void write_segment_displacers(int nshapes);
+  void write_skull(pugi::xml_node skullbase, int np, int nshapes);
+  void write_references(pugi::xml_node humanoid, bool skin);
+  void write_animation(pugi::xml_node scene);
 
   const ExportFace& face_;
   const X3dExportOptions& o_;
@@ -376,14 +391,7 @@ pugi::xml_node Writer::write_displacer(pugi::xml_node parent, const std::string&
   return d;
 }
 
-std::string Writer::run(X3dExportStats& stats) {
-  const Mesh& m = face_.mesh;
-  const Eigen::VectorXi& labels = face_.labels.labels;
-  const bool skin = o_.layout == X3dLayout::Skin;
-  const int nshapes = face_.expressions ? face_.expressions->num_shapes() : 0;
-  shape_displacers_.assign(static_cast<size_t>(nshapes), {});
-
-  pugi::xml_document doc;
+pugi::xml_node Writer::write_head(pugi::xml_document& doc, bool skin) {
   pugi::xml_node decl = doc.append_child(pugi::node_declaration);
   decl.append_attribute("version") = "1.0";
   decl.append_attribute("encoding") = "UTF-8";
@@ -408,23 +416,24 @@ std::string Writer::run(X3dExportStats& stats) {
                                   skin ? "skin" : "segments"));
   meta("reference", "docs/x3d-export.md");
   pugi::xml_node scene = add(x3d, "Scene");
+  return scene;
+}
 
-  const BoundingBox box = bounding_box(m.V);
-  const Eigen::Vector3d mid = 0.5 * (box.min + box.max);
-  if (o_.viewpoint) {
-    pugi::xml_node nav = add(scene, "NavigationInfo");
-    attr(nav, "type", "\"EXAMINE\" \"ANY\"");
-    pugi::xml_node vp = add(scene, "Viewpoint");
-    attr(vp, "DEF", defs_.make("front_view"));
-    attr(vp, "description", "face, front");
-    const double fov = 0.785398;
-    const double extent = std::max(box.max.y() - box.min.y(), box.max.x() - box.min.x());
-    const double distance = 0.5 * extent / std::tan(0.5 * fov) * 1.15 + 0.5 * (box.max.z() - box.min.z());
-    attr(vp, "position", vec3(Eigen::Vector3d(mid.x(), mid.y(), mid.z() + distance)));
-    attr(vp, "centerOfRotation", vec3(mid));
-    attr(vp, "fieldOfView", num(fov));
-  }
+void Writer::write_viewpoint(pugi::xml_node scene, const BoundingBox& box, const Eigen::Vector3d& mid) {
+  pugi::xml_node nav = add(scene, "NavigationInfo");
+  attr(nav, "type", "\"EXAMINE\" \"ANY\"");
+  pugi::xml_node vp = add(scene, "Viewpoint");
+  attr(vp, "DEF", defs_.make("front_view"));
+  attr(vp, "description", "face, front");
+  const double fov = 0.785398;
+  const double extent = std::max(box.max.y() - box.min.y(), box.max.x() - box.min.x());
+  const double distance = 0.5 * extent / std::tan(0.5 * fov) * 1.15 + 0.5 * (box.max.z() - box.min.z());
+  attr(vp, "position", vec3(Eigen::Vector3d(mid.x(), mid.y(), mid.z() + distance)));
+  attr(vp, "centerOfRotation", vec3(mid));
+  attr(vp, "fieldOfView", num(fov));
+}
 
+pugi::xml_node Writer::write_humanoid(pugi::xml_node scene, bool skin) {
   pugi::xml_node humanoid = add(scene, "HAnimHumanoid");
   attr(humanoid, "DEF", defs_.make("hanim_" + o_.humanoid_name));
   attr(humanoid, "name", o_.humanoid_name);
@@ -435,8 +444,13 @@ std::string Writer::run(X3dExportStats& stats) {
                                    fmt::format("hanimfaceLayout={}", skin ? "skin" : "segments")};
   info.insert(info.end(), o_.info.begin(), o_.info.end());
   attr(humanoid, "info", mfstring(info));
+  return humanoid;
+}
 
-  // Joints the model has parts for.
+// Joints the model has parts for.
+Writer::Skeleton Writer::write_skeleton(pugi::xml_node humanoid, const BoundingBox& box, const Eigen::Vector3d& mid, bool skin) {
+  const Mesh& m = face_.mesh;
+  const Eigen::VectorXi& labels = face_.labels.labels;
   std::map<std::string, std::pair<Eigen::Vector3d, int>> joint_sum;
   for (int v = 0; v < nv_; ++v) {
     const int l = labels[v];
@@ -454,6 +468,20 @@ std::string Writer::run(X3dExportStats& stats) {
     return it == joint_sum.end() || it->second.second == 0 ? mid : Eigen::Vector3d(it->second.first / it->second.second);
   };
 
+  write_humanoid_meta(humanoid, skin);
+
+  const Eigen::Vector3d base(mid.x(), box.min.y(), mid.z());
+  pugi::xml_node root = write_joint(humanoid, "humanoid_root", base, true);
+  pugi::xml_node vl5 = write_joint(root, "vl5", base, false);
+  pugi::xml_node skullbase = write_joint(vl5, "skullbase", center_of("skullbase"), false);
+  std::map<std::string, pugi::xml_node> joint_node = {{"skullbase", skullbase}};
+  for (const std::string& j : face_joints) joint_node[j] = write_joint(skullbase, j, center_of(j), false);
+  return {skullbase, std::move(joint_node)};
+}
+
+void Writer::write_humanoid_meta(pugi::xml_node humanoid, bool skin) {
+  const Mesh& m = face_.mesh;
+  const Eigen::VectorXi& labels = face_.labels.labels;
   pugi::xml_node hmeta = metadata_set(humanoid);
   meta_ints(hmeta, "version", "1");
   meta_ints(hmeta, "vertex_count", std::to_string(nv_));
@@ -469,121 +497,124 @@ std::string Writer::run(X3dExportStats& stats) {
     for (int v = 0; v < nv_; ++v) put(ls, labels[v]);
     meta_ints(hmeta, "labels", ls);
   }
+}
 
-  const Eigen::Vector3d base(mid.x(), box.min.y(), mid.z());
-  pugi::xml_node root = write_joint(humanoid, "humanoid_root", base, true);
-  pugi::xml_node vl5 = write_joint(root, "vl5", base, false);
-  pugi::xml_node skullbase = write_joint(vl5, "skullbase", center_of("skullbase"), false);
-  std::map<std::string, pugi::xml_node> joint_node = {{"skullbase", skullbase}};
-  for (const std::string& j : face_joints) joint_node[j] = write_joint(skullbase, j, center_of(j), false);
-
-  // Sites per region segment (segments layout) or in one skull segment (skin layout).
-  const int np = face_.points ? face_.points->size() : 0;
-  std::vector<const FeaturePoints*> dummy;
-  if (!skin) {
-    build_segments();
-    std::map<const Region*, int> seg_of_region;
-    for (size_t s = 0; s < segments_.size(); ++s)
-      if (segments_[s].label >= 0)
-        seg_of_region.emplace(c_.regions[static_cast<size_t>(segments_[s].label)], static_cast<int>(s));
-    std::vector<int> seg_of_vertex(static_cast<size_t>(nv_));
-    for (size_t s = 0; s < segments_.size(); ++s)
-      for (int k = 0; k < segments_[s].owned; ++k)
-        seg_of_vertex[static_cast<size_t>(segments_[s].points[static_cast<size_t>(k)])] = static_cast<int>(s);
-    std::vector<std::vector<int>> sites_of(segments_.size());
-    for (int i = 0; i < np; ++i) {
-      const auto it = seg_of_region.find(c_.point_regions[static_cast<size_t>(i)]);
-      sites_of[static_cast<size_t>(it != seg_of_region.end()
-                                       ? it->second
-                                       : seg_of_vertex[static_cast<size_t>(face_.points->vertices[static_cast<size_t>(i)])])]
-          .push_back(i);
-    }
-    // Copies of a vertex: (segment, local index), the owner first.
-    std::vector<int> copy_offsets(static_cast<size_t>(nv_) + 1, 0);
-    std::vector<std::vector<int>> local_of(segments_.size());
-    for (size_t s = 0; s < segments_.size(); ++s) {
-      Segment& seg = segments_[s];
-      std::vector<int> local(static_cast<size_t>(nv_), -1);
-      for (size_t k = 0; k < seg.points.size(); ++k) local[static_cast<size_t>(seg.points[k])] = static_cast<int>(k);
-      for (int v : seg.points) ++copy_offsets[static_cast<size_t>(v) + 1];
-      seg.def = defs_.make("hanim_" + seg.name);
-      seg.coord_def = defs_.make(seg.name + "_coord");
-      const Region* region = seg.label >= 0 ? c_.regions[static_cast<size_t>(seg.label)] : nullptr;
-      seg.node = add(joint_node.at(joint_of(region)), "HAnimSegment");
-      attr(seg.node, "DEF", seg.def);
-      attr(seg.node, "name", seg.name);
-      pugi::xml_node sm = metadata_set(seg.node);
-      meta_ints(sm, "region", std::to_string(seg.label));
-      meta_ints(sm, "owned", std::to_string(seg.owned));
-      std::string vs, ps;
-      for (int v : seg.points) put(vs, v);
-      for (int p : seg.polygons) put(ps, p);
-      meta_ints(sm, "vertices", vs);
-      meta_ints(sm, "polygons", ps);
-      write_geometry(seg.node, seg.points, seg.polygons, local, seg.coord_def, false);
-      for (int i : sites_of[s]) write_site(seg.node, i);
-      segment_defs_.push_back(seg.def);
-      ++stats_.segments;
-      local_of[s] = std::move(local);
-    }
-    // Displacers: per shape, one per segment it moves, listing every copy of a moved vertex.
-    if (nshapes > 0) {
-      const BlendshapeSet& S = *face_.expressions;
-      std::vector<std::vector<std::pair<int, int>>> bucket(segments_.size());
-      std::vector<std::vector<std::pair<int, int>>> copies(static_cast<size_t>(nv_));
-      for (size_t s = 0; s < segments_.size(); ++s)
-        for (size_t k = 0; k < segments_[s].points.size(); ++k)
-          copies[static_cast<size_t>(segments_[s].points[k])].emplace_back(static_cast<int>(s), static_cast<int>(k));
-      // Per segment and shape, displacers are appended after the coord field, in shape order.
-      std::vector<std::vector<std::pair<int, std::vector<std::pair<int, int>>>>> per_segment(segments_.size());
-      for (int sh = 0; sh < nshapes; ++sh) {
-        const float* row = S.deltas.row(sh).data();
-        for (int v = 0; v < nv_; ++v) {
-          const float* d = row + 3 * v;
-          if (std::abs(d[0]) <= o_.min_displacement && std::abs(d[1]) <= o_.min_displacement &&
-              std::abs(d[2]) <= o_.min_displacement)
-            continue;
-          for (const auto& [s, k] : copies[static_cast<size_t>(v)]) bucket[static_cast<size_t>(s)].emplace_back(k, v);
-        }
-        for (size_t s = 0; s < segments_.size(); ++s)
-          if (!bucket[s].empty()) {
-            std::sort(bucket[s].begin(), bucket[s].end());
-            per_segment[s].emplace_back(sh, std::move(bucket[s]));
-            bucket[s].clear();
-          }
-      }
-      for (size_t s = 0; s < segments_.size(); ++s) {
-        if (per_segment[s].empty()) continue;
-        if (o_.segment_coord) {
-          pugi::xml_node use = add(segments_[s].node, "Coordinate");
-          attr(use, "USE", segments_[s].coord_def);
-          attr(use, "containerField", "coord");
-        }
-        for (const auto& [sh, entries] : per_segment[s]) write_displacer(segments_[s].node, segments_[s].name, sh, entries);
-      }
-    }
-  } else {
-    pugi::xml_node skull = add(skullbase, "HAnimSegment");
-    const std::string def = defs_.make("hanim_skull");
-    attr(skull, "DEF", def);
-    attr(skull, "name", "skull");
-    for (int i = 0; i < np; ++i) write_site(skull, i);
-    segment_defs_.push_back(def);
+void Writer::write_segments(const std::map<std::string, pugi::xml_node>& joint_node, int np, int nshapes) {
+  build_segments();
+  const std::vector<std::vector<int>> sites_of = sites_per_segment(np);
+  // Copies of a vertex: (segment, local index), the owner first.
+  std::vector<int> copy_offsets(static_cast<size_t>(nv_) + 1, 0);
+  std::vector<std::vector<int>> local_of(segments_.size());
+  for (size_t s = 0; s < segments_.size(); ++s) {
+    Segment& seg = segments_[s];
+    std::vector<int> local(static_cast<size_t>(nv_), -1);
+    for (size_t k = 0; k < seg.points.size(); ++k) local[static_cast<size_t>(seg.points[k])] = static_cast<int>(k);
+    for (int v : seg.points) ++copy_offsets[static_cast<size_t>(v) + 1];
+    seg.def = defs_.make("hanim_" + seg.name);
+    seg.coord_def = defs_.make(seg.name + "_coord");
+    const Region* region = seg.label >= 0 ? c_.regions[static_cast<size_t>(seg.label)] : nullptr;
+    seg.node = add(joint_node.at(joint_of(region)), "HAnimSegment");
+    attr(seg.node, "DEF", seg.def);
+    attr(seg.node, "name", seg.name);
+    pugi::xml_node sm = metadata_set(seg.node);
+    meta_ints(sm, "region", std::to_string(seg.label));
+    meta_ints(sm, "owned", std::to_string(seg.owned));
+    std::string vs, ps;
+    for (int v : seg.points) put(vs, v);
+    for (int p : seg.polygons) put(ps, p);
+    meta_ints(sm, "vertices", vs);
+    meta_ints(sm, "polygons", ps);
+    write_geometry(seg.node, seg.points, seg.polygons, local, seg.coord_def, false);
+    for (int i : sites_of[s]) write_site(seg.node, i);
+    segment_defs_.push_back(seg.def);
     ++stats_.segments;
-    for (int sh = 0; sh < nshapes; ++sh) {
-      const float* row = face_.expressions->deltas.row(sh).data();
-      std::vector<std::pair<int, int>> entries;
-      for (int v = 0; v < nv_; ++v) {
-        const float* d = row + 3 * v;
-        if (std::abs(d[0]) > o_.min_displacement || std::abs(d[1]) > o_.min_displacement || std::abs(d[2]) > o_.min_displacement)
-          entries.emplace_back(v, v);
-      }
-      if (!entries.empty()) write_displacer(skullbase, "skullbase", sh, entries);
-    }
+    local_of[s] = std::move(local);
   }
+  write_segment_displacers(nshapes);
+}
 
-  // Reference lists, then the skin (its Coordinate DEF'd inside the skin geometry and USE'd as
-  // skinCoord, so the DEF precedes the USE as X3D requires).
+// The feature points' sites per segment: in the segment of their region, else in the one that owns
+// their vertex.
+std::vector<std::vector<int>> Writer::sites_per_segment(int np) const {
+  std::map<const Region*, int> seg_of_region;
+  for (size_t s = 0; s < segments_.size(); ++s)
+    if (segments_[s].label >= 0) seg_of_region.emplace(c_.regions[static_cast<size_t>(segments_[s].label)], static_cast<int>(s));
+  std::vector<int> seg_of_vertex(static_cast<size_t>(nv_));
+  for (size_t s = 0; s < segments_.size(); ++s)
+    for (int k = 0; k < segments_[s].owned; ++k)
+      seg_of_vertex[static_cast<size_t>(segments_[s].points[static_cast<size_t>(k)])] = static_cast<int>(s);
+  std::vector<std::vector<int>> sites_of(segments_.size());
+  for (int i = 0; i < np; ++i) {
+    const auto it = seg_of_region.find(c_.point_regions[static_cast<size_t>(i)]);
+    sites_of[static_cast<size_t>(it != seg_of_region.end()
+                                     ? it->second
+                                     : seg_of_vertex[static_cast<size_t>(face_.points->vertices[static_cast<size_t>(i)])])]
+        .push_back(i);
+  }
+  return sites_of;
+}
+
+// Displacers: per shape, one per segment it moves, listing every copy of a moved vertex.
+void Writer::write_segment_displacers(int nshapes) {
+  if (nshapes == 0) return;
+  const BlendshapeSet& S = *face_.expressions;
+  std::vector<std::vector<std::pair<int, int>>> bucket(segments_.size());
+  std::vector<std::vector<std::pair<int, int>>> copies(static_cast<size_t>(nv_));
+  for (size_t s = 0; s < segments_.size(); ++s)
+    for (size_t k = 0; k < segments_[s].points.size(); ++k)
+      copies[static_cast<size_t>(segments_[s].points[k])].emplace_back(static_cast<int>(s), static_cast<int>(k));
+  // Per segment and shape, displacers are appended after the coord field, in shape order.
+  std::vector<std::vector<std::pair<int, std::vector<std::pair<int, int>>>>> per_segment(segments_.size());
+  for (int sh = 0; sh < nshapes; ++sh) {
+    const float* row = S.deltas.row(sh).data();
+    for (int v = 0; v < nv_; ++v) {
+      const float* d = row + 3 * v;
+      if (std::abs(d[0]) <= o_.min_displacement && std::abs(d[1]) <= o_.min_displacement && std::abs(d[2]) <= o_.min_displacement)
+        continue;
+      for (const auto& [s, k] : copies[static_cast<size_t>(v)]) bucket[static_cast<size_t>(s)].emplace_back(k, v);
+    }
+    for (size_t s = 0; s < segments_.size(); ++s)
+      if (!bucket[s].empty()) {
+        std::sort(bucket[s].begin(), bucket[s].end());
+        per_segment[s].emplace_back(sh, std::move(bucket[s]));
+        bucket[s].clear();
+      }
+  }
+  for (size_t s = 0; s < segments_.size(); ++s) {
+    if (per_segment[s].empty()) continue;
+    if (o_.segment_coord) {
+      pugi::xml_node use = add(segments_[s].node, "Coordinate");
+      attr(use, "USE", segments_[s].coord_def);
+      attr(use, "containerField", "coord");
+    }
+    for (const auto& [sh, entries] : per_segment[s]) write_displacer(segments_[s].node, segments_[s].name, sh, entries);
+  }
+}
+
+void Writer::write_skull(pugi::xml_node skullbase, int np, int nshapes) {
+  pugi::xml_node skull = add(skullbase, "HAnimSegment");
+  const std::string def = defs_.make("hanim_skull");
+  attr(skull, "DEF", def);
+  attr(skull, "name", "skull");
+  for (int i = 0; i < np; ++i) write_site(skull, i);
+  segment_defs_.push_back(def);
+  ++stats_.segments;
+  for (int sh = 0; sh < nshapes; ++sh) {
+    const float* row = face_.expressions->deltas.row(sh).data();
+    std::vector<std::pair<int, int>> entries;
+    for (int v = 0; v < nv_; ++v) {
+      const float* d = row + 3 * v;
+      if (std::abs(d[0]) > o_.min_displacement || std::abs(d[1]) > o_.min_displacement || std::abs(d[2]) > o_.min_displacement)
+        entries.emplace_back(v, v);
+    }
+    if (!entries.empty()) write_displacer(skullbase, "skullbase", sh, entries);
+  }
+}
+
+// Reference lists, then the skin (its Coordinate DEF'd inside the skin geometry and USE'd as
+// skinCoord, so the DEF precedes the USE as X3D requires).
+void Writer::write_references(pugi::xml_node humanoid, bool skin) {
+  const Mesh& m = face_.mesh;
   for (const std::string& d : joint_defs_)
     attr(add(humanoid, "HAnimJoint"), "USE", d), attr(humanoid.last_child(), "containerField", "joints");
   for (const std::string& d : segment_defs_)
@@ -600,46 +631,66 @@ std::string Writer::run(X3dExportStats& stats) {
     attr(use, "USE", coord_def);
     attr(use, "containerField", "skinCoord");
   }
+}
 
-  // Animation: one clock, one interpolator per animated shape, routed to all its displacers.
-  if (face_.curves) {
-    const WeightCurves& W = *face_.curves;
-    const double t0 = W.times.front();
-    const double span = W.times.back() - t0;
-    const double cycle = span > 0.0 ? span : 1.0;
-    const std::string clock = defs_.make("hanimface_clock");
-    pugi::xml_node ts = add(scene, "TimeSensor");
-    attr(ts, "DEF", clock);
-    attr(ts, "cycleInterval", num(cycle));
-    attr(ts, "loop", o_.loop ? "true" : "false");
-    std::string keys;
-    for (double t : W.times) put(keys, static_cast<float>((t - t0) / cycle));
-    for (size_t k = 0; k < c_.curve_shape.size(); ++k) {
-      const int sh = c_.curve_shape[k];
-      if (shape_displacers_[static_cast<size_t>(sh)].empty()) continue;  // the shape moves nothing
-      pugi::xml_node in = add(scene, "ScalarInterpolator");
-      const std::string def = defs_.make("weight_" + face_.expressions->names[static_cast<size_t>(sh)]);
-      attr(in, "DEF", def);
-      attr(in, "key", keys);
-      std::string values;
-      for (Eigen::Index f = 0; f < W.W.rows(); ++f) put(values, W.W(f, static_cast<Eigen::Index>(k)));
-      attr(in, "keyValue", values);
-      ++stats_.interpolators;
-      pugi::xml_node r = add(scene, "ROUTE");
-      attr(r, "fromNode", clock);
-      attr(r, "fromField", "fraction_changed");
-      attr(r, "toNode", def);
-      attr(r, "toField", "set_fraction");
-      for (const std::string& d : shape_displacers_[static_cast<size_t>(sh)]) {
-        pugi::xml_node rr = add(scene, "ROUTE");
-        attr(rr, "fromNode", def);
-        attr(rr, "fromField", "value_changed");
-        attr(rr, "toNode", d);
-        attr(rr, "toField", "weight");
-      }
+// Animation: one clock, one interpolator per animated shape, routed to all its displacers.
+void Writer::write_animation(pugi::xml_node scene) {
+  const WeightCurves& W = *face_.curves;
+  const double t0 = W.times.front();
+  const double span = W.times.back() - t0;
+  const double cycle = span > 0.0 ? span : 1.0;
+  const std::string clock = defs_.make("hanimface_clock");
+  pugi::xml_node ts = add(scene, "TimeSensor");
+  attr(ts, "DEF", clock);
+  attr(ts, "cycleInterval", num(cycle));
+  attr(ts, "loop", o_.loop ? "true" : "false");
+  std::string keys;
+  for (double t : W.times) put(keys, static_cast<float>((t - t0) / cycle));
+  for (size_t k = 0; k < c_.curve_shape.size(); ++k) {
+    const int sh = c_.curve_shape[k];
+    if (shape_displacers_[static_cast<size_t>(sh)].empty()) continue;  // the shape moves nothing
+    pugi::xml_node in = add(scene, "ScalarInterpolator");
+    const std::string def = defs_.make("weight_" + face_.expressions->names[static_cast<size_t>(sh)]);
+    attr(in, "DEF", def);
+    attr(in, "key", keys);
+    std::string values;
+    for (Eigen::Index f = 0; f < W.W.rows(); ++f) put(values, W.W(f, static_cast<Eigen::Index>(k)));
+    attr(in, "keyValue", values);
+    ++stats_.interpolators;
+    pugi::xml_node r = add(scene, "ROUTE");
+    attr(r, "fromNode", clock);
+    attr(r, "fromField", "fraction_changed");
+    attr(r, "toNode", def);
+    attr(r, "toField", "set_fraction");
+    for (const std::string& d : shape_displacers_[static_cast<size_t>(sh)]) {
+      pugi::xml_node rr = add(scene, "ROUTE");
+      attr(rr, "fromNode", def);
+      attr(rr, "fromField", "value_changed");
+      attr(rr, "toNode", d);
+      attr(rr, "toField", "weight");
     }
   }
-  (void)dummy;
+}
+
+std::string Writer::run(X3dExportStats& stats) {
+  const bool skin = o_.layout == X3dLayout::Skin;
+  const int nshapes = face_.expressions ? face_.expressions->num_shapes() : 0;
+  shape_displacers_.assign(static_cast<size_t>(nshapes), {});
+
+  pugi::xml_document doc;
+  pugi::xml_node scene = write_head(doc, skin);
+  const BoundingBox box = bounding_box(face_.mesh.V);
+  const Eigen::Vector3d mid = 0.5 * (box.min + box.max);
+  if (o_.viewpoint) write_viewpoint(scene, box, mid);
+  pugi::xml_node humanoid = write_humanoid(scene, skin);
+  const Skeleton skeleton = write_skeleton(humanoid, box, mid, skin);
+
+  // Sites per region segment (segments layout) or in one skull segment (skin layout).
+  const int np = face_.points ? face_.points->size() : 0;
+  if (!skin) write_segments(skeleton.joint_node, np, nshapes);
+  else write_skull(skeleton.skullbase, np, nshapes);
+  write_references(humanoid, skin);
+  if (face_.curves) write_animation(scene);
 
   std::ostringstream out;
   doc.save(out, "  ", pugi::format_default, pugi::encoding_utf8);
