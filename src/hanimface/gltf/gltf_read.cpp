@@ -23,6 +23,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <utility>
 
 namespace hanimface {
 
@@ -638,9 +639,14 @@ std::vector<std::string> target_names(const tinygltf::Mesh& mesh, size_t n) {
   return names;
 }
 
-}  // namespace
+/// The parsed file: its model, tinygltf's warnings, and the bytes of the file and its buffers.
+struct Loaded {
+  tinygltf::Model model;
+  std::string warn;
+  size_t data_bytes = 0;
+};
 
-GltfScene read_gltf(const fs::path& path) {
+Loaded load(const fs::path& path) {
   const std::string ext = lower_extension(path);
   if (ext != ".gltf" && ext != ".glb")
     throw ParseError(path, "", fmt::format("unknown glTF extension '{}', expected .gltf or .glb", excerpt(ext)));
@@ -658,8 +664,10 @@ GltfScene read_gltf(const fs::path& path) {
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(&skip_image, nullptr);
   loader.SetFsCallbacks({&confined_exists, &confined_expand, &confined_read, &no_write, &confinement});
-  tinygltf::Model model;
-  std::string err, warn;
+  Loaded loaded;
+  tinygltf::Model& model = loaded.model;
+  std::string err;
+  std::string& warn = loaded.warn;
   const std::string base_dir = confinement.folder.string();
   bool ok = false;
   if (glb) {
@@ -675,16 +683,14 @@ GltfScene read_gltf(const fs::path& path) {
     if (!trim(warn).empty()) msg += " (warnings: " + trim(warn) + ")";
     throw ParseError(path, "", msg);
   }
-  size_t data_bytes = bytes.size();
-  for (const auto& b : model.buffers) data_bytes += b.data.size();
-  const Reader r(path, model, warn, data_bytes);
-  for (const std::string& e : model.extensionsRequired)
-    if (e == "KHR_draco_mesh_compression")
-      r.fail("extensionsRequired",
-             "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
-             "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
+  loaded.data_bytes = bytes.size();
+  for (const auto& b : model.buffers) loaded.data_bytes += b.data.size();
+  return loaded;
+}
 
-  // ---- Which mesh ----------------------------------------------------------------------------
+/// The node whose mesh is read (-1 when no node has it) and that mesh.
+std::pair<int, int> choose_mesh(const Reader& r) {
+  const tinygltf::Model& model = r.model();
   if (model.meshes.empty()) r.fail("", "the file has no mesh");
   int node_index = -1, mesh_index = -1;
   auto has_targets = [&](int mi) {
@@ -704,222 +710,285 @@ GltfScene read_gltf(const fs::path& path) {
       break;
     }
   if (mesh_index < 0) mesh_index = 0;
-  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(mesh_index)];
-  const std::string node_name = node_index >= 0 ? model.nodes[static_cast<size_t>(node_index)].name : std::string();
-  const std::string mesh_where = fmt::format("mesh {}", mesh_index);
+  return {node_index, mesh_index};
+}
 
-  // ---- Primitives ----------------------------------------------------------------------------
-  GltfScene scene;
-  Mesh& mesh = scene.shapes.neutral;
+/// The primitives' vertex data as it is merged, before it becomes the mesh's matrices.
+struct Merged {
   std::vector<double> pos, uv;
-  std::vector<bool> has_uv_rows;
   std::vector<std::vector<float>> deltas;
   int num_targets = -1;
   bool any_uv = false;
   std::vector<int> tri;
-  for (size_t pi = 0; pi < gm.primitives.size(); ++pi) {
-    const tinygltf::Primitive& prim = gm.primitives[pi];
-    const std::string where = fmt::format("mesh {} primitive {}", mesh_index, pi);
-    const int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
-    if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE || mode == TINYGLTF_MODE_LINE_LOOP ||
-        mode == TINYGLTF_MODE_LINE_STRIP)
+};
+
+// Texture coordinates.
+void read_texcoords(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp, Merged& merged) {
+  auto uit = prim.attributes.find("TEXCOORD_0");
+  if (uit != prim.attributes.end()) {
+    const std::vector<double> t = r.read(uit->second, where + " TEXCOORD_0", {TINYGLTF_TYPE_VEC2}, true);
+    if (t.size() / 2 != nvp) r.fail(where, fmt::format("TEXCOORD_0 has {} elements for {} vertices", t.size() / 2, nvp));
+    for (size_t i = 0; i < nvp; ++i) {
+      if (!std::isfinite(t[2 * i]) || !std::isfinite(t[2 * i + 1]))
+        r.fail(where, fmt::format("TEXCOORD_0 of vertex {} is not finite", i));
+      merged.uv.push_back(t[2 * i]);
+      merged.uv.push_back(1.0 - t[2 * i + 1]);
+    }
+    merged.any_uv = true;
+  } else {
+    merged.uv.insert(merged.uv.end(), 2 * nvp, 0.0);
+  }
+}
+
+// Morph targets.
+void read_targets(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp, Merged& merged) {
+  int& num_targets = merged.num_targets;
+  std::vector<std::vector<float>>& deltas = merged.deltas;
+  if (num_targets < 0) {
+    num_targets = static_cast<int>(prim.targets.size());
+    deltas.resize(prim.targets.size());
+  } else if (static_cast<size_t>(num_targets) != prim.targets.size()) {
+    r.fail(where, fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(), num_targets));
+  }
+  for (size_t t = 0; t < prim.targets.size(); ++t) {
+    std::vector<float>& d = deltas[t];
+    auto tit = prim.targets[t].find("POSITION");
+    if (tit == prim.targets[t].end()) {
+      d.insert(d.end(), 3 * nvp, 0.0f);
       continue;
-    if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
-      r.fail(where, fmt::format("unknown primitive mode {}", mode));
-
-    auto pit = prim.attributes.find("POSITION");
-    if (pit == prim.attributes.end()) r.fail(where, "has no POSITION attribute");
-    const std::vector<double> p = r.read(pit->second, where + " POSITION", {TINYGLTF_TYPE_VEC3}, true);
-    const size_t nvp = p.size() / 3;
-    const size_t offset = pos.size() / 3;
-    if (offset + nvp > static_cast<size_t>(INT_MAX)) r.fail(where, "too many vertices");
-    for (size_t i = 0; i < p.size(); ++i)
-      if (!std::isfinite(p[i])) r.fail(where, fmt::format("POSITION of vertex {} is not finite ({})", i / 3, p[i]));
-    pos.insert(pos.end(), p.begin(), p.end());
-
-    // Texture coordinates.
-    auto uit = prim.attributes.find("TEXCOORD_0");
-    if (uit != prim.attributes.end()) {
-      const std::vector<double> t = r.read(uit->second, where + " TEXCOORD_0", {TINYGLTF_TYPE_VEC2}, true);
-      if (t.size() / 2 != nvp) r.fail(where, fmt::format("TEXCOORD_0 has {} elements for {} vertices", t.size() / 2, nvp));
-      for (size_t i = 0; i < nvp; ++i) {
-        if (!std::isfinite(t[2 * i]) || !std::isfinite(t[2 * i + 1]))
-          r.fail(where, fmt::format("TEXCOORD_0 of vertex {} is not finite", i));
-        uv.push_back(t[2 * i]);
-        uv.push_back(1.0 - t[2 * i + 1]);
-      }
-      any_uv = true;
-    } else {
-      uv.insert(uv.end(), 2 * nvp, 0.0);
     }
-
-    // Morph targets.
-    if (num_targets < 0) {
-      num_targets = static_cast<int>(prim.targets.size());
-      deltas.resize(prim.targets.size());
-    } else if (static_cast<size_t>(num_targets) != prim.targets.size()) {
-      r.fail(where,
-             fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(), num_targets));
-    }
-    for (size_t t = 0; t < prim.targets.size(); ++t) {
-      std::vector<float>& d = deltas[t];
-      auto tit = prim.targets[t].find("POSITION");
-      if (tit == prim.targets[t].end()) {
-        d.insert(d.end(), 3 * nvp, 0.0f);
-        continue;
-      }
-      const std::vector<double> dp =
-          r.read(tit->second, fmt::format("{} target {} POSITION", where, t), {TINYGLTF_TYPE_VEC3}, true);
-      if (dp.size() / 3 != nvp)
-        r.fail(where, fmt::format("morph target {} has {} POSITION elements for {} vertices", t, dp.size() / 3, nvp));
-      for (size_t i = 0; i < dp.size(); ++i) {
-        const bool fits = std::isfinite(dp[i]) && std::abs(dp[i]) <= std::numeric_limits<float>::max();
-        const float f = fits ? static_cast<float>(dp[i]) : 0.0f;
-        if (!fits) r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
-        d.push_back(f);
-      }
-    }
-
-    // Triangles.
-    std::vector<std::uint32_t> idx;
-    if (prim.indices >= 0) {
-      const std::vector<double> id = r.read(prim.indices, where + " indices", {TINYGLTF_TYPE_SCALAR}, true);
-      const int ct = model.accessors[static_cast<size_t>(prim.indices)].componentType;
-      if (ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
-          ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
-        r.fail(where, fmt::format("indices must be unsigned byte, short or int, not componentType {}", ct));
-      if (model.accessors[static_cast<size_t>(prim.indices)].normalized) r.fail(where, "indices must not be normalized");
-      idx.reserve(id.size());
-      for (size_t i = 0; i < id.size(); ++i) {
-        if (id[i] >= static_cast<double>(nvp))
-          r.fail(where, fmt::format("index {} (element {}) is out of range for {} vertices", id[i], i, nvp));
-        idx.push_back(static_cast<std::uint32_t>(id[i]));
-      }
-    } else {
-      idx.resize(nvp);
-      for (size_t i = 0; i < nvp; ++i) idx[i] = static_cast<std::uint32_t>(i);
-    }
-    if (mode == TINYGLTF_MODE_TRIANGLES && idx.size() % 3 != 0)
-      r.fail(where, fmt::format("{} indices do not make whole triangles", idx.size()));
-
-    // Part of these polygons.
-    PolygonPart part{node_name, gm.name, std::string()};
-    if (prim.material >= 0) {
-      if (static_cast<size_t>(prim.material) >= model.materials.size())
-        r.fail(where, fmt::format("refers to material {}, but there are {}", prim.material, model.materials.size()));
-      part.material = model.materials[static_cast<size_t>(prim.material)].name;
-    }
-    auto found = std::find(mesh.parts.begin(), mesh.parts.end(), part);
-    const int part_index = static_cast<int>(found - mesh.parts.begin());
-    if (found == mesh.parts.end()) mesh.parts.push_back(part);
-
-    auto add = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
-      if (mesh.poly_vertices.size() + 3 > static_cast<size_t>(INT_MAX)) r.fail(where, "too many triangles");
-      tri = {static_cast<int>(offset + a), static_cast<int>(offset + b), static_cast<int>(offset + c)};
-      mesh.add_polygon(tri);
-      mesh.poly_part.push_back(part_index);
-    };
-    if (mode == TINYGLTF_MODE_TRIANGLES) {
-      for (size_t i = 0; i + 2 < idx.size(); i += 3) add(idx[i], idx[i + 1], idx[i + 2]);
-    } else if (mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
-      for (size_t i = 0; i + 2 < idx.size(); ++i)
-        if (i % 2 == 0) add(idx[i], idx[i + 1], idx[i + 2]);
-        else add(idx[i + 1], idx[i], idx[i + 2]);
-    } else {
-      for (size_t i = 1; i + 1 < idx.size(); ++i) add(idx[0], idx[i], idx[i + 1]);
+    const std::vector<double> dp =
+        r.read(tit->second, fmt::format("{} target {} POSITION", where, t), {TINYGLTF_TYPE_VEC3}, true);
+    if (dp.size() / 3 != nvp)
+      r.fail(where, fmt::format("morph target {} has {} POSITION elements for {} vertices", t, dp.size() / 3, nvp));
+    for (size_t i = 0; i < dp.size(); ++i) {
+      const bool fits = std::isfinite(dp[i]) && std::abs(dp[i]) <= std::numeric_limits<float>::max();
+      const float f = fits ? static_cast<float>(dp[i]) : 0.0f;
+      if (!fits) r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
+      d.push_back(f);
     }
   }
-  if (num_targets < 0) r.fail(mesh_where, fmt::format("mesh '{}' has no triangle primitive", excerpt(gm.name)));
+}
 
-  const Eigen::Index nv = static_cast<Eigen::Index>(pos.size() / 3);
+// Triangles: the corners of the primitive's triangles, its indices or 0 1 2 ...
+std::vector<std::uint32_t> read_indices(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp,
+                                        int mode) {
+  const tinygltf::Model& model = r.model();
+  std::vector<std::uint32_t> idx;
+  if (prim.indices >= 0) {
+    const std::vector<double> id = r.read(prim.indices, where + " indices", {TINYGLTF_TYPE_SCALAR}, true);
+    const int ct = model.accessors[static_cast<size_t>(prim.indices)].componentType;
+    if (ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+        ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+      r.fail(where, fmt::format("indices must be unsigned byte, short or int, not componentType {}", ct));
+    if (model.accessors[static_cast<size_t>(prim.indices)].normalized) r.fail(where, "indices must not be normalized");
+    idx.reserve(id.size());
+    for (size_t i = 0; i < id.size(); ++i) {
+      if (id[i] >= static_cast<double>(nvp))
+        r.fail(where, fmt::format("index {} (element {}) is out of range for {} vertices", id[i], i, nvp));
+      idx.push_back(static_cast<std::uint32_t>(id[i]));
+    }
+  } else {
+    idx.resize(nvp);
+    for (size_t i = 0; i < nvp; ++i) idx[i] = static_cast<std::uint32_t>(i);
+  }
+  if (mode == TINYGLTF_MODE_TRIANGLES && idx.size() % 3 != 0)
+    r.fail(where, fmt::format("{} indices do not make whole triangles", idx.size()));
+  return idx;
+}
+
+void read_primitive(const Reader& r, const tinygltf::Mesh& gm, int mesh_index, size_t pi, const std::string& node_name,
+                    Merged& merged, Mesh& mesh) {
+  const tinygltf::Primitive& prim = gm.primitives[pi];
+  const std::string where = fmt::format("mesh {} primitive {}", mesh_index, pi);
+  const int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+  if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE || mode == TINYGLTF_MODE_LINE_LOOP ||
+      mode == TINYGLTF_MODE_LINE_STRIP)
+    return;
+  if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN)
+    r.fail(where, fmt::format("unknown primitive mode {}", mode));
+
+  auto pit = prim.attributes.find("POSITION");
+  if (pit == prim.attributes.end()) r.fail(where, "has no POSITION attribute");
+  const std::vector<double> p = r.read(pit->second, where + " POSITION", {TINYGLTF_TYPE_VEC3}, true);
+  const size_t nvp = p.size() / 3;
+  const size_t offset = merged.pos.size() / 3;
+  if (offset + nvp > static_cast<size_t>(INT_MAX)) r.fail(where, "too many vertices");
+  for (size_t i = 0; i < p.size(); ++i)
+    if (!std::isfinite(p[i])) r.fail(where, fmt::format("POSITION of vertex {} is not finite ({})", i / 3, p[i]));
+  merged.pos.insert(merged.pos.end(), p.begin(), p.end());
+
+  read_texcoords(r, prim, where, nvp, merged);
+  read_targets(r, prim, where, nvp, merged);
+  const std::vector<std::uint32_t> idx = read_indices(r, prim, where, nvp, mode);
+
+  // Part of these polygons.
+  const tinygltf::Model& model = r.model();
+  PolygonPart part{node_name, gm.name, std::string()};
+  if (prim.material >= 0) {
+    if (static_cast<size_t>(prim.material) >= model.materials.size())
+      r.fail(where, fmt::format("refers to material {}, but there are {}", prim.material, model.materials.size()));
+    part.material = model.materials[static_cast<size_t>(prim.material)].name;
+  }
+  auto found = std::find(mesh.parts.begin(), mesh.parts.end(), part);
+  const int part_index = static_cast<int>(found - mesh.parts.begin());
+  if (found == mesh.parts.end()) mesh.parts.push_back(part);
+
+  auto add = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
+    if (mesh.poly_vertices.size() + 3 > static_cast<size_t>(INT_MAX)) r.fail(where, "too many triangles");
+    merged.tri = {static_cast<int>(offset + a), static_cast<int>(offset + b), static_cast<int>(offset + c)};
+    mesh.add_polygon(merged.tri);
+    mesh.poly_part.push_back(part_index);
+  };
+  if (mode == TINYGLTF_MODE_TRIANGLES) {
+    for (size_t i = 0; i + 2 < idx.size(); i += 3) add(idx[i], idx[i + 1], idx[i + 2]);
+  } else if (mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
+    for (size_t i = 0; i + 2 < idx.size(); ++i)
+      if (i % 2 == 0) add(idx[i], idx[i + 1], idx[i + 2]);
+      else add(idx[i + 1], idx[i], idx[i + 2]);
+  } else {
+    for (size_t i = 1; i + 1 < idx.size(); ++i) add(idx[0], idx[i], idx[i + 1]);
+  }
+}
+
+/// The merged vertex data as the scene's mesh positions, UVs, target names and deltas.
+void fill_scene(const Merged& merged, const tinygltf::Mesh& gm, GltfScene& scene) {
+  Mesh& mesh = scene.shapes.neutral;
+  const int num_targets = merged.num_targets;
+  const Eigen::Index nv = static_cast<Eigen::Index>(merged.pos.size() / 3);
   mesh.V.resize(nv, 3);
   for (Eigen::Index v = 0; v < nv; ++v)
-    for (int c = 0; c < 3; ++c) mesh.V(v, c) = pos[static_cast<size_t>(v) * 3 + c];
-  if (any_uv) {
+    for (int c = 0; c < 3; ++c) mesh.V(v, c) = merged.pos[static_cast<size_t>(v) * 3 + c];
+  if (merged.any_uv) {
     mesh.UV.resize(nv, 2);
     for (Eigen::Index v = 0; v < nv; ++v)
-      for (int c = 0; c < 2; ++c) mesh.UV(v, c) = uv[static_cast<size_t>(v) * 2 + c];
+      for (int c = 0; c < 2; ++c) mesh.UV(v, c) = merged.uv[static_cast<size_t>(v) * 2 + c];
   }
   scene.shapes.names = target_names(gm, static_cast<size_t>(num_targets));
   scene.shapes.deltas.resize(num_targets, 3 * nv);
   for (int t = 0; t < num_targets; ++t)
-    for (Eigen::Index i = 0; i < 3 * nv; ++i) scene.shapes.deltas(t, i) = deltas[static_cast<size_t>(t)][static_cast<size_t>(i)];
+    for (Eigen::Index i = 0; i < 3 * nv; ++i)
+      scene.shapes.deltas(t, i) = merged.deltas[static_cast<size_t>(t)][static_cast<size_t>(i)];
+}
 
-  // The node's world transform, so the head comes in as its author placed it (quantized files
-  // keep their dequantization there). A skinned mesh ignores its node's transform (glTF 3.7.3.3).
-  if (node_index >= 0 && model.nodes[static_cast<size_t>(node_index)].skin < 0) {
-    const Eigen::Matrix4d world = node_world(r, node_index);
-    if (world != Eigen::Matrix4d::Identity()) {
-      const Eigen::Matrix3d L = world.topLeftCorner<3, 3>();
-      const Eigen::Vector3d t = world.topRightCorner<3, 1>();
-      if (!(std::abs(L.determinant()) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
-      for (Eigen::Index v = 0; v < nv; ++v) mesh.V.row(v) = (L * mesh.V.row(v).transpose() + t).transpose();
-      for (int k = 0; k < num_targets; ++k)
-        for (Eigen::Index v = 0; v < nv; ++v) {
-          auto d = scene.shapes.deltas.block(k, 3 * v, 1, 3);
-          d = (L * d.transpose().cast<double>()).transpose().cast<float>();
-        }
-      // A mirroring transform turns the triangles inside out: keep them facing outward.
-      if (L.determinant() < 0)
-        for (int p = 0; p < mesh.num_polygons(); ++p)
-          std::reverse(mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p)] + 1,
-                       mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p) + 1]);
-      if (!mesh.V.allFinite() || !scene.shapes.deltas.allFinite())
-        r.fail(fmt::format("node {}", node_index), "transform makes positions or deltas overflow");
+// The node's world transform, so the head comes in as its author placed it (quantized files
+// keep their dequantization there).
+void apply_node_transform(const Reader& r, int node_index, int num_targets, GltfScene& scene) {
+  Mesh& mesh = scene.shapes.neutral;
+  const Eigen::Index nv = mesh.V.rows();
+  const Eigen::Matrix4d world = node_world(r, node_index);
+  if (world == Eigen::Matrix4d::Identity()) return;
+  const Eigen::Matrix3d L = world.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = world.topRightCorner<3, 1>();
+  if (!(std::abs(L.determinant()) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
+  for (Eigen::Index v = 0; v < nv; ++v) mesh.V.row(v) = (L * mesh.V.row(v).transpose() + t).transpose();
+  for (int k = 0; k < num_targets; ++k)
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      auto d = scene.shapes.deltas.block(k, 3 * v, 1, 3);
+      d = (L * d.transpose().cast<double>()).transpose().cast<float>();
     }
-  }
-  if (any_uv) mesh.poly_uv = mesh.poly_vertices;
-  triangulate(mesh);
+  // A mirroring transform turns the triangles inside out: keep them facing outward.
+  if (L.determinant() < 0)
+    for (int p = 0; p < mesh.num_polygons(); ++p)
+      std::reverse(mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p)] + 1,
+                   mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p) + 1]);
+  if (!mesh.V.allFinite() || !scene.shapes.deltas.allFinite())
+    r.fail(fmt::format("node {}", node_index), "transform makes positions or deltas overflow");
+}
 
-  // ---- Weight animation ----------------------------------------------------------------------
-  if (node_index < 0 || num_targets == 0) return scene;
+/// The weights of channel `ch` of `anim` as curves over the targets (`names`).
+WeightCurves channel_curves(const Reader& r, const tinygltf::Animation& anim, const tinygltf::AnimationChannel& ch,
+                            const std::string& where, int num_targets, const std::vector<std::string>& names) {
+  if (ch.sampler < 0 || static_cast<size_t>(ch.sampler) >= anim.samplers.size())
+    r.fail(where, fmt::format("refers to sampler {}, but the animation has {}", ch.sampler, anim.samplers.size()));
+  const tinygltf::AnimationSampler& s = anim.samplers[static_cast<size_t>(ch.sampler)];
+  const std::string& interp = s.interpolation.empty() ? std::string("LINEAR") : s.interpolation;
+  if (interp != "LINEAR" && interp != "STEP" && interp != "CUBICSPLINE")
+    r.fail(where, fmt::format("unknown interpolation '{}'", excerpt(interp)));
+  const std::vector<double> times = r.read(s.input, where + " input", {TINYGLTF_TYPE_SCALAR}, false);
+  const std::vector<double> out = r.read(s.output, where + " output", {TINYGLTF_TYPE_SCALAR}, true);
+  const size_t keys = times.size();
+  const size_t T = static_cast<size_t>(num_targets);
+  const size_t per_key = interp == "CUBICSPLINE" ? 3 * T : T;
+  if (out.size() != keys * per_key)
+    r.fail(where, fmt::format("weights output has {} values, expected {} keys x {} targets{} = {}", out.size(), keys, T,
+                              interp == "CUBICSPLINE" ? " x 3 (CUBICSPLINE)" : "", keys * per_key));
+  for (size_t k = 0; k < keys; ++k) {
+    if (!std::isfinite(times[k])) r.fail(where, fmt::format("key time {} is not finite", k));
+    if (k > 0 && times[k] < times[k - 1])
+      r.fail(where, fmt::format("key times decrease at key {} ({} after {})", k, times[k], times[k - 1]));
+  }
+  WeightCurves curves;
+  curves.names = names;
+  curves.times = times;
+  curves.W.resize(static_cast<Eigen::Index>(keys), num_targets);
+  const size_t first = interp == "CUBICSPLINE" ? T : 0;
+  for (size_t k = 0; k < keys; ++k)
+    for (size_t t = 0; t < T; ++t) {
+      const double w = out[k * per_key + first + t];
+      if (!std::isfinite(w) || std::abs(w) > std::numeric_limits<float>::max())
+        r.fail(where, fmt::format("weight of target {} at key {} is not finite", t, k));
+      curves.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(t)) = static_cast<float>(w);
+    }
+  curves.fps = 30.0;
+  if (keys >= 2 && times.back() > times.front()) {
+    const double fps = static_cast<double>(keys - 1) / (times.back() - times.front());
+    curves.fps = std::abs(fps - std::round(fps)) < 1e-3 ? std::round(fps) : fps;
+    if (curves.fps <= 0) curves.fps = fps;
+  }
+  return curves;
+}
+
+/// The first weights channel of the chosen node, in file order.
+std::optional<WeightCurves> weight_curves(const Reader& r, int node_index, int num_targets,
+                                          const std::vector<std::string>& names) {
+  const tinygltf::Model& model = r.model();
   for (size_t ai = 0; ai < model.animations.size(); ++ai) {
     const tinygltf::Animation& anim = model.animations[ai];
     for (size_t ci = 0; ci < anim.channels.size(); ++ci) {
       const tinygltf::AnimationChannel& ch = anim.channels[ci];
       if (ch.target_path != "weights" || ch.target_node != node_index) continue;
-      const std::string where = fmt::format("animation {} channel {}", ai, ci);
-      if (ch.sampler < 0 || static_cast<size_t>(ch.sampler) >= anim.samplers.size())
-        r.fail(where, fmt::format("refers to sampler {}, but the animation has {}", ch.sampler, anim.samplers.size()));
-      const tinygltf::AnimationSampler& s = anim.samplers[static_cast<size_t>(ch.sampler)];
-      const std::string& interp = s.interpolation.empty() ? std::string("LINEAR") : s.interpolation;
-      if (interp != "LINEAR" && interp != "STEP" && interp != "CUBICSPLINE")
-        r.fail(where, fmt::format("unknown interpolation '{}'", excerpt(interp)));
-      const std::vector<double> times = r.read(s.input, where + " input", {TINYGLTF_TYPE_SCALAR}, false);
-      const std::vector<double> out = r.read(s.output, where + " output", {TINYGLTF_TYPE_SCALAR}, true);
-      const size_t keys = times.size();
-      const size_t T = static_cast<size_t>(num_targets);
-      const size_t per_key = interp == "CUBICSPLINE" ? 3 * T : T;
-      if (out.size() != keys * per_key)
-        r.fail(where, fmt::format("weights output has {} values, expected {} keys x {} targets{} = {}", out.size(), keys, T,
-                                  interp == "CUBICSPLINE" ? " x 3 (CUBICSPLINE)" : "", keys * per_key));
-      for (size_t k = 0; k < keys; ++k) {
-        if (!std::isfinite(times[k])) r.fail(where, fmt::format("key time {} is not finite", k));
-        if (k > 0 && times[k] < times[k - 1])
-          r.fail(where, fmt::format("key times decrease at key {} ({} after {})", k, times[k], times[k - 1]));
-      }
-      WeightCurves curves;
-      curves.names = scene.shapes.names;
-      curves.times = times;
-      curves.W.resize(static_cast<Eigen::Index>(keys), num_targets);
-      const size_t first = interp == "CUBICSPLINE" ? T : 0;
-      for (size_t k = 0; k < keys; ++k)
-        for (size_t t = 0; t < T; ++t) {
-          const double w = out[k * per_key + first + t];
-          if (!std::isfinite(w) || std::abs(w) > std::numeric_limits<float>::max())
-            r.fail(where, fmt::format("weight of target {} at key {} is not finite", t, k));
-          curves.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(t)) = static_cast<float>(w);
-        }
-      curves.fps = 30.0;
-      if (keys >= 2 && times.back() > times.front()) {
-        const double fps = static_cast<double>(keys - 1) / (times.back() - times.front());
-        curves.fps = std::abs(fps - std::round(fps)) < 1e-3 ? std::round(fps) : fps;
-        if (curves.fps <= 0) curves.fps = fps;
-      }
-      scene.curves = std::move(curves);
-      return scene;
+      return channel_curves(r, anim, ch, fmt::format("animation {} channel {}", ai, ci), num_targets, names);
     }
   }
+  return std::nullopt;
+}
+
+}  // namespace
+
+GltfScene read_gltf(const fs::path& path) {
+  const Loaded loaded = load(path);
+  const tinygltf::Model& model = loaded.model;
+  const Reader r(path, model, loaded.warn, loaded.data_bytes);
+  for (const std::string& e : model.extensionsRequired)
+    if (e == "KHR_draco_mesh_compression")
+      r.fail("extensionsRequired",
+             "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
+             "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
+
+  // ---- Which mesh ----------------------------------------------------------------------------
+  const auto [node_index, mesh_index] = choose_mesh(r);
+  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(mesh_index)];
+  const std::string node_name = node_index >= 0 ? model.nodes[static_cast<size_t>(node_index)].name : std::string();
+
+  // ---- Primitives ----------------------------------------------------------------------------
+  GltfScene scene;
+  Mesh& mesh = scene.shapes.neutral;
+  Merged merged;
+  for (size_t pi = 0; pi < gm.primitives.size(); ++pi) read_primitive(r, gm, mesh_index, pi, node_name, merged, mesh);
+  const int num_targets = merged.num_targets;
+  if (num_targets < 0)
+    r.fail(fmt::format("mesh {}", mesh_index), fmt::format("mesh '{}' has no triangle primitive", excerpt(gm.name)));
+  fill_scene(merged, gm, scene);
+  // A skinned mesh ignores its node's transform (glTF 3.7.3.3).
+  if (node_index >= 0 && model.nodes[static_cast<size_t>(node_index)].skin < 0)
+    apply_node_transform(r, node_index, num_targets, scene);
+  if (merged.any_uv) mesh.poly_uv = mesh.poly_vertices;
+  triangulate(mesh);
+
+  // ---- Weight animation ----------------------------------------------------------------------
+  if (node_index < 0 || num_targets == 0) return scene;
+  scene.curves = weight_curves(r, node_index, num_targets, scene.shapes.names);
   return scene;
 }
 
