@@ -68,9 +68,7 @@ struct Checked {
   std::vector<int> curve_shape;  ///< per curve, its shape
 };
 
-Checked check(const ExportFace& face, const GltfExportOptions& o) {
-  Checked c;
-  const Mesh& m = face.mesh;
+void check_mesh(const Mesh& m) {
   const int nv = m.num_vertices();
   if (nv == 0) fail("the mesh has no vertices");
   if (!m.V.allFinite()) fail("the mesh has a NaN or infinite position");
@@ -78,67 +76,81 @@ Checked check(const ExportFace& face, const GltfExportOptions& o) {
   for (int p = 0; p < m.num_polygons(); ++p)
     for (int v : m.polygon(p))
       if (v < 0 || v >= nv) fail(fmt::format("polygon {} has corner {} out of range (the mesh has {} vertices)", p, v, nv));
+}
+
+// The levels of the region extras, coarsest first: the catalog ancestors of the labels' regions at
+// every level down to theirs, or the labels as given when they are not catalog regions.
+void add_levels(const Mesh& m, const RegionLabels& L, Checked& c) {
+  const int nv = m.num_vertices();
+  Eigen::MatrixXi F = m.F;
+  if (F.rows() == 0 && m.num_polygons() > 0) {
+    Mesh t = m;
+    triangulate(t);
+    F = t.F;
+  }
+  auto add_level = [&](int loe, std::vector<std::string> names, std::vector<int> of_label) {
+    Eigen::VectorXi coarse(nv);
+    for (int v = 0; v < nv; ++v) coarse[v] = L.labels[v] < 0 ? -1 : of_label[static_cast<size_t>(L.labels[v])];
+    Level level{loe, std::move(names), {}, std::move(of_label)};
+    level.colors = region_colors(F, coarse, static_cast<int>(level.names.size()));
+    c.levels.push_back(std::move(level));
+  };
+  if (c.loe == 0) {
+    std::vector<int> same(L.region_names.size());
+    for (size_t r = 0; r < same.size(); ++r) same[r] = static_cast<int>(r);
+    add_level(L.loe, L.region_names, same);
+  } else {
+    for (int loe = 1; loe <= c.loe; ++loe) {
+      if (loe == c.loe) {
+        std::vector<int> same(L.region_names.size());
+        for (size_t r = 0; r < same.size(); ++r) same[r] = static_cast<int>(r);
+        add_level(loe, L.region_names, same);
+        continue;
+      }
+      // Ancestors at this level, in catalog order, of the regions present.
+      std::set<int> present;
+      for (const std::string& n : L.region_names) present.insert(ancestor_at(*find_region(c.loe, n), loe).index);
+      std::vector<int> slot(regions_at_loe(loe).size(), -1);
+      std::vector<std::string> names;
+      for (int idx : present) {
+        slot[static_cast<size_t>(idx)] = static_cast<int>(names.size());
+        names.push_back(regions_at_loe(loe)[static_cast<size_t>(idx)].name);
+      }
+      std::vector<int> of_label;
+      for (const std::string& n : L.region_names)
+        of_label.push_back(slot[static_cast<size_t>(ancestor_at(*find_region(c.loe, n), loe).index)]);
+      add_level(loe, std::move(names), std::move(of_label));
+    }
+  }
+}
+
+void check_labels(const ExportFace& face, const GltfExportOptions& o, Checked& c) {
+  const Mesh& m = face.mesh;
+  const int nv = m.num_vertices();
   const RegionLabels& L = face.labels;
   const bool labelled = L.labels.size() > 0;
   if (!labelled && o.layout == GltfLayout::Segments) fail("the segments layout needs region labels");
-  if (labelled) {
-    if (L.labels.size() != nv) fail(fmt::format("{} region labels for a mesh of {} vertices", L.labels.size(), nv));
-    if (L.num_regions() >= kGltfNoRegion)
-      fail(fmt::format("{} regions; _REGION holds at most {}", L.num_regions(), kGltfNoRegion - 1));
-    for (Eigen::Index v = 0; v < L.labels.size(); ++v)
-      if (L.labels[v] < -1 || L.labels[v] >= L.num_regions())
-        fail(
-            fmt::format("label {} of vertex {} out of range (there are {} regions; -1 = none)", L.labels[v], v, L.num_regions()));
-    // The catalog level: the labels' own, else the finest one that names every region.
-    auto all_found = [&](int loe) {
-      for (const std::string& n : L.region_names)
-        if (!find_region(loe, n)) return false;
-      return !L.region_names.empty();
-    };
-    if (L.loe >= 1 && L.loe <= kMaxLoe && all_found(L.loe)) c.loe = L.loe;
-    for (int loe = kMaxLoe; loe >= 1 && c.loe == 0 && L.loe == 0; --loe)
-      if (all_found(loe)) c.loe = loe;
-    Eigen::MatrixXi F = m.F;
-    if (F.rows() == 0 && m.num_polygons() > 0) {
-      Mesh t = m;
-      triangulate(t);
-      F = t.F;
-    }
-    auto add_level = [&](int loe, std::vector<std::string> names, std::vector<int> of_label) {
-      Eigen::VectorXi coarse(nv);
-      for (int v = 0; v < nv; ++v) coarse[v] = L.labels[v] < 0 ? -1 : of_label[static_cast<size_t>(L.labels[v])];
-      Level level{loe, std::move(names), {}, std::move(of_label)};
-      level.colors = region_colors(F, coarse, static_cast<int>(level.names.size()));
-      c.levels.push_back(std::move(level));
-    };
-    if (c.loe == 0) {
-      std::vector<int> same(L.region_names.size());
-      for (size_t r = 0; r < same.size(); ++r) same[r] = static_cast<int>(r);
-      add_level(L.loe, L.region_names, same);
-    } else {
-      for (int loe = 1; loe <= c.loe; ++loe) {
-        if (loe == c.loe) {
-          std::vector<int> same(L.region_names.size());
-          for (size_t r = 0; r < same.size(); ++r) same[r] = static_cast<int>(r);
-          add_level(loe, L.region_names, same);
-          continue;
-        }
-        // Ancestors at this level, in catalog order, of the regions present.
-        std::set<int> present;
-        for (const std::string& n : L.region_names) present.insert(ancestor_at(*find_region(c.loe, n), loe).index);
-        std::vector<int> slot(regions_at_loe(loe).size(), -1);
-        std::vector<std::string> names;
-        for (int idx : present) {
-          slot[static_cast<size_t>(idx)] = static_cast<int>(names.size());
-          names.push_back(regions_at_loe(loe)[static_cast<size_t>(idx)].name);
-        }
-        std::vector<int> of_label;
-        for (const std::string& n : L.region_names)
-          of_label.push_back(slot[static_cast<size_t>(ancestor_at(*find_region(c.loe, n), loe).index)]);
-        add_level(loe, std::move(names), std::move(of_label));
-      }
-    }
-  }
+  if (!labelled) return;
+  if (L.labels.size() != nv) fail(fmt::format("{} region labels for a mesh of {} vertices", L.labels.size(), nv));
+  if (L.num_regions() >= kGltfNoRegion)
+    fail(fmt::format("{} regions; _REGION holds at most {}", L.num_regions(), kGltfNoRegion - 1));
+  for (Eigen::Index v = 0; v < L.labels.size(); ++v)
+    if (L.labels[v] < -1 || L.labels[v] >= L.num_regions())
+      fail(fmt::format("label {} of vertex {} out of range (there are {} regions; -1 = none)", L.labels[v], v, L.num_regions()));
+  // The catalog level: the labels' own, else the finest one that names every region.
+  auto all_found = [&](int loe) {
+    for (const std::string& n : L.region_names)
+      if (!find_region(loe, n)) return false;
+    return !L.region_names.empty();
+  };
+  if (L.loe >= 1 && L.loe <= kMaxLoe && all_found(L.loe)) c.loe = L.loe;
+  for (int loe = kMaxLoe; loe >= 1 && c.loe == 0 && L.loe == 0; --loe)
+    if (all_found(loe)) c.loe = loe;
+  add_levels(m, L, c);
+}
+
+void check_points(const ExportFace& face) {
+  const int nv = face.mesh.num_vertices();
   if (face.points) {
     const FeaturePoints& P = *face.points;
     if (static_cast<int>(P.vertices.size()) != P.size() || P.positions.rows() != P.size() ||
@@ -151,6 +163,10 @@ Checked check(const ExportFace& face, const GltfExportOptions& o) {
         fail(fmt::format("feature point '{}' has vertex {} out of range (the mesh has {} vertices)",
                          P.names[static_cast<size_t>(i)], P.vertices[static_cast<size_t>(i)], nv));
   }
+}
+
+void check_expressions(const ExportFace& face) {
+  const int nv = face.mesh.num_vertices();
   if (face.expressions) {
     const BlendshapeSet& S = *face.expressions;
     if (S.deltas.rows() != S.num_shapes() || S.deltas.cols() != 3 * static_cast<Eigen::Index>(nv))
@@ -163,6 +179,9 @@ Checked check(const ExportFace& face, const GltfExportOptions& o) {
       if (!seen.insert(n).second) fail(fmt::format("expression name '{}' used twice", n));
     }
   }
+}
+
+void check_curves(const ExportFace& face, Checked& c) {
   if (face.curves) {
     const WeightCurves& W = *face.curves;
     if (!face.expressions) fail("weight curves given without expressions");
@@ -185,6 +204,9 @@ Checked check(const ExportFace& face, const GltfExportOptions& o) {
       c.curve_shape.push_back(s);
     }
   }
+}
+
+void check_poses(const ExportFace& face) {
   if (!face.poses.empty()) {
     if (!face.curves || face.poses.size() != face.curves->times.size())
       fail(fmt::format("{} head poses for {} animation keys", face.poses.size(), face.curves ? face.curves->times.size() : 0));
@@ -192,6 +214,16 @@ Checked check(const ExportFace& face, const GltfExportOptions& o) {
       if (!face.poses[k].rotation.coeffs().allFinite() || !face.poses[k].translation.allFinite())
         fail(fmt::format("head pose {} is not finite", k));
   }
+}
+
+Checked check(const ExportFace& face, const GltfExportOptions& o) {
+  Checked c;
+  check_mesh(face.mesh);
+  check_labels(face, o, c);
+  check_points(face);
+  check_expressions(face);
+  check_curves(face, c);
+  check_poses(face);
   return c;
 }
 
@@ -310,16 +342,10 @@ nlohmann::json rgb_json(const std::vector<Rgb>& colors) {
   return out;
 }
 
-tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const Checked& c, GltfExportStats& stats) {
+// The pieces: one with every vertex, or one per region.
+std::vector<LabelPiece> export_pieces(const ExportFace& face, const GltfExportOptions& o) {
   const Mesh& m = face.mesh;
   const int nv = m.num_vertices();
-  const bool labelled = face.labels.labels.size() > 0;
-  tinygltf::Model model;
-  model.asset.version = "2.0";
-  model.asset.generator = o.generator;
-  Builder b(model);
-
-  // The pieces: one with every vertex, or one per region.
   std::vector<LabelPiece> pieces;
   if (o.layout == GltfLayout::Segments) {
     // A region whose polygons all went to its neighbours draws nothing (glTF has no empty
@@ -335,103 +361,109 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
     for (int p = 0; p < m.num_polygons(); ++p) all.polygons[static_cast<size_t>(p)] = p;
     pieces.push_back(std::move(all));
   }
+  return pieces;
+}
 
+tinygltf::Material skin_material() {
   tinygltf::Material mat;
   mat.name = "skin";
   mat.pbrMetallicRoughness.baseColorFactor = {0.8, 0.62, 0.52, 1.0};
   mat.pbrMetallicRoughness.metallicFactor = 0.0;
   mat.pbrMetallicRoughness.roughnessFactor = 0.7;
   mat.doubleSided = true;  // faces are open surfaces, seen from inside through the mouth
-  model.materials.push_back(mat);
+  return mat;
+}
 
-  Eigen::MatrixXd N;
-  if (o.normals) {
-    Eigen::MatrixXi F = m.F;
-    if (F.rows() == 0) {
-      Mesh t = m;
-      triangulate(t);
-      F = t.F;
-    }
-    N = vertex_normals(m.V, F);
+Eigen::MatrixXd rest_normals(const Mesh& m) {
+  Eigen::MatrixXi F = m.F;
+  if (F.rows() == 0) {
+    Mesh t = m;
+    triangulate(t);
+    F = t.F;
   }
+  return vertex_normals(m.V, F);
+}
+
+// The primitive of one piece: its vertex attributes, triangles and morph targets. `local` maps
+// vertices to the piece's (-1 elsewhere, as it is left).
+tinygltf::Primitive primitive(Builder& b, const ExportFace& face, const GltfExportOptions& o, const LabelPiece& piece,
+                              const Eigen::MatrixXd& N, std::vector<int>& local, GltfExportStats& stats) {
+  const Mesh& m = face.mesh;
+  const int nv = m.num_vertices();
+  const bool labelled = face.labels.labels.size() > 0;
   const int nshapes = face.expressions ? face.expressions->num_shapes() : 0;
   const bool colors = m.C.rows() == nv;
-
-  tinygltf::Mesh gm;
-  gm.name = o.name;
-  std::vector<int> local(static_cast<size_t>(nv), -1);
-  for (const LabelPiece& piece : pieces) {
-    const size_t n = piece.vertices.size();
-    for (size_t i = 0; i < n; ++i) local[static_cast<size_t>(piece.vertices[i])] = static_cast<int>(i);
-    tinygltf::Primitive prim;
-    prim.mode = TINYGLTF_MODE_TRIANGLES;
-    prim.material = 0;
-    std::vector<float> pos(3 * n);
-    for (size_t i = 0; i < n; ++i)
-      for (int k = 0; k < 3; ++k) pos[3 * i + static_cast<size_t>(k)] = static_cast<float>(m.V(piece.vertices[i], k));
-    prim.attributes["POSITION"] = b.floats(pos, TINYGLTF_TYPE_VEC3, 3, true, TINYGLTF_TARGET_ARRAY_BUFFER);
-    if (o.normals) {
-      std::vector<float> nrm(3 * n);
-      for (size_t i = 0; i < n; ++i) {
-        Eigen::Vector3d v = N.row(piece.vertices[i]).transpose();
-        if (!(v.squaredNorm() > 0.5)) v = Eigen::Vector3d::UnitZ();
-        v.normalize();
-        for (int k = 0; k < 3; ++k) nrm[3 * i + static_cast<size_t>(k)] = static_cast<float>(v[k]);
-      }
-      prim.attributes["NORMAL"] = b.floats(nrm, TINYGLTF_TYPE_VEC3, 3, false, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const size_t n = piece.vertices.size();
+  for (size_t i = 0; i < n; ++i) local[static_cast<size_t>(piece.vertices[i])] = static_cast<int>(i);
+  tinygltf::Primitive prim;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  prim.material = 0;
+  std::vector<float> pos(3 * n);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) pos[3 * i + static_cast<size_t>(k)] = static_cast<float>(m.V(piece.vertices[i], k));
+  prim.attributes["POSITION"] = b.floats(pos, TINYGLTF_TYPE_VEC3, 3, true, TINYGLTF_TARGET_ARRAY_BUFFER);
+  if (o.normals) {
+    std::vector<float> nrm(3 * n);
+    for (size_t i = 0; i < n; ++i) {
+      Eigen::Vector3d v = N.row(piece.vertices[i]).transpose();
+      if (!(v.squaredNorm() > 0.5)) v = Eigen::Vector3d::UnitZ();
+      v.normalize();
+      for (int k = 0; k < 3; ++k) nrm[3 * i + static_cast<size_t>(k)] = static_cast<float>(v[k]);
     }
-    if (colors) {
-      std::vector<std::uint8_t> rgba(4 * n);
-      for (size_t i = 0; i < n; ++i)
-        for (int k = 0; k < 4; ++k) rgba[4 * i + static_cast<size_t>(k)] = m.C(piece.vertices[i], k);
-      const int a = b.accessor(b.view(rgba.data(), rgba.size(), TINYGLTF_TARGET_ARRAY_BUFFER),
-                               TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC4, n);
-      b.at(a).normalized = true;
-      prim.attributes["COLOR_0"] = a;
-    }
-    if (labelled) {
-      // Vertex attributes are aligned to 4 bytes: one unsigned short and two bytes of padding each.
-      std::vector<std::uint16_t> reg(2 * n, 0);
-      for (size_t i = 0; i < n; ++i) {
-        const int l = face.labels.labels[piece.vertices[i]];
-        reg[2 * i] = l < 0 ? kGltfNoRegion : static_cast<std::uint16_t>(l);
-      }
-      const int view = b.view(reg.data(), reg.size() * 2, TINYGLTF_TARGET_ARRAY_BUFFER);
-      b.set_stride(view, 4);
-      prim.attributes["_REGION"] = b.accessor(view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, n);
-      nlohmann::json pe = {
-          {"region", piece.label >= 0 ? nlohmann::json(face.labels.region_names[static_cast<size_t>(piece.label)])
-                                      : nlohmann::json(nullptr)},
-          {"owned_vertices", piece.owned}};
-      if (o.layout == GltfLayout::Segments) prim.extras = to_value(pe);
-    }
-    // Triangles: polygons fanned from their first corner, as triangulate() does.
-    std::vector<std::uint32_t> idx;
-    for (int p : piece.polygons) {
-      const auto poly = m.polygon(p);
-      for (size_t k = 1; k + 1 < poly.size(); ++k)
-        for (int v : {poly[0], poly[k], poly[k + 1]}) idx.push_back(static_cast<std::uint32_t>(local[static_cast<size_t>(v)]));
-    }
-    if (n <= 65535) {
-      std::vector<std::uint16_t> i16(idx.begin(), idx.end());
-      prim.indices = b.accessor(b.view(i16.data(), i16.size() * 2, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
-                                TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, i16.size());
-    } else {
-      prim.indices = b.accessor(b.view(idx.data(), idx.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
-                                TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
-    }
-    for (int s = 0; s < nshapes; ++s)
-      prim.targets.push_back({{"POSITION", target_accessor(b, face.expressions->deltas.row(s).data(), piece.vertices,
-                                                           o.min_displacement, o.sparse, stats)}});
-    for (int v : piece.vertices) local[static_cast<size_t>(v)] = -1;
-    stats.vertices += static_cast<int>(n);
-    stats.triangles += static_cast<int>(idx.size() / 3);
-    ++stats.primitives;
-    gm.primitives.push_back(std::move(prim));
+    prim.attributes["NORMAL"] = b.floats(nrm, TINYGLTF_TYPE_VEC3, 3, false, TINYGLTF_TARGET_ARRAY_BUFFER);
   }
-  stats.targets = nshapes;
+  if (colors) {
+    std::vector<std::uint8_t> rgba(4 * n);
+    for (size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 4; ++k) rgba[4 * i + static_cast<size_t>(k)] = m.C(piece.vertices[i], k);
+    const int a = b.accessor(b.view(rgba.data(), rgba.size(), TINYGLTF_TARGET_ARRAY_BUFFER),
+                             TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC4, n);
+    b.at(a).normalized = true;
+    prim.attributes["COLOR_0"] = a;
+  }
+  if (labelled) {
+    // Vertex attributes are aligned to 4 bytes: one unsigned short and two bytes of padding each.
+    std::vector<std::uint16_t> reg(2 * n, 0);
+    for (size_t i = 0; i < n; ++i) {
+      const int l = face.labels.labels[piece.vertices[i]];
+      reg[2 * i] = l < 0 ? kGltfNoRegion : static_cast<std::uint16_t>(l);
+    }
+    const int view = b.view(reg.data(), reg.size() * 2, TINYGLTF_TARGET_ARRAY_BUFFER);
+    b.set_stride(view, 4);
+    prim.attributes["_REGION"] = b.accessor(view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, n);
+    nlohmann::json pe = {{"region", piece.label >= 0 ? nlohmann::json(face.labels.region_names[static_cast<size_t>(piece.label)])
+                                                     : nlohmann::json(nullptr)},
+                         {"owned_vertices", piece.owned}};
+    if (o.layout == GltfLayout::Segments) prim.extras = to_value(pe);
+  }
+  // Triangles: polygons fanned from their first corner, as triangulate() does.
+  std::vector<std::uint32_t> idx;
+  for (int p : piece.polygons) {
+    const auto poly = m.polygon(p);
+    for (size_t k = 1; k + 1 < poly.size(); ++k)
+      for (int v : {poly[0], poly[k], poly[k + 1]}) idx.push_back(static_cast<std::uint32_t>(local[static_cast<size_t>(v)]));
+  }
+  if (n <= 65535) {
+    std::vector<std::uint16_t> i16(idx.begin(), idx.end());
+    prim.indices = b.accessor(b.view(i16.data(), i16.size() * 2, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
+                              TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, i16.size());
+  } else {
+    prim.indices = b.accessor(b.view(idx.data(), idx.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
+                              TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
+  }
+  for (int s = 0; s < nshapes; ++s)
+    prim.targets.push_back({{"POSITION", target_accessor(b, face.expressions->deltas.row(s).data(), piece.vertices,
+                                                         o.min_displacement, o.sparse, stats)}});
+  for (int v : piece.vertices) local[static_cast<size_t>(v)] = -1;
+  stats.vertices += static_cast<int>(n);
+  stats.triangles += static_cast<int>(idx.size() / 3);
+  ++stats.primitives;
+  return prim;
+}
 
-  // Mesh extras: the target names (the convention three.js, Blender and Babylon.js read) and ours.
+// Mesh extras: the target names (the convention three.js, Blender and Babylon.js read) and ours.
+void set_mesh_extras(tinygltf::Mesh& gm, const ExportFace& face, const Checked& c, int nshapes) {
+  const bool labelled = face.labels.labels.size() > 0;
   nlohmann::json extras = nlohmann::json::object();
   if (nshapes > 0) {
     extras["targetNames"] = face.expressions->names;
@@ -452,8 +484,10 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
     extras["hanimface"] = h;
   }
   if (!extras.empty()) gm.extras = to_value(extras);
-  model.meshes.push_back(std::move(gm));
+}
 
+// The mesh's node, with the feature points as its children.
+void add_nodes(tinygltf::Model& model, const ExportFace& face, const GltfExportOptions& o) {
   tinygltf::Node root;
   root.name = o.name;
   root.mesh = 0;
@@ -463,14 +497,81 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
     for (int i = 0; i < P.size(); ++i) {
       tinygltf::Node n;
       n.name = P.names[static_cast<size_t>(i)];
-      n.translation = {static_cast<double>(static_cast<float>(P.positions(i, 0))),
-                       static_cast<double>(static_cast<float>(P.positions(i, 1))),
-                       static_cast<double>(static_cast<float>(P.positions(i, 2)))};
+      // Rounded to float one component at a time: in a braced list, GCC 12.2's SLP vectorizer at -O3
+      // dropped the rounding of two of the three once this code had a function of its own.
+      for (int k = 0; k < 3; ++k) n.translation.push_back(static_cast<double>(static_cast<float>(P.positions(i, k))));
       n.extras = to_value({{"feature_point", true}, {"vertex", P.vertices[static_cast<size_t>(i)]}});
       model.nodes[0].children.push_back(static_cast<int>(model.nodes.size()));
       model.nodes.push_back(std::move(n));
     }
   }
+}
+
+void add_animation(tinygltf::Model& model, Builder& b, const ExportFace& face, const Checked& c, int nshapes,
+                   GltfExportStats& stats) {
+  const WeightCurves& W = *face.curves;
+  const size_t keys = W.times.size();
+  std::vector<float> times(keys), weights(keys * static_cast<size_t>(nshapes), 0.0f);
+  for (size_t k = 0; k < keys; ++k) times[k] = static_cast<float>(W.times[k] - W.times[0]);
+  for (size_t k = 0; k < keys; ++k)
+    for (size_t j = 0; j < c.curve_shape.size(); ++j)
+      weights[k * static_cast<size_t>(nshapes) + static_cast<size_t>(c.curve_shape[j])] =
+          W.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j));
+  tinygltf::Animation anim;
+  anim.name = "expressions";
+  const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, 1, true, 0);
+  auto channel = [&](int output, const char* path) {
+    tinygltf::AnimationSampler s;
+    s.input = input;
+    s.output = output;
+    s.interpolation = "LINEAR";
+    anim.samplers.push_back(s);
+    tinygltf::AnimationChannel ch;
+    ch.sampler = static_cast<int>(anim.samplers.size()) - 1;
+    ch.target_node = 0;
+    ch.target_path = path;
+    anim.channels.push_back(ch);
+  };
+  if (nshapes > 0) channel(b.floats(weights, TINYGLTF_TYPE_SCALAR, 1, false, 0), "weights");
+  if (!face.poses.empty()) {
+    std::vector<float> rot, tr;
+    Eigen::Quaterniond prev = Eigen::Quaterniond::Identity();
+    for (const RigidPose& p : face.poses) {
+      Eigen::Quaterniond q = p.rotation.normalized();
+      if (q.dot(prev) < 0) q.coeffs() *= -1.0;  // the shorter arc between keys
+      prev = q;
+      for (double x : {q.x(), q.y(), q.z(), q.w()}) rot.push_back(static_cast<float>(x));
+      for (int k = 0; k < 3; ++k) tr.push_back(static_cast<float>(p.translation[k]));
+    }
+    channel(b.floats(rot, TINYGLTF_TYPE_VEC4, 4, false, 0), "rotation");
+    channel(b.floats(tr, TINYGLTF_TYPE_VEC3, 3, false, 0), "translation");
+  }
+  stats.keys = static_cast<int>(keys);
+  model.animations.push_back(std::move(anim));
+}
+
+tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const Checked& c, GltfExportStats& stats) {
+  const Mesh& m = face.mesh;
+  const int nv = m.num_vertices();
+  tinygltf::Model model;
+  model.asset.version = "2.0";
+  model.asset.generator = o.generator;
+  Builder b(model);
+
+  const std::vector<LabelPiece> pieces = export_pieces(face, o);
+  model.materials.push_back(skin_material());
+  const Eigen::MatrixXd N = o.normals ? rest_normals(m) : Eigen::MatrixXd();
+  const int nshapes = face.expressions ? face.expressions->num_shapes() : 0;
+
+  tinygltf::Mesh gm;
+  gm.name = o.name;
+  std::vector<int> local(static_cast<size_t>(nv), -1);
+  for (const LabelPiece& piece : pieces) gm.primitives.push_back(primitive(b, face, o, piece, N, local, stats));
+  stats.targets = nshapes;
+  set_mesh_extras(gm, face, c, nshapes);
+  model.meshes.push_back(std::move(gm));
+
+  add_nodes(model, face, o);
   stats.nodes = static_cast<int>(model.nodes.size());
   tinygltf::Scene scene;
   scene.name = o.name;
@@ -478,47 +579,7 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
   model.scenes.push_back(scene);
   model.defaultScene = 0;
 
-  if (face.curves) {
-    const WeightCurves& W = *face.curves;
-    const size_t keys = W.times.size();
-    std::vector<float> times(keys), weights(keys * static_cast<size_t>(nshapes), 0.0f);
-    for (size_t k = 0; k < keys; ++k) times[k] = static_cast<float>(W.times[k] - W.times[0]);
-    for (size_t k = 0; k < keys; ++k)
-      for (size_t j = 0; j < c.curve_shape.size(); ++j)
-        weights[k * static_cast<size_t>(nshapes) + static_cast<size_t>(c.curve_shape[j])] =
-            W.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j));
-    tinygltf::Animation anim;
-    anim.name = "expressions";
-    const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, 1, true, 0);
-    auto channel = [&](int output, const char* path) {
-      tinygltf::AnimationSampler s;
-      s.input = input;
-      s.output = output;
-      s.interpolation = "LINEAR";
-      anim.samplers.push_back(s);
-      tinygltf::AnimationChannel ch;
-      ch.sampler = static_cast<int>(anim.samplers.size()) - 1;
-      ch.target_node = 0;
-      ch.target_path = path;
-      anim.channels.push_back(ch);
-    };
-    if (nshapes > 0) channel(b.floats(weights, TINYGLTF_TYPE_SCALAR, 1, false, 0), "weights");
-    if (!face.poses.empty()) {
-      std::vector<float> rot, tr;
-      Eigen::Quaterniond prev = Eigen::Quaterniond::Identity();
-      for (const RigidPose& p : face.poses) {
-        Eigen::Quaterniond q = p.rotation.normalized();
-        if (q.dot(prev) < 0) q.coeffs() *= -1.0;  // the shorter arc between keys
-        prev = q;
-        for (double x : {q.x(), q.y(), q.z(), q.w()}) rot.push_back(static_cast<float>(x));
-        for (int k = 0; k < 3; ++k) tr.push_back(static_cast<float>(p.translation[k]));
-      }
-      channel(b.floats(rot, TINYGLTF_TYPE_VEC4, 4, false, 0), "rotation");
-      channel(b.floats(tr, TINYGLTF_TYPE_VEC3, 3, false, 0), "translation");
-    }
-    stats.keys = static_cast<int>(keys);
-    model.animations.push_back(std::move(anim));
-  }
+  if (face.curves) add_animation(model, b, face, c, nshapes, stats);
   model.buffers[0].name = "data";
   return model;
 }
