@@ -82,7 +82,9 @@ target_link_libraries(hanimface PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlo
 # find_package(hanimface) from an installed tree: the library, its headers, the CLI and the
 # viewer's files it copies (hanimfaceConfig.cmake finds the dependencies again).
 install(TARGETS hanimface EXPORT hanimfaceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(DIRECTORY ${PROJECT_SOURCE_DIR}/src/hanimface DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+# Headers shared only between the sources of one area (*_internal.hpp) are not part of the API.
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/src/hanimface DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp"
+  PATTERN "*_internal.hpp" EXCLUDE)
 install(EXPORT hanimfaceTargets NAMESPACE hanimface:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hanimface)
 configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/hanimfaceConfig.cmake.in
   ${PROJECT_BINARY_DIR}/hanimfaceConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hanimface)

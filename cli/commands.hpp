@@ -23,5 +23,7 @@ void add_landmark_points_commands(CLI::App& landmarks);
 void add_landmark_transfer_command(CLI::App& landmarks);
 /// track, landmark-map, landmark-tracks and track-eval (faces driven from video, docs/tracking.md).
 void add_track_commands(CLI::App& app);
+/// retarget and retarget-eval (shapes carried between faces, docs/retarget.md).
+void add_retarget_commands(CLI::App& app);
 
 }  // namespace hanimface::cli

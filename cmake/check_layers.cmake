@@ -4,7 +4,7 @@
 # Each entry: folder=layer. A folder may include its own layer's files and any lower layer's.
 set(layers
   core=0 catalog=1 mesh=1 io=2 procedural=3 render=3 hanim=4 gltf=4 formats=5 partition=6 landmarks=7
-  expression=8 tracking=9 eval=10)
+  expression=8 retarget=9 tracking=10 eval=11)
 foreach(entry ${layers})
   string(REPLACE "=" ";" kv ${entry})
   list(GET kv 0 folder)

@@ -238,6 +238,52 @@ TEST_F(DemoCommands, PointsWithRegionsTheMeshLacksGoThroughEveryCommand) {
   ASSERT_EQ(r.code, 0) << r.out;
 }
 
+// The demo's shapes onto the demo's head (its own points): the folder holds the target's neutral
+// and one OBJ per source shape in its vertex order, and nearly reproduces the shapes; bad inputs
+// are refused with the file named.
+TEST_F(DemoCommands, RetargetWritesAFolderAndAGlbAndRefusesBadInput) {
+  CliRun r = run_cli(fmt::format("retarget --from {} --to {} --points {} -o {}", d("expressions"), d("head.obj"),
+                                 d("points_loe3.json"), out("rt")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  ASSERT_TRUE(fs::exists(out("rt") + "/neutral.obj"));
+  const Mesh head = read_obj(d("head.obj"));
+  const Mesh neutral = read_obj(out("rt") + "/neutral.obj");
+  EXPECT_EQ(neutral.num_vertices(), head.num_vertices());
+  int shapes = 0;
+  for (const auto& e : fs::directory_iterator(d("expressions")))
+    if (e.path().extension() == ".obj" && e.path().filename().string().find("eutral") == std::string::npos) {
+      ++shapes;
+      EXPECT_TRUE(fs::exists(out("rt") + "/" + e.path().filename().string())) << e.path();
+    }
+  ASSERT_GT(shapes, 5);
+  // Onto itself the surface method returns each shape (smoothed a little): jawOpen within 10%.
+  const Mesh own = read_obj(d("expressions") + "/jawOpen.obj"), carried = read_obj(out("rt") + "/jawOpen.obj");
+  const double motion = (own.V - head.V).norm(), error = (carried.V - own.V).norm();
+  EXPECT_LT(error, 0.1 * motion) << error << " of " << motion;
+
+  r = run_cli(fmt::format("retarget --from {} --to {} --points {} -o {}", d("expressions"), d("head.obj"), d("points_loe3.json"),
+                          out("rt.glb")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_GT(fs::file_size(out("rt.glb")), 1000u);
+
+  r = run_cli(fmt::format("retarget --from {} --to {} -o {}", d("head.obj"), d("head.obj"), out("none")));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("no expression shapes"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(out("none")));
+  r = run_cli(fmt::format("retarget --from {} --to {} -o {}", d("expressions"), out("absent.obj"), out("none")));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("absent.obj"), std::string::npos) << r.out;
+  r = run_cli(fmt::format("retarget --from {} --to {} --method warp -o {}", d("expressions"), d("head.obj"), out("none")));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("surface, deformation-transfer"), std::string::npos) << r.out;
+
+  r = run_cli(fmt::format("retarget-eval --from {} --to {} -o {}", d("expressions"), d("expressions"), out("rte")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(out("rte") + "/retarget.md"));
+  const nlohmann::json j = nlohmann::json::parse(std::ifstream(out("rte") + "/retarget.json"));
+  EXPECT_GT(j.dump().size(), 100u);
+}
+
 TEST_F(DemoCommands, InfoAndConvertOnGltf) {
   write_text(out("quad.gltf"), fuzz::sample_gltf());
   write_text(out("quad.glb"), fuzz::sample_glb());

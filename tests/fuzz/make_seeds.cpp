@@ -61,6 +61,8 @@ int main(int argc, char** argv) {
             std::string("\x00\x00\x00\x03\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00\x02", 16));
     write_pc2(tmp / "a.pc2", fuzz::sample_animation());
     copy(out, "pc2", "sample.pc2", tmp / "a.pc2");
+    put(out, "shape_matches", "matches.csv",
+        "target,source\n# a comment\n\njawOpen,jawOpen\nmouthSmile, mouthSmileLeft + mouthSmileRight\r\n");
     write_weights_csv(tmp / "w.csv", fuzz::sample_curves());
     copy(out, "weights_csv", "frame.csv", tmp / "w.csv");
     put(out, "weights_csv", "time.csv", "\xEF\xBB\xBFtime, \"jawOpen\" ,smile\r\n# comment\r\n0,0,1\r\n0.5,+1,0.25e0\r\n");

@@ -58,6 +58,29 @@ Mesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
   return mesh;
 }
 
+BlendshapeSet read_shapes(const fs::path& path, const MeshReadOptions& options) {
+  if (!fs::exists(path)) throw IoError(fmt::format("{}: no such file or folder", path.string()));
+  if (fs::is_directory(path)) return read_blendshape_folder(path);
+  const std::string ext = lower_extension(path);
+  BlendshapeSet set;
+  if (ext == ".gltf" || ext == ".glb") {
+    set = read_gltf(path).shapes;
+  } else if (ext == ".x3d") {
+    X3dImportOptions xo;
+    xo.strict = options.strict;
+    X3dImport x = import_x3d(path, xo);
+    for (const auto& w : x.warnings) warn(fmt::format("{}: {}", path.string(), w));
+    set = std::move(x.expressions);
+    set.neutral = std::move(x.mesh);
+  } else {
+    throw Error(fmt::format("{}: no expression shapes in a '{}' file (expected a blendshape folder, .gltf, .glb or .x3d)",
+                            path.string(), ext));
+  }
+  check_mesh(set.neutral, path, options);
+  if (set.neutral.F.rows() == 0 && set.neutral.num_polygons() > 0) triangulate(set.neutral);
+  return set;
+}
+
 void write_mesh(const fs::path& path, const Mesh& mesh) {
   const std::string ext = lower_extension(path);
   if (ext == ".obj") return write_obj(path, mesh);

@@ -41,6 +41,11 @@ void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 Animation read_animation(const std::filesystem::path& anim, const std::filesystem::path& weights_csv = {},
                          const Mesh* rest = nullptr, const MeshReadOptions& options = {});
 
+/// The expression shapes of a file: a blendshape folder (read_blendshape_folder), a .gltf/.glb's
+/// morph targets (names kept), or an X3D face's displacer sets (import_x3d, its warnings reported
+/// through warn()). The neutral is the file's mesh. Error for other types.
+BlendshapeSet read_shapes(const std::filesystem::path& path, const MeshReadOptions& options = {});
+
 /// Write an animation as .pc2, or as a folder of OBJ frames (`frame_0000.obj` ...; with the frame
 /// names when the animation has them, `frame_0000_jawOpen.obj`) over the polygons of `topology`
 /// when `path` has no extension.

@@ -319,6 +319,20 @@ std::string canonical_shape_name(const std::string& name) {
 }
 }  // namespace
 
+std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name) {
+  std::vector<int> targets;
+  if (int s = set.find(name); s >= 0) return {s};
+  const std::string key = canonical_shape_name(name);
+  for (size_t s = 0; s < set.names.size(); ++s)
+    if (canonical_shape_name(set.names[s]) == key) targets.push_back(static_cast<int>(s));
+  if (targets.empty())
+    for (size_t s = 0; s < set.names.size(); ++s) {
+      const std::string c = canonical_shape_name(set.names[s]);
+      if (c == key + "l" || c == key + "r") targets.push_back(static_cast<int>(s));
+    }
+  return targets;
+}
+
 WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const fs::path& csv_name,
                                      const WeightMatchOptions& options) {
   WeightCurves out;
@@ -328,20 +342,9 @@ WeightCurves match_weights_to_shapes(const WeightCurves& curves, const Blendshap
   out.head_rotation = curves.head_rotation;
   out.eye_rotation = curves.eye_rotation;
   out.W = MatrixXfR::Zero(curves.W.rows(), set.num_shapes());
-  std::vector<std::string> canon(set.names.size());
-  for (size_t s = 0; s < set.names.size(); ++s) canon[s] = canonical_shape_name(set.names[s]);
   std::vector<std::string> unknown;
   for (size_t c = 0; c < curves.names.size(); ++c) {
-    std::vector<int> targets;
-    if (int s = set.find(curves.names[c]); s >= 0) targets.push_back(s);
-    if (targets.empty()) {
-      const std::string key = canonical_shape_name(curves.names[c]);
-      for (size_t s = 0; s < canon.size(); ++s)
-        if (canon[s] == key) targets.push_back(static_cast<int>(s));
-      if (targets.empty())
-        for (size_t s = 0; s < canon.size(); ++s)
-          if (canon[s] == key + "l" || canon[s] == key + "r") targets.push_back(static_cast<int>(s));
-    }
+    const std::vector<int> targets = shapes_named(set, curves.names[c]);
     if (targets.empty()) unknown.push_back(curves.names[c]);
     for (int s : targets) out.W.col(s) += curves.W.col(static_cast<Eigen::Index>(c));
   }

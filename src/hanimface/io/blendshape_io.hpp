@@ -50,6 +50,12 @@ struct WeightMatchOptions {
   bool strict = false;
 };
 
+/// The shapes of `set` a name means: the shape of that name; else those whose name is the same up
+/// to case, `_`, ` ` and `-`, with `Left`/`Right` read as `L`/`R` (`EyeBlinkLeft` = `eyeBlink_L`);
+/// else both sides of an unsided name the set splits (`BrowInnerUp` = `browInnerUp_L` and
+/// `browInnerUp_R`). Empty when none.
+std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name);
+
 /// Match curve names to the shapes of `set`: exact names first, then ARKit spellings
 /// (`EyeBlinkLeft` ↔ `eyeBlink_L`, case-insensitive), and a curve for an unsided ARKit shape
 /// (`BrowInnerUp`, `CheekPuff`) drives both `_L` and `_R` shapes when the set splits it. Columns

@@ -816,6 +816,14 @@ std::vector<int> coarsen_feature_vertices(const Mesh& mesh, const std::vector<in
   return points_from_labels(mesh, coarse, static_cast<int>(regions_at_loe(loe).size()));
 }
 
+std::optional<PlacementPreset> detect_placement_preset(const Mesh& mesh) {
+  if (mesh.num_vertices() == 26719 && mesh.UV.rows() > 0) return PlacementPreset::IctFaceKit;
+  const Mesh& head = make_procedural_head().shapes.neutral;
+  if (mesh.num_vertices() == head.num_vertices() && position_hash(mesh.V) == position_hash(head.V))
+    return PlacementPreset::ProceduralHead;
+  return std::nullopt;
+}
+
 FeaturePoints place_feature_points(const Mesh& mesh, PlacementPreset preset, int loe) {
   if (loe < 1 || loe > 3) throw Error(fmt::format("level of expression {} (expected 1, 2 or 3)", loe));
   std::vector<int> loe3;

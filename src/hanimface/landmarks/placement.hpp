@@ -20,6 +20,7 @@
 
 #include <Eigen/Core>
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,10 @@ enum class PlacementPreset {
 /// "ict-facekit" or "procedural-head"; Error listing both otherwise.
 PlacementPreset parse_placement_preset(const std::string& name);
 std::string preset_name(PlacementPreset preset);
+
+/// The preset a mesh is made for: IctFaceKit for 26,719 vertices with UVs (ICT-FaceKit's topology,
+/// any identity), ProceduralHead for the default procedural head (same position hash); none otherwise.
+std::optional<PlacementPreset> detect_placement_preset(const Mesh& mesh);
 
 /// LOE 3 feature vertices (122, catalog order) of a mesh with the ICT-FaceKit topology (vertex
 /// order as in ICT-FaceKit's generic_neutral_mesh.obj, with its UVs: the tongue is told from the

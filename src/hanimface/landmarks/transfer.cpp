@@ -3,6 +3,7 @@
 #include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/mesh/surface_index.hpp"
 #include "hanimface/mesh/topology.hpp"
 
 #include <fmt/format.h>
@@ -41,28 +42,6 @@ Similarity fit_similarity(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, bo
 
 namespace {
 
-// Ericson, Real-Time Collision Detection §5.1.5: closest point of triangle abc to p.
-Eigen::Vector3d closest_on_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                                    const Eigen::Vector3d& c) {
-  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return a;
-  const Eigen::Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return b;
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + ab * (d1 / (d1 - d3));
-  const Eigen::Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return c;
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + ac * (d2 / (d2 - d6));
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-  const double denom = 1.0 / (va + vb + vc);
-  return a + ab * (vb * denom) + ac * (vc * denom);
-}
-
 const std::set<std::string>& face_areas() {
   static const std::set<std::string> areas = {"eye", "eyebrow", "nose", "mouth", "forehead", "cheek", "chin", "temple"};
   return areas;
@@ -74,8 +53,8 @@ Eigen::Vector3d closest_point_on_mesh(const Mesh& mesh, const Eigen::Vector3d& p
   double best = std::numeric_limits<double>::infinity();
   Eigen::Vector3d out = p;
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
-    const Eigen::Vector3d q = closest_on_triangle(p, mesh.V.row(mesh.F(f, 0)).transpose(), mesh.V.row(mesh.F(f, 1)).transpose(),
-                                                  mesh.V.row(mesh.F(f, 2)).transpose());
+    const Eigen::Vector3d q = closest_point_on_triangle(
+        p, mesh.V.row(mesh.F(f, 0)).transpose(), mesh.V.row(mesh.F(f, 1)).transpose(), mesh.V.row(mesh.F(f, 2)).transpose());
     const double d = (q - p).squaredNorm();
     if (d < best) {
       best = d;
@@ -104,88 +83,6 @@ Eigen::Vector3d parse_axis(const std::string& text, const std::string& option) {
 namespace {
 
 using KdTree = nanoflann::KDTreeEigenMatrixAdaptor<Eigen::MatrixXd, 3, nanoflann::metric_L2_Simple>;
-
-// The vertices that triangles use, and where they are in the mesh: a loose vertex is no surface
-// (an OBJ may carry stray ones), and a point must not land on it. All of them when none is used.
-std::vector<Eigen::Index> used_vertices(const Mesh& mesh) {
-  std::vector<char> used(static_cast<size_t>(mesh.V.rows()), 0);
-  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) used[static_cast<size_t>(mesh.F(f, k))] = 1;
-  std::vector<Eigen::Index> out;
-  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-    if (used[static_cast<size_t>(v)] || mesh.F.rows() == 0) out.push_back(v);
-  return out;
-}
-
-Eigen::MatrixXd rows_of(const Eigen::MatrixXd& V, const std::vector<Eigen::Index>& rows) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), 3);
-  for (size_t i = 0; i < rows.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = V.row(rows[i]);
-  return out;
-}
-
-// The target's vertices in a k-d tree and, per vertex, the triangles around it: nearest vertices
-// and closest surface points (over the triangles around the nearest few vertices) in microseconds.
-class SurfaceIndex {
- public:
-  explicit SurfaceIndex(const Mesh& mesh)
-      : mesh_(mesh), vertex_of_(used_vertices(mesh)), points_(rows_of(mesh.V, vertex_of_)), tree_(3, std::cref(points_), 16) {
-    const Eigen::Index nv = mesh.V.rows();
-    offsets_.assign(static_cast<size_t>(nv) + 1, 0);
-    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-      for (int k = 0; k < 3; ++k) ++offsets_[static_cast<size_t>(mesh.F(f, k)) + 1];
-    for (Eigen::Index v = 0; v < nv; ++v) offsets_[static_cast<size_t>(v) + 1] += offsets_[static_cast<size_t>(v)];
-    triangles_.resize(static_cast<size_t>(offsets_.back()));
-    std::vector<int> fill(offsets_.begin(), offsets_.end() - 1);
-    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-      for (int k = 0; k < 3; ++k)
-        triangles_[static_cast<size_t>(fill[static_cast<size_t>(mesh.F(f, k))]++)] = static_cast<int>(f);
-  }
-  /// The vertices triangles use (the only ones nearest() returns).
-  const std::vector<Eigen::Index>& surface_vertices() const { return vertex_of_; }
-  /// The k nearest vertices (fewer when the mesh is smaller), nearest first.
-  int nearest(const Eigen::Vector3d& p, int k, Eigen::Index* out, double* d2) const {
-    const size_t n = std::min<size_t>(static_cast<size_t>(k), vertex_of_.size());
-    nanoflann::KNNResultSet<double, Eigen::Index> rs(n);
-    rs.init(out, d2);
-    tree_.index->findNeighbors(rs, p.data(), nanoflann::SearchParams());
-    for (size_t i = 0; i < rs.size(); ++i) out[i] = vertex_of_[static_cast<size_t>(out[i])];
-    return static_cast<int>(rs.size());
-  }
-  /// Closest point on the triangles around the 4 nearest vertices; `triangle` gets its index.
-  Eigen::Vector3d closest(const Eigen::Vector3d& p, int* triangle = nullptr) const {
-    Eigen::Index idx[4];
-    double d2[4];
-    const int n = nearest(p, 4, idx, d2);
-    double best = std::numeric_limits<double>::infinity();
-    Eigen::Vector3d out = mesh_.V.row(idx[0]).transpose();
-    int best_f = -1;
-    for (int i = 0; i < n; ++i)
-      for (int k = offsets_[static_cast<size_t>(idx[i])]; k < offsets_[static_cast<size_t>(idx[i]) + 1]; ++k) {
-        const int f = triangles_[static_cast<size_t>(k)];
-        const Eigen::Vector3d q =
-            closest_on_triangle(p, mesh_.V.row(mesh_.F(f, 0)).transpose(), mesh_.V.row(mesh_.F(f, 1)).transpose(),
-                                mesh_.V.row(mesh_.F(f, 2)).transpose());
-        if (const double d = (q - p).squaredNorm(); d < best) best = d, out = q, best_f = f;
-      }
-    if (triangle) *triangle = best_f;
-    return out;
-  }
-  /// Unit normal of a triangle by its winding (zero for a degenerate one).
-  Eigen::Vector3d normal(int f) const {
-    if (f < 0) return Eigen::Vector3d::Zero();
-    const Eigen::Vector3d a = mesh_.V.row(mesh_.F(f, 0)), b = mesh_.V.row(mesh_.F(f, 1)), c = mesh_.V.row(mesh_.F(f, 2));
-    const Eigen::Vector3d n = (b - a).cross(c - a);
-    const double len = n.norm();
-    return len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
-  }
-
- private:
-  const Mesh& mesh_;
-  std::vector<Eigen::Index> vertex_of_;  // tree row -> mesh vertex
-  Eigen::MatrixXd points_;
-  KdTree tree_;
-  std::vector<int> offsets_, triangles_;
-};
 
 // Area-weighted vertex normals by winding.
 Eigen::MatrixXd vertex_normals(const Mesh& m) {
@@ -326,7 +223,7 @@ struct IcpProblem {
     for (int it = 0; it < iterations; ++it) {
       for (Eigen::Index i = 0; i < n; ++i) {
         Q.row(i) = T.apply(S.row(i).transpose()).transpose();
-        C.row(i) = target.closest(Q.row(i).transpose()).transpose();
+        C.row(i) = target.closest(Q.row(i).transpose()).position.transpose();
         d[i] = (C.row(i) - Q.row(i)).norm();
       }
       std::vector<double> sorted(d.data(), d.data() + n);
@@ -359,7 +256,9 @@ struct IcpProblem {
     for (Eigen::Index i = 0; i < S.rows(); ++i) {
       const Eigen::Vector3d q = T.apply(S.row(i).transpose());
       int tri = -1;
-      const Eigen::Vector3d c = target.closest(q, &tri);
+      const SurfacePoint hit = target.closest(q);
+      tri = hit.triangle;
+      const Eigen::Vector3d c = hit.position;
       if ((c - q).norm() > tol) continue;
       const double dot = (T.R * N.row(i).transpose()).dot(target.normal(tri));
       if (std::abs(dot) < 0.5) continue;  // normals within 60 degrees, either winding
@@ -431,7 +330,9 @@ std::vector<char> skin_of(const Mesh& target, const SurfaceIndex& index, const E
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
   for (Eigen::Index i = 0; i < S.rows(); ++i) {
     int tri = -1;
-    const Eigen::Vector3d c = index.closest(S.row(i).transpose(), &tri);
+    const SurfacePoint hit = index.closest(S.row(i).transpose());
+    tri = hit.triangle;
+    const Eigen::Vector3d c = hit.position;
     if (tri < 0) continue;
     for (int k = 0; k < 3; ++k) {
       const int v = target.F(tri, k);
@@ -462,8 +363,8 @@ Eigen::Vector3d closest_off_skin(const Mesh& target, const std::vector<char>& sk
         skin[static_cast<size_t>(target.F(f, 2))])
       continue;
     const Eigen::Vector3d c =
-        closest_on_triangle(p, target.V.row(target.F(f, 0)).transpose(), target.V.row(target.F(f, 1)).transpose(),
-                            target.V.row(target.F(f, 2)).transpose());
+        closest_point_on_triangle(p, target.V.row(target.F(f, 0)).transpose(), target.V.row(target.F(f, 1)).transpose(),
+                                  target.V.row(target.F(f, 2)).transpose());
     if (const double d = (c - p).squaredNorm(); d < nearest) nearest = d, out = c;
   }
   return out;
@@ -504,7 +405,7 @@ void bend_onto(const SurfaceIndex& index, Eigen::MatrixXd& S, Eigen::MatrixXd& P
     const double radius = o.smoothing * diagonal * std::pow(0.7, it);
     Eigen::MatrixXd R(S.rows(), 3);
     tbb::parallel_for(Eigen::Index{0}, S.rows(), [&](Eigen::Index i) {
-      R.row(i) = (index.closest(S.row(i).transpose()) - S.row(i).transpose()).transpose();
+      R.row(i) = (index.closest(S.row(i).transpose()).position - S.row(i).transpose()).transpose();
     });
     const auto field = [&](const Eigen::RowVector3d& x) {
       const Eigen::VectorXd w = (-(S.rowwise() - x).rowwise().squaredNorm() / (2 * radius * radius)).array().exp();
@@ -762,6 +663,17 @@ Fitted fit_onto(const Mesh& source, const FeaturePoints& points, FaceSamples& fs
 
 // 4. Project the points, each to its own target vertex; leave out those of anatomy the target
 // lacks.
+// The median and largest residual of the face-area points.
+void face_residual_range(TransferResult& result) {
+  std::vector<double> sorted;
+  for (const TransferredPoint& p : result.report)
+    if (p.face_area) sorted.push_back(p.residual);
+  if (sorted.empty()) return;
+  std::sort(sorted.begin(), sorted.end());
+  result.median_face_residual = sorted[sorted.size() / 2];
+  result.max_face_residual = sorted.back();
+}
+
 void project_points(const Mesh& target, const SurfaceIndex& index, const FeaturePoints& points, const PointRegions& pr,
                     const Fitted& fit, const TransferOptions& o, TransferResult& result) {
   const std::vector<char> skin = skin_of(target, index, fit.S);
@@ -771,12 +683,11 @@ void project_points(const Mesh& target, const SurfaceIndex& index, const Feature
   result.points.mesh_vertices = target.num_vertices();
   result.points.mesh_hash = position_hash_hex(target.V);
   std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
-  std::vector<double> face_res;
   std::vector<Eigen::RowVector3d> kept;
   for (int i = 0; i < points.size(); ++i) {
     const Eigen::Vector3d p = fit.P.row(i).transpose();
     const Placement where = placement_of(*pr.region[static_cast<size_t>(i)]);
-    Eigen::Vector3d q = index.closest(p);
+    Eigen::Vector3d q = index.closest(p).position;
     if (where == Placement::Interior) {
       // Only surface the fitted face did not land on counts: on a face without a mouth cavity the
       // nearest surface to a tooth is the lips, skin.
@@ -820,7 +731,6 @@ void project_points(const Mesh& target, const SurfaceIndex& index, const Feature
     tp.face_area = pr.face_point[static_cast<size_t>(i)] != 0;
     tp.outward = outward;
     tp.confidence = 1.0 / (1.0 + std::pow(residual / (0.03 * face), 2));
-    if (tp.face_area) face_res.push_back(tp.residual);
     result.report.push_back(tp);
     result.points.names.push_back(tp.region);
     result.points.vertices.push_back(best_v);
@@ -828,12 +738,131 @@ void project_points(const Mesh& target, const SurfaceIndex& index, const Feature
   }
   result.points.positions.resize(static_cast<Eigen::Index>(kept.size()), 3);
   for (size_t k = 0; k < kept.size(); ++k) result.points.positions.row(static_cast<Eigen::Index>(k)) = kept[k];
-  if (!face_res.empty()) {
-    std::vector<double> sorted = face_res;
-    std::sort(sorted.begin(), sorted.end());
-    result.median_face_residual = sorted[sorted.size() / 2];
-    result.max_face_residual = sorted.back();
+  face_residual_range(result);
+}
+
+// 4b. Which lip a lip point landed on. Where the lips nearly touch across a mouth opening, the
+// closest vertex to an upper lip point may lie on the lower lip (Apple's ARKit face: its lips are
+// 0.1 mm apart, and every upper vermilion point landed on the lower lip). The opening's boundary
+// loop, split at its corners, has an upper and a lower half; along the surface, which cannot cross
+// the opening, every vertex of the upper lip is nearer the upper half, however close the lower lip
+// is in space. A lip point on the wrong side goes to the nearest unused vertex on its own. A face
+// whose lips are joined has no such loop, and its points stay where they landed.
+void keep_lips_on_their_side(const Mesh& target, const FeaturePoints& points, const Fitted& fit, const Eigen::Vector3d& left,
+                             const Eigen::Vector3d& up, TransferResult& result) {
+  const int loe = points.loe >= 1 && points.loe <= kMaxLoe ? points.loe : kMaxLoe;
+  auto lip_of = [&](const std::string& name) {  // +1 upper lip, -1 lower lip, 0 neither
+    const Region* r = find_region(loe, name);
+    // The mouth's corners lie on both lips.
+    if (!r || name.find("commissure") != std::string::npos) return 0;
+    const std::string& base = ancestor_at(*r, 1).name;
+    if (base == "Mid_upper_vermillion_lip" || base == "Left_upper_vermillion_lip" || base == "Right_upper_vermillion_lip")
+      return 1;
+    if (base == "Center_lower_vermillion_lip" || base == "Left_lower_vermillion_lip" || base == "Right_lower_vermillion_lip")
+      return -1;
+    return 0;
+  };
+  std::map<std::string, int> fitted_row;
+  for (int i = 0; i < points.size(); ++i) fitted_row[points.names[static_cast<size_t>(i)]] = i;
+  Eigen::Vector3d mouth = Eigen::Vector3d::Zero();
+  int lips = 0;
+  for (const auto& name : result.points.names)
+    if (lip_of(name) != 0) mouth += fit.P.row(fitted_row.at(name)).transpose(), ++lips;
+  if (lips == 0) return;
+  mouth /= lips;
+  // The opening: the boundary loop nearest the fitted lips, within a sixth of the face.
+  const std::vector<std::vector<int>> loops = boundary_loops(target.F, target.num_vertices());
+  const std::vector<int>* loop = nullptr;
+  double nearest_loop = fit.face / 6;
+  for (const auto& l : loops) {
+    if (l.size() < 6) continue;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int v : l) c += target.V.row(v).transpose();
+    if (const double d = (c / static_cast<double>(l.size()) - mouth).norm(); d < nearest_loop) nearest_loop = d, loop = &l;
   }
+  if (!loop) return;
+  // Its corners: the extremes along the face's left; its halves between them. A hole narrower
+  // than half the fitted lips (Jin's lips are joined but for a gap of 8 vertices) is no opening
+  // between them.
+  const std::vector<int>& L = *loop;
+  size_t a = 0, b = 0;
+  for (size_t i = 0; i < L.size(); ++i) {
+    if (target.V.row(L[i]).dot(left) > target.V.row(L[a]).dot(left)) a = i;
+    if (target.V.row(L[i]).dot(left) < target.V.row(L[b]).dot(left)) b = i;
+  }
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const auto& name : result.points.names)
+    if (lip_of(name) != 0) {
+      const double x = fit.P.row(fitted_row.at(name)).dot(left);
+      lo = std::min(lo, x), hi = std::max(hi, x);
+    }
+  if ((target.V.row(L[a]) - target.V.row(L[b])).dot(left) < 0.5 * (hi - lo)) return;
+  std::vector<int> half[2];
+  for (size_t i = a;; i = (i + 1) % L.size()) {
+    half[0].push_back(L[i]);
+    if (i == b) break;
+  }
+  for (size_t i = b;; i = (i + 1) % L.size()) {
+    half[1].push_back(L[i]);
+    if (i == a) break;
+  }
+  // The upper half is the one whose neighbours off the loop lie higher.
+  const Adjacency adj = vertex_adjacency(target);
+  std::vector<char> on_loop(static_cast<size_t>(target.num_vertices()), 0);
+  for (int v : L) on_loop[static_cast<size_t>(v)] = 1;
+  double height[2] = {0, 0};
+  for (int h = 0; h < 2; ++h) {
+    int n = 0;
+    for (int v : half[h])
+      for (int u : adj.of(v))
+        if (!on_loop[static_cast<size_t>(u)]) height[h] += target.V.row(u).dot(up), ++n;
+    height[h] = n ? height[h] / n : 0.0;
+  }
+  const std::vector<int>& upper = height[0] > height[1] ? half[0] : half[1];
+  const std::vector<int>& lower = height[0] > height[1] ? half[1] : half[0];
+  auto along_surface = [&](const std::vector<int>& from) {
+    std::vector<double> d(static_cast<size_t>(target.num_vertices()), std::numeric_limits<double>::infinity());
+    using Item = std::pair<double, int>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<>> queue;
+    for (int v : from) d[static_cast<size_t>(v)] = 0, queue.push({0.0, v});
+    while (!queue.empty()) {
+      const auto [dv, v] = queue.top();
+      queue.pop();
+      if (dv > d[static_cast<size_t>(v)]) continue;
+      for (int u : adj.of(v))
+        if (const double du = dv + (target.V.row(u) - target.V.row(v)).norm(); du < d[static_cast<size_t>(u)])
+          d[static_cast<size_t>(u)] = du, queue.push({du, u});
+    }
+    return d;
+  };
+  const std::vector<double> du = along_surface(upper), dl = along_surface(lower);
+  std::vector<char> used(static_cast<size_t>(target.num_vertices()), 0);
+  for (int v : result.points.vertices) used[static_cast<size_t>(v)] = 1;
+  for (int i = 0; i < result.points.size(); ++i) {
+    const int side = lip_of(result.points.names[static_cast<size_t>(i)]);
+    const auto on_side = [&](int u) {
+      const double x = du[static_cast<size_t>(u)], y = dl[static_cast<size_t>(u)];
+      return std::isfinite(x) && std::isfinite(y) && (side == 1 ? x < y : y < x);
+    };
+    const int v = result.points.vertices[static_cast<size_t>(i)];
+    if (side == 0 || on_side(v)) continue;
+    const Eigen::Vector3d p = fit.P.row(fitted_row.at(result.points.names[static_cast<size_t>(i)])).transpose();
+    int best = -1;
+    double nearest = std::numeric_limits<double>::infinity();
+    for (int u = 0; u < target.num_vertices(); ++u)
+      if (!used[static_cast<size_t>(u)] && on_side(u))
+        if (const double d = (target.V.row(u).transpose() - p).squaredNorm(); d < nearest) nearest = d, best = u;
+    if (best < 0) continue;
+    used[static_cast<size_t>(v)] = 0;
+    used[static_cast<size_t>(best)] = 1;
+    result.points.vertices[static_cast<size_t>(i)] = best;
+    result.points.positions.row(i) = target.V.row(best);
+    TransferredPoint& r = result.report[static_cast<size_t>(i)];
+    r.vertex = best;
+    r.residual = std::sqrt(nearest);
+    r.confidence = 1.0 / (1.0 + std::pow(r.residual / (0.03 * fit.face), 2));
+  }
+  face_residual_range(result);
 }
 
 // 5. Is it a fit? Mirror pairs must keep their sides along the fitted left axis.
@@ -912,6 +941,7 @@ TransferResult transfer_points(const Mesh& source_in, const FeaturePoints& point
   if (!best.plausible) result.confidence = 0.0;
 
   project_points(target, index, points, pr, fit, o, result);
+  keep_lips_on_their_side(target, points, fit, total.R * fs.frame.left, total.R * fs.frame.up, result);
   judge_fit(loe, total.R * fs.frame.left, runner_up, o, result);
   return result;
 }

@@ -48,4 +48,22 @@ class RbfInterpolator {
   Eigen::MatrixXf B_;
 };
 
+/// The same interpolant for given values at arbitrary centres: a field through space, such as a
+/// warp of one face onto another (its values the offsets at corresponding points).
+class RbfField {
+ public:
+  /// Centres #K by 3, values #K by D. `smoothing`, when given, is each centre's diagonal term
+  /// instead of options.smoothing: a soft centre is approximated, not interpolated. Error as for
+  /// RbfInterpolator::fit, or when the counts differ.
+  void fit(const Eigen::MatrixXd& centres, const Eigen::MatrixXd& values, const RbfOptions& options = {},
+           const Eigen::VectorXd* smoothing = nullptr);
+  /// The field at the rows of X (#X by 3): #X by D.
+  Eigen::MatrixXd operator()(const Eigen::MatrixXd& X) const;
+  bool empty() const { return centres_.rows() == 0; }
+
+ private:
+  Eigen::MatrixXd centres_, coefficients_;
+  RbfKernel kernel_ = RbfKernel::Biharmonic;
+};
+
 }  // namespace hanimface

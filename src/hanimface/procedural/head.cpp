@@ -1,7 +1,7 @@
 #include "hanimface/procedural/head.hpp"
 
 #include "hanimface/core/error.hpp"
-#include "hanimface/procedural/head_shapes.hpp"
+#include "hanimface/procedural/head_shapes_internal.hpp"
 
 #include <Eigen/Geometry>
 

@@ -1,5 +1,5 @@
 // The procedural head's expressions: analytic deltas on the vertices head.cpp builds.
-#include "hanimface/procedural/head_shapes.hpp"
+#include "hanimface/procedural/head_shapes_internal.hpp"
 
 #include <string>
 
