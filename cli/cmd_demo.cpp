@@ -40,9 +40,14 @@ void print_demo_summary(const DemoResult& r, const fs::path& dir, double secs) {
                  row.error.mask_rmse);
     else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
   fmt::print(
+      "retarget: the {} shapes onto the head remeshed coarser ({} vertices), against its own shapes (of no motion): surface "
+      "{:.3f}, deformation transfer {:.3f}, rbf {:.3f} (retarget/)\n",
+      r.retarget.shapes, r.retarget.target_vertices, r.retarget.surface, r.retarget.deformation_transfer, r.retarget.rbf);
+  fmt::print(
       "wrote {} (head.obj, expressions/, weights.csv, animation.pc2, points_loe3.json, labels_loe3.json, "
       "model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md, eval_loe3.json, head_front.png, "
-      "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, error_codec_rbf_ridge.png, view/) in "
+      "head_left.png, animation_frame.png, partition_loe3.png, codec_error_loe3.png, error_codec_rbf_ridge.png, retarget/, "
+      "view/) in "
       "{:.2f} s\n",
       dir.string(), secs);
 }

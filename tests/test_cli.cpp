@@ -128,6 +128,22 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
     EXPECT_LT(moving["region codec (improved)"], 0.5 * moving["no motion"]);
     EXPECT_LT(moving["region codec (improved, 3x3)"], 0.5 * moving["no motion"]);
   }
+  // The retarget row: the shapes on a coarser remesh of the head come close to its own shapes,
+  // the surface method closer than the points' RBF. Measured: 0.168 against 0.431 (deformation
+  // transfer 0.137).
+  {
+    EXPECT_TRUE(std::filesystem::exists(dir / "demo" / "retarget" / "shapes" / "jawOpen.obj"));
+    EXPECT_TRUE(std::filesystem::exists(dir / "demo" / "retarget" / "retarget.md"));
+    const auto at = r.out.find("retarget: the 11 shapes onto the head remeshed coarser");
+    ASSERT_NE(at, std::string::npos) << r.out;
+    double surface = 1, dt = 1, rbf = 1;
+    ASSERT_EQ(std::sscanf(r.out.c_str() + r.out.find("surface ", at), "surface %lf, deformation transfer %lf, rbf %lf", &surface,
+                          &dt, &rbf),
+              3)
+        << r.out;
+    EXPECT_LT(surface, 0.3);
+    EXPECT_LT(surface, 0.6 * rbf);
+  }
   // What it wrote reads back: the animation over the head, the labels over its vertices.
   const Mesh head = read_obj(dir / "demo" / "head.obj");
   const Animation a = read_pc2(dir / "demo" / "animation.pc2", &head.V);

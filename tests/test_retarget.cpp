@@ -102,7 +102,7 @@ double mean_ratio(const RetargetEval& e, RetargetMethod m) {
 }  // namespace
 
 // Same generator, same style, another identity: what remains is the method's own error. Measured
-// (mean over the 11 shapes, of "no motion"): surface 0.242, deformation transfer 0.216, RBF warp 0.433.
+// (mean over the 11 shapes, of "no motion"): surface 0.144, deformation transfer 0.208, RBF warp 0.433.
 TEST(Retarget, OntoAnotherIdentityOfTheSameGeneratorOnlyTheMethodsErrorRemains) {
   HeadOptions o;
   o.resolution = 64;
@@ -115,10 +115,8 @@ TEST(Retarget, OntoAnotherIdentityOfTheSameGeneratorOnlyTheMethodsErrorRemains) 
   const double surface = mean_ratio(e, RetargetMethod::Surface), rbf = mean_ratio(e, RetargetMethod::RbfWarp);
   std::printf("identity -> identity: surface %.3f, deformation transfer %.3f, rbf %.3f of no motion\n", surface,
               mean_ratio(e, RetargetMethod::DeformationTransfer), rbf);
-  // Issue 23 asks for 0.15; the bend also stretches each shape's motion (the longer lower face
-  // opens the jaw further), which the similarity does not carry.
-  EXPECT_LT(surface, 0.3);
-  EXPECT_LT(surface, 0.75 * rbf);
+  EXPECT_LT(surface, 0.15);
+  EXPECT_LT(surface, 0.5 * rbf);
 }
 
 // The correspondence comes from the points' names and the surfaces: the target's vertex order

@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/eval/codec_method.hpp"
 #include "hanimface/eval/metrics.hpp"
+#include "hanimface/eval/retarget_eval.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_export.hpp"
 #include "hanimface/expression/model_io.hpp"
@@ -12,6 +13,7 @@
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
+#include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/partition/partition.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -20,6 +22,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <tuple>
 
 namespace hanimface {
 
@@ -241,6 +244,65 @@ EvalReport write_evaluation(const fs::path& dir, const ProceduralHead& head, con
 
 }  // namespace
 
+// The shapes onto the same head built coarser (other vertices, other triangles): a retarget with
+// a known answer, the coarse head's own shapes. Both take their points from the head's recipes.
+DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, const FeaturePoints& points, Progress* progress) {
+  HeadOptions coarse_options;
+  coarse_options.resolution = 72;
+  const ProceduralHead coarse = make_procedural_head(coarse_options);
+  const FeaturePoints coarse_points = make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(coarse));
+  const RetargetEval e = evaluate_retarget(head.shapes, points, coarse.shapes, coarse_points);
+  fs::create_directories(dir / "retarget");
+  write_blendshape_folder(dir / "retarget" / "shapes", e.predicted.front());
+  write_file_atomic(dir / "retarget" / "retarget.md", [&](std::ostream& os) {
+    os << "# The demo head's shapes on a coarser remesh of it\n\n"
+       << fmt::format("{} shapes onto {} vertices; mean over shapes of the RMSE over the moving vertices / no motion:\n\n",
+                      e.shapes.size(), coarse.shapes.neutral.num_vertices())
+       << "| method | mean | median |\n|---|---|---|\n";
+    for (const auto& m : e.summary)
+      os << fmt::format("| {} | {:.3f} | {:.3f} |\n", retarget_method_name(m.method), m.mean, m.median);
+    os << "\n| shape | moving vertices |";
+    for (RetargetMethod m : e.methods) os << " " << retarget_method_name(m) << " |";
+    os << "\n|---|---|";
+    for (size_t k = 0; k < e.methods.size(); ++k) os << "---|";
+    os << "\n";
+    for (const auto& x : e.shapes) {
+      os << fmt::format("| {} | {} |", x.match.target, x.moving);
+      for (double v : x.ratio) os << fmt::format(" {:.3f} |", v);
+      os << "\n";
+    }
+  });
+  // The coarse head's own jawOpen and smile beside the retargeted ones.
+  std::vector<Image> panels;
+  std::vector<std::string> captions;
+  for (const char* name : {"jawOpen", "mouthSmile_L"}) {
+    const int own = coarse.shapes.find(name), carried = e.predicted.front().find(name);
+    if (own < 0 || carried < 0) continue;
+    const std::tuple<const BlendshapeSet*, int, const char*> sides[] = {{&coarse.shapes, own, "its own"},
+                                                                        {&e.predicted.front(), carried, "retargeted"}};
+    for (const auto& [set, k, caption] : sides) {
+      Mesh moved = coarse.shapes.neutral;
+      for (int v = 0; v < moved.num_vertices(); ++v)
+        for (int j = 0; j < 3; ++j) moved.V(v, j) += set->deltas(k, 3 * v + j);
+      RenderOptions o;
+      o.width = o.height = 384;
+      panels.push_back(render_mesh(moved, moved.V, {}, o));
+      captions.push_back(fmt::format("{}: {}", name, caption));
+    }
+  }
+  if (!panels.empty()) write_png(dir / "retarget" / "coarse_head.png", join_side_by_side(panels, captions));
+  DemoRetarget r;
+  r.target_vertices = coarse.shapes.neutral.num_vertices();
+  r.shapes = static_cast<int>(e.shapes.size());
+  for (const auto& m : e.summary) {
+    if (m.method == RetargetMethod::Surface) r.surface = m.mean;
+    if (m.method == RetargetMethod::DeformationTransfer) r.deformation_transfer = m.mean;
+    if (m.method == RetargetMethod::RbfWarp) r.rbf = m.mean;
+  }
+  tick(progress);
+  return r;
+}
+
 DemoResult run_demo(const DemoOptions& options) {
   const fs::path& dir = options.out;
   const ProceduralHead head = make_procedural_head();
@@ -253,6 +315,7 @@ DemoResult run_demo(const DemoOptions& options) {
   DemoResult r;
   r.codec = run_codecs(dir, head, motion, shapes, regions, r.view_error, options.progress);
   r.report = write_evaluation(dir, head, motion.anim, shapes, regions, options.progress);
+  r.retarget = write_retarget(dir, head, make_feature_points(mesh, 3, place_procedural_head_loe3(head)), options.progress);
   r.vertices = mesh.num_vertices();
   r.polygons = mesh.num_polygons();
   r.parts = head.parts.size();

@@ -15,7 +15,7 @@
 namespace hanimface {
 
 /// Steps run_demo ticks DemoOptions::progress by.
-constexpr int kDemoSteps = 11;
+constexpr int kDemoSteps = 12;
 
 struct DemoOptions {
   std::filesystem::path out = "hanimface-demo";  ///< output folder
@@ -28,6 +28,15 @@ struct DemoCodecRun {
   double rmse = 0.0;
   double max = 0.0;       ///< largest vertex error
   std::size_t bytes = 0;  ///< the model's size (model_bytes)
+};
+
+/// The head's shapes retargeted onto a coarser remesh of the same head (retarget/), whose own
+/// shapes are the truth: per method the mean over shapes of the RMSE over the moving vertices, as
+/// a fraction of "no motion".
+struct DemoRetarget {
+  int target_vertices = 0;
+  int shapes = 0;
+  double surface = 0.0, deformation_transfer = 0.0, rbf = 0.0;
 };
 
 /// What run_demo made and measured, for its summary.
@@ -48,13 +57,15 @@ struct DemoResult {
   double diagonal = 0.0;            ///< the head's bounding-box diagonal, cm
   std::vector<DemoCodecRun> codec;  ///< the paper's variant, then the region variant
   EvalReport report;                ///< the codec beside the baselines (eval_loe3.md)
+  DemoRetarget retarget;            ///< retarget/: the shapes on a coarser head
   std::string view_error;           ///< why view/ could not be written; empty when it was
 };
 
 /// Run the demo into `options.out` (head.obj, expressions/, weights.csv, animation.pc2,
 /// points_loe3.json, labels_loe3.json, model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md,
 /// eval_loe3.json, head_front.png, head_left.png, animation_frame.png, partition_loe3.png,
-/// codec_error_loe3.png, error_codec_rbf_ridge.png, view/). A view/ folder that cannot be written
+/// codec_error_loe3.png, error_codec_rbf_ridge.png, retarget/ (the shapes on a coarser remesh of
+/// the head: a blendshape folder, retarget.md), view/). A view/ folder that cannot be written
 /// (no viewer assets) is left out and named in DemoResult::view_error; other failures are errors.
 DemoResult run_demo(const DemoOptions& options = {});
 

@@ -202,17 +202,27 @@ void pull_onto_target(const Mesh& source, const Mesh& target, const Corresponden
                       int& pulling) {
   const Eigen::MatrixXd P = rows_at(source.V, c.source_vertices), Q = rows_at(target.V, c.target_vertices);
   const SurfaceIndex target_skin(target.V, target.F, skin_triangles(target, c.target));
+  // The samples: skin vertices off the source's open border (whose closest target point, past a
+  // mask's edge or across an eye hole, says nothing of where the border belongs) and off the
+  // feature points (which the points' own terms hold).
+  std::vector<char> excluded(static_cast<size_t>(source.num_vertices()), 0);
+  for (const auto& loop : boundary_loops(source.F, source.num_vertices()))
+    for (int v : loop) excluded[static_cast<size_t>(v)] = 1;
+  for (int v : c.source_vertices) excluded[static_cast<size_t>(v)] = 1;
   std::vector<int> skin;
   for (int v = 0; v < source.num_vertices(); ++v)
-    if (is_skin(c.source.of_vertex[static_cast<size_t>(v)])) skin.push_back(v);
+    if (is_skin(c.source.of_vertex[static_cast<size_t>(v)]) && !excluded[static_cast<size_t>(v)]) skin.push_back(v);
   const std::vector<int> sample = spread_sample(source.V, skin, o.samples);
   const Eigen::MatrixXd S = rows_at(source.V, sample);
   const Eigen::MatrixXd source_normals = vertex_normals(source.V, source.F);
   const Eigen::MatrixXd Psim = ((warp.sim.s * warp.sim.R * P.transpose()).colwise() + warp.sim.t).transpose();
   const Eigen::MatrixXd Ssim = ((warp.sim.s * warp.sim.R * S.transpose()).colwise() + warp.sim.t).transpose();
   const double unit = c.face_size;
+  // The field's kernel (phi = r) is over source positions: its smoothing is a source distance,
+  // whatever units the target is in (metres against centimetres is a factor of 100).
+  const double source_unit = unit / warp.sim.s;
   {
-    Eigen::VectorXd soft = Eigen::VectorXd::Constant(P.rows(), o.point_smoothing * unit);
+    Eigen::VectorXd soft = Eigen::VectorXd::Constant(P.rows(), o.point_smoothing * source_unit);
     warp.field.fit(P, Q - Psim, {}, &soft);
   }
   for (int round = 0; round < o.rounds && !target_skin.empty(); ++round) {
@@ -232,11 +242,11 @@ void pull_onto_target(const Mesh& source, const Mesh& target, const Corresponden
     Eigen::VectorXd soft(K + M);
     centres.topRows(K) = P;
     values.topRows(K) = Q - Psim;
-    soft.head(K).setConstant(o.point_smoothing * unit);
+    soft.head(K).setConstant(o.point_smoothing * source_unit);
     for (Eigen::Index j = 0; j < M; ++j) {
       centres.row(K + j) = S.row(keep[static_cast<size_t>(j)]);
       values.row(K + j) = goal[static_cast<size_t>(j)].transpose() - Ssim.row(keep[static_cast<size_t>(j)]);
-      soft[K + j] = o.sample_smoothing * unit;
+      soft[K + j] = o.sample_smoothing * source_unit;
     }
     warp.field.fit(centres, values, {}, &soft);
     pulling = static_cast<int>(M);

@@ -74,16 +74,23 @@ std::vector<int> chin_vertices(const FaceAnatomy& a, const FeaturePoints& points
   return out;
 }
 
-std::vector<unsigned char> border_edges_of(const Eigen::MatrixXi& F) {
+// Per triangle, bit k: the edge opposite its corner k is on the mesh's open border; bit 3 + k:
+// its corner k is a vertex of the border.
+std::vector<unsigned char> border_flags_of(const Eigen::MatrixXi& F, int num_vertices) {
   std::map<std::pair<int, int>, int> count;
   auto key = [](int a, int b) { return std::make_pair(std::min(a, b), std::max(a, b)); };
   for (int f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) ++count[key(F(f, (k + 1) % 3), F(f, (k + 2) % 3))];
+  std::vector<char> on_border(static_cast<size_t>(num_vertices), 0);
+  for (const auto& [e, n] : count)
+    if (n == 1) on_border[static_cast<size_t>(e.first)] = on_border[static_cast<size_t>(e.second)] = 1;
   std::vector<unsigned char> out(static_cast<size_t>(F.rows()), 0);
   for (int f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3; ++k) {
       if (count[key(F(f, (k + 1) % 3), F(f, (k + 2) % 3))] == 1)
         out[static_cast<size_t>(f)] |= static_cast<unsigned char>(1 << k);
+      if (on_border[static_cast<size_t>(F(f, k))]) out[static_cast<size_t>(f)] |= static_cast<unsigned char>(8 << k);
+    }
   return out;
 }
 
@@ -111,12 +118,11 @@ struct Retargeter::Impl {
 
   void find_contacts(const FeaturePoints& source_points);
   void keep_contact(const Eigen::MatrixXd& d, Eigen::MatrixXd& out) const;
-  Eigen::MatrixXd smooth_skin(const Eigen::MatrixXd& d) const;
+  Eigen::MatrixXd smooth_skin(const Eigen::MatrixXd& d, int rounds) const;
   Eigen::MatrixXd surface(const Eigen::MatrixXd& d) const;
   Eigen::MatrixXd rbf_warp(const Eigen::MatrixXd& d) const;
   double reach_weight(int v) const;
-  // Per source triangle, bit k: the edge opposite its corner k is on the source's open border.
-  std::vector<unsigned char> border_edges;
+  std::vector<unsigned char> border;  // border_flags_of the source
   // The rigid motion of the source's vertices of anatomy x, carried to the target's (target
   // displacements written into `out` for the target's vertices of x); false when the source has none.
   bool rigid_part(const Eigen::MatrixXd& d, Anatomy x, Eigen::MatrixXd& out) const;
@@ -135,14 +141,18 @@ Retargeter::Retargeter(const Mesh& source, const FeaturePoints& source_points, c
   m.c = correspond(m.source, source_points, m.target, target_points, options.correspondence);
   m.source_adjacency = vertex_adjacency(m.source);
   // Umbrella smoothing with weight 1/2 spreads a displacement by about half an edge squared of
-  // variance a round: rounds = 4 (radius / source edge)^2 reach the radius.
+  // variance a round: rounds = 4 (radius / source edge)^2 reach the radius. The source's own
+  // sampling already spreads it by one source edge, so only the rest is added: a target as fine as
+  // the source gets its motion unsmoothed.
   const double ht = mean_edge(m.target.V, m.target.F), hs = m.c.scale * mean_edge(m.source.V, m.source.F);
-  if (options.smoothing > 0 && hs > 0)
-    m.smoothing_rounds = std::min(400, static_cast<int>(std::lround(4.0 * std::pow(options.smoothing * ht / hs, 2))));
+  if (options.smoothing > 0 && hs > 0) {
+    const double extra = std::max(0.0, std::pow(options.smoothing * ht / hs, 2) - 1.0);
+    m.smoothing_rounds = std::min(400, static_cast<int>(std::lround(4.0 * extra)));
+  }
   m.rbf.fit(m.target.V, m.c.target_vertices);
   m.target_chin = chin_vertices(m.c.target, target_points);
   m.find_contacts(source_points);
-  m.border_edges = border_edges_of(m.source.F);
+  m.border = border_flags_of(m.source.F, m.source.num_vertices());
 }
 
 Retargeter::~Retargeter() = default;
@@ -188,21 +198,24 @@ void Retargeter::Impl::keep_contact(const Eigen::MatrixXd& d, Eigen::MatrixXd& o
     // Only shapes that nearly close the gap (ICT-FaceKit's blink: 0.88): how far a look down, up
     // or a wide eye moves the lids is the artist's choice, not the anatomy's (ICT's look down
     // closes half the gap, the ARKit face's a third).
-    if (!std::isfinite(cs) || !std::isfinite(ct) || cs < 0.7 || ct < 0.05) continue;
+    // And only a carried motion that already closes half the source's share: scaling corrects the
+    // amplitude of a closing lid, not lids that do not meet (ARKit's mask onto ICT-FaceKit's
+    // deeper lids closes 0.16 of the gap, and three times that motion is no blink either).
+    if (!std::isfinite(cs) || !std::isfinite(ct) || cs < 0.7 || ct < 0.5 * cs) continue;
     const double f = std::clamp(cs / ct, 1.0 / 3.0, 3.0);
     for (int v = 0; v < target.num_vertices(); ++v)
       if (k.weight[v] > 0) out.row(v) *= 1.0 + (f - 1.0) * k.weight[v];
   }
 }
 
-Eigen::MatrixXd Retargeter::Impl::smooth_skin(const Eigen::MatrixXd& d) const {
+Eigen::MatrixXd Retargeter::Impl::smooth_skin(const Eigen::MatrixXd& d, int rounds) const {
   Eigen::MatrixXd x = d, next = d;
   const auto& skin = c.source.of_vertex;
-  for (int round = 0; round < smoothing_rounds; ++round) {
+  for (int round = 0; round < rounds; ++round) {
     for (int v = 0; v < source.num_vertices(); ++v) {
       const Anatomy a = skin[static_cast<size_t>(v)];
       if (!is_skin(a)) continue;
-      Eigen::RowVector3d sum = Eigen::RowVector3d::Zero();
+      Eigen::RowVectorXd sum = Eigen::RowVectorXd::Zero(d.cols());
       int n = 0;
       // Across the lips' or the lids' meeting line the motions differ: never averaged together.
       for (int u : source_adjacency.of(v))
@@ -223,9 +236,14 @@ double Retargeter::Impl::reach_weight(int v) const {
   const SurfacePoint& p = c.of_target_vertex[static_cast<size_t>(v)];
   // Only a point on the source's open border can stand for surface the source lacks; inside, the
   // gap is the two faces' difference in shape and the motion is carried whole.
+  // On the border: at a border vertex, or on a border edge (the closest point of a triangle lies
+  // on a corner or an edge exactly, with the other barycentric coordinates 0).
+  const unsigned flags = border[static_cast<size_t>(p.triangle)];
   bool at_border = false;
-  for (int k = 0; k < 3; ++k)
-    if ((border_edges[static_cast<size_t>(p.triangle)] >> k & 1) && p.bary[k] < 1e-9) at_border = true;
+  for (int k = 0; k < 3; ++k) {
+    if (p.bary[k] >= 1.0 - 1e-9 && (flags >> (3 + k) & 1)) at_border = true;
+    if (p.bary[k] <= 1e-9 && (flags >> k & 1)) at_border = true;
+  }
   if (!at_border) return 1.0;
   const double gap = (target.V.row(v) - c.of_target_vertex[static_cast<size_t>(v)].position.transpose()).norm();
   const double t = std::clamp(gap / r - 1.0, 0.0, 1.0);
@@ -257,7 +275,7 @@ bool Retargeter::Impl::rigid_part(const Eigen::MatrixXd& d, Anatomy x, Eigen::Ma
 }
 
 Eigen::MatrixXd Retargeter::Impl::surface(const Eigen::MatrixXd& d) const {
-  const Eigen::MatrixXd ds = smooth_skin(d);
+  const Eigen::MatrixXd ds = smooth_skin(d, smoothing_rounds);
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(target.num_vertices(), 3);
   const Eigen::Matrix3d sR = c.scale * c.rotation;
   for (int v = 0; v < target.num_vertices(); ++v) {
