@@ -4,19 +4,26 @@
 # test notices, or only one, is a behaviour the tests do not guard. Each mutant is a rebuild and a
 # full test run (about 10-20 minutes on 2 cores), so this is not part of CI: run it after changing
 # a guarded behaviour or its tests (docs/testing.md).
-#   bash scripts/mutate.sh [--check] [--out REPORT.md] [NAME...]
-#   --check  only verify that every mutant applies (its `old` text occurs exactly once)
+#   bash scripts/mutate.sh [--check] [--out REPORT.md] [--tests REGEX] [--in-place BUILD] [NAME...]
+#   --check     only verify that every mutant applies (its `old` text occurs exactly once)
+#   --tests     run only the ctest tests matching REGEX (ctest -R): quicker, and the report says so
+#   --in-place  mutate this checkout and rebuild BUILD (an existing build folder of it) instead
+#               of a fresh worktree; each mutated file must be unmodified, and is restored
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 list=$here/scripts/mutants.txt
 out=$here/build-mutate/report.md
 check=0
+tests=
+inplace=
 names=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --check) check=1; shift ;;
     --out) out=$(realpath -m "$2"); shift 2 ;;
-    -h|--help) sed -n 2,8p "$0"; exit 0 ;;
+    --tests) tests=$2; shift 2 ;;
+    --in-place) inplace=$(realpath -m "$2"); shift 2 ;;
+    -h|--help) sed -n 2,12p "$0"; exit 0 ;;
     -*) echo "mutate: unknown option $1" >&2; exit 2 ;;
     *) names+=("$1"); shift ;;
   esac
@@ -74,28 +81,44 @@ fi
 [ ${#names[@]} -gt 0 ] || mapfile -t names < <(apply --list "$here")
 
 work=$here/build-mutate
-tree=$work/tree
 mkdir -p "$work"
-git -C "$here" worktree remove --force "$tree" >/dev/null 2>&1 || true
-git -C "$here" worktree add --detach "$tree" HEAD >/dev/null
-trap 'git -C "$here" worktree remove --force "$tree" >/dev/null 2>&1 || true' EXIT
 jobs=${HANIMFACE_JOBS:-$(nproc)}
-cmake -S "$tree" -B "$work/build" -DCMAKE_BUILD_TYPE=Release -DHANIMFACE_NATIVE=OFF >/dev/null
+if [ -n "$inplace" ]; then
+  tree=$here
+  build=$inplace
+  [ -f "$build/CMakeCache.txt" ] || { echo "mutate: $build is not a build folder" >&2; exit 2; }
+  if ! git -C "$here" diff --quiet -- src; then
+    echo "mutate: --in-place needs src/ unmodified (commit or stash first)" >&2
+    exit 2
+  fi
+  trap 'git -C "$here" checkout -q -- src' EXIT
+else
+  tree=$work/tree
+  build=$work/build
+  git -C "$here" worktree remove --force "$tree" >/dev/null 2>&1 || true
+  git -C "$here" worktree add --detach "$tree" HEAD >/dev/null
+  trap 'git -C "$here" worktree remove --force "$tree" >/dev/null 2>&1 || true' EXIT
+  cmake -S "$tree" -B "$build" -DCMAKE_BUILD_TYPE=Release -DHANIMFACE_NATIVE=OFF >/dev/null
+fi
+ctest_args=(-j "$jobs" --timeout 1800)
+[ -z "$tests" ] || ctest_args+=(-R "$tests")
 
 {
   echo "# Mutation check of $(git -C "$here" rev-parse --short HEAD)"
+  echo
+  if [ -n "$tests" ]; then echo "Only the tests matching \`$tests\` were run."; else echo "The whole ctest was run."; fi
   echo
   echo "| mutant | what it breaks | tests that failed |"
   echo "|---|---|---|"
 } >"$out.tmp"
 for name in "${names[@]}"; do
-  git -C "$tree" checkout -q -- .
+  git -C "$tree" checkout -q -- src
   what=$(apply "$name" "$tree")
   echo "mutate: $name: $what" >&2
-  if ! cmake --build "$work/build" -j "$jobs" >"$work/$name.build.log" 2>&1; then
+  if ! cmake --build "$build" -j "$jobs" >"$work/$name.build.log" 2>&1; then
     failed="(does not build: $work/$name.build.log)"
   else
-    (cd "$work/build" && ctest -j "$jobs" --timeout 1800 >"$work/$name.ctest.log" 2>&1) || true
+    (cd "$build" && ctest "${ctest_args[@]}" >"$work/$name.ctest.log" 2>&1) || true
     failed=$(sed -n 's/^[[:space:]]*[0-9]\+ - \([^ ]*\) .*/\1/p' "$work/$name.ctest.log" | paste -sd, - | sed 's/,/, /g')
     n=$(sed -n 's/^[[:space:]]*[0-9]\+ - \([^ ]*\) .*/\1/p' "$work/$name.ctest.log" | wc -l)
     failed="$n: ${failed:-none}"
@@ -103,6 +126,7 @@ for name in "${names[@]}"; do
   echo "| \`$name\` | $what | $failed |" >>"$out.tmp"
   echo "mutate: $name: $failed" >&2
 done
-git -C "$tree" checkout -q -- .
+git -C "$tree" checkout -q -- src
+if [ -n "$inplace" ]; then cmake --build "$build" -j "$jobs" >/dev/null 2>&1 || true; fi
 mv "$out.tmp" "$out"
 echo "wrote $out"

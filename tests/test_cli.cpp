@@ -127,6 +127,11 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
       EXPECT_TRUE(moving.count(m)) << m;
     EXPECT_LT(moving["region codec (improved)"], 0.5 * moving["no motion"]);
     EXPECT_LT(moving["region codec (improved, 3x3)"], 0.5 * moving["no motion"]);
+    // The animation blends the trained shapes: inside the training span the in-span correction
+    // keeps both improved variants at or below the global ridge (measured 1.26e-5 and 2.87e-5
+    // against 1.47e-4 cm; without the correction they are near the paper variant's 0.18).
+    EXPECT_LE(moving["region codec (improved)"], moving["ridge"]);
+    EXPECT_LE(moving["region codec (improved, 3x3)"], moving["ridge"]);
   }
   // The retarget row: the shapes on a coarser remesh of the head come close to its own shapes,
   // the surface method closer than the points' RBF. Measured: 0.168 against 0.431 (deformation
