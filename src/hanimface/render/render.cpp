@@ -1,3 +1,6 @@
+// One file of about 1,050 lines on purpose: the rasterizer, its shading, the region colouring and
+// the label placement all draw into the one layout render_mesh plans (RenderSetup, Layout,
+// PixelBuffers), and splitting them would put those types in an internal header for one caller.
 #include "hanimface/render/render.hpp"
 
 #include "hanimface/core/error.hpp"
