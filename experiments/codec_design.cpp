@@ -3,7 +3,8 @@
 // ICT-FaceKit at LOE 3 (expansion regions from data/landmarks/ict-facekit-loe3.json).
 // Splits: unseen random blends of the 53 shapes (train on the shapes), and leave-mouth-out (train on
 // the shapes not named mouth* or jaw*, test on those). RMSE in cm over the vertices that move
-// (more than 1e-3 cm in some test frame). Run: build/codec_design (configured with -DHANIMFACE_BUILD_EXPERIMENTS=ON)  (prints a Markdown table)
+// (more than 1e-3 cm in some test frame). Run: build/codec_design (configured with -DHANIMFACE_BUILD_EXPERIMENTS=ON)  (prints a
+// Markdown table)
 #include "experiment_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/formats/formats.hpp"
