@@ -108,6 +108,31 @@ TEST_F(DemoCommands, PartitionAndCoarsenToEveryLowerLevel) {
   EXPECT_NE(r.out.find("lower level"), std::string::npos) << r.out;
 }
 
+// `--basis` reaches clustered PCA: one vector per region and four cluster the head's motion
+// differently, and four recover it better.
+TEST_F(DemoCommands, ClusteredPcaFollowsTheBasisSizeAsked) {
+  std::map<int, RegionLabels> labels;
+  std::map<int, double> recovery;
+  for (int k : {1, 4}) {
+    const std::string file = out(fmt::format("cpca{}.json", k));
+    const CliRun r = run_cli(fmt::format("partition {} --points {} --anim {} --method cpca --basis {} -o {}", d("head.obj"),
+                                         d("points_loe3.json"), d("expressions"), k, file));
+    ASSERT_EQ(r.code, 0) << r.out;
+    labels[k] = read_labels_json(file);
+    const auto at = r.out.find("PCA recovery RMSE with ");
+    ASSERT_NE(at, std::string::npos) << r.out;
+    int n = 0;
+    double e = 0;
+    ASSERT_EQ(std::sscanf(r.out.c_str() + at, "PCA recovery RMSE with %d vectors per region %lf", &n, &e), 2) << r.out;
+    EXPECT_EQ(n, k);
+    recovery[k] = e;
+  }
+  int differ = 0;
+  for (Eigen::Index v = 0; v < labels[1].labels.size(); ++v) differ += labels[1].labels[v] != labels[4].labels[v];
+  EXPECT_GT(differ, labels[1].labels.size() / 100) << differ << " vertices differ";
+  EXPECT_LT(recovery[4], recovery[1]);
+}
+
 TEST_F(DemoCommands, LandmarksCheckPlaceAndTransfer) {
   CliRun r = run_cli(fmt::format("landmarks check {} {}", d("head.obj"), d("points_loe3.json")));
   EXPECT_EQ(r.code, 0) << r.out;

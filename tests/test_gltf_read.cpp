@@ -332,6 +332,19 @@ TEST(GltfRead, MissingFileAndUnknownExtension) {
   EXPECT_NE(parse_error_of([&] { read_gltf(p); }).find(".gltf or .glb"), std::string::npos);
 }
 
+// A buffer URI that climbs out of the glTF's folder is refused, even when the file it names
+// exists and would parse: the reader must not hand another file's bytes back as a mesh.
+TEST(GltfRead, ABufferOutsideTheFilesFolderIsRefusedEvenWhenItExists) {
+  write_bytes("outside.bin", std::string(48, '\0'));
+  const fs::path dir = gltf_dir() / "confined";
+  fs::create_directories(dir);
+  const fs::path p = dir / "model.gltf";
+  std::ofstream(p) << R"({"asset": {"version": "2.0"}, "buffers": [{"uri": "../outside.bin", "byteLength": 48}]})";
+  const std::string msg = parse_error_of([&] { read_gltf(p); });
+  EXPECT_NE(msg.find("leads outside the glTF's folder"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("buffers[0].uri"), std::string::npos) << msg;
+}
+
 TEST(GltfRead, IndexOutOfRange) {
   // Edit the index buffer in the written GLB: the fourth index (0) becomes 7.
   const std::string bytes = read_all(save(quad_model(), "idx.glb"));

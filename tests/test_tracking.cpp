@@ -3,7 +3,9 @@
 #include "test_support.hpp"
 
 #include "hanimface/eval/closed_loop.hpp"
+#include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
+#include "hanimface/io/obj.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
@@ -448,6 +450,41 @@ TEST(TrackLandmarkTracks, TheHeadPoseIsRemovedFromEveryFrameOfATurningHead) {
     world_off = std::max(world_off, (Eigen::Vector3d(tr.positions(f, 0), tr.positions(f, 1), tr.positions(f, 2)) - want).norm());
   }
   EXPECT_GT(world_off, 0.1);  // the pose was real: without removing it the point would be far off
+}
+
+// The command a user runs, on files: by default its tracks are filtered (they jitter clearly less
+// than `--no-filter`'s) and carry the head pose (undone, the mover is back at its own
+// displacement; the world track is far from it).
+TEST(TrackLandmarkTracks, TheCommandFiltersAndRemovesTheHeadPoseByDefault) {
+  const test::TempDir dir;
+  auto run = [&](const MovingHead& h, const std::string& name, const std::string& flags) {
+    write_landmarks_csv(dir.path() / (name + ".csv"), h.frames);
+    write_landmark_map(dir.path() / (name + ".json"), h.map);
+    write_obj(dir.path() / (name + ".obj"), mesh_from_triangles(h.mesh.V, h.mesh.F));  // bump_mesh has triangles only
+    const auto out = dir.path() / fmt::format("{}{}_tracks.csv", name, flags.empty() ? "" : "_raw");
+    const auto r = test::run_cli(fmt::format("landmark-tracks '{}' --map '{}' --mesh '{}' {} -o '{}'",
+                                             (dir.path() / (name + ".csv")).string(), (dir.path() / (name + ".json")).string(),
+                                             (dir.path() / (name + ".obj")).string(), flags, out.string()));
+    EXPECT_EQ(r.code, 0) << r.out;
+    return read_tracks_csv(out);
+  };
+  const MovingHead noisy = moving_head(60, 0.002, 0.15);
+  const double filtered = jitter_of(head_frame_track(run(noisy, "noisy", ""))),
+               raw = jitter_of(head_frame_track(run(noisy, "noisy", "--no-filter")));
+  EXPECT_LT(filtered, 0.5 * raw) << "filtered " << filtered << ", raw " << raw;
+
+  const MovingHead turning = moving_head(30, 0.0, 0.4);
+  const Tracks tr = run(turning, "turning", "--no-filter");
+  ASSERT_EQ(tr.num_frames(), 30);
+  const Eigen::MatrixXd head = head_frame_track(tr);
+  double head_off = 0, world_off = 0;
+  for (int f = 0; f < tr.num_frames(); ++f) {
+    const Eigen::Vector3d want = turning.mesh.V.row(221).transpose() + turning.displacement[static_cast<size_t>(f)];
+    head_off = std::max(head_off, (head.row(f).transpose() - want).norm());
+    world_off = std::max(world_off, (Eigen::Vector3d(tr.positions(f, 0), tr.positions(f, 1), tr.positions(f, 2)) - want).norm());
+  }
+  EXPECT_LT(head_off, 1e-3);
+  EXPECT_GT(world_off, 0.1);
 }
 
 // ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual
