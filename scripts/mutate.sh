@@ -120,9 +120,9 @@ for name in "${names[@]}"; do
   else
     (cd "$build" && ctest "${ctest_args[@]}" >"$work/$name.ctest.log" 2>&1) || true
     # Only the list under "The following tests FAILED:" (not the disabled tests' list).
-    list=$(sed -n '/^The following tests FAILED:/,/^$/s/^[[:space:]]*[0-9]\+ - \([^ ]*\) .*/\1/p' "$work/$name.ctest.log")
-    failed=$(printf '%s\n' "$list" | sed '/^$/d' | paste -sd, - | sed 's/,/, /g')
-    n=$(printf '%s\n' "$list" | sed '/^$/d' | wc -l)
+    failing=$(sed -n '/^The following tests FAILED:/,/^$/s/^[[:space:]]*[0-9]\+ - \([^ ]*\) .*/\1/p' "$work/$name.ctest.log")
+    failed=$(printf '%s\n' "$failing" | sed '/^$/d' | paste -sd, - | sed 's/,/, /g')
+    n=$(printf '%s\n' "$failing" | sed '/^$/d' | wc -l)
     failed="$n: ${failed:-none}"
   fi
   echo "| \`$name\` | $what | $failed |" >>"$out.tmp"
