@@ -60,9 +60,9 @@ FaceAnatomy face_anatomy(const Mesh& mesh, const FeaturePoints& points);
 
 struct CorrespondenceOptions {
   /// Rounds of pulling the source's skin onto the target's. Off by default: measured with 4 rounds,
-  /// ARKit's face onto ICT-FaceKit's comes out at 0.93 of "no motion" against 0.81 with the points
-  /// alone (the pulls near the eye holes bend the warp), and ICT-FaceKit onto the ARKit face
-  /// gains nothing (0.649 against 0.653).
+  /// ARKit's face onto ICT-FaceKit's comes out at 0.949 of "no motion" against 0.829 with the
+  /// points alone (the pulls near the eye holes bend the warp), and ICT-FaceKit onto the ARKit
+  /// face gains almost nothing (0.652 against 0.656; docs/retarget.md).
   int rounds = 0;
   int samples = 800;  ///< source skin vertices that pull (spread over the skin)
   /// RBF smoothing of the feature points' residuals and of the pulled samples, fractions of the
