@@ -159,12 +159,6 @@ std::vector<int> spread_sample(const Eigen::MatrixXd& V, const std::vector<int>&
   return out;
 }
 
-Eigen::MatrixXd rows_at(const Eigen::MatrixXd& V, const std::vector<int>& idx) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 3);
-  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = V.row(idx[i]);
-  return out;
-}
-
 struct Warp {
   Similarity sim;
   RbfField field;  // residual offsets, in target units, over source positions
@@ -196,11 +190,24 @@ void share_points(const FeaturePoints& sp, const FeaturePoints& tp, bool eyes_on
     throw Error(fmt::format("correspondence: the faces share {} usable feature points, at least 6 are needed", c.names.size()));
 }
 
+// The field's kernel (phi = r) is over source positions: its smoothing is a source distance,
+// whatever units the target is in (metres against centimetres is a factor of 100).
+double source_unit(const Correspondence& c, const Warp& warp) { return c.face_size / warp.sim.s; }
+
+// The bend that carries the similarity's residuals at the shared points (P on the source, Q on
+// the target), softly.
+void fit_points(const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q, const Correspondence& c, const CorrespondenceOptions& o,
+                Warp& warp) {
+  const Eigen::MatrixXd Psim = ((warp.sim.s * warp.sim.R * P.transpose()).colwise() + warp.sim.t).transpose();
+  const Eigen::VectorXd soft = Eigen::VectorXd::Constant(P.rows(), o.point_smoothing * source_unit(c, warp));
+  warp.field.fit(P, Q - Psim, {}, &soft);
+}
+
 // Rounds of pulling a spread sample of the source's skin onto the target's skin: each round the
-// warped sample's closest target skin points (normals agreeing) become soft centres of the field.
-void pull_onto_target(const Mesh& source, const Mesh& target, const Correspondence& c, const CorrespondenceOptions& o, Warp& warp,
-                      int& pulling) {
-  const Eigen::MatrixXd P = rows_at(source.V, c.source_vertices), Q = rows_at(target.V, c.target_vertices);
+// warped sample's closest target skin points (normals agreeing) become soft centres of the field,
+// beside the shared points'.
+void pull_onto_target(const Mesh& source, const Mesh& target, const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q,
+                      const CorrespondenceOptions& o, Correspondence& c, Warp& warp) {
   const SurfaceIndex target_skin(target.V, target.F, skin_triangles(target, c.target));
   // The samples: skin vertices off the source's open border (whose closest target point, past a
   // mask's edge or across an eye hole, says nothing of where the border belongs) and off the
@@ -213,18 +220,11 @@ void pull_onto_target(const Mesh& source, const Mesh& target, const Corresponden
   for (int v = 0; v < source.num_vertices(); ++v)
     if (is_skin(c.source.of_vertex[static_cast<size_t>(v)]) && !excluded[static_cast<size_t>(v)]) skin.push_back(v);
   const std::vector<int> sample = spread_sample(source.V, skin, o.samples);
-  const Eigen::MatrixXd S = rows_at(source.V, sample);
+  const Eigen::MatrixXd S = source.V(sample, Eigen::all);
   const Eigen::MatrixXd source_normals = vertex_normals(source.V, source.F);
   const Eigen::MatrixXd Psim = ((warp.sim.s * warp.sim.R * P.transpose()).colwise() + warp.sim.t).transpose();
   const Eigen::MatrixXd Ssim = ((warp.sim.s * warp.sim.R * S.transpose()).colwise() + warp.sim.t).transpose();
-  const double unit = c.face_size;
-  // The field's kernel (phi = r) is over source positions: its smoothing is a source distance,
-  // whatever units the target is in (metres against centimetres is a factor of 100).
-  const double source_unit = unit / warp.sim.s;
-  {
-    Eigen::VectorXd soft = Eigen::VectorXd::Constant(P.rows(), o.point_smoothing * source_unit);
-    warp.field.fit(P, Q - Psim, {}, &soft);
-  }
+  const double unit = c.face_size, source_scale = source_unit(c, warp);
   for (int round = 0; round < o.rounds && !target_skin.empty(); ++round) {
     const Eigen::MatrixXd W = warp(S);
     std::vector<Eigen::Index> keep;
@@ -242,14 +242,14 @@ void pull_onto_target(const Mesh& source, const Mesh& target, const Corresponden
     Eigen::VectorXd soft(K + M);
     centres.topRows(K) = P;
     values.topRows(K) = Q - Psim;
-    soft.head(K).setConstant(o.point_smoothing * source_unit);
+    soft.head(K).setConstant(o.point_smoothing * source_scale);
     for (Eigen::Index j = 0; j < M; ++j) {
       centres.row(K + j) = S.row(keep[static_cast<size_t>(j)]);
       values.row(K + j) = goal[static_cast<size_t>(j)].transpose() - Ssim.row(keep[static_cast<size_t>(j)]);
-      soft[K + j] = o.sample_smoothing * source_unit;
+      soft[K + j] = o.sample_smoothing * source_scale;
     }
     warp.field.fit(centres, values, {}, &soft);
-    pulling = static_cast<int>(M);
+    c.pulling_samples = static_cast<int>(M);
   }
 }
 
@@ -302,14 +302,15 @@ Correspondence correspond(const Mesh& source, const FeaturePoints& source_points
   c.target = face_anatomy(target, target_points);
   const bool eyes = c.source.has(Anatomy::LeftEye) && c.target.has(Anatomy::LeftEye);
   share_points(source_points, target_points, eyes, c);
-  const Eigen::MatrixXd P = rows_at(source.V, c.source_vertices), Q = rows_at(target.V, c.target_vertices);
+  const Eigen::MatrixXd P = source.V(c.source_vertices, Eigen::all), Q = target.V(c.target_vertices, Eigen::all);
   Warp warp;
   warp.sim = fit_similarity(P, Q, true);
   c.scale = warp.sim.s;
   c.rotation = warp.sim.R;
   c.translation = warp.sim.t;
   c.face_size = std::sqrt((Q.rowwise() - Q.colwise().mean()).squaredNorm() / static_cast<double>(Q.rows()));
-  pull_onto_target(source, target, c, o, warp, c.pulling_samples);
+  fit_points(P, Q, c, o, warp);
+  if (o.rounds > 0) pull_onto_target(source, target, P, Q, o, c, warp);
   c.fitted_source = warp(source.V);
   map_target(source, target, c);
   return c;

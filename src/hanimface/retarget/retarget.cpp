@@ -13,8 +13,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 #include <optional>
+#include <set>
 
 namespace hanimface {
 
@@ -53,12 +53,6 @@ std::vector<int> vertices_of(const FaceAnatomy& a, Anatomy x) {
   return out;
 }
 
-Eigen::MatrixXd rows_at(const Eigen::MatrixXd& V, const std::vector<int>& idx) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 3);
-  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = V.row(idx[i]);
-  return out;
-}
-
 // The target vertices whose region is part of the chin at LOE 1: where the skin rides on the
 // mandible most plainly.
 std::vector<int> chin_vertices(const FaceAnatomy& a, const FeaturePoints& points) {
@@ -77,17 +71,18 @@ std::vector<int> chin_vertices(const FaceAnatomy& a, const FeaturePoints& points
 // Per triangle, bit k: the edge opposite its corner k is on the mesh's open border; bit 3 + k:
 // its corner k is a vertex of the border.
 std::vector<unsigned char> border_flags_of(const Eigen::MatrixXi& F, int num_vertices) {
-  std::map<std::pair<int, int>, int> count;
-  auto key = [](int a, int b) { return std::make_pair(std::min(a, b), std::max(a, b)); };
-  for (int f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) ++count[key(F(f, (k + 1) % 3), F(f, (k + 2) % 3))];
+  std::set<std::pair<int, int>> edges;
   std::vector<char> on_border(static_cast<size_t>(num_vertices), 0);
-  for (const auto& [e, n] : count)
-    if (n == 1) on_border[static_cast<size_t>(e.first)] = on_border[static_cast<size_t>(e.second)] = 1;
+  auto key = [](int a, int b) { return std::make_pair(std::min(a, b), std::max(a, b)); };
+  for (const auto& loop : boundary_loops(F, num_vertices))
+    for (size_t i = 0; i < loop.size(); ++i) {
+      edges.insert(key(loop[i], loop[(i + 1) % loop.size()]));
+      on_border[static_cast<size_t>(loop[i])] = 1;
+    }
   std::vector<unsigned char> out(static_cast<size_t>(F.rows()), 0);
   for (int f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
-      if (count[key(F(f, (k + 1) % 3), F(f, (k + 2) % 3))] == 1)
+      if (edges.count(key(F(f, (k + 1) % 3), F(f, (k + 2) % 3))))
         out[static_cast<size_t>(f)] |= static_cast<unsigned char>(1 << k);
       if (on_border[static_cast<size_t>(F(f, k))]) out[static_cast<size_t>(f)] |= static_cast<unsigned char>(8 << k);
     }
@@ -254,8 +249,8 @@ bool Retargeter::Impl::rigid_part(const Eigen::MatrixXd& d, Anatomy x, Eigen::Ma
   const std::vector<int> src = vertices_of(c.source, x), tgt = vertices_of(c.target, x);
   if (tgt.empty()) return true;
   if (src.size() < 3) return false;
-  const Eigen::MatrixXd rest = rows_at(source.V, src);
-  const RigidPose pose = kabsch(rest, rest + rows_at(d, src));
+  const Eigen::MatrixXd rest = source.V(src, Eigen::all);
+  const RigidPose pose = kabsch(rest, rest + d(src, Eigen::all));
   const Eigen::Matrix3d Rb = pose.rotation.toRotationMatrix();
   const Eigen::Matrix3d Rt = c.rotation * Rb * c.rotation.transpose();
   if (x == Anatomy::LeftEye || x == Anatomy::RightEye) {
@@ -290,8 +285,8 @@ Eigen::MatrixXd Retargeter::Impl::surface(const Eigen::MatrixXd& d) const {
   for (Anatomy x : {Anatomy::LeftEye, Anatomy::RightEye, Anatomy::UpperBone}) rigid_part(d, x, out);
   if (!rigid_part(d, Anatomy::LowerBone, out) && target_chin.size() >= 3) {
     // No lower teeth in the source: the target's ride on the rigid motion of its chin's skin.
-    const Eigen::MatrixXd rest = rows_at(target.V, target_chin);
-    const RigidPose pose = kabsch(rest, rest + rows_at(out, target_chin));
+    const Eigen::MatrixXd rest = target.V(target_chin, Eigen::all);
+    const RigidPose pose = kabsch(rest, rest + out(target_chin, Eigen::all));
     for (int v : vertices_of(c.target, Anatomy::LowerBone))
       out.row(v) = (pose.apply(target.V.row(v).transpose()) - target.V.row(v).transpose()).transpose();
   }
