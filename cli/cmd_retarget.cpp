@@ -33,15 +33,14 @@ namespace {
 // morph targets or an H-Anim X3D face with displacers.
 BlendshapeSet read_shape_source(const std::string& path, bool strict) {
   const fs::path p(path);
-  if (fs::is_directory(p)) {
+  if (fs::is_directory(p))
     for (const auto& e : fs::directory_iterator(p))
       if (e.path().filename().string().starts_with("Jin") && e.path().extension() == ".x3d") return load_jin_expressions(p).set;
-    return read_blendshape_folder(p);
-  }
   MeshReadOptions o;
   o.strict = strict;
   BlendshapeSet set = read_shapes(p, o);
-  if (set.num_shapes() == 0) throw Error(fmt::format("{}: no expression shapes (morph targets, displacers) in the file", path));
+  if (set.num_shapes() == 0 && !fs::is_directory(p))
+    throw Error(fmt::format("{}: no expression shapes (morph targets, displacers) in the file", path));
   return set;
 }
 
