@@ -48,7 +48,7 @@ std::vector<int> region_features(const RegionLabels& labels, const FeaturePoints
 
 /// Frames of an animation file over the model's mesh.
 Animation model_frames(const FaceModel& model, const std::string& anim, const std::string& weights, bool strict) {
-  MeshReadOptions ro;
+  MeshReadOptions ro = read_options();
   ro.strict = strict;
   return read_animation(anim, weights, &model.mesh, ro);
 }
@@ -81,7 +81,7 @@ void add_encode_command(CLI::App& app) {
   cmd->callback([a] {
     if (!(a->lift > 0) || !std::isfinite(a->lift))
       throw Error(fmt::format("--apex-lift {}: expected a positive number", a->lift));
-    MeshReadOptions ro;
+    MeshReadOptions ro = read_options();
     ro.strict = a->strict;
     const Mesh mesh = read_mesh(a->mesh, ro);
     const RegionLabels labels = read_labels_json(a->labels);

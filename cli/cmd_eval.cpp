@@ -81,15 +81,15 @@ struct EvalData {
 EvalData read_eval_data(const EvalArgs& a) {
   const fs::path anim_path(a.anim);
   std::optional<Mesh> mesh;
-  if (!a.mesh.empty()) mesh = read_mesh(a.mesh);
+  if (!a.mesh.empty()) mesh = read_mesh(a.mesh, read_options());
   EvalData d;
   std::optional<BlendshapeSet>& set = d.set;
   if (a.split == "temporal") {
     if (!mesh) {
-      if (fs::is_directory(anim_path)) mesh = read_mesh(find_neutral_mesh(anim_path));
+      if (fs::is_directory(anim_path)) mesh = read_mesh(find_neutral_mesh(anim_path), read_options());
       else throw Error("--split temporal: give --mesh for the rest pose");
     }
-    d.anim = read_animation(anim_path, a.weights, &*mesh);
+    d.anim = read_animation(anim_path, a.weights, &*mesh, read_options());
   } else {
     if (!fs::is_directory(anim_path))
       throw Error(

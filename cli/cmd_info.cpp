@@ -101,6 +101,29 @@ void print_animation(const Animation& anim) {
       motion[kmin], kmin, name(kmin), motion[kmax], kmax, name(kmax), diag > 0 ? 100.0 * motion[kmax] / diag : 0.0);
 }
 
+// Every mesh node of a glTF file, and which of them were read as the face.
+void print_mesh_nodes(const GltfScene& scene) {
+  if (scene.mesh_nodes.size() < 2 && !scene.mesh_nodes.front().skinned) return;
+  fmt::print("mesh nodes: {}\n", scene.mesh_nodes.size());
+  for (const GltfMeshNode& n : scene.mesh_nodes) {
+    std::string targets = fmt::format("{} morph targets", n.target_names.size());
+    if (!n.target_names.empty()) {
+      targets += ":";
+      for (size_t i = 0; i < n.target_names.size() && i < 4; ++i) targets += " " + printable(n.target_names[i]);
+      if (n.target_names.size() > 4) targets += " ...";
+    }
+    fmt::print("  {} {:<24} {:>9} vertices  {}{}\n",
+               n.head   ? "F*"
+               : n.read ? "F "
+                        : "  ",
+               printable(n.name), grouped(static_cast<long long>(n.vertices)), n.skinned ? "skinned, " : "", targets);
+  }
+  size_t read = 0;
+  for (const GltfMeshNode& n : scene.mesh_nodes) read += n.read;
+  fmt::print("the face (F; * its head): {} mesh{} merged below{}\n", read, read == 1 ? "" : "es",
+             scene.empty_targets.empty() ? "" : fmt::format("; {} targets moving nothing skipped", scene.empty_targets.size()));
+}
+
 }  // namespace
 
 void add_info_command(CLI::App& app) {
@@ -120,7 +143,7 @@ void add_info_command(CLI::App& app) {
   cmd->callback([=] {
     const fs::path path(*file);
     const std::string ext = lower_extension(path);
-    MeshReadOptions ro;
+    MeshReadOptions ro = read_options();
     ro.strict = *strict;
     ro.require_faces = false;  // a point cloud can be described
     if (ext == ".hfm") {
@@ -138,9 +161,12 @@ void add_info_command(CLI::App& app) {
       return;
     }
     if (ext == ".gltf" || ext == ".glb") {
-      const GltfScene scene = read_gltf(path);
+      GltfReadOptions go;
+      go.mesh_names = ro.mesh_names;
+      const GltfScene scene = read_gltf(path, go);
       check_mesh(scene.shapes.neutral, path, ro);
       fmt::print("{}\n", path.string());
+      print_mesh_nodes(scene);
       print_mesh(scene.shapes.neutral);
       fmt::print("morph targets: {}\n", scene.shapes.num_shapes());
       if (scene.shapes.num_shapes() > 0) print_animation(read_animation(path, *weights, nullptr, ro));

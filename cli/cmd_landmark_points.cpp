@@ -40,7 +40,7 @@ Mesh load_mesh(const std::string& path, std::optional<Eigen::VectorXi>* x3d_labe
     *x3d_labels = imp.labels;
     return std::move(imp.mesh);
   }
-  return read_mesh(path);
+  return read_mesh(path, read_options());
 }
 
 struct CheckArgs {

@@ -67,7 +67,7 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
     o.absent_distance = a->absent / 100.0;
     o.outer_reach = a->outer_reach / 100.0;
     o.accept_poor = a->accept_poor;
-    MeshReadOptions ro;
+    MeshReadOptions ro = read_options();
     ro.strict = a->strict;
     const Mesh source = read_mesh(a->from, ro);
     const FeaturePoints points = read_points_json(a->points);

@@ -51,7 +51,7 @@ void add_partition_command(CLI::App& app) {
     if (a->basis < 1) throw Error(fmt::format("--basis {}: expected at least 1 basis vector", a->basis));
     if (a->max_iterations < 1) throw Error(fmt::format("--max-iterations {}: expected at least 1", a->max_iterations));
     if (a->coarsen < 0) throw Error(fmt::format("--coarsen {}: expected 1 or 2", a->coarsen));
-    MeshReadOptions ro;
+    MeshReadOptions ro = read_options();
     ro.strict = a->strict;
     const Mesh mesh = read_mesh(a->mesh, ro);
     const FeaturePoints points = read_points_json(a->points);

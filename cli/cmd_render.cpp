@@ -33,7 +33,7 @@ void run_render(const RenderArgs& a) {
 
   if (a.width < 16 || a.height < 16 || a.width > 16384 || a.height > 16384)
     throw Error(fmt::format("render: --width {} --height {}: expected 16..16384 pixels each", a.width, a.height));
-  MeshReadOptions ro;
+  MeshReadOptions ro = read_options();
   ro.strict = a.strict;
   const Mesh mesh = read_mesh(a.mesh, ro);
   Eigen::MatrixXd V = mesh.V;

@@ -36,7 +36,7 @@ BlendshapeSet read_shape_source(const std::string& path, bool strict) {
   if (fs::is_directory(p))
     for (const auto& e : fs::directory_iterator(p))
       if (e.path().filename().string().starts_with("Jin") && e.path().extension() == ".x3d") return load_jin_expressions(p).set;
-  MeshReadOptions o;
+  MeshReadOptions o = read_options();
   o.strict = strict;
   BlendshapeSet set = read_shapes(p, o);
   if (set.num_shapes() == 0 && !fs::is_directory(p))
@@ -111,7 +111,7 @@ void add_retarget(CLI::App& app) {
   cmd->callback([a] {
     const RetargetMethod method = parse_retarget_method(a->method);
     const BlendshapeSet source = read_shape_source(a->from, a->strict);
-    MeshReadOptions ro;
+    MeshReadOptions ro = read_options();
     ro.strict = a->strict;
     const Mesh target = read_mesh(a->to, ro);
     const FeaturePoints sp = points_of(source.neutral, a->from_points, "--from " + a->from, "--from-points");

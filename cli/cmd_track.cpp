@@ -90,7 +90,7 @@ double quantile(std::vector<double> v, double q) {
 }
 
 void run_map(const MapArgs& a) {
-  MeshReadOptions ro;
+  MeshReadOptions ro = read_options();
   ro.strict = a.strict;
   const Mesh mesh = read_mesh(a.mesh, ro);
   FeaturePoints points;
@@ -151,7 +151,7 @@ struct TracksArgs {
 void run_tracks(const TracksArgs& a) {
   const LandmarkFrames lm = read_landmarks_csv(a.landmarks);
   const LandmarkMap map = read_landmark_map(a.map);
-  MeshReadOptions ro;
+  MeshReadOptions ro = read_options();
   ro.strict = a.strict;
   const Mesh mesh = read_mesh(a.mesh, ro);
   if (mesh.num_vertices() != map.num_vertices || position_hash_hex(mesh.V) != map.mesh_hash)

@@ -1,6 +1,8 @@
 #pragma once
 // Each subcommand lives in its own cli/cmd_*.cpp and only wires library calls.
 
+#include "hanimface/formats/formats.hpp"
+
 #include <CLI/CLI.hpp>
 
 namespace hanimface::cli {
@@ -25,5 +27,11 @@ void add_landmark_transfer_command(CLI::App& landmarks);
 void add_track_commands(CLI::App& app);
 /// retarget and retarget-eval (shapes carried between faces, docs/retarget.md).
 void add_retarget_commands(CLI::App& app);
+
+/// Adds `--mesh-name NAME` (repeatable: the glTF mesh nodes to read) to every command under `app`
+/// that reads a mesh.
+void add_mesh_name_option(CLI::App& app);
+/// Read options for this run: the defaults with the `--mesh-name` choice.
+MeshReadOptions read_options();
 
 }  // namespace hanimface::cli

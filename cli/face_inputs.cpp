@@ -1,9 +1,12 @@
 #include "face_inputs.hpp"
+#include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
+#include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
 
 #include <fmt/format.h>
 
@@ -12,6 +15,35 @@
 #include <utility>
 
 namespace hanimface::cli {
+
+namespace {
+
+std::vector<std::string>& mesh_name_choice() {
+  static std::vector<std::string> names;
+  return names;
+}
+
+void add_mesh_name_to(CLI::App& cmd) {
+  const auto subs = cmd.get_subcommands([](CLI::App*) { return true; });
+  if (!subs.empty()) {
+    for (CLI::App* sub : subs) add_mesh_name_to(*sub);
+    return;
+  }
+  if (cmd.get_name() == "demo") return;  // reads only the embedded head
+  cmd.add_option("--mesh-name", mesh_name_choice(),
+                 "glTF input: read the mesh node of this name (node or mesh name; repeat to merge several); default: "
+                 "the face, the meshes sharing the largest mesh's morph targets");
+}
+
+}  // namespace
+
+void add_mesh_name_option(CLI::App& app) { add_mesh_name_to(app); }
+
+MeshReadOptions read_options() {
+  MeshReadOptions o;
+  o.mesh_names = mesh_name_choice();
+  return o;
+}
 
 namespace fs = std::filesystem;
 
@@ -23,18 +55,20 @@ void add_face_options(CLI::App* cmd, FaceArgs& a) {
   cmd->add_option("--labels", a.labels, "region labels JSON (catalog region names)");
   cmd->add_option("--points", a.points, "feature points JSON");
   cmd->add_option("--anim", a.anim,
-                  "expression set: a blendshape folder (neutral + shape OBJs); or an animation "
-                  "(.pc2, .gltf/.glb): one shape per frame, each frame's weight 1 at its time");
+                  "expression set: a blendshape folder (neutral + shape OBJs) or a .gltf/.glb's morph targets (names "
+                  "kept); or a .pc2 animation: one shape per frame, each frame's weight 1 at its time");
   cmd->add_option("--model", a.model, "an encoded model (.hfm): its decoder as one shape per feature point and axis");
   cmd->add_option("--tracks", a.tracks, "tracks CSV driving --model (hanimface tracks)");
-  cmd->add_option("--weights", a.weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
+  cmd->add_option("--weights", a.weights,
+                  "weights CSV driving the expressions (default: a glTF's own animation, else each shape in turn, 1 s "
+                  "each)");
   cmd->add_option("--fps", a.fps, "frame rate of the default animation and of the tracks")->capture_default_str();
   cmd->add_flag("--strict", a.strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
 }
 
 FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_required) {
   if (!(a.fps > 0.0) || a.fps > 1e4) throw Error(fmt::format("--fps {}: expected a positive frame rate", a.fps));
-  MeshReadOptions ro;
+  MeshReadOptions ro = read_options();
   ro.strict = a.strict;
   WeightMatchOptions wo;
   wo.strict = a.strict;
@@ -64,8 +98,20 @@ FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_
   } else if (!a.tracks.empty()) {
     throw Error(fmt::format("{}: --tracks needs --model", command));
   }
-  const bool frames = !a.anim.empty() && !fs::is_directory(a.anim);
-  if (!a.anim.empty() && !frames) in.expressions = read_blendshape_folder(a.anim);
+  // A glTF's morph targets are a blendshape set (names kept), driven by --weights or its own
+  // animation; other files are animations of absolute frames.
+  const std::string anim_ext = a.anim.empty() ? std::string() : lower_extension(a.anim);
+  const bool gltf_shapes = anim_ext == ".gltf" || anim_ext == ".glb";
+  const bool frames = !a.anim.empty() && !fs::is_directory(a.anim) && !gltf_shapes;
+  if (!a.anim.empty() && fs::is_directory(a.anim)) in.expressions = read_blendshape_folder(a.anim);
+  if (gltf_shapes) {
+    GltfReadOptions go;
+    go.mesh_names = ro.mesh_names;
+    GltfScene scene = read_gltf(a.anim, go);
+    check_mesh(scene.shapes.neutral, a.anim, ro);
+    in.expressions = std::move(scene.shapes);
+    if (a.weights.empty() && scene.curves) in.curves = std::move(scene.curves);
+  }
   if (!a.mesh.empty()) in.mesh = read_mesh(a.mesh, ro);
   else if (in.expressions) in.mesh = in.expressions->neutral;
   else if (in.model) in.mesh = in.model->mesh;

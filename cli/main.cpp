@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   hanimface::cli::add_demo_command(app);
   hanimface::cli::add_track_commands(app);
   hanimface::cli::add_retarget_commands(app);
+  hanimface::cli::add_mesh_name_option(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

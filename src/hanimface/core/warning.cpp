@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <mutex>
+#include <set>
 
 namespace hanimface {
 
@@ -24,8 +25,13 @@ WarningHandler& current_handler() {
 void warn(const std::string& text) {
   // Held while the handler runs: warnings from parallel readers come out whole, one per line.
   std::lock_guard<std::mutex> lock(handler_mutex());
-  if (current_handler()) current_handler()(text);
-  else fmt::print(stderr, "hanimface: warning: {}\n", text);
+  if (current_handler()) {
+    current_handler()(text);
+    return;
+  }
+  // A command that reads one file twice (its mesh, then its animation) says a thing once.
+  static std::set<std::string> printed;
+  if (printed.insert(text).second) fmt::print(stderr, "hanimface: warning: {}\n", text);
 }
 
 WarningHandler set_warning_handler(WarningHandler handler) {

@@ -12,8 +12,8 @@ namespace hanimface {
 /// Receives each warning, already naming the file and the place.
 using WarningHandler = std::function<void(const std::string&)>;
 
-/// Report a warning to the current handler (default: "hanimface: warning: <text>" on stderr).
-/// Thread-safe.
+/// Report a warning to the current handler (default: "hanimface: warning: <text>" on stderr, each
+/// distinct text once per process). Thread-safe.
 void warn(const std::string& text);
 
 /// Install `handler` (empty: back to the default) and return the previous one.

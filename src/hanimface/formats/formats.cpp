@@ -20,6 +20,16 @@ namespace hanimface {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+GltfReadOptions gltf_options(const MeshReadOptions& options) {
+  GltfReadOptions o;
+  o.mesh_names = options.mesh_names;
+  return o;
+}
+
+}  // namespace
+
 void check_mesh(const Mesh& mesh, const fs::path& name, const MeshReadOptions& options) {
   if (mesh.num_vertices() == 0) throw ParseError(name, "", "the mesh has no vertices (expected a face mesh)");
   if (options.require_faces && mesh.num_polygons() == 0)
@@ -43,7 +53,7 @@ Mesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
   Mesh mesh;
   if (ext == ".obj") mesh = read_obj(path);
   else if (ext == ".ply") mesh = read_ply(path);
-  else if (ext == ".gltf" || ext == ".glb") mesh = read_gltf(path).shapes.neutral;
+  else if (ext == ".gltf" || ext == ".glb") mesh = read_gltf(path, gltf_options(options)).shapes.neutral;
   else if (ext == ".x3d") {
     X3dImportOptions xo;
     xo.strict = options.strict;
@@ -64,7 +74,7 @@ BlendshapeSet read_shapes(const fs::path& path, const MeshReadOptions& options) 
   const std::string ext = lower_extension(path);
   BlendshapeSet set;
   if (ext == ".gltf" || ext == ".glb") {
-    set = read_gltf(path).shapes;
+    set = read_gltf(path, gltf_options(options)).shapes;
   } else if (ext == ".x3d") {
     X3dImportOptions xo;
     xo.strict = options.strict;
@@ -108,7 +118,7 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
     if (!weights_csv.empty()) throw Error(fmt::format("{}: a point cache takes no weights CSV", anim.string()));
     return read_pc2(anim, rest ? &rest->V : nullptr);
   } else if (ext == ".gltf" || ext == ".glb") {
-    const GltfScene scene = read_gltf(anim);
+    const GltfScene scene = read_gltf(anim, gltf_options(options));
     if (weights_csv.empty()) {
       out = gltf_animation(scene);
     } else {

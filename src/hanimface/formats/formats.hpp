@@ -5,6 +5,8 @@
 #include "hanimface/mesh/mesh.hpp"
 
 #include <filesystem>
+#include <string>
+#include <vector>
 
 namespace hanimface {
 
@@ -14,6 +16,8 @@ struct MeshReadOptions {
   /// Input defects that the readers repair with a warning (an X3D node with an index out of
   /// range, a weights column naming no shape) are errors instead.
   bool strict = false;
+  /// glTF input: the mesh nodes to read by name (GltfReadOptions::mesh_names); empty: the face.
+  std::vector<std::string> mesh_names;
 };
 
 /// A mesh from .obj, .ply, .gltf, .glb or .x3d (by extension; an X3D humanoid is imported and its

@@ -1,6 +1,7 @@
 #include "hanimface/gltf/gltf_read.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
 #include "hanimface/io/file.hpp"
 
 // The implementation lives in Debian's libtinygltf (built with its default options: stb_image,
@@ -246,6 +247,8 @@ int type_components(int type) {
       return 3;
     case TINYGLTF_TYPE_VEC4:
       return 4;
+    case TINYGLTF_TYPE_MAT4:  // inverse bind matrices (float, so no column padding)
+      return 16;
     default:
       return 0;
   }
@@ -688,39 +691,132 @@ Loaded load(const fs::path& path) {
   return loaded;
 }
 
-/// The node whose mesh is read (-1 when no node has it) and that mesh.
-std::pair<int, int> choose_mesh(const Reader& r) {
+/// The mesh nodes of the file, in node order (one entry for mesh 0 without a node when no node
+/// has a mesh).
+std::vector<GltfMeshNode> mesh_nodes(const Reader& r) {
   const tinygltf::Model& model = r.model();
   if (model.meshes.empty()) r.fail("", "the file has no mesh");
-  int node_index = -1, mesh_index = -1;
-  auto has_targets = [&](int mi) {
-    for (const auto& prim : model.meshes[static_cast<size_t>(mi)].primitives)
-      if (!prim.targets.empty()) return true;
-    return false;
-  };
-  for (int pass = 0; pass < 2 && node_index < 0; ++pass)
-    for (size_t n = 0; n < model.nodes.size(); ++n) {
-      const int mi = model.nodes[n].mesh;
-      if (mi < 0) continue;
-      if (static_cast<size_t>(mi) >= model.meshes.size())
-        r.fail(fmt::format("node {}", n), fmt::format("refers to mesh {}, but there are {}", mi, model.meshes.size()));
-      if (pass == 0 && !has_targets(mi)) continue;
-      node_index = static_cast<int>(n);
-      mesh_index = mi;
-      break;
+  auto describe = [&](int node, int mi) {
+    GltfMeshNode n;
+    n.node = node;
+    n.mesh = mi;
+    const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(mi)];
+    n.mesh_name = gm.name;
+    n.name = node >= 0 && !model.nodes[static_cast<size_t>(node)].name.empty() ? model.nodes[static_cast<size_t>(node)].name
+             : !gm.name.empty()                                                ? gm.name
+                                                                               : fmt::format("node {}", node);
+    n.skinned = node >= 0 && model.nodes[static_cast<size_t>(node)].skin >= 0;
+    size_t targets = 0;
+    for (const auto& prim : gm.primitives) {
+      const int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
+      if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN) continue;
+      auto pit = prim.attributes.find("POSITION");
+      if (pit != prim.attributes.end()) n.vertices += r.count(pit->second, fmt::format("mesh {} POSITION", mi));
+      targets = std::max(targets, prim.targets.size());
     }
-  if (mesh_index < 0) mesh_index = 0;
-  return {node_index, mesh_index};
+    n.target_names = target_names(gm, targets);
+    return n;
+  };
+  std::vector<GltfMeshNode> nodes;
+  for (size_t n = 0; n < model.nodes.size(); ++n) {
+    const int mi = model.nodes[n].mesh;
+    if (mi < 0) continue;
+    if (static_cast<size_t>(mi) >= model.meshes.size())
+      r.fail(fmt::format("node {}", n), fmt::format("refers to mesh {}, but there are {}", mi, model.meshes.size()));
+    nodes.push_back(describe(static_cast<int>(n), mi));
+  }
+  if (nodes.empty()) nodes.push_back(describe(-1, 0));
+  return nodes;
 }
 
-/// The primitives' vertex data as it is merged, before it becomes the mesh's matrices.
+/// Names for a message: the first few, then how many more.
+std::string abridged(const std::vector<std::string>& names, size_t shown = 6) {
+  std::string out;
+  for (size_t i = 0; i < names.size() && i < shown; ++i) out += (i ? ", " : "") + excerpt(names[i]);
+  if (names.size() > shown) out += fmt::format(" and {} more", names.size() - shown);
+  return out;
+}
+
+/// Whether two meshes carry the same rig: at least half of the smaller one's target names are
+/// the other's (an avatar's teeth and eyes repeat the head's targets; a body or outfit has none or
+/// its own).
+bool share_targets(const GltfMeshNode& a, const GltfMeshNode& b) {
+  const std::set<std::string> names(a.target_names.begin(), a.target_names.end());
+  size_t shared = 0;
+  for (const std::string& n : b.target_names) shared += names.count(n);
+  const size_t smaller = std::min(a.target_names.size(), b.target_names.size());
+  return shared > 0 && 2 * shared >= smaller;
+}
+
+/// Marks the nodes to read (`read`) and the face's head (`head`, the first read), and returns the
+/// line that states a choice the user did not make (empty when there was none).
+std::string choose_face(const Reader& r, std::vector<GltfMeshNode>& nodes, const GltfReadOptions& options) {
+  std::vector<std::string> all;
+  for (const auto& n : nodes) all.push_back(n.name);
+  if (!options.mesh_names.empty()) {
+    for (const std::string& want : options.mesh_names) {
+      bool found = false;
+      for (auto& n : nodes)
+        if (n.name == want || (!n.mesh_name.empty() && n.mesh_name == want)) n.read = found = true;
+      if (!found) r.fail("", fmt::format("no mesh node is named '{}' (the mesh nodes: {})", excerpt(want), abridged(all, 20)));
+    }
+    for (auto& n : nodes)
+      if (n.read) {
+        n.head = true;
+        break;
+      }
+    return {};
+  }
+  auto largest = [&](bool with_targets) {
+    int best = -1;
+    for (size_t i = 0; i < nodes.size(); ++i)
+      if ((!with_targets || !nodes[i].target_names.empty()) &&
+          (best < 0 || nodes[i].vertices > nodes[static_cast<size_t>(best)].vertices))
+        best = static_cast<int>(i);
+    return best;
+  };
+  int head = largest(true);
+  const bool targets = head >= 0;
+  if (!targets) head = largest(false);
+  GltfMeshNode& h = nodes[static_cast<size_t>(head)];
+  h.read = h.head = true;
+  std::vector<std::string> face{h.name}, others;
+  for (auto& n : nodes) {
+    if (&n == &h) continue;
+    if (targets && !n.target_names.empty() && share_targets(h, n)) {
+      n.read = true;
+      face.push_back(n.name);
+    } else {
+      others.push_back(n.name);
+    }
+  }
+  if (nodes.size() < 2) return {};
+  const std::string rest = others.empty() ? std::string() : fmt::format("; not read: {}", abridged(others));
+  if (face.size() > 1)
+    return fmt::format(
+        "the face is the {} meshes that share the morph targets of '{}', the largest mesh with targets: "
+        "{}{} (--mesh-name chooses)",
+        face.size(), excerpt(h.name), abridged(face, 12), rest);
+  return fmt::format("reading mesh '{}', the largest of the {} meshes{}{} (--mesh-name chooses)", excerpt(h.name), nodes.size(),
+                     targets ? " with morph targets" : "", rest);
+}
+
+/// The primitives' vertex data as it is merged, before it becomes the mesh's matrices. Deltas are
+/// indexed by the face's targets (the union of the read meshes' target names); `slot` maps the
+/// current mesh's targets to them.
 struct Merged {
   std::vector<double> pos, uv;
   std::vector<std::vector<float>> deltas;
-  int num_targets = -1;
+  std::vector<int> slot;
+  int num_targets = -1;  ///< of the current mesh (its first triangle primitive)
   bool any_uv = false;
+  bool skinned = false;  ///< the current mesh is skinned: its joints and weights are read
+  /// Per vertex of the current skinned mesh, up to kInfluences (joint, weight) pairs.
+  std::vector<double> joints, weights;
   std::vector<int> tri;
 };
+
+inline constexpr int kInfluences = 8;  // JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1
 
 // Texture coordinates.
 void read_texcoords(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp, Merged& merged) {
@@ -740,33 +836,57 @@ void read_texcoords(const Reader& r, const tinygltf::Primitive& prim, const std:
   }
 }
 
-// Morph targets.
+// Morph targets, into the face's target slots; every slot gets this primitive's vertices.
 void read_targets(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp, Merged& merged) {
   int& num_targets = merged.num_targets;
-  std::vector<std::vector<float>>& deltas = merged.deltas;
   if (num_targets < 0) {
     num_targets = static_cast<int>(prim.targets.size());
-    deltas.resize(prim.targets.size());
+    if (merged.slot.size() < prim.targets.size())
+      r.fail(where, fmt::format("has {} morph targets, more than its mesh's names", prim.targets.size()));
   } else if (static_cast<size_t>(num_targets) != prim.targets.size()) {
     r.fail(where, fmt::format("has {} morph targets, but the first triangle primitive has {}", prim.targets.size(), num_targets));
   }
   for (size_t t = 0; t < prim.targets.size(); ++t) {
-    std::vector<float>& d = deltas[t];
+    std::vector<float>& d = merged.deltas[static_cast<size_t>(merged.slot[t])];
     auto tit = prim.targets[t].find("POSITION");
-    if (tit == prim.targets[t].end()) {
-      d.insert(d.end(), 3 * nvp, 0.0f);
-      continue;
-    }
+    if (tit == prim.targets[t].end()) continue;
     const std::vector<double> dp =
         r.read(tit->second, fmt::format("{} target {} POSITION", where, t), {TINYGLTF_TYPE_VEC3}, true);
     if (dp.size() / 3 != nvp)
       r.fail(where, fmt::format("morph target {} has {} POSITION elements for {} vertices", t, dp.size() / 3, nvp));
+    d.resize(merged.pos.size() - 3 * nvp, 0.0f);
     for (size_t i = 0; i < dp.size(); ++i) {
       const bool fits = std::isfinite(dp[i]) && std::abs(dp[i]) <= std::numeric_limits<float>::max();
       const float f = fits ? static_cast<float>(dp[i]) : 0.0f;
       if (!fits) r.fail(where, fmt::format("morph target {} POSITION delta of vertex {} is not finite ({})", t, i / 3, dp[i]));
       d.push_back(f);
     }
+  }
+  for (auto& d : merged.deltas) d.resize(merged.pos.size(), 0.0f);
+}
+
+// Skin influences: JOINTS_n with WEIGHTS_n, n = 0 and 1; a vertex without them keeps its position.
+void read_influences(const Reader& r, const tinygltf::Primitive& prim, const std::string& where, size_t nvp, Merged& merged) {
+  const size_t first = merged.joints.size();
+  merged.joints.resize(first + kInfluences * nvp, 0.0);
+  merged.weights.resize(first + kInfluences * nvp, 0.0);
+  for (int set = 0; set < kInfluences / 4; ++set) {
+    auto jit = prim.attributes.find(fmt::format("JOINTS_{}", set));
+    auto wit = prim.attributes.find(fmt::format("WEIGHTS_{}", set));
+    if (jit == prim.attributes.end() || wit == prim.attributes.end()) continue;
+    const std::vector<double> j = r.read(jit->second, fmt::format("{} JOINTS_{}", where, set), {TINYGLTF_TYPE_VEC4}, true);
+    const std::vector<double> w = r.read(wit->second, fmt::format("{} WEIGHTS_{}", where, set), {TINYGLTF_TYPE_VEC4}, true);
+    if (j.size() != 4 * nvp || w.size() != 4 * nvp)
+      r.fail(where, fmt::format("JOINTS_{0} or WEIGHTS_{0} has {1} and {2} elements for {3} vertices", set, j.size() / 4,
+                                w.size() / 4, nvp));
+    for (size_t v = 0; v < nvp; ++v)
+      for (int k = 0; k < 4; ++k) {
+        const size_t at = first + v * kInfluences + static_cast<size_t>(4 * set + k);
+        if (!std::isfinite(w[4 * v + k]) || w[4 * v + k] < 0)
+          r.fail(where, fmt::format("WEIGHTS_{} of vertex {} is negative or not finite", set, v));
+        merged.joints[at] = j[4 * v + k];
+        merged.weights[at] = w[4 * v + k];
+      }
   }
 }
 
@@ -820,6 +940,7 @@ void read_primitive(const Reader& r, const tinygltf::Mesh& gm, int mesh_index, s
 
   read_texcoords(r, prim, where, nvp, merged);
   read_targets(r, prim, where, nvp, merged);
+  if (merged.skinned) read_influences(r, prim, where, nvp, merged);
   const std::vector<std::uint32_t> idx = read_indices(r, prim, where, nvp, mode);
 
   // Part of these polygons.
@@ -852,9 +973,8 @@ void read_primitive(const Reader& r, const tinygltf::Mesh& gm, int mesh_index, s
 }
 
 /// The merged vertex data as the scene's mesh positions, UVs, target names and deltas.
-void fill_scene(const Merged& merged, const tinygltf::Mesh& gm, GltfScene& scene) {
+void fill_scene(const Merged& merged, const std::vector<std::string>& names, GltfScene& scene) {
   Mesh& mesh = scene.shapes.neutral;
-  const int num_targets = merged.num_targets;
   const Eigen::Index nv = static_cast<Eigen::Index>(merged.pos.size() / 3);
   mesh.V.resize(nv, 3);
   for (Eigen::Index v = 0; v < nv; ++v)
@@ -864,36 +984,84 @@ void fill_scene(const Merged& merged, const tinygltf::Mesh& gm, GltfScene& scene
     for (Eigen::Index v = 0; v < nv; ++v)
       for (int c = 0; c < 2; ++c) mesh.UV(v, c) = merged.uv[static_cast<size_t>(v) * 2 + c];
   }
-  scene.shapes.names = target_names(gm, static_cast<size_t>(num_targets));
-  scene.shapes.deltas.resize(num_targets, 3 * nv);
-  for (int t = 0; t < num_targets; ++t)
+  scene.shapes.names = names;
+  const Eigen::Index nt = static_cast<Eigen::Index>(names.size());
+  scene.shapes.deltas.resize(nt, 3 * nv);
+  for (Eigen::Index t = 0; t < nt; ++t)
     for (Eigen::Index i = 0; i < 3 * nv; ++i)
       scene.shapes.deltas(t, i) = merged.deltas[static_cast<size_t>(t)][static_cast<size_t>(i)];
 }
 
-// The node's world transform, so the head comes in as its author placed it (quantized files
-// keep their dequantization there).
-void apply_node_transform(const Reader& r, int node_index, int num_targets, GltfScene& scene) {
-  Mesh& mesh = scene.shapes.neutral;
-  const Eigen::Index nv = mesh.V.rows();
+/// Vertices [begin, end) of the merged data: positions by the affine map `M`, deltas by its
+/// linear part.
+void transform_vertex(Merged& merged, size_t v, const Eigen::Matrix4d& M) {
+  Eigen::Vector3d p(merged.pos[3 * v], merged.pos[3 * v + 1], merged.pos[3 * v + 2]);
+  p = M.topLeftCorner<3, 3>() * p + M.topRightCorner<3, 1>();
+  for (int c = 0; c < 3; ++c) merged.pos[3 * v + static_cast<size_t>(c)] = p(c);
+  for (auto& d : merged.deltas) {
+    Eigen::Vector3d x(d[3 * v], d[3 * v + 1], d[3 * v + 2]);
+    x = M.topLeftCorner<3, 3>() * x;
+    for (int c = 0; c < 3; ++c) d[3 * v + static_cast<size_t>(c)] = static_cast<float>(x(c));
+  }
+}
+
+// The node's world transform, so the mesh comes in as its author placed it (quantized files
+// keep their dequantization there). A mirroring transform turns the node's triangles inside out:
+// their corner order is reversed to keep them facing outward.
+void apply_node_transform(const Reader& r, int node_index, Merged& merged, size_t begin, size_t end, Mesh& mesh,
+                          int first_polygon) {
   const Eigen::Matrix4d world = node_world(r, node_index);
   if (world == Eigen::Matrix4d::Identity()) return;
-  const Eigen::Matrix3d L = world.topLeftCorner<3, 3>();
-  const Eigen::Vector3d t = world.topRightCorner<3, 1>();
-  if (!(std::abs(L.determinant()) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
-  for (Eigen::Index v = 0; v < nv; ++v) mesh.V.row(v) = (L * mesh.V.row(v).transpose() + t).transpose();
-  for (int k = 0; k < num_targets; ++k)
-    for (Eigen::Index v = 0; v < nv; ++v) {
-      auto d = scene.shapes.deltas.block(k, 3 * v, 1, 3);
-      d = (L * d.transpose().cast<double>()).transpose().cast<float>();
-    }
-  // A mirroring transform turns the triangles inside out: keep them facing outward.
-  if (L.determinant() < 0)
-    for (int p = 0; p < mesh.num_polygons(); ++p)
+  const double det = world.topLeftCorner<3, 3>().determinant();
+  if (!(std::abs(det) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
+  for (size_t v = begin; v < end; ++v) transform_vertex(merged, v, world);
+  if (det < 0)
+    for (int p = first_polygon; p < mesh.num_polygons(); ++p)
       std::reverse(mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p)] + 1,
                    mesh.poly_vertices.begin() + mesh.poly_offsets[static_cast<size_t>(p) + 1]);
-  if (!mesh.V.allFinite() || !scene.shapes.deltas.allFinite())
-    r.fail(fmt::format("node {}", node_index), "transform makes positions or deltas overflow");
+}
+
+// A skinned mesh as a viewer shows it at rest: each vertex moved by the weighted sum of its
+// joints' world transforms times their inverse bind matrices (glTF 2.0 §3.7.3), deltas by its
+// linear part (players morph before they skin). The node's own transform is ignored, as glTF says.
+void apply_skin(const Reader& r, int node_index, Merged& merged, size_t begin, size_t end) {
+  const tinygltf::Model& model = r.model();
+  const int si = model.nodes[static_cast<size_t>(node_index)].skin;
+  const std::string where = fmt::format("skin {}", si);
+  if (static_cast<size_t>(si) >= model.skins.size())
+    r.fail(fmt::format("node {}", node_index), fmt::format("refers to skin {}, but there are {}", si, model.skins.size()));
+  const tinygltf::Skin& skin = model.skins[static_cast<size_t>(si)];
+  const size_t nj = skin.joints.size();
+  std::vector<double> ibm;
+  if (skin.inverseBindMatrices >= 0) {
+    ibm = r.read(skin.inverseBindMatrices, where + " inverseBindMatrices", {TINYGLTF_TYPE_MAT4}, false);
+    if (ibm.size() != 16 * nj) r.fail(where, fmt::format("has {} inverse bind matrices for {} joints", ibm.size() / 16, nj));
+  }
+  std::vector<Eigen::Matrix4d> joint(nj);
+  for (size_t j = 0; j < nj; ++j) {
+    const int n = skin.joints[j];
+    if (n < 0 || static_cast<size_t>(n) >= model.nodes.size())
+      r.fail(where, fmt::format("joint {} is node {}, but there are {} nodes", j, n, model.nodes.size()));
+    Eigen::Matrix4d inverse_bind = Eigen::Matrix4d::Identity();
+    if (!ibm.empty())
+      for (int i = 0; i < 16; ++i) inverse_bind(i % 4, i / 4) = ibm[16 * j + static_cast<size_t>(i)];  // column-major
+    joint[j] = node_world(r, n) * inverse_bind;
+    if (!joint[j].allFinite()) r.fail(where, fmt::format("joint {}'s matrix is not finite", j));
+  }
+  for (size_t v = begin; v < end; ++v) {
+    Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
+    double total = 0;
+    for (int k = 0; k < kInfluences; ++k) {
+      const double w = merged.weights[(v - begin) * kInfluences + static_cast<size_t>(k)];
+      if (w == 0) continue;
+      const double j = merged.joints[(v - begin) * kInfluences + static_cast<size_t>(k)];
+      if (!(j >= 0 && j < static_cast<double>(nj)))
+        r.fail(where, fmt::format("vertex {} of node {} names joint {}, but the skin has {}", v - begin, node_index, j, nj));
+      M += w * joint[static_cast<size_t>(j)];
+      total += w;
+    }
+    if (total > 0) transform_vertex(merged, v, M / total);
+  }
 }
 
 /// The weights of channel `ch` of `anim` as curves over the targets (`names`).
@@ -939,24 +1107,115 @@ WeightCurves channel_curves(const Reader& r, const tinygltf::Animation& anim, co
   return curves;
 }
 
-/// The first weights channel of the chosen node, in file order.
-std::optional<WeightCurves> weight_curves(const Reader& r, int node_index, int num_targets,
-                                          const std::vector<std::string>& names) {
+/// The first weights channel of node `node_index`, in file order.
+std::optional<WeightCurves> weight_curves(const Reader& r, int node_index, const std::vector<std::string>& names) {
   const tinygltf::Model& model = r.model();
   for (size_t ai = 0; ai < model.animations.size(); ++ai) {
     const tinygltf::Animation& anim = model.animations[ai];
     for (size_t ci = 0; ci < anim.channels.size(); ++ci) {
       const tinygltf::AnimationChannel& ch = anim.channels[ci];
       if (ch.target_path != "weights" || ch.target_node != node_index) continue;
-      return channel_curves(r, anim, ch, fmt::format("animation {} channel {}", ai, ci), num_targets, names);
+      return channel_curves(r, anim, ch, fmt::format("animation {} channel {}", ai, ci), static_cast<int>(names.size()), names);
     }
   }
   return std::nullopt;
 }
 
+/// The face's targets: the head's names first, then the other read meshes' new names.
+std::vector<std::string> face_target_names(const std::vector<GltfMeshNode>& nodes) {
+  std::vector<std::string> names;
+  std::set<std::string> seen;
+  for (int pass = 0; pass < 2; ++pass)
+    for (const auto& n : nodes)
+      if (n.read && n.head == (pass == 0))
+        for (const std::string& t : n.target_names)
+          if (seen.insert(t).second) names.push_back(t);
+  return names;
+}
+
+/// Reads the chosen meshes, each placed in the scene's frame (node transform or skin), into one.
+void read_face_meshes(const Reader& r, const std::vector<GltfMeshNode>& nodes, const std::vector<std::string>& names,
+                      GltfScene& scene) {
+  const tinygltf::Model& model = r.model();
+  std::map<std::string, int> slot_of;
+  for (size_t i = 0; i < names.size(); ++i) slot_of[names[i]] = static_cast<int>(i);
+  Mesh& mesh = scene.shapes.neutral;
+  Merged merged;
+  merged.deltas.resize(names.size());
+  const GltfMeshNode* head = nullptr;
+  bool any = false;
+  for (const GltfMeshNode& n : nodes) {
+    if (!n.read) continue;
+    if (n.head) head = &n;
+    merged.slot.clear();
+    for (const std::string& t : n.target_names) merged.slot.push_back(slot_of.at(t));
+    merged.num_targets = -1;
+    merged.skinned = n.skinned;
+    merged.joints.clear();
+    merged.weights.clear();
+    const size_t begin = merged.pos.size() / 3;
+    const int first_polygon = mesh.num_polygons();
+    const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(n.mesh)];
+    const std::string object = n.node >= 0 ? model.nodes[static_cast<size_t>(n.node)].name : std::string();
+    for (size_t pi = 0; pi < gm.primitives.size(); ++pi) read_primitive(r, gm, n.mesh, pi, object, merged, mesh);
+    any = any || merged.num_targets >= 0;
+    const size_t end = merged.pos.size() / 3;
+    if (n.skinned) apply_skin(r, n.node, merged, begin, end);
+    else if (n.node >= 0) apply_node_transform(r, n.node, merged, begin, end, mesh, first_polygon);
+  }
+  if (!any) {
+    const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(head->mesh)];
+    r.fail(fmt::format("mesh {}", head->mesh), fmt::format("mesh '{}' has no triangle primitive", excerpt(gm.name)));
+  }
+  fill_scene(merged, names, scene);
+  if (!mesh.V.allFinite() || !scene.shapes.deltas.allFinite())
+    r.fail(fmt::format("node {}", head->node), "its transform or skin makes positions or deltas overflow");
+  if (merged.any_uv) mesh.poly_uv = mesh.poly_vertices;
+  triangulate(mesh);
+}
+
+/// The first weights animation of a read mesh (the head's first), over the face's targets.
+std::optional<WeightCurves> face_curves(const Reader& r, const std::vector<GltfMeshNode>& nodes,
+                                        const std::vector<std::string>& names) {
+  for (int pass = 0; pass < 2; ++pass)
+    for (const auto& n : nodes) {
+      if (!n.read || n.head != (pass == 0) || n.node < 0 || n.target_names.empty()) continue;
+      std::optional<WeightCurves> c = weight_curves(r, n.node, n.target_names);
+      if (!c) continue;
+      WeightCurves out = *c;
+      out.names = names;
+      out.W = MatrixXfR::Zero(c->W.rows(), static_cast<Eigen::Index>(names.size()));
+      for (size_t t = 0; t < n.target_names.size(); ++t) {
+        const auto at = std::find(names.begin(), names.end(), n.target_names[t]) - names.begin();
+        out.W.col(at) = c->W.col(static_cast<Eigen::Index>(t));
+      }
+      return out;
+    }
+  return std::nullopt;
+}
+
+/// Drops the targets that move no vertex (and their curves), returning their names.
+std::vector<std::string> drop_empty_targets(GltfScene& scene) {
+  std::vector<std::string> empty;
+  std::vector<Eigen::Index> keep;
+  for (Eigen::Index t = 0; t < scene.shapes.deltas.rows(); ++t)
+    if ((scene.shapes.deltas.row(t).array() != 0.0f).any()) keep.push_back(t);
+    else empty.push_back(scene.shapes.names[static_cast<size_t>(t)]);
+  if (empty.empty()) return empty;
+  std::vector<std::string> names;
+  for (Eigen::Index t : keep) names.push_back(scene.shapes.names[static_cast<size_t>(t)]);
+  scene.shapes.deltas = MatrixXfR(scene.shapes.deltas(keep, Eigen::all));
+  scene.shapes.names = names;
+  if (scene.curves) {
+    scene.curves->W = MatrixXfR(scene.curves->W(Eigen::all, keep));
+    scene.curves->names = names;
+  }
+  return empty;
+}
+
 }  // namespace
 
-GltfScene read_gltf(const fs::path& path) {
+GltfScene read_gltf(const fs::path& path, const GltfReadOptions& options) {
   const Loaded loaded = load(path);
   const tinygltf::Model& model = loaded.model;
   const Reader r(path, model, loaded.warn, loaded.data_bytes);
@@ -965,30 +1224,19 @@ GltfScene read_gltf(const fs::path& path) {
       r.fail("extensionsRequired",
              "the file needs KHR_draco_mesh_compression, which hanimface does not decode "
              "(EXT_meshopt_compression and KHR_mesh_quantization are read)");
-
-  // ---- Which mesh ----------------------------------------------------------------------------
-  const auto [node_index, mesh_index] = choose_mesh(r);
-  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(mesh_index)];
-  const std::string node_name = node_index >= 0 ? model.nodes[static_cast<size_t>(node_index)].name : std::string();
-
-  // ---- Primitives ----------------------------------------------------------------------------
   GltfScene scene;
-  Mesh& mesh = scene.shapes.neutral;
-  Merged merged;
-  for (size_t pi = 0; pi < gm.primitives.size(); ++pi) read_primitive(r, gm, mesh_index, pi, node_name, merged, mesh);
-  const int num_targets = merged.num_targets;
-  if (num_targets < 0)
-    r.fail(fmt::format("mesh {}", mesh_index), fmt::format("mesh '{}' has no triangle primitive", excerpt(gm.name)));
-  fill_scene(merged, gm, scene);
-  // A skinned mesh ignores its node's transform (glTF 3.7.3.3).
-  if (node_index >= 0 && model.nodes[static_cast<size_t>(node_index)].skin < 0)
-    apply_node_transform(r, node_index, num_targets, scene);
-  if (merged.any_uv) mesh.poly_uv = mesh.poly_vertices;
-  triangulate(mesh);
-
-  // ---- Weight animation ----------------------------------------------------------------------
-  if (node_index < 0 || num_targets == 0) return scene;
-  scene.curves = weight_curves(r, node_index, num_targets, scene.shapes.names);
+  scene.mesh_nodes = mesh_nodes(r);
+  scene.choice = choose_face(r, scene.mesh_nodes, options);
+  const std::vector<std::string> names = face_target_names(scene.mesh_nodes);
+  read_face_meshes(r, scene.mesh_nodes, names, scene);
+  if (!names.empty()) scene.curves = face_curves(r, scene.mesh_nodes, names);
+  scene.empty_targets = drop_empty_targets(scene);
+  if (options.report) {
+    if (!scene.choice.empty()) warn(fmt::format("{}: {}", path.string(), scene.choice));
+    if (!scene.empty_targets.empty())
+      warn(fmt::format("{}: {} morph target{} moving no vertex skipped: {}", path.string(), scene.empty_targets.size(),
+                       scene.empty_targets.size() == 1 ? "" : "s", abridged(scene.empty_targets, 12)));
+  }
   return scene;
 }
 

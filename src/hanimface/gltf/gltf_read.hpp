@@ -2,12 +2,21 @@
 /// \file Reading a glTF 2.0 (.gltf) or GLB (.glb) file as a blendshape set with its weight
 /// animation (morph targets and a `weights` animation channel), through tinygltf.
 ///
-/// Which mesh: the mesh of the first node (in node order) whose mesh has morph targets; when no
-/// such node exists, the mesh of the first node that has a mesh; when no node has a mesh, mesh 0
-/// (then there is no animation). The node's world transform (its own and its ancestors' matrix or
-/// translation, rotation, scale) is applied to the positions and, without the translation, to the
-/// morph-target deltas, so the mesh comes in as its author saw it; a mirroring transform reverses
-/// the triangles' corner order. A skinned node's transform is not applied (as glTF says).
+/// Which meshes ("the face"): with GltfReadOptions::mesh_names, the mesh nodes of those names (node
+/// or mesh name). Otherwise the head is the mesh node with morph targets that has the most
+/// vertices, and the face is the head with every other mesh node whose targets share at least
+/// half of the smaller one's names with it (an avatar's teeth and eyes repeat the head's targets,
+/// its body and outfit do not); without targets anywhere, the largest mesh node. With no node,
+/// mesh 0. A choice among several mesh nodes is stated in one warning line. The read meshes are
+/// merged in node order into one mesh whose parts are named after the nodes, over the union of
+/// their target names (the head's order first; a mesh without a target contributes zero deltas).
+///
+/// Placement: each node's world transform (its own and its ancestors' matrix or translation,
+/// rotation, scale) is applied to the positions and, without the translation, to the deltas, so
+/// the mesh comes in as its author saw it; a mirroring transform reverses the triangles' corner
+/// order. A skinned node is posed as a viewer shows it at rest: each vertex by the weighted sum of
+/// its joints' world transforms times their inverse bind matrices (JOINTS_0/1, WEIGHTS_0/1), its
+/// deltas by that sum's linear part; the node's own transform is ignored (glTF 2.0 §3.7.3).
 ///
 /// Primitives: mode TRIANGLES (or unset), TRIANGLE_STRIP and TRIANGLE_FAN are merged, in order,
 /// by offsetting vertex indices (glTF vertices are per primitive, so no vertex is shared between
@@ -23,8 +32,11 @@
 /// POSITION contributes zero deltas. Names come from mesh.extras.targetNames (falling back to
 /// primitive-level extras.targetNames); a missing, empty or duplicate name becomes "target_<i>".
 ///
+/// Targets that move no vertex (a head's tongueOut whose tongue is in another mesh that was not
+/// read) are dropped with a warning line naming them.
+///
 /// Weight animation: the first animation (in file order) with a channel of path "weights" that
-/// targets the chosen node; the first such channel of that animation is used. times = the sampler
+/// targets a read node (the head's first); the first such channel of that animation is used. times = the sampler
 /// input, one curve row per key as given (LINEAR and STEP), for CUBICSPLINE the value element of
 /// each (in-tangent, value, out-tangent) triple. fps = (#keys - 1) / duration, rounded to an
 /// integer when within 1e-3 of one, 30 when there are fewer than 2 keys.
@@ -42,16 +54,41 @@
 
 #include <filesystem>
 #include <optional>
+#include <string>
+#include <vector>
 
 namespace hanimface {
 
+struct GltfReadOptions {
+  /// Mesh nodes to read, by node name or mesh name (every node that matches); empty: the face.
+  std::vector<std::string> mesh_names;
+  /// Report the choice of meshes and the dropped targets through warn().
+  bool report = true;
+};
+
+/// A node with a mesh, as the file has it.
+struct GltfMeshNode {
+  int node = -1;  ///< -1: mesh 0 of a file whose nodes have no mesh
+  int mesh = 0;
+  std::string name;       ///< node name, else mesh name, else "node N"
+  std::string mesh_name;  ///< the mesh's own name
+  size_t vertices = 0;    ///< over its triangle primitives
+  std::vector<std::string> target_names;
+  bool skinned = false;
+  bool read = false;  ///< part of the mesh that was read
+  bool head = false;  ///< the mesh whose targets lead (first in the target order)
+};
+
 struct GltfScene {
-  BlendshapeSet shapes;                ///< neutral = the merged mesh; one shape per morph target
-  std::optional<WeightCurves> curves;  ///< the weights animation of that mesh's node, if any
+  BlendshapeSet shapes;                    ///< neutral = the merged mesh; one shape per morph target
+  std::optional<WeightCurves> curves;      ///< the weights animation of the head's (or a read) node, if any
+  std::vector<GltfMeshNode> mesh_nodes;    ///< every mesh node of the file, in node order
+  std::string choice;                      ///< the choice of meshes the file left open, or empty
+  std::vector<std::string> empty_targets;  ///< targets dropped because they move nothing
 };
 
 /// Read a .gltf (external or embedded buffers) or .glb file, chosen by extension.
-GltfScene read_gltf(const std::filesystem::path& path);
+GltfScene read_gltf(const std::filesystem::path& path, const GltfReadOptions& options = {});
 
 /// evaluate_blendshapes(shapes, *curves) when there are curves, else one frame per target at
 /// weight 1 (shapes_as_frames).
