@@ -2,6 +2,7 @@
 // found among the meshes, posed at rest through the skin, its shapes kept by name.
 
 #include "avatar_test_support.hpp"
+#include "fuzz/samples.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
 #include "hanimface/formats/formats.hpp"
@@ -252,4 +253,28 @@ TEST(GltfAvatar, LandmarkTransferOntoTheWholeAvatarUsesOnlyTheFace) {
   // Every point lies on the face (head, teeth, eyes), none on the body.
   const Mesh face = read_mesh(av.path);
   for (size_t i = 0; i < points.names.size(); ++i) EXPECT_LT(points.vertices[i], face.num_vertices()) << points.names[i];
+}
+
+TEST(GltfAvatar, TheFuzzSeedAvatarReadsAsItsSkinSays) {
+  // The fuzz corpus's avatar (tests/fuzz/samples.hpp), so its seed exercises the skin paths.
+  TempDir dir;
+  std::string buffer;
+  const std::string json_text = fuzz::sample_avatar_gltf_json(buffer).dump();
+  test::write_text(dir / "a.glb", fuzz::sample_glb(json_text, buffer));
+  WarningCollector warnings;
+  const GltfScene scene = read_gltf(dir / "a.glb");
+  ASSERT_EQ(scene.mesh_nodes.size(), 3u);
+  EXPECT_TRUE(scene.mesh_nodes[0].read && scene.mesh_nodes[1].read && !scene.mesh_nodes[2].read);
+  ASSERT_EQ(scene.shapes.neutral.num_vertices(), 8);
+  // Vertex 1, (1, 0, 0), hangs from the hips alone: their rest transform moves it up by 1.
+  EXPECT_LT((scene.shapes.neutral.V.row(1) - Eigen::RowVector3d(1, 1, 0)).norm(), 1e-6);
+  // Vertex 0 is half hips, half neck (whose bind is one up, and whose rest is bent by 8 degrees
+  // about x at two up): the average of the two placements.
+  const Eigen::Vector3d neck = Eigen::Vector3d(0, 2, 0) + Eigen::AngleAxisd(8 * M_PI / 180, Eigen::Vector3d::UnitX()) *
+                                                              (Eigen::Vector3d(0, 0, 0) - Eigen::Vector3d(0, 1, 0));
+  const Eigen::Vector3d want = 0.5 * (Eigen::Vector3d(0, 1, 0) + neck);
+  EXPECT_LT((scene.shapes.neutral.V.row(0).transpose() - want).norm(), 1e-6);
+  EXPECT_EQ(scene.shapes.names, (std::vector<std::string>{"jawOpen", "smile"}));
+  ASSERT_TRUE(scene.curves.has_value());
+  EXPECT_EQ(scene.curves->W.cols(), 2);
 }

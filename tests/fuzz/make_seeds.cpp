@@ -87,6 +87,11 @@ int main(int argc, char** argv) {
     put(out, "values_text", "sample.txt", fuzz::sample_values_text());
     put(out, "gltf", "sample.gltf", fuzz::sample_gltf());
     put(out, "glb", "sample.glb", fuzz::sample_glb());
+    {
+      std::string buffer;
+      const std::string json_text = fuzz::sample_avatar_gltf_json(buffer).dump();
+      put(out, "glb", "avatar.glb", fuzz::sample_glb(json_text, buffer));
+    }
     put(out, "x3d", "export.x3d", fuzz::sample_x3d_export());
     put(out, "x3d", "segments.x3d", fuzz::sample_x3d_segments());
     for (bool isotropic : {true, false}) {

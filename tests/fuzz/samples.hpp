@@ -264,6 +264,48 @@ inline nlohmann::json sample_gltf_json(std::string& buffer) {
   return doc;
 }
 
+/// The quad as an avatar: a skinned head and eye sharing its targets, a body without any, under a
+/// two-joint skeleton whose rest pose is not its bind pose (the avatar readers' paths).
+inline nlohmann::json sample_avatar_gltf_json(std::string& buffer) {
+  using nlohmann::json;
+  json doc = sample_gltf_json(buffer);
+  json& views = doc["bufferViews"];
+  json& accessors = doc["accessors"];
+  const auto add = [&](const void* data, size_t n, int component, const char* type, size_t count) {
+    while (buffer.size() % 4) buffer += '\0';
+    views.push_back({{"buffer", 0}, {"byteOffset", buffer.size()}, {"byteLength", n}});
+    buffer.append(static_cast<const char*>(data), n);
+    accessors.push_back({{"bufferView", views.size() - 1}, {"componentType", component}, {"type", type}, {"count", count}});
+    return accessors.size() - 1;
+  };
+  const std::uint8_t joints[] = {0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0};
+  const float weights[] = {0.5f, 0.5f, 0, 0, 1, 0, 0, 0, 0.25f, 0.75f, 0, 0, 0.5f, 0.5f, 0, 0};
+  const float ibm[] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -1, 0, 1};
+  const size_t a_j = add(joints, sizeof joints, 5121, "VEC4", 4), a_w = add(weights, sizeof weights, 5126, "VEC4", 4);
+  const size_t a_ibm = add(ibm, sizeof ibm, 5126, "MAT4", 2);
+  json head = doc["meshes"][0];
+  head["primitives"][0]["attributes"]["JOINTS_0"] = a_j;
+  head["primitives"][0]["attributes"]["WEIGHTS_0"] = a_w;
+  json eye = head;
+  eye["name"] = "eye";
+  json body = head;
+  body["name"] = "body";
+  body.erase("weights");
+  body.erase("extras");
+  body["primitives"][0].erase("targets");
+  doc["meshes"] = {head, eye, body};
+  doc["nodes"] = {{{"name", "Head"}, {"mesh", 0}, {"skin", 0}},
+                  {{"name", "EyeLeft"}, {"mesh", 1}, {"skin", 0}},
+                  {{"name", "Body"}, {"mesh", 2}, {"skin", 0}},
+                  {{"name", "Hips"}, {"translation", {0, 1, 0}}, {"children", {4}}},
+                  {{"name", "Neck"}, {"translation", {0, 1, 0}}, {"rotation", {0.0697565, 0, 0, 0.9975641}}}};
+  doc["scenes"] = {{{"nodes", {0, 1, 2, 3}}}};
+  doc["skins"] = {{{"joints", {3, 4}}, {"inverseBindMatrices", a_ibm}, {"skeleton", 3}}};
+  while (buffer.size() % 4) buffer += '\0';
+  doc["buffers"] = {{{"byteLength", buffer.size()}}};
+  return doc;
+}
+
 /// A .gltf with its buffer as a data URI.
 inline std::string sample_gltf() {
   std::string buffer;
