@@ -5,6 +5,7 @@
 // blender or the real data are missing. HANIMFACE_LONG_PLAYER_TESTS=1 (scripts/test-gltf-players.sh)
 // runs the larger cases: ICT-FaceKit at LOE 3 instead of LOE 1 in the players.
 
+#include "avatar_test_support.hpp"
 #include "gltf_test_support.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_export.hpp"
@@ -382,11 +383,44 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
   EXPECT_GT(rep["playMouth"].get<int>(), 200) << "playing does not move the mouth";
   EXPECT_GT(rep["errorChanged"].get<int>(), 2000) << "the error heatmap is not drawn";
   EXPECT_EQ(rep["legend"].get<std::string>().empty(), false) << "no region named under the pointer";
+  // Framed on what the faces show: side by side they fill most of the canvas, labels apart.
+  const auto fb = rep["faceBox"].get<std::vector<int>>();
+  const auto canvas = rep["canvas"].get<std::vector<int>>();
+  std::printf("view: the faces span %d x %d of %d x %d pixels\n", fb[2] - fb[0], fb[3] - fb[1], canvas[0], canvas[1]);
+  EXPECT_GT(std::max((fb[2] - fb[0]) / static_cast<double>(canvas[0]), (fb[3] - fb[1]) / static_cast<double>(canvas[1])), 0.6)
+      << rep["faceBox"].dump();
+  EXPECT_EQ(rep["labels"].size(), 2u);
+  EXPECT_FALSE(rep["labelsOverlap"].get<bool>()) << rep["labels"].dump();
   // The folder again: a view folder is replaced, any other folder refused.
   write_view_folder(dir / "view", view, assets);
   test::write_text(dir / "other" / "notes.txt", "mine");
   EXPECT_THROW_MSG(write_view_folder(dir / "other", view, assets), Error, "is not a folder that view wrote");
   EXPECT_TRUE(fs::exists(dir / "other" / "notes.txt"));
+}
+
+
+TEST(GltfView, AnAvatarsFaceFillsTheCanvas) {
+  REQUIRE_NODE(true);
+  TempDir dir;
+  const test::TestAvatar av = test::write_test_avatar(dir / "avatar.glb");
+  auto r = test::run_cli(fmt::format("view --anim '{}' -o '{}'", av.path.string(), (dir / "view").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = test::run_command(fmt::format("timeout 400 node '{}' --dir '{}' --out '{}' --until 0.5",
+                                    (test::gltf_node_dir() / "view.mjs").string(), (dir / "view").string(),
+                                    (dir / "shots").string()));
+  ASSERT_EQ(r.code, 0) << r.out.substr(0, 4000);
+  const auto reports = test::node_reports(r.out);
+  ASSERT_EQ(reports.size(), 1u) << r.out.substr(0, 4000);
+  const json& rep = reports[0];
+  EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
+  const auto fb = rep["faceBox"].get<std::vector<int>>();
+  const auto canvas = rep["canvas"].get<std::vector<int>>();
+  std::printf("view of the avatar: the face spans %d x %d of %d x %d pixels\n", fb[2] - fb[0], fb[3] - fb[1], canvas[0],
+              canvas[1]);
+  // A head is taller than wide: its height fills most of the canvas's.
+  EXPECT_GT((fb[3] - fb[1]) / static_cast<double>(canvas[1]), 0.6) << rep["faceBox"].dump();
+  EXPECT_LT((fb[3] - fb[1]) / static_cast<double>(canvas[1]), 1.0) << "the face is cut off: " << rep["faceBox"].dump();
+  EXPECT_GT(rep["playElsewhere"].get<int>() + rep["playMouth"].get<int>(), 200) << "playing does not move the face";
 }
 
 }  // namespace

@@ -74,22 +74,55 @@ for (const m of config.models) {
   models.push({ ...m, root, meshes, info, faceNode, points, mixer, clip });
 }
 
-// Side by side, original on the left, framed from the front (+Z).
-const box = new THREE.Box3().setFromObject(models[0].root);
+// The box of what a model shows over its animation: its vertices with the morph weights and node
+// pose of sampled times. three.js's own box of a morphed geometry adds every target at full
+// weight, which for a decoder's columns (small weights, large deltas) is many times the face.
+function shownBox(m) {
+  const box = new THREE.Box3(), v = new THREE.Vector3(), base = new THREE.Vector3();
+  const times = m.clip ? Array.from({ length: 13 }, (_, i) => (m.clip.duration * i) / 12) : [0];
+  for (const t of times) {
+    if (m.clip) m.mixer.setTime(t);
+    m.root.updateMatrixWorld(true);
+    for (const mesh of m.meshes) {
+      const g = mesh.geometry, pos = g.attributes.position, morphs = g.morphAttributes.position ?? [];
+      const active = (mesh.morphTargetInfluences ?? []).map((w, k) => [w, morphs[k]]).filter(([w, a]) => w !== 0 && a);
+      const relative = g.morphTargetsRelative;
+      for (let i = 0; i < pos.count; ++i) {
+        v.fromBufferAttribute(pos, i);
+        base.copy(v);
+        for (const [w, a] of active) {
+          v.x += w * (a.getX(i) - (relative ? 0 : base.x));
+          v.y += w * (a.getY(i) - (relative ? 0 : base.y));
+          v.z += w * (a.getZ(i) - (relative ? 0 : base.z));
+        }
+        box.expandByPoint(v.applyMatrix4(mesh.matrixWorld));
+      }
+    }
+  }
+  if (m.clip) m.mixer.setTime(0);
+  m.root.updateMatrixWorld(true);
+  return box;
+}
+
+// Side by side, original on the left, framed from the front (+Z) on what the faces show; the
+// models' labels sit above their own face, and the faces are spaced so that the labels cannot meet.
+const boxes = models.map(shownBox);
+const box = boxes[0];
 const size = box.getSize(new THREE.Vector3());
 models.forEach((m, i) => {
-  m.root.position.x = (i - (models.length - 1) / 2) * size.x * 1.25;
+  m.root.position.x = (i - (models.length - 1) / 2) * size.x * 1.3;
   if (m.label) {
     const div = document.createElement("div");
     div.className = "label model";
     div.textContent = m.label;
     const tag = new CSS2DObject(div);
-    tag.position.set(box.getCenter(new THREE.Vector3()).x, box.max.y + 0.04 * size.y, box.getCenter(new THREE.Vector3()).z);
+    const b = boxes[i], c = b.getCenter(new THREE.Vector3());
+    tag.position.set(c.x, b.max.y + 0.04 * size.y, c.z);
     m.root.add(tag);
   }
 });
 const all = new THREE.Box3();
-models.forEach((m) => all.expandByObject(m.root));
+models.forEach((m, i) => all.union(boxes[i].clone().translate(m.root.position)));
 const centre = all.getCenter(new THREE.Vector3()), extent = all.getSize(new THREE.Vector3());
 const fit = Math.max(extent.y, extent.x / camera.aspect) * 0.62 / Math.tan(THREE.MathUtils.degToRad(camera.fov / 2));
 camera.position.set(centre.x, centre.y, centre.z + extent.z / 2 + fit);
