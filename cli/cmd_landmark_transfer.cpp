@@ -3,7 +3,9 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
 #include "hanimface/formats/formats.hpp"
+#include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/annotations.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/landmarks/transfer.hpp"
 
 #include <fmt/format.h>
@@ -11,6 +13,39 @@
 #include <cmath>
 
 namespace hanimface::cli {
+
+namespace {
+
+// The transfer, with what was read of a multi-mesh glTF target named when the fit fails: a poor fit
+// onto an avatar is most often the wrong mesh (a body, an eyeball), not a want of anchors.
+TransferResult transfer_onto(const Mesh& source, const FeaturePoints& points, const Mesh& target,
+                             const std::optional<FeaturePoints>& anchors, const TransferOptions& o, const std::string& to) {
+  try {
+    return transfer_points(source, points, target, anchors, o);
+  } catch (const Error& e) {
+    const std::string ext = lower_extension(to);
+    if (ext != ".gltf" && ext != ".glb") throw;
+    GltfReadOptions go;
+    go.mesh_names = read_options().mesh_names;
+    go.report = false;
+    const GltfScene scene = read_gltf(to, go);
+    if (scene.mesh_nodes.size() < 2) throw;
+    std::string read, all;
+    bool targets = false;
+    for (const GltfMeshNode& n : scene.mesh_nodes) {
+      all += (all.empty() ? "" : ", ") + n.name;
+      if (n.read) read += (read.empty() ? "" : ", ") + n.name;
+      targets = targets || !n.target_names.empty();
+    }
+    const std::string why = !go.mesh_names.empty() ? std::string("the meshes named with --mesh-name")
+                            : targets              ? std::string("the meshes that share the largest mesh's morph targets")
+                                                   : std::string("no mesh has morph targets, so the largest mesh");
+    throw Error(fmt::format("{}; the target was {} of {}: {} (its mesh nodes: {}); name the face's meshes with --mesh-name",
+                            e.what(), why, to, read, all));
+  }
+}
+
+}  // namespace
 
 void add_landmark_transfer_command(CLI::App& landmarks) {
   auto* cmd = landmarks.add_subcommand("transfer",
@@ -78,7 +113,7 @@ void add_landmark_transfer_command(CLI::App& landmarks) {
       anchors = read_points_json(a->anchors);
       check_points(*anchors, target, a->anchors);
     }
-    const TransferResult r = transfer_points(source, points, target, anchors, o);
+    const TransferResult r = transfer_onto(source, points, target, anchors, o, a->to);
     const double diag = r.target_diagonal;
     fmt::print("{:<40} {:>7} {:>10} {:>8} {:>10}\n", "region", "vertex", "residual", "% diag", "confidence");
     for (const auto& p : r.report)

@@ -253,6 +253,14 @@ TEST(GltfAvatar, LandmarkTransferOntoTheWholeAvatarUsesOnlyTheFace) {
   // Every point lies on the face (head, teeth, eyes), none on the body.
   const Mesh face = read_mesh(av.path);
   for (size_t i = 0; i < points.names.size(); ++i) EXPECT_LT(points.vertices[i], face.num_vertices()) << points.names[i];
+  // Onto the body alone the fit fails, and the message says which meshes were read.
+  const CliRun body = test::run_cli(
+      fmt::format("landmarks transfer --from '{}' --points '{}' --to '{}' --mesh-name Wolf3D_Body -o '{}'",
+                  (dir / "source.obj").string(), (dir / "source.json").string(), av.path.string(), (dir / "body.json").string()));
+  EXPECT_NE(body.code, 0);
+  EXPECT_NE(body.out.find("poor fit"), std::string::npos) << body.out;
+  EXPECT_NE(body.out.find("avatar.glb: Wolf3D_Body (its mesh nodes: Wolf3D_Head"), std::string::npos) << body.out;
+  EXPECT_FALSE(fs::exists(dir / "body.json"));
 }
 
 TEST(GltfAvatar, TheFuzzSeedAvatarReadsAsItsSkinSays) {
