@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/warning.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/io/lipsync.hpp"
 #include "hanimface/io/obj.hpp"
 
 #include <fmt/format.h>
@@ -319,19 +320,21 @@ std::string canonical_shape_name(const std::string& name) {
 }
 }  // namespace
 
-std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name) {
+std::vector<int> shapes_named(const std::vector<std::string>& names, const std::string& name) {
   std::vector<int> targets;
-  if (int s = set.find(name); s >= 0) return {s};
+  if (auto it = std::find(names.begin(), names.end(), name); it != names.end()) return {static_cast<int>(it - names.begin())};
   const std::string key = canonical_shape_name(name);
-  for (size_t s = 0; s < set.names.size(); ++s)
-    if (canonical_shape_name(set.names[s]) == key) targets.push_back(static_cast<int>(s));
+  for (size_t s = 0; s < names.size(); ++s)
+    if (canonical_shape_name(names[s]) == key) targets.push_back(static_cast<int>(s));
   if (targets.empty())
-    for (size_t s = 0; s < set.names.size(); ++s) {
-      const std::string c = canonical_shape_name(set.names[s]);
+    for (size_t s = 0; s < names.size(); ++s) {
+      const std::string c = canonical_shape_name(names[s]);
       if (c == key + "l" || c == key + "r") targets.push_back(static_cast<int>(s));
     }
   return targets;
 }
+
+std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name) { return shapes_named(set.names, name); }
 
 WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const fs::path& csv_name,
                                      const WeightMatchOptions& options) {
@@ -359,6 +362,15 @@ WeightCurves match_weights_to_shapes(const WeightCurves& curves, const Blendshap
                      unknown.size() == 1 ? "a column" : fmt::format("{} columns", unknown.size()), what));
   }
   return out;
+}
+
+WeightCurves read_weights_file(const fs::path& path, const BlendshapeSet& set, double fps, const WeightMatchOptions& options) {
+  if (is_rhubarb_file(path)) {
+    LipSyncOptions lipsync;
+    lipsync.fps = fps;
+    return match_weights_to_shapes(lipsync_weights(read_rhubarb(path), set.names, lipsync), set, path, options);
+  }
+  return match_weights_to_shapes(read_weights_csv(path, fps), set, path, options);
 }
 
 void write_weights_csv(const fs::path& path, const WeightCurves& curves) {

@@ -55,6 +55,8 @@ struct WeightMatchOptions {
 /// else both sides of an unsided name the set splits (`BrowInnerUp` = `browInnerUp_L` and
 /// `browInnerUp_R`). Empty when none.
 std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name);
+/// The same among `names` (indices into it).
+std::vector<int> shapes_named(const std::vector<std::string>& names, const std::string& name);
 
 /// Match curve names to the shapes of `set`: exact names first, then ARKit spellings
 /// (`EyeBlinkLeft` ↔ `eyeBlink_L`, case-insensitive), and a curve for an unsided ARKit shape
@@ -64,6 +66,13 @@ std::vector<int> shapes_named(const BlendshapeSet& set, const std::string& name)
 /// the CSV and the columns. The head and eye rotations are carried over.
 WeightCurves match_weights_to_shapes(const WeightCurves& curves, const BlendshapeSet& set, const std::filesystem::path& csv_name,
                                      const WeightMatchOptions& options = {});
+
+/// The curves a `--weights` file gives `set`, matched to its shapes (match_weights_to_shapes):
+/// Rhubarb Lip Sync mouth cues for a `.json` or `.tsv` (read_rhubarb, lipsync_weights, sampled at
+/// `fps`), else a weights CSV (read_weights_csv, whose frame numbers count at `fps`). Every reader
+/// of weights for a shape set goes through here, so each accepts the same files.
+WeightCurves read_weights_file(const std::filesystem::path& path, const BlendshapeSet& set, double fps = 30.0,
+                               const WeightMatchOptions& options = {});
 
 /// Write weights as a `frame,...` CSV, atomically.
 void write_weights_csv(const std::filesystem::path& path, const WeightCurves& curves);
