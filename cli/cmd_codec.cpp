@@ -65,7 +65,7 @@ void add_encode_command(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("--mesh", a->mesh, "rest mesh (.obj .ply .gltf .glb .x3d)")->required();
   cmd->add_option("--anim", a->anim, "training animation (.pc2, .gltf/.glb, blendshape folder)")->required();
-  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+  cmd->add_option("--weights", a->weights, "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder");
   cmd->add_option("--points", a->points, "feature points JSON (one per region)");
   cmd->add_option("--labels", a->labels, "region labels JSON (hanimface partition)")->required();
   cmd->add_option("--variant", a->variant, "region (rows over own + neighbour regions, the in-span correction) | paper")
@@ -132,7 +132,7 @@ void add_tracks_command(CLI::App& app) {
   cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
   cmd->add_option("--from-frames", a->frames, "animation over the model's mesh (.pc2, .gltf/.glb, blendshape folder)")
       ->required();
-  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+  cmd->add_option("--weights", a->weights, "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder");
   cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
   cmd->add_option("-o,--output", a->out, "tracks CSV to write")->required();
   cmd->callback([a] {
@@ -158,7 +158,7 @@ void add_decode_command(CLI::App& app) {
   auto* frames =
       cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
   tracks->excludes(frames);
-  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+  cmd->add_option("--weights", a->weights, "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder");
   cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
   cmd->add_option("-o,--output", a->out,
                   "output: .pc2, a folder of OBJ frames (no extension), or .glb/.gltf (the "

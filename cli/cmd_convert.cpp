@@ -23,7 +23,8 @@ void add_convert_command(CLI::App& app) {
   auto mesh_path = std::make_shared<std::string>();
   cmd->add_option("IN", *in, "input mesh (.obj .ply .gltf .glb .x3d) or animation")->required();
   cmd->add_option("OUT", *out, "output: .obj, .ply (.ascii.ply for ASCII), .pc2, or a folder for OBJ frames")->required();
-  cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
+  cmd->add_option("--weights", *weights,
+                  "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh: the topology for OBJ frames and the rest pose of a .pc2 input");
   auto strict = std::make_shared<bool>(false);
   cmd->add_flag("--strict", *strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");

@@ -237,7 +237,8 @@ void add_eval_command(CLI::App& app) {
                   "blendshape folder (ICT layout), a folder of Jin*.x3d action units, or any animation for --split "
                   "temporal (.pc2, .gltf/.glb, folder with --weights)")
       ->required();
-  cmd->add_option("--weights", a->weights, "weights CSV driving the blendshape folder (temporal split)");
+  cmd->add_option("--weights", a->weights,
+                  "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving the blendshape folder (temporal split)");
   cmd->add_option("--points", a->points, "feature points JSON: one per region")->required();
   cmd->add_option("--labels", a->labels, "region labels JSON whose regions are the feature points, in their order");
   cmd->add_option("--partition", a->partition,

@@ -115,7 +115,8 @@ void add_info_command(CLI::App& app) {
          "mesh (.obj .ply .gltf .glb .x3d), animation (.pc2 .gltf .glb), blendshape folder, or model (.hfm: a JSON summary)")
       ->required();
   cmd->add_flag("--strict", *strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
-  cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
+  cmd->add_option("--weights", *weights,
+                  "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh for a .pc2 point cache");
   cmd->callback([=] {
     const fs::path path(*file);

@@ -33,7 +33,7 @@ void add_partition_command(CLI::App& app) {
   cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->add_option("--points", a->points, "feature points JSON: one region per point")->required();
   cmd->add_option("--anim", a->anim, "animation for cpca and hybrid (.pc2, .gltf/.glb, blendshape folder)");
-  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
+  cmd->add_option("--weights", a->weights, "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder");
   cmd->add_option("--method", a->method, "expand | geodesic | cpca | hybrid")->capture_default_str();
   cmd->add_option("--basis", a->basis, "PCA basis vectors per region (cpca, hybrid)")->capture_default_str();
   cmd->add_option("--max-iterations", a->max_iterations, "iteration limit (cpca, hybrid)")->capture_default_str();

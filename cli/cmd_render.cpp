@@ -124,7 +124,8 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--view", a->view, "front, left, right or top")->capture_default_str();
   cmd->add_option("--frame", a->frame, "frame index (0-based) of --anim to draw instead of the mesh's positions");
   cmd->add_option("--anim", a->anim, "animation: .pc2, .gltf/.glb with morph targets, or a blendshape folder");
-  cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder given as --anim");
+  cmd->add_option("--weights", a->weights,
+                  "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder given as --anim");
   cmd->add_option("--width", a->width, "image width in pixels")->capture_default_str();
   cmd->add_option("--height", a->height, "image height in pixels")->capture_default_str();
   cmd->add_option("--title", a->title, "title text (default: mesh file name, view and frame)");

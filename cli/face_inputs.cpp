@@ -27,8 +27,11 @@ void add_face_options(CLI::App* cmd, FaceArgs& a) {
                   "(.pc2, .gltf/.glb): one shape per frame, each frame's weight 1 at its time");
   cmd->add_option("--model", a.model, "an encoded model (.hfm): its decoder as one shape per feature point and axis");
   cmd->add_option("--tracks", a.tracks, "tracks CSV driving --model (hanimface tracks)");
-  cmd->add_option("--weights", a.weights, "weights CSV driving the expressions (default: each shape in turn, 1 s each)");
-  cmd->add_option("--fps", a.fps, "frame rate of the default animation and of the tracks")->capture_default_str();
+  cmd->add_option(
+      "--weights", a.weights,
+      "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving the expressions (default: each shape in turn, 1 s each)");
+  cmd->add_option("--fps", a.fps, "frame rate of the default animation, of the tracks and of Rhubarb cues given as --weights")
+      ->capture_default_str();
   cmd->add_flag("--strict", a.strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
 }
 
@@ -103,7 +106,7 @@ FaceInputs load_face_inputs(FaceArgs a, const std::string& command, bool labels_
     if (in.curves) {
       // frames of an animation, already timed
     } else if (!a.weights.empty()) {
-      in.curves = match_weights_to_shapes(read_weights_csv(a.weights, a.fps), *in.expressions, a.weights, wo);
+      in.curves = read_weights_file(a.weights, *in.expressions, a.fps, wo);
     } else if (in.expressions->num_shapes() > 0) {
       in.curves = each_shape_in_turn(*in.expressions, a.fps);
     }

@@ -102,7 +102,7 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
     if (weights_csv.empty()) {
       out = shapes_as_frames(set);
     } else {
-      out = evaluate_blendshapes(set, match_weights_to_shapes(read_weights_csv(weights_csv), set, weights_csv, wo));
+      out = evaluate_blendshapes(set, read_weights_file(weights_csv, set, 30.0, wo));
     }
   } else if (ext == ".pc2") {
     if (!weights_csv.empty()) throw Error(fmt::format("{}: a point cache takes no weights CSV", anim.string()));
@@ -112,8 +112,7 @@ Animation read_animation(const fs::path& anim, const fs::path& weights_csv, cons
     if (weights_csv.empty()) {
       out = gltf_animation(scene);
     } else {
-      out = evaluate_blendshapes(scene.shapes,
-                                 match_weights_to_shapes(read_weights_csv(weights_csv), scene.shapes, weights_csv, wo));
+      out = evaluate_blendshapes(scene.shapes, read_weights_file(weights_csv, scene.shapes, 30.0, wo));
     }
   } else if (ext == ".csv") {
     throw Error(

@@ -33,7 +33,8 @@ void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 /// - a .pc2 point cache (rest = `rest` when given, else the first frame),
 /// - a .gltf/.glb with morph targets (its weight animation, else one frame per target),
 /// - a blendshape folder (neutral OBJ plus expression OBJs, see read_blendshape_folder) driven
-///   by `weights_csv` when given, else one frame per shape at weight 1.
+///   by `weights_csv` when given (a weights CSV or Rhubarb cues, read_weights_file), else one
+///   frame per shape at weight 1.
 /// A .csv given as `anim` is an error that says to pass the shape folder with the CSV as weights.
 /// When `rest` is given its vertex count must match (Error naming both counts).
 /// `options.strict` makes a weights column that names no shape an error (else it is skipped with
