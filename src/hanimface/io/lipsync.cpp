@@ -231,12 +231,10 @@ const std::vector<Blend> kArkit[kNumShapes] = {
     {},                                                                                               // X: rest
 };
 
-// Rows: the 9 shapes; columns: the driven shapes of the set. Empty `columns` when the set has
-// neither the visemes nor jawOpen.
+// Rows: Rhubarb's 9 shapes; columns: the shapes of the set they drive.
 struct ShapeTable {
   std::vector<int> columns;  // indices into the set's names
   Eigen::MatrixXf weights;   // kNumShapes x columns
-  bool visemes = false;
 };
 
 std::string join(const std::vector<std::string>& names) {
@@ -258,8 +256,7 @@ ShapeTable shape_table(const std::vector<std::string>& names, const fs::path& fi
   std::vector<std::vector<std::pair<int, float>>> rows(kNumShapes);
   for (int l = 0; l < kRest; ++l)
     if (shapes_named(names, kVisemes[l]).empty()) missing.push_back(kVisemes[l]);
-  t.visemes = missing.empty();
-  if (t.visemes) {
+  if (missing.empty()) {
     for (int l = 0; l < kNumShapes; ++l)
       for (int s : shapes_named(names, kVisemes[l])) rows[l].push_back({s, 1.0f});
   } else if (!shapes_named(names, "jawOpen").empty()) {
