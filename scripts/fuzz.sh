@@ -5,7 +5,7 @@
 # fuzzes each target for the given time, one after the other, and prints the executions per target.
 # Usage: scripts/fuzz.sh [--build DIR] [--time SECONDS] [--jobs N] [--replay-only] [TARGET...]
 #   --jobs N fuzzes N targets at a time (default 1; each target is one process on one core).
-#   TARGET: obj ply pc2 weights_csv tracks_csv points_json labels_json values_text gltf glb x3d shape_matches
+#   TARGET: obj ply pc2 weights_csv rhubarb tracks_csv points_json labels_json values_text gltf glb x3d shape_matches
 #           hfm hfm_payload (default: all). New corpus entries stay in DIR/fuzz-corpus/<target>;
 #           a finding is written to DIR/fuzz-findings/ and makes the script exit 1.
 set -euo pipefail
@@ -26,7 +26,7 @@ while [ $# -gt 0 ]; do
     *) targets+=("$1"); shift ;;
   esac
 done
-all=(obj ply pc2 weights_csv tracks_csv points_json labels_json values_text gltf glb x3d hfm hfm_payload landmarks_csv landmark_map shape_matches)
+all=(obj ply pc2 weights_csv rhubarb tracks_csv points_json labels_json values_text gltf glb x3d hfm hfm_payload landmarks_csv landmark_map shape_matches)
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
 if ! command -v clang++ >/dev/null 2>&1; then

@@ -68,6 +68,16 @@ int main(int argc, char** argv) {
     put(out, "weights_csv", "time.csv", "\xEF\xBB\xBFtime, \"jawOpen\" ,smile\r\n# comment\r\n0,0,1\r\n0.5,+1,0.25e0\r\n");
     put(out, "weights_csv", "arkit.csv",
         "Timecode,BlendShapeCount,EyeBlinkLeft,JawOpen,HeadYaw\n12:01:02:03.125,3,0.5,0.1,0.2\n12:01:02:04.250,3,0.6,0,0\n");
+    // Rhubarb Lip Sync's two layouts as it writes them; fuzz_rhubarb reads every input as both.
+    put(out, "rhubarb", "cues.json",
+        "{\n  \"metadata\": {\n    \"soundFile\": \"/tmp/a.wav\",\n    \"duration\": 0.62\n  },\n  \"mouthCues\": [\n"
+        "    { \"start\": 0.00, \"end\": 0.05, \"value\": \"X\" },\n    { \"start\": 0.05, \"end\": 0.27, \"value\": \"D\" },\n"
+        "    { \"start\": 0.27, \"end\": 0.41, \"value\": \"B\" },\n    { \"start\": 0.41, \"end\": 0.62, \"value\": \"G\" }\n"
+        "  ]\n}\n");
+    put(out, "rhubarb", "cues.tsv", "0.00\tX\n0.05\tD\n0.27\tB\n0.41\tG\n0.49\tH\n0.55\tA\n0.58\tE\n0.60\tF\n0.62\tX\n");
+    put(out, "rhubarb", "gap_crlf.tsv",
+        "\xEF\xBB\xBF"
+        "0.30\tC\r\n\r\n0.35\tX\r\n");
     const FaceModel model = fuzz::sample_model();
     write_tracks_csv(tmp / "t.csv", fuzz::sample_tracks(model));
     copy(out, "tracks_csv", "sample.csv", tmp / "t.csv");
