@@ -64,7 +64,8 @@ void add_convert_command(CLI::App& app) {
                   "output: .obj, .ply (.ascii.ply for ASCII), .pc2, or a folder (OBJ frames; for a .gltf/.glb: neutral.obj "
                   "and one OBJ per morph target, and weights.csv when it animates)")
       ->required();
-  cmd->add_option("--weights", *weights, "weights CSV driving a blendshape folder or glTF morph targets");
+  cmd->add_option("--weights", *weights,
+                  "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder or glTF morph targets");
   cmd->add_option("--mesh", *mesh_path, "rest mesh: the topology for OBJ frames and the rest pose of a .pc2 input");
   auto strict = std::make_shared<bool>(false);
   cmd->add_flag("--strict", *strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
