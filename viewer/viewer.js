@@ -40,6 +40,25 @@ controls.addEventListener("change", redraw);
 // ---- the models ------------------------------------------------------------------------------
 const srgb = (rgb) => new THREE.Color().setRGB(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, THREE.SRGBColorSpace);
 const loader = new GLTFLoader();
+// The rest pose is the base plus the default weights' sum: an export whose weights were mapped into
+// [0, 1] holds offsets in its base (docs/gltf.md). Read before the mixer first sets the weights.
+function restPositions(mesh) {
+  const base = mesh.geometry.attributes.position;
+  const weights = mesh.morphTargetInfluences ?? [];
+  if (!weights.some((w) => w !== 0)) return base;
+  const p = new Float32Array(3 * base.count);
+  for (let i = 0; i < base.count; ++i) p.set([base.getX(i), base.getY(i), base.getZ(i)], 3 * i);
+  weights.forEach((w, k) => {
+    const d = mesh.geometry.morphAttributes.position[k];
+    if (w === 0 || !d) return;
+    for (let i = 0; i < d.count; ++i) {
+      p[3 * i] += w * d.getX(i);
+      p[3 * i + 1] += w * d.getY(i);
+      p[3 * i + 2] += w * d.getZ(i);
+    }
+  });
+  return new THREE.BufferAttribute(p, 3);
+}
 const models = [];
 for (const m of config.models) {
   const gltf = await loader.loadAsync(m.file);
@@ -60,7 +79,7 @@ for (const m of config.models) {
     g.setAttribute("color", new THREE.BufferAttribute(new Float32Array(3 * g.attributes.position.count), 3));
     // Picking on the rest pose: raycasting a morphed mesh sums every target per tested vertex.
     const pick = new THREE.Mesh(new THREE.BufferGeometry(), new THREE.MeshBasicMaterial({ side: THREE.DoubleSide }));
-    pick.geometry.setAttribute("position", g.attributes.position);
+    pick.geometry.setAttribute("position", restPositions(mesh));
     pick.geometry.setIndex(g.index);
     pick.visible = false;
     pick.userData.target = mesh;
@@ -270,7 +289,7 @@ renderer.domElement.addEventListener("pointermove", (e) => {
   // The corner nearest to the hit point names the region.
   let best = corners[0], bestD = Infinity;
   for (const v of corners) {
-    const d = mesh.localToWorld(_v.fromBufferAttribute(mesh.geometry.attributes.position, v)).distanceTo(hit.point);
+    const d = hit.object.localToWorld(_v.fromBufferAttribute(hit.object.geometry.attributes.position, v)).distanceTo(hit.point);
     if (d < bestD) { bestD = d; best = v; }
   }
   const r0 = regionOf(mesh, best);
