@@ -336,7 +336,11 @@ class Reader {
       fail(where,
            fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count, no_view_limit_));
     // Elements read over all accessors (several primitives may read one large accessor) stay
-    // within a multiple of the file's bytes, so a small file cannot ask for gigabytes.
+    // within a multiple of the file's bytes, so a small file cannot ask for gigabytes; a
+    // compressed view is decoded first, as its decoded bytes count.
+    if (a.bufferView >= 0 && static_cast<size_t>(a.bufferView) < m_.bufferViews.size() &&
+        m_.bufferViews[static_cast<size_t>(a.bufferView)].extensions.count("EXT_meshopt_compression"))
+      meshopt_view(a.bufferView);
     if (a.count > budget_ / static_cast<size_t>(nc) - spent_ / static_cast<size_t>(nc))
       fail(where, fmt::format("{} ({} elements) would take the values read from this file beyond {}, 4 per byte of "
                               "its data",
@@ -504,13 +508,17 @@ class Reader {
     if (filter == "OCTAHEDRAL") meshopt_decodeFilterOct(out.data(), count, stride);
     else if (filter == "QUATERNION") meshopt_decodeFilterQuat(out.data(), count, stride);
     else if (filter == "EXPONENTIAL") meshopt_decodeFilterExp(out.data(), count, stride);
+    // Decoded data backs values as the file's own bytes do: meshopt packs runs of zeros (a dense
+    // morph target's) far below 4 values per byte, and the decode itself was bounded above.
+    budget_ += 4 * out.size();
     return decoded_.emplace(index, std::move(out)).first->second;
   }
 
   const fs::path& path_;
   const tinygltf::Model& m_;
   std::string warn_;
-  size_t budget_, no_view_limit_;
+  mutable size_t budget_;
+  size_t no_view_limit_;
   mutable size_t spent_ = 0;
   mutable std::map<int, std::vector<unsigned char>> decoded_;
 };
@@ -954,6 +962,24 @@ std::optional<WeightCurves> weight_curves(const Reader& r, int node_index, int n
   return std::nullopt;
 }
 
+// The default weights (the node's, else the mesh's): the neutral is the pose a player shows
+// without animation, and the curves are taken relative to it, so the frames stay those of the
+// file. An export whose weights were mapped into [0, 1] keeps offsets in its base POSITION and
+// its rest pose in these weights (docs/gltf.md).
+void apply_default_weights(const tinygltf::Node& node, const tinygltf::Mesh& gm, GltfScene& scene) {
+  const std::vector<double>& w0 = node.weights.empty() ? gm.weights : node.weights;
+  const int num_targets = scene.shapes.num_shapes();
+  if (static_cast<int>(w0.size()) != num_targets) return;
+  Mesh& mesh = scene.shapes.neutral;
+  for (int t = 0; t < num_targets; ++t) {
+    const double w = w0[static_cast<size_t>(t)];
+    if (w == 0.0 || !std::isfinite(w)) continue;
+    for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+      for (int c = 0; c < 3; ++c) mesh.V(v, c) += w * scene.shapes.deltas(t, 3 * v + c);
+    if (scene.curves) scene.curves->W.col(t).array() -= static_cast<float>(w);
+  }
+}
+
 }  // namespace
 
 GltfScene read_gltf(const fs::path& path) {
@@ -989,6 +1015,7 @@ GltfScene read_gltf(const fs::path& path) {
   // ---- Weight animation ----------------------------------------------------------------------
   if (node_index < 0 || num_targets == 0) return scene;
   scene.curves = weight_curves(r, node_index, num_targets, scene.shapes.names);
+  apply_default_weights(model.nodes[static_cast<size_t>(node_index)], gm, scene);
   return scene;
 }
 

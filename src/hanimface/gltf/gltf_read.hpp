@@ -23,6 +23,11 @@
 /// POSITION contributes zero deltas. Names come from mesh.extras.targetNames (falling back to
 /// primitive-level extras.targetNames); a missing, empty or duplicate name becomes "target_<i>".
 ///
+/// Default weights (the node's `weights`, else the mesh's) that are not zero are a pose: the
+/// neutral is that pose (positions plus the weighted deltas) and the curves are taken relative to
+/// it, so the frames are those a player shows; an export with weights mapped into [0, 1] keeps its
+/// rest pose there (docs/gltf.md).
+///
 /// Weight animation: the first animation (in file order) with a channel of path "weights" that
 /// targets the chosen node; the first such channel of that animation is used. times = the sampler
 /// input, one curve row per key as given (LINEAR and STEP), for CUBICSPLINE the value element of
