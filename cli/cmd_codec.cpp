@@ -151,6 +151,7 @@ void add_decode_command(CLI::App& app) {
   struct Args {
     std::string model, tracks, frames, weights, out;
     bool strict = false;
+    GltfCompressArgs compress;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("MODEL", a->model, "model file (.hfm)")->required();
@@ -160,6 +161,7 @@ void add_decode_command(CLI::App& app) {
   tracks->excludes(frames);
   cmd->add_option("--weights", a->weights, "weights CSV driving a blendshape folder");
   cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
+  add_gltf_compress_options(cmd, a->compress);
   cmd->add_option("-o,--output", a->out,
                   "output: .pc2, a folder of OBJ frames (no extension), or .glb/.gltf (the "
                   "decoder as morph targets driven by the tracks: any glTF player decodes)")
@@ -189,7 +191,7 @@ void add_decode_command(CLI::App& app) {
     const double secs = seconds_since(t0);
     if (t.frames.size() >= 2) out.frame_step = t.frames[1] - t.frames[0];
     if (!t.frames.empty()) out.start_frame = t.frames[0];
-    if (is_gltf_output(a->out)) write_model_gltf(a->out, model, t, truth ? truth->fps : 30.0);
+    if (is_gltf_output(a->out)) write_model_gltf(a->out, model, t, truth ? truth->fps : 30.0, a->compress);
     else write_animation(a->out, out, &model.mesh);
     fmt::print("decoded {} frames of {} vertices in {:.1f} ms\n", out.num_frames(), model.num_vertices(), 1e3 * secs);
     if (truth) {

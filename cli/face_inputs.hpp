@@ -46,8 +46,16 @@ ExportFace export_face_of_inputs(FaceInputs inputs);
 /// True for a .glb or .gltf file name.
 bool is_gltf_output(const std::string& path);
 
+/// --compress and --error-budget of export-gltf and decode -o .glb.
+struct GltfCompressArgs {
+  bool compress = false;
+  double budget = 1e-4;
+};
+void add_gltf_compress_options(CLI::App* cmd, GltfCompressArgs& a);
+
 /// decode -o OUT.glb: the model and its tracks as glTF (export_face_of_model), with a line of stats.
-void write_model_gltf(const std::string& path, const FaceModel& model, const Tracks& tracks, double fps);
+void write_model_gltf(const std::string& path, const FaceModel& model, const Tracks& tracks, double fps,
+                      const GltfCompressArgs& compress = {});
 
 /// One line of what export_gltf wrote.
 void print_gltf_stats(const std::string& path, const GltfExportStats& stats, double seconds);

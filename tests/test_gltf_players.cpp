@@ -191,6 +191,102 @@ TEST(GltfValidator, JinImportAndItsEncodedModel) {
   EXPECT_GLTF_VALID(dir / "jin_codec.glb");
 }
 
+// ---- export-gltf --compress -------------------------------------------------------------------------
+
+/// The largest distance between the frames a read-back file plays and the decode.
+double played_error(const fs::path& file, const MatrixXfR& decoded) {
+  const Animation played = gltf_animation(read_gltf(file));
+  EXPECT_EQ(played.num_frames(), decoded.rows());
+  double worst = 0;
+  for (int k = 0; k < std::min<int>(played.num_frames(), static_cast<int>(decoded.rows())); ++k)
+    for (int v = 0; v < played.num_vertices(); ++v)
+      worst = std::max(worst, (played.frames.block(k, 3 * v, 1, 3) - decoded.block(k, 3 * v, 1, 3)).cast<double>().norm());
+  return worst;
+}
+
+TEST(GltfValidator, CompressedFiles) {
+  REQUIRE_NODE(false);
+  TempDir dir;
+  GltfExportOptions o;
+  o.compress = true;
+  export_gltf(dir / "head.glb", test::procedural_gltf_face(), o);
+  o.layout = GltfLayout::Segments;
+  export_gltf(dir / "head_segments.gltf", test::procedural_gltf_face(), o);
+  EXPECT_GLTF_VALID(dir / "head.glb");
+  EXPECT_GLTF_VALID(dir / "head_segments.gltf");
+}
+
+// The case: the encoded ICT-FaceKit LOE 3 model compressed, against the uncompressed
+// export of its 53 shapes each in turn.
+TEST(GltfCompressed, IctFaceKitLoe3EncodedIsValidWithinBudgetAndSmallerThanTheRig) {
+  SKIP_UNDER_SANITIZER();
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
+  TempDir dir;
+  const BlendshapeSet set = read_blendshape_folder(data_path);
+  const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
+  ExportFace rig = export_face_of_shapes(set, each_shape_in_turn(set, 30.0));
+  rig.points = points;
+  rig.labels = test::expansion_labels(rig.mesh, points);
+  const GltfExportStats rig_stats = export_gltf(dir / "rig.glb", rig);
+  const Encoded e = ict_encoded(3);
+  ExportFace f = export_face_of_model(e.model, e.tracks, 30.0);
+  f.points = points;
+  GltfExportOptions o;
+  o.compress = true;
+  const GltfExportStats s = export_gltf(dir / "codec.glb", f, o);
+  const GltfExportStats plain = export_gltf(dir / "codec_plain.glb", f);
+  const double diag = bounding_box(e.model.mesh.V).diagonal();
+  const double worst = played_error(dir / "codec.glb", decode(e.model, e.tracks));
+  std::printf(
+      "ICT LOE 3 encoded: %zu bytes compressed (%d-bit, bound %.3g, played error %.3g of the diagonal), %zu uncompressed; "
+      "the 53-shape rig %zu bytes\n",
+      s.bytes, s.position_bits, s.max_error, worst / diag, plain.bytes, rig_stats.bytes);
+  EXPECT_LE(s.max_error, o.error_budget);
+  EXPECT_LE(worst, o.error_budget * diag);
+  EXPECT_LT(s.bytes, rig_stats.bytes) << "the compressed codec should be smaller than the uncompressed rig";
+  if (test::node_missing(false).empty()) EXPECT_GLTF_VALID(dir / "codec.glb");
+}
+
+TEST(GltfCompressed, ThreeJsDrawsTheCompressedDecode) {
+  REQUIRE_NODE(true);
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
+  const Encoded e = ict_encoded(long_run() ? 3 : 1);
+  const int key = 4;  // the widest open mouth
+  Mesh mesh = e.model.mesh;
+  stripe_colours(mesh);
+  const MatrixXfR decoded = decode(e.model, e.tracks);
+  Mesh frame = mesh;
+  for (int v = 0; v < mesh.num_vertices(); ++v)
+    for (int c = 0; c < 3; ++c) frame.V(v, c) = decoded(key, 3 * v + c);
+  TempDir dir;
+  ExportFace a = export_face_of_model(e.model, e.tracks, 30.0);
+  a.mesh = mesh;
+  GltfExportOptions o;
+  o.compress = true;
+  export_gltf(dir / "a.glb", a, o);
+  ExportFace c;
+  c.mesh = frame;
+  export_gltf(dir / "c.glb", c);
+  const float time = static_cast<float>(key / 30.0);
+  const auto r = test::run_command(fmt::format("timeout 300 node '{}' --three '{},{}' --time {} --out '{}'",
+                                               (test::gltf_node_dir() / "compare.mjs").string(), (dir / "a.glb").string(),
+                                               (dir / "c.glb").string(), time, (dir / "pictures").string()));
+  ASSERT_EQ(r.code, 0) << r.out.substr(0, 4000);
+  const auto reports = test::node_reports(r.out);
+  ASSERT_EQ(reports.size(), 1u) << r.out.substr(0, 4000);
+  const json& rep = reports[0];
+  const int face = rep["facePixels"], differing = rep["differing"], moved = rep["motion"]["differing"];
+  std::printf(
+      "%s compressed, three.js, key %d: %d of %d face pixels differ by more than 8 levels, mean %.4f, max %d; motion %d\n",
+      e.name.c_str(), key, differing, face, rep["meanDiff"].get<double>(), rep["maxDiff"].get<int>(), moved);
+  EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
+  EXPECT_GT(face, 20000) << "the face is not drawn";
+  EXPECT_GT(moved, 1000) << "the frame does not differ from the rest pose: the check would see nothing";
+  // The players' threshold (GltfPlayers).
+  EXPECT_LE(differing, std::max(20, moved / 200)) << "three.js's frame of the compressed file differs from our decode";
+  EXPECT_LT(rep["meanDiff"].get<double>(), 0.5);
+}
+
 // ---- three.js and X_ITE against our decode ------------------------------------------------------
 
 class GltfPlayers : public ::testing::TestWithParam<std::string> {};
@@ -281,7 +377,7 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     GTEST_SKIP() << "blender not installed (Debian blender; scripts/install-deps.sh)";
   Encoded e;
   if (!test::shared_data().empty() && fs::exists(test::shared_data() / "ict-facekit" / "FaceXModel")) {
-    e = ict_encoded(long_run() ? 3 : 1);
+    e = ict_encoded(3);
   } else {
     // Without the real data: the embedded head at LOE 1.
     const ExportFace& f = test::procedural_gltf_face();
@@ -293,7 +389,9 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     e.tracks = head_frame_tracks(e.model, evaluate_blendshapes(head.shapes, *f.curves).frames.topRows(8));
   }
   TempDir dir;
-  export_gltf(dir / "codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
+  // As a user imports it (tests/blender/check_gltf.py widens no slider): the weights must be within [0, 1].
+  const GltfExportStats s = export_gltf(dir / "codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
+  EXPECT_GT(s.rescaled_targets, 0) << "the decoder's weights were all within [0, 1]: the check would see no clamping";
   const MatrixXfR decoded = decode(e.model, e.tracks);
   const int key = e.tracks.num_frames() - 1;
   const auto r =

@@ -26,7 +26,9 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <set>
 
@@ -68,6 +70,27 @@ std::vector<double> plain(const tinygltf::Model& m, int index) {
         out.push_back(u);
       }
     }
+  return out;
+}
+
+// The JSON chunk of a GLB (tinygltf 2.7 cannot load a meshopt fallback buffer).
+nlohmann::json glb_json(const fs::path& p) {
+  const std::string bytes = read_file_bytes(p);
+  std::uint32_t len = 0;
+  EXPECT_GT(bytes.size(), 20u);
+  std::memcpy(&len, bytes.data() + 12, 4);
+  return nlohmann::json::parse(bytes.substr(20, len));
+}
+
+// Triangles with their smallest corner first, as a set: meshopt's index codec may rotate corners.
+std::multiset<std::array<int, 3>> rotated_triangles(const Eigen::MatrixXi& F) {
+  std::multiset<std::array<int, 3>> out;
+  for (Eigen::Index t = 0; t < F.rows(); ++t) {
+    int k = 0;
+    for (int j = 1; j < 3; ++j)
+      if (F(t, j) < F(t, k)) k = j;
+    out.insert({F(t, k), F(t, (k + 1) % 3), F(t, (k + 2) % 3)});
+  }
   return out;
 }
 
@@ -276,6 +299,159 @@ TEST(GltfWrite, EncodedModelPlaysAsMorphTargetsWithTheHeadPoseOnTheNode) {
   EXPECT_LT(worst, 1e-5 * diag) << "the player's positions differ from decode()";
 }
 
+// Weights outside [0, 1] (a decoder column's are displacements) are written within it, with the
+// deltas scaled and the offsets in the base: the player's sum, the reader's frames and the rest pose
+// under the default weights are those of the weights as given.
+TEST(GltfWrite, WeightsOutsideTheUnitRangeAreWrittenWithinIt) {
+  const ExportFace& head = test::procedural_gltf_face();
+  ExportFace face;
+  face.mesh = head.mesh;
+  BlendshapeSet set;
+  set.neutral = head.mesh;
+  set.names = {"spans", "within", "above", "constant", "unused"};
+  set.deltas = head.expressions->deltas.topRows(5);
+  face.expressions = set;
+  WeightCurves c;
+  c.names = {"spans", "within", "above", "constant"};  // "unused" stays at 0
+  const int keys = 6;
+  c.W.resize(keys, 4);
+  for (int k = 0; k < keys; ++k) {
+    c.times.push_back(k / 24.0);
+    const float t = static_cast<float>(k) / (keys - 1);
+    c.W(k, 0) = -2.0f + 5.0f * t;  // [-2, 3]
+    c.W(k, 1) = 0.2f + 0.6f * t;   // [0.2, 0.8]: as given
+    c.W(k, 2) = 1.5f + 1.5f * t;   // [1.5, 3]: widened to hold 0, no offset
+    c.W(k, 3) = -1.5f;             // constant: [-1.5, 0]
+  }
+  face.curves = c;
+  TempDir dir;
+  const GltfExportStats s = export_gltf(dir / "unit.glb", face);
+  EXPECT_EQ(s.rescaled_targets, 3);
+  // Every weight in the file, animated and default, within [0, 1].
+  const tinygltf::Model m = load(dir / "unit.glb");
+  const std::vector<double> written = plain(m, m.animations.at(0).samplers.at(0).output);
+  ASSERT_EQ(written.size(), static_cast<size_t>(keys * 5));
+  for (double w : written) {
+    EXPECT_GE(w, 0.0);
+    EXPECT_LE(w, 1.0);
+  }
+  EXPECT_EQ(*std::min_element(written.begin(), written.end()), 0.0);
+  EXPECT_EQ(*std::max_element(written.begin(), written.end()), 1.0);
+  ASSERT_EQ(m.meshes[0].weights.size(), 5u);
+  const std::vector<double> expected_default = {0.4, 0.0, 0.0, 1.0, 0.0};
+  for (size_t t = 0; t < 5; ++t) EXPECT_NEAR(m.meshes[0].weights[t], expected_default[t], 1e-7) << t;
+  // The reader's frames are the frames of the weights as given.
+  const GltfScene back = read_gltf(dir / "unit.glb");
+  const Animation truth = evaluate_blendshapes(set, c);
+  const Animation played = gltf_animation(back);
+  ASSERT_EQ(played.num_frames(), keys);
+  const double diag = bounding_box(face.mesh.V).diagonal();
+  const double worst = (played.frames - truth.frames).cwiseAbs().maxCoeff();
+  EXPECT_LT(worst, 1e-6 * diag) << "the rescaled file does not play the weights as given";
+  EXPECT_TRUE(back.shapes.deltas.row(1) == set.deltas.row(1)) << "a target within [0, 1] changed";
+  EXPECT_TRUE(back.shapes.deltas.row(4) == set.deltas.row(4)) << "a target without a curve changed";
+  // The written base holds the offsets; with the default weights' sum it is the rest pose, which
+  // the reader gives as the neutral.
+  const std::vector<double> base = plain(m, m.meshes[0].primitives[0].attributes.at("POSITION"));
+  Eigen::MatrixXd rest(face.mesh.num_vertices(), 3);
+  for (int v = 0; v < rest.rows(); ++v)
+    for (int k = 0; k < 3; ++k) rest(v, k) = base[3 * static_cast<size_t>(v) + static_cast<size_t>(k)];
+  EXPECT_GT((rest - face.mesh.V).cwiseAbs().maxCoeff(), 1e-3 * diag) << "no offset in the base";
+  for (int t = 0; t < 5; ++t)
+    for (int v = 0; v < rest.rows(); ++v)
+      for (int k = 0; k < 3; ++k) rest(v, k) += m.meshes[0].weights[static_cast<size_t>(t)] * back.shapes.deltas(t, 3 * v + k);
+  EXPECT_LT((rest - face.mesh.V).cwiseAbs().maxCoeff(), 1e-6 * diag) << "the default weights do not show the rest pose";
+  EXPECT_LT((back.shapes.neutral.V - face.mesh.V).cwiseAbs().maxCoeff(), 1e-6 * diag) << "the reader's neutral is not the rest";
+  // Without the option the weights are written as given.
+  GltfExportOptions o;
+  o.unit_weights = false;
+  EXPECT_EQ(export_gltf(dir / "signed.glb", face, o).rescaled_targets, 0);
+  const tinygltf::Model signed_model = load(dir / "signed.glb");
+  const std::vector<double> raw = plain(signed_model, signed_model.animations.at(0).samplers.at(0).output);
+  EXPECT_EQ(*std::min_element(raw.begin(), raw.end()), -2.0);
+  EXPECT_EQ(*std::max_element(raw.begin(), raw.end()), 3.0);
+}
+
+TEST(GltfWrite, WeightsWithinTheUnitRangeLeaveTheFileAsItWas) {
+  const ExportFace& face = test::procedural_gltf_face();
+  ASSERT_GE(face.curves->W.minCoeff(), 0.0f);
+  ASSERT_LE(face.curves->W.maxCoeff(), 1.0f);
+  TempDir dir;
+  EXPECT_EQ(export_gltf(dir / "unit.glb", face).rescaled_targets, 0);
+  GltfExportOptions o;
+  o.unit_weights = false;
+  export_gltf(dir / "as_given.glb", face, o);
+  EXPECT_TRUE(read_file_bytes(dir / "unit.glb") == read_file_bytes(dir / "as_given.glb"));
+  const tinygltf::Model m = load(dir / "unit.glb");
+  for (double w : m.meshes[0].weights) EXPECT_EQ(w, 0.0);
+}
+
+// --compress: the file read back plays within the budget, the bound the writer states holds, a
+// looser budget takes fewer bits, and one that 16 bits cannot meet is an Error with no file.
+TEST(GltfWrite, CompressedFilesPlayWithinTheErrorBudget) {
+  const ExportFace& head = test::procedural_gltf_face();
+  // The head's shapes, and the same with weights in [-2, 3] as a decoder's are.
+  ExportFace spans = head;
+  for (Eigen::Index k = 0; k < spans.curves->W.rows(); ++k)
+    spans.curves->W.row(k) = (5.0f * spans.curves->W.row(k).array() - 2.0f).matrix();
+  const double diag = bounding_box(head.mesh.V).diagonal();
+  TempDir dir;
+  for (const ExportFace* face : {&head, static_cast<const ExportFace*>(&spans)}) {
+    SCOPED_TRACE(face == &head ? "weights in [0, 1]" : "weights in [-2, 3]");
+    GltfExportOptions o;
+    o.compress = true;
+    const GltfExportStats s = export_gltf(dir / "small.glb", *face, o);
+    EXPECT_EQ(s.position_bits, 16);
+    EXPECT_GT(s.max_error, 0.0);
+    EXPECT_LE(s.max_error, o.error_budget);
+    const GltfExportStats plain_stats = export_gltf(dir / "plain.glb", *face);
+    EXPECT_LT(s.bytes * 2, plain_stats.bytes) << "compression should at least halve the file";
+    const GltfScene back = read_gltf(dir / "small.glb");
+    ASSERT_EQ(back.shapes.neutral.num_vertices(), face->mesh.num_vertices());
+    EXPECT_TRUE(rotated_triangles(back.shapes.neutral.F) == rotated_triangles(face->mesh.F)) << "other triangles";
+    const Animation truth = evaluate_blendshapes(*face->expressions, *face->curves);
+    const Animation played = gltf_animation(back);
+    ASSERT_EQ(played.num_frames(), truth.num_frames());
+    double worst = 0;
+    for (int k = 0; k < truth.num_frames(); ++k)
+      for (int v = 0; v < face->mesh.num_vertices(); ++v)
+        worst = std::max(worst, (played.frames.block(k, 3 * v, 1, 3) - truth.frames.block(k, 3 * v, 1, 3)).cast<double>().norm());
+    EXPECT_LE(worst, s.max_error * diag * (1 + 1e-3) + 1e-6 * diag) << "the stated bound does not hold";
+    EXPECT_GT(worst, 1e-8 * diag) << "no quantization error at all: the positions are not quantized";
+    // The grid's scale is on a node of the mesh's own; the points stay at their rest positions.
+    const nlohmann::json m = glb_json(dir / "small.glb");
+    for (const char* e : {"KHR_mesh_quantization", "EXT_meshopt_compression"}) {
+      EXPECT_NE(m["extensionsRequired"].dump().find(e), std::string::npos) << e;
+      EXPECT_NE(m["extensionsUsed"].dump().find(e), std::string::npos) << e;
+    }
+    ASSERT_EQ(m["buffers"].size(), 2u);
+    EXPECT_TRUE(m["buffers"][1]["extensions"]["EXT_meshopt_compression"]["fallback"].get<bool>());
+    EXPECT_FALSE(m["buffers"][1].contains("uri"));
+    const nlohmann::json& nodes = m["nodes"];
+    ASSERT_GE(nodes.size(), 3u);
+    EXPECT_FALSE(nodes[0].contains("mesh"));
+    EXPECT_EQ(nodes[1]["mesh"].get<int>(), 0);
+    EXPECT_EQ(nodes[1]["scale"].size(), 3u);
+    EXPECT_EQ(nodes[0]["children"].size(), 1u + face->points->names.size());
+    EXPECT_EQ(nodes[2]["translation"][0].get<double>(), static_cast<float>(face->points->positions(0, 0)));
+    EXPECT_EQ(m["animations"][0]["channels"][0]["target"]["node"].get<int>(), 1);
+    int compressed = 0;
+    for (const auto& bv : m["bufferViews"]) compressed += bv.contains("extensions");
+    EXPECT_GT(compressed, 3) << "few buffer views compressed";
+  }
+  GltfExportOptions loose;
+  loose.compress = true;
+  loose.error_budget = 0.05;
+  const GltfExportStats s8 = export_gltf(dir / "loose.glb", spans, loose);
+  EXPECT_EQ(s8.position_bits, 8);
+  EXPECT_LE(s8.max_error, 0.05);
+  GltfExportOptions tight;
+  tight.compress = true;
+  tight.error_budget = 1e-9;
+  EXPECT_THROW_MSG(export_gltf(dir / "tight.glb", spans, tight), Error, "more than the budget 1e-09");
+  EXPECT_FALSE(fs::exists(dir / "tight.glb"));
+}
+
 TEST(GltfWrite, MalformedInputsGiveClearErrorsAndNoFile) {
   const ExportFace& good = test::procedural_gltf_face();
   TempDir dir;
@@ -396,6 +572,19 @@ TEST(GltfCli, ExportGltfDecodeToGlbAndView) {
   const Animation played = gltf_animation(read_gltf(dir / "decoded.glb"));  // the node's frame: poses are ~identity here
   ASSERT_EQ(played.num_frames(), pc2.num_frames());
   EXPECT_LT((played.frames - pc2.frames).cwiseAbs().maxCoeff(), 1e-4 * bounding_box(face.mesh.V).diagonal());
+  // --compress: smaller, within its budget, and a budget 16 bits cannot meet is one line and no file.
+  const auto small = test::run_cli(fmt::format("decode {0}/face.hfm --tracks {0}/t.csv --compress -o {0}/small.glb", d));
+  ASSERT_EQ(small.code, 0) << small.out;
+  EXPECT_NE(small.out.find("16-bit positions and morph deltas, error at most"), std::string::npos) << small.out;
+  EXPECT_LT(fs::file_size(dir / "small.glb") * 2, fs::file_size(dir / "decoded.glb"));
+  const Animation small_played = gltf_animation(read_gltf(dir / "small.glb"));
+  ASSERT_EQ(small_played.num_frames(), pc2.num_frames());
+  EXPECT_LT((small_played.frames - pc2.frames).cwiseAbs().maxCoeff(), 1e-4 * bounding_box(face.mesh.V).diagonal());
+  const auto tight = test::run_cli(
+      fmt::format("export-gltf --model {0}/face.hfm --tracks {0}/t.csv --compress --error-budget 1e-12 -o {0}/bad.glb", d));
+  EXPECT_NE(tight.code, 0);
+  EXPECT_NE(tight.out.find("more than the budget 1e-12"), std::string::npos) << tight.out;
+  EXPECT_FALSE(fs::exists(dir / "bad.glb"));
 
   // view: a folder with both faces and the error, or a clear message without the viewer's files.
   const auto v =

@@ -4,10 +4,9 @@
 #
 #   blender --background --factory-startup --python check_gltf.py -- FILE.glb OUT.bin FPS FRAME
 #
-# The scene runs at FPS so that animation key k (time k / FPS) falls on frame k. Blender 3.4's
-# importer widens a shape key's slider range only from the first key's weight, and shape-key
-# values are clamped to that range, so weights outside [0, 1] (a decoder column's weight is a
-# displacement) would be cut: the range is widened to Blender's limit, [-10, 10], first.
+# The scene runs at FPS so that animation key k (time k / FPS) falls on frame k. The file is
+# imported as a user imports it: Blender 3.4 clamps shape-key values to a slider range it widens
+# only from the first key's weight, so the export's weights must lie within [0, 1] to play.
 import json
 import sys
 
@@ -33,9 +32,6 @@ if len(meshes) != 1:
     raise SystemExit(f"expected one mesh object, found {len(meshes)}")
 obj = meshes[0]
 keys = obj.data.shape_keys.key_blocks if obj.data.shape_keys else []
-for kb in keys[1:]:
-    kb.slider_min = -10.0
-    kb.slider_max = 10.0
 scene.frame_set(frame)
 depsgraph = bpy.context.evaluated_depsgraph_get()
 evaluated = obj.evaluated_get(depsgraph)

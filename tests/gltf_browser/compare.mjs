@@ -26,12 +26,13 @@ const threePage = `<!DOCTYPE html><html><head><meta charset="utf-8">
 <script type="module">
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
 renderer.setPixelRatio(1);
 renderer.setSize(${W}, ${H});
 renderer.setClearColor(0x000000);
 document.body.appendChild(renderer.domElement);
-const loader = new GLTFLoader();
+const loader = new GLTFLoader().setMeshoptDecoder(MeshoptDecoder);  // export-gltf --compress
 let camera = null;
 // Draws file at animation time t (null: as it is) and returns the canvas as a PNG data URL.
 window.draw = async (file, t) => {

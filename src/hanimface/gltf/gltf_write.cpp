@@ -2,6 +2,7 @@
 
 #include "hanimface/catalog/catalog.hpp"
 #include "hanimface/core/error.hpp"
+#include "hanimface/gltf/gltf_meshopt_write.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/mesh/topology.hpp"
 #include "hanimface/render/render.hpp"
@@ -19,6 +20,7 @@
 #include <cstring>
 #include <limits>
 #include <set>
+#include <sstream>
 
 namespace hanimface {
 
@@ -265,6 +267,34 @@ class Builder {
     if (bounds) set_bounds(a, data, components);
     return a;
   }
+  /// Integer VEC3 data (8 or 16 bits a component) padded to 4 or 8 bytes a vertex, as vertex
+  /// attributes must be aligned; with min and max unless normalized (normals need none).
+  int ints(const std::vector<int>& data, int bits, bool normalized) {
+    const size_t n = data.size() / 3, cs = bits == 8 ? 1 : 2, stride = 4 * cs;
+    std::vector<unsigned char> bytes(n * stride, 0);
+    for (size_t i = 0; i < data.size(); ++i) {
+      unsigned char* q = bytes.data() + (i / 3) * stride + (i % 3) * cs;
+      if (cs == 1) *reinterpret_cast<std::int8_t*>(q) = static_cast<std::int8_t>(data[i]);
+      else {
+        const auto v = static_cast<std::int16_t>(data[i]);
+        std::memcpy(q, &v, 2);
+      }
+    }
+    const int view = this->view(bytes.data(), bytes.size(), TINYGLTF_TARGET_ARRAY_BUFFER);
+    set_stride(view, stride);
+    const int a = accessor(view, cs == 1 ? TINYGLTF_COMPONENT_TYPE_BYTE : TINYGLTF_COMPONENT_TYPE_SHORT, TINYGLTF_TYPE_VEC3, n);
+    at(a).normalized = normalized;
+    if (!normalized) {
+      std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -std::numeric_limits<double>::infinity());
+      for (size_t i = 0; i < data.size(); ++i) {
+        lo[i % 3] = std::min(lo[i % 3], static_cast<double>(data[i]));
+        hi[i % 3] = std::max(hi[i % 3], static_cast<double>(data[i]));
+      }
+      at(a).minValues = lo;
+      at(a).maxValues = hi;
+    }
+    return a;
+  }
   void set_bounds(int a, const std::vector<float>& data, int components) {
     std::vector<double> lo(static_cast<size_t>(components), std::numeric_limits<double>::infinity()),
         hi(static_cast<size_t>(components), -std::numeric_limits<double>::infinity());
@@ -283,20 +313,20 @@ class Builder {
 
 /// A morph target's POSITION deltas for one primitive: dense, sparse or empty, whichever holds
 /// the entries in the fewest bytes.
-int target_accessor(Builder& b, const float* row, const std::vector<int>& vertices, float min_disp, bool allow_sparse,
-                    GltfExportStats& stats) {
+int target_accessor(Builder& b, const float* row, double scale, const std::vector<int>& vertices, float min_disp,
+                    bool allow_sparse, GltfExportStats& stats) {
   const size_t n = vertices.size();
+  // Scaled in double and rounded once; a scale of 1 leaves the floats as they are.
+  auto delta = [&](size_t i, int c) { return static_cast<float>(scale * row[3 * static_cast<size_t>(vertices[i]) + c]); };
   std::vector<std::uint32_t> moved;
-  for (size_t i = 0; i < n; ++i) {
-    const float* d = row + 3 * static_cast<size_t>(vertices[i]);
-    if (std::abs(d[0]) > min_disp || std::abs(d[1]) > min_disp || std::abs(d[2]) > min_disp)
+  for (size_t i = 0; i < n; ++i)
+    if (std::abs(delta(i, 0)) > min_disp || std::abs(delta(i, 1)) > min_disp || std::abs(delta(i, 2)) > min_disp)
       moved.push_back(static_cast<std::uint32_t>(i));
-  }
   stats.target_entries += static_cast<long long>(moved.size());
   std::vector<float> values;
   values.reserve(3 * moved.size());
   for (std::uint32_t i : moved)
-    for (int c = 0; c < 3; ++c) values.push_back(row[3 * static_cast<size_t>(vertices[i]) + c]);
+    for (int c = 0; c < 3; ++c) values.push_back(delta(i, c));
   const bool short_indices = n <= 65536;
   const size_t index_bytes = short_indices ? 2 : 4;
   if (moved.empty()) {
@@ -340,6 +370,133 @@ nlohmann::json rgb_json(const std::vector<Rgb>& colors) {
   nlohmann::json out = nlohmann::json::array();
   for (const Rgb& c : colors) out.push_back({c[0], c[1], c[2]});
   return out;
+}
+
+/// Per target, the weight range a written weight 0 and 1 stand for: w' = (w - offset) / scale, the
+/// deltas times scale and offset times the deltas in the base (offset 0 and scale 1: as given).
+struct UnitWeights {
+  std::vector<double> offset, scale;
+  int rescaled = 0;
+};
+
+// A target's range is widened to hold 0 so that -offset / scale, the rest pose's weight, is within
+// [0, 1] too: a player without the animation shows the rest, and no importer widens a slider for it.
+UnitWeights unit_weights(const ExportFace& face, const Checked& c, int nshapes, bool enabled) {
+  UnitWeights u;
+  u.offset.assign(static_cast<size_t>(nshapes), 0.0);
+  u.scale.assign(static_cast<size_t>(nshapes), 1.0);
+  if (!enabled || !face.curves) return u;
+  const MatrixXfR& W = face.curves->W;
+  for (size_t j = 0; j < c.curve_shape.size(); ++j) {
+    const double lo = W.col(static_cast<Eigen::Index>(j)).minCoeff(), hi = W.col(static_cast<Eigen::Index>(j)).maxCoeff();
+    if (lo >= 0.0 && hi <= 1.0) continue;
+    const size_t s = static_cast<size_t>(c.curve_shape[j]);
+    u.offset[s] = std::min(lo, 0.0);
+    u.scale[s] = std::max(hi, 0.0) - u.offset[s];
+    ++u.rescaled;
+  }
+  return u;
+}
+
+/// The base positions: the rest mesh plus every target's offset times its deltas.
+Eigen::MatrixXd base_positions(const ExportFace& face, const UnitWeights& u) {
+  Eigen::MatrixXd base = face.mesh.V;
+  for (size_t s = 0; s < u.offset.size(); ++s) {
+    if (u.offset[s] == 0.0) continue;
+    const float* row = face.expressions->deltas.row(static_cast<Eigen::Index>(s)).data();
+    for (Eigen::Index v = 0; v < base.rows(); ++v)
+      for (int k = 0; k < 3; ++k) base(v, k) += u.offset[s] * row[3 * v + k];
+  }
+  return base;
+}
+
+/// compress: positions and deltas as integers q, position = center + step q (the mesh node's
+/// translation and scale), deltas = step q.
+struct Quantization {
+  int bits = 0;  ///< 0: floats
+  double step = 1.0;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  double bound = 0.0;  ///< mesh units
+  int q(double x) const { return static_cast<int>(std::lround(x / step)); }
+};
+
+/// Per target, the largest weight written at any key or as its default (0 without a curve).
+std::vector<double> largest_weights(const ExportFace& face, const Checked& c, const UnitWeights& u) {
+  std::vector<double> w(u.scale.size(), 0.0);
+  for (size_t j = 0; j < c.curve_shape.size(); ++j) {
+    const size_t s = static_cast<size_t>(c.curve_shape[j]);
+    const double hi = face.curves->W.col(static_cast<Eigen::Index>(j)).cast<double>().maxCoeff();
+    w[s] = std::max((hi - u.offset[s]) / u.scale[s], -u.offset[s] / u.scale[s]);
+  }
+  return w;
+}
+
+double largest_component(const float* row, Eigen::Index n, double scale) {
+  double m = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) m = std::max(m, std::abs(scale * row[i]));
+  return m;
+}
+
+// The grid's half width R: the base's half extent, or a larger delta. Targets mapped into [0, 1]
+// are then scaled to fill it (their weights shrink as much), so that the grid's fixed step is a
+// small part of each of them and not of the largest one alone.
+double fill_grid(const ExportFace& face, const Eigen::MatrixXd& base, UnitWeights& u, Eigen::Vector3d& center) {
+  const Eigen::Vector3d lo = base.colwise().minCoeff(), hi = base.colwise().maxCoeff();
+  center = 0.5 * (lo + hi);
+  double R = 0.5 * (hi - lo).maxCoeff();
+  const Eigen::Index n = face.expressions ? face.expressions->deltas.cols() : 0;
+  std::vector<double> largest(u.scale.size());
+  for (size_t s = 0; s < u.scale.size(); ++s) {
+    largest[s] = largest_component(face.expressions->deltas.row(static_cast<Eigen::Index>(s)).data(), n, u.scale[s]);
+    R = std::max(R, largest[s]);
+  }
+  if (!(R > 0)) R = 1.0;
+  for (size_t s = 0; s < u.scale.size(); ++s)
+    if ((u.offset[s] != 0.0 || u.scale[s] != 1.0) && largest[s] > 0) u.scale[s] *= R / largest[s];
+  return R;
+}
+
+// The error bound of a grid: per vertex the base's rounding plus each target's rounding times its
+// largest weight, the largest over the vertices.
+double grid_bound(const ExportFace& face, const Eigen::MatrixXd& base, const UnitWeights& u, const std::vector<double>& wmax,
+                  const Quantization& q) {
+  const Eigen::Index nv = base.rows();
+  Eigen::VectorXd e(nv);
+  for (Eigen::Index v = 0; v < nv; ++v) {
+    Eigen::Vector3d d;
+    for (int k = 0; k < 3; ++k) d[k] = q.center[k] + q.step * q.q(base(v, k) - q.center[k]) - base(v, k);
+    e[v] = d.norm();
+  }
+  for (size_t s = 0; s < wmax.size(); ++s) {
+    if (wmax[s] == 0.0) continue;
+    const float* row = face.expressions->deltas.row(static_cast<Eigen::Index>(s)).data();
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      Eigen::Vector3d d;
+      for (int k = 0; k < 3; ++k) {
+        const double x = u.scale[s] * row[3 * v + k];
+        d[k] = q.step * q.q(x) - x;
+      }
+      e[v] += wmax[s] * d.norm();
+    }
+  }
+  return e.maxCoeff();
+}
+
+/// The fewest bits (8 or 16) whose grid meets the budget; Error when 16 do not.
+Quantization choose_grid(const ExportFace& face, const Checked& c, const Eigen::MatrixXd& base, UnitWeights& u, double budget) {
+  if (!(budget > 0) || !std::isfinite(budget)) fail(fmt::format("the error budget {} is not a positive fraction", budget));
+  Quantization q;
+  const double R = fill_grid(face, base, u, q.center);
+  const std::vector<double> wmax = largest_weights(face, c, u);
+  const double diag = bounding_box(face.mesh.V).diagonal();
+  for (int bits : {8, 16}) {
+    q.bits = bits;
+    q.step = R / ((1 << (bits - 1)) - 1);
+    q.bound = grid_bound(face, base, u, wmax, q);
+    if (q.bound <= budget * diag) return q;
+  }
+  fail(fmt::format("compressed, 16-bit positions and deltas err by up to {:.3g} of the diagonal, more than the budget {:.3g}",
+                   q.bound / diag, budget));
 }
 
 // The pieces: one with every vertex, or one per region.
@@ -386,8 +543,69 @@ Eigen::MatrixXd rest_normals(const Mesh& m) {
 
 // The primitive of one piece: its vertex attributes, triangles and morph targets. `local` maps
 // vertices to the piece's (-1 elsewhere, as it is left).
+// POSITION (floats, or the grid's integers) and NORMAL (floats, or normalized bytes) of a piece.
+void positions_and_normals(Builder& b, tinygltf::Primitive& prim, const std::vector<int>& vertices, const Eigen::MatrixXd& base,
+                           const Eigen::MatrixXd& N, bool normals, const Quantization& q) {
+  const size_t n = vertices.size();
+  if (q.bits) {
+    std::vector<int> pos(3 * n);
+    for (size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) pos[3 * i + static_cast<size_t>(k)] = q.q(base(vertices[i], k) - q.center[k]);
+    prim.attributes["POSITION"] = b.ints(pos, q.bits, false);
+  } else {
+    std::vector<float> pos(3 * n);
+    for (size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) pos[3 * i + static_cast<size_t>(k)] = static_cast<float>(base(vertices[i], k));
+    prim.attributes["POSITION"] = b.floats(pos, TINYGLTF_TYPE_VEC3, 3, true, TINYGLTF_TARGET_ARRAY_BUFFER);
+  }
+  if (!normals) return;
+  std::vector<float> nrm(3 * n);
+  for (size_t i = 0; i < n; ++i) {
+    Eigen::Vector3d v = N.row(vertices[i]).transpose();
+    if (!(v.squaredNorm() > 0.5)) v = Eigen::Vector3d::UnitZ();
+    v.normalize();
+    for (int k = 0; k < 3; ++k) nrm[3 * i + static_cast<size_t>(k)] = static_cast<float>(v[k]);
+  }
+  if (q.bits) {
+    std::vector<int> bytes(nrm.size());
+    for (size_t i = 0; i < nrm.size(); ++i) bytes[i] = static_cast<int>(std::lround(127.0f * nrm[i]));
+    prim.attributes["NORMAL"] = b.ints(bytes, 8, true);
+  } else {
+    prim.attributes["NORMAL"] = b.floats(nrm, TINYGLTF_TYPE_VEC3, 3, false, TINYGLTF_TARGET_ARRAY_BUFFER);
+  }
+}
+
+/// compress: a morph target's deltas on the grid, dense (meshopt packs the zeros; an accessor
+/// without data when it moves nothing).
+int grid_target(Builder& b, const float* row, double scale, const std::vector<int>& vertices, const Quantization& q,
+                GltfExportStats& stats) {
+  std::vector<int> d(3 * vertices.size());
+  long long moved = 0;
+  for (size_t i = 0; i < vertices.size(); ++i) {
+    bool any = false;
+    for (int k = 0; k < 3; ++k) {
+      const int x = q.q(scale * row[3 * static_cast<size_t>(vertices[i]) + k]);
+      d[3 * i + static_cast<size_t>(k)] = x;
+      any |= x != 0;
+    }
+    moved += any;
+  }
+  stats.target_entries += moved;
+  if (moved == 0) {
+    const int a = b.accessor(-1, q.bits == 8 ? TINYGLTF_COMPONENT_TYPE_BYTE : TINYGLTF_COMPONENT_TYPE_SHORT, TINYGLTF_TYPE_VEC3,
+                             vertices.size());
+    b.at(a).minValues = {0, 0, 0};
+    b.at(a).maxValues = {0, 0, 0};
+    ++stats.empty_targets;
+    return a;
+  }
+  ++stats.dense_targets;
+  return b.ints(d, q.bits, false);
+}
+
 tinygltf::Primitive primitive(Builder& b, const ExportFace& face, const GltfExportOptions& o, const LabelPiece& piece,
-                              const Eigen::MatrixXd& N, std::vector<int>& local, GltfExportStats& stats) {
+                              const Eigen::MatrixXd& base, const Eigen::MatrixXd& N, const UnitWeights& u, const Quantization& q,
+                              std::vector<int>& local, GltfExportStats& stats) {
   const Mesh& m = face.mesh;
   const int nv = m.num_vertices();
   const bool labelled = face.labels.labels.size() > 0;
@@ -398,20 +616,7 @@ tinygltf::Primitive primitive(Builder& b, const ExportFace& face, const GltfExpo
   tinygltf::Primitive prim;
   prim.mode = TINYGLTF_MODE_TRIANGLES;
   prim.material = 0;
-  std::vector<float> pos(3 * n);
-  for (size_t i = 0; i < n; ++i)
-    for (int k = 0; k < 3; ++k) pos[3 * i + static_cast<size_t>(k)] = static_cast<float>(m.V(piece.vertices[i], k));
-  prim.attributes["POSITION"] = b.floats(pos, TINYGLTF_TYPE_VEC3, 3, true, TINYGLTF_TARGET_ARRAY_BUFFER);
-  if (o.normals) {
-    std::vector<float> nrm(3 * n);
-    for (size_t i = 0; i < n; ++i) {
-      Eigen::Vector3d v = N.row(piece.vertices[i]).transpose();
-      if (!(v.squaredNorm() > 0.5)) v = Eigen::Vector3d::UnitZ();
-      v.normalize();
-      for (int k = 0; k < 3; ++k) nrm[3 * i + static_cast<size_t>(k)] = static_cast<float>(v[k]);
-    }
-    prim.attributes["NORMAL"] = b.floats(nrm, TINYGLTF_TYPE_VEC3, 3, false, TINYGLTF_TARGET_ARRAY_BUFFER);
-  }
+  positions_and_normals(b, prim, piece.vertices, base, N, o.normals, q);
   if (colors) {
     std::vector<std::uint8_t> rgba(4 * n);
     for (size_t i = 0; i < n; ++i)
@@ -451,9 +656,13 @@ tinygltf::Primitive primitive(Builder& b, const ExportFace& face, const GltfExpo
     prim.indices = b.accessor(b.view(idx.data(), idx.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
                               TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
   }
-  for (int s = 0; s < nshapes; ++s)
-    prim.targets.push_back({{"POSITION", target_accessor(b, face.expressions->deltas.row(s).data(), piece.vertices,
-                                                         o.min_displacement, o.sparse, stats)}});
+  for (int s = 0; s < nshapes; ++s) {
+    const float* row = face.expressions->deltas.row(s).data();
+    const double scale = u.scale[static_cast<size_t>(s)];
+    prim.targets.push_back(
+        {{"POSITION", q.bits ? grid_target(b, row, scale, piece.vertices, q, stats)
+                             : target_accessor(b, row, scale, piece.vertices, o.min_displacement, o.sparse, stats)}});
+  }
   for (int v : piece.vertices) local[static_cast<size_t>(v)] = -1;
   stats.vertices += static_cast<int>(n);
   stats.triangles += static_cast<int>(idx.size() / 3);
@@ -462,12 +671,14 @@ tinygltf::Primitive primitive(Builder& b, const ExportFace& face, const GltfExpo
 }
 
 // Mesh extras: the target names (the convention three.js, Blender and Babylon.js read) and ours.
-void set_mesh_extras(tinygltf::Mesh& gm, const ExportFace& face, const Checked& c, int nshapes) {
+void set_mesh_extras(tinygltf::Mesh& gm, const ExportFace& face, const Checked& c, const UnitWeights& u, int nshapes) {
   const bool labelled = face.labels.labels.size() > 0;
   nlohmann::json extras = nlohmann::json::object();
   if (nshapes > 0) {
     extras["targetNames"] = face.expressions->names;
-    gm.weights.assign(static_cast<size_t>(nshapes), 0.0);
+    // The rest pose (0 written as 0, not -0, for targets as given); a float, as a player reads it.
+    for (size_t s = 0; s < static_cast<size_t>(nshapes); ++s)
+      gm.weights.push_back(u.offset[s] == 0.0 ? 0.0 : static_cast<float>(-u.offset[s] / u.scale[s]));
   }
   if (labelled) {
     nlohmann::json h = {{"format", "hanimface-gltf"},
@@ -486,12 +697,27 @@ void set_mesh_extras(tinygltf::Mesh& gm, const ExportFace& face, const Checked& 
   if (!extras.empty()) gm.extras = to_value(extras);
 }
 
-// The mesh's node, with the feature points as its children.
-void add_nodes(tinygltf::Model& model, const ExportFace& face, const GltfExportOptions& o) {
+// The mesh's node, with the feature points as its children. On a grid the mesh gets a child node
+// of its own that scales the grid back (returned: the node the weights animate), so that neither
+// the head pose channels nor the feature points meet that scale.
+int add_nodes(tinygltf::Model& model, const ExportFace& face, const GltfExportOptions& o, const Quantization& q) {
   tinygltf::Node root;
   root.name = o.name;
-  root.mesh = 0;
-  model.nodes.push_back(root);
+  int mesh_node = 0;
+  if (q.bits) {
+    tinygltf::Node grid;
+    grid.name = o.name + "_mesh";
+    grid.mesh = 0;
+    grid.translation = {q.center[0], q.center[1], q.center[2]};
+    grid.scale = {q.step, q.step, q.step};
+    root.children.push_back(1);
+    model.nodes.push_back(root);
+    model.nodes.push_back(grid);
+    mesh_node = 1;
+  } else {
+    root.mesh = 0;
+    model.nodes.push_back(root);
+  }
   if (face.points) {
     const FeaturePoints& P = *face.points;
     for (int i = 0; i < P.size(); ++i) {
@@ -505,22 +731,29 @@ void add_nodes(tinygltf::Model& model, const ExportFace& face, const GltfExportO
       model.nodes.push_back(std::move(n));
     }
   }
+  return mesh_node;
 }
 
-void add_animation(tinygltf::Model& model, Builder& b, const ExportFace& face, const Checked& c, int nshapes,
-                   GltfExportStats& stats) {
+void add_animation(tinygltf::Model& model, Builder& b, const ExportFace& face, const Checked& c, const UnitWeights& u,
+                   int nshapes, int mesh_node, GltfExportStats& stats) {
   const WeightCurves& W = *face.curves;
   const size_t keys = W.times.size();
   std::vector<float> times(keys), weights(keys * static_cast<size_t>(nshapes), 0.0f);
   for (size_t k = 0; k < keys; ++k) times[k] = static_cast<float>(W.times[k] - W.times[0]);
-  for (size_t k = 0; k < keys; ++k)
-    for (size_t j = 0; j < c.curve_shape.size(); ++j)
-      weights[k * static_cast<size_t>(nshapes) + static_cast<size_t>(c.curve_shape[j])] =
-          W.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j));
+  for (size_t j = 0; j < c.curve_shape.size(); ++j) {
+    const size_t s = static_cast<size_t>(c.curve_shape[j]);
+    const bool as_given = u.offset[s] == 0.0 && u.scale[s] == 1.0;
+    for (size_t k = 0; k < keys; ++k) {
+      const float w = W.W(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j));
+      // The ends map to exactly 0 and 1; clamped against rounding in between.
+      weights[k * static_cast<size_t>(nshapes) + s] =
+          as_given ? w : std::clamp(static_cast<float>((w - u.offset[s]) / u.scale[s]), 0.0f, 1.0f);
+    }
+  }
   tinygltf::Animation anim;
   anim.name = "expressions";
   const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, 1, true, 0);
-  auto channel = [&](int output, const char* path) {
+  auto channel = [&](int output, const char* path, int node) {
     tinygltf::AnimationSampler s;
     s.input = input;
     s.output = output;
@@ -528,11 +761,11 @@ void add_animation(tinygltf::Model& model, Builder& b, const ExportFace& face, c
     anim.samplers.push_back(s);
     tinygltf::AnimationChannel ch;
     ch.sampler = static_cast<int>(anim.samplers.size()) - 1;
-    ch.target_node = 0;
+    ch.target_node = node;
     ch.target_path = path;
     anim.channels.push_back(ch);
   };
-  if (nshapes > 0) channel(b.floats(weights, TINYGLTF_TYPE_SCALAR, 1, false, 0), "weights");
+  if (nshapes > 0) channel(b.floats(weights, TINYGLTF_TYPE_SCALAR, 1, false, 0), "weights", mesh_node);
   if (!face.poses.empty()) {
     std::vector<float> rot, tr;
     Eigen::Quaterniond prev = Eigen::Quaterniond::Identity();
@@ -543,8 +776,8 @@ void add_animation(tinygltf::Model& model, Builder& b, const ExportFace& face, c
       for (double x : {q.x(), q.y(), q.z(), q.w()}) rot.push_back(static_cast<float>(x));
       for (int k = 0; k < 3; ++k) tr.push_back(static_cast<float>(p.translation[k]));
     }
-    channel(b.floats(rot, TINYGLTF_TYPE_VEC4, 4, false, 0), "rotation");
-    channel(b.floats(tr, TINYGLTF_TYPE_VEC3, 3, false, 0), "translation");
+    channel(b.floats(rot, TINYGLTF_TYPE_VEC4, 4, false, 0), "rotation", 0);
+    channel(b.floats(tr, TINYGLTF_TYPE_VEC3, 3, false, 0), "translation", 0);
   }
   stats.keys = static_cast<int>(keys);
   model.animations.push_back(std::move(anim));
@@ -565,13 +798,26 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
 
   tinygltf::Mesh gm;
   gm.name = o.name;
+  UnitWeights u = unit_weights(face, c, nshapes, o.unit_weights);
+  const Eigen::MatrixXd base = u.rescaled > 0 ? base_positions(face, u) : m.V;
+  Quantization q;
+  if (o.compress) {
+    q = choose_grid(face, c, base, u, o.error_budget);
+    stats.position_bits = q.bits;
+    stats.max_error = q.bound / bounding_box(m.V).diagonal();
+    for (const char* e : {"KHR_mesh_quantization"}) {
+      model.extensionsUsed.push_back(e);
+      model.extensionsRequired.push_back(e);
+    }
+  }
   std::vector<int> local(static_cast<size_t>(nv), -1);
-  for (const LabelPiece& piece : pieces) gm.primitives.push_back(primitive(b, face, o, piece, N, local, stats));
+  for (const LabelPiece& piece : pieces) gm.primitives.push_back(primitive(b, face, o, piece, base, N, u, q, local, stats));
   stats.targets = nshapes;
-  set_mesh_extras(gm, face, c, nshapes);
+  stats.rescaled_targets = u.rescaled;
+  set_mesh_extras(gm, face, c, u, nshapes);
   model.meshes.push_back(std::move(gm));
 
-  add_nodes(model, face, o);
+  const int mesh_node = add_nodes(model, face, o, q);
   stats.nodes = static_cast<int>(model.nodes.size());
   tinygltf::Scene scene;
   scene.name = o.name;
@@ -579,7 +825,7 @@ tinygltf::Model build(const ExportFace& face, const GltfExportOptions& o, const 
   model.scenes.push_back(scene);
   model.defaultScene = 0;
 
-  if (face.curves) add_animation(model, b, face, c, nshapes, stats);
+  if (face.curves) add_animation(model, b, face, c, u, nshapes, mesh_node, stats);
   model.buffers[0].name = "data";
   return model;
 }
@@ -591,7 +837,19 @@ GltfExportStats export_gltf(const fs::path& path, const ExportFace& face, const 
   if (ext != ".glb" && ext != ".gltf") fail(fmt::format("{}: expected a .glb or .gltf file name", path.string()));
   const Checked checked = check(face, options);
   GltfExportStats stats;
-  const tinygltf::Model model = build(face, options, checked, stats);
+  tinygltf::Model model = build(face, options, checked, stats);
+  if (options.compress) {
+    const detail::MeshoptPatch patch = detail::meshopt_compress(model);
+    std::ostringstream os;
+    tinygltf::TinyGLTF writer;
+    if (!writer.WriteGltfSceneToStream(&model, os, /*prettyPrint=*/options.pretty && ext != ".glb",
+                                       /*writeBinary=*/ext == ".glb"))
+      throw IoError(fmt::format("{}: tinygltf could not write the file", path.string()));
+    const std::string bytes = detail::apply_meshopt_patch(os.str(), ext == ".glb", patch);
+    write_file_atomic(path, [&](std::ostream& out) { out.write(bytes.data(), static_cast<std::streamsize>(bytes.size())); });
+    stats.bytes = bytes.size();
+    return stats;
+  }
 
   // tinygltf writes to a file name: write a temporary beside the target, then rename it.
   static std::atomic<unsigned> counter{0};

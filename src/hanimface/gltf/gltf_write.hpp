@@ -44,6 +44,24 @@ struct GltfExportOptions {
   /// vertex a shape moves at all, so the file reproduces the shapes exactly).
   float min_displacement = 0.0f;
   bool normals = true;  ///< per-vertex normals of the rest mesh (area-weighted)
+  /// Morph weights within [0, 1], for players that clamp them (Blender 3.4 to a slider range taken
+  /// from the first key, Unity to 0..100): a target whose curve leaves [0, 1], with weights in
+  /// [a, b] widened to hold 0, is written with its deltas times s = b - a and weights (w - a) / s,
+  /// and a times its deltas is added to the base POSITION, so the weighted sum is unchanged;
+  /// `mesh.weights` is -a / s (the rest pose). Targets whose weights are within [0, 1] are written
+  /// as given, so blendshape exports do not change (docs/gltf.md).
+  bool unit_weights = true;
+  /// KHR_mesh_quantization and EXT_meshopt_compression (docs/gltf.md, "Compression"): positions
+  /// and morph deltas as 8- or 16-bit integers (the fewest bits that meet `error_budget`) on a grid
+  /// the mesh's own node scales back, normals as bytes, every morph target dense (meshopt packs
+  /// the zeros), and the vertex data, indices and animation keys compressed with meshoptimizer.
+  /// Targets whose weights were mapped into [0, 1] also get their deltas scaled to fill the grid
+  /// (their weights shrink by as much), so a small delta keeps its relative precision.
+  bool compress = false;
+  /// compress: the largest error any written position may have at any key, as a fraction of the
+  /// rest mesh's bounding-box diagonal (a bound: the base's rounding plus every target's rounding
+  /// times its largest weight). An Error names the error reached when 16 bits cannot meet it.
+  double error_budget = 1e-4;
   /// .gltf only: indented JSON (buffers are embedded as a data URI either way).
   bool pretty = false;
   std::string generator = "hanimface";
@@ -54,11 +72,15 @@ struct GltfExportStats {
   int vertices = 0;  ///< over all primitives (border copies counted)
   int triangles = 0;
   int targets = 0;
-  int sparse_targets = 0;  ///< target accessors written sparse (per primitive)
+  int rescaled_targets = 0;  ///< targets whose weights were mapped into [0, 1] (unit_weights)
+  int sparse_targets = 0;    ///< target accessors written sparse (per primitive)
   int dense_targets = 0;
   int empty_targets = 0;         ///< target accessors that move nothing (no data at all)
   long long target_entries = 0;  ///< vertex deltas stored over all targets and primitives
   int nodes = 0;
+  int position_bits = 32;  ///< bits per position and delta component: 32 (floats), 16 or 8 (compress)
+  /// compress: the bound on any played position's error, as a fraction of the diagonal (0 for floats).
+  double max_error = 0.0;
   int keys = 0;
   std::size_t bytes = 0;  ///< size of the written file
 };
