@@ -25,6 +25,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <regex>
 #include <set>
 
@@ -389,40 +390,51 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     e.tracks = head_frame_tracks(e.model, evaluate_blendshapes(head.shapes, *f.curves).frames.topRows(8));
   }
   TempDir dir;
-  // As a user imports it (tests/blender/check_gltf.py widens no slider): the weights must be within [0, 1].
-  const GltfExportStats s = export_gltf(dir / "codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
-  EXPECT_GT(s.rescaled_targets, 0) << "the decoder's weights were all within [0, 1]: the check would see no clamping";
   const MatrixXfR decoded = decode(e.model, e.tracks);
   const int key = e.tracks.num_frames() - 1;
-  const auto r =
-      test::run_command(fmt::format("timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
-                                    (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(),
-                                    (dir / "codec.glb").string(), (dir / "blender.bin").string(), key));
-  ASSERT_EQ(r.code, 0) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
-  const auto reports = test::node_reports(r.out);
-  ASSERT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
-  const json& rep = reports[0];
-  // The decoder's columns and the in-span correction's modes.
-  EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features() + static_cast<int>(e.model.correction.modes.size()));
-  // Blender keeps the vertices the triangles use, in index order.
-  std::set<int> used;
-  for (int t = 0; t < e.model.mesh.num_triangles(); ++t)
-    for (int k = 0; k < 3; ++k) used.insert(e.model.mesh.F(t, k));
-  ASSERT_EQ(rep["vertices"].get<size_t>(), used.size());
-  const std::string bytes = read_file_bytes(dir / "blender.bin");
-  ASSERT_EQ(bytes.size(), used.size() * 3 * sizeof(float));
-  const float* p = reinterpret_cast<const float*>(bytes.data());
-  double worst = 0;
-  size_t i = 0;
-  for (int v : used) {
-    for (int c = 0; c < 3; ++c)
-      worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
-    ++i;
-  }
   const double diag = bounding_box(e.model.mesh.V).diagonal();
-  std::printf("Blender %s: %d shape keys, %zu vertices, frame %d: max deviation from our decode %.3g (%.2g of the diagonal)\n",
-              rep["version"].get<std::string>().c_str(), rep["shape_keys"].get<int>(), used.size(), key, worst, worst / diag);
-  EXPECT_LT(worst, 1e-4 * diag);
+  // Blender's evaluated positions at the key against our decode, the largest coordinate difference.
+  auto blender_deviation = [&](const std::string& name, const GltfExportOptions& o) {
+    const fs::path file = dir / (name + ".glb"), out = dir / (name + ".bin");
+    export_gltf(file, export_face_of_model(e.model, e.tracks, 30.0), o);
+    const auto r = test::run_command(fmt::format(
+        "timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
+        (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(), file.string(), out.string(), key));
+    EXPECT_EQ(r.code, 0) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
+    const auto reports = test::node_reports(r.out);
+    EXPECT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
+    if (r.code != 0 || reports.size() != 1) return std::numeric_limits<double>::infinity();
+    const json& rep = reports[0];
+    // The decoder's columns and the in-span correction's modes.
+    EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features() + static_cast<int>(e.model.correction.modes.size()));
+    // Blender keeps the vertices the triangles use, in index order.
+    std::set<int> used;
+    for (int t = 0; t < e.model.mesh.num_triangles(); ++t)
+      for (int k = 0; k < 3; ++k) used.insert(e.model.mesh.F(t, k));
+    EXPECT_EQ(rep["vertices"].get<size_t>(), used.size());
+    const std::string bytes = read_file_bytes(out);
+    EXPECT_EQ(bytes.size(), used.size() * 3 * sizeof(float));
+    if (bytes.size() != used.size() * 3 * sizeof(float)) return std::numeric_limits<double>::infinity();
+    const float* p = reinterpret_cast<const float*>(bytes.data());
+    double worst = 0;
+    size_t i = 0;
+    for (int v : used) {
+      for (int c = 0; c < 3; ++c)
+        worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
+      ++i;
+    }
+    std::printf(
+        "Blender %s, %s: %d shape keys, %zu vertices, frame %d: max deviation from our decode %.3g (%.2g of the diagonal)\n",
+        rep["version"].get<std::string>().c_str(), name.c_str(), rep["shape_keys"].get<int>(), used.size(), key, worst,
+        worst / diag);
+    return worst;
+  };
+  // As a user imports it (tests/blender/check_gltf.py widens no slider): the weights within [0, 1]
+  // play, the decoder's own weights as given are clamped.
+  EXPECT_LT(blender_deviation("unit", GltfExportOptions{}), 1e-4 * diag);
+  GltfExportOptions as_given;
+  as_given.unit_weights = false;
+  EXPECT_GT(blender_deviation("as_given", as_given), 1e-3 * diag) << "Blender no longer clamps: the check would see nothing";
 }
 
 // ---- hanimface view ---------------------------------------------------------------------------------
