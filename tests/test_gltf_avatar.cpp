@@ -286,3 +286,34 @@ TEST(GltfAvatar, TheFuzzSeedAvatarReadsAsItsSkinSays) {
   ASSERT_TRUE(scene.curves.has_value());
   EXPECT_EQ(scene.curves->W.cols(), 2);
 }
+
+TEST(GltfAvatar, RhubarbCuesDriveItsVisemes) {
+  // What a talking-avatar project ships next to its audio: Rhubarb's JSON, played on the avatar's
+  // Oculus viseme targets (its viseme_sil moves nothing and is dropped: rest shows the neutral).
+  const test::TestAvatar& av = avatar();
+  TempDir dir;
+  test::write_text(dir / "cues.json", R"({"metadata": {"soundFile": "hello.wav", "duration": 1.2},
+    "mouthCues": [{"start": 0.00, "end": 0.30, "value": "X"}, {"start": 0.30, "end": 0.60, "value": "D"},
+                  {"start": 0.60, "end": 0.90, "value": "F"}, {"start": 0.90, "end": 1.20, "value": "X"}]})");
+  const CliRun r = test::run_cli(fmt::format("export-gltf --anim '{}' --weights '{}' -o '{}'", av.path.string(),
+                                             (dir / "cues.json").string(), (dir / "talk.glb").string()));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const GltfScene out = read_gltf(dir / "talk.glb");
+  ASSERT_TRUE(out.curves.has_value());
+  const WeightCurves& c = *out.curves;
+  const auto col = [&](const std::string& n) {
+    const auto at = std::find(c.names.begin(), c.names.end(), n) - c.names.begin();
+    EXPECT_LT(at, static_cast<long>(c.names.size())) << n;
+    return at;
+  };
+  const auto key_at = [&](double t) {
+    return std::min_element(c.times.begin(), c.times.end(), [&](double a, double b) { return std::abs(a - t) < std::abs(b - t); }) -
+           c.times.begin();
+  };
+  // D (wide open) is viseme_aa, F (puckered) viseme_U; the ARKit shapes stay at rest.
+  EXPECT_NEAR(c.W(key_at(0.45), col("viseme_aa")), 1.0f, 1e-6);
+  EXPECT_NEAR(c.W(key_at(0.45), col("viseme_U")), 0.0f, 1e-6);
+  EXPECT_NEAR(c.W(key_at(0.75), col("viseme_U")), 1.0f, 1e-6);
+  EXPECT_NEAR(c.W(key_at(0.15), col("viseme_aa")), 0.0f, 1e-6);
+  for (Eigen::Index k = 0; k < c.W.rows(); ++k) EXPECT_EQ(c.W(k, col("jawOpen")), 0.0f);
+}

@@ -26,6 +26,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <regex>
 #include <set>
 
@@ -192,6 +193,102 @@ TEST(GltfValidator, JinImportAndItsEncodedModel) {
   EXPECT_GLTF_VALID(dir / "jin_codec.glb");
 }
 
+// ---- export-gltf --compress -------------------------------------------------------------------------
+
+/// The largest distance between the frames a read-back file plays and the decode.
+double played_error(const fs::path& file, const MatrixXfR& decoded) {
+  const Animation played = gltf_animation(read_gltf(file));
+  EXPECT_EQ(played.num_frames(), decoded.rows());
+  double worst = 0;
+  for (int k = 0; k < std::min<int>(played.num_frames(), static_cast<int>(decoded.rows())); ++k)
+    for (int v = 0; v < played.num_vertices(); ++v)
+      worst = std::max(worst, (played.frames.block(k, 3 * v, 1, 3) - decoded.block(k, 3 * v, 1, 3)).cast<double>().norm());
+  return worst;
+}
+
+TEST(GltfValidator, CompressedFiles) {
+  REQUIRE_NODE(false);
+  TempDir dir;
+  GltfExportOptions o;
+  o.compress = true;
+  export_gltf(dir / "head.glb", test::procedural_gltf_face(), o);
+  o.layout = GltfLayout::Segments;
+  export_gltf(dir / "head_segments.gltf", test::procedural_gltf_face(), o);
+  EXPECT_GLTF_VALID(dir / "head.glb");
+  EXPECT_GLTF_VALID(dir / "head_segments.gltf");
+}
+
+// The case: the encoded ICT-FaceKit LOE 3 model compressed, against the uncompressed
+// export of its 53 shapes each in turn.
+TEST(GltfCompressed, IctFaceKitLoe3EncodedIsValidWithinBudgetAndSmallerThanTheRig) {
+  SKIP_UNDER_SANITIZER();
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
+  TempDir dir;
+  const BlendshapeSet set = read_blendshape_folder(data_path);
+  const FeaturePoints points = read_points_json(fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json");
+  ExportFace rig = export_face_of_shapes(set, each_shape_in_turn(set, 30.0));
+  rig.points = points;
+  rig.labels = test::expansion_labels(rig.mesh, points);
+  const GltfExportStats rig_stats = export_gltf(dir / "rig.glb", rig);
+  const Encoded e = ict_encoded(3);
+  ExportFace f = export_face_of_model(e.model, e.tracks, 30.0);
+  f.points = points;
+  GltfExportOptions o;
+  o.compress = true;
+  const GltfExportStats s = export_gltf(dir / "codec.glb", f, o);
+  const GltfExportStats plain = export_gltf(dir / "codec_plain.glb", f);
+  const double diag = bounding_box(e.model.mesh.V).diagonal();
+  const double worst = played_error(dir / "codec.glb", decode(e.model, e.tracks));
+  std::printf(
+      "ICT LOE 3 encoded: %zu bytes compressed (%d-bit, bound %.3g, played error %.3g of the diagonal), %zu uncompressed; "
+      "the 53-shape rig %zu bytes\n",
+      s.bytes, s.position_bits, s.max_error, worst / diag, plain.bytes, rig_stats.bytes);
+  EXPECT_LE(s.max_error, o.error_budget);
+  EXPECT_LE(worst, o.error_budget * diag);
+  EXPECT_LT(s.bytes, rig_stats.bytes) << "the compressed codec should be smaller than the uncompressed rig";
+  if (test::node_missing(false).empty()) EXPECT_GLTF_VALID(dir / "codec.glb");
+}
+
+TEST(GltfCompressed, ThreeJsDrawsTheCompressedDecode) {
+  REQUIRE_NODE(true);
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
+  const Encoded e = ict_encoded(long_run() ? 3 : 1);
+  const int key = 4;  // the widest open mouth
+  Mesh mesh = e.model.mesh;
+  stripe_colours(mesh);
+  const MatrixXfR decoded = decode(e.model, e.tracks);
+  Mesh frame = mesh;
+  for (int v = 0; v < mesh.num_vertices(); ++v)
+    for (int c = 0; c < 3; ++c) frame.V(v, c) = decoded(key, 3 * v + c);
+  TempDir dir;
+  ExportFace a = export_face_of_model(e.model, e.tracks, 30.0);
+  a.mesh = mesh;
+  GltfExportOptions o;
+  o.compress = true;
+  export_gltf(dir / "a.glb", a, o);
+  ExportFace c;
+  c.mesh = frame;
+  export_gltf(dir / "c.glb", c);
+  const float time = static_cast<float>(key / 30.0);
+  const auto r = test::run_command(fmt::format("timeout 300 node '{}' --three '{},{}' --time {} --out '{}'",
+                                               (test::gltf_node_dir() / "compare.mjs").string(), (dir / "a.glb").string(),
+                                               (dir / "c.glb").string(), time, (dir / "pictures").string()));
+  ASSERT_EQ(r.code, 0) << r.out.substr(0, 4000);
+  const auto reports = test::node_reports(r.out);
+  ASSERT_EQ(reports.size(), 1u) << r.out.substr(0, 4000);
+  const json& rep = reports[0];
+  const int face = rep["facePixels"], differing = rep["differing"], moved = rep["motion"]["differing"];
+  std::printf(
+      "%s compressed, three.js, key %d: %d of %d face pixels differ by more than 8 levels, mean %.4f, max %d; motion %d\n",
+      e.name.c_str(), key, differing, face, rep["meanDiff"].get<double>(), rep["maxDiff"].get<int>(), moved);
+  EXPECT_EQ(rep["errors"].size(), 0u) << rep["errors"].dump();
+  EXPECT_GT(face, 20000) << "the face is not drawn";
+  EXPECT_GT(moved, 1000) << "the frame does not differ from the rest pose: the check would see nothing";
+  // The players' threshold (GltfPlayers).
+  EXPECT_LE(differing, std::max(20, moved / 200)) << "three.js's frame of the compressed file differs from our decode";
+  EXPECT_LT(rep["meanDiff"].get<double>(), 0.5);
+}
+
 // ---- three.js and X_ITE against our decode ------------------------------------------------------
 
 class GltfPlayers : public ::testing::TestWithParam<std::string> {};
@@ -282,7 +379,7 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     GTEST_SKIP() << "blender not installed (Debian blender; scripts/install-deps.sh)";
   Encoded e;
   if (!test::shared_data().empty() && fs::exists(test::shared_data() / "ict-facekit" / "FaceXModel")) {
-    e = ict_encoded(long_run() ? 3 : 1);
+    e = ict_encoded(3);
   } else {
     // Without the real data: the embedded head at LOE 1.
     const ExportFace& f = test::procedural_gltf_face();
@@ -294,38 +391,51 @@ TEST(GltfBlender, ImportsTheEncodedModelWithItsShapeKeysAndDecodes) {
     e.tracks = head_frame_tracks(e.model, evaluate_blendshapes(head.shapes, *f.curves).frames.topRows(8));
   }
   TempDir dir;
-  export_gltf(dir / "codec.glb", export_face_of_model(e.model, e.tracks, 30.0));
   const MatrixXfR decoded = decode(e.model, e.tracks);
   const int key = e.tracks.num_frames() - 1;
-  const auto r =
-      test::run_command(fmt::format("timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
-                                    (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(),
-                                    (dir / "codec.glb").string(), (dir / "blender.bin").string(), key));
-  ASSERT_EQ(r.code, 0) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
-  const auto reports = test::node_reports(r.out);
-  ASSERT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
-  const json& rep = reports[0];
-  // The decoder's columns and the in-span correction's modes.
-  EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features() + static_cast<int>(e.model.correction.modes.size()));
-  // Blender keeps the vertices the triangles use, in index order.
-  std::set<int> used;
-  for (int t = 0; t < e.model.mesh.num_triangles(); ++t)
-    for (int k = 0; k < 3; ++k) used.insert(e.model.mesh.F(t, k));
-  ASSERT_EQ(rep["vertices"].get<size_t>(), used.size());
-  const std::string bytes = read_file_bytes(dir / "blender.bin");
-  ASSERT_EQ(bytes.size(), used.size() * 3 * sizeof(float));
-  const float* p = reinterpret_cast<const float*>(bytes.data());
-  double worst = 0;
-  size_t i = 0;
-  for (int v : used) {
-    for (int c = 0; c < 3; ++c)
-      worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
-    ++i;
-  }
   const double diag = bounding_box(e.model.mesh.V).diagonal();
-  std::printf("Blender %s: %d shape keys, %zu vertices, frame %d: max deviation from our decode %.3g (%.2g of the diagonal)\n",
-              rep["version"].get<std::string>().c_str(), rep["shape_keys"].get<int>(), used.size(), key, worst, worst / diag);
-  EXPECT_LT(worst, 1e-4 * diag);
+  // Blender's evaluated positions at the key against our decode, the largest coordinate difference.
+  auto blender_deviation = [&](const std::string& name, const GltfExportOptions& o) {
+    const fs::path file = dir / (name + ".glb"), out = dir / (name + ".bin");
+    export_gltf(file, export_face_of_model(e.model, e.tracks, 30.0), o);
+    const auto r = test::run_command(fmt::format(
+        "timeout 600 blender --background --factory-startup --python '{}' -- '{}' '{}' 30 {}",
+        (fs::path(HANIMFACE_SOURCE_DIR) / "tests" / "blender" / "check_gltf.py").string(), file.string(), out.string(), key));
+    EXPECT_EQ(r.code, 0) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
+    const auto reports = test::node_reports(r.out);
+    EXPECT_EQ(reports.size(), 1u) << r.out.substr(r.out.size() > 4000 ? r.out.size() - 4000 : 0);
+    if (r.code != 0 || reports.size() != 1) return std::numeric_limits<double>::infinity();
+    const json& rep = reports[0];
+    // The decoder's columns and the in-span correction's modes.
+    EXPECT_EQ(rep["shape_keys"].get<int>(), 3 * e.model.num_features() + static_cast<int>(e.model.correction.modes.size()));
+    // Blender keeps the vertices the triangles use, in index order.
+    std::set<int> used;
+    for (int t = 0; t < e.model.mesh.num_triangles(); ++t)
+      for (int k = 0; k < 3; ++k) used.insert(e.model.mesh.F(t, k));
+    EXPECT_EQ(rep["vertices"].get<size_t>(), used.size());
+    const std::string bytes = read_file_bytes(out);
+    EXPECT_EQ(bytes.size(), used.size() * 3 * sizeof(float));
+    if (bytes.size() != used.size() * 3 * sizeof(float)) return std::numeric_limits<double>::infinity();
+    const float* p = reinterpret_cast<const float*>(bytes.data());
+    double worst = 0;
+    size_t i = 0;
+    for (int v : used) {
+      for (int c = 0; c < 3; ++c)
+        worst = std::max(worst, std::abs(static_cast<double>(p[3 * i + static_cast<size_t>(c)]) - decoded(key, 3 * v + c)));
+      ++i;
+    }
+    std::printf(
+        "Blender %s, %s: %d shape keys, %zu vertices, frame %d: max deviation from our decode %.3g (%.2g of the diagonal)\n",
+        rep["version"].get<std::string>().c_str(), name.c_str(), rep["shape_keys"].get<int>(), used.size(), key, worst,
+        worst / diag);
+    return worst;
+  };
+  // As a user imports it (tests/blender/check_gltf.py widens no slider): the weights within [0, 1]
+  // play, the decoder's own weights as given are clamped.
+  EXPECT_LT(blender_deviation("unit", GltfExportOptions{}), 1e-4 * diag);
+  GltfExportOptions as_given;
+  as_given.unit_weights = false;
+  EXPECT_GT(blender_deviation("as_given", as_given), 1e-3 * diag) << "Blender no longer clamps: the check would see nothing";
 }
 
 // ---- hanimface view ---------------------------------------------------------------------------------

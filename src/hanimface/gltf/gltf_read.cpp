@@ -339,7 +339,11 @@ class Reader {
       fail(where,
            fmt::format("{} has count {} but no bufferView (at most {} for a file of this size)", what, a.count, no_view_limit_));
     // Elements read over all accessors (several primitives may read one large accessor) stay
-    // within a multiple of the file's bytes, so a small file cannot ask for gigabytes.
+    // within a multiple of the file's bytes, so a small file cannot ask for gigabytes; a
+    // compressed view is decoded first, as its decoded bytes count.
+    if (a.bufferView >= 0 && static_cast<size_t>(a.bufferView) < m_.bufferViews.size() &&
+        m_.bufferViews[static_cast<size_t>(a.bufferView)].extensions.count("EXT_meshopt_compression"))
+      meshopt_view(a.bufferView);
     if (a.count > budget_ / static_cast<size_t>(nc) - spent_ / static_cast<size_t>(nc))
       fail(where, fmt::format("{} ({} elements) would take the values read from this file beyond {}, 4 per byte of "
                               "its data",
@@ -507,13 +511,17 @@ class Reader {
     if (filter == "OCTAHEDRAL") meshopt_decodeFilterOct(out.data(), count, stride);
     else if (filter == "QUATERNION") meshopt_decodeFilterQuat(out.data(), count, stride);
     else if (filter == "EXPONENTIAL") meshopt_decodeFilterExp(out.data(), count, stride);
+    // Decoded data backs values as the file's own bytes do: meshopt packs runs of zeros (a dense
+    // morph target's) far below 4 values per byte, and the decode itself was bounded above.
+    budget_ += 4 * out.size();
     return decoded_.emplace(index, std::move(out)).first->second;
   }
 
   const fs::path& path_;
   const tinygltf::Model& m_;
   std::string warn_;
-  size_t budget_, no_view_limit_;
+  mutable size_t budget_;
+  size_t no_view_limit_;
   mutable size_t spent_ = 0;
   mutable std::map<int, std::vector<unsigned char>> decoded_;
 };
@@ -1160,6 +1168,7 @@ void read_face_meshes(const Reader& r, const std::vector<GltfMeshNode>& nodes, c
     for (size_t pi = 0; pi < gm.primitives.size(); ++pi) read_primitive(r, gm, n.mesh, pi, object, merged, mesh);
     any = any || merged.num_targets >= 0;
     const size_t end = merged.pos.size() / 3;
+    apply_default_weights(default_weights(r, n), merged, begin, end);
     if (n.skinned) apply_skin(r, n.node, merged, begin, end);
     else if (n.node >= 0) apply_node_transform(r, n.node, merged, begin, end, mesh, first_polygon);
   }
@@ -1185,9 +1194,11 @@ std::optional<WeightCurves> face_curves(const Reader& r, const std::vector<GltfM
       WeightCurves out = *c;
       out.names = names;
       out.W = MatrixXfR::Zero(c->W.rows(), static_cast<Eigen::Index>(names.size()));
+      const std::vector<double>& w0 = default_weights(r, n);
       for (size_t t = 0; t < n.target_names.size(); ++t) {
         const auto at = std::find(names.begin(), names.end(), n.target_names[t]) - names.begin();
         out.W.col(at) = c->W.col(static_cast<Eigen::Index>(t));
+        if (w0.size() == n.target_names.size() && std::isfinite(w0[t])) out.W.col(at).array() -= static_cast<float>(w0[t]);
       }
       return out;
     }
@@ -1211,6 +1222,29 @@ std::vector<std::string> drop_empty_targets(GltfScene& scene) {
     scene.curves->names = names;
   }
   return empty;
+}
+
+// The default weights (the node's, else the mesh's) of a read mesh: its neutral is the pose a
+// player shows without animation, and its curves are taken relative to them, so the frames stay
+// those of the file. An export whose weights were mapped into [0, 1] keeps offsets in its base
+// POSITION and its rest pose in these weights (docs/gltf.md).
+const std::vector<double>& default_weights(const Reader& r, const GltfMeshNode& n) {
+  const tinygltf::Model& model = r.model();
+  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(n.mesh)];
+  if (n.node >= 0 && !model.nodes[static_cast<size_t>(n.node)].weights.empty())
+    return model.nodes[static_cast<size_t>(n.node)].weights;
+  return gm.weights;
+}
+
+// Vertices [begin, end) of the merged data moved to their default-weighted pose.
+void apply_default_weights(const std::vector<double>& w0, Merged& merged, size_t begin, size_t end) {
+  if (w0.size() != merged.slot.size()) return;
+  for (size_t t = 0; t < w0.size(); ++t) {
+    const double w = w0[t];
+    if (w == 0.0 || !std::isfinite(w)) continue;
+    const std::vector<float>& d = merged.deltas[static_cast<size_t>(merged.slot[t])];
+    for (size_t i = 3 * begin; i < 3 * end; ++i) merged.pos[i] += w * d[i];
+  }
 }
 
 }  // namespace
