@@ -1129,6 +1129,29 @@ std::optional<WeightCurves> weight_curves(const Reader& r, int node_index, const
   return std::nullopt;
 }
 
+// The default weights (the node's, else the mesh's) of a read mesh: its neutral is the pose a
+// player shows without animation, and its curves are taken relative to them, so the frames stay
+// those of the file. An export whose weights were mapped into [0, 1] keeps offsets in its base
+// POSITION and its rest pose in these weights (docs/gltf.md).
+const std::vector<double>& default_weights(const Reader& r, const GltfMeshNode& n) {
+  const tinygltf::Model& model = r.model();
+  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(n.mesh)];
+  if (n.node >= 0 && !model.nodes[static_cast<size_t>(n.node)].weights.empty())
+    return model.nodes[static_cast<size_t>(n.node)].weights;
+  return gm.weights;
+}
+
+// Vertices [begin, end) of the merged data moved to their default-weighted pose.
+void apply_default_weights(const std::vector<double>& w0, Merged& merged, size_t begin, size_t end) {
+  if (w0.size() != merged.slot.size()) return;
+  for (size_t t = 0; t < w0.size(); ++t) {
+    const double w = w0[t];
+    if (w == 0.0 || !std::isfinite(w)) continue;
+    const std::vector<float>& d = merged.deltas[static_cast<size_t>(merged.slot[t])];
+    for (size_t i = 3 * begin; i < 3 * end; ++i) merged.pos[i] += w * d[i];
+  }
+}
+
 /// The face's targets: the head's names first, then the other read meshes' new names.
 std::vector<std::string> face_target_names(const std::vector<GltfMeshNode>& nodes) {
   std::vector<std::string> names;
@@ -1222,29 +1245,6 @@ std::vector<std::string> drop_empty_targets(GltfScene& scene) {
     scene.curves->names = names;
   }
   return empty;
-}
-
-// The default weights (the node's, else the mesh's) of a read mesh: its neutral is the pose a
-// player shows without animation, and its curves are taken relative to them, so the frames stay
-// those of the file. An export whose weights were mapped into [0, 1] keeps offsets in its base
-// POSITION and its rest pose in these weights (docs/gltf.md).
-const std::vector<double>& default_weights(const Reader& r, const GltfMeshNode& n) {
-  const tinygltf::Model& model = r.model();
-  const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(n.mesh)];
-  if (n.node >= 0 && !model.nodes[static_cast<size_t>(n.node)].weights.empty())
-    return model.nodes[static_cast<size_t>(n.node)].weights;
-  return gm.weights;
-}
-
-// Vertices [begin, end) of the merged data moved to their default-weighted pose.
-void apply_default_weights(const std::vector<double>& w0, Merged& merged, size_t begin, size_t end) {
-  if (w0.size() != merged.slot.size()) return;
-  for (size_t t = 0; t < w0.size(); ++t) {
-    const double w = w0[t];
-    if (w == 0.0 || !std::isfinite(w)) continue;
-    const std::vector<float>& d = merged.deltas[static_cast<size_t>(merged.slot[t])];
-    for (size_t i = 3 * begin; i < 3 * end; ++i) merged.pos[i] += w * d[i];
-  }
 }
 
 }  // namespace
