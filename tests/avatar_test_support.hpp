@@ -48,8 +48,11 @@ struct TestAvatar {
 
 namespace avatar_detail {
 
+/// A model being built: raw bytes appended to buffer 0 as bufferViews (4-byte aligned) with an
+/// accessor over each.
 struct Writer {
   tinygltf::Model m;
+  Writer() { m.buffers.resize(1); }
   int add(const void* data, size_t bytes, int component_type, int type, size_t count, int target = 0) {
     auto& buf = m.buffers[0].data;
     while (buf.size() % 4) buf.push_back(0);
@@ -141,7 +144,6 @@ inline TestAvatar write_test_avatar(const std::filesystem::path& path, int resol
   tinygltf::Model& m = w.m;
   m.asset.version = "2.0";
   m.asset.generator = "hanimface tests (avatar)";
-  m.buffers.resize(1);
   tinygltf::Material skin_mat;
   skin_mat.name = "Wolf3D_Skin";
   m.materials.push_back(skin_mat);

@@ -249,17 +249,24 @@ TEST(GltfCompressed, IctFaceKitLoe3EncodedIsValidWithinBudgetAndSmallerThanTheRi
   if (test::node_missing(false).empty()) EXPECT_GLTF_VALID(dir / "codec.glb");
 }
 
-TEST(GltfCompressed, ThreeJsDrawsTheCompressedDecode) {
-  REQUIRE_NODE(true);
-  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
-  const Encoded e = ict_encoded(long_run() ? 3 : 1);
-  const int key = 4;  // the widest open mouth
+// The encoded face's rest mesh striped (so that any vertex moved by a fraction of a stripe shows)
+// and its decode at `key` as a static mesh of the same colours.
+std::pair<Mesh, Mesh> striped_rest_and_frame(const Encoded& e, int key) {
   Mesh mesh = e.model.mesh;
   stripe_colours(mesh);
   const MatrixXfR decoded = decode(e.model, e.tracks);
   Mesh frame = mesh;
   for (int v = 0; v < mesh.num_vertices(); ++v)
     for (int c = 0; c < 3; ++c) frame.V(v, c) = decoded(key, 3 * v + c);
+  return {mesh, frame};
+}
+
+TEST(GltfCompressed, ThreeJsDrawsTheCompressedDecode) {
+  REQUIRE_NODE(true);
+  HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
+  const Encoded e = ict_encoded(long_run() ? 3 : 1);
+  const int key = 4;  // the widest open mouth
+  const auto [mesh, frame] = striped_rest_and_frame(e, key);
   TempDir dir;
   ExportFace a = export_face_of_model(e.model, e.tracks, 30.0);
   a.mesh = mesh;
@@ -306,12 +313,7 @@ TEST_P(GltfPlayers, ThreeJsAndXiteDrawOurDecode) {
     e = jin_encoded();
   }
   const int key = 4;  // the widest open mouth
-  Mesh mesh = e.model.mesh;
-  stripe_colours(mesh);
-  const MatrixXfR decoded = decode(e.model, e.tracks);
-  Mesh frame = mesh;
-  for (int v = 0; v < mesh.num_vertices(); ++v)
-    for (int c = 0; c < 3; ++c) frame.V(v, c) = decoded(key, 3 * v + c);
+  const auto [mesh, frame] = striped_rest_and_frame(e, key);
   TempDir dir;
   // (a) the codec as morph targets, (c) the decoded frame as a static mesh: glTF ...
   ExportFace a = export_face_of_model(e.model, e.tracks, 30.0);
@@ -507,7 +509,6 @@ TEST(GltfView, TheViewerOpensWithoutErrorsSwitchesLoeAndPlays) {
   EXPECT_THROW_MSG(write_view_folder(dir / "other", view, assets), Error, "is not a folder that view wrote");
   EXPECT_TRUE(fs::exists(dir / "other" / "notes.txt"));
 }
-
 
 TEST(GltfView, AnAvatarsFaceFillsTheCanvas) {
   REQUIRE_NODE(true);

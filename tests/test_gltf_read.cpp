@@ -1,3 +1,4 @@
+#include "avatar_test_support.hpp"
 #include "hanimface/core/error.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 
@@ -48,38 +49,15 @@ const float kD1[4][3] = {{0.1f, 0.2f, 0.3f}, {-1, 0, 0}, {0, 0, 0}, {0, -0.75f, 
 const float kTimes[3] = {0.0f, 0.5f, 1.0f};
 const float kW[3][2] = {{0, 0}, {1, 0.5f}, {0.25f, 1}};
 
-struct Builder {
-  tinygltf::Model model;
-  tinygltf::Buffer& buffer() { return model.buffers[0]; }
-
-  /// Append raw bytes as a bufferView (4-byte aligned) and an accessor over it; returns the accessor.
-  int add(const void* data, size_t bytes, int component_type, int type, size_t count) {
-    auto& buf = buffer().data;
-    while (buf.size() % 4) buf.push_back(0);
-    tinygltf::BufferView bv;
-    bv.buffer = 0;
-    bv.byteOffset = buf.size();
-    bv.byteLength = bytes;
-    const auto* p = static_cast<const unsigned char*>(data);
-    buf.insert(buf.end(), p, p + bytes);
-    model.bufferViews.push_back(bv);
-    tinygltf::Accessor a;
-    a.bufferView = static_cast<int>(model.bufferViews.size()) - 1;
-    a.componentType = component_type;
-    a.type = type;
-    a.count = count;
-    model.accessors.push_back(a);
-    return static_cast<int>(model.accessors.size()) - 1;
-  }
-};
+// The tests' glTF builder (buffer 0, a bufferView and an accessor per add()).
+using Builder = test::avatar_detail::Writer;
 
 /// A quad with two named morph targets and a 3-key LINEAR weights animation.
 tinygltf::Model quad_model() {
   Builder b;
-  tinygltf::Model& m = b.model;
+  tinygltf::Model& m = b.m;
   m.asset.version = "2.0";
   m.asset.generator = "hanimface tests";
-  m.buffers.resize(1);
   const int pos = b.add(kPos, sizeof kPos, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4);
   m.accessors[pos].minValues = {0, 0, 0};
   m.accessors[pos].maxValues = {1, 1, 0.25};

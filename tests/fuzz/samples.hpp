@@ -200,6 +200,17 @@ inline std::string base64(std::string_view bytes) {
   return out;
 }
 
+/// Appends `n` bytes to `buffer` (4-byte aligned) as a bufferView and an accessor over them;
+/// returns the accessor's index.
+inline size_t append_accessor(std::string& buffer, nlohmann::json& views, nlohmann::json& accessors, const void* data, size_t n,
+                              int component, const char* type, size_t count) {
+  while (buffer.size() % 4) buffer += '\0';
+  views.push_back({{"buffer", 0}, {"byteOffset", buffer.size()}, {"byteLength", n}});
+  buffer.append(static_cast<const char*>(data), n);
+  accessors.push_back({{"bufferView", views.size() - 1}, {"componentType", component}, {"type", type}, {"count", count}});
+  return accessors.size() - 1;
+}
+
 /// The glTF JSON of a quad with UVs, two named morph targets (one sparse) and a 3-key weights
 /// animation, over `buffer` (filled here); `uri` is the buffer's URI ("" for a GLB's BIN chunk).
 inline nlohmann::json sample_gltf_json(std::string& buffer) {
@@ -207,11 +218,7 @@ inline nlohmann::json sample_gltf_json(std::string& buffer) {
   buffer.clear();
   json views = json::array(), accessors = json::array();
   const auto add = [&](const void* data, size_t n, int component, const char* type, size_t count) {
-    while (buffer.size() % 4) buffer += '\0';
-    views.push_back({{"buffer", 0}, {"byteOffset", buffer.size()}, {"byteLength", n}});
-    buffer.append(static_cast<const char*>(data), n);
-    accessors.push_back({{"bufferView", views.size() - 1}, {"componentType", component}, {"type", type}, {"count", count}});
-    return accessors.size() - 1;
+    return append_accessor(buffer, views, accessors, data, n, component, type, count);
   };
   const float pos[] = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0.25f}, uv[] = {0, 0, 1, 0, 1, 1, 0, 1};
   const std::uint16_t idx[] = {0, 1, 2, 0, 2, 3};
@@ -272,11 +279,7 @@ inline nlohmann::json sample_avatar_gltf_json(std::string& buffer) {
   json& views = doc["bufferViews"];
   json& accessors = doc["accessors"];
   const auto add = [&](const void* data, size_t n, int component, const char* type, size_t count) {
-    while (buffer.size() % 4) buffer += '\0';
-    views.push_back({{"buffer", 0}, {"byteOffset", buffer.size()}, {"byteLength", n}});
-    buffer.append(static_cast<const char*>(data), n);
-    accessors.push_back({{"bufferView", views.size() - 1}, {"componentType", component}, {"type", type}, {"count", count}});
-    return accessors.size() - 1;
+    return append_accessor(buffer, views, accessors, data, n, component, type, count);
   };
   const std::uint8_t joints[] = {0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0};
   const float weights[] = {0.5f, 0.5f, 0, 0, 1, 0, 0, 0, 0.25f, 0.75f, 0, 0, 0.5f, 0.5f, 0, 0};
