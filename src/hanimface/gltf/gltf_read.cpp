@@ -582,47 +582,72 @@ std::string patch_meshopt_fallback(const std::string& bytes, bool glb) {
   return out;
 }
 
-/// The world transform of node `index`: the product of its and its ancestors' local transforms
-/// (matrix, or translation * rotation * scale).
-Eigen::Matrix4d node_world(const Reader& r, int index) {
-  const auto& nodes = r.model().nodes;
-  std::vector<int> parent(nodes.size(), -1);
-  for (size_t n = 0; n < nodes.size(); ++n)
-    for (int c : nodes[n].children)
-      if (c >= 0 && static_cast<size_t>(c) < nodes.size()) {
-        if (parent[static_cast<size_t>(c)] >= 0 && parent[static_cast<size_t>(c)] != static_cast<int>(n))
-          r.fail(fmt::format("node {}", c), "has two parents");
-        parent[static_cast<size_t>(c)] = static_cast<int>(n);
-      }
-  Eigen::Matrix4d world = Eigen::Matrix4d::Identity();
-  size_t steps = 0;
-  for (int n = index; n >= 0; n = parent[static_cast<size_t>(n)]) {
-    if (++steps > nodes.size()) r.fail(fmt::format("node {}", index), "its ancestors form a cycle");
-    const tinygltf::Node& node = nodes[static_cast<size_t>(n)];
-    const std::string where = fmt::format("node {}", n);
-    Eigen::Matrix4d local = Eigen::Matrix4d::Identity();
-    if (!node.matrix.empty()) {
-      if (node.matrix.size() != 16) r.fail(where, fmt::format("matrix has {} numbers, expected 16", node.matrix.size()));
-      for (int i = 0; i < 16; ++i) local(i % 4, i / 4) = node.matrix[static_cast<size_t>(i)];  // column-major
-    } else {
-      if (!node.translation.empty() && node.translation.size() != 3) r.fail(where, "translation must have 3 numbers");
-      if (!node.rotation.empty() && node.rotation.size() != 4) r.fail(where, "rotation must have 4 numbers");
-      if (!node.scale.empty() && node.scale.size() != 3) r.fail(where, "scale must have 3 numbers");
-      Eigen::Affine3d t = Eigen::Affine3d::Identity();
-      if (!node.translation.empty()) t.translate(Eigen::Vector3d(node.translation[0], node.translation[1], node.translation[2]));
-      if (!node.rotation.empty()) {
-        Eigen::Quaterniond q(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);
-        if (!(q.norm() > 1e-6)) r.fail(where, "rotation is not a unit quaternion");
-        t.rotate(q.normalized());
-      }
-      if (!node.scale.empty()) t.scale(Eigen::Vector3d(node.scale[0], node.scale[1], node.scale[2]));
-      local = t.matrix();
+/// The local transform of node `n` (matrix, or translation * rotation * scale).
+Eigen::Matrix4d local_transform(const Reader& r, int n) {
+  const tinygltf::Node& node = r.model().nodes[static_cast<size_t>(n)];
+  const std::string where = fmt::format("node {}", n);
+  Eigen::Matrix4d local = Eigen::Matrix4d::Identity();
+  if (!node.matrix.empty()) {
+    if (node.matrix.size() != 16) r.fail(where, fmt::format("matrix has {} numbers, expected 16", node.matrix.size()));
+    for (int i = 0; i < 16; ++i) local(i % 4, i / 4) = node.matrix[static_cast<size_t>(i)];  // column-major
+  } else {
+    if (!node.translation.empty() && node.translation.size() != 3) r.fail(where, "translation must have 3 numbers");
+    if (!node.rotation.empty() && node.rotation.size() != 4) r.fail(where, "rotation must have 4 numbers");
+    if (!node.scale.empty() && node.scale.size() != 3) r.fail(where, "scale must have 3 numbers");
+    Eigen::Affine3d t = Eigen::Affine3d::Identity();
+    if (!node.translation.empty()) t.translate(Eigen::Vector3d(node.translation[0], node.translation[1], node.translation[2]));
+    if (!node.rotation.empty()) {
+      Eigen::Quaterniond q(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);
+      if (!(q.norm() > 1e-6)) r.fail(where, "rotation is not a unit quaternion");
+      t.rotate(q.normalized());
     }
-    if (!local.allFinite()) r.fail(where, "transform is not finite");
-    world = local * world;
+    if (!node.scale.empty()) t.scale(Eigen::Vector3d(node.scale[0], node.scale[1], node.scale[2]));
+    local = t.matrix();
   }
-  return world;
+  if (!local.allFinite()) r.fail(where, "transform is not finite");
+  return local;
 }
+
+/// World transforms of the file's nodes, each made once from its parent's (a skin's joints and
+/// the mesh nodes ask for many; a deep or wide hierarchy stays linear in the node count).
+class NodeWorlds {
+ public:
+  explicit NodeWorlds(const Reader& r) : r_(r) {
+    const auto& nodes = r.model().nodes;
+    parent_.assign(nodes.size(), -1);
+    for (size_t n = 0; n < nodes.size(); ++n)
+      for (int c : nodes[n].children)
+        if (c >= 0 && static_cast<size_t>(c) < nodes.size()) {
+          if (parent_[static_cast<size_t>(c)] >= 0 && parent_[static_cast<size_t>(c)] != static_cast<int>(n))
+            r.fail(fmt::format("node {}", c), "has two parents");
+          parent_[static_cast<size_t>(c)] = static_cast<int>(n);
+        }
+    world_.resize(nodes.size());
+    done_.assign(nodes.size(), 0);
+  }
+
+  /// The product of node `index`'s and its ancestors' local transforms.
+  const Eigen::Matrix4d& operator()(int index) {
+    std::vector<int> chain;  // from `index` up to the first ancestor already known
+    for (int n = index; n >= 0 && !done_[static_cast<size_t>(n)]; n = parent_[static_cast<size_t>(n)]) {
+      if (chain.size() > parent_.size()) r_.fail(fmt::format("node {}", index), "its ancestors form a cycle");
+      chain.push_back(n);
+    }
+    for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+      const int p = parent_[static_cast<size_t>(*it)];
+      world_[static_cast<size_t>(*it)] =
+          p >= 0 ? Eigen::Matrix4d(world_[static_cast<size_t>(p)] * local_transform(r_, *it)) : local_transform(r_, *it);
+      done_[static_cast<size_t>(*it)] = 1;
+    }
+    return world_[static_cast<size_t>(index)];
+  }
+
+ private:
+  const Reader& r_;
+  std::vector<int> parent_;
+  std::vector<Eigen::Matrix4d> world_;
+  std::vector<char> done_;
+};
 
 /// Target names from extras.targetNames; empty, missing and duplicate names become target_<i>.
 std::vector<std::string> target_names(const tinygltf::Mesh& mesh, size_t n) {
@@ -1016,9 +1041,9 @@ void transform_vertex(Merged& merged, size_t v, const Eigen::Matrix4d& M) {
 // The node's world transform, so the mesh comes in as its author placed it (quantized files
 // keep their dequantization there). A mirroring transform turns the node's triangles inside out:
 // their corner order is reversed to keep them facing outward.
-void apply_node_transform(const Reader& r, int node_index, Merged& merged, size_t begin, size_t end, Mesh& mesh,
-                          int first_polygon) {
-  const Eigen::Matrix4d world = node_world(r, node_index);
+void apply_node_transform(const Reader& r, NodeWorlds& worlds, int node_index, Merged& merged, size_t begin, size_t end,
+                          Mesh& mesh, int first_polygon) {
+  const Eigen::Matrix4d world = worlds(node_index);
   if (world == Eigen::Matrix4d::Identity()) return;
   const double det = world.topLeftCorner<3, 3>().determinant();
   if (!(std::abs(det) > 0)) r.fail(fmt::format("node {}", node_index), "transform is singular");
@@ -1032,7 +1057,7 @@ void apply_node_transform(const Reader& r, int node_index, Merged& merged, size_
 // A skinned mesh as a viewer shows it at rest: each vertex moved by the weighted sum of its
 // joints' world transforms times their inverse bind matrices (glTF 2.0 §3.7.3), deltas by its
 // linear part (players morph before they skin). The node's own transform is ignored, as glTF says.
-void apply_skin(const Reader& r, int node_index, Merged& merged, size_t begin, size_t end) {
+void apply_skin(const Reader& r, NodeWorlds& worlds, int node_index, Merged& merged, size_t begin, size_t end) {
   const tinygltf::Model& model = r.model();
   const int si = model.nodes[static_cast<size_t>(node_index)].skin;
   const std::string where = fmt::format("skin {}", si);
@@ -1053,7 +1078,7 @@ void apply_skin(const Reader& r, int node_index, Merged& merged, size_t begin, s
     Eigen::Matrix4d inverse_bind = Eigen::Matrix4d::Identity();
     if (!ibm.empty())
       for (int i = 0; i < 16; ++i) inverse_bind(i % 4, i / 4) = ibm[16 * j + static_cast<size_t>(i)];  // column-major
-    joint[j] = node_world(r, n) * inverse_bind;
+    joint[j] = worlds(n) * inverse_bind;
     if (!joint[j].allFinite()) r.fail(where, fmt::format("joint {}'s matrix is not finite", j));
   }
   for (size_t v = begin; v < end; ++v) {
@@ -1173,6 +1198,7 @@ void read_face_meshes(const Reader& r, const std::vector<GltfMeshNode>& nodes, c
   Mesh& mesh = scene.shapes.neutral;
   Merged merged;
   merged.deltas.resize(names.size());
+  NodeWorlds worlds(r);
   const GltfMeshNode* head = nullptr;
   bool any = false;
   for (const GltfMeshNode& n : nodes) {
@@ -1192,8 +1218,8 @@ void read_face_meshes(const Reader& r, const std::vector<GltfMeshNode>& nodes, c
     any = any || merged.num_targets >= 0;
     const size_t end = merged.pos.size() / 3;
     apply_default_weights(default_weights(r, n), merged, begin, end);
-    if (n.skinned) apply_skin(r, n.node, merged, begin, end);
-    else if (n.node >= 0) apply_node_transform(r, n.node, merged, begin, end, mesh, first_polygon);
+    if (n.skinned) apply_skin(r, worlds, n.node, merged, begin, end);
+    else if (n.node >= 0) apply_node_transform(r, worlds, n.node, merged, begin, end, mesh, first_polygon);
   }
   if (!any) {
     const tinygltf::Mesh& gm = model.meshes[static_cast<size_t>(head->mesh)];
