@@ -334,15 +334,19 @@ TEST_F(DemoCommands, InfoAndConvertOnGltf) {
 }
 
 // The codec on real data, in the same run as the eval's baselines: ICT-FaceKit and the Jin action
-// units. The bars are docs/eval.md's (unseen combinations: the region codec far below no motion).
+// units, at the levels docs/eval.md documents. Unseen combinations of the trained shapes: the
+// in-span correction keeps the codec at or below global ridge. Shapes left out of training
+// (leave-out:mouth, LOE 3): below half of RBF, the best baseline there. Each bar fails when the
+// decoder skips its correction (scripts/mutants.txt, decode-no-correction).
 TEST(RealData, EvalOnIctFaceKitAndJin) {
-  HANIMFACE_SKIP_WHEN_SANITIZED("two evaluations on real data take many minutes there");
+  HANIMFACE_SKIP_WHEN_SANITIZED("three evaluations on real data take many minutes there");
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
   TempDir dir;
   const fs::path landmarks = fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks";
-  const auto eval = [&](const std::string& anim, const std::string& points, const std::string& name) {
-    const CliRun r = run_cli(fmt::format("eval --anim {} --points {} --split combos -o {}", anim, (landmarks / points).string(),
-                                         (dir / name).string()));
+  const auto eval = [&](const std::string& anim, const std::string& points, const std::string& split,
+                        const std::string& name) {
+    const CliRun r = run_cli(fmt::format("eval --anim {} --points {} --split {} -o {}", anim, (landmarks / points).string(),
+                                         split, (dir / name).string()));
     EXPECT_EQ(r.code, 0) << r.out;
     std::ifstream in(dir / name);
     const nlohmann::json j = nlohmann::json::parse(in);
@@ -351,18 +355,28 @@ TEST(RealData, EvalOnIctFaceKitAndJin) {
       EXPECT_FALSE(row.contains("failure")) << row.dump();
       if (row.contains("moving_rmse")) moving[row["method"].get<std::string>()] = row["moving_rmse"].get<double>();
     }
+    for (const char* row : {"no motion", "ridge", "rbf-biharmonic", "region codec (paper)", "region codec (improved)",
+                            "region codec (improved, 3x3)"})
+      EXPECT_TRUE(moving.count(row)) << name << ": row missing: " << row;
     return moving;
   };
-  const auto ict = eval((data_path).string(), "ict-facekit-loe1.json", "ict.json");
-  ASSERT_TRUE(ict.count("no motion") && ict.count("region codec (improved)")) << "rows missing";
-  // Measured with this command (Release): no motion 0.389 cm, RBF 0.186, paper 0.161, improved 0.093.
-  EXPECT_LT(ict.at("region codec (improved)"), 0.5 * ict.at("no motion"));
-  EXPECT_LT(ict.at("region codec (improved)"), ict.at("rbf-biharmonic"));
-  EXPECT_LT(ict.at("region codec (paper)"), ict.at("no motion"));
+  const std::string improved = "region codec (improved)";
+  const std::string improved3 = "region codec (improved, 3x3)";  // its decode has the other layout
+  auto ict = eval(data_path.string(), "ict-facekit-loe1.json", "combos", "ict.json");
+  // Measured with this command (Release): no motion 0.389 cm, ridge 0.00669, RBF 0.197, paper 0.164,
+  // improved 0.00385, its 3x3 variant 0.00359.
+  EXPECT_LE(ict[improved], ict["ridge"]);
+  EXPECT_LE(ict[improved3], ict["ridge"]);
+  EXPECT_LT(ict["region codec (paper)"], ict["no motion"]);
+  ict = eval(data_path.string(), "ict-facekit-loe3.json", "leave-out:mouth", "ict-leave-out.json");
+  // Measured: no motion 0.477, ridge 0.439, RBF 0.209, paper 0.140, improved 0.0954 (0.456x RBF).
+  EXPECT_LT(ict[improved], 0.48 * std::min(ict["ridge"], ict["rbf-biharmonic"]));
+  EXPECT_LT(ict["region codec (paper)"], ict["rbf-biharmonic"]);
   const fs::path jin = test::shared_data() / "web3d-jin-loe1";
   if (!fs::exists(jin)) GTEST_SKIP() << "real data not found: web3d-jin-loe1";
-  const auto j = eval(jin.string(), "jin-loe1.json", "jin.json");
-  ASSERT_TRUE(j.count("no motion") && j.count("region codec (improved)")) << "rows missing";
-  // Measured with this command (Release): no motion 0.280, improved 0.109.
-  EXPECT_LT(j.at("region codec (improved)"), 0.5 * j.at("no motion"));
+  auto j = eval(jin.string(), "jin-loe1.json", "combos", "jin.json");
+  // Measured: no motion 0.280, ridge 0.02849, improved 0.02858 (ridge is exact on Jin's linear
+  // action units up to its regularisation; the codec matches it).
+  EXPECT_LE(j[improved], 1.01 * j["ridge"]);
+  EXPECT_LT(j[improved], 0.5 * j["no motion"]);
 }
