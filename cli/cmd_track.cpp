@@ -143,7 +143,7 @@ void run_map(const MapArgs& a) {
 }
 
 struct TracksArgs {
-  std::string landmarks, map, mesh, output;
+  std::string landmarks, map, mesh, output, neutral = "rest";
   double fps = 30.0, min_cutoff = 1.0, beta = 0.0;
   bool no_filter = false, strict = false;
 };
@@ -162,12 +162,26 @@ void run_tracks(const TracksArgs& a) {
   o.filter.enabled = !a.no_filter;
   o.filter.min_cutoff = a.min_cutoff;
   o.filter.beta = a.beta;
+  if (a.neutral == "typical") {
+    o.neutral = NeutralReference::Typical;
+  } else if (a.neutral != "rest") {
+    o.neutral = NeutralReference::Frame;
+    size_t used = 0;
+    try {
+      o.neutral_frame = std::stoi(a.neutral, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != a.neutral.size())
+      throw Error(fmt::format("landmark-tracks: --neutral-frame '{}': expected rest, typical or a frame number", a.neutral));
+  }
   LandmarkTrackInfo info;
   const Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
   write_tracks_csv(a.output, t);
   fmt::print(
       "wrote {}: {} frames of {} observed feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})\n",
       a.output, t.num_frames(), t.names.size(), quantile(info.scale, 0.5), quantile(info.pose_rms, 0.5));
+  if (info.neutral_frame >= 0) fmt::print("displacements measured from frame {}, the performer's neutral\n", info.neutral_frame);
   if (!info.skipped.empty())
     fmt::print(stderr, "hanimface: warning: {}: {} frames without a face left out\n", a.landmarks, info.skipped.size());
 }
@@ -318,6 +332,10 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("--fps", a->fps, "frames per second of the landmarks")->capture_default_str();
     cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
     cmd->add_option("--beta", a->beta, "One Euro filter: cutoff increase per image width per second of speed")
+        ->capture_default_str();
+    cmd->add_option("--neutral-frame", a->neutral,
+                    "what displacements are measured from: rest (the map's render of the mesh), a frame number (the "
+                    "performer's own neutral), or typical (the frame nearest the sequence's median face)")
         ->capture_default_str();
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");

@@ -487,6 +487,110 @@ TEST(TrackLandmarkTracks, TheCommandFiltersAndRemovesTheHeadPoseByDefault) {
   EXPECT_GT(world_off, 0.1);
 }
 
+namespace {
+
+// Another performer than the mesh: their face is the mesh's scaled by 1.25 with the mover's rest
+// `identity` away from the mesh's (the performer's own anatomy), seen turning by a similarity.
+// Frames 0..9 and 20..29 are neutral; in 10..19 the mover is displaced by 1.25 d(f), d(f) being
+// the expression in the mesh's size.
+struct Performer {
+  MovingHead head;
+  Eigen::Vector3d identity{0.06, -0.04, 0.0};
+  std::vector<Eigen::Vector3d> expression;  // d(f) per frame, mesh size
+};
+
+Performer performer() {
+  Performer p;
+  p.head = moving_head(30, 0.0, 0.3);
+  const LandmarkMap& map = p.head.map;
+  const double size = 1.25;
+  RenderCamera camera = map.camera;
+  for (int f = 0; f < 30; ++f) {
+    const double u = f / 30.0;
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * u, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+    const Eigen::Vector3d t(0.05 * u, -0.03 * u, 0.0);
+    const Eigen::Vector3d d = f >= 10 && f < 20 ? Eigen::Vector3d(0.03 * std::sin(M_PI * (f - 9) / 11.0), 0.02, 0.0)
+                                                : Eigen::Vector3d::Zero();
+    p.expression.push_back(d);
+    Eigen::MatrixXd Q = map.surface;  // the landmarks sit on the mesh's vertices
+    Q.row(6) += (p.identity + d).transpose();
+    Q = ((size * Q * R.transpose()).rowwise() + t.transpose()).eval();
+    const Eigen::MatrixXd L = fake_landmarks(Q, camera, 256, 1.0, 0.0);
+    for (int i = 0; i < 7; ++i) p.head.frames.coords.block(f, 3 * i, 1, 3) = L.row(i);
+  }
+  return p;
+}
+
+}  // namespace
+
+// Measured from the map's rest, a performer's own face arrives as expression: the mover of a
+// neutral frame is `identity` off. Measured from the performer's neutral frame, neutral frames
+// are at rest and the expression comes back in the mesh's size (the performer's 1.25 removed);
+// the sequence's typical frame is a neutral one here and gives the same tracks.
+TEST(TrackLandmarkTracks, APerformersNeutralFrameRemovesTheirIdentity) {
+  const Performer p = performer();
+  const MovingHead& h = p.head;
+  LandmarkTrackOptions o;
+  o.filter.enabled = false;
+  o.rigid_keep = 1.0;
+  const Eigen::Vector3d mover = h.mesh.V.row(221).transpose();
+  LandmarkTrackInfo info;
+  const Eigen::MatrixXd rest = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
+  EXPECT_EQ(info.neutral_frame, -1);
+  EXPECT_LT((rest.row(3).transpose() - mover - p.identity).norm(), 1e-4);  // identity read as expression
+
+  o.neutral = NeutralReference::Frame;
+  o.neutral_frame = 25;
+  const Eigen::MatrixXd own = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
+  EXPECT_EQ(info.neutral_frame, 25);
+  for (int f = 0; f < 30; ++f)
+    EXPECT_LT((own.row(f).transpose() - mover - p.expression[static_cast<size_t>(f)]).norm(), 1e-4) << "frame " << f;
+
+  o.neutral = NeutralReference::Typical;
+  const Eigen::MatrixXd typical = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
+  EXPECT_TRUE(info.neutral_frame < 10 || info.neutral_frame >= 20) << info.neutral_frame;
+  EXPECT_LT((typical - own).cwiseAbs().maxCoeff(), 1e-4);
+
+  o.neutral = NeutralReference::Frame;
+  o.neutral_frame = 30;
+  EXPECT_THROW_MSG(landmark_tracks(h.map, h.mesh.V, h.frames, o), Error, "neutral frame 30 is not among the frames (0 to 29)");
+  LandmarkFrames lost = h.frames;
+  lost.found[7] = false;
+  o.neutral_frame = 7;
+  EXPECT_THROW_MSG(landmark_tracks(h.map, h.mesh.V, lost, o), Error, "neutral frame 7 has no face");
+}
+
+// The command: --neutral-frame takes a frame number or "typical", says which frame it used, and
+// refuses anything else in one line.
+TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
+  const test::TempDir dir;
+  const Performer p = performer();
+  write_landmarks_csv(dir.path() / "perf.csv", p.head.frames);
+  write_landmark_map(dir.path() / "map.json", p.head.map);
+  write_obj(dir.path() / "mesh.obj", mesh_from_triangles(p.head.mesh.V, p.head.mesh.F));
+  const auto run = [&](const std::string& neutral) {
+    return test::run_cli(fmt::format("landmark-tracks '{0}/perf.csv' --map '{0}/map.json' --mesh '{0}/mesh.obj' --no-filter "
+                                     "--neutral-frame {1} -o '{0}/t_{1}.csv'",
+                                     dir.path().string(), neutral));
+  };
+  test::CliRun r = run("25");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("displacements measured from frame 25"), std::string::npos) << r.out;
+  const Eigen::MatrixXd head = head_frame_track(read_tracks_csv(dir.path() / "t_25.csv"));
+  EXPECT_LT((head.row(0).transpose() - p.head.mesh.V.row(221).transpose()).norm(), 1e-3);
+  r = run("typical");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("the performer's neutral"), std::string::npos) << r.out;
+  for (const char* bad : {"first", "3x", "99"}) {
+    r = run(bad);
+    EXPECT_NE(r.code, 0) << bad;
+    EXPECT_NE(r.out.find(bad == std::string("99") ? "neutral frame 99 is not among the frames" : "expected rest, typical or a frame number"),
+              std::string::npos)
+        << r.out;
+    EXPECT_FALSE(fs::exists(dir.path() / fmt::format("t_{}.csv", bad))) << bad;
+  }
+}
+
 // ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual
 // under 1% of the diagonal, and landmarks of known anatomy near ICT's own 68 landmarks
 // (Multi-PIE order): the eyes' inner corners, the lips' midline and the mouth corners.

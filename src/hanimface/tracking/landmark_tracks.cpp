@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace hanimface {
@@ -73,6 +74,79 @@ std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFr
   return out;
 }
 
+namespace {
+
+/// The similarity taking the rigid landmarks of `ref` onto those of `P` (4x4), refitted on the
+/// share that agrees best: a landmark near a brow may still move a little.
+Eigen::Matrix4d fit_pose(const std::vector<int>& rigid, const Eigen::MatrixXd& ref, const Eigen::MatrixXd& P,
+                         const LandmarkTrackOptions& options) {
+  const Eigen::Index R = static_cast<Eigen::Index>(rigid.size());
+  Eigen::MatrixXd src(3, R), dst(3, R);
+  for (Eigen::Index i = 0; i < R; ++i) {
+    src.col(i) = ref.row(rigid[static_cast<size_t>(i)]).transpose();
+    dst.col(i) = P.row(rigid[static_cast<size_t>(i)]).transpose();
+  }
+  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
+  std::vector<std::pair<double, Eigen::Index>> err;
+  for (Eigen::Index i = 0; i < R; ++i)
+    err.emplace_back((T.topLeftCorner<3, 3>() * src.col(i) + T.topRightCorner<3, 1>() - dst.col(i)).norm(), i);
+  std::sort(err.begin(), err.end());
+  const Eigen::Index keep = std::max<Eigen::Index>(3, static_cast<Eigen::Index>(std::lround(options.rigid_keep * R)));
+  Eigen::MatrixXd s2(3, keep), d2(3, keep);
+  for (Eigen::Index i = 0; i < keep; ++i) {
+    s2.col(i) = src.col(err[static_cast<size_t>(i)].second);
+    d2.col(i) = dst.col(err[static_cast<size_t>(i)].second);
+  }
+  return Eigen::umeyama(s2, d2, options.fit_scale);
+}
+
+/// `P` (#L by 3) taken back through the similarity T: x -> (sR)^-1 (x - t).
+Eigen::MatrixXd undo(const Eigen::Matrix4d& T, const Eigen::MatrixXd& P) {
+  const Eigen::Matrix3d inv = T.topLeftCorner<3, 3>().inverse();
+  return ((P.rowwise() - T.topRightCorner<3, 1>().transpose()) * inv.transpose()).eval();
+}
+
+/// The row (of `head`, frames' head-frame landmarks flattened) nearest the per-coordinate median
+/// over the rows: the sequence's most typical face, which in a performance that returns to rest
+/// between expressions, or in speech, is the least expressive one.
+size_t typical_row(const std::vector<Eigen::MatrixXd>& head) {
+  const size_t F = head.size();
+  const Eigen::Index n = head.front().size();
+  Eigen::VectorXd median(n);
+  std::vector<double> column(F);
+  for (Eigen::Index c = 0; c < n; ++c) {
+    for (size_t f = 0; f < F; ++f) column[f] = head[f].data()[c];
+    std::nth_element(column.begin(), column.begin() + static_cast<std::ptrdiff_t>(F / 2), column.end());
+    median[c] = column[F / 2];
+  }
+  size_t best = 0;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (size_t f = 0; f < F; ++f) {
+    const double d = (Eigen::Map<const Eigen::VectorXd>(head[f].data(), n) - median).squaredNorm();
+    if (d < best_d) best_d = d, best = f;
+  }
+  return best;
+}
+
+/// Which kept row is the performer's neutral (-1: the map's rest render), by the options.
+int neutral_row(const LandmarkMap& map, const LandmarkFrames& frames, const std::vector<int>& kept,
+                const std::vector<Eigen::MatrixXd>& P, const LandmarkTrackOptions& options) {
+  if (options.neutral == NeutralReference::Rest) return -1;
+  if (options.neutral == NeutralReference::Frame) {
+    for (size_t row = 0; row < kept.size(); ++row)
+      if (frames.frames[kept[row]] == options.neutral_frame) return static_cast<int>(row);
+    const bool present = std::find(frames.frames.begin(), frames.frames.end(), options.neutral_frame) != frames.frames.end();
+    throw Error(fmt::format("landmark tracks: neutral frame {} {}", options.neutral_frame,
+                            present ? "has no face" : fmt::format("is not among the frames ({} to {})", frames.frames.front(),
+                                                                   frames.frames.back())));
+  }
+  std::vector<Eigen::MatrixXd> head;
+  for (const Eigen::MatrixXd& p : P) head.push_back(undo(fit_pose(map.rigid, map.rest, p, options), p));
+  return static_cast<int>(typical_row(head));
+}
+
+}  // namespace
+
 Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, const LandmarkFrames& frames,
                        const LandmarkTrackOptions& options, LandmarkTrackInfo* info) {
   if (frames.num_landmarks != map.num_landmarks())
@@ -90,62 +164,56 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   inf = {};
   const Eigen::MatrixXd X = one_euro_filter(frames.coords, options.fps, options.filter);
   const int K = static_cast<int>(map.features.size());
+  const int L = frames.num_landmarks;
   Tracks t;
   for (const auto& o : map.features) t.names.push_back(o.name);
   std::vector<int> kept;
+  std::vector<Eigen::MatrixXd> P;  // per kept frame, its landmarks in mesh coordinates
   for (int f = 0; f < frames.num_frames(); ++f) {
-    if (frames.found[f]) kept.push_back(f);
-    else inf.skipped.push_back(frames.frames[f]);
+    if (!frames.found[f]) {
+      inf.skipped.push_back(frames.frames[f]);
+      continue;
+    }
+    kept.push_back(f);
+    Eigen::MatrixXd lm(L, 3);
+    for (int l = 0; l < L; ++l) lm.row(l) = X.block(f, 3 * l, 1, 3);
+    P.push_back(landmarks_in_mesh(map, lm, frames.widths[f], frames.heights[f]));
   }
+  // The reference face the displacements are measured from. The map's rest render is the mesh
+  // itself; a performer's neutral frame is their own face, placed on the mesh by a similarity (T0)
+  // of the rigid landmarks, so that the identity between the two does not arrive as expression.
+  const int nrow = neutral_row(map, frames, kept, P, options);
+  inf.neutral_frame = nrow < 0 ? -1 : frames.frames[kept[static_cast<size_t>(nrow)]];
+  const Eigen::MatrixXd& ref = nrow < 0 ? map.rest : P[static_cast<size_t>(nrow)];
+  const Eigen::Matrix4d T0 = nrow < 0 ? Eigen::Matrix4d::Identity() : fit_pose(map.rigid, map.rest, ref, options);
+  const Eigen::MatrixXd ref_mesh = undo(T0, ref);  // the reference in the mesh's frame (map.rest at rest)
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
-  inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * frames.num_landmarks);
+  inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * L);
   const Eigen::Index R = static_cast<Eigen::Index>(map.rigid.size());
-  Eigen::MatrixXd src(3, R);
-  for (Eigen::Index i = 0; i < R; ++i) src.col(i) = map.rest.row(map.rigid[static_cast<size_t>(i)]).transpose();
   for (size_t row = 0; row < kept.size(); ++row) {
     const int f = kept[row];
-    Eigen::MatrixXd lm(frames.num_landmarks, 3);
-    for (int l = 0; l < frames.num_landmarks; ++l) lm.row(l) = X.block(f, 3 * l, 1, 3);
-    const Eigen::MatrixXd P = landmarks_in_mesh(map, lm, frames.widths[f], frames.heights[f]);
-    Eigen::MatrixXd dst(3, R);
-    for (Eigen::Index i = 0; i < R; ++i) dst.col(i) = P.row(map.rigid[static_cast<size_t>(i)]).transpose();
-    Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
-    // Refit on the rigid landmarks that agree best: a landmark near a brow may still move a little.
-    {
-      std::vector<std::pair<double, Eigen::Index>> err;
-      for (Eigen::Index i = 0; i < R; ++i)
-        err.emplace_back((T.topLeftCorner<3, 3>() * src.col(i) + T.topRightCorner<3, 1>() - dst.col(i)).norm(), i);
-      std::sort(err.begin(), err.end());
-      const Eigen::Index keep = std::max<Eigen::Index>(3, static_cast<Eigen::Index>(std::lround(options.rigid_keep * R)));
-      Eigen::MatrixXd s2(3, keep), d2(3, keep);
-      for (Eigen::Index i = 0; i < keep; ++i) {
-        s2.col(i) = src.col(err[static_cast<size_t>(i)].second);
-        d2.col(i) = dst.col(err[static_cast<size_t>(i)].second);
-      }
-      T = Eigen::umeyama(s2, d2, options.fit_scale);
-    }
+    // The head pose: the mesh's frame to this frame, through the reference face.
+    const Eigen::Matrix4d T = nrow < 0 ? fit_pose(map.rigid, map.rest, P[row], options)
+                                       : Eigen::Matrix4d(fit_pose(map.rigid, ref, P[row], options) * T0);
     const Eigen::Matrix3d sR = T.topLeftCorner<3, 3>();
     const double s = std::cbrt(sR.determinant());
     const Eigen::Matrix3d Rm = sR / s;
     const Eigen::Vector3d tv = T.topRightCorner<3, 1>();
     double rms = 0;
-    for (Eigen::Index i = 0; i < R; ++i) rms += (sR * src.col(i) + tv - dst.col(i)).squaredNorm();
+    for (Eigen::Index i = 0; i < R; ++i) {
+      const int l = map.rigid[static_cast<size_t>(i)];
+      rms += (sR * ref_mesh.row(l).transpose() + tv - P[row].row(l).transpose()).squaredNorm();
+    }
     inf.scale.push_back(s);
     inf.pose_rms.push_back(std::sqrt(rms / static_cast<double>(R)));
-    // Head frame: undo the similarity; the displacement of a landmark is its head-frame position
-    // less its rest position, so MediaPipe's own bias at rest cancels.
-    const Eigen::Matrix3d inv = Rm.transpose() / s;
-    for (int l = 0; l < frames.num_landmarks; ++l)
-      inf.landmark_displacements.block(static_cast<Eigen::Index>(row), 3 * l, 1, 3) =
-          (inv * (P.row(l).transpose() - tv) - map.rest.row(l).transpose()).transpose();
+    // Head frame: undo the pose; a landmark's displacement is its head-frame position less the
+    // reference's, so MediaPipe's own bias (and, with a neutral frame, the performer's identity) cancels.
+    const Eigen::MatrixXd D = undo(T, P[row]) - ref_mesh;
+    for (int l = 0; l < L; ++l) inf.landmark_displacements.block(static_cast<Eigen::Index>(row), 3 * l, 1, 3) = D.row(l);
     for (int k = 0; k < K; ++k) {
       const auto& o = map.features[static_cast<size_t>(k)];
       Eigen::Vector3d d = Eigen::Vector3d::Zero();
-      for (size_t j = 0; j < o.landmarks.size(); ++j) {
-        const int l = o.landmarks[j];
-        const Eigen::Vector3d head = inv * (P.row(l).transpose() - tv);
-        d += o.weights[j] * (head - map.rest.row(l).transpose());
-      }
+      for (size_t j = 0; j < o.landmarks.size(); ++j) d += o.weights[j] * D.row(o.landmarks[j]).transpose();
       const Eigen::Vector3d& toward = map.camera.axes.toward;
       d -= (1.0 - options.depth_weight) * d.dot(toward) * toward;
       const Eigen::Vector3d x = Rm * (rest.row(o.vertex).transpose() + d) + tv / s;

@@ -28,6 +28,13 @@ struct OneEuroOptions {
 /// non-finite value in a column restarts that column's filter (a frame without a face).
 Eigen::MatrixXd one_euro_filter(const Eigen::MatrixXd& X, double fps, const OneEuroOptions& options);
 
+/// What a landmark's displacement is measured from.
+enum class NeutralReference {
+  Rest,     ///< the map's rest render: the mesh's own face (a render of the mesh, or the mesh's performer)
+  Frame,    ///< the frame numbered neutral_frame: the performer's own neutral
+  Typical,  ///< the frame nearest the sequence's per-landmark median (in the head frame)
+};
+
 struct LandmarkTrackOptions {
   double fps = 30.0;
   /// Filters the landmarks (normalised image coordinates, so beta is per image width per second).
@@ -40,6 +47,10 @@ struct LandmarkTrackOptions {
   /// Weight of the landmarks' displacement along the camera axis (MediaPipe's z, its least
   /// certain coordinate): 1 keeps it, 0 keeps the motion in the image plane only.
   double depth_weight = 1.0;
+  /// Another performer than the mesh (a real person) has another face: measured from the map's
+  /// rest, their identity reads as expression. A neutral frame of their own removes it.
+  NeutralReference neutral = NeutralReference::Rest;
+  int neutral_frame = 0;  ///< with NeutralReference::Frame: the frame number (the CSV's frame column)
 };
 
 /// What landmark_tracks found per frame (frames without a face are left out of the tracks).
@@ -47,6 +58,7 @@ struct LandmarkTrackInfo {
   std::vector<double> scale;     ///< per kept frame, the similarity's scale (1: the rest render's size)
   std::vector<double> pose_rms;  ///< RMS residual of the rigid landmarks after the fit, mesh units
   std::vector<int> skipped;      ///< frame indices without a face
+  int neutral_frame = -1;        ///< the frame number displacements were measured from (-1: the map's rest)
   /// Per kept frame, every landmark's displacement in the head frame (#frames by 3L), for methods
   /// that read the landmarks themselves (a blendshape solve).
   Eigen::MatrixXd landmark_displacements;
