@@ -144,7 +144,7 @@ void run_map(const MapArgs& a) {
 
 struct TracksArgs {
   std::string landmarks, map, mesh, output, neutral = "rest";
-  double fps = 30.0, min_cutoff = 1.0, beta = 0.0;
+  double fps = 30.0, min_cutoff = 1.0, beta = 0.0, pose_depth_weight = 1.0;
   bool no_filter = false, strict = false;
 };
 
@@ -162,6 +162,7 @@ void run_tracks(const TracksArgs& a) {
   o.filter.enabled = !a.no_filter;
   o.filter.min_cutoff = a.min_cutoff;
   o.filter.beta = a.beta;
+  o.pose_depth_weight = a.pose_depth_weight;
   if (a.neutral == "typical") {
     o.neutral = NeutralReference::Typical;
   } else if (a.neutral != "rest") {
@@ -190,7 +191,7 @@ struct EvalArgs {
   std::string anim, points, labels, out, split = "combos";
   int frames = 60, size = 640;
   unsigned seed = 1;
-  double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03;
+  double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03, pose_depth_weight = 1.0;
   int calibration = 100, passes = 1, calibrated_rigid = 24;
   bool no_filter = false, keep = false, no_scale = false;
 };
@@ -218,6 +219,7 @@ void run_eval(const EvalArgs& a) {
   o.tracks.filter.min_cutoff = a.min_cutoff;
   o.tracks.filter.beta = a.beta;
   o.tracks.depth_weight = a.depth_weight;
+  o.tracks.pose_depth_weight = a.pose_depth_weight;
   o.observe.radius = a.radius;
   o.calibration_frames = a.calibration;
   o.tracks.fit_scale = !a.no_scale;
@@ -333,6 +335,10 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("--min-cutoff", a->min_cutoff, "One Euro filter: cutoff at rest, Hz")->capture_default_str();
     cmd->add_option("--beta", a->beta, "One Euro filter: cutoff increase per image width per second of speed")
         ->capture_default_str();
+    cmd->add_option("--pose-depth-weight", a->pose_depth_weight,
+                    "weight of the rigid landmarks' depth in the head-pose fit (1: a 3D similarity fit; 0: the image "
+                    "plane decides the rotation)")
+        ->capture_default_str();
     cmd->add_option("--neutral-frame", a->neutral,
                     "what displacements are measured from: rest (the map's render of the mesh), a frame number (the "
                     "performer's own neutral), or typical (the frame nearest the sequence's median face)")
@@ -360,6 +366,10 @@ void add_track_commands(CLI::App& app) {
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_option("--depth-weight", a->depth_weight,
                     "weight of the landmarks' motion along the camera axis (0: image plane only)")
+        ->capture_default_str();
+    cmd->add_option("--pose-depth-weight", a->pose_depth_weight,
+                    "weight of the rigid landmarks' depth in the head-pose fit (1: a 3D similarity fit; 0: the image "
+                    "plane decides the rotation)")
         ->capture_default_str();
     cmd->add_option("--radius", a->radius,
                     "a feature point is observed when a landmark lies this fraction of the diagonal from it")

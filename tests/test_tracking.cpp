@@ -342,6 +342,63 @@ TEST(TrackLandmarkTracks, RecoversThePoseAndTheHeadFrameDisplacement) {
   EXPECT_LT((x0 - mesh.V.row(221).transpose()).norm(), 1e-5);
 }
 
+// MediaPipe's depths are its least certain coordinate. With depth noise on the rigid landmarks,
+// the plain 3D fit (pose_depth_weight 1) is pulled off the true rotation; weighted to the image
+// plane (0) it recovers the rotation and scale from the exact image positions; without noise every
+// weight gives the true pose.
+TEST(TrackLandmarkTracks, APoseFitWeightedToTheImagePlaneIgnoresDepthNoise) {
+  const Mesh mesh = bump_mesh(20);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 256, &camera);
+  const std::vector<int> verts = {0, 20, 420, 440, 220, 115, 325, 221};  // 7 rigid with depth, 1 mover
+  const int L = static_cast<int>(verts.size());
+  Eigen::MatrixXd P(L, 3);
+  for (int i = 0; i < L; ++i) P.row(i) = mesh.V.row(verts[static_cast<size_t>(i)]);
+  LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 256, 1.0, 0.0), camera, 256, 256);
+  map.rigid = {0, 1, 2, 3, 4, 5, 6};
+  observe_features(map, mesh, {"mover"}, {221}, {});
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.15, Eigen::Vector3d(0.4, 1, 0.2).normalized()).toRotationMatrix();
+  const Eigen::Vector3d t(0.1, -0.05, 0.02);
+  const double s = 1.1;
+  const auto frames_with = [&](double depth_noise) {
+    LandmarkFrames frames;
+    frames.num_landmarks = L;
+    frames.frames = {0, 1};
+    frames.widths = {256, 256};
+    frames.heights = {256, 256};
+    frames.found = {true, true};
+    frames.coords.resize(2, 3 * L);
+    for (int f = 0; f < 2; ++f) {
+      const Eigen::MatrixXd Q = f == 0 ? P : Eigen::MatrixXd(((s * P * R.transpose()).rowwise() + t.transpose()));
+      const Eigen::MatrixXd lm = fake_landmarks(Q, camera, 256, 1.0, 0.0);
+      for (int i = 0; i < L; ++i) {
+        frames.coords.block(f, 3 * i, 1, 3) = lm.row(i);
+        if (f == 1) frames.coords(f, 3 * i + 2) += depth_noise * ((i % 3) - 1.0);  // -, 0, + in turn
+      }
+    }
+    return frames;
+  };
+  const auto rotation_error = [&](double noise, double weight, double* scale) {
+    LandmarkTrackOptions o;
+    o.filter.enabled = false;
+    o.rigid_keep = 1.0;
+    o.pose_depth_weight = weight;
+    LandmarkTrackInfo info;
+    const Tracks tr = landmark_tracks(map, mesh.V, frames_with(noise), o, &info);
+    *scale = info.scale[1];
+    return (tr.poses[1].rotation.toRotationMatrix() - R).norm();
+  };
+  double scale = 0;
+  for (double w : {0.0, 1.0, 4.0}) {
+    EXPECT_LT(rotation_error(0.0, w, &scale), 1e-6) << "weight " << w;
+    EXPECT_NEAR(scale, s, 1e-6) << "weight " << w;
+  }
+  const double plain = rotation_error(0.01, 1.0, &scale);
+  EXPECT_GT(plain, 3e-3);
+  EXPECT_LT(rotation_error(0.01, 0.0, &scale), 1e-6) << "the 3D fit is off by " << plain;
+  EXPECT_NEAR(scale, s, 1e-6);
+}
+
 namespace {
 
 // The bump mesh seen by a camera, 7 landmarks on vertices (0..5 rigid, 6 on the feature point

@@ -76,17 +76,59 @@ std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFr
 
 namespace {
 
+/// Refines the similarity T (ref -> P over the points `use`) by Gauss-Newton on residuals whose
+/// component along the camera axis is weighted by sqrt(depth_weight): with a weight below 1 the
+/// image-plane positions, which MediaPipe measures, decide the rotation more than its depths do.
+Eigen::Matrix4d refine_pose(const Eigen::Matrix4d& T0, const Eigen::MatrixXd& src, const Eigen::MatrixXd& dst,
+                            const ViewAxes& axes, double depth_weight) {
+  Eigen::Matrix3d W;
+  W.row(0) = axes.right.transpose();
+  W.row(1) = axes.up.transpose();
+  W.row(2) = std::sqrt(std::max(0.0, depth_weight)) * axes.toward.transpose();
+  double s = std::cbrt(T0.topLeftCorner<3, 3>().determinant());
+  Eigen::Matrix3d R = T0.topLeftCorner<3, 3>() / s;
+  Eigen::Vector3d t = T0.topRightCorner<3, 1>();
+  for (int it = 0; it < 8; ++it) {
+    Eigen::Matrix<double, 7, 7> H = Eigen::Matrix<double, 7, 7>::Identity() * 1e-9;
+    Eigen::Matrix<double, 7, 1> g = Eigen::Matrix<double, 7, 1>::Zero();
+    for (Eigen::Index i = 0; i < src.cols(); ++i) {
+      const Eigen::Vector3d q = s * R * src.col(i);
+      Eigen::Matrix<double, 3, 7> J;
+      J.block<3, 3>(0, 0) << 0, q.z(), -q.y(), -q.z(), 0, q.x(), q.y(), -q.x(), 0;  // -[q]x
+      J.col(3) = q;
+      J.block<3, 3>(0, 4).setIdentity();
+      J = (W * J).eval();
+      const Eigen::Vector3d e = W * (q + t - dst.col(i));
+      H.noalias() += J.transpose() * J;
+      g.noalias() += J.transpose() * e;
+    }
+    const Eigen::Matrix<double, 7, 1> d = -H.ldlt().solve(g);
+    if (!d.allFinite()) break;
+    const Eigen::Vector3d w = d.head<3>();
+    if (w.norm() > 0) R = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix() * R;
+    s *= std::exp(d[3]);
+    t += d.tail<3>();
+    if (d.norm() < 1e-12) break;
+  }
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.topLeftCorner<3, 3>() = s * R;
+  T.topRightCorner<3, 1>() = t;
+  return T;
+}
+
 /// The similarity taking the rigid landmarks of `ref` onto those of `P` (4x4), refitted on the
 /// share that agrees best: a landmark near a brow may still move a little.
 Eigen::Matrix4d fit_pose(const std::vector<int>& rigid, const Eigen::MatrixXd& ref, const Eigen::MatrixXd& P,
-                         const LandmarkTrackOptions& options) {
+                         const ViewAxes& axes, const LandmarkTrackOptions& options) {
   const Eigen::Index R = static_cast<Eigen::Index>(rigid.size());
   Eigen::MatrixXd src(3, R), dst(3, R);
   for (Eigen::Index i = 0; i < R; ++i) {
     src.col(i) = ref.row(rigid[static_cast<size_t>(i)]).transpose();
     dst.col(i) = P.row(rigid[static_cast<size_t>(i)]).transpose();
   }
-  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
+  const bool refine = options.pose_depth_weight != 1.0 && options.fit_scale;
+  Eigen::Matrix4d T = Eigen::umeyama(src, dst, options.fit_scale);
+  if (refine) T = refine_pose(T, src, dst, axes, options.pose_depth_weight);
   std::vector<std::pair<double, Eigen::Index>> err;
   for (Eigen::Index i = 0; i < R; ++i)
     err.emplace_back((T.topLeftCorner<3, 3>() * src.col(i) + T.topRightCorner<3, 1>() - dst.col(i)).norm(), i);
@@ -97,7 +139,8 @@ Eigen::Matrix4d fit_pose(const std::vector<int>& rigid, const Eigen::MatrixXd& r
     s2.col(i) = src.col(err[static_cast<size_t>(i)].second);
     d2.col(i) = dst.col(err[static_cast<size_t>(i)].second);
   }
-  return Eigen::umeyama(s2, d2, options.fit_scale);
+  T = Eigen::umeyama(s2, d2, options.fit_scale);
+  return refine ? refine_pose(T, s2, d2, axes, options.pose_depth_weight) : T;
 }
 
 /// `P` (#L by 3) taken back through the similarity T: x -> (sR)^-1 (x - t).
@@ -141,7 +184,7 @@ int neutral_row(const LandmarkMap& map, const LandmarkFrames& frames, const std:
                                                                    frames.frames.back())));
   }
   std::vector<Eigen::MatrixXd> head;
-  for (const Eigen::MatrixXd& p : P) head.push_back(undo(fit_pose(map.rigid, map.rest, p, options), p));
+  for (const Eigen::MatrixXd& p : P) head.push_back(undo(fit_pose(map.rigid, map.rest, p, map.camera.axes, options), p));
   return static_cast<int>(typical_row(head));
 }
 
@@ -185,7 +228,7 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   const int nrow = neutral_row(map, frames, kept, P, options);
   inf.neutral_frame = nrow < 0 ? -1 : frames.frames[kept[static_cast<size_t>(nrow)]];
   const Eigen::MatrixXd& ref = nrow < 0 ? map.rest : P[static_cast<size_t>(nrow)];
-  const Eigen::Matrix4d T0 = nrow < 0 ? Eigen::Matrix4d::Identity() : fit_pose(map.rigid, map.rest, ref, options);
+  const Eigen::Matrix4d T0 = nrow < 0 ? Eigen::Matrix4d::Identity() : fit_pose(map.rigid, map.rest, ref, map.camera.axes, options);
   const Eigen::MatrixXd ref_mesh = undo(T0, ref);  // the reference in the mesh's frame (map.rest at rest)
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
   inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * L);
@@ -193,8 +236,8 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   for (size_t row = 0; row < kept.size(); ++row) {
     const int f = kept[row];
     // The head pose: the mesh's frame to this frame, through the reference face.
-    const Eigen::Matrix4d T = nrow < 0 ? fit_pose(map.rigid, map.rest, P[row], options)
-                                       : Eigen::Matrix4d(fit_pose(map.rigid, ref, P[row], options) * T0);
+    const Eigen::Matrix4d T = nrow < 0 ? fit_pose(map.rigid, map.rest, P[row], map.camera.axes, options)
+                                       : Eigen::Matrix4d(fit_pose(map.rigid, ref, P[row], map.camera.axes, options) * T0);
     const Eigen::Matrix3d sR = T.topLeftCorner<3, 3>();
     const double s = std::cbrt(sR.determinant());
     const Eigen::Matrix3d Rm = sR / s;

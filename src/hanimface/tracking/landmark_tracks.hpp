@@ -47,6 +47,9 @@ struct LandmarkTrackOptions {
   /// Weight of the landmarks' displacement along the camera axis (MediaPipe's z, its least
   /// certain coordinate): 1 keeps it, 0 keeps the motion in the image plane only.
   double depth_weight = 1.0;
+  /// Weight of the rigid landmarks' residual along the camera axis in the head-pose fit: 1 is a
+  /// plain similarity fit in 3D; below 1 the image-plane positions decide more of the rotation.
+  double pose_depth_weight = 1.0;
   /// Another performer than the mesh (a real person) has another face: measured from the map's
   /// rest, their identity reads as expression. A neutral frame of their own removes it.
   NeutralReference neutral = NeutralReference::Rest;
