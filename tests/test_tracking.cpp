@@ -704,7 +704,8 @@ TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
   EXPECT_EQ(r.decoded[0].rows(), 8);
   EXPECT_NE(closed_loop_markdown(r).find("model's feature motion"), std::string::npos);
   EXPECT_GE(r.rigid_landmarks.size(), 3u);
-  EXPECT_NE(closed_loop_markdown(r).find("| rig solve"), std::string::npos);
+  // The rig solve names the weights it solves: the procedural head's, not ICT-FaceKit's 53.
+  EXPECT_NE(closed_loop_markdown(r).find(fmt::format("| rig solve: {} weights", head.shapes.num_shapes())), std::string::npos);
 }
 
 TEST(TrackClosedLoop, BoundedLeastSquaresMeetsItsBoxAndSolvesInsideIt) {

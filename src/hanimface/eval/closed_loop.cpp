@@ -542,7 +542,8 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   {
     MatrixXfR d = rig_solve(set, map, info, tracks, o);
     add_rest(d, rest);
-    add(decoded, "rig solve: 53 weights by least squares, blendshapes played", apply_poses(std::move(d), tracks.poses));
+    add(decoded, fmt::format("rig solve: {} weights by least squares, blendshapes played", set.num_shapes()),
+        apply_poses(std::move(d), tracks.poses));
   }
   {
     MatrixXfR d = MatrixXfR::Zero(tracks.num_frames(), 3 * rest.rows());
