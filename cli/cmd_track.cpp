@@ -18,6 +18,7 @@
 
 #include <unistd.h>
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <memory>
 
@@ -167,13 +168,9 @@ void run_tracks(const TracksArgs& a) {
     o.neutral = NeutralReference::Typical;
   } else if (a.neutral != "rest") {
     o.neutral = NeutralReference::Frame;
-    size_t used = 0;
-    try {
-      o.neutral_frame = std::stoi(a.neutral, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != a.neutral.size())
+    const char* end = a.neutral.data() + a.neutral.size();
+    const auto [at, ec] = std::from_chars(a.neutral.data(), end, o.neutral_frame);
+    if (ec != std::errc() || at != end)
       throw Error(fmt::format("landmark-tracks: --neutral-frame '{}': expected rest, typical or a frame number", a.neutral));
   }
   LandmarkTrackInfo info;

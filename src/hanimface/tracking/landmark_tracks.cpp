@@ -76,7 +76,7 @@ std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFr
 
 namespace {
 
-/// Refines the similarity T (ref -> P over the points `use`) by Gauss-Newton on residuals whose
+/// Refines the similarity T0 (src -> dst, 3 by n each) by Gauss-Newton on residuals whose
 /// component along the camera axis is weighted by sqrt(depth_weight): with a weight below 1 the
 /// image-plane positions, which MediaPipe measures, decide the rotation more than its depths do.
 Eigen::Matrix4d refine_pose(const Eigen::Matrix4d& T0, const Eigen::MatrixXd& src, const Eigen::MatrixXd& dst,
