@@ -343,8 +343,7 @@ TEST(RealData, EvalOnIctFaceKitAndJin) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel");
   TempDir dir;
   const fs::path landmarks = fs::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks";
-  const auto eval = [&](const std::string& anim, const std::string& points, const std::string& split,
-                        const std::string& name) {
+  const auto eval = [&](const std::string& anim, const std::string& points, const std::string& split, const std::string& name) {
     const CliRun r = run_cli(fmt::format("eval --anim {} --points {} --split {} -o {}", anim, (landmarks / points).string(),
                                          split, (dir / name).string()));
     EXPECT_EQ(r.code, 0) << r.out;

@@ -566,8 +566,8 @@ Performer performer() {
     const double u = f / 30.0;
     const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * u, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
     const Eigen::Vector3d t(0.05 * u, -0.03 * u, 0.0);
-    const Eigen::Vector3d d = f >= 10 && f < 20 ? Eigen::Vector3d(0.03 * std::sin(M_PI * (f - 9) / 11.0), 0.02, 0.0)
-                                                : Eigen::Vector3d::Zero();
+    const Eigen::Vector3d d =
+        f >= 10 && f < 20 ? Eigen::Vector3d(0.03 * std::sin(M_PI * (f - 9) / 11.0), 0.02, 0.0) : Eigen::Vector3d::Zero();
     p.expression.push_back(d);
     Eigen::MatrixXd Q = map.surface;  // the landmarks sit on the mesh's vertices
     Q.row(6) += (p.identity + d).transpose();
@@ -626,9 +626,10 @@ TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   write_landmark_map(dir.path() / "map.json", p.head.map);
   write_obj(dir.path() / "mesh.obj", mesh_from_triangles(p.head.mesh.V, p.head.mesh.F));
   const auto run = [&](const std::string& neutral) {
-    return test::run_cli(fmt::format("landmark-tracks '{0}/perf.csv' --map '{0}/map.json' --mesh '{0}/mesh.obj' --no-filter "
-                                     "--neutral-frame {1} -o '{0}/t_{1}.csv'",
-                                     dir.path().string(), neutral));
+    return test::run_cli(
+        fmt::format("landmark-tracks '{0}/perf.csv' --map '{0}/map.json' --mesh '{0}/mesh.obj' --no-filter "
+                    "--neutral-frame {1} -o '{0}/t_{1}.csv'",
+                    dir.path().string(), neutral));
   };
   test::CliRun r = run("25");
   ASSERT_EQ(r.code, 0) << r.out;
@@ -641,7 +642,8 @@ TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   for (const char* bad : {"first", "3x", "99"}) {
     r = run(bad);
     EXPECT_NE(r.code, 0) << bad;
-    EXPECT_NE(r.out.find(bad == std::string("99") ? "neutral frame 99 is not among the frames" : "expected rest, typical or a frame number"),
+    EXPECT_NE(r.out.find(bad == std::string("99") ? "neutral frame 99 is not among the frames"
+                                                  : "expected rest, typical or a frame number"),
               std::string::npos)
         << r.out;
     EXPECT_FALSE(fs::exists(dir.path() / fmt::format("t_{}.csv", bad))) << bad;

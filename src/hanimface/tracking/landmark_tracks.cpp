@@ -179,9 +179,10 @@ int neutral_row(const LandmarkMap& map, const LandmarkFrames& frames, const std:
     for (size_t row = 0; row < kept.size(); ++row)
       if (frames.frames[kept[row]] == options.neutral_frame) return static_cast<int>(row);
     const bool present = std::find(frames.frames.begin(), frames.frames.end(), options.neutral_frame) != frames.frames.end();
-    throw Error(fmt::format("landmark tracks: neutral frame {} {}", options.neutral_frame,
-                            present ? "has no face" : fmt::format("is not among the frames ({} to {})", frames.frames.front(),
-                                                                   frames.frames.back())));
+    throw Error(
+        fmt::format("landmark tracks: neutral frame {} {}", options.neutral_frame,
+                    present ? "has no face"
+                            : fmt::format("is not among the frames ({} to {})", frames.frames.front(), frames.frames.back())));
   }
   std::vector<Eigen::MatrixXd> head;
   for (const Eigen::MatrixXd& p : P) head.push_back(undo(fit_pose(map.rigid, map.rest, p, map.camera.axes, options), p));
@@ -228,7 +229,8 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   const int nrow = neutral_row(map, frames, kept, P, options);
   inf.neutral_frame = nrow < 0 ? -1 : frames.frames[kept[static_cast<size_t>(nrow)]];
   const Eigen::MatrixXd& ref = nrow < 0 ? map.rest : P[static_cast<size_t>(nrow)];
-  const Eigen::Matrix4d T0 = nrow < 0 ? Eigen::Matrix4d::Identity() : fit_pose(map.rigid, map.rest, ref, map.camera.axes, options);
+  const Eigen::Matrix4d T0 =
+      nrow < 0 ? Eigen::Matrix4d::Identity() : fit_pose(map.rigid, map.rest, ref, map.camera.axes, options);
   const Eigen::MatrixXd ref_mesh = undo(T0, ref);  // the reference in the mesh's frame (map.rest at rest)
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
   inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * L);
