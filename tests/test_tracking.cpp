@@ -18,6 +18,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <random>
 
 using namespace hanimface;
@@ -404,15 +405,26 @@ namespace {
 // The bump mesh seen by a camera, 7 landmarks on vertices (0..5 rigid, 6 on the feature point
 // "mover"), and `n` frames at 30 fps: the head turned and shifted by a slow similarity, the mover
 // displaced in the head frame by `d(f)`, every landmark coordinate with deterministic jitter of
-// `jitter` (normalised image units) added.
+// `jitter` (normalised image units) added. The face seen is the mesh's unless `face` says otherwise.
 struct MovingHead {
   Mesh mesh;
   LandmarkMap map;
   LandmarkFrames frames;
-  std::vector<Eigen::Vector3d> displacement;  // per frame, the mover's head-frame displacement
+  std::vector<Eigen::Vector3d> displacement;  // per frame, the mover's head-frame displacement (mesh size)
 };
 
-MovingHead moving_head(int n, double jitter, double turn) {
+// Another performer than the mesh: their face is the mesh's scaled by `size`, with the mover's
+// rest `identity` away from the mesh's; `expression` (frame, frames) gives d(f) in the mesh's size.
+struct PerformerFace {
+  double size = 1.0;
+  Eigen::Vector3d identity = Eigen::Vector3d::Zero();
+  std::function<Eigen::Vector3d(int, int)> expression = [](int f, int n) {
+    const double u = static_cast<double>(f) / n;
+    return Eigen::Vector3d(0.04 * std::sin(2 * M_PI * u), -0.03 * u, 0.0);
+  };
+};
+
+MovingHead moving_head(int n, double jitter, double turn, const PerformerFace& face = {}) {
   MovingHead h;
   h.mesh = bump_mesh(20);
   RenderCamera camera;
@@ -431,13 +443,13 @@ MovingHead moving_head(int n, double jitter, double turn) {
     const double u = static_cast<double>(f) / n;
     const Eigen::Matrix3d R = Eigen::AngleAxisd(turn * u, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
     const Eigen::Vector3d t(0.05 * u, -0.03 * u, 0.0);
-    const Eigen::Vector3d d(0.04 * std::sin(2 * M_PI * u), -0.03 * u, 0.0);
+    const Eigen::Vector3d d = face.expression(f, n);
     h.displacement.push_back(d);
     Eigen::MatrixXd Q(7, 3);
     for (int i = 0; i < 7; ++i) {
       Eigen::Vector3d p = P.row(i).transpose();
-      if (i == 6) p += d;
-      Q.row(i) = (R * p + t).transpose();
+      if (i == 6) p += face.identity + d;
+      Q.row(i) = (face.size * R * p + t).transpose();
     }
     const Eigen::MatrixXd L = fake_landmarks(Q, camera, 256, 1.0, 0.0);
     for (int i = 0; i < 7; ++i)
@@ -546,37 +558,14 @@ TEST(TrackLandmarkTracks, TheCommandFiltersAndRemovesTheHeadPoseByDefault) {
 
 namespace {
 
-// Another performer than the mesh: their face is the mesh's scaled by 1.25 with the mover's rest
-// `identity` away from the mesh's (the performer's own anatomy), seen turning by a similarity.
-// Frames 0..9 and 20..29 are neutral; in 10..19 the mover is displaced by 1.25 d(f), d(f) being
-// the expression in the mesh's size.
-struct Performer {
-  MovingHead head;
-  Eigen::Vector3d identity{0.06, -0.04, 0.0};
-  std::vector<Eigen::Vector3d> expression;  // d(f) per frame, mesh size
-};
+// Another performer than the mesh, 1.25 times its size with the mover's rest 0.072 away: frames
+// 0..9 and 20..29 are neutral, in 10..19 the mover makes an expression.
+const PerformerFace kPerformer{1.25, Eigen::Vector3d(0.06, -0.04, 0.0), [](int f, int) {
+                                 return f >= 10 && f < 20 ? Eigen::Vector3d(0.03 * std::sin(M_PI * (f - 9) / 11.0), 0.02, 0.0)
+                                                          : Eigen::Vector3d::Zero();
+                               }};
 
-Performer performer() {
-  Performer p;
-  p.head = moving_head(30, 0.0, 0.3);
-  const LandmarkMap& map = p.head.map;
-  const double size = 1.25;
-  RenderCamera camera = map.camera;
-  for (int f = 0; f < 30; ++f) {
-    const double u = f / 30.0;
-    const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * u, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
-    const Eigen::Vector3d t(0.05 * u, -0.03 * u, 0.0);
-    const Eigen::Vector3d d =
-        f >= 10 && f < 20 ? Eigen::Vector3d(0.03 * std::sin(M_PI * (f - 9) / 11.0), 0.02, 0.0) : Eigen::Vector3d::Zero();
-    p.expression.push_back(d);
-    Eigen::MatrixXd Q = map.surface;  // the landmarks sit on the mesh's vertices
-    Q.row(6) += (p.identity + d).transpose();
-    Q = ((size * Q * R.transpose()).rowwise() + t.transpose()).eval();
-    const Eigen::MatrixXd L = fake_landmarks(Q, camera, 256, 1.0, 0.0);
-    for (int i = 0; i < 7; ++i) p.head.frames.coords.block(f, 3 * i, 1, 3) = L.row(i);
-  }
-  return p;
-}
+MovingHead performer() { return moving_head(30, 0.0, 0.3, kPerformer); }
 
 }  // namespace
 
@@ -585,8 +574,7 @@ Performer performer() {
 // are at rest and the expression comes back in the mesh's size (the performer's 1.25 removed);
 // the sequence's typical frame is a neutral one here and gives the same tracks.
 TEST(TrackLandmarkTracks, APerformersNeutralFrameRemovesTheirIdentity) {
-  const Performer p = performer();
-  const MovingHead& h = p.head;
+  const MovingHead h = performer();
   LandmarkTrackOptions o;
   o.filter.enabled = false;
   o.rigid_keep = 1.0;
@@ -594,14 +582,14 @@ TEST(TrackLandmarkTracks, APerformersNeutralFrameRemovesTheirIdentity) {
   LandmarkTrackInfo info;
   const Eigen::MatrixXd rest = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
   EXPECT_EQ(info.neutral_frame, -1);
-  EXPECT_LT((rest.row(3).transpose() - mover - p.identity).norm(), 1e-4);  // identity read as expression
+  EXPECT_LT((rest.row(3).transpose() - mover - kPerformer.identity).norm(), 1e-4);  // identity read as expression
 
   o.neutral = NeutralReference::Frame;
   o.neutral_frame = 25;
   const Eigen::MatrixXd own = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
   EXPECT_EQ(info.neutral_frame, 25);
   for (int f = 0; f < 30; ++f)
-    EXPECT_LT((own.row(f).transpose() - mover - p.expression[static_cast<size_t>(f)]).norm(), 1e-4) << "frame " << f;
+    EXPECT_LT((own.row(f).transpose() - mover - h.displacement[static_cast<size_t>(f)]).norm(), 1e-4) << "frame " << f;
 
   o.neutral = NeutralReference::Typical;
   const Eigen::MatrixXd typical = head_frame_track(landmark_tracks(h.map, h.mesh.V, h.frames, o, &info));
@@ -621,10 +609,10 @@ TEST(TrackLandmarkTracks, APerformersNeutralFrameRemovesTheirIdentity) {
 // refuses anything else in one line.
 TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   const test::TempDir dir;
-  const Performer p = performer();
-  write_landmarks_csv(dir.path() / "perf.csv", p.head.frames);
-  write_landmark_map(dir.path() / "map.json", p.head.map);
-  write_obj(dir.path() / "mesh.obj", mesh_from_triangles(p.head.mesh.V, p.head.mesh.F));
+  const MovingHead h = performer();
+  write_landmarks_csv(dir.path() / "perf.csv", h.frames);
+  write_landmark_map(dir.path() / "map.json", h.map);
+  write_obj(dir.path() / "mesh.obj", mesh_from_triangles(h.mesh.V, h.mesh.F));
   const auto run = [&](const std::string& neutral) {
     return test::run_cli(
         fmt::format("landmark-tracks '{0}/perf.csv' --map '{0}/map.json' --mesh '{0}/mesh.obj' --no-filter "
@@ -635,7 +623,7 @@ TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("displacements measured from frame 25"), std::string::npos) << r.out;
   const Eigen::MatrixXd head = head_frame_track(read_tracks_csv(dir.path() / "t_25.csv"));
-  EXPECT_LT((head.row(0).transpose() - p.head.mesh.V.row(221).transpose()).norm(), 1e-3);
+  EXPECT_LT((head.row(0).transpose() - h.mesh.V.row(221).transpose()).norm(), 1e-3);
   r = run("typical");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("the performer's neutral"), std::string::npos) << r.out;
