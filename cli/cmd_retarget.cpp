@@ -1,4 +1,5 @@
 #include "commands.hpp"
+#include "face_inputs.hpp"
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
@@ -28,33 +29,6 @@ namespace hanimface::cli {
 namespace fs = std::filesystem;
 
 namespace {
-
-// A set of shapes: a blendshape folder, a folder of Web3D Jin*.x3d action units, a glTF with
-// morph targets or an H-Anim X3D face with displacers.
-BlendshapeSet read_shape_source(const std::string& path, bool strict) {
-  const fs::path p(path);
-  if (fs::is_directory(p))
-    for (const auto& e : fs::directory_iterator(p))
-      if (e.path().filename().string().starts_with("Jin") && e.path().extension() == ".x3d") return load_jin_expressions(p).set;
-  MeshReadOptions o = read_options();
-  o.strict = strict;
-  BlendshapeSet set = read_shapes(p, o);
-  if (set.num_shapes() == 0 && !fs::is_directory(p))
-    throw Error(fmt::format("{}: no expression shapes (morph targets, displacers) in the file", path));
-  return set;
-}
-
-// The points of `mesh`: from a file, else the shipped placement when the mesh is ICT-FaceKit's or
-// the embedded procedural head's.
-FeaturePoints points_of(const Mesh& mesh, const std::string& file, const std::string& what, const std::string& option) {
-  if (!file.empty()) {
-    FeaturePoints p = read_points_json(file);
-    check_points(p, mesh, file);
-    return p;
-  }
-  if (const auto preset = detect_placement_preset(mesh)) return place_feature_points(mesh, *preset, 3);
-  throw Error(fmt::format("{}: give its feature points with {} (hanimface landmarks transfer places them)", what, option));
-}
 
 // The target's points: from a file, the shipped placement of a recognised face, or the source's transferred with the usual
 // confidence checks.

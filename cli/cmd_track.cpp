@@ -1,14 +1,17 @@
 #include "commands.hpp"
+#include "face_inputs.hpp"
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
 #include "hanimface/eval/closed_loop.hpp"
+#include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/render/render.hpp"
+#include "hanimface/tracking/calibration.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
@@ -21,6 +24,7 @@
 #include <charconv>
 #include <chrono>
 #include <memory>
+#include <optional>
 
 namespace hanimface::cli {
 
@@ -35,29 +39,8 @@ struct TrackArgs {
 };
 
 void run_track(const TrackArgs& a) {
-  std::vector<fs::path> images;
-  fs::path temp;
-  struct Cleanup {
-    fs::path* p;
-    ~Cleanup() {
-      std::error_code ec;
-      if (!p->empty()) fs::remove_all(*p, ec);
-    }
-  } cleanup{&temp};
-  std::error_code ec;
-  if (fs::is_directory(a.input, ec)) {
-    images = frame_files(a.input);
-  } else if (fs::exists(a.input, ec)) {
-    const std::string ext = lower_extension(a.input);
-    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") {
-      images = {a.input};
-    } else {
-      temp = fs::temp_directory_path() / fmt::format("hanimface_video_{}", ::getpid());
-      images = extract_video_frames(a.input, temp);
-    }
-  } else {
-    throw Error(fmt::format("{}: no such folder, image or video", a.input));
-  }
+  const TempFolder temp("video");
+  const std::vector<fs::path> images = input_images(a.input, temp.path);
   TrackerOptions options;
   options.reset_each = a.reset_each;
   options.webgl = a.webgl;
@@ -143,42 +126,95 @@ void run_map(const MapArgs& a) {
   fmt::print("\n");
 }
 
+// Error unless `map` (read from `map_file`) was made on `mesh` (read from `mesh_file`).
+void check_map_mesh(const LandmarkMap& map, const Mesh& mesh, const std::string& map_file, const std::string& mesh_file,
+                    const std::string& command) {
+  if (mesh.num_vertices() != map.num_vertices || position_hash_hex(mesh.V) != map.mesh_hash)
+    throw Error(fmt::format("{}: {} is not the mesh {} was made on ({} vertices, hash {}; the map's {}, {})", command, mesh_file,
+                            map_file, mesh.num_vertices(), position_hash_hex(mesh.V), map.num_vertices, map.mesh_hash));
+}
+
+struct CalibrateArgs {
+  std::string anim, points, map, output, keep;
+  int frames = 100, rigid = 24, passes = 1;
+  unsigned seed = 1;
+  bool strict = false;
+};
+
+void run_calibrate(const CalibrateArgs& a) {
+  MeshReadOptions ro = read_options();
+  ro.strict = a.strict;
+  const BlendshapeSet set = read_shapes(a.anim, ro);
+  if (set.num_shapes() == 0) throw Error(fmt::format("calibrate: {} has no expression shapes to calibrate on", a.anim));
+  const LandmarkMap map = read_landmark_map(a.map);
+  check_map_mesh(map, set.neutral, a.map, a.anim, "calibrate");
+  const FeaturePoints points = read_points_json(a.points);
+  check_points(points, set.neutral, a.points);
+  if (a.frames < 1 || a.frames > 10000) throw Error(fmt::format("calibrate: --frames {}: expected 1..10000", a.frames));
+  // Every shape alone, then random mixes of 2 to 4 of them (as the closed loop's training).
+  ComboOptions co;
+  co.train_mixes = std::max(0, a.frames - set.num_shapes());
+  co.seed = a.seed;
+  const Split split = combination_split(set, co);
+  const MatrixXfR train = split.train.topRows(std::min<Eigen::Index>(a.frames, split.train.rows()));
+  TrackerCalibrationOptions o;
+  o.passes = a.passes;
+  o.rigid = a.rigid;
+  if (!a.keep.empty()) o.work_dir = a.keep;
+  Progress progress("calibrate", train.rows());
+  o.progress = &progress;
+  const auto t0 = std::chrono::steady_clock::now();
+  const TrackerCalibration cal = calibrate_tracker(set.neutral, map, points.names, points.vertices, train, o);
+  progress.done();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  write_calibration(a.output, cal);
+  fmt::print(
+      "wrote {}: {} of {} rendered training frames tracked ({:.1f} s), {} rigid landmarks, {} observed feature points "
+      "calibrated, {} filled\n",
+      a.output, cal.frames, train.rows(), s, cal.rigid.size(), cal.fill.observed().size(), cal.fill.missing().size());
+  if (cal.frames < train.rows())
+    fmt::print(stderr, "hanimface: warning: calibrate: no face found in {} of the {} training renders\n",
+               train.rows() - cal.frames, train.rows());
+}
+
 struct TracksArgs {
-  std::string landmarks, map, mesh, output, neutral = "rest";
+  std::string landmarks, map, mesh, output, neutral = "rest", calibration;
   double fps = 30.0, min_cutoff = 1.0, beta = 0.0, pose_depth_weight = 1.0;
   bool no_filter = false, strict = false;
 };
 
 void run_tracks(const TracksArgs& a) {
   const LandmarkFrames lm = read_landmarks_csv(a.landmarks);
-  const LandmarkMap map = read_landmark_map(a.map);
+  LandmarkMap map = read_landmark_map(a.map);
   MeshReadOptions ro = read_options();
   ro.strict = a.strict;
   const Mesh mesh = read_mesh(a.mesh, ro);
-  if (mesh.num_vertices() != map.num_vertices || position_hash_hex(mesh.V) != map.mesh_hash)
-    throw Error(fmt::format("landmark-tracks: {} is not the mesh {} was made on ({} vertices, hash {}; the map's {}, {})", a.mesh,
-                            a.map, mesh.num_vertices(), position_hash_hex(mesh.V), map.num_vertices, map.mesh_hash));
+  check_map_mesh(map, mesh, a.map, a.mesh, "landmark-tracks");
+  std::optional<TrackerCalibration> cal;
+  if (!a.calibration.empty()) {
+    cal = read_calibration(a.calibration);
+    check_calibration(*cal, mesh.V, map, a.calibration);
+    map.rigid = cal->rigid;
+  }
   LandmarkTrackOptions o;
   o.fps = a.fps;
   o.filter.enabled = !a.no_filter;
   o.filter.min_cutoff = a.min_cutoff;
   o.filter.beta = a.beta;
   o.pose_depth_weight = a.pose_depth_weight;
-  if (a.neutral == "typical") {
-    o.neutral = NeutralReference::Typical;
-  } else if (a.neutral != "rest") {
-    o.neutral = NeutralReference::Frame;
-    const char* end = a.neutral.data() + a.neutral.size();
-    const auto [at, ec] = std::from_chars(a.neutral.data(), end, o.neutral_frame);
-    if (ec != std::errc() || at != end)
-      throw Error(fmt::format("landmark-tracks: --neutral-frame '{}': expected rest, typical or a frame number", a.neutral));
-  }
+  parse_neutral_frame(a.neutral, o, "landmark-tracks");
   LandmarkTrackInfo info;
-  const Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
+  Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
+  const size_t seen = t.names.size();
+  if (cal) t = calibrated_tracks(*cal, mesh.V, t);
   write_tracks_csv(a.output, t);
-  fmt::print(
-      "wrote {}: {} frames of {} observed feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})\n",
-      a.output, t.num_frames(), t.names.size(), quantile(info.scale, 0.5), quantile(info.pose_rms, 0.5));
+  fmt::print("wrote {}: {} frames of {} {}feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})",
+             a.output, t.num_frames(), t.names.size(), cal ? "" : "observed ", quantile(info.scale, 0.5),
+             quantile(info.pose_rms, 0.5));
+  if (cal)
+    fmt::print("; {} observed and calibrated by {} ({} frames), {} filled", seen, a.calibration, cal->frames,
+               t.names.size() - seen);
+  fmt::print("\n");
   if (info.neutral_frame >= 0) fmt::print("displacements measured from frame {}, the performer's neutral\n", info.neutral_frame);
   if (!info.skipped.empty())
     fmt::print(stderr, "hanimface: warning: {}: {} frames without a face left out\n", a.landmarks, info.skipped.size());
@@ -340,9 +376,35 @@ void add_track_commands(CLI::App& app) {
                     "what displacements are measured from: rest (the map's render of the mesh), a frame number (the "
                     "performer's own neutral), or typical (the frame nearest the sequence's median face)")
         ->capture_default_str();
+    cmd->add_option("--calibration", a->calibration,
+                    "tracker calibration JSON from `calibrate`: its rigid landmarks for the head pose, the tracker's "
+                    "under-reading undone and every feature point filled");
     cmd->add_flag("--no-filter", a->no_filter, "no temporal filter");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
     cmd->callback([a] { run_tracks(*a); });
+  }
+  {
+    auto* cmd = app.add_subcommand(
+        "calibrate",
+        "Calibrate the tracker for one face: render its shapes and mixes of them on the landmark map's camera, track them, "
+        "and fit the map from what MediaPipe reports to every feature point's motion -> calibration JSON for "
+        "`landmark-tracks --calibration` (docs/tracking.md)");
+    auto a = std::make_shared<CalibrateArgs>();
+    cmd->add_option("SHAPES", a->anim, "the face's expression shapes: blendshape folder, glTF/GLB with morph targets, X3D")
+        ->required();
+    cmd->add_option("--points", a->points, "feature points JSON of its neutral mesh")->required();
+    cmd->add_option("--map", a->map, "landmark map JSON of its neutral mesh, from `landmark-map --points`")->required();
+    cmd->add_option("-o,--output", a->output, "calibration JSON to write")->required();
+    cmd->add_option("--frames", a->frames, "training frames rendered and tracked: every shape alone, then random mixes")
+        ->capture_default_str();
+    cmd->add_option("--seed", a->seed, "random seed of the mixes")->capture_default_str();
+    cmd->add_option("--rigid", a->rigid,
+                    "the head pose is fitted on this many landmarks that move least in the frames (0: the map's)")
+        ->capture_default_str();
+    cmd->add_option("--passes", a->passes, "tracker passes per frame (the last kept)")->capture_default_str();
+    cmd->add_option("--keep", a->keep, "keep the rendered frames in this folder");
+    cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
+    cmd->callback([a] { run_calibrate(*a); });
   }
   {
     auto* cmd = app.add_subcommand(

@@ -25,6 +25,8 @@ void add_landmark_points_commands(CLI::App& landmarks);
 void add_landmark_transfer_command(CLI::App& landmarks);
 /// track, landmark-map, landmark-tracks and track-eval (faces driven from video, docs/tracking.md).
 void add_track_commands(CLI::App& app);
+/// animate: a video to an animated face in one step (docs/tracking.md).
+void add_animate_command(CLI::App& app);
 /// retarget and retarget-eval (shapes carried between faces, docs/retarget.md).
 void add_retarget_commands(CLI::App& app);
 

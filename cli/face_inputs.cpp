@@ -2,15 +2,18 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
 #include "hanimface/gltf/gltf_read.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/landmarks/placement.hpp"
 
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <utility>
 
@@ -46,6 +49,43 @@ MeshReadOptions read_options() {
 }
 
 namespace fs = std::filesystem;
+
+BlendshapeSet read_shape_source(const std::string& path, bool strict) {
+  const fs::path p(path);
+  if (fs::is_directory(p))
+    for (const auto& e : fs::directory_iterator(p))
+      if (e.path().filename().string().starts_with("Jin") && e.path().extension() == ".x3d") return load_jin_expressions(p).set;
+  MeshReadOptions o = read_options();
+  o.strict = strict;
+  BlendshapeSet set = read_shapes(p, o);
+  if (set.num_shapes() == 0 && !fs::is_directory(p))
+    throw Error(fmt::format("{}: no expression shapes (morph targets, displacers) in the file", path));
+  return set;
+}
+
+FeaturePoints points_of(const Mesh& mesh, const std::string& file, const std::string& what, const std::string& option) {
+  if (!file.empty()) {
+    FeaturePoints p = read_points_json(file);
+    check_points(p, mesh, file);
+    return p;
+  }
+  if (const auto preset = detect_placement_preset(mesh)) return place_feature_points(mesh, *preset, 3);
+  throw Error(fmt::format("{}: give its feature points with {} (hanimface landmarks transfer places them)", what, option));
+}
+
+void parse_neutral_frame(const std::string& value, LandmarkTrackOptions& o, const std::string& command) {
+  if (value == "rest") {
+    o.neutral = NeutralReference::Rest;
+  } else if (value == "typical") {
+    o.neutral = NeutralReference::Typical;
+  } else {
+    o.neutral = NeutralReference::Frame;
+    const char* end = value.data() + value.size();
+    const auto [at, ec] = std::from_chars(value.data(), end, o.neutral_frame);
+    if (ec != std::errc() || at != end)
+      throw Error(fmt::format("{}: --neutral-frame '{}': expected rest, typical or a frame number", command, value));
+  }
+}
 
 void add_face_options(CLI::App* cmd, FaceArgs& a) {
   cmd->add_option("--from", a.from,

@@ -8,6 +8,7 @@
 #include "hanimface/gltf/gltf_write.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/tracking/landmark_tracks.hpp"
 
 #include <CLI/CLI.hpp>
 
@@ -42,6 +43,18 @@ FaceInputs load_face_inputs(FaceArgs args, const std::string& command, bool labe
 /// The inputs as a face to export: a model as its decoder's columns driven by the tracks
 /// (export_face_of_model), with the given labels and points instead of the model's when given.
 ExportFace export_face_of_inputs(FaceInputs inputs);
+
+/// A set of shapes: a blendshape folder, a folder of Web3D Jin*.x3d action units, a glTF with
+/// morph targets or an H-Anim X3D face with displacers. Error for a file without shapes.
+BlendshapeSet read_shape_source(const std::string& path, bool strict);
+
+/// The feature points of `mesh`: from `file`, else the shipped LOE 3 placement when the mesh is
+/// ICT-FaceKit's or the embedded procedural head's; else Error naming `what` and `option`.
+FeaturePoints points_of(const Mesh& mesh, const std::string& file, const std::string& what, const std::string& option);
+
+/// --neutral-frame of landmark-tracks and animate: rest, typical or a frame number, into `o`;
+/// Error naming `command` otherwise.
+void parse_neutral_frame(const std::string& value, LandmarkTrackOptions& o, const std::string& command);
 
 /// True for a .glb or .gltf file name.
 bool is_gltf_output(const std::string& path);

@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   hanimface::cli::add_view_command(app);
   hanimface::cli::add_demo_command(app);
   hanimface::cli::add_track_commands(app);
+  hanimface::cli::add_animate_command(app);
   hanimface::cli::add_retarget_commands(app);
   hanimface::cli::add_mesh_name_option(app);
   try {

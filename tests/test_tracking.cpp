@@ -1,13 +1,15 @@
 // Face tracking: the landmark CSV, MediaPipe in chromium, the landmark->mesh map, the One Euro
-// filter and landmarks -> tracks.
+// filter, landmarks -> tracks and the tracker's calibration.
 #include "test_support.hpp"
 
 #include "hanimface/eval/closed_loop.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
+#include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"
+#include "hanimface/tracking/calibration.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 #include "hanimface/tracking/landmark_map.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
@@ -638,6 +640,242 @@ TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   }
 }
 
+namespace {
+
+// A still head making expressions for the calibration: the bump mesh with landmarks on 10
+// vertices (0..5 rigid, 6..9 on the feature points m0..m3) and a feature point "hidden" (vertex
+// 300) no landmark sees. In every training frame each m_i moves by its own d_i and the hidden point
+// by 2 d_0, and the tracker reports half of each m_i's motion: what a calibration must learn.
+struct CalibrationCase {
+  Mesh mesh;
+  RenderCamera camera;
+  LandmarkMap map;
+  Eigen::MatrixXd P;  // the landmarks' rest positions
+  std::vector<std::string> names = {"m0", "m1", "m2", "m3", "hidden"};
+  std::vector<int> features = {221, 225, 137, 263, 300};
+  MatrixXfR train;
+  LandmarkFrames cal;
+};
+
+using Motion = Eigen::Matrix<double, 4, 3>;  // one row per m_i
+
+// Landmark frames of the head turned by `R`, shifted by `t`, with m_i at row i of `seen` off its rest.
+void add_landmark_frame(LandmarkFrames& lm, const CalibrationCase& c, const Eigen::Matrix3d& R, const Eigen::Vector3d& t,
+                        const Motion& seen) {
+  Eigen::MatrixXd Q(10, 3);
+  for (int i = 0; i < 10; ++i) {
+    Eigen::Vector3d p = c.P.row(i).transpose();
+    if (i >= 6) p += seen.row(i - 6).transpose();
+    Q.row(i) = (R * p + t).transpose();
+  }
+  const Eigen::MatrixXd L = fake_landmarks(Q, c.camera, 256, 1.0, 0.0);
+  const Eigen::Index f = lm.coords.rows();
+  lm.num_landmarks = 10;
+  lm.coords.conservativeResize(f + 1, 30);
+  for (int i = 0; i < 10; ++i)
+    for (int k = 0; k < 3; ++k) lm.coords(f, 3 * i + k) = L(i, k);
+  lm.frames.push_back(static_cast<int>(f));
+  lm.widths.push_back(256);
+  lm.heights.push_back(256);
+  lm.found.push_back(true);
+}
+
+CalibrationCase calibration_case() {
+  CalibrationCase c;
+  c.mesh = bump_mesh(20);
+  tracking_render(c.mesh, c.mesh.V, bounding_box(c.mesh.V), 256, &c.camera);
+  const std::vector<int> verts = {0, 20, 420, 440, 210, 105, 221, 225, 137, 263};
+  c.P.resize(10, 3);
+  for (int i = 0; i < 10; ++i) c.P.row(i) = c.mesh.V.row(verts[static_cast<size_t>(i)]);
+  c.map = map_landmarks(c.mesh, fake_landmarks(c.P, c.camera, 256, 1.0, 0.0), c.camera, 256, 256);
+  c.map.rigid = {0, 1, 2, 3, 4, 5};
+  observe_features(c.map, c.mesh, c.names, c.features, {});
+  std::mt19937 rng(3);
+  // Motions well above the fill's ridge floor (0.1% of the diagonal per coordinate and frame).
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  const int F = 40;
+  c.train.resize(F, 3 * c.mesh.V.rows());
+  for (int f = 0; f < F; ++f) {
+    Motion d;
+    for (int i = 0; i < 4; ++i) d.row(i) << u(rng), u(rng), u(rng);
+    Eigen::MatrixXd V = c.mesh.V;
+    for (int i = 0; i < 4; ++i) V.row(c.features[static_cast<size_t>(i)]) += d.row(i);
+    V.row(300) += 2 * d.row(0);
+    for (Eigen::Index v = 0; v < V.rows(); ++v) c.train.block(f, 3 * v, 1, 3) = V.row(v).cast<float>();
+    add_landmark_frame(c.cal, c, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 0.5 * d);
+  }
+  return c;
+}
+
+TrackerCalibrationOptions calibration_options() {
+  TrackerCalibrationOptions o;
+  o.rigid = 6;  // the six landmarks that stay still, chosen from the frames
+  o.tracks.rigid_keep = 1.0;
+  return o;
+}
+
+// A performance of a turning head whose m_i the tracker reports at half their motion d(f).
+LandmarkFrames calibration_performance(const CalibrationCase& c, std::vector<Motion>& d) {
+  LandmarkFrames lm;
+  for (int f = 0; f < 20; ++f) {
+    const double s = f / 20.0;
+    Motion m;
+    for (int i = 0; i < 4; ++i)
+      m.row(i) << 0.04 * std::sin(2 * M_PI * s + i), -0.03 * s * (i - 1.5), 0.02 * std::cos(2 * M_PI * s - i);
+    d.push_back(m);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(0.25 * s, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+    add_landmark_frame(lm, c, R, Eigen::Vector3d(0.05 * s, -0.02 * s, 0.0), 0.5 * d.back());
+  }
+  return lm;
+}
+
+// The head-frame displacement of track `k` per frame (#frames by 3).
+Eigen::MatrixXd track_displacement(const Tracks& t, int k, const Eigen::Vector3d& rest) {
+  Eigen::MatrixXd X(t.num_frames(), 3);
+  for (int f = 0; f < t.num_frames(); ++f)
+    X.row(f) = (t.poses[static_cast<size_t>(f)].unapply(t.positions.block(f, 3 * k, 1, 3).transpose().cast<double>()) - rest)
+                   .transpose();
+  return X;
+}
+
+}  // namespace
+
+// The calibration learns what the tracker under-reads (m_i at half their motion) and what it
+// cannot see (the hidden point at twice m0's), and its rigid landmarks are the still ones:
+// tracks of a turning head come back at the true motion, for the seen and the unseen point, where
+// the uncalibrated tracks give half the motion and no hidden point at all.
+TEST(TrackCalibration, LearnsTheTrackersUnderReadingAndTheUnseenPoints) {
+  const CalibrationCase c = calibration_case();
+  const TrackerCalibration cal =
+      fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, calibration_options());
+  EXPECT_EQ(cal.frames, 40);
+  std::vector<int> rigid = cal.rigid;
+  std::sort(rigid.begin(), rigid.end());
+  EXPECT_EQ(rigid, (std::vector<int>{0, 1, 2, 3, 4, 5}));
+  EXPECT_EQ(cal.observed_names, (std::vector<std::string>{"m0", "m1", "m2", "m3"}));
+  EXPECT_EQ(cal.mesh_hash, position_hash_hex(c.mesh.V));
+
+  std::vector<Motion> d;
+  const LandmarkFrames perf = calibration_performance(c, d);
+  LandmarkMap map = c.map;
+  map.rigid = cal.rigid;
+  LandmarkTrackOptions to;
+  to.filter.enabled = false;
+  to.rigid_keep = 1.0;
+  const Tracks seen = landmark_tracks(map, c.mesh.V, perf, to);
+  const Tracks full = calibrated_tracks(cal, c.mesh.V, seen);
+  ASSERT_EQ(full.names, c.names);
+  const Eigen::MatrixXd raw = track_displacement(seen, 0, c.mesh.V.row(221).transpose());
+  const Eigen::MatrixXd mover = track_displacement(full, 0, c.mesh.V.row(221).transpose());
+  const Eigen::MatrixXd hidden = track_displacement(full, 4, c.mesh.V.row(300).transpose());
+  double peak = 0;
+  for (int f = 0; f < 20; ++f) {
+    const Eigen::Vector3d t = d[static_cast<size_t>(f)].row(0).transpose();
+    peak = std::max(peak, t.norm());
+    EXPECT_LT((raw.row(f).transpose() - 0.5 * t).norm(), 1e-3) << "frame " << f;  // the tracker's half
+    EXPECT_LT((mover.row(f).transpose() - t).norm(), 0.03 * t.norm() + 1e-4) << "frame " << f;
+    EXPECT_LT((hidden.row(f).transpose() - 2 * t).norm(), 0.06 * t.norm() + 2e-4) << "frame " << f;
+  }
+  EXPECT_GT(peak, 0.03);
+
+  // The tracks must be the calibration's observed points.
+  Tracks other = seen;
+  std::swap(other.names[0], other.names[1]);
+  EXPECT_THROW_MSG(calibrated_tracks(cal, c.mesh.V, other), Error, "not the ones the calibration observed");
+  // No frame with a face, or frames that are not the training's.
+  LandmarkFrames none = c.cal;
+  std::fill(none.found.begin(), none.found.end(), false);
+  EXPECT_THROW_MSG(fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, none, calibration_options()), Error,
+                   "found the face in none");
+  EXPECT_THROW_MSG(
+      fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train.topRows(10), c.cal, calibration_options()), Error,
+      "40 tracked frames for 10 training frames");
+}
+
+// The file keeps the calibration exactly, is refused for another face or another map, and a
+// malformed file is one ParseError naming the file and the field.
+TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
+  const test::TempDir dir;
+  const CalibrationCase c = calibration_case();
+  const TrackerCalibration cal =
+      fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, calibration_options());
+  write_calibration(dir.path() / "cal.json", cal);
+  const TrackerCalibration back = read_calibration(dir.path() / "cal.json");
+  EXPECT_EQ(back.mesh_hash, cal.mesh_hash);
+  EXPECT_EQ(back.rigid, cal.rigid);
+  EXPECT_EQ(back.feature_names, cal.feature_names);
+  EXPECT_EQ(back.feature_vertices, cal.feature_vertices);
+  EXPECT_EQ(back.observed_names, cal.observed_names);
+  EXPECT_EQ(back.fill.trained(), true);
+  EXPECT_EQ((back.fill.map() - cal.fill.map()).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((back.fill.observed_map() - cal.fill.observed_map()).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_NO_THROW(check_calibration(back, c.mesh.V, c.map, "cal.json"));
+
+  Eigen::MatrixXd moved = c.mesh.V;
+  moved(7, 2) += 1e-3;
+  EXPECT_THROW_MSG(check_calibration(back, moved, c.map, "cal.json"), Error, "cal.json", "made for another face", "calibrate");
+  LandmarkMap fewer = c.map;
+  fewer.features.clear();
+  EXPECT_THROW_MSG(check_calibration(back, c.mesh.V, fewer, "cal.json"), Error,
+                   "observing 4 feature points, this map observes 0");
+
+  const nlohmann::json good = nlohmann::json::parse(read_file_bytes(dir.path() / "cal.json"));
+  const auto bad = [&](const std::string& name, const std::function<void(nlohmann::json&)>& edit) {
+    nlohmann::json j = good;
+    edit(j);
+    test::write_text(dir.path() / name, j.dump());
+    return dir.path() / name;
+  };
+  EXPECT_THROW_MSG(read_calibration(bad("b1.json", [](auto& j) { j["format"] = "hanimface-landmark-map"; })), ParseError,
+                   "b1.json", "not a tracker calibration");
+  EXPECT_THROW_MSG(read_calibration(bad("b2.json", [](auto& j) { j["observed_map"][1].erase(0); })), ParseError, "b2.json",
+                   "observed_map", "row 1: expected 12 numbers");
+  EXPECT_THROW_MSG(read_calibration(bad("b3.json", [](auto& j) { j["observed"] = {"nose"}; })), ParseError, "b3.json", "observed",
+                   "'nose' is not one of the features");
+  EXPECT_THROW_MSG(read_calibration(bad("b4.json", [](auto& j) { j["features"][1]["vertex"] = 5000; })), ParseError, "b4.json",
+                   "features", "vertex 5000 is outside the mesh");
+  EXPECT_THROW_MSG(read_calibration(bad("b5.json", [](auto& j) { j["missing_map"].erase(0); })), ParseError, "b5.json",
+                   "missing_map", "expected 3 rows");
+  EXPECT_THROW_MSG(read_calibration(bad("b6.json", [](auto& j) { j["observed_map"][0][0] = "x"; })), ParseError, "b6.json",
+                   "observed_map");
+  test::write_text(dir.path() / "b7.json", "{\"format\": ");
+  EXPECT_THROW(read_calibration(dir.path() / "b7.json"), ParseError);
+}
+
+// `landmark-tracks --calibration`: every feature point comes out, the mover at its true motion;
+// a calibration made for another face is one clear error and no file.
+TEST(TrackCalibration, TheTracksCommandAppliesItAndRefusesAnotherFacesCalibration) {
+  const test::TempDir dir;
+  const CalibrationCase c = calibration_case();
+  TrackerCalibration cal = fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, calibration_options());
+  write_calibration(dir.path() / "cal.json", cal);
+  cal.mesh_hash = "0123456789abcdef";
+  write_calibration(dir.path() / "other.json", cal);
+  std::vector<Motion> d;
+  write_landmarks_csv(dir.path() / "perf.csv", calibration_performance(c, d));
+  write_landmark_map(dir.path() / "map.json", c.map);
+  write_obj(dir.path() / "mesh.obj", mesh_from_triangles(c.mesh.V, c.mesh.F));
+  const auto run = [&](const std::string& cal_file, const std::string& out) {
+    return test::run_cli(
+        fmt::format("landmark-tracks '{0}/perf.csv' --map '{0}/map.json' --mesh '{0}/mesh.obj' --no-filter --calibration "
+                    "'{0}/{1}' -o '{0}/{2}'",
+                    dir.path().string(), cal_file, out));
+  };
+  test::CliRun r = run("cal.json", "t.csv");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("5 feature points"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("4 observed and calibrated"), std::string::npos) << r.out;
+  const Tracks t = read_tracks_csv(dir.path() / "t.csv");
+  ASSERT_EQ(t.names, c.names);
+  const Eigen::MatrixXd hidden = track_displacement(t, 4, c.mesh.V.row(300).transpose());
+  const Eigen::Vector3d t5 = d[5].row(0).transpose();
+  EXPECT_LT((hidden.row(5).transpose() - 2 * t5).norm(), 0.06 * t5.norm() + 2e-4);
+  r = run("other.json", "t2.csv");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("other.json: a calibration made for another face"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir.path() / "t2.csv"));
+}
+
 // ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual
 // under 1% of the diagonal, and landmarks of known anatomy near ICT's own 68 landmarks
 // (Multi-PIE order): the eyes' inner corners, the lips' midline and the mouth corners.
@@ -696,6 +934,81 @@ TEST(TrackClosedLoop, RunsOnTheProceduralHead) {
   EXPECT_GE(r.rigid_landmarks.size(), 3u);
   // The rig solve names the weights it solves: the procedural head's, not ICT-FaceKit's 53.
   EXPECT_NE(closed_loop_markdown(r).find(fmt::format("| rig solve: {} weights", head.shapes.num_shapes())), std::string::npos);
+}
+
+// The commands with the real tracker: `landmark-map`, `calibrate` on the procedural head's shapes,
+// then `landmark-tracks --calibration` on tracked frames of a jaw opening: every feature point comes
+// out, the chin moves down, and a calibration for the neutral of another face is refused.
+TEST(TrackCalibration, CalibrateCommandOnTheProceduralHead) {
+  if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
+  const test::TempDir dir;
+  const ProceduralHead head = make_procedural_head();
+  const Mesh& mesh = head.shapes.neutral;
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::ProceduralHead, 1);
+  write_blendshape_folder(dir / "shapes", head.shapes);
+  write_points_json(dir / "points.json", points);
+  const std::string d = dir.path().string();
+  test::CliRun r = test::run_cli(
+      fmt::format("landmark-map '{0}/shapes/neutral.obj' --points '{0}/points.json' --size 512 -o '{0}/map.json'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = test::run_cli(
+      fmt::format("calibrate '{0}/shapes' --points '{0}/points.json' --map '{0}/map.json' --frames 40 -o '{0}/cal.json'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("40 of 40 rendered training frames tracked"), std::string::npos) << r.out;
+  const TrackerCalibration cal = read_calibration(dir / "cal.json");
+  EXPECT_EQ(cal.frames, 40);
+  EXPECT_EQ(cal.feature_names, points.names);
+  EXPECT_EQ(cal.rigid.size(), 24u);
+  // Tracked frames of the jaw opening.
+  const int jaw = head.shapes.find("jawOpen");
+  ASSERT_GE(jaw, 0);
+  fs::create_directories(dir / "frames");
+  for (int f = 0; f < 4; ++f) {
+    Eigen::MatrixXd V = mesh.V;
+    for (int v = 0; v < mesh.num_vertices(); ++v) V.row(v) += 0.3 * f * head.shapes.deltas.block(jaw, 3 * v, 1, 3).cast<double>();
+    write_png(dir / "frames" / fmt::format("f{}.png", f), tracking_render(mesh, V, bounding_box(mesh.V), 512));
+  }
+  r = test::run_cli(fmt::format("track '{0}/frames' -o '{0}/lm.csv'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r =
+      test::run_cli(fmt::format("landmark-tracks '{0}/lm.csv' --map '{0}/map.json' --mesh '{0}/shapes/neutral.obj' --no-filter "
+                                "--calibration '{0}/cal.json' -o '{0}/t.csv'",
+                                d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const Tracks t = read_tracks_csv(dir / "t.csv");
+  EXPECT_EQ(t.names, points.names);
+  ASSERT_EQ(t.num_frames(), 4);
+  // Every feature point's motion in the widest frame (the jaw at 0.9) against the truth: the
+  // calibrated tracks recover most of it, the chin (which the tracker does not observe) included.
+  double err = 0, motion = 0;
+  for (size_t k = 0; k < points.names.size(); ++k) {
+    const int v = points.vertices[k];
+    const Eigen::Vector3d truth = 0.9 * head.shapes.deltas.block(jaw, 3 * v, 1, 3).transpose().cast<double>();
+    const Eigen::Vector3d got = track_displacement(t, static_cast<int>(k), mesh.V.row(v).transpose()).row(3).transpose();
+    err += (got - truth).squaredNorm();
+    motion += truth.squaredNorm();
+  }
+  EXPECT_LT(err, 0.5 * 0.5 * motion);
+  const int k = static_cast<int>(std::find(points.names.begin(), points.names.end(), "Chin") - points.names.begin());
+  ASSERT_LT(k, static_cast<int>(points.names.size()));
+  const int v = points.vertices[static_cast<size_t>(k)];
+  const double chin = track_displacement(t, k, mesh.V.row(v).transpose())(3, 1), truth = 0.9 * head.shapes.deltas(jaw, 3 * v + 1);
+  ASSERT_LT(truth, 0.0);
+  EXPECT_LT(chin, 0.25 * truth) << "the chin's track moves down with the jaw";
+  EXPECT_GT(chin, 1.5 * truth);
+  // The calibration of this head refused for a head whose neutral differs.
+  Mesh other = mesh;
+  other.V.col(0) *= 1.05;  // the hash is blind to a uniform scale, which a calibration does not mind
+  write_obj(dir / "other.obj", other);
+  r = test::run_cli(fmt::format("landmark-map '{0}/other.obj' --points '{0}/points.json' --size 512 -o '{0}/map2.json'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r =
+      test::run_cli(fmt::format("landmark-tracks '{0}/lm.csv' --map '{0}/map2.json' --mesh '{0}/other.obj' "
+                                "--calibration '{0}/cal.json' -o '{0}/t2.csv'",
+                                d));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("a calibration made for another face"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "t2.csv"));
 }
 
 TEST(TrackClosedLoop, BoundedLeastSquaresMeetsItsBoxAndSolvesInsideIt) {

@@ -113,7 +113,6 @@ TEST(Transfer, TheNonRigidFitFollowsASmoothBendThatARigidFitCannot) {
   const ProceduralHead head = make_procedural_head();
   const Mesh& a = head.shapes.neutral;
   const FeaturePoints pa = make_feature_points(a, 3, place_procedural_head_loe3(head));
-  const BoundingBox box = bounding_box(a.V);
   // Face coordinates: the nose tip at 0, the outer eye corners 1 apart.
   const Eigen::Vector3d nose = a.V.row(head.landmark("pronasale")).transpose();
   const double s = (a.V.row(head.landmark("l_exocanthion")) - a.V.row(head.landmark("r_exocanthion"))).norm();

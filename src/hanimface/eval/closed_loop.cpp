@@ -8,6 +8,7 @@
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/mesh/space_interpolation.hpp"
 #include "hanimface/partition/partition.hpp"
+#include "hanimface/tracking/calibration.hpp"
 #include "hanimface/tracking/face_tracker.hpp"
 
 #include <fmt/format.h>
@@ -17,6 +18,7 @@
 #include <chrono>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <random>
 
 namespace hanimface {
@@ -100,37 +102,6 @@ MatrixXfR apply_poses(MatrixXfR frames, const std::vector<RigidPose>& poses) {
   return frames;
 }
 
-/// The tracks' observed displacements in the head frame (#frames by 3 #observed).
-MatrixXfR head_frame_displacements(const Tracks& tracks, const Eigen::MatrixXd& rest, const std::vector<int>& features,
-                                   const std::vector<int>& observed) {
-  MatrixXfR out(tracks.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
-  for (int f = 0; f < tracks.num_frames(); ++f)
-    for (size_t i = 0; i < observed.size(); ++i) {
-      const Eigen::Vector3d p = tracks.poses[static_cast<size_t>(f)].unapply(
-          tracks.positions.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3).transpose().cast<double>());
-      out.block(f, 3 * static_cast<Eigen::Index>(i), 1, 3) =
-          (p - rest.row(features[static_cast<size_t>(observed[i])]).transpose()).transpose().cast<float>();
-    }
-  return out;
-}
-
-/// Tracks of every feature point from their head-frame displacements and the tracks' poses.
-Tracks full_tracks(const FaceModel& model, const MatrixXfR& dr, const Tracks& like) {
-  Tracks t;
-  t.names = model.region_names;
-  t.poses = like.poses;
-  t.frames = like.frames;
-  t.positions.resize(dr.rows(), dr.cols());
-  for (Eigen::Index f = 0; f < dr.rows(); ++f)
-    for (int k = 0; k < model.num_features(); ++k) {
-      Eigen::Vector3d p = model.mesh.V.row(model.feature_vertices[static_cast<size_t>(k)]).transpose() +
-                          dr.block(f, 3 * k, 1, 3).transpose().cast<double>();
-      if (!like.poses.empty()) p = like.poses[static_cast<size_t>(f)].apply(p);
-      t.positions.block(f, 3 * k, 1, 3) = p.transpose().cast<float>();
-    }
-  return t;
-}
-
 struct SplitChoice {
   Split split;
   std::vector<std::string> performed;  ///< the shapes the performance plays (empty: all)
@@ -160,19 +131,13 @@ struct Tracked {
 Tracked track_performance(const Mesh& mesh, const Animation& truth_anim, const BoundingBox& box, const fs::path& work,
                           const std::vector<std::string>& region_names, const std::vector<int>& features,
                           const ClosedLoopOptions& o, ClosedLoopResult& res) {
-  const Eigen::MatrixXd& rest = mesh.V;
-  RenderCamera camera;
-  write_png(work / "rest.png", tracking_render(mesh, rest, box, o.image_size, &camera));
+  Tracked t{map_face(mesh, region_names, features, o.image_size, o.observe, "closed loop", work / "rest.png"), {}};
   std::vector<fs::path> files;
   for (int f = 0; f < res.frames; ++f) {
     files.push_back(work / "frames" / fmt::format("frame_{:04d}.png", f));
     write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size));
   }
   TrackerOptions to;
-  const LandmarkFrames rest_lm = track_still(work / "rest.png");
-  if (!rest_lm.found[0]) throw Error("closed loop: MediaPipe found no face in the rest render");
-  Tracked t{map_landmarks(mesh, rest_lm.frame(0), camera, o.image_size, o.image_size), {}};
-  observe_features(t.map, mesh, region_names, features, o.observe);
   res.features = static_cast<int>(features.size());
   res.observed = static_cast<int>(t.map.features.size());
   to.reset_each = false;
@@ -186,26 +151,22 @@ Tracked track_performance(const Mesh& mesh, const Animation& truth_anim, const B
   return t;
 }
 
-// The calibration: training frames (no head motion) rendered on the same camera and tracked.
-LandmarkFrames track_calibration(const Mesh& mesh, const MatrixXfR& train, const BoundingBox& box, const fs::path& work,
-                                 const ClosedLoopOptions& o, LandmarkMap& map) {
-  const Eigen::MatrixXd& rest = mesh.V;
-  LandmarkFrames cal;
-  if (o.calibration_frames > 0) {
-    const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, train.rows());
-    fs::create_directories(work / "calibration");
-    std::vector<fs::path> cal_files;
-    for (Eigen::Index f = 0; f < C; ++f) {
-      cal_files.push_back(work / "calibration" / fmt::format("train_{:04d}.png", f));
-      Eigen::MatrixXd V(rest.rows(), 3);
-      for (Eigen::Index v = 0; v < rest.rows(); ++v) V.row(v) = train.block(f, 3 * v, 1, 3).cast<double>();
-      write_png(cal_files.back(), tracking_render(mesh, V, box, o.image_size));
-    }
-    TrackerOptions co_track;
-    co_track.passes = o.passes;
-    cal = track_images(cal_files, co_track);
-    if (o.calibrated_rigid > 0) map.rigid = choose_rigid_landmarks(map, cal, o.calibrated_rigid, o.observe.max_residual);
-  }
+// The calibration: training frames (no head motion) rendered on the same camera and tracked; the
+// map takes its rigid landmarks.
+std::optional<TrackerCalibration> closed_loop_calibration(const Mesh& mesh, const MatrixXfR& train,
+                                                          const std::vector<std::string>& names, const std::vector<int>& features,
+                                                          const fs::path& work, const ClosedLoopOptions& o, LandmarkMap& map) {
+  if (o.calibration_frames <= 0) return std::nullopt;
+  TrackerCalibrationOptions co;
+  co.passes = o.passes;
+  co.rigid = o.calibrated_rigid;
+  co.max_residual = o.observe.max_residual;
+  co.tracks = o.tracks;
+  co.missing = o.missing;
+  co.work_dir = work / "calibration";
+  const Eigen::Index C = std::min<Eigen::Index>(o.calibration_frames, train.rows());
+  TrackerCalibration cal = calibrate_tracker(mesh, map, names, features, train.topRows(C), co);
+  map.rigid = cal.rigid;
   return cal;
 }
 
@@ -306,14 +267,13 @@ void add_codec_decodes(std::vector<Decoded>& decoded, const FaceModel& model, co
 
 // RBF from the observed points, and with the calibration the codec and RBF from the calibrated
 // feature points.
-void add_observed_decodes(std::vector<Decoded>& decoded, const FaceModel& model, const Tracks& tracks, const LandmarkMap& map,
-                          const LandmarkFrames& cal, const Eigen::MatrixXd& rest, const std::vector<int>& features,
-                          const std::vector<int>& observed, const MatrixXfR& train_dr, const ClosedLoopOptions& o,
-                          ClosedLoopResult& res) {
+void add_observed_decodes(std::vector<Decoded>& decoded, const FaceModel& model, const Tracks& tracks,
+                          const std::optional<TrackerCalibration>& cal, const Eigen::MatrixXd& rest,
+                          const std::vector<int>& features, const std::vector<int>& observed, ClosedLoopResult& res) {
   // Observed feature displacements in the head frame.
-  const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, features, observed);
   std::vector<int> obs_vertices;
   for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
+  const MatrixXfR obs_dr = head_frame_displacements(tracks, rest, obs_vertices);
   RbfInterpolator rbf;
   rbf.fit(rest, obs_vertices);
   {
@@ -321,25 +281,15 @@ void add_observed_decodes(std::vector<Decoded>& decoded, const FaceModel& model,
     add_rest(d, rest);
     add(decoded, "RBF from the observed points", apply_poses(std::move(d), tracks.poses));
   }
-  if (o.calibration_frames > 0) {
-    // Unfiltered: consecutive calibration frames are unrelated expressions.
-    LandmarkTrackOptions cal_opt = o.tracks;
-    cal_opt.filter.enabled = false;
-    const Tracks cal_tracks = landmark_tracks(map, rest, cal, cal_opt);
-    const MatrixXfR measured = head_frame_displacements(cal_tracks, rest, features, observed);
-    MatrixXfR truth_dr(cal_tracks.num_frames(), train_dr.cols());
-    Eigen::Index row = 0;
-    for (int f = 0; f < cal.num_frames(); ++f)
-      if (cal.found[f]) truth_dr.row(row++) = train_dr.row(f);
-    res.calibration_frames = static_cast<int>(row);
-    MissingPointFill calibrated;
-    calibrated.fit(rest, features, observed, &truth_dr, o.missing, &measured);
-    const MatrixXfR dr_all = calibrated.fill(obs_dr);
-    add(decoded, "codec, tracker calibrated on rendered training frames", decode(model, full_tracks(model, dr_all, tracks)));
-    MatrixXfR seen(dr_all.rows(), obs_dr.cols());
+  if (cal) {
+    res.calibration_frames = cal->frames;
+    const Tracks full = calibrated_tracks(*cal, rest, tracks);
+    add(decoded, "codec, tracker calibrated on rendered training frames", decode(model, full));
+    Tracks seen = full;
+    seen.positions.resize(full.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
     for (size_t i = 0; i < observed.size(); ++i)
-      seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
-    MatrixXfR d = rbf.predict(seen);
+      seen.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) = full.positions.middleCols(3 * observed[i], 3);
+    MatrixXfR d = rbf.predict(head_frame_displacements(seen, rest, obs_vertices));
     add_rest(d, rest);
     add(decoded, "RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
   }
@@ -504,7 +454,7 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   Tracked tracked = track_performance(mesh, truth_anim, box, work, region_names, features, o, res);
   LandmarkMap& map = tracked.map;
   const LandmarkFrames& lm = tracked.lm;
-  const LandmarkFrames cal = track_calibration(mesh, split.train, box, work, o, map);
+  const std::optional<TrackerCalibration> cal = closed_loop_calibration(mesh, split.train, region_names, features, work, o, map);
   res.rigid_landmarks = map.rigid;
   write_landmark_map(work / "map.json", map);
   LandmarkTrackInfo info;
@@ -538,7 +488,7 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
     add(decoded, "no motion (the motion to recover)", apply_poses(std::move(d), true_poses), true);
   }
   add_codec_decodes(decoded, model, tracks, rest, features, observed, train_dr, o);
-  add_observed_decodes(decoded, model, tracks, map, cal, rest, features, observed, train_dr, o, res);
+  add_observed_decodes(decoded, model, tracks, cal, rest, features, observed, res);
   {
     MatrixXfR d = rig_solve(set, map, info, tracks, o);
     add_rest(d, rest);

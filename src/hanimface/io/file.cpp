@@ -30,6 +30,25 @@ std::string read_file_bytes(const fs::path& path) {
   return bytes;
 }
 
+namespace {
+
+fs::path temp_folder_path(std::string_view what, const fs::path& keep) {
+  if (!keep.empty()) return keep;
+  static std::atomic<unsigned> counter{0};
+  return fs::temp_directory_path() / fmt::format("hanimface_{}_{}_{}", what, ::getpid(), counter++);
+}
+
+}  // namespace
+
+TempFolder::TempFolder(std::string_view what, const fs::path& keep) : path(temp_folder_path(what, keep)), remove_(keep.empty()) {
+  fs::create_directories(path);
+}
+
+TempFolder::~TempFolder() {
+  std::error_code ec;
+  if (remove_) fs::remove_all(path, ec);
+}
+
 void write_file_atomic(const fs::path& path, const std::function<void(std::ostream&)>& fill) {
   static std::atomic<unsigned> counter{0};
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");

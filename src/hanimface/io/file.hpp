@@ -22,6 +22,21 @@ void write_file_atomic(const std::filesystem::path& path, const std::function<vo
 /// Mac OS) would otherwise be one long line with a misleading error, or CRs inside names.
 void reject_bare_cr(std::string_view text, const std::filesystem::path& name);
 
+/// A work folder: a new one under the system's temporary directory (named after `what`, this
+/// process and a counter), removed with its contents when the object goes; or `keep` when given,
+/// created and left in place.
+class TempFolder {
+ public:
+  explicit TempFolder(std::string_view what, const std::filesystem::path& keep = {});
+  ~TempFolder();
+  TempFolder(const TempFolder&) = delete;
+  TempFolder& operator=(const TempFolder&) = delete;
+  const std::filesystem::path path;
+
+ private:
+  bool remove_;
+};
+
 /// Lower-case extension with the dot (".obj"), "" when none.
 std::string lower_extension(const std::filesystem::path& path);
 

@@ -163,6 +163,15 @@ LandmarkFrames read_landmarks_csv(const fs::path& path) {
   return lm;
 }
 
+std::vector<fs::path> input_images(const fs::path& input, const fs::path& video_folder) {
+  std::error_code ec;
+  if (fs::is_directory(input, ec)) return frame_files(input);
+  if (!fs::exists(input, ec)) throw Error(fmt::format("{}: no such folder, image or video", input.string()));
+  const std::string ext = lower_extension(input);
+  if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") return {input};
+  return extract_video_frames(input, video_folder);
+}
+
 std::vector<fs::path> frame_files(const fs::path& folder) {
   std::error_code ec;
   if (!fs::is_directory(folder, ec)) throw Error(fmt::format("{}: not a folder of frames", folder.string()));

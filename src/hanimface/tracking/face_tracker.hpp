@@ -42,6 +42,11 @@ LandmarkFrames read_landmarks_csv(const std::filesystem::path& path);
 /// folder cannot be read or holds none.
 std::vector<std::filesystem::path> frame_files(const std::filesystem::path& folder);
 
+/// The images of what a user points the tracker at: a folder of frames (frame_files), one .png /
+/// .jpg image, or a video whose frames ffmpeg extracts into `video_folder`. Error naming `input`
+/// when it does not exist.
+std::vector<std::filesystem::path> input_images(const std::filesystem::path& input, const std::filesystem::path& video_folder);
+
 struct TrackerOptions {
   /// The folder with track.mjs and its node_modules; empty = tracker_dir().
   std::filesystem::path tracker_dir;

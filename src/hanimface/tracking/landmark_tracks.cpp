@@ -273,4 +273,36 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   return t;
 }
 
+Tracks bridge_missing_frames(const Tracks& tracks, const std::vector<int>& frames) {
+  if (tracks.num_frames() == 0) throw Error("tracks: no frame to bridge from");
+  if (static_cast<int>(tracks.frames.size()) != tracks.num_frames())
+    throw Error("tracks: frame numbers and positions differ in count");
+  Tracks out;
+  out.names = tracks.names;
+  out.observed = tracks.observed;
+  out.positions.resize(static_cast<Eigen::Index>(frames.size()), tracks.positions.cols());
+  const bool posed = !tracks.poses.empty();
+  size_t next = 0;  // the first held frame at or after the current one
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const double f = frames[i];
+    while (next < tracks.frames.size() && tracks.frames[next] < f) ++next;
+    const Eigen::Index r = static_cast<Eigen::Index>(i);
+    size_t a = next, b = next;  // interpolate between held frames a <= f <= b
+    if (next == tracks.frames.size()) a = b = next - 1;
+    else if (tracks.frames[next] != f && next > 0) a = next - 1;
+    const double u = a == b ? 0.0 : (f - tracks.frames[a]) / (tracks.frames[b] - tracks.frames[a]);
+    const Eigen::Index ra = static_cast<Eigen::Index>(a), rb = static_cast<Eigen::Index>(b);
+    const float w = static_cast<float>(u);
+    out.positions.row(r) = (1.0f - w) * tracks.positions.row(ra) + w * tracks.positions.row(rb);
+    if (posed) {
+      RigidPose p;
+      p.rotation = tracks.poses[a].rotation.slerp(u, tracks.poses[b].rotation);
+      p.translation = (1.0 - u) * tracks.poses[a].translation + u * tracks.poses[b].translation;
+      out.poses.push_back(p);
+    }
+    out.frames.push_back(f);
+  }
+  return out;
+}
+
 }  // namespace hanimface

@@ -83,4 +83,10 @@ std::vector<int> choose_rigid_landmarks(const LandmarkMap& map, const LandmarkFr
 Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, const LandmarkFrames& frames,
                        const LandmarkTrackOptions& options = {}, LandmarkTrackInfo* info = nullptr);
 
+/// Tracks over every frame number of `frames` (ascending): the frames `tracks` holds are copied;
+/// the others (no face found there) are bridged, positions linearly between the nearest held frames
+/// before and after, the pose's rotation by slerp and its translation linearly; before the first or
+/// after the last held frame, that frame is held. Error when `tracks` holds no frame.
+Tracks bridge_missing_frames(const Tracks& tracks, const std::vector<int>& frames);
+
 }  // namespace hanimface

@@ -10,21 +10,49 @@
 
 namespace hanimface {
 
-void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const std::vector<int>& observed,
-                           const MatrixXfR* training, const MissingPointOptions& options, const MatrixXfR* measured) {
-  K_ = static_cast<int>(features.size());
-  std::vector<char> seen(static_cast<size_t>(K_), 0);
+namespace {
+
+// The feature points not in `observed`; Error on out-of-range, repeated or descending indices.
+std::vector<int> missing_of(int K, const std::vector<int>& observed) {
+  std::vector<char> seen(static_cast<size_t>(K), 0);
   for (size_t i = 0; i < observed.size(); ++i) {
     const int k = observed[i];
-    if (k < 0 || k >= K_) throw Error(fmt::format("missing points: observed index {} outside 0..{}", k, K_ - 1));
+    if (k < 0 || k >= K) throw Error(fmt::format("missing points: observed index {} outside 0..{}", k, K - 1));
     if (seen[static_cast<size_t>(k)]) throw Error(fmt::format("missing points: feature point {} observed twice", k));
     if (i > 0 && k < observed[i - 1]) throw Error("missing points: observed indices must ascend");
     seen[static_cast<size_t>(k)] = 1;
   }
+  std::vector<int> missing;
+  for (int k = 0; k < K; ++k)
+    if (!seen[static_cast<size_t>(k)]) missing.push_back(k);
+  return missing;
+}
+
+}  // namespace
+
+MissingPointFill MissingPointFill::from_maps(int K, const std::vector<int>& observed, Eigen::MatrixXd map,
+                                             Eigen::MatrixXd observed_map, bool trained) {
+  MissingPointFill f;
+  f.K_ = K;
+  f.missing_ = missing_of(K, observed);
+  f.observed_ = observed;
+  const Eigen::Index O = static_cast<Eigen::Index>(observed.size()), M = static_cast<Eigen::Index>(f.missing_.size());
+  if (map.rows() != 3 * M || map.cols() != 3 * O)
+    throw Error(fmt::format("missing points: the map is {} by {}, expected {} by {}", map.rows(), map.cols(), 3 * M, 3 * O));
+  if (observed_map.rows() != 3 * O || observed_map.cols() != 3 * O)
+    throw Error(fmt::format("missing points: the observed map is {} by {}, expected {} by {}", observed_map.rows(),
+                            observed_map.cols(), 3 * O, 3 * O));
+  f.W_ = std::move(map);
+  f.Wobs_ = std::move(observed_map);
+  f.trained_ = trained;
+  return f;
+}
+
+void MissingPointFill::fit(const Eigen::MatrixXd& rest, const std::vector<int>& features, const std::vector<int>& observed,
+                           const MatrixXfR* training, const MissingPointOptions& options, const MatrixXfR* measured) {
+  K_ = static_cast<int>(features.size());
+  missing_ = missing_of(K_, observed);
   observed_ = observed;
-  missing_.clear();
-  for (int k = 0; k < K_; ++k)
-    if (!seen[static_cast<size_t>(k)]) missing_.push_back(k);
   const Eigen::Index O = static_cast<Eigen::Index>(observed_.size()), M = static_cast<Eigen::Index>(missing_.size());
   W_ = Eigen::MatrixXd::Zero(3 * M, 3 * O);
   Wobs_ = Eigen::MatrixXd::Identity(3 * O, 3 * O);

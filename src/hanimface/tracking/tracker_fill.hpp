@@ -47,6 +47,11 @@ class MissingPointFill {
            const MatrixXfR* training = nullptr, const MissingPointOptions& options = {}, const MatrixXfR* measured = nullptr);
   /// #F by 3#observed (in the order of `observed`) to #F by 3K displacements of every feature point.
   MatrixXfR fill(const MatrixXfR& observed_displacements) const;
+  /// A fill from its maps (a saved calibration): `K` feature points, `observed` ascending indices,
+  /// `map` 3#missing by 3#observed, `observed_map` 3#observed by 3#observed. Error on other sizes.
+  static MissingPointFill from_maps(int K, const std::vector<int>& observed, Eigen::MatrixXd map, Eigen::MatrixXd observed_map,
+                                    bool trained);
+  int num_features() const { return K_; }
   const std::vector<int>& observed() const { return observed_; }
   const std::vector<int>& missing() const { return missing_; }
   bool trained() const { return trained_; }
