@@ -214,12 +214,16 @@ void run_animate(const AnimateArgs& a) {
   Tracks tracks = calibrated_tracks(*cal, mesh.V, landmark_tracks(map, mesh.V, lm, to, &info));
   if (info.neutral_frame >= 0) fmt::print("displacements measured from frame {}, the performer's neutral\n", info.neutral_frame);
   tracks = bridge_missing_frames(tracks, lm.frames);
-  if (a.no_head_motion) tracks = without_poses(tracks);
+  const bool x3d = lower_extension(a.output) == ".x3d";
+  if (x3d && !a.no_head_motion)
+    fmt::print("{}: H-Anim displacers carry the face's motion, not the head's: head motion left out\n", a.output);
+  const bool head_motion = !a.no_head_motion && !x3d;
+  if (!head_motion) tracks = without_poses(tracks);
 
   const FaceModel model = face_model(set, points, split);
   write_output(a, model, tracks);
   fmt::print("wrote {}: {} frames of {} vertices at {:g} fps{}, {:.1f} s in all\n", a.output, tracks.num_frames(),
-             model.num_vertices(), a.fps, a.no_head_motion ? "" : " with the head's motion", seconds_since(t0));
+             model.num_vertices(), a.fps, head_motion ? " with the head's motion" : "", seconds_since(t0));
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "hanimface/eval/closed_loop.hpp"
 #include "hanimface/io/blendshape_io.hpp"
+#include "hanimface/io/file.hpp"
 #include "hanimface/io/pc2.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/procedural/head.hpp"
@@ -120,11 +121,12 @@ TEST(Animate, TurnsAVideoOfTheProceduralHeadIntoAnAnimatedFace) {
   EXPECT_EQ(r.out.find("calibrate"), std::string::npos) << r.out;
   if (const std::string why = test::node_missing(false); why.empty()) EXPECT_GLTF_VALID(dir / "out.glb");
 
-  // By default the calibration is kept beside the face.
-  r = test::run_cli(common + fmt::format(" -o '{0}/frames_out'", d));
+  // By default the calibration is kept beside the face; X3D carries the face's motion only.
+  r = test::run_cli(common + fmt::format(" -o '{0}/out.x3d'", d));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(dir / "head.calibration.json")) << r.out;
-  EXPECT_TRUE(fs::exists(dir / "frames_out" / "frame_0023.obj"));
+  EXPECT_NE(r.out.find("head motion left out"), std::string::npos) << r.out;
+  EXPECT_NE(read_file_bytes(dir / "out.x3d").find("HAnimDisplacer"), std::string::npos);
 
   // Another face's calibration: one clear error, no output.
   TrackerCalibration cal = read_calibration(dir / "cal.json");
