@@ -89,6 +89,7 @@ int point_vertex(const FeaturePoints& p, const std::string& name) {
 // chin drops with the jaw and rests where it rests. A calibration made for another face is refused.
 TEST(Animate, TurnsAVideoOfTheProceduralHeadIntoAnAnimatedFace) {
   if (const std::string why = no_tracker_or_ffmpeg(); !why.empty()) GTEST_SKIP() << why;
+  HANIMFACE_SKIP_WHEN_SANITIZED("four runs of the command; BridgesLostFrames... runs the same code under the sanitizers");
   const test::TempDir dir;
   const ProceduralHead head = make_procedural_head();
   const BlendshapeSet& set = head.shapes;

@@ -640,6 +640,40 @@ TEST(TrackLandmarkTracks, TheCommandTakesTheNeutralFrame) {
   }
 }
 
+// Frames without a face are bridged: positions linearly between the held frames around them, the
+// rotation by slerp (a turn about one axis at a steady rate comes back exact), the ends held.
+TEST(TrackLandmarkTracks, BridgesLostFramesBetweenTheFramesAroundThem) {
+  Tracks t;
+  t.names = {"a", "b"};
+  const std::vector<int> held = {1, 2, 5, 6};
+  t.positions.resize(4, 6);
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.3, 1, 0.2).normalized();
+  for (int i = 0; i < 4; ++i) {
+    const double f = held[static_cast<size_t>(i)];
+    t.positions.row(i) << 1 + f, 2 - f, 0.5 * f, 3 * f, 1, -f;
+    RigidPose p;
+    p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, axis));
+    p.translation = Eigen::Vector3d(0.2 * f, 0, -0.1 * f);
+    t.poses.push_back(p);
+    t.frames.push_back(f);
+  }
+  const Tracks b = bridge_missing_frames(t, {0, 1, 2, 3, 4, 5, 6, 7});
+  ASSERT_EQ(b.num_frames(), 8);
+  EXPECT_EQ(b.names, t.names);
+  for (int f = 1; f <= 6; ++f) {
+    Eigen::RowVectorXf want(6);
+    want << 1 + f, 2 - f, 0.5f * f, 3 * f, 1, -f;
+    EXPECT_LT((b.positions.row(f) - want).norm(), 1e-5) << "frame " << f;
+    EXPECT_LT(b.poses[static_cast<size_t>(f)].rotation.angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, axis))), 1e-9)
+        << "frame " << f;
+    EXPECT_LT((b.poses[static_cast<size_t>(f)].translation - Eigen::Vector3d(0.2 * f, 0, -0.1 * f)).norm(), 1e-12);
+  }
+  EXPECT_EQ(b.positions.row(0), t.positions.row(0));  // before the first held frame: held
+  EXPECT_EQ(b.positions.row(7), t.positions.row(3));  // after the last
+  EXPECT_EQ(b.frames, (std::vector<double>{0, 1, 2, 3, 4, 5, 6, 7}));
+  EXPECT_THROW_MSG(bridge_missing_frames(Tracks{}, {0, 1}), Error, "no frame to bridge from");
+}
+
 namespace {
 
 // A still head making expressions for the calibration: the bump mesh with landmarks on 10
