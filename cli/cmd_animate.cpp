@@ -211,7 +211,7 @@ void run_animate(const AnimateArgs& a) {
   }
   map.rigid = cal->rigid;
   LandmarkTrackInfo info;
-  Tracks tracks = calibrated_tracks(*cal, mesh.V, landmark_tracks(map, mesh.V, lm, to, &info));
+  Tracks tracks = calibrated_and_bounded(*cal, mesh.V, landmark_tracks(map, mesh.V, lm, to, &info), "animate");
   if (info.neutral_frame >= 0) fmt::print("displacements measured from frame {}, the performer's neutral\n", info.neutral_frame);
   tracks = bridge_missing_frames(tracks, lm.frames);
   const bool x3d = lower_extension(a.output) == ".x3d";

@@ -206,7 +206,7 @@ void run_tracks(const TracksArgs& a) {
   LandmarkTrackInfo info;
   Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
   const size_t seen = t.names.size();
-  if (cal) t = calibrated_tracks(*cal, mesh.V, t);
+  if (cal) t = calibrated_and_bounded(*cal, mesh.V, t, "landmark-tracks");
   write_tracks_csv(a.output, t);
   fmt::print("wrote {}: {} frames of {} {}feature points with the head pose (scale median {:.4g}, rigid RMS median {:.4g})",
              a.output, t.num_frames(), t.names.size(), cal ? "" : "observed ", quantile(info.scale, 0.5),

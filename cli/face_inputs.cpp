@@ -2,6 +2,7 @@
 #include "commands.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/core/warning.hpp"
 #include "hanimface/eval/splits.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
@@ -85,6 +86,20 @@ void parse_neutral_frame(const std::string& value, LandmarkTrackOptions& o, cons
     if (ec != std::errc() || at != end)
       throw Error(fmt::format("{}: --neutral-frame '{}': expected rest, typical or a frame number", command, value));
   }
+}
+
+Tracks calibrated_and_bounded(const TrackerCalibration& cal, const Eigen::MatrixXd& rest, const Tracks& observed,
+                              const std::string& command) {
+  Tracks t = calibrated_tracks(cal, rest, observed);
+  const std::vector<double> clamped = clamp_to_reach(t, cal, rest);
+  if (!clamped.empty()) {
+    std::string list;
+    for (size_t i = 0; i < clamped.size(); ++i) list += fmt::format("{}{:g}", i ? ", " : "", clamped[i]);
+    warn(fmt::format("{}: in {} of {} frames ({}) feature points move beyond 1.25 times the farthest the face's training "
+                     "moves them: shortened to that",
+                     command, clamped.size(), t.num_frames(), excerpt(list, 200)));
+  }
+  return t;
 }
 
 void add_face_options(CLI::App* cmd, FaceArgs& a) {

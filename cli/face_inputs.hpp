@@ -8,6 +8,7 @@
 #include "hanimface/gltf/gltf_write.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/tracking/calibration.hpp"
 #include "hanimface/tracking/landmark_tracks.hpp"
 
 #include <CLI/CLI.hpp>
@@ -55,6 +56,11 @@ FeaturePoints points_of(const Mesh& mesh, const std::string& file, const std::st
 /// --neutral-frame of landmark-tracks and animate: rest, typical or a frame number, into `o`;
 /// Error naming `command` otherwise.
 void parse_neutral_frame(const std::string& value, LandmarkTrackOptions& o, const std::string& command);
+
+/// Tracks of every feature point through the calibration, each point kept within its training's
+/// reach (clamp_to_reach); one warning naming the frames where a point was shortened.
+Tracks calibrated_and_bounded(const TrackerCalibration& cal, const Eigen::MatrixXd& rest, const Tracks& observed,
+                              const std::string& command);
 
 /// True for a .glb or .gltf file name.
 bool is_gltf_output(const std::string& path);

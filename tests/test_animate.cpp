@@ -214,7 +214,9 @@ TEST(Animate, IctFaceKitVideoToGlb) {
   const int chin = point_vertex(points, "Mental_protuberance");
   const std::vector<double> got = drop_of(out, set.neutral.V, chin);
   const std::vector<double> truth = drop_of(evaluate_blendshapes(set, still), set.neutral.V, chin);
-  const int jaw = set.find("jawOpen");
+  // The curves' columns are the performance's shapes (w.names), not the set's.
+  const int jaw = static_cast<int>(std::find(w.names.begin(), w.names.end(), "jawOpen") - w.names.begin());
+  ASSERT_LT(jaw, static_cast<int>(w.names.size()));
   double got_open = 0, truth_open = 0;
   int open = 0;
   for (int f = 0; f < 60; ++f)

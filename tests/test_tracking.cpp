@@ -826,6 +826,43 @@ TEST(TrackCalibration, LearnsTheTrackersUnderReadingAndTheUnseenPoints) {
       "40 tracked frames for 10 training frames");
 }
 
+// A tracker-driven decode stays within what the face's training supports: the calibration keeps
+// each point's farthest training displacement, and a frame that implies more is shortened to 1.25
+// times that (plus 0.5% of the diagonal), its direction kept, and named; other frames are untouched.
+TEST(TrackCalibration, ClampsPointsBeyondTheirTrainingsReach) {
+  const CalibrationCase c = calibration_case();
+  const TrackerCalibration cal =
+      fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, calibration_options());
+  ASSERT_EQ(cal.reach.size(), 5u);
+  double hidden_reach = 0;
+  for (Eigen::Index f = 0; f < c.train.rows(); ++f)
+    hidden_reach = std::max(hidden_reach, static_cast<double>((c.train.block(f, 3 * 300, 1, 3) -
+                                                               c.mesh.V.row(300).cast<float>()).norm()));
+  EXPECT_NEAR(cal.reach[4], hidden_reach, 1e-6);
+
+  LandmarkMap map = c.map;
+  map.rigid = cal.rigid;
+  LandmarkTrackOptions to;
+  to.filter.enabled = false;
+  to.rigid_keep = 1.0;
+  LandmarkFrames lm;
+  Motion still = Motion::Zero(), wide = Motion::Zero();
+  wide.row(0) << 0.5 * 4 * cal.reach[0], 0, 0;  // m0 seen at four times its reach
+  add_landmark_frame(lm, c, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), still);
+  add_landmark_frame(lm, c, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), wide);
+  Tracks t = calibrated_tracks(cal, c.mesh.V, landmark_tracks(map, c.mesh.V, lm, to));
+  const Tracks before = t;
+  EXPECT_EQ(clamp_to_reach(t, cal, c.mesh.V), std::vector<double>{1});
+  EXPECT_EQ(t.positions.row(0), before.positions.row(0));
+  const double extra = 0.005 * bounding_box(c.mesh.V).diagonal();
+  const Eigen::MatrixXd m0 = track_displacement(t, 0, c.mesh.V.row(221).transpose());
+  const Eigen::MatrixXd m0_before = track_displacement(before, 0, c.mesh.V.row(221).transpose());
+  EXPECT_NEAR(m0.row(1).norm(), 1.25 * cal.reach[0] + extra, 1e-5);
+  EXPECT_GT(m0.row(1).normalized().dot(m0_before.row(1).normalized()), 1 - 1e-9);  // direction kept
+  const Eigen::MatrixXd hidden = track_displacement(t, 4, c.mesh.V.row(300).transpose());
+  EXPECT_LE(hidden.row(1).norm(), 1.25 * cal.reach[4] + extra + 1e-6);
+}
+
 // The file keeps the calibration exactly, is refused for another face or another map, and a
 // malformed file is one ParseError naming the file and the field.
 TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
@@ -840,6 +877,7 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
   EXPECT_EQ(back.feature_names, cal.feature_names);
   EXPECT_EQ(back.feature_vertices, cal.feature_vertices);
   EXPECT_EQ(back.observed_names, cal.observed_names);
+  EXPECT_EQ(back.reach, cal.reach);
   EXPECT_EQ(back.fill.trained(), true);
   EXPECT_EQ((back.fill.map() - cal.fill.map()).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_EQ((back.fill.observed_map() - cal.fill.observed_map()).cwiseAbs().maxCoeff(), 0.0);
@@ -872,6 +910,10 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
                    "missing_map", "expected 3 rows");
   EXPECT_THROW_MSG(read_calibration(bad("b6.json", [](auto& j) { j["observed_map"][0][0] = "x"; })), ParseError, "b6.json",
                    "observed_map");
+  EXPECT_THROW_MSG(read_calibration(bad("b8.json", [](auto& j) { j["reach"][2] = -1.0; })), ParseError, "b8.json", "reach",
+                   "not negative");
+  EXPECT_THROW_MSG(read_calibration(bad("b9.json", [](auto& j) { j["reach"].erase(0); })), ParseError, "b9.json", "reach",
+                   "expected 5 numbers");
   test::write_text(dir.path() / "b7.json", "{\"format\": ");
   EXPECT_THROW(read_calibration(dir.path() / "b7.json"), ParseError);
 }
@@ -904,6 +946,17 @@ TEST(TrackCalibration, TheTracksCommandAppliesItAndRefusesAnotherFacesCalibratio
   const Eigen::MatrixXd hidden = track_displacement(t, 4, c.mesh.V.row(300).transpose());
   const Eigen::Vector3d t5 = d[5].row(0).transpose();
   EXPECT_LT((hidden.row(5).transpose() - 2 * t5).norm(), 0.06 * t5.norm() + 2e-4);
+  EXPECT_EQ(r.out.find("shortened"), std::string::npos) << r.out;  // the performance is within the training's reach
+  // A frame whose m1 the tracker sees far beyond anything in training: named, and shortened.
+  LandmarkFrames wide = calibration_performance(c, d);
+  Motion far = Motion::Zero();
+  far.row(1) << 0.0, 1.0, 0.0;
+  add_landmark_frame(wide, c, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), far);
+  write_landmarks_csv(dir.path() / "perf.csv", wide);
+  r = run("cal.json", "t3.csv");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("landmark-tracks: in 1 of 21 frames (20) feature points move beyond 1.25 times"), std::string::npos)
+      << r.out;
   r = run("other.json", "t2.csv");
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("other.json: a calibration made for another face"), std::string::npos) << r.out;

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <unordered_map>
 
@@ -122,6 +123,10 @@ TrackerCalibration fit_tracker_calibration(const LandmarkMap& map_in, const Eige
     ++row;
   }
   c.frames = static_cast<int>(row);
+  c.reach.assign(features.size(), 0.0);
+  for (Eigen::Index r = 0; r < truth.rows(); ++r)
+    for (size_t k = 0; k < features.size(); ++k)
+      c.reach[k] = std::max(c.reach[k], static_cast<double>(truth.block(r, 3 * static_cast<Eigen::Index>(k), 1, 3).norm()));
   c.fill.fit(rest, features, observed, &truth, o.missing, &measured);
   return c;
 }
@@ -172,6 +177,28 @@ Tracks calibrated_tracks(const TrackerCalibration& cal, const Eigen::MatrixXd& r
   return t;
 }
 
+std::vector<double> clamp_to_reach(Tracks& tracks, const TrackerCalibration& cal, const Eigen::MatrixXd& rest, double factor,
+                                   double floor) {
+  if (tracks.names != cal.feature_names) throw Error("calibration: the tracks are not of the calibration's feature points");
+  const double extra = floor * bounding_box(rest).diagonal();
+  std::vector<double> clamped;
+  for (int f = 0; f < tracks.num_frames(); ++f) {
+    bool any = false;
+    const RigidPose pose = tracks.poses.empty() ? RigidPose{} : tracks.poses[static_cast<size_t>(f)];
+    for (size_t k = 0; k < cal.feature_vertices.size(); ++k) {
+      const Eigen::Index c = 3 * static_cast<Eigen::Index>(k);
+      const Eigen::Vector3d r = rest.row(cal.feature_vertices[k]).transpose();
+      const Eigen::Vector3d d = pose.unapply(tracks.positions.block(f, c, 1, 3).transpose().cast<double>()) - r;
+      const double limit = factor * cal.reach[k] + extra;
+      if (d.norm() <= limit) continue;
+      tracks.positions.block(f, c, 1, 3) = pose.apply(r + d * (limit / d.norm())).transpose().cast<float>();
+      any = true;
+    }
+    if (any) clamped.push_back(tracks.frames.empty() ? f : tracks.frames[static_cast<size_t>(f)]);
+  }
+  return clamped;
+}
+
 namespace {
 
 nlohmann::json matrix_json(const Eigen::MatrixXd& M) {
@@ -215,6 +242,7 @@ void write_calibration(const fs::path& path, const TrackerCalibration& cal) {
     feats.push_back({{"name", cal.feature_names[k]}, {"vertex", cal.feature_vertices[k]}});
   j["features"] = std::move(feats);
   j["observed"] = cal.observed_names;
+  j["reach"] = cal.reach;
   j["trained"] = cal.fill.trained();
   j["observed_map"] = matrix_json(cal.fill.observed_map());
   j["missing_map"] = matrix_json(cal.fill.map());
@@ -269,6 +297,11 @@ TrackerCalibration read_calibration(const fs::path& path) {
     Eigen::MatrixXd Wobs = json_matrix(j.at("observed_map"), 3 * O, 3 * O);
     where = "missing_map";
     Eigen::MatrixXd W = json_matrix(j.at("missing_map"), 3 * (K - O), 3 * O);
+    where = "reach";
+    c.reach = j.at("reach").get<std::vector<double>>();
+    if (static_cast<Eigen::Index>(c.reach.size()) != K) throw std::runtime_error(fmt::format("expected {} numbers", K));
+    for (double r : c.reach)
+      if (!std::isfinite(r) || r < 0) throw std::runtime_error("expected distances, not negative");
     where = "trained";
     const bool trained = j.at("trained").get<bool>();
     c.fill = MissingPointFill::from_maps(static_cast<int>(K), observed, std::move(W), std::move(Wobs), trained);

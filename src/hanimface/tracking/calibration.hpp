@@ -43,6 +43,9 @@ struct TrackerCalibration {
   std::vector<int> rigid;                   ///< landmarks the head pose is fitted on
   int frames = 0;                           ///< calibration frames with a face
   MissingPointFill fill;                    ///< measured observed displacements -> every feature's
+  /// Per feature point, its largest displacement over the training frames (mesh units): how far
+  /// the face's own shapes move it.
+  std::vector<double> reach;
 };
 
 /// The landmark map of a face: its rest front render (`size` pixels square, tracking_render)
@@ -81,6 +84,14 @@ void check_calibration(const TrackerCalibration& cal, const Eigen::MatrixXd& res
 /// tracks of the observed ones, through the calibration's map. Error when the tracks' names are
 /// not the calibration's observed points.
 Tracks calibrated_tracks(const TrackerCalibration& cal, const Eigen::MatrixXd& rest, const Tracks& observed);
+
+/// A tracker-driven decode must not move a point further than the face's training or geometry
+/// supports: each feature point's head-frame displacement in `tracks` (tracks of every point,
+/// cal.feature_names) is shortened, its direction kept, to `factor` times its reach plus
+/// `floor` times the rest's bounding-box diagonal. Returns the frame numbers where a point was
+/// shortened.
+std::vector<double> clamp_to_reach(Tracks& tracks, const TrackerCalibration& cal, const Eigen::MatrixXd& rest,
+                                   double factor = 1.25, double floor = 0.005);
 
 /// JSON ("format": "hanimface-tracker-calibration"), written atomically.
 void write_calibration(const std::filesystem::path& path, const TrackerCalibration& cal);
