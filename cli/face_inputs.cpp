@@ -95,9 +95,10 @@ Tracks calibrated_and_bounded(const TrackerCalibration& cal, const Eigen::Matrix
   if (!clamped.empty()) {
     std::string list;
     for (size_t i = 0; i < clamped.size(); ++i) list += fmt::format("{}{:g}", i ? ", " : "", clamped[i]);
-    warn(fmt::format("{}: in {} of {} frames ({}) feature points move beyond 1.25 times the farthest the face's training "
-                     "moves them: shortened to that",
-                     command, clamped.size(), t.num_frames(), excerpt(list, 200)));
+    warn(
+        fmt::format("{}: in {} of {} frames ({}) feature points move beyond 1.25 times the farthest the face's training "
+                    "moves them: shortened to that",
+                    command, clamped.size(), t.num_frames(), excerpt(list, 200)));
   }
   return t;
 }

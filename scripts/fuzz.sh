@@ -26,7 +26,7 @@ while [ $# -gt 0 ]; do
     *) targets+=("$1"); shift ;;
   esac
 done
-all=(obj ply pc2 weights_csv rhubarb tracks_csv points_json labels_json values_text gltf glb x3d hfm hfm_payload landmarks_csv landmark_map shape_matches)
+all=(obj ply pc2 weights_csv rhubarb tracks_csv points_json labels_json values_text gltf glb x3d hfm hfm_payload landmarks_csv landmark_map calibration shape_matches)
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
 if ! command -v clang++ >/dev/null 2>&1; then

@@ -664,7 +664,8 @@ TEST(TrackLandmarkTracks, BridgesLostFramesBetweenTheFramesAroundThem) {
     Eigen::RowVectorXf want(6);
     want << 1 + f, 2 - f, 0.5f * f, 3 * f, 1, -f;
     EXPECT_LT((b.positions.row(f) - want).norm(), 1e-5) << "frame " << f;
-    EXPECT_LT(b.poses[static_cast<size_t>(f)].rotation.angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, axis))), 1e-9)
+    EXPECT_LT(b.poses[static_cast<size_t>(f)].rotation.angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * f, axis))),
+              1e-9)
         << "frame " << f;
     EXPECT_LT((b.poses[static_cast<size_t>(f)].translation - Eigen::Vector3d(0.2 * f, 0, -0.1 * f)).norm(), 1e-12);
   }
@@ -836,8 +837,8 @@ TEST(TrackCalibration, ClampsPointsBeyondTheirTrainingsReach) {
   ASSERT_EQ(cal.reach.size(), 5u);
   double hidden_reach = 0;
   for (Eigen::Index f = 0; f < c.train.rows(); ++f)
-    hidden_reach = std::max(hidden_reach, static_cast<double>((c.train.block(f, 3 * 300, 1, 3) -
-                                                               c.mesh.V.row(300).cast<float>()).norm()));
+    hidden_reach =
+        std::max(hidden_reach, static_cast<double>((c.train.block(f, 3 * 300, 1, 3) - c.mesh.V.row(300).cast<float>()).norm()));
   EXPECT_NEAR(cal.reach[4], hidden_reach, 1e-6);
 
   LandmarkMap map = c.map;

@@ -91,6 +91,11 @@ int main(int argc, char** argv) {
         R"("depth":{"offset":0,"scale":1},"landmarks":[{"triangle":0,"barycentric":[1,0,0],"surface":[0,0,0],"rest":[0,0,0.1],)"
         R"("residual":0.1,"hit":true},{"triangle":0,"barycentric":[0,1,0],"surface":[1,0,0],"rest":[1,0,0],"residual":0,"hit":false}],)"
         R"("rigid":[0,1],"features":[{"name":"a","vertex":2,"landmarks":[0,1],"weights":[0.5,0.5],"distance":0.2}]})");
+    // Two feature points, the first observed: a 3x3 observed map and a 3x3 map of the missing one.
+    put(out, "calibration", "two.json",
+        R"({"format":"hanimface-tracker-calibration","version":1,"mesh_hash":"00ff","num_vertices":4,"frames":2,)"
+        R"("rigid":[0,2],"features":[{"name":"a","vertex":1},{"name":"b","vertex":3}],"observed":["a"],"reach":[0.5,0.25],)"
+        R"("trained":true,"observed_map":[[2,0,0],[0,2,0],[0,0,2]],"missing_map":[[1,0,0],[0,1,0.5],[0,0,1]]})");
     write_points_json(tmp / "p.json", fuzz::sample_points());
     copy(out, "points_json", "sample.json", tmp / "p.json");
     put(out, "labels_json", "sample.json", fuzz::sample_labels_json());

@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/io/json_file.hpp"
 #include "hanimface/render/render.hpp"
 
 #include <fmt/format.h>
@@ -250,16 +251,7 @@ void write_calibration(const fs::path& path, const TrackerCalibration& cal) {
 }
 
 TrackerCalibration read_calibration(const fs::path& path) {
-  const std::string text = read_file_bytes(path);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw ParseError(path, "", json_error_message(e.what()));
-  }
-  if (!j.is_object() || j.value("format", std::string()) != "hanimface-tracker-calibration")
-    throw ParseError(path, "", "not a tracker calibration (expected \"format\": \"hanimface-tracker-calibration\")");
-  if (j.value("version", 0) != 1) throw ParseError(path, "version", "expected version 1");
+  const nlohmann::json j = read_json_document(path, "hanimface-tracker-calibration", "tracker calibration");
   TrackerCalibration c;
   std::string where = "header";
   try {

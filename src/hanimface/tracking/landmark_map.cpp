@@ -3,6 +3,7 @@
 #include "hanimface/core/error.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/io/file.hpp"
+#include "hanimface/io/json_file.hpp"
 #include "hanimface/landmarks/transfer.hpp"
 
 #include <fmt/format.h>
@@ -296,16 +297,7 @@ Eigen::Vector3d vec3(const nlohmann::json& j) {
 }  // namespace
 
 LandmarkMap read_landmark_map(const fs::path& path) {
-  const std::string text = read_file_bytes(path);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw ParseError(path, "", json_error_message(e.what()));
-  }
-  if (!j.is_object() || j.value("format", std::string()) != "hanimface-landmark-map")
-    throw ParseError(path, "", "not a landmark map (expected \"format\": \"hanimface-landmark-map\")");
-  if (j.value("version", 0) != 1) throw ParseError(path, "version", "expected version 1");
+  const nlohmann::json j = read_json_document(path, "hanimface-landmark-map", "landmark map");
   LandmarkMap m;
   std::string where = "header";
   try {
