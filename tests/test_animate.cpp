@@ -111,7 +111,9 @@ TEST(Animate, TurnsAVideoOfTheProceduralHeadIntoAnAnimatedFace) {
   const std::vector<double> truth = drop_of(evaluate_blendshapes(set, w), set.neutral.V, chin);
   const double peak = *std::max_element(truth.begin(), truth.end());
   ASSERT_GT(peak, 0.5);
-  EXPECT_GT(pearson(got, truth), 0.85);  // measured 0.90: the tracker's noise on 24 frames of a fast jaw
+  std::printf("procedural head, chin drop: Pearson %.3f with the truth, peak %.2f of its peak\n", pearson(got, truth),
+              *std::max_element(got.begin(), got.end()) / peak);
+  EXPECT_GT(pearson(got, truth), 0.85);  // the tracker's noise on 24 frames of a fast jaw
   EXPECT_GT(*std::max_element(got.begin(), got.end()), 0.4 * peak);
   EXPECT_LT(std::abs(got[0]), 0.15 * peak) << "the first frame is the rest pose";
 
