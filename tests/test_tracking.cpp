@@ -911,6 +911,9 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
                    "missing_map", "expected 3 rows");
   EXPECT_THROW_MSG(read_calibration(bad("b6.json", [](auto& j) { j["observed_map"][0][0] = "x"; })), ParseError, "b6.json",
                    "observed_map");
+  EXPECT_THROW_MSG(read_calibration(bad("b10.json", [](auto& j) { j["rigid"][0] = 3.3e40; })), ParseError, "b10.json", "rigid",
+                   "expected an integer");
+  EXPECT_THROW_MSG(read_calibration(bad("b11.json", [](auto& j) { j["version"] = 1e300; })), ParseError, "b11.json", "version");
   EXPECT_THROW_MSG(read_calibration(bad("b8.json", [](auto& j) { j["reach"][2] = -1.0; })), ParseError, "b8.json", "reach",
                    "not negative");
   EXPECT_THROW_MSG(read_calibration(bad("b9.json", [](auto& j) { j["reach"].erase(0); })), ParseError, "b9.json", "reach",

@@ -215,11 +215,15 @@ nlohmann::json matrix_json(const Eigen::MatrixXd& M) {
 Eigen::MatrixXd json_matrix(const nlohmann::json& j, Eigen::Index rows, Eigen::Index cols) {
   if (!j.is_array() || static_cast<Eigen::Index>(j.size()) != rows)
     throw std::runtime_error(fmt::format("expected {} rows", rows));
-  Eigen::MatrixXd M(rows, cols);
+  // Every row's length before the allocation: a file cannot ask for more memory than it holds.
   for (Eigen::Index r = 0; r < rows; ++r) {
     const auto& row = j.at(static_cast<size_t>(r));
     if (!row.is_array() || static_cast<Eigen::Index>(row.size()) != cols)
       throw std::runtime_error(fmt::format("row {}: expected {} numbers", r, cols));
+  }
+  Eigen::MatrixXd M(rows, cols);
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    const auto& row = j.at(static_cast<size_t>(r));
     for (Eigen::Index c = 0; c < cols; ++c) {
       M(r, c) = row.at(static_cast<size_t>(c)).get<double>();
       if (!std::isfinite(M(r, c))) throw std::runtime_error(fmt::format("row {}: a number that is not finite", r));
@@ -256,18 +260,18 @@ TrackerCalibration read_calibration(const fs::path& path) {
   std::string where = "header";
   try {
     c.mesh_hash = j.at("mesh_hash").get<std::string>();
-    c.num_vertices = j.at("num_vertices").get<int>();
-    c.frames = j.at("frames").get<int>();
+    c.num_vertices = json_int(j.at("num_vertices"));
+    c.frames = json_int(j.at("frames"));
     if (c.num_vertices <= 0) throw std::runtime_error("expected a positive vertex count");
     where = "rigid";
-    c.rigid = j.at("rigid").get<std::vector<int>>();
+    c.rigid = json_ints(j.at("rigid"));
     for (int r : c.rigid)
       if (r < 0) throw std::runtime_error(fmt::format("landmark {} is negative", r));
     where = "features";
     std::unordered_map<std::string, int> index;
     for (const auto& f : j.at("features")) {
       c.feature_names.push_back(f.at("name").get<std::string>());
-      c.feature_vertices.push_back(f.at("vertex").get<int>());
+      c.feature_vertices.push_back(json_int(f.at("vertex")));
       if (c.feature_vertices.back() < 0 || c.feature_vertices.back() >= c.num_vertices)
         throw std::runtime_error(fmt::format("vertex {} is outside the mesh", c.feature_vertices.back()));
       if (!index.emplace(c.feature_names.back(), static_cast<int>(index.size())).second)

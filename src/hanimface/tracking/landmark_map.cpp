@@ -302,10 +302,10 @@ LandmarkMap read_landmark_map(const fs::path& path) {
   std::string where = "header";
   try {
     m.mesh_hash = j.at("mesh_hash").get<std::string>();
-    m.num_vertices = j.at("num_vertices").get<int>();
+    m.num_vertices = json_int(j.at("num_vertices"));
     m.diagonal = j.at("diagonal").get<double>();
-    m.image_width = j.at("image").at(0).get<int>();
-    m.image_height = j.at("image").at(1).get<int>();
+    m.image_width = json_int(j.at("image").at(0));
+    m.image_height = json_int(j.at("image").at(1));
     if (m.image_width <= 0 || m.image_height <= 0 || !(m.diagonal > 0))
       throw std::runtime_error("expected a positive image size and diagonal");
     where = "camera";
@@ -331,7 +331,7 @@ LandmarkMap read_landmark_map(const fs::path& path) {
     for (Eigen::Index l = 0; l < L; ++l) {
       where = fmt::format("landmark {}", l);
       const auto& e = lms.at(static_cast<size_t>(l));
-      m.triangle.push_back(e.at("triangle").get<int>());
+      m.triangle.push_back(json_int(e.at("triangle")));
       m.barycentric.row(l) = vec3(e.at("barycentric")).transpose();
       m.surface.row(l) = vec3(e.at("surface")).transpose();
       m.rest.row(l) = vec3(e.at("rest")).transpose();
@@ -339,15 +339,15 @@ LandmarkMap read_landmark_map(const fs::path& path) {
       m.hit.push_back(e.at("hit").get<bool>());
     }
     where = "rigid";
-    m.rigid = j.at("rigid").get<std::vector<int>>();
+    m.rigid = json_ints(j.at("rigid"));
     for (int r : m.rigid)
       if (r < 0 || r >= L) throw std::runtime_error(fmt::format("landmark {} is outside 0..{}", r, L - 1));
     for (const auto& f : j.at("features")) {
       ObservedFeature o;
       o.name = f.at("name").get<std::string>();
       where = "feature " + excerpt(o.name);
-      o.vertex = f.at("vertex").get<int>();
-      o.landmarks = f.at("landmarks").get<std::vector<int>>();
+      o.vertex = json_int(f.at("vertex"));
+      o.landmarks = json_ints(f.at("landmarks"));
       o.weights = f.at("weights").get<std::vector<double>>();
       o.distance = f.at("distance").get<double>();
       if (o.landmarks.empty() || o.landmarks.size() != o.weights.size())
