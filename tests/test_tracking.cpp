@@ -913,6 +913,8 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
                    "observed_map");
   EXPECT_THROW_MSG(read_calibration(bad("b10.json", [](auto& j) { j["rigid"][0] = 3.3e40; })), ParseError, "b10.json", "rigid",
                    "expected an integer");
+  EXPECT_THROW_MSG(read_calibration(bad("b12.json", [](auto& j) { j["format"] = 2; })), ParseError, "b12.json",
+                   "not a tracker calibration");
   EXPECT_THROW_MSG(read_calibration(bad("b11.json", [](auto& j) { j["version"] = 1e300; })), ParseError, "b11.json", "version");
   EXPECT_THROW_MSG(read_calibration(bad("b8.json", [](auto& j) { j["reach"][2] = -1.0; })), ParseError, "b8.json", "reach",
                    "not negative");

@@ -21,7 +21,8 @@ nlohmann::json read_json_document(const std::filesystem::path& path, std::string
   } catch (const nlohmann::json::exception& e) {
     throw ParseError(path, "", json_error_message(e.what()));
   }
-  if (!j.is_object() || j.value("format", std::string()) != format)
+  const auto f = j.is_object() ? j.find("format") : j.end();
+  if (!j.is_object() || f == j.end() || !f->is_string() || f->get<std::string>() != format)
     throw ParseError(path, "", fmt::format("not a {} (expected \"format\": \"{}\")", what, format));
   // Read as an integer first: a huge or fractional "version" must not reach a narrowing conversion.
   const auto v = j.find("version");
