@@ -19,9 +19,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include <unistd.h>
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <memory>
 #include <optional>
@@ -83,36 +81,27 @@ void run_map(const MapArgs& a) {
     check_points(points, mesh, a.points);
   }
   if (a.size < 64 || a.size > 4096) throw Error(fmt::format("landmark-map: --size {}: expected 64..4096 pixels", a.size));
-  RenderCamera camera;
-  const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), a.size, &camera);
-  LandmarkFrames lm;
-  if (!a.landmarks.empty()) {
-    lm = read_landmarks_csv(a.landmarks);
-  } else {
-    const fs::path tmp = fs::temp_directory_path() / fmt::format("hanimface_map_{}.png", ::getpid());
-    write_png(tmp, image);
-    struct Cleanup {
-      fs::path p;
-      ~Cleanup() {
-        std::error_code ec;
-        fs::remove(p, ec);
-      }
-    } cleanup{tmp};
-    lm = track_still(tmp);
-  }
-  if (!a.png.empty()) write_png(a.png, image);
-  if (!lm.found[0])
-    throw Error(
-        fmt::format("landmark-map: MediaPipe found no face in the front render of {} ({}x{}); a face looking toward +Z, "
-                    "Y up, is expected",
-                    a.mesh, a.size, a.size));
-  if (lm.widths[0] != a.size || lm.heights[0] != a.size)
-    throw Error(fmt::format("landmark-map: {} is {}x{}, the render {}x{} (give the landmarks of this command's --png render)",
-                            a.landmarks, lm.widths[0], lm.heights[0], a.size, a.size));
-  LandmarkMap map = map_landmarks(mesh, lm.frame(0), camera, a.size, a.size);
   ObserveOptions oo;
   oo.radius = a.radius;
-  if (points.size() > 0) observe_features(map, mesh, points.names, points.vertices, oo);
+  LandmarkMap map;
+  if (a.landmarks.empty()) {
+    map = map_face(mesh, points.names, points.vertices, a.size, oo, "landmark-map: " + a.mesh, a.png);
+  } else {
+    RenderCamera camera;
+    const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), a.size, &camera);
+    const LandmarkFrames lm = read_landmarks_csv(a.landmarks);
+    if (!a.png.empty()) write_png(a.png, image);
+    if (!lm.found[0])
+      throw Error(
+          fmt::format("landmark-map: MediaPipe found no face in the front render of {} ({}x{}); a face looking toward +Z, "
+                      "Y up, is expected",
+                      a.mesh, a.size, a.size));
+    if (lm.widths[0] != a.size || lm.heights[0] != a.size)
+      throw Error(fmt::format("landmark-map: {} is {}x{}, the render {}x{} (give the landmarks of this command's --png render)",
+                              a.landmarks, lm.widths[0], lm.heights[0], a.size, a.size));
+    map = map_landmarks(mesh, lm.frame(0), camera, a.size, a.size);
+    if (points.size() > 0) observe_features(map, mesh, points.names, points.vertices, oo);
+  }
   write_landmark_map(a.output, map);
   std::vector<double> res(map.residual.data(), map.residual.data() + map.residual.size());
   const int hits = static_cast<int>(std::count(map.hit.begin(), map.hit.end(), true));
@@ -142,9 +131,7 @@ struct CalibrateArgs {
 };
 
 void run_calibrate(const CalibrateArgs& a) {
-  MeshReadOptions ro = read_options();
-  ro.strict = a.strict;
-  const BlendshapeSet set = read_shapes(a.anim, ro);
+  const BlendshapeSet set = read_shape_source(a.anim, a.strict);
   if (set.num_shapes() == 0) throw Error(fmt::format("calibrate: {} has no expression shapes to calibrate on", a.anim));
   const LandmarkMap map = read_landmark_map(a.map);
   check_map_mesh(map, set.neutral, a.map, a.anim, "calibrate");

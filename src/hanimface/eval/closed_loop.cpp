@@ -283,13 +283,13 @@ void add_observed_decodes(std::vector<Decoded>& decoded, const FaceModel& model,
   }
   if (cal) {
     res.calibration_frames = cal->frames;
-    const Tracks full = calibrated_tracks(*cal, rest, tracks);
-    add(decoded, "codec, tracker calibrated on rendered training frames", decode(model, full));
-    Tracks seen = full;
-    seen.positions.resize(full.num_frames(), 3 * static_cast<Eigen::Index>(observed.size()));
+    add(decoded, "codec, tracker calibrated on rendered training frames", decode(model, calibrated_tracks(*cal, rest, tracks)));
+    // The observed points as the calibration re-estimates them (head frame), for RBF.
+    const MatrixXfR dr_all = cal->fill.fill(obs_dr);
+    MatrixXfR seen(dr_all.rows(), obs_dr.cols());
     for (size_t i = 0; i < observed.size(); ++i)
-      seen.positions.middleCols(3 * static_cast<Eigen::Index>(i), 3) = full.positions.middleCols(3 * observed[i], 3);
-    MatrixXfR d = rbf.predict(head_frame_displacements(seen, rest, obs_vertices));
+      seen.middleCols(3 * static_cast<Eigen::Index>(i), 3) = dr_all.middleCols(3 * observed[i], 3);
+    MatrixXfR d = rbf.predict(seen);
     add_rest(d, rest);
     add(decoded, "RBF, tracker calibrated the same way", apply_poses(std::move(d), tracks.poses));
   }
