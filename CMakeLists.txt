@@ -37,9 +37,6 @@ if(HANIMFACE_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "HANIMFACE_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
   endif()
-  # Coverage instrumentation everywhere; only the fuzz targets link libFuzzer's main. The tests and
-  # the CLI of the same build run as usual (the sanitizer runtime provides the coverage hooks).
-  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -64,6 +61,24 @@ add_custom_command(OUTPUT ${HANIMFACE_EMBEDDED_CPP}
   DEPENDS ${HANIMFACE_EMBEDDED} ${PROJECT_SOURCE_DIR}/cmake/embed.cmake
   COMMENT "Embedding data/embedded")
 add_library(hanimface STATIC ${HANIMFACE_SOURCES} ${HANIMFACE_EMBEDDED_CPP})
+if(HANIMFACE_FUZZ)
+  # Coverage instrumentation on the readers the fuzz targets drive (and on the targets), not on the
+  # numerical code: comparison tracing in the solvers' inner loops made the sanitizer build's tests
+  # several times slower, and guides no reader's fuzzing. Only the fuzz targets link libFuzzer's
+  # main; the tests and the CLI of the same build run as usual (the sanitizer runtime provides the
+  # coverage hooks).
+  file(GLOB HANIMFACE_READER_SOURCES CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/src/hanimface/io/*.cpp ${PROJECT_SOURCE_DIR}/src/hanimface/gltf/*.cpp
+       ${PROJECT_SOURCE_DIR}/src/hanimface/hanim/*.cpp ${PROJECT_SOURCE_DIR}/src/hanimface/core/*.cpp
+       ${PROJECT_SOURCE_DIR}/src/hanimface/catalog/*.cpp ${PROJECT_SOURCE_DIR}/src/hanimface/formats/*.cpp
+       ${PROJECT_SOURCE_DIR}/src/hanimface/tracking/*.cpp)
+  list(APPEND HANIMFACE_READER_SOURCES
+       ${PROJECT_SOURCE_DIR}/src/hanimface/expression/model_io.cpp ${PROJECT_SOURCE_DIR}/src/hanimface/eval/retarget_eval.cpp
+       ${PROJECT_SOURCE_DIR}/src/hanimface/mesh/mesh.cpp ${PROJECT_SOURCE_DIR}/src/hanimface/mesh/weld.cpp
+       ${PROJECT_SOURCE_DIR}/src/hanimface/mesh/blendshapes.cpp)
+  set_source_files_properties(${HANIMFACE_READER_SOURCES}
+                              PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+endif()
 add_library(hanimface::hanimface ALIAS hanimface)
 target_compile_options(hanimface PUBLIC ${HANIMFACE_ARCH_FLAGS})
 target_include_directories(hanimface PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
@@ -154,6 +169,7 @@ if(HANIMFACE_FUZZ)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE hanimface)
+    target_compile_options(${name} PRIVATE -fsanitize=fuzzer-no-link)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
   endforeach()
   add_executable(hanimface_fuzz_seeds ${PROJECT_SOURCE_DIR}/tests/fuzz/make_seeds.cpp)

@@ -2,6 +2,10 @@
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
+#include "hanimface/io/annotations.hpp"
+#include "hanimface/landmarks/placement.hpp"
+#include "hanimface/mesh/blendshapes.hpp"
+#include "hanimface/procedural/head.hpp"
 #include "test_support.hpp"
 
 #include <fmt/format.h>
@@ -160,7 +164,19 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
 TEST(Cli, EncodeTracksDecodeRoundTrip) {
   TempDir dir;
   const std::string d = (dir / "demo").string();
-  ASSERT_EQ(run_cli("demo --out " + d).code, 0);
+  // The demo's head, animation and LOE 3 points, written here rather than by a second run of the
+  // whole demo (DemoWritesThePipelineOutputs runs that); expansion labels stand in for its hybrid.
+  {
+    std::filesystem::create_directories(d);
+    const ProceduralHead head = make_procedural_head();
+    write_obj(dir / "demo" / "head.obj", head.shapes.neutral);
+    write_pc2(dir / "demo" / "animation.pc2", evaluate_blendshapes(head.shapes, procedural_head_curves(head)));
+    const FeaturePoints points = place_feature_points(head.shapes.neutral, PlacementPreset::ProceduralHead, 3);
+    write_points_json(dir / "demo" / "points_loe3.json", points);
+    const RegionLabels L = test::expansion_labels(head.shapes.neutral, points);
+    write_labels_json(dir / "demo" / "labels_loe3.json", head.shapes.neutral, L.labels, L.region_names, L.feature_vertices, 3,
+                      L.method);
+  }
   // Encode from the PC2 animation, take its tracks, decode them: the same as decoding the frames.
   CliRun r =
       run_cli(fmt::format("encode --mesh {0}/head.obj --anim {0}/animation.pc2 --labels {0}/labels_loe3.json "
