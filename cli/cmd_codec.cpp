@@ -7,6 +7,7 @@
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
+#include "hanimface/retarget/track_transfer.hpp"
 
 #include <fmt/format.h>
 #include <algorithm>
@@ -149,8 +150,8 @@ void add_decode_command(CLI::App& app) {
   auto* cmd =
       app.add_subcommand("decode", "All vertex positions from feature-point tracks (or from the feature points of full frames)");
   struct Args {
-    std::string model, tracks, frames, weights, out;
-    bool strict = false;
+    std::string model, tracks, frames, weights, out, retarget_from;
+    bool strict = false, local_frames = false;
     GltfCompressArgs compress;
   };
   auto a = std::make_shared<Args>();
@@ -159,6 +160,14 @@ void add_decode_command(CLI::App& app) {
   auto* frames =
       cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
   tracks->excludes(frames);
+  auto* retarget_from = cmd->add_option("--retarget-from", a->retarget_from,
+                  "the tracks are another face's (its model, .hfm): its points' motion is carried into this model's "
+                  "frames and sizes, point by point, before the decode (docs/retarget.md)")
+      ->needs(tracks);
+  cmd->add_flag("--local-frames", a->local_frames,
+                "with --retarget-from: also turn and scale each point's motion by its neighbourhood's own similarity "
+                "between the faces (helps between smooth variants of one face, not between artists' faces)")
+      ->needs(retarget_from);
   cmd->add_option("--weights", a->weights, "weights CSV or Rhubarb lip-sync cues (.json, .tsv) driving a blendshape folder");
   cmd->add_flag("--strict", a->strict, "a weights column that names no shape is an error");
   add_gltf_compress_options(cmd, a->compress);
@@ -171,8 +180,23 @@ void add_decode_command(CLI::App& app) {
     const FaceModel model = read_model(a->model);
     Tracks t;
     std::optional<Animation> truth;
-    if (!a->tracks.empty()) {
+    if (!a->retarget_from.empty()) {
+      const FaceModel source = read_model(a->retarget_from);
+      const Tracks theirs = read_tracks_csv(a->tracks, source.region_names);
+      TrackTransferOptions to;
+      to.local_frames = a->local_frames;
+      TrackTransfer carried = transfer_tracks(source, model, theirs, to);
+      fmt::print("retargeted the tracks of {} ({} points) onto {} ({} points): {} shared, scale {:.4g}\n", a->retarget_from,
+                 source.num_features(), a->model, model.num_features(), carried.shared, carried.similarity.s);
+      if (!carried.unused.empty())
+        fmt::print("warning: {} source points the model does not have are not used ({}{})\n", carried.unused.size(),
+                   fmt::join(carried.unused.begin(), carried.unused.begin() + std::min<size_t>(carried.unused.size(), 5), ", "),
+                   carried.unused.size() > 5 ? ", ..." : "");
+      t = std::move(carried.tracks);
+    } else if (!a->tracks.empty()) {
       t = read_tracks_csv(a->tracks, model.region_names);
+    }
+    if (!a->tracks.empty()) {
       if (!t.observes_all()) {
         const auto missing = std::count(t.observed.begin(), t.observed.end(), 0);
         fmt::print("{} of {} feature points not in the tracks: filled from the {} given{}\n", missing, model.num_features(),

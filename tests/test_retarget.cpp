@@ -1,6 +1,7 @@
 #include "hanimface/eval/retarget_eval.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/obj.hpp"
+#include "hanimface/io/pc2.hpp"
 #include "hanimface/landmarks/feature_points.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/landmarks/transfer.hpp"
@@ -8,8 +9,12 @@
 #include "hanimface/procedural/head.hpp"
 #include "hanimface/retarget/deformation_transfer.hpp"
 #include "hanimface/retarget/retarget.hpp"
+#include "hanimface/retarget/track_transfer.hpp"
+#include "hanimface/expression/codec.hpp"
+#include "hanimface/core/error.hpp"
 #include "test_support.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 
@@ -297,4 +302,163 @@ TEST(RealData, IctOntoTheArkitFaceDrivenByALiveLinkRecording) {
   std::printf("chin drop in the JawOpen frame: ICT-FaceKit %.3f, the ARKit face %.3f of the face height\n", want, got);
   EXPECT_GT(got, 0.7 * want);
   EXPECT_LT(got, 1.3 * want);
+}
+
+// Tracks of one face played on another face's model: the bent identity's own model decodes the
+// head's tracks carried into its frames. Measured (RMSE over the moving vertices, of "no motion"):
+// the global similarity 0.194, with local frames 0.182, the displacements as they come 0.269.
+TEST(Retarget, TracksOfOneFaceDriveAnotherFacesModel) {
+  HeadOptions o;
+  o.resolution = 48;
+  const ProceduralHead head = make_procedural_head(o);
+  const FeaturePoints points = make_feature_points(head.shapes.neutral, 3, place_procedural_head_loe3(head));
+  const Identity other = bent_identity(head);
+  const auto model_of = [](const BlendshapeSet& set, const FeaturePoints& p) {
+    const RegionLabels L = test::expansion_labels(set.neutral, p);
+    CodecOptions co;
+    co.remove_rigid = false;
+    return fit_face_model(set.neutral, evaluate_blendshapes(set, test::every_shape_blended(set)).frames, L.feature_vertices,
+                          L.labels, L.region_names, 3, co);
+  };
+  const FaceModel source = model_of(head.shapes, points), target = model_of(other.shapes, other.points);
+  const WeightCurves curves = test::every_shape_blended(head.shapes);
+  const Animation performed = evaluate_blendshapes(head.shapes, curves);
+  const Animation truth = evaluate_blendshapes(other.shapes, curves);
+  const Tracks tracks = tracks_from_frames(source, performed.frames);
+
+  const auto error = [&](const Tracks& t) {
+    const MatrixXfR out = decode(target, t);
+    double err = 0.0, still = 0.0;
+    for (int k = 0; k < truth.num_frames(); ++k)
+      for (int v = 0; v < target.num_vertices(); ++v) {
+        const Eigen::Vector3d g = truth.frames.block(k, 3 * v, 1, 3).transpose().cast<double>();
+        const Eigen::Vector3d rest = target.mesh.V.row(v).transpose();
+        if ((g - rest).norm() < 1e-6) continue;
+        err += (out.block(k, 3 * v, 1, 3).transpose().cast<double>() - g).squaredNorm();
+        still += (rest - g).squaredNorm();
+      }
+    return std::sqrt(err / still);
+  };
+  const TrackTransfer global = transfer_tracks(source, target, tracks);
+  TrackTransferOptions lo;
+  lo.local_frames = true;
+  const TrackTransfer local = transfer_tracks(source, target, tracks, lo);
+  EXPECT_EQ(global.shared, target.num_features());
+  EXPECT_TRUE(global.unused.empty());
+  // As they come: the source's displacements put on the target's rest points unchanged.
+  Tracks raw = global.tracks;
+  const MatrixXfR dr = feature_displacements(source, tracks);
+  for (int k = 0; k < raw.num_frames(); ++k)
+    for (int t = 0; t < target.num_features(); ++t)
+      raw.positions.block(k, 3 * t, 1, 3) =
+          (target.mesh.V.row(target.feature_vertices[static_cast<size_t>(t)]).cast<float>() + dr.block(k, 3 * t, 1, 3));
+  const double e_local = error(local.tracks), e_global = error(global.tracks), e_raw = error(raw);
+  std::printf("tracks onto another identity (of no motion): global similarity %.3f, local frames %.3f, as they come %.3f\n",
+              e_global, e_local, e_raw);
+  EXPECT_LT(e_global, 0.22);
+  EXPECT_LT(e_global, 0.8 * e_raw);
+  EXPECT_LT(e_local, e_global);
+
+  // A head that turns and moves: the target's turns the same way and moves as far in its own size
+  // (the pose conjugated by the faces' similarity), and its decode is the unmoved one under that pose.
+  RigidPose p;
+  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.2, Eigen::Vector3d(0.3, 1.0, 0.1).normalized()));
+  p.translation = Eigen::Vector3d(1.5, -0.5, 2.0);
+  Tracks moving = tracks;
+  moving.poses.assign(static_cast<size_t>(moving.num_frames()), p);
+  for (int k = 0; k < moving.num_frames(); ++k)
+    for (int j = 0; j < source.num_features(); ++j)
+      moving.positions.block(k, 3 * j, 1, 3) =
+          p.apply(tracks.positions.block(k, 3 * j, 1, 3).transpose().cast<double>()).transpose().cast<float>();
+  const TrackTransfer moved = transfer_tracks(source, target, moving);
+  ASSERT_EQ(moved.tracks.poses.size(), static_cast<size_t>(moving.num_frames()));
+  const RigidPose q = moved.tracks.poses[0];
+  const Similarity& S = moved.similarity;
+  for (int j = 0; j < source.num_features(); j += 10) {
+    const Eigen::Vector3d x = source.mesh.V.row(source.feature_vertices[static_cast<size_t>(j)]).transpose();
+    EXPECT_LT((S.apply(p.apply(x)) - q.apply(S.apply(x))).norm(), 1e-6 * S.s) << j;
+  }
+  const MatrixXfR still_out = decode(target, global.tracks), moved_out = decode(target, moved.tracks);
+  double worst = 0.0;
+  for (int k = 0; k < still_out.rows(); k += 7)
+    for (int v = 0; v < target.num_vertices(); v += 13)
+      worst = std::max(worst, (q.apply(still_out.block(k, 3 * v, 1, 3).transpose().cast<double>()) -
+                               moved_out.block(k, 3 * v, 1, 3).transpose().cast<double>())
+                                  .norm());
+  EXPECT_LT(worst, 1e-3);
+
+  // Points only one face has: left to the target's fill, named in `unused`.
+  FaceModel fewer = target;
+  fewer.region_names[0] = "not_in_the_source";
+  const TrackTransfer partial = transfer_tracks(source, fewer, tracks);
+  EXPECT_EQ(partial.shared, target.num_features() - 1);
+  EXPECT_EQ(partial.tracks.observed[0], 0);
+  ASSERT_EQ(partial.unused.size(), 1u);
+  EXPECT_EQ(partial.unused[0], source.region_names[0]);
+  // Nothing shared: one error naming both counts.
+  for (auto& n : fewer.region_names) n += "_x";
+  try {
+    (void)transfer_tracks(source, fewer, tracks);
+    ADD_FAILURE() << "no error for models that share no point";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("share 0 feature points"), std::string::npos) << e.what();
+  }
+}
+
+// ICT-FaceKit's tracks (its 53 shapes, one frame each) drive the ARKit reference face's own model
+// through the commands a user runs: the points carried over by `landmarks transfer`, both faces
+// partitioned and encoded, `tracks`, then `decode --retarget-from`. Each decoded frame is judged
+// against the ARKit face's own shape of the same name: RMSE over the vertices that shape moves, of
+// "no motion". Measured: mean 0.674, median 0.601 over 49 shapes (docs/retarget.md).
+TEST(RealData, IctTracksDriveTheArkitFacesModel) {
+  const auto ict = test::shared_data() / "ict-facekit" / "FaceXModel";
+  const auto arkit = test::shared_data() / "arkit-reference-face";
+  if (!std::filesystem::exists(ict) || !std::filesystem::exists(arkit))
+    GTEST_SKIP() << "real data not found: ict-facekit, arkit-reference-face";
+  HANIMFACE_SKIP_WHEN_SANITIZED("encoding ICT-FaceKit's 53 shapes takes minutes there");
+  test::TempDir dir;
+  const auto in = [&](const char* name) { return (dir / name).string(); };
+  const std::string ict_points = (std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json").string();
+  const std::string ict_mesh = (ict / "generic_neutral_mesh.obj").string(), ark_mesh = (arkit / "Neutral.obj").string();
+  for (const std::string& c :
+       {fmt::format("landmarks transfer --from {} --points {} --to {} -o {}", ict_mesh, ict_points, ark_mesh, in("ark.json")),
+        fmt::format("partition {} --points {} -o {}", ict_mesh, ict_points, in("ict-labels.json")),
+        fmt::format("partition {} --points {} -o {}", ark_mesh, in("ark.json"), in("ark-labels.json")),
+        fmt::format("encode --mesh {} --anim {} --labels {} --points {} --no-rigid -o {}", ict_mesh, ict.string(),
+                    in("ict-labels.json"), ict_points, in("ict.hfm")),
+        fmt::format("encode --mesh {} --anim {} --labels {} --points {} --no-rigid -o {}", ark_mesh, arkit.string(),
+                    in("ark-labels.json"), in("ark.json"), in("ark.hfm")),
+        fmt::format("tracks {} --from-frames {} -o {}", in("ict.hfm"), ict.string(), in("ict.csv"))}) {
+    const test::CliRun r = test::run_cli(c);
+    ASSERT_EQ(r.code, 0) << c << "\n" << r.out;
+  }
+  const test::CliRun r = test::run_cli(fmt::format("decode {} --tracks {} --retarget-from {} -o {}", in("ark.hfm"), in("ict.csv"),
+                                       in("ict.hfm"), in("out.pc2")));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("99 shared"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("not used (Upper_anterior_teeth"), std::string::npos) << r.out;  // the mask has no teeth
+
+  const BlendshapeSet source = read_blendshape_folder(ict), target = read_blendshape_folder(arkit);
+  const Animation out = read_pc2(in("out.pc2"), &target.neutral.V);
+  ASSERT_EQ(out.num_frames(), source.num_shapes());
+  std::vector<double> ratios;
+  for (const ShapeMatch& m : match_shapes_by_name(source, target)) {
+    if (m.sources.size() != 1 || m.side != 0) continue;
+    const int s = source.find(m.sources[0]), t = target.find(m.target);
+    double err = 0.0, own = 0.0;
+    for (int v = 0; v < target.neutral.num_vertices(); ++v) {
+      const Eigen::Vector3d d = target.deltas.block(t, 3 * v, 1, 3).transpose().cast<double>();
+      if (d.norm() < 1e-9) continue;
+      const Eigen::Vector3d got = out.frames.block(s, 3 * v, 1, 3).transpose().cast<double>() - target.neutral.V.row(v).transpose();
+      err += (got - d).squaredNorm();
+      own += d.squaredNorm();
+    }
+    if (own > 0.0) ratios.push_back(std::sqrt(err / own));
+  }
+  ASSERT_GE(ratios.size(), 45u);
+  const double mean = std::accumulate(ratios.begin(), ratios.end(), 0.0) / static_cast<double>(ratios.size());
+  std::sort(ratios.begin(), ratios.end());
+  std::printf("ICT-FaceKit tracks on the ARKit face's model: %zu shapes, mean %.3f, median %.3f of no motion\n", ratios.size(),
+              mean, ratios[ratios.size() / 2]);
+  EXPECT_LT(mean, 0.70);
 }
