@@ -335,6 +335,51 @@ TEST(ProceduralHead, OptionsScaleAndValidate) {
   EXPECT_THROW(make_procedural_head(bad), Error);
 }
 
+// Another identity: the proportions change as asked, the mesh stays the same mesh (no triangle
+// turns over), and each shape is the default's bent by the same map (jawOpen's chin drop grows with
+// the jaw).
+TEST(ProceduralHead, IdentityOptionsChangeTheProportionsAndBendTheShapesWithThem) {
+  HeadOptions o;
+  o.resolution = 48;
+  const ProceduralHead a = make_procedural_head(o);
+  HeadOptions io = o;
+  io.jaw_length = 1.25;
+  io.eye_spacing = 1.15;
+  io.face_width = 1.1;
+  const ProceduralHead b = make_procedural_head(io);
+  const Mesh &ma = a.shapes.neutral, &mb = b.shapes.neutral;
+  ASSERT_EQ(ma.num_vertices(), mb.num_vertices());
+  ASSERT_EQ(ma.F, mb.F);
+  const auto p = [](const ProceduralHead& h, const char* name) -> Eigen::Vector3d {
+    return h.shapes.neutral.V.row(h.landmark(name)).transpose();
+  };
+  const double jaw_a = p(a, "stomion").y() - p(a, "menton").y(), jaw_b = p(b, "stomion").y() - p(b, "menton").y();
+  EXPECT_NEAR(jaw_b / jaw_a, 1.25, 0.05);
+  const double eyes_a = (p(a, "l_eyeball_front") - p(a, "r_eyeball_front")).norm();
+  const double eyes_b = (p(b, "l_eyeball_front") - p(b, "r_eyeball_front")).norm();
+  EXPECT_GT(eyes_b / eyes_a, 1.15);
+  EXPECT_LT(eyes_b / eyes_a, 1.3);
+  // The crown is the default's (its x is 0, and it is far above the mouth and the eyes).
+  EXPECT_NEAR((p(a, "vertex") - p(b, "vertex")).norm(), 0.0, 1e-6);
+  int flipped = 0;
+  for (Eigen::Index f = 0; f < ma.F.rows(); ++f) {
+    const auto normal = [&](const Mesh& m) {
+      const Eigen::Vector3d x = m.V.row(m.F(f, 0)), y = m.V.row(m.F(f, 1)), z = m.V.row(m.F(f, 2));
+      return Eigen::Vector3d((y - x).cross(z - x));
+    };
+    if (normal(ma).dot(normal(mb)) <= 0.0) ++flipped;
+  }
+  EXPECT_EQ(flipped, 0);
+  const int ja = a.shapes.find("jawOpen"), jb = b.shapes.find("jawOpen");
+  const int chin = a.landmark("menton");
+  const double drop_a = -a.shapes.deltas(ja, 3 * chin + 1), drop_b = -b.shapes.deltas(jb, 3 * chin + 1);
+  EXPECT_GT(drop_a, 0.5);
+  EXPECT_NEAR(drop_b / drop_a, 1.25, 0.1);
+  HeadOptions bad = o;
+  bad.nose_size = 2.0;
+  EXPECT_THROW(make_procedural_head(bad), Error);
+}
+
 TEST(ProceduralHead, Curves) {
   const ProceduralHead& h = head();
   const WeightCurves c = procedural_head_curves(h, 120, 30.0);

@@ -124,6 +124,37 @@ TEST(Retarget, OntoAnotherIdentityOfTheSameGeneratorOnlyTheMethodsErrorRemains) 
   EXPECT_LT(surface, 0.5 * rbf);
 }
 
+// The generator's own other identity (HeadOptions' proportions: a wider face, a longer jaw, a larger
+// nose, thicker lips, eyes further apart), whose shapes are the exact answer. Measured (mean over
+// the 11 shapes, of "no motion"): surface 0.080, deformation transfer 0.162, RBF warp 0.430.
+TEST(Retarget, OntoAnotherProceduralIdentity) {
+  HeadOptions o;
+  o.resolution = 64;
+  const ProceduralHead head = make_procedural_head(o);
+  HeadOptions io = o;
+  io.face_width = 1.1;
+  io.jaw_length = 1.2;
+  io.nose_size = 1.2;
+  io.lip_thickness = 1.3;
+  io.eye_spacing = 1.1;
+  const ProceduralHead other = make_procedural_head(io);
+  const FeaturePoints points = make_feature_points(head.shapes.neutral, 3, place_procedural_head_loe3(head));
+  // The identity's points on the same anatomical vertices as the head's (the generator knows them):
+  // its own recipe places 34 of the 122 elsewhere (by distances its proportions change, up to
+  // 1.7 cm), which is the placement's choice, not the method's error (0.212 with those).
+  const FeaturePoints other_points = make_feature_points(other.shapes.neutral, 3, place_procedural_head_loe3(head));
+  const RetargetEval e = evaluate_retarget(head.shapes, points, other.shapes, other_points,
+                                           match_shapes_by_name(head.shapes, other.shapes), {});
+  ASSERT_GE(e.shapes.size(), 10u);
+  const double surface = mean_ratio(e, RetargetMethod::Surface), dt = mean_ratio(e, RetargetMethod::DeformationTransfer),
+               rbf = mean_ratio(e, RetargetMethod::RbfWarp);
+  std::printf("procedural identity -> identity: surface %.3f, deformation transfer %.3f, rbf %.3f of no motion\n", surface,
+              dt, rbf);
+  EXPECT_LT(surface, 0.15);
+  EXPECT_LT(surface, 0.5 * rbf);
+  EXPECT_LT(surface, 0.7 * dt);
+}
+
 // The correspondence comes from the points' names and the surfaces: the target's vertex order
 // must not change what it gets.
 TEST(Retarget, AShuffledTargetVertexOrderGivesTheSameShapes) {

@@ -207,6 +207,7 @@ class Builder {
   void build_tongue();
   void build_colors();
   void build_landmarks(ProceduralHead& head) const;
+  void apply_identity(ProceduralHead& head) const;
 
   HeadOptions o_;
   int nu_ = 0, nv_ = 0;
@@ -662,6 +663,10 @@ ProceduralHead Builder::build() {
     throw Error(fmt::format("procedural head: eye_opening {} cm is outside (0.1, 1.8)", o_.eye_opening));
   if (!(o_.jaw_open_degrees >= 0.0 && o_.jaw_open_degrees <= 40.0))
     throw Error(fmt::format("procedural head: jaw_open_degrees {} is outside 0..40", o_.jaw_open_degrees));
+  for (const auto& [name, value] : {std::pair{"face_width", o_.face_width}, std::pair{"jaw_length", o_.jaw_length},
+                                     std::pair{"nose_size", o_.nose_size}, std::pair{"lip_thickness", o_.lip_thickness},
+                                     std::pair{"eye_spacing", o_.eye_spacing}})
+    if (!(value >= 0.7 && value <= 1.4)) throw Error(fmt::format("procedural head: {} {} is outside 0.7..1.4", name, value));
 
   build_grid();
   build_bags();
@@ -683,7 +688,67 @@ ProceduralHead Builder::build() {
   build_landmarks(head);
   build_shapes(HeadGeometry{o_, nu_, nv_, V_, info_, eye_, mouth_, upper_rim_, lower_rim_, skin_end_}, head);
   head.shapes.neutral = std::move(mesh_);
+  apply_identity(head);
   return head;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Identity
+
+namespace {
+
+double gauss(double u) { return std::exp(-0.5 * u * u); }
+double smoothstep(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * (3.0 - 2.0 * u);
+}
+// u below -b, 0 above b, a quadratic between: continuous with its first derivative.
+double soft_negative(double u, double b) {
+  if (u <= -b) return u;
+  if (u >= b) return 0.0;
+  return -(b - u) * (b - u) / (4.0 * b);
+}
+
+}  // namespace
+
+void Builder::apply_identity(ProceduralHead& head) const {
+  const double w = o_.face_width, j = o_.jaw_length, n = o_.nose_size, l = o_.lip_thickness, e = o_.eye_spacing;
+  if (w == 1.0 && j == 1.0 && n == 1.0 && l == 1.0 && e == 1.0) return;
+  Mesh& mesh = head.shapes.neutral;
+  const auto at = [&](const char* name) -> Vec3 { return mesh.V.row(head.landmark(name)).transpose(); };
+  const Vec3 mouth = at("stomion"), tip = at("pronasale"), base = at("subnasale");
+  const Vec3 eye_l = at("l_exocanthion"), eye_r = at("r_exocanthion");
+  const double eye_y = 0.5 * (eye_l.y() + eye_r.y());
+  // The eye's centre lies about a third of the way in from the outer corner to the midline.
+  const double eye_x = 0.5 * (std::abs(eye_l.x()) + std::abs(eye_r.x())) * 0.7;
+  const double front_z = tip.z();
+  const Vec3 nose_centre = 0.5 * (tip + base);
+  const auto warp = [&](const Vec3& p) {
+    // Weight of the face (1 in front, 0 behind the ears, near z = 0), for the local changes only:
+    // a weight that varies along a stretch's lever would shear the shapes (a jaw opening moves the
+    // chin back, and would drop less on a longer jaw), so the width and the jaw stretch the whole head.
+    const double front = smoothstep(p.z() / (0.6 * front_z));
+    Vec3 d = Vec3::Zero();
+    d.x() += (w - 1.0) * p.x();
+    // The eye regions move apart as a whole; the bridge between them stretches.
+    const double side = p.x() < 0.0 ? -1.0 : 1.0;
+    d.x() += (e - 1.0) * eye_x * side * smoothstep(std::abs(p.x()) / (0.6 * eye_x)) * gauss((p.y() - eye_y) / 3.0) * front;
+    d.y() += (j - 1.0) * soft_negative(p.y() - mouth.y(), 1.0);
+    const double around_mouth = gauss(std::hypot(p.x() - mouth.x(), p.y() - mouth.y()) / 1.8);
+    d.y() += (l - 1.0) * (p.y() - mouth.y()) * around_mouth * front;
+    d += (n - 1.0) * (p - base) * gauss((p - nose_centre).norm() / 1.6);
+    return Vec3(p + d);
+  };
+  const Eigen::MatrixXd rest = mesh.V;
+  for (Eigen::Index v = 0; v < rest.rows(); ++v) mesh.V.row(v) = warp(rest.row(v).transpose()).transpose();
+  for (int k = 0; k < head.shapes.num_shapes(); ++k)
+    for (Eigen::Index v = 0; v < rest.rows(); ++v) {
+      const Vec3 p = rest.row(v).transpose();
+      Vec3 moved = p;
+      for (int c = 0; c < 3; ++c) moved[c] += head.shapes.deltas(k, 3 * v + c);
+      const Vec3 d = warp(moved) - mesh.V.row(v).transpose();
+      for (int c = 0; c < 3; ++c) head.shapes.deltas(k, 3 * v + c) = static_cast<float>(d[c]);
+    }
 }
 
 // ---------------------------------------------------------------------------------------------------

@@ -26,6 +26,14 @@ struct HeadOptions {
   double jaw_open_degrees = 16.0;
   /// Fill Mesh::C with skin, lip, brow, eye, teeth and tongue colours, so that previews read as a face.
   bool colors = true;
+  /// Identity: the proportions of another face of the same generator (1 = the default face; each
+  /// within 0.7..1.4). The head and every expression shape are bent by one smooth map of space, so
+  /// that the shapes stay the exact ground truth of the face they make (retargeting is judged so).
+  double face_width = 1.0;     ///< the head's width
+  double jaw_length = 1.0;     ///< the height of the head below the mouth line
+  double nose_size = 1.0;      ///< the nose's size about its base
+  double lip_thickness = 1.0;  ///< the lips' height about the mouth line
+  double eye_spacing = 1.0;    ///< the distance between the eyes (eyes and lids move apart, the nose bridge widens)
 };
 
 /// A contiguous range of vertices that forms one part of the head.
