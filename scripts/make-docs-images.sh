@@ -18,7 +18,7 @@ cp "$tmp/demo/head_front.png" "$out/procedural-head-front.png"
 cp "$tmp/demo/head_left.png" "$out/procedural-head-left.png"
 cp "$tmp/demo/animation_frame.png" "$out/procedural-head-animation-frame.png"
 cp "$tmp/demo/error_codec_rbf_ridge.png" "$out/demo-error-codec-rbf-ridge.png"
-cp "$tmp/demo/retarget/coarse_head.png" "$out/retarget-demo-coarse-head.png"
+cp "$tmp/demo/retarget/identity.png" "$out/retarget-demo-identity.png"
 # The demo's view/ page in headless chromium, worked as in the viewer test (docs/viewer.md).
 if [ -f "$tmp/demo/view/index.html" ] && [ -d "$here/tests/gltf_browser/node_modules" ]; then
   node "$here/tests/gltf_browser/view.mjs" --dir "$tmp/demo/view" --out "$tmp/shots" --until 0.6 >/dev/null 2>&1

@@ -137,13 +137,13 @@ TEST(Cli, DemoWritesThePipelineOutputs) {
     EXPECT_LE(moving["region codec (improved)"], moving["ridge"]);
     EXPECT_LE(moving["region codec (improved, 3x3)"], moving["ridge"]);
   }
-  // The retarget row: the shapes on a coarser remesh of the head come close to its own shapes,
-  // the surface method closer than the points' RBF. Measured: 0.168 against 0.431 (deformation
-  // transfer 0.137).
+  // The retarget row: the shapes on another identity of the head, built coarser, come close to its
+  // own shapes, the surface method closer than the points' RBF. Measured: 0.176 against 0.436
+  // (deformation transfer 0.151).
   {
     EXPECT_TRUE(std::filesystem::exists(dir / "demo" / "retarget" / "shapes" / "jawOpen.obj"));
     EXPECT_TRUE(std::filesystem::exists(dir / "demo" / "retarget" / "retarget.md"));
-    const auto at = r.out.find("retarget: the 11 shapes onto the head remeshed coarser");
+    const auto at = r.out.find("retarget: the 11 shapes onto another identity of the head, built coarser");
     ASSERT_NE(at, std::string::npos) << r.out;
     double surface = 1, dt = 1, rbf = 1;
     ASSERT_EQ(std::sscanf(r.out.c_str() + r.out.find("surface ", at), "surface %lf, deformation transfer %lf, rbf %lf", &surface,

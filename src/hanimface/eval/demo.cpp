@@ -244,18 +244,31 @@ EvalReport write_evaluation(const fs::path& dir, const ProceduralHead& head, con
 
 }  // namespace
 
-// The shapes onto the same head built coarser (other vertices, other triangles): a retarget with
-// a known answer, the coarse head's own shapes. Both take their points from the head's recipes.
+// The shapes onto another identity of the head (a wider face, a longer jaw, a larger nose, thicker
+// lips, eyes further apart) built coarser (other vertices, other triangles): a retarget with a
+// known answer, the identity's own shapes, none of which the retarget reads. Its points lie on
+// the same anatomical vertices as the head's at that resolution (the generator knows them; its
+// own recipe would place some by distances the proportions change, docs/retarget.md).
 DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, const FeaturePoints& points, Progress* progress) {
   HeadOptions coarse_options;
   coarse_options.resolution = 72;
-  const ProceduralHead coarse = make_procedural_head(coarse_options);
-  const FeaturePoints coarse_points = make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(coarse));
+  const ProceduralHead same_coarse = make_procedural_head(coarse_options);
+  HeadOptions identity = coarse_options;
+  identity.face_width = 1.1;
+  identity.jaw_length = 1.2;
+  identity.nose_size = 1.2;
+  identity.lip_thickness = 1.3;
+  identity.eye_spacing = 1.1;
+  const ProceduralHead coarse = make_procedural_head(identity);
+  const FeaturePoints coarse_points =
+      make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(same_coarse));
   const RetargetEval e = evaluate_retarget(head.shapes, points, coarse.shapes, coarse_points);
   fs::create_directories(dir / "retarget");
   write_blendshape_folder(dir / "retarget" / "shapes", e.predicted.front());
   write_file_atomic(dir / "retarget" / "retarget.md", [&](std::ostream& os) {
-    os << "# The demo head's shapes on a coarser remesh of it\n\n"
+    os << "# The demo head's shapes on another identity of it, built coarser\n\n"
+       << "The identity: face width 1.1, jaw length 1.2, nose size 1.2, lip thickness 1.3, eye spacing 1.1 "
+          "(`HeadOptions`); its own shapes are the answer, and the retarget reads none of them.\n\n"
        << fmt::format("{} shapes onto {} vertices; mean over shapes of the RMSE over the moving vertices / no motion:\n\n",
                       e.shapes.size(), coarse.shapes.neutral.num_vertices())
        << "| method | mean | median |\n|---|---|---|\n";
@@ -272,25 +285,33 @@ DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, con
       os << "\n";
     }
   });
-  // The coarse head's own jawOpen and smile beside the retargeted ones.
+  // The source's jawOpen and smile, then the identity's own and the retargeted ones.
+  write_obj(dir / "retarget" / "identity.obj", coarse.shapes.neutral);
   std::vector<Image> panels;
   std::vector<std::string> captions;
+  RenderOptions ro;
+  ro.width = ro.height = 320;
+  const auto moved_by = [](const BlendshapeSet& set, int k) {
+    Mesh moved = set.neutral;
+    for (int v = 0; v < moved.num_vertices(); ++v)
+      for (int j = 0; j < 3; ++j) moved.V(v, j) += set.deltas(k, 3 * v + j);
+    return moved;
+  };
   for (const char* name : {"jawOpen", "mouthSmile_L"}) {
-    const int own = coarse.shapes.find(name), carried = e.predicted.front().find(name);
-    if (own < 0 || carried < 0) continue;
+    const int source = head.shapes.find(name), own = coarse.shapes.find(name), carried = e.predicted.front().find(name);
+    if (source < 0 || own < 0 || carried < 0) continue;
+    const Mesh from = moved_by(head.shapes, source);
+    panels.push_back(render_mesh(from, from.V, {}, ro));
+    captions.push_back(fmt::format("{}: source", name));
     const std::tuple<const BlendshapeSet*, int, const char*> sides[] = {{&coarse.shapes, own, "its own"},
                                                                         {&e.predicted.front(), carried, "retargeted"}};
     for (const auto& [set, k, caption] : sides) {
-      Mesh moved = coarse.shapes.neutral;
-      for (int v = 0; v < moved.num_vertices(); ++v)
-        for (int j = 0; j < 3; ++j) moved.V(v, j) += set->deltas(k, 3 * v + j);
-      RenderOptions o;
-      o.width = o.height = 384;
-      panels.push_back(render_mesh(moved, moved.V, {}, o));
+      const Mesh moved = moved_by(*set, k);
+      panels.push_back(render_mesh(moved, moved.V, {}, ro));
       captions.push_back(fmt::format("{}: {}", name, caption));
     }
   }
-  if (!panels.empty()) write_png(dir / "retarget" / "coarse_head.png", join_side_by_side(panels, captions));
+  if (!panels.empty()) write_png(dir / "retarget" / "identity.png", join_side_by_side(panels, captions));
   DemoRetarget r;
   r.target_vertices = coarse.shapes.neutral.num_vertices();
   r.shapes = static_cast<int>(e.shapes.size());

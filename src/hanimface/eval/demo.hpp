@@ -30,7 +30,7 @@ struct DemoCodecRun {
   std::size_t bytes = 0;  ///< the model's size (model_bytes)
 };
 
-/// The head's shapes retargeted onto a coarser remesh of the same head (retarget/), whose own
+/// The head's shapes retargeted onto another identity of the head built coarser (retarget/), whose own
 /// shapes are the truth: per method the mean over shapes of the RMSE over the moving vertices, as
 /// a fraction of "no motion".
 struct DemoRetarget {
@@ -64,7 +64,7 @@ struct DemoResult {
 /// Run the demo into `options.out` (head.obj, expressions/, weights.csv, animation.pc2,
 /// points_loe3.json, labels_loe3.json, model_loe3.hfm, tracks_loe3.csv, decoded.pc2, eval_loe3.md,
 /// eval_loe3.json, head_front.png, head_left.png, animation_frame.png, partition_loe3.png,
-/// codec_error_loe3.png, error_codec_rbf_ridge.png, retarget/ (the shapes on a coarser remesh of
+/// codec_error_loe3.png, error_codec_rbf_ridge.png, retarget/ (the shapes on another identity, coarser, of
 /// the head: a blendshape folder, retarget.md), view/). A view/ folder that cannot be written
 /// (no viewer assets) is left out and named in DemoResult::view_error; other failures are errors.
 DemoResult run_demo(const DemoOptions& options = {});
