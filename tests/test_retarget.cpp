@@ -268,13 +268,19 @@ TEST(Retarget, DeformationTransferCarriesALinearShapeThroughTheRotation) {
 }
 
 TEST(Retarget, ShapeMatchTablesRefuseMalformedLines) {
-  const auto dir = std::filesystem::temp_directory_path() / "hanimface_retarget_match";
-  std::filesystem::create_directories(dir);
+  const test::TempDir dir;
   const auto good = dir / "good.csv";
   test::write_text(good, "# target,source\njawOpen,jawOpen\nmouthSmile,mouthSmileLeft+mouthSmileRight\n\n");
   const auto m = read_shape_matches(good);
   ASSERT_EQ(m.size(), 2u);
   EXPECT_EQ(m[1].sources.size(), 2u);
+  // The header is the first entry, after comments too; later it would name a shape.
+  const auto headed = dir / "headed.csv";
+  test::write_text(headed, "# a table\n\ntarget,source\njawOpen,jawOpen\ntarget,source\n");
+  const auto h = read_shape_matches(headed);
+  ASSERT_EQ(h.size(), 2u);
+  EXPECT_EQ(h[0].target, "jawOpen");
+  EXPECT_EQ(h[1].target, "target");
   for (const char* bad : {"jawOpen\n", "jawOpen,\n", ",jawOpen\n", "a,b,c\n", "a,b+\n"}) {
     const auto p = dir / "bad.csv";
     test::write_text(p, bad);

@@ -89,6 +89,7 @@ std::vector<ShapeMatch> parse_shape_matches(std::string_view text, const std::fi
   std::vector<ShapeMatch> out;
   std::istringstream in{std::string(text)};
   std::string line;
+  bool seen_entry = false;
   for (int n = 1; std::getline(in, line); ++n) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
     const auto first = line.find_first_not_of(" \t");
@@ -104,7 +105,10 @@ std::vector<ShapeMatch> parse_shape_matches(std::string_view text, const std::fi
     std::string rest = line.substr(comma + 1);
     if (rest.find(',') != std::string::npos)
       throw ParseError(path, fmt::format("line {}", n), "one comma per line: `target,source[+source...]`");
-    if (n == 1 && lower(m.target) == "target" && lower(trim(rest)) == "source") continue;
+    // The header may follow comments: it is the first line that is neither blank nor one.
+    const bool first_entry = !seen_entry;
+    seen_entry = true;
+    if (first_entry && lower(m.target) == "target" && lower(trim(rest)) == "source") continue;
     for (size_t at = 0; at <= rest.size();) {
       const size_t plus = std::min(rest.find('+', at), rest.size());
       const std::string s = trim(rest.substr(at, plus - at));

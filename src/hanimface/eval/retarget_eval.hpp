@@ -34,7 +34,8 @@ struct ShapeMatch {
 std::vector<ShapeMatch> match_shapes_by_name(const BlendshapeSet& source, const BlendshapeSet& target);
 
 /// A table of matches from a CSV: `target,source[+source...]` per line (`#` comments, blank lines
-/// skipped; a first line `target,source` is a header). ParseError naming the file and line.
+/// skipped; a first entry `target,source` is a header, after comments too). ParseError naming the
+/// file and line.
 std::vector<ShapeMatch> read_shape_matches(const std::filesystem::path& path);
 /// The same from the file's bytes; `path` names it in errors.
 std::vector<ShapeMatch> parse_shape_matches(std::string_view text, const std::filesystem::path& path);
