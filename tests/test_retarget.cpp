@@ -131,13 +131,7 @@ TEST(Retarget, OntoAnotherProceduralIdentity) {
   HeadOptions o;
   o.resolution = 64;
   const ProceduralHead head = make_procedural_head(o);
-  HeadOptions io = o;
-  io.face_width = 1.1;
-  io.jaw_length = 1.2;
-  io.nose_size = 1.2;
-  io.lip_thickness = 1.3;
-  io.eye_spacing = 1.1;
-  const ProceduralHead other = make_procedural_head(io);
+  const ProceduralHead other = make_procedural_head(second_identity(o));
   const FeaturePoints points = make_feature_points(head.shapes.neutral, 3, place_procedural_head_loe3(head));
   // The identity's points on the same anatomical vertices as the head's (the generator knows them):
   // its own recipe places 34 of the 122 elsewhere (by distances its proportions change, up to

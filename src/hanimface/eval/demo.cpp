@@ -253,13 +253,7 @@ DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, con
   HeadOptions coarse_options;
   coarse_options.resolution = 72;
   const ProceduralHead same_coarse = make_procedural_head(coarse_options);
-  HeadOptions identity = coarse_options;
-  identity.face_width = 1.1;
-  identity.jaw_length = 1.2;
-  identity.nose_size = 1.2;
-  identity.lip_thickness = 1.3;
-  identity.eye_spacing = 1.1;
-  const ProceduralHead coarse = make_procedural_head(identity);
+  const ProceduralHead coarse = make_procedural_head(second_identity(coarse_options));
   const FeaturePoints coarse_points =
       make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(same_coarse));
   const RetargetEval e = evaluate_retarget(head.shapes, points, coarse.shapes, coarse_points);
@@ -268,7 +262,7 @@ DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, con
   write_file_atomic(dir / "retarget" / "retarget.md", [&](std::ostream& os) {
     os << "# The demo head's shapes on another identity of it, built coarser\n\n"
        << "The identity: face width 1.1, jaw length 1.2, nose size 1.2, lip thickness 1.3, eye spacing 1.1 "
-          "(`HeadOptions`); its own shapes are the answer, and the retarget reads none of them.\n\n"
+          "(`second_identity`); its own shapes are the answer, and the retarget reads none of them.\n\n"
        << fmt::format("{} shapes onto {} vertices; mean over shapes of the RMSE over the moving vertices / no motion:\n\n",
                       e.shapes.size(), coarse.shapes.neutral.num_vertices())
        << "| method | mean | median |\n|---|---|---|\n";

@@ -847,6 +847,15 @@ void Builder::build_landmarks(ProceduralHead& head) const {
 
 }  // namespace
 
+HeadOptions second_identity(HeadOptions base) {
+  base.face_width = 1.1;
+  base.jaw_length = 1.2;
+  base.nose_size = 1.2;
+  base.lip_thickness = 1.3;
+  base.eye_spacing = 1.1;
+  return base;
+}
+
 ProceduralHead make_procedural_head(const HeadOptions& options) { return Builder(options).build(); }
 
 WeightCurves procedural_head_curves(const ProceduralHead& head, int frames, double fps) {

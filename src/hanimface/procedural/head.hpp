@@ -61,6 +61,10 @@ struct ProceduralHead {
   const HeadPart* part(const std::string& name) const;
 };
 
+/// `base` with the proportions of the head's second identity, the one `hanimface demo` retargets
+/// onto: face width 1.1, jaw length 1.2, nose size 1.2, lip thickness 1.3, eye spacing 1.1.
+HeadOptions second_identity(HeadOptions base = {});
+
 /// Build the head. Deterministic: the same options always give the same mesh, bit for bit.
 /// Throws Error when an option is out of range.
 ProceduralHead make_procedural_head(const HeadOptions& options = {});
