@@ -160,10 +160,11 @@ void add_decode_command(CLI::App& app) {
   auto* frames =
       cmd->add_option("--from-frames", a->frames, "animation over the model's mesh: its feature points drive the decode");
   tracks->excludes(frames);
-  auto* retarget_from = cmd->add_option("--retarget-from", a->retarget_from,
-                  "the tracks are another face's (its model, .hfm): its points' motion is carried into this model's "
-                  "frames and sizes, point by point, before the decode (docs/retarget.md)")
-      ->needs(tracks);
+  auto* retarget_from =
+      cmd->add_option("--retarget-from", a->retarget_from,
+                      "the tracks are another face's (its model, .hfm): its points' motion is carried into this model's "
+                      "frames and sizes, point by point, before the decode (docs/retarget.md)")
+          ->needs(tracks);
   cmd->add_flag("--local-frames", a->local_frames,
                 "with --retarget-from: also turn and scale each point's motion by its neighbourhood's own similarity "
                 "between the faces (helps between smooth variants of one face, not between artists' faces)")

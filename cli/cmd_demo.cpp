@@ -40,7 +40,8 @@ void print_demo_summary(const DemoResult& r, const fs::path& dir, double secs) {
                  row.error.mask_rmse);
     else fmt::print("  {:{}} failed: {}\n", row.name, width, row.failure);
   fmt::print(
-      "retarget: the {} shapes onto another identity of the head, built coarser ({} vertices), against its own shapes (of no motion): surface "
+      "retarget: the {} shapes onto another identity of the head, built coarser ({} vertices), against its own shapes (of no "
+      "motion): surface "
       "{:.3f}, deformation transfer {:.3f}, rbf {:.3f} (retarget/)\n",
       r.retarget.shapes, r.retarget.target_vertices, r.retarget.surface, r.retarget.deformation_transfer, r.retarget.rbf);
   fmt::print(

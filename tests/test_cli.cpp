@@ -1,8 +1,8 @@
 // The CLI as a user runs it: exit codes, one-line errors, and the files it writes.
+#include "hanimface/io/annotations.hpp"
 #include "hanimface/io/file.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
-#include "hanimface/io/annotations.hpp"
 #include "hanimface/landmarks/placement.hpp"
 #include "hanimface/mesh/blendshapes.hpp"
 #include "hanimface/procedural/head.hpp"

@@ -1,4 +1,6 @@
+#include "hanimface/core/error.hpp"
 #include "hanimface/eval/retarget_eval.hpp"
+#include "hanimface/expression/codec.hpp"
 #include "hanimface/io/blendshape_io.hpp"
 #include "hanimface/io/obj.hpp"
 #include "hanimface/io/pc2.hpp"
@@ -10,8 +12,6 @@
 #include "hanimface/retarget/deformation_transfer.hpp"
 #include "hanimface/retarget/retarget.hpp"
 #include "hanimface/retarget/track_transfer.hpp"
-#include "hanimface/expression/codec.hpp"
-#include "hanimface/core/error.hpp"
 #include "test_support.hpp"
 
 #include <fmt/format.h>
@@ -137,13 +137,13 @@ TEST(Retarget, OntoAnotherProceduralIdentity) {
   // its own recipe places 34 of the 122 elsewhere (by distances its proportions change, up to
   // 1.7 cm), which is the placement's choice, not the method's error (0.212 with those).
   const FeaturePoints other_points = make_feature_points(other.shapes.neutral, 3, place_procedural_head_loe3(head));
-  const RetargetEval e = evaluate_retarget(head.shapes, points, other.shapes, other_points,
-                                           match_shapes_by_name(head.shapes, other.shapes), {});
+  const RetargetEval e =
+      evaluate_retarget(head.shapes, points, other.shapes, other_points, match_shapes_by_name(head.shapes, other.shapes), {});
   ASSERT_GE(e.shapes.size(), 10u);
   const double surface = mean_ratio(e, RetargetMethod::Surface), dt = mean_ratio(e, RetargetMethod::DeformationTransfer),
                rbf = mean_ratio(e, RetargetMethod::RbfWarp);
-  std::printf("procedural identity -> identity: surface %.3f, deformation transfer %.3f, rbf %.3f of no motion\n", surface,
-              dt, rbf);
+  std::printf("procedural identity -> identity: surface %.3f, deformation transfer %.3f, rbf %.3f of no motion\n", surface, dt,
+              rbf);
   EXPECT_LT(surface, 0.15);
   EXPECT_LT(surface, 0.5 * rbf);
   EXPECT_LT(surface, 0.7 * dt);
@@ -449,7 +449,8 @@ TEST(RealData, IctTracksDriveTheArkitFacesModel) {
   HANIMFACE_SKIP_WHEN_SANITIZED("encoding ICT-FaceKit's 53 shapes takes minutes there");
   test::TempDir dir;
   const auto in = [&](const char* name) { return (dir / name).string(); };
-  const std::string ict_points = (std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json").string();
+  const std::string ict_points =
+      (std::filesystem::path(HANIMFACE_SOURCE_DIR) / "data" / "landmarks" / "ict-facekit-loe3.json").string();
   const std::string ict_mesh = (ict / "generic_neutral_mesh.obj").string(), ark_mesh = (arkit / "Neutral.obj").string();
   for (const std::string& c :
        {fmt::format("landmarks transfer --from {} --points {} --to {} -o {}", ict_mesh, ict_points, ark_mesh, in("ark.json")),
@@ -463,8 +464,8 @@ TEST(RealData, IctTracksDriveTheArkitFacesModel) {
     const test::CliRun r = test::run_cli(c);
     ASSERT_EQ(r.code, 0) << c << "\n" << r.out;
   }
-  const test::CliRun r = test::run_cli(fmt::format("decode {} --tracks {} --retarget-from {} -o {}", in("ark.hfm"), in("ict.csv"),
-                                       in("ict.hfm"), in("out.pc2")));
+  const test::CliRun r = test::run_cli(
+      fmt::format("decode {} --tracks {} --retarget-from {} -o {}", in("ark.hfm"), in("ict.csv"), in("ict.hfm"), in("out.pc2")));
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("99 shared"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("not used (Upper_anterior_teeth"), std::string::npos) << r.out;  // the mask has no teeth
@@ -480,7 +481,8 @@ TEST(RealData, IctTracksDriveTheArkitFacesModel) {
     for (int v = 0; v < target.neutral.num_vertices(); ++v) {
       const Eigen::Vector3d d = target.deltas.block(t, 3 * v, 1, 3).transpose().cast<double>();
       if (d.norm() < 1e-9) continue;
-      const Eigen::Vector3d got = out.frames.block(s, 3 * v, 1, 3).transpose().cast<double>() - target.neutral.V.row(v).transpose();
+      const Eigen::Vector3d got =
+          out.frames.block(s, 3 * v, 1, 3).transpose().cast<double>() - target.neutral.V.row(v).transpose();
       err += (got - d).squaredNorm();
       own += d.squaredNorm();
     }

@@ -237,8 +237,7 @@ TEST_P(TransferTurnedIct, ShippedPointsComeBack) {
   const int k = GetParam();
   // Each case takes seconds; under the sanitizers (ten times slower) three of them run, two
   // axis-aligned and one arbitrary: the code path is the same for every orientation.
-  if (HANIMFACE_SANITIZED && k % 12 != 0)
-    GTEST_SKIP() << "sanitizer build: orientations 0, 12 and 24 (Release runs all 27)";
+  if (HANIMFACE_SANITIZED && k % 12 != 0) GTEST_SKIP() << "sanitizer build: orientations 0, 12 and 24 (Release runs all 27)";
   static const Mesh ict = read_mesh(data_path);
   const FeaturePoints points = read_points_json(shipped_points(3));
   Eigen::Matrix3d R;

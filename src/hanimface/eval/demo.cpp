@@ -254,8 +254,7 @@ DemoRetarget write_retarget(const fs::path& dir, const ProceduralHead& head, con
   coarse_options.resolution = 72;
   const ProceduralHead same_coarse = make_procedural_head(coarse_options);
   const ProceduralHead coarse = make_procedural_head(second_identity(coarse_options));
-  const FeaturePoints coarse_points =
-      make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(same_coarse));
+  const FeaturePoints coarse_points = make_feature_points(coarse.shapes.neutral, 3, place_procedural_head_loe3(same_coarse));
   const RetargetEval e = evaluate_retarget(head.shapes, points, coarse.shapes, coarse_points);
   fs::create_directories(dir / "retarget");
   write_blendshape_folder(dir / "retarget" / "shapes", e.predicted.front());

@@ -663,9 +663,9 @@ ProceduralHead Builder::build() {
     throw Error(fmt::format("procedural head: eye_opening {} cm is outside (0.1, 1.8)", o_.eye_opening));
   if (!(o_.jaw_open_degrees >= 0.0 && o_.jaw_open_degrees <= 40.0))
     throw Error(fmt::format("procedural head: jaw_open_degrees {} is outside 0..40", o_.jaw_open_degrees));
-  for (const auto& [name, value] : {std::pair{"face_width", o_.face_width}, std::pair{"jaw_length", o_.jaw_length},
-                                     std::pair{"nose_size", o_.nose_size}, std::pair{"lip_thickness", o_.lip_thickness},
-                                     std::pair{"eye_spacing", o_.eye_spacing}})
+  for (const auto& [name, value] :
+       {std::pair{"face_width", o_.face_width}, std::pair{"jaw_length", o_.jaw_length}, std::pair{"nose_size", o_.nose_size},
+        std::pair{"lip_thickness", o_.lip_thickness}, std::pair{"eye_spacing", o_.eye_spacing}})
     if (!(value >= 0.7 && value <= 1.4)) throw Error(fmt::format("procedural head: {} {} is outside 0.7..1.4", name, value));
 
   build_grid();

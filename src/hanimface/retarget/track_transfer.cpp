@@ -44,9 +44,10 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
       ++out.shared;
     }
   if (out.shared < options.min_shared)
-    throw Error(fmt::format("retarget tracks: the source model ({} points) and the target model ({} points) share {} "
-                            "feature points by name, at least {} are needed",
-                            Ks, Kt, out.shared, options.min_shared));
+    throw Error(
+        fmt::format("retarget tracks: the source model ({} points) and the target model ({} points) share {} "
+                    "feature points by name, at least {} are needed",
+                    Ks, Kt, out.shared, options.min_shared));
   for (int j = 0; j < Ks; ++j)
     if (target_of[static_cast<size_t>(j)] < 0) out.unused.push_back(source.region_names[static_cast<size_t>(j)]);
 
@@ -62,7 +63,8 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
   // Per target point, the map of a source displacement into the target's head frame.
   std::vector<int> block_of(static_cast<size_t>(Ks), -1);
   for (size_t b = 0; b < source.blocks.size(); ++b)
-    if (source.blocks[b].region >= 0 && source.blocks[b].region < Ks) block_of[static_cast<size_t>(source.blocks[b].region)] = static_cast<int>(b);
+    if (source.blocks[b].region >= 0 && source.blocks[b].region < Ks)
+      block_of[static_cast<size_t>(source.blocks[b].region)] = static_cast<int>(b);
   std::vector<Eigen::Matrix3d> carry(static_cast<size_t>(Kt), Eigen::Matrix3d::Zero());
   out.local_scale.assign(static_cast<size_t>(Kt), 1.0);
   for (int t = 0; t < Kt; ++t) {
@@ -98,7 +100,7 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
   tr.positions.resize(F, 3 * Kt);
   tr.observed.assign(static_cast<size_t>(Kt), 0);
   for (int t = 0; t < Kt; ++t) tr.observed[static_cast<size_t>(t)] = source_of[static_cast<size_t>(t)] >= 0 ? 1 : 0;
-  // The head pose conjugated by the similarity: x -> S M S^-1 x, S(x) = sRx + c.
+  // The head pose conjugated by the similarity: x -> S M S^-1 x, S(x) = sRx + t.
   if (!source_tracks.poses.empty()) {
     const Eigen::Quaterniond Rg(global.R);
     for (const RigidPose& p : source_tracks.poses) {
