@@ -3,6 +3,7 @@
 
 #include "hanimface/core/error.hpp"
 #include "hanimface/core/progress.hpp"
+#include "hanimface/core/warning.hpp"
 #include "hanimface/expression/codec.hpp"
 #include "hanimface/expression/model_io.hpp"
 #include "hanimface/formats/formats.hpp"
@@ -190,9 +191,10 @@ void add_decode_command(CLI::App& app) {
       fmt::print("retargeted the tracks of {} ({} points) onto {} ({} points): {} shared, scale {:.4g}\n", a->retarget_from,
                  source.num_features(), a->model, model.num_features(), carried.shared, carried.similarity.s);
       if (!carried.unused.empty())
-        fmt::print("warning: {} source points the model does not have are not used ({}{})\n", carried.unused.size(),
-                   fmt::join(carried.unused.begin(), carried.unused.begin() + std::min<size_t>(carried.unused.size(), 5), ", "),
-                   carried.unused.size() > 5 ? ", ..." : "");
+        warn(fmt::format(
+            "{}: {} source points the model does not have are not used ({}{})", a->retarget_from, carried.unused.size(),
+            fmt::join(carried.unused.begin(), carried.unused.begin() + std::min<size_t>(carried.unused.size(), 5), ", "),
+            carried.unused.size() > 5 ? ", ..." : ""));
       t = std::move(carried.tracks);
     } else if (!a->tracks.empty()) {
       t = read_tracks_csv(a->tracks, model.region_names);

@@ -57,8 +57,8 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
       A.row(i) = rest_point(source, j).transpose();
       B.row(i++) = rest_point(target, t).transpose();
     }
-  const Similarity global = fit_similarity(A, B);
-  out.similarity = global;
+  out.similarity = fit_similarity(A, B);
+  const Similarity& global = out.similarity;
 
   // Per target point, the map of a source displacement into the target's head frame.
   std::vector<int> block_of(static_cast<size_t>(Ks), -1);
@@ -66,7 +66,6 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
     if (source.blocks[b].region >= 0 && source.blocks[b].region < Ks)
       block_of[static_cast<size_t>(source.blocks[b].region)] = static_cast<int>(b);
   std::vector<Eigen::Matrix3d> carry(static_cast<size_t>(Kt), Eigen::Matrix3d::Zero());
-  out.local_scale.assign(static_cast<size_t>(Kt), 1.0);
   for (int t = 0; t < Kt; ++t) {
     const int j = source_of[static_cast<size_t>(t)];
     if (j < 0) continue;
@@ -85,7 +84,6 @@ TrackTransfer transfer_tracks(const FaceModel& source, const FaceModel& target, 
       if (spans_a_plane(P) && spans_a_plane(Q)) {
         const Similarity s = fit_similarity(P, Q);
         const double scale = std::clamp(s.s, 1.0 / options.max_local_scale, options.max_local_scale);
-        out.local_scale[static_cast<size_t>(t)] = scale;
         local = scale * s.R;
       }
     }

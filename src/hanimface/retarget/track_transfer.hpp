@@ -39,7 +39,6 @@ struct TrackTransfer {
   int shared = 0;                   ///< feature points both models have
   std::vector<std::string> unused;  ///< source points the target does not have
   Similarity similarity;            ///< of the shared points' rest positions, source to target
-  std::vector<double> local_scale;  ///< per target point: its local scale relative to `scale` (1 where not shared)
 };
 
 /// The tracks of `source` (its region names) as tracks of `target`. Error naming both models' point
