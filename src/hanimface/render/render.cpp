@@ -192,6 +192,8 @@ void validate(const Mesh& mesh, const Eigen::MatrixXi& F, const Eigen::MatrixXd&
     if (layers.values.size() != n) throw Error(fmt::format("render: {} heatmap values for {} vertices", layers.values.size(), n));
     if (!layers.values.allFinite()) throw Error("render: heatmap values contain NaN or infinity");
   }
+  if (layers.colors.rows() != 0 && layers.colors.rows() != n)
+    throw Error(fmt::format("render: {} surface colours for {} vertices", layers.colors.rows(), n));
   for (const FeaturePoint& p : layers.points)
     if (p.vertex < 0 || p.vertex >= n)
       throw Error(fmt::format("render: feature point '{}' is vertex {}, the mesh has {} vertices", p.name, p.vertex, n));
@@ -658,6 +660,12 @@ void shade_pixels(Image& img, const ScreenMesh& m, const PixelBuffers& buffers, 
       const double lambert = len > 0 ? std::abs(normal.dot(light)) / len : 1.0;
       const double shade = options.ambient + (1.0 - options.ambient) * lambert;
       Rgb colour = options.base_color;
+      if (layers.colors.rows() != 0)
+        for (int c = 0; c < 3; ++c) {
+          double value = 0;
+          for (int k = 0; k < 3; ++k) value += w[k] * layers.colors(corner[k], c);
+          colour[c] = static_cast<std::uint8_t>(std::clamp(std::lround(value), 0L, 255L));
+        }
       if (s.labelled && !s.heatmap && buffers.label[i] >= 0) colour = colours[static_cast<size_t>(buffers.label[i])];
       if (s.heatmap) {
         double value = 0;
@@ -952,8 +960,17 @@ Image render_mesh(const Mesh& mesh, const Eigen::MatrixXd& V, const RenderLayers
     triangulate(triangulated);
     Fp = &triangulated.F;
   }
+  validate(mesh, *Fp, V, layers, options);
+  Eigen::MatrixXi visible_triangles;
+  if (layers.colors.rows() != 0) {
+    std::vector<int> keep;
+    for (Eigen::Index f = 0; f < Fp->rows(); ++f)
+      if (layers.colors((*Fp)(f, 0), 3) != 0 || layers.colors((*Fp)(f, 1), 3) != 0 || layers.colors((*Fp)(f, 2), 3) != 0)
+        keep.push_back(static_cast<int>(f));
+    visible_triangles = (*Fp)(keep, Eigen::all);
+    Fp = &visible_triangles;
+  }
   const Eigen::MatrixXi& F = *Fp;
-  validate(mesh, F, V, layers, options);
 
   RenderSetup s;
   s.W = options.width, s.H = options.height;

@@ -73,6 +73,10 @@ struct RenderLayers {
   std::vector<std::string> region_names;  ///< names for the legend, index = label
   Eigen::VectorXd values;                 ///< #V finite scalars drawn as a heatmap (wins over labels for colour)
   std::vector<FeaturePoint> points;       ///< marked when visible from the camera
+  /// #V by 4 RGBA surface colours (Mesh::C's layout) in place of the base colour, interpolated
+  /// across each triangle; a triangle with alpha 0 at all three corners is not drawn (a tear film
+  /// or an eye's occlusion shell, which a renderer would blend). Regions and heatmaps draw over it.
+  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, 4, Eigen::RowMajor> colors;
 };
 
 struct RenderOptions {

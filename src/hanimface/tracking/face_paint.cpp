@@ -1,0 +1,243 @@
+#include "hanimface/tracking/face_paint.hpp"
+
+#include "hanimface/core/error.hpp"
+#include "hanimface/partition/partition.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <numeric>
+#include <unordered_set>
+
+namespace hanimface {
+
+namespace {
+
+using Rgba = std::array<std::uint8_t, 4>;
+
+// Plain photographic tones; what matters to the tracker is the contrast between them.
+constexpr Rgba kSkin{224, 172, 138, 255};
+constexpr Rgba kLip{178, 86, 86, 255};
+constexpr Rgba kBrow{78, 56, 42, 255};
+constexpr Rgba kMouth{110, 40, 45, 255};
+constexpr Rgba kTongue{170, 80, 85, 255};
+constexpr Rgba kGum{180, 90, 95, 255};
+constexpr Rgba kTeeth{232, 226, 204, 255};
+constexpr Rgba kSclera{236, 232, 226, 255};
+constexpr Rgba kIris{92, 66, 48, 255};
+constexpr Rgba kPupil{18, 14, 14, 255};
+constexpr Rgba kLash{40, 30, 26, 255};
+constexpr Rgba kHidden{0, 0, 0, 0};
+
+enum class Paint { Skin, Lip, Brow, Mouth, Tongue, Gum, Teeth, Sclera, Iris, Pupil, Lash, Hidden };
+
+Rgba rgba(Paint p) {
+  switch (p) {
+    case Paint::Skin:
+      return kSkin;
+    case Paint::Lip:
+      return kLip;
+    case Paint::Brow:
+      return kBrow;
+    case Paint::Mouth:
+      return kMouth;
+    case Paint::Tongue:
+      return kTongue;
+    case Paint::Gum:
+      return kGum;
+    case Paint::Teeth:
+      return kTeeth;
+    case Paint::Sclera:
+      return kSclera;
+    case Paint::Iris:
+      return kIris;
+    case Paint::Pupil:
+      return kPupil;
+    case Paint::Lash:
+      return kLash;
+    case Paint::Hidden:
+      return kHidden;
+  }
+  return kSkin;
+}
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+bool has(const std::string& s, const char* word) { return s.find(word) != std::string::npos; }
+
+// A part's paint from its object, group and material names (ICT-FaceKit: M_IrisLeft,
+// M_EyeOcclusion, M_GumsTongue, ...). Skin when nothing matches.
+Paint part_paint(const PolygonPart& part) {
+  const std::string n = lower(part.object + " " + part.group + " " + part.material);
+  if (has(n, "occlusion") || has(n, "eyeblend") || has(n, "eye_blend") || has(n, "lacrimal") || has(n, "tear"))
+    return Paint::Hidden;
+  if (has(n, "iris") || has(n, "cornea")) return Paint::Iris;
+  if (has(n, "pupil")) return Paint::Pupil;
+  if (has(n, "sclera") || has(n, "eyeball") || has(n, "eye_white")) return Paint::Sclera;
+  if (has(n, "lash")) return Paint::Lash;
+  if (has(n, "teeth") || has(n, "tooth")) return Paint::Teeth;
+  if (has(n, "tongue")) return Paint::Tongue;
+  if (has(n, "gum")) return Paint::Gum;
+  return Paint::Skin;
+}
+
+Paint region_paint(const std::string& region) {
+  const std::string n = lower(region);
+  if (has(n, "vermillion") || has(n, "vermilion")) return Paint::Lip;
+  if (has(n, "eyebrow")) return Paint::Brow;
+  if (has(n, "mucosa")) return Paint::Mouth;
+  if (has(n, "tongue")) return Paint::Tongue;
+  if (has(n, "teeth")) return Paint::Teeth;
+  // Not the pupil and conjunctiva regions: on a face without eyeballs (the ARKit face) they reach
+  // onto the lids, where an iris colour would read as an open eye.
+  return Paint::Skin;
+}
+
+// Union-find over the triangles whose three corners are all `kind`: its connected pieces.
+std::vector<int> pieces(const Mesh& mesh, const std::vector<Paint>& paint, Paint kind) {
+  std::vector<int> parent(paint.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int v) {
+    while (parent[static_cast<size_t>(v)] != v)
+      v = parent[static_cast<size_t>(v)] = parent[static_cast<size_t>(parent[static_cast<size_t>(v)])];
+    return v;
+  };
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
+    if (paint[static_cast<size_t>(a)] != kind || paint[static_cast<size_t>(b)] != kind || paint[static_cast<size_t>(c)] != kind)
+      continue;
+    parent[static_cast<size_t>(find(b))] = find(a);
+    parent[static_cast<size_t>(find(c))] = find(a);
+  }
+  std::vector<int> root(paint.size(), -1);
+  for (size_t v = 0; v < paint.size(); ++v)
+    if (paint[v] == kind) root[v] = find(static_cast<int>(v));
+  return root;
+}
+
+// Each iris piece is a disc seen from the front (the face looks toward +Z): centred on its
+// front-most vertex, as wide as the piece across the view (x, y). The disc is painted over the
+// iris and over the sclera in front of it (ICT-FaceKit's sclera is the whole eyeball, its cornea
+// included, and hides the iris from an opaque render), with a pupil of `fraction` of its radius.
+void paint_irises(const Mesh& mesh, std::vector<Paint>& paint, double fraction) {
+  const std::vector<int> root = pieces(mesh, paint, Paint::Iris);
+  std::vector<int> front(paint.size(), -1);
+  for (size_t v = 0; v < paint.size(); ++v) {
+    if (root[v] < 0) continue;
+    int& f = front[static_cast<size_t>(root[v])];
+    if (f < 0 || mesh.V(static_cast<Eigen::Index>(v), 2) > mesh.V(f, 2)) f = static_cast<int>(v);
+  }
+  auto across = [&](size_t v, int f) {
+    return (mesh.V.row(static_cast<Eigen::Index>(v)).head<2>() - mesh.V.row(f).head<2>()).norm();
+  };
+  struct Disc {
+    int centre;
+    double radius;
+  };
+  std::vector<Disc> discs;
+  for (size_t v = 0; v < paint.size(); ++v)
+    if (root[v] == static_cast<int>(v)) {
+      double r = 0;
+      for (size_t u = 0; u < paint.size(); ++u)
+        if (root[u] == root[v]) r = std::max(r, across(u, front[v]));
+      if (r > 0) discs.push_back({front[v], r});
+    }
+  for (size_t v = 0; v < paint.size(); ++v) {
+    if (paint[v] != Paint::Iris && paint[v] != Paint::Sclera) continue;
+    for (const Disc& d : discs) {
+      const double t = across(v, d.centre);
+      if (t > d.radius) continue;
+      if (paint[v] == Paint::Sclera && mesh.V(static_cast<Eigen::Index>(v), 2) < mesh.V(d.centre, 2) - d.radius) continue;
+      paint[v] = t <= fraction * d.radius ? Paint::Pupil : Paint::Iris;
+    }
+  }
+}
+
+// A region's boundary runs midway between feature points, a ragged line on the mesh, not the
+// vermilion border or the brow's edge: a few rounds of averaging over mesh edges soften it.
+void soften(const Mesh& mesh, VertexColors& c, const std::vector<char>& soft, int rounds) {
+  const Eigen::Index n = c.rows();
+  for (int r = 0; r < rounds; ++r) {
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, 3);
+    Eigen::VectorXd count = Eigen::VectorXd::Zero(n);
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) {
+        const int a = mesh.F(f, k), b = mesh.F(f, (k + 1) % 3);
+        if (!soft[static_cast<size_t>(a)] || !soft[static_cast<size_t>(b)]) continue;
+        sum.row(a) += c.row(b).head<3>().cast<double>();
+        sum.row(b) += c.row(a).head<3>().cast<double>();
+        count[a] += 1;
+        count[b] += 1;
+      }
+    for (Eigen::Index v = 0; v < n; ++v)
+      if (count[v] > 0)
+        for (int k = 0; k < 3; ++k) c(v, k) = static_cast<std::uint8_t>(std::lround(0.5 * c(v, k) + 0.5 * sum(v, k) / count[v]));
+  }
+}
+
+}  // namespace
+
+const std::string& face_paint_version() {
+  static const std::string v = "face-paint-1";
+  return v;
+}
+
+VertexColors face_paint(const Mesh& mesh, const std::vector<std::string>& names, const std::vector<int>& vertices) {
+  const Eigen::Index n = mesh.V.rows();
+  if (names.size() != vertices.size())
+    throw Error(fmt::format("face paint: {} feature point names for {} vertices", names.size(), vertices.size()));
+  for (size_t k = 0; k < vertices.size(); ++k)
+    if (vertices[k] < 0 || vertices[k] >= n)
+      throw Error(fmt::format("face paint: feature point '{}' is vertex {}, the mesh has {} vertices", names[k], vertices[k], n));
+  if (mesh.C.rows() == n && n > 0) return mesh.C;
+
+  Mesh tri = mesh;
+  if (tri.F.rows() == 0) triangulate(tri);
+  std::vector<Paint> paint(static_cast<size_t>(n), Paint::Skin);
+  std::vector<char> soft(static_cast<size_t>(n), 1);  // painted by region, not by a named part
+
+  if (!vertices.empty()) {
+    // Regions first; the parts' names, where a mesh has them, are more precise and win.
+    std::vector<int> seeds;
+    std::vector<std::string> seed_names;
+    std::unordered_set<int> used;
+    for (size_t k = 0; k < vertices.size(); ++k)
+      if (used.insert(vertices[k]).second) {
+        seeds.push_back(vertices[k]);
+        seed_names.push_back(names[k]);
+      }
+    PartitionOptions po;
+    po.method = PartitionMethod::Geodesic;
+    po.progress = false;
+    po.measure_recovery = false;
+    const Partition part = partition_mesh(tri, seeds, nullptr, po);
+    for (Eigen::Index v = 0; v < n; ++v)
+      if (part.labels[v] >= 0) paint[static_cast<size_t>(v)] = region_paint(seed_names[static_cast<size_t>(part.labels[v])]);
+  }
+  if (!tri.poly_part.empty())
+    for (int p = 0; p < tri.num_polygons(); ++p) {
+      const Paint pp = part_paint(tri.parts[static_cast<size_t>(tri.poly_part[static_cast<size_t>(p)])]);
+      if (pp == Paint::Skin) continue;
+      for (const int v : tri.polygon(p)) {
+        paint[static_cast<size_t>(v)] = pp;
+        soft[static_cast<size_t>(v)] = 0;
+      }
+    }
+  // The pupil is about 40% of the iris's width in indoor light (4-5 mm of a 12 mm iris).
+  paint_irises(tri, paint, 0.4);
+
+  VertexColors out(n, 4);
+  for (Eigen::Index v = 0; v < n; ++v) {
+    const Rgba c = rgba(paint[static_cast<size_t>(v)]);
+    for (int k = 0; k < 4; ++k) out(v, k) = c[static_cast<size_t>(k)];
+  }
+  soften(tri, out, soft, 4);
+  return out;
+}
+
+}  // namespace hanimface
