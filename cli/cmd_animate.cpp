@@ -210,6 +210,7 @@ void run_animate(const AnimateArgs& a) {
     fmt::print("calibration: {} frames of the face's shapes tracked, kept in {}\n", cal->frames, cal_path.string());
   }
   map.rigid = cal->rigid;
+  to.expression_basis = cal->expression_basis;  // the pose solved as the calibration measured it
   LandmarkTrackInfo info;
   Tracks tracks = calibrated_and_bounded(*cal, mesh.V, landmark_tracks(map, mesh.V, lm, to, &info), "animate");
   if (info.neutral_frame >= 0) fmt::print("displacements measured from frame {}, the performer's neutral\n", info.neutral_frame);

@@ -88,7 +88,8 @@ void run_map(const MapArgs& a) {
     map = map_face(mesh, points.names, points.vertices, a.size, oo, "landmark-map: " + a.mesh, a.png);
   } else {
     RenderCamera camera;
-    const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), a.size, &camera);
+    const Image image =
+        tracking_render(mesh, mesh.V, bounding_box(mesh.V), a.size, &camera, face_paint(mesh, points.names, points.vertices));
     const LandmarkFrames lm = read_landmarks_csv(a.landmarks);
     if (!a.png.empty()) write_png(a.png, image);
     if (!lm.found[0])
@@ -100,6 +101,7 @@ void run_map(const MapArgs& a) {
       throw Error(fmt::format("landmark-map: {} is {}x{}, the render {}x{} (give the landmarks of this command's --png render)",
                               a.landmarks, lm.widths[0], lm.heights[0], a.size, a.size));
     map = map_landmarks(mesh, lm.frame(0), camera, a.size, a.size);
+    map.paint = face_paint_version();
     if (points.size() > 0) observe_features(map, mesh, points.names, points.vertices, oo);
   }
   write_landmark_map(a.output, map);
@@ -125,7 +127,7 @@ void check_map_mesh(const LandmarkMap& map, const Mesh& mesh, const std::string&
 
 struct CalibrateArgs {
   std::string anim, points, map, output, keep;
-  int frames = 100, rigid = 24, passes = 1;
+  int frames = 100, rigid = 24, passes = 1, expression_basis = 0;
   unsigned seed = 1;
   bool strict = false;
 };
@@ -147,6 +149,7 @@ void run_calibrate(const CalibrateArgs& a) {
   TrackerCalibrationOptions o;
   o.passes = a.passes;
   o.rigid = a.rigid;
+  o.expression_basis = a.expression_basis;
   if (!a.keep.empty()) o.work_dir = a.keep;
   Progress progress("calibrate", train.rows());
   o.progress = &progress;
@@ -190,6 +193,7 @@ void run_tracks(const TracksArgs& a) {
   o.filter.beta = a.beta;
   o.pose_depth_weight = a.pose_depth_weight;
   parse_neutral_frame(a.neutral, o, "landmark-tracks");
+  if (cal) o.expression_basis = cal->expression_basis;  // the pose solved as the calibration measured it
   LandmarkTrackInfo info;
   Tracks t = landmark_tracks(map, mesh.V, lm, o, &info);
   const size_t seen = t.names.size();
@@ -212,8 +216,8 @@ struct EvalArgs {
   int frames = 60, size = 640;
   unsigned seed = 1;
   double min_cutoff = 1.0, beta = 0.0, head_degrees = 6.0, depth_weight = 1.0, radius = 0.03, pose_depth_weight = 1.0;
-  int calibration = 100, passes = 1, calibrated_rigid = 24;
-  bool no_filter = false, keep = false, no_scale = false;
+  int calibration = 100, passes = 1, calibrated_rigid = 24, expression_basis = 0;
+  bool no_filter = false, keep = false, no_scale = false, gray = false;
 };
 
 void run_eval(const EvalArgs& a) {
@@ -245,6 +249,8 @@ void run_eval(const EvalArgs& a) {
   o.tracks.fit_scale = !a.no_scale;
   o.passes = a.passes;
   o.calibrated_rigid = a.calibrated_rigid;
+  o.paint = !a.gray;
+  o.expression_basis = a.expression_basis;
   if (a.keep) o.work_dir = fs::path(a.out) / "work";
   Progress progress("track", a.frames);
   o.progress = &progress;
@@ -388,6 +394,10 @@ void add_track_commands(CLI::App& app) {
     cmd->add_option("--rigid", a->rigid,
                     "the head pose is fitted on this many landmarks that move least in the frames (0: the map's)")
         ->capture_default_str();
+    cmd->add_option("--joint-basis", a->expression_basis,
+                    "keep this many directions of the landmarks' expression motion, so that landmark-tracks and "
+                    "animate solve the head pose and the expression together (0: the pose from the rigid landmarks)")
+        ->capture_default_str();
     cmd->add_option("--passes", a->passes, "tracker passes per frame (the last kept)")->capture_default_str();
     cmd->add_option("--keep", a->keep, "keep the rendered frames in this folder");
     cmd->add_flag("--strict", a->strict, "repairable defects of the mesh are errors");
@@ -427,7 +437,13 @@ void add_track_commands(CLI::App& app) {
                     "with the calibration: fit the head pose on this many landmarks that move least in it (0: MediaPipe's "
                     "forehead, nose bridge and temples)")
         ->capture_default_str();
+    cmd->add_option("--joint-basis", a->expression_basis,
+                    "with the calibration: solve the head pose and the expression together on this many directions of "
+                    "the landmarks' expression motion (0: the pose from the rigid landmarks alone)")
+        ->capture_default_str();
     cmd->add_flag("--no-scale", a->no_scale, "head pose without scale (rotation and translation only)");
+    cmd->add_flag("--gray", a->gray,
+                  "render every frame gray instead of in the face's colours (skin, lips, brows, irises: docs/tracking.md)");
     cmd->add_flag("--keep", a->keep, "keep the rendered frames, landmarks and map in OUT/work");
     cmd->add_option("-o,--out", a->out, "output folder")->required();
     cmd->callback([a] { run_eval(*a); });

@@ -32,14 +32,18 @@ std::string no_tracker_or_ffmpeg() {
   return {};
 }
 
-// Frames of `set` under `weights` rendered for the tracker (the untextured gray head the closed
-// loop renders: no labels, no points), `size` pixels, into `dir`/f_0000.png ...
-void render_frames(const BlendshapeSet& set, const WeightCurves& weights, int size, const fs::path& dir) {
+// Frames of `set` under `weights` rendered for the tracker as the closed loop renders them (the
+// face in face_paint's colours for `points`, the ones animate uses; no labels, no points drawn),
+// `size` pixels, into `dir`/f_0000.png ...
+void render_frames(const BlendshapeSet& set, const WeightCurves& weights, int size, const fs::path& dir,
+                   const FeaturePoints& points) {
   fs::create_directories(dir);
   const Animation anim = evaluate_blendshapes(set, weights);
   const BoundingBox box = bounding_box(set.neutral.V);
+  const VertexColors paint = face_paint(set.neutral, points.names, points.vertices);
   for (int f = 0; f < anim.num_frames(); ++f)
-    write_png(dir / fmt::format("f_{:04d}.png", f), tracking_render(set.neutral, anim.frame(f).cast<double>(), box, size));
+    write_png(dir / fmt::format("f_{:04d}.png", f),
+              tracking_render(set.neutral, anim.frame(f).cast<double>(), box, size, nullptr, paint));
 }
 
 // An H.264 video of the frames in `dir`.
@@ -95,7 +99,7 @@ TEST(Animate, TurnsAVideoOfTheProceduralHeadIntoAnAnimatedFace) {
   const BlendshapeSet& set = head.shapes;
   write_blendshape_folder(dir / "head", set);
   const WeightCurves w = jaw_curve(set, 24);
-  render_frames(set, w, 480, dir / "frames");
+  render_frames(set, w, 480, dir / "frames", place_feature_points(set.neutral, PlacementPreset::ProceduralHead, 3));
   encode_video(dir / "frames", dir / "clip.mp4");
   const std::string d = dir.path().string();
   const std::string common = fmt::format("animate '{0}/clip.mp4' --face '{0}/head' --calibration-frames 30 --mixes 30", d);
@@ -148,7 +152,7 @@ TEST(Animate, BridgesLostFramesAndRefusesInputsWithoutAFaceOrOfMixedSizes) {
   const test::TempDir dir;
   const ProceduralHead head = make_procedural_head();
   write_blendshape_folder(dir / "head", head.shapes);
-  render_frames(head.shapes, jaw_curve(head.shapes, 8), 384, dir / "lost");
+  render_frames(head.shapes, jaw_curve(head.shapes, 8), 384, dir / "lost", {});
   const Image blank(384, 384, {30, 30, 30});
   write_png(dir / "lost" / "f_0003.png", blank);
   const std::string d = dir.path().string();
@@ -194,7 +198,7 @@ TEST(Animate, IctFaceKitVideoToGlb) {
   const WeightCurves w = smooth_performance(
       set, {"jawOpen", "eyeBlink_L", "eyeBlink_R", "mouthSmile_L", "mouthSmile_R", "browInnerUp_L", "mouthPucker", "browDown_R"},
       po);
-  render_frames(set, w, 640, dir / "frames");
+  render_frames(set, w, 640, dir / "frames", place_feature_points(set.neutral, PlacementPreset::IctFaceKit, 3));
   encode_video(dir / "frames", dir / "clip.mp4");
   const std::string d = dir.path().string();
   const auto t0 = std::chrono::steady_clock::now();

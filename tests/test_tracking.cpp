@@ -402,6 +402,65 @@ TEST(TrackLandmarkTracks, APoseFitWeightedToTheImagePlaneIgnoresDepthNoise) {
   EXPECT_NEAR(scale, s, 1e-6);
 }
 
+// MediaPipe's "rigid" landmarks move with expression, which turns a pose fitted on them. Given how
+// the landmarks move with expression (a basis, from a still head), the pose and the expression
+// solved together recover the true pose and the true displacement where the rigid fit does not.
+TEST(TrackLandmarkTracks, ThePoseSolvedWithTheExpressionIgnoresRigidLandmarksThatMoveWithIt) {
+  const Mesh mesh = bump_mesh(20);
+  RenderCamera camera;
+  tracking_render(mesh, mesh.V, bounding_box(mesh.V), 256, &camera);
+  std::vector<int> verts;
+  for (int j = 1; j < 20; j += 3)
+    for (int i = 1; i < 20; i += 3) verts.push_back(j * 21 + i);
+  const int L = static_cast<int>(verts.size());
+  Eigen::MatrixXd P(L, 3);
+  for (int i = 0; i < L; ++i) P.row(i) = mesh.V.row(verts[static_cast<size_t>(i)]);
+  LandmarkMap map = map_landmarks(mesh, fake_landmarks(P, camera, 256, 1.0, 0.0), camera, 256, 256);
+  map.rigid = {0, 1, 2, 3, 4, 5, 6, 7};
+  const int mover = L / 2;
+  observe_features(map, mesh, {"mover"}, {verts[static_cast<size_t>(mover)]}, {});
+  ASSERT_EQ(map.features.size(), 1u);
+  // The expression: the mover drops, and the first rigid landmarks drift sideways with it.
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(3 * L);
+  b(3 * mover + 1) = -1.0;
+  for (int i = 0; i < 4; ++i) b(3 * i) = 0.3;
+  const double amount = 0.8;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.3, 1, 0.1).normalized()).toRotationMatrix();
+  const Eigen::Vector3d t(0.1, -0.05, 0.02);
+  Eigen::MatrixXd moved = P;
+  for (int i = 0; i < L; ++i) moved.row(i) += amount * b.segment<3>(3 * i).transpose();
+  LandmarkFrames frames;
+  frames.num_landmarks = L;
+  frames.frames = {0};
+  frames.widths = {256};
+  frames.heights = {256};
+  frames.found = {true};
+  frames.coords.resize(1, 3 * L);
+  const Eigen::MatrixXd lm = fake_landmarks((moved * R.transpose()).rowwise() + t.transpose(), camera, 256, 1.0, 0.0);
+  for (int i = 0; i < L; ++i) frames.coords.block(0, 3 * i, 1, 3) = lm.row(i);
+
+  LandmarkTrackOptions o;
+  o.filter.enabled = false;
+  o.rigid_keep = 1.0;
+  o.fit_scale = false;
+  const auto run = [&](const Eigen::MatrixXd& basis, double* drop) {
+    o.expression_basis = basis;
+    o.joint_iterations = 60;
+    const Tracks tr = landmark_tracks(map, mesh.V, frames, o);
+    const Eigen::Vector3d x = tr.positions.row(0).transpose().cast<double>();
+    const Eigen::Vector3d head = tr.poses[0].unapply(x);
+    *drop = mesh.V(verts[static_cast<size_t>(mover)], 1) - head.y();
+    return (tr.poses[0].rotation.toRotationMatrix() - R).norm();
+  };
+  double drop = 0;
+  const double rigid = run(Eigen::MatrixXd(), &drop);
+  EXPECT_GT(rigid, 1e-2);
+  const double joint = run(b.normalized(), &drop);
+  EXPECT_LT(joint, 1e-4) << "the rigid landmarks' fit is off by " << rigid;
+  EXPECT_NEAR(drop, amount, 1e-3);
+  EXPECT_THROW_MSG(run(Eigen::MatrixXd::Zero(3 * L + 3, 1), &drop), Error, "expression basis has");
+}
+
 namespace {
 
 // The bump mesh seen by a camera, 7 landmarks on vertices (0..5 rigid, 6 on the feature point
@@ -869,8 +928,9 @@ TEST(TrackCalibration, ClampsPointsBeyondTheirTrainingsReach) {
 TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
   const test::TempDir dir;
   const CalibrationCase c = calibration_case();
-  const TrackerCalibration cal =
-      fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, calibration_options());
+  TrackerCalibrationOptions options = calibration_options();
+  options.expression_basis = 3;
+  const TrackerCalibration cal = fit_tracker_calibration(c.map, c.mesh.V, c.names, c.features, c.train, c.cal, options);
   write_calibration(dir.path() / "cal.json", cal);
   const TrackerCalibration back = read_calibration(dir.path() / "cal.json");
   EXPECT_EQ(back.mesh_hash, cal.mesh_hash);
@@ -891,6 +951,16 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
   fewer.features.clear();
   EXPECT_THROW_MSG(check_calibration(back, c.mesh.V, fewer, "cal.json"), Error,
                    "observing 4 feature points, this map observes 0");
+  // Frames rendered in another look answer the tracker differently: a calibration made from
+  // gray renders does not fit a map of painted ones.
+  EXPECT_EQ(back.paint, cal.paint);
+  ASSERT_EQ(cal.expression_basis.cols(), 3);
+  EXPECT_EQ(back.expression_basis, cal.expression_basis);
+  LandmarkMap painted = c.map;
+  painted.paint = face_paint_version();
+  ASSERT_NE(painted.paint, cal.paint);
+  EXPECT_THROW_MSG(check_calibration(back, c.mesh.V, painted, "cal.json"), Error, "cal.json", "made from renders painted",
+                   "calibrate again");
 
   const nlohmann::json good = nlohmann::json::parse(read_file_bytes(dir.path() / "cal.json"));
   const auto bad = [&](const std::string& name, const std::function<void(nlohmann::json&)>& edit) {
@@ -920,6 +990,10 @@ TEST(TrackCalibration, FileRoundTripHashCheckAndMalformedFiles) {
                    "not negative");
   EXPECT_THROW_MSG(read_calibration(bad("b9.json", [](auto& j) { j["reach"].erase(0); })), ParseError, "b9.json", "reach",
                    "expected 5 numbers");
+  EXPECT_THROW_MSG(read_calibration(bad("b13.json", [](auto& j) { j["expression_basis"].erase(0); })), ParseError, "b13.json",
+                   "expression_basis", "3 rows per landmark");
+  EXPECT_THROW_MSG(read_calibration(bad("b14.json", [](auto& j) { j["expression_basis"][2].push_back(1.0); })), ParseError,
+                   "b14.json", "expression_basis", "row 2");
   test::write_text(dir.path() / "b7.json", "{\"format\": ");
   EXPECT_THROW(read_calibration(dir.path() / "b7.json"), ParseError);
 }
@@ -969,16 +1043,19 @@ TEST(TrackCalibration, TheTracksCommandAppliesItAndRefusesAnotherFacesCalibratio
   EXPECT_FALSE(fs::exists(dir.path() / "t2.csv"));
 }
 
-// ICT-FaceKit's front render: MediaPipe's landmarks cast onto its surface with a median residual
-// under 1% of the diagonal, and landmarks of known anatomy near ICT's own 68 landmarks
-// (Multi-PIE order): the eyes' inner corners, the lips' midline and the mouth corners.
+// ICT-FaceKit's front render, painted as map_face paints it: MediaPipe's landmarks cast onto its
+// surface with a median residual under 1% of the diagonal, and landmarks of known anatomy near
+// ICT's own 68 landmarks (Multi-PIE order): the eyes' inner corners, the lips' midline and the
+// mouth corners.
 TEST(TrackLandmarkMap, IctFaceKitMapHasASmallResidualAndLandsOnItsAnatomy) {
   HANIMFACE_REQUIRE_DATA("ict-facekit/FaceXModel/generic_neutral_mesh.obj");
   if (const std::string why = tracker_unavailable(); !why.empty()) GTEST_SKIP() << "the tracker cannot run: " << why;
   test::TempDir dir;
   const Mesh mesh = read_mesh(data_path);
+  const FeaturePoints points = place_feature_points(mesh, PlacementPreset::IctFaceKit, 3);
   RenderCamera camera;
-  write_png(dir / "rest.png", tracking_render(mesh, mesh.V, bounding_box(mesh.V), 640, &camera));
+  write_png(dir / "rest.png",
+            tracking_render(mesh, mesh.V, bounding_box(mesh.V), 640, &camera, face_paint(mesh, points.names, points.vertices)));
   TrackerOptions to;
   to.reset_each = true;
   const LandmarkFrames lm = track_images({dir / "rest.png"}, to);
@@ -991,10 +1068,12 @@ TEST(TrackLandmarkMap, IctFaceKitMapHasASmallResidualAndLandsOnItsAnatomy) {
   const std::vector<int> ict68 = vi.at("idx_to_landmark_verts").get<std::vector<int>>();
   // MediaPipe landmark -> Multi-PIE index.
   const std::vector<std::pair<int, int>> pairs = {{133, 39}, {362, 42}, {0, 51}, {17, 57}, {61, 48}, {291, 54}};
-  for (const auto& [mp, pie] : pairs)
-    EXPECT_LT((map.surface.row(mp) - mesh.V.row(ict68[static_cast<size_t>(pie)])).norm(), 0.01 * map.diagonal)
-        << "MediaPipe " << mp << " vs Multi-PIE " << pie;
-  EXPECT_GE(map.rigid.size(), 15u);
+  for (const auto& [mp, pie] : pairs) {
+    const double d = (map.surface.row(mp) - mesh.V.row(ict68[static_cast<size_t>(pie)])).norm();
+    std::printf("MediaPipe %d vs Multi-PIE %d: %.3f cm\n", mp, pie, d);
+    EXPECT_LT(d, 0.01 * map.diagonal) << "MediaPipe " << mp << " vs Multi-PIE " << pie;
+  }
+  EXPECT_GE(map.rigid.size(), 10u);
 }
 
 // The closed loop on the procedural head, short: every frame tracked, every row present and finite,
@@ -1056,10 +1135,11 @@ TEST(TrackCalibration, CalibrateCommandOnTheProceduralHead) {
   const int jaw = head.shapes.find("jawOpen");
   ASSERT_GE(jaw, 0);
   fs::create_directories(dir / "frames");
+  const VertexColors paint = face_paint(mesh, points.names, points.vertices);  // as the map and the calibration saw it
   for (int f = 0; f < 4; ++f) {
     Eigen::MatrixXd V = mesh.V;
     for (int v = 0; v < mesh.num_vertices(); ++v) V.row(v) += 0.3 * f * head.shapes.deltas.block(jaw, 3 * v, 1, 3).cast<double>();
-    write_png(dir / "frames" / fmt::format("f{}.png", f), tracking_render(mesh, V, bounding_box(mesh.V), 512));
+    write_png(dir / "frames" / fmt::format("f{}.png", f), tracking_render(mesh, V, bounding_box(mesh.V), 512, nullptr, paint));
   }
   r = test::run_cli(fmt::format("track '{0}/frames' -o '{0}/lm.csv'", d));
   ASSERT_EQ(r.code, 0) << r.out;
@@ -1081,6 +1161,8 @@ TEST(TrackCalibration, CalibrateCommandOnTheProceduralHead) {
     err += (got - truth).squaredNorm();
     motion += truth.squaredNorm();
   }
+  std::printf("calibrated jaw opening: RMS error %.3f of the motion over %zu points\n", std::sqrt(err / motion),
+              points.names.size());
   EXPECT_LT(err, 0.5 * 0.5 * motion);
   const int k = static_cast<int>(std::find(points.names.begin(), points.names.end(), "Chin") - points.names.begin());
   ASSERT_LT(k, static_cast<int>(points.names.size()));

@@ -107,13 +107,16 @@ struct SplitChoice {
   std::vector<std::string> performed;  ///< the shapes the performance plays (empty: all)
 };
 
-SplitChoice choose_split(const BlendshapeSet& set, const std::string& name) {
+// Enough random mixes of the trained shapes for the calibration frames asked for.
+SplitChoice choose_split(const BlendshapeSet& set, const std::string& name, int calibration_frames) {
   SplitChoice c;
+  ComboOptions co;
+  co.train_mixes = std::max(co.train_mixes, calibration_frames - set.num_shapes());
   if (name == "combos") {
-    c.split = combination_split(set);
+    c.split = combination_split(set, co);
   } else if (name.rfind("leave-out:", 0) == 0) {
     const std::string group = name.substr(10);
-    c.split = leave_out_split(set, group);
+    c.split = leave_out_split(set, group, co);
     for (const auto& n : set.names)
       if (expression_group(n) == group) c.performed.push_back(n);
   } else {
@@ -131,11 +134,12 @@ struct Tracked {
 Tracked track_performance(const Mesh& mesh, const Animation& truth_anim, const BoundingBox& box, const fs::path& work,
                           const std::vector<std::string>& region_names, const std::vector<int>& features,
                           const ClosedLoopOptions& o, ClosedLoopResult& res) {
-  Tracked t{map_face(mesh, region_names, features, o.image_size, o.observe, "closed loop", work / "rest.png"), {}};
+  Tracked t{map_face(mesh, region_names, features, o.image_size, o.observe, "closed loop", work / "rest.png", o.paint), {}};
+  const VertexColors paint = o.paint ? face_paint(mesh, region_names, features) : VertexColors();
   std::vector<fs::path> files;
   for (int f = 0; f < res.frames; ++f) {
     files.push_back(work / "frames" / fmt::format("frame_{:04d}.png", f));
-    write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size));
+    write_png(files.back(), tracking_render(mesh, truth_anim.frame(f).cast<double>(), box, o.image_size, nullptr, paint));
   }
   TrackerOptions to;
   res.features = static_cast<int>(features.size());
@@ -160,6 +164,7 @@ std::optional<TrackerCalibration> closed_loop_calibration(const Mesh& mesh, cons
   TrackerCalibrationOptions co;
   co.passes = o.passes;
   co.rigid = o.calibrated_rigid;
+  co.expression_basis = o.expression_basis;
   co.max_residual = o.observe.max_residual;
   co.tracks = o.tracks;
   co.missing = o.missing;
@@ -431,7 +436,7 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   ClosedLoopResult res;
   res.split = o.split;
   // The split: training frames for the codec and the missing-point regression, the shapes performed.
-  const SplitChoice choice = choose_split(set, o.split);
+  const SplitChoice choice = choose_split(set, o.split, o.calibration_frames);
   const Split& split = choice.split;
   res.weights = smooth_performance(set, choice.performed, o.performance);
   const Animation truth_anim = evaluate_blendshapes(set, res.weights);
@@ -458,7 +463,9 @@ ClosedLoopResult run_closed_loop(const BlendshapeSet& set, const std::vector<int
   res.rigid_landmarks = map.rigid;
   write_landmark_map(work / "map.json", map);
   LandmarkTrackInfo info;
-  const Tracks tracks = landmark_tracks(map, rest, lm, o.tracks, &info);
+  LandmarkTrackOptions to = o.tracks;
+  if (cal) to.expression_basis = cal->expression_basis;
+  const Tracks tracks = landmark_tracks(map, rest, lm, to, &info);
   // The truth on the frames with a face (the decodes exist only there).
   std::vector<int> kept;
   for (int f = 0; f < lm.num_frames(); ++f)

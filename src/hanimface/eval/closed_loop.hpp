@@ -52,6 +52,9 @@ struct ClosedLoopOptions {
   PerformanceOptions performance;
   int image_size = 640;
   int passes = 1;  ///< tracker passes per frame (TrackerOptions::passes)
+  /// Every render (the map's, the calibration's, the performance's) in face_paint's colours; false:
+  /// gray, to measure what the paint is worth.
+  bool paint = true;
   LandmarkTrackOptions tracks;
   ObserveOptions observe;
   MissingPointOptions missing;
@@ -63,6 +66,10 @@ struct ClosedLoopOptions {
   /// calibration frames (choose_rigid_landmarks) instead of MediaPipe's forehead, nose bridge and
   /// temples; 0 keeps those.
   int calibrated_rigid = 24;
+  /// With the calibration: the pose and the expression solved together on this many directions of
+  /// the landmarks' expression motion (TrackerCalibrationOptions::expression_basis); 0: the rigid
+  /// landmarks alone.
+  int expression_basis = 0;
   /// Ridge weight of the rig solve, relative to the mean squared landmark response of a shape.
   double rig_ridge = 1e-3;
   /// The rendered frames and landmark CSVs are written here when not empty (kept), else to a

@@ -7,6 +7,7 @@
 #include "hanimface/render/render.hpp"
 
 #include <fmt/format.h>
+#include <Eigen/SVD>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -18,9 +19,10 @@ namespace hanimface {
 namespace fs = std::filesystem;
 
 LandmarkMap map_face(const Mesh& mesh, const std::vector<std::string>& names, const std::vector<int>& features, int size,
-                     const ObserveOptions& observe, const std::string& what, const fs::path& png) {
+                     const ObserveOptions& observe, const std::string& what, const fs::path& png, bool painted) {
   RenderCamera camera;
-  const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), size, &camera);
+  const Image image = tracking_render(mesh, mesh.V, bounding_box(mesh.V), size, &camera,
+                                      painted ? face_paint(mesh, names, features) : VertexColors());
   const TempFolder dir("map");
   write_png(dir.path / "rest.png", image);
   const LandmarkFrames lm = track_still(dir.path / "rest.png");
@@ -30,6 +32,7 @@ LandmarkMap map_face(const Mesh& mesh, const std::vector<std::string>& names, co
         fmt::format("{}: MediaPipe found no face in the front render ({}x{}); a face looking toward +Z, Y up, is expected", what,
                     size, size));
   LandmarkMap map = map_landmarks(mesh, lm.frame(0), camera, size, size);
+  if (painted) map.paint = face_paint_version();
   observe_features(map, mesh, names, features, observe);
   return map;
 }
@@ -46,7 +49,7 @@ MatrixXfR head_frame_displacements(const Tracks& tracks, const Eigen::MatrixXd& 
 }
 
 LandmarkFrames track_training_frames(const Mesh& mesh, const MatrixXfR& train, const LandmarkMap& map,
-                                     const TrackerCalibrationOptions& o) {
+                                     const TrackerCalibrationOptions& o, const VertexColors& paint) {
   if (train.rows() == 0) throw Error("calibration: no training frames");
   if (train.cols() != 3 * mesh.V.rows())
     throw Error(
@@ -59,7 +62,7 @@ LandmarkFrames track_training_frames(const Mesh& mesh, const MatrixXfR& train, c
     files.push_back(dir / fmt::format("train_{:04d}.png", f));
     Eigen::MatrixXd V(mesh.V.rows(), 3);
     for (Eigen::Index v = 0; v < mesh.V.rows(); ++v) V.row(v) = train.block(f, 3 * v, 1, 3).cast<double>();
-    write_png(files.back(), tracking_render(mesh, V, box, map.image_width));
+    write_png(files.back(), tracking_render(mesh, V, box, map.image_width, nullptr, paint));
   }
   TrackerOptions to;
   to.passes = o.passes;
@@ -86,6 +89,27 @@ std::vector<int> observed_indices(const LandmarkMap& map, const std::vector<std:
   return out;
 }
 
+// The leading right singular vectors of the calibration frames' landmark displacements from the
+// map's rest, in the mesh's frame: the head is still in them, so this is how MediaPipe's landmarks
+// move with this face's expressions, its own spurious turning of the head included.
+Eigen::MatrixXd landmark_expression_basis(const LandmarkMap& map, const LandmarkFrames& frames, int k) {
+  const Eigen::Index L = map.num_landmarks();
+  std::vector<Eigen::VectorXd> rows;
+  for (int f = 0; f < frames.num_frames(); ++f) {
+    if (!frames.found[static_cast<size_t>(f)]) continue;
+    const Eigen::MatrixXd D = landmarks_in_mesh(map, frames.frame(f), frames.widths[f], frames.heights[f]) - map.rest;
+    Eigen::VectorXd d(3 * L);
+    for (Eigen::Index l = 0; l < L; ++l) d.segment<3>(3 * l) = D.row(l).transpose();
+    rows.push_back(std::move(d));
+  }
+  if (rows.empty() || k <= 0) return {};
+  Eigen::MatrixXd X(static_cast<Eigen::Index>(rows.size()), 3 * L);
+  for (size_t r = 0; r < rows.size(); ++r) X.row(static_cast<Eigen::Index>(r)) = rows[r].transpose();
+  const Eigen::BDCSVD<Eigen::MatrixXd> svd(X, Eigen::ComputeThinV);
+  const Eigen::Index keep = std::min<Eigen::Index>(k, svd.matrixV().cols());
+  return svd.matrixV().leftCols(keep);
+}
+
 }  // namespace
 
 TrackerCalibration fit_tracker_calibration(const LandmarkMap& map_in, const Eigen::MatrixXd& rest,
@@ -106,10 +130,13 @@ TrackerCalibration fit_tracker_calibration(const LandmarkMap& map_in, const Eige
   LandmarkMap map = map_in;
   if (o.rigid > 0) map.rigid = choose_rigid_landmarks(map, cal, o.rigid, o.max_residual);
   c.rigid = map.rigid;
+  c.paint = map_in.paint;
   // Unfiltered: consecutive calibration frames are unrelated expressions.
   LandmarkTrackOptions to = o.tracks;
   to.filter.enabled = false;
   to.neutral = NeutralReference::Rest;
+  c.expression_basis = landmark_expression_basis(map, cal, o.expression_basis);
+  to.expression_basis = c.expression_basis;
   const Tracks tracks = landmark_tracks(map, rest, cal, to);
   std::vector<int> obs_vertices;
   for (int k : observed) obs_vertices.push_back(features[static_cast<size_t>(k)]);
@@ -135,7 +162,15 @@ TrackerCalibration fit_tracker_calibration(const LandmarkMap& map_in, const Eige
 TrackerCalibration calibrate_tracker(const Mesh& mesh, const LandmarkMap& map, const std::vector<std::string>& names,
                                      const std::vector<int>& features, const MatrixXfR& train,
                                      const TrackerCalibrationOptions& o) {
-  const LandmarkFrames cal = track_training_frames(mesh, train, map, o);
+  // The frames must look as the map's rest render did, or the displacements measured against its
+  // landmarks would carry the change of look.
+  const VertexColors paint = map.paint.empty() ? VertexColors() : face_paint(mesh, names, features);
+  if (!map.paint.empty() && map.paint != face_paint_version())
+    throw Error(
+        fmt::format("calibration: the landmark map was rendered with paint '{}', this version draws '{}': make the "
+                    "map again with hanimface landmark-map",
+                    map.paint, face_paint_version()));
+  const LandmarkFrames cal = track_training_frames(mesh, train, map, o, paint);
   return fit_tracker_calibration(map, mesh.V, names, features, train, cal, o);
 }
 
@@ -150,6 +185,12 @@ void check_calibration(const TrackerCalibration& cal, const Eigen::MatrixXd& res
   for (int r : cal.rigid)
     if (r >= map.num_landmarks())
       throw Error(fmt::format("{}: rigid landmark {} is outside the map's {} landmarks", cal_file, r, map.num_landmarks()));
+  if (cal.expression_basis.size() != 0 && cal.expression_basis.rows() != 3 * map.num_landmarks())
+    throw Error(fmt::format("{}: its expression basis is for {} landmarks, the map has {}", cal_file,
+                            cal.expression_basis.rows() / 3, map.num_landmarks()));
+  if (cal.paint != map.paint)
+    throw Error(fmt::format("{}: made from renders painted '{}', the landmark map's render is '{}': calibrate again", cal_file,
+                            cal.paint.empty() ? "gray" : cal.paint, map.paint.empty() ? "gray" : map.paint));
   std::vector<std::string> seen;
   for (const auto& f : map.features) seen.push_back(f.name);
   if (seen != cal.observed_names)
@@ -241,6 +282,7 @@ void write_calibration(const fs::path& path, const TrackerCalibration& cal) {
   j["mesh_hash"] = cal.mesh_hash;
   j["num_vertices"] = cal.num_vertices;
   j["frames"] = cal.frames;
+  j["paint"] = cal.paint;
   j["rigid"] = cal.rigid;
   nlohmann::json feats = nlohmann::json::array();
   for (size_t k = 0; k < cal.feature_names.size(); ++k)
@@ -251,6 +293,7 @@ void write_calibration(const fs::path& path, const TrackerCalibration& cal) {
   j["trained"] = cal.fill.trained();
   j["observed_map"] = matrix_json(cal.fill.observed_map());
   j["missing_map"] = matrix_json(cal.fill.map());
+  if (cal.expression_basis.size() != 0) j["expression_basis"] = matrix_json(cal.expression_basis);
   write_file_atomic(path, [&](std::ostream& os) { os << j.dump() << '\n'; });
 }
 
@@ -262,6 +305,7 @@ TrackerCalibration read_calibration(const fs::path& path) {
     c.mesh_hash = j.at("mesh_hash").get<std::string>();
     c.num_vertices = json_int(j.at("num_vertices"));
     c.frames = json_int(j.at("frames"));
+    c.paint = j.value("paint", std::string());
     if (c.num_vertices <= 0) throw std::runtime_error("expected a positive vertex count");
     where = "rigid";
     c.rigid = json_ints(j.at("rigid"));
@@ -298,6 +342,13 @@ TrackerCalibration read_calibration(const fs::path& path) {
     if (static_cast<Eigen::Index>(c.reach.size()) != K) throw std::runtime_error(fmt::format("expected {} numbers", K));
     for (double r : c.reach)
       if (!std::isfinite(r) || r < 0) throw std::runtime_error("expected distances, not negative");
+    if (j.contains("expression_basis")) {
+      where = "expression_basis";
+      const auto& b = j.at("expression_basis");
+      if (!b.is_array() || b.empty() || b.size() % 3 != 0 || !b.at(0).is_array() || b.at(0).empty() || b.at(0).size() > b.size())
+        throw std::runtime_error("expected 3 rows per landmark, each with the same count of numbers (at most the rows)");
+      c.expression_basis = json_matrix(b, static_cast<Eigen::Index>(b.size()), static_cast<Eigen::Index>(b.at(0).size()));
+    }
     where = "trained";
     const bool trained = j.at("trained").get<bool>();
     c.fill = MissingPointFill::from_maps(static_cast<int>(K), observed, std::move(W), std::move(Wobs), trained);

@@ -24,9 +24,12 @@ namespace hanimface {
 class Progress;
 
 struct TrackerCalibrationOptions {
-  int passes = 1;               ///< tracker passes per rendered frame
-  int rigid = 24;               ///< rigid landmarks chosen from the frames (0: keep the map's)
-  double max_residual = 0.03;   ///< landmarks farther from the surface (fraction of the diagonal) are never rigid
+  int passes = 1;              ///< tracker passes per rendered frame
+  int rigid = 24;              ///< rigid landmarks chosen from the frames (0: keep the map's)
+  double max_residual = 0.03;  ///< landmarks farther from the surface (fraction of the diagonal) are never rigid
+  /// Directions of the landmarks' expression motion kept for the joint pose fit
+  /// (LandmarkTrackOptions::expression_basis); 0: the pose from the rigid landmarks alone.
+  int expression_basis = 0;
   LandmarkTrackOptions tracks;  ///< the head-pose fit (its filter is off: the frames are unrelated expressions)
   MissingPointOptions missing;
   /// Keeps the rendered frames here; empty: a temporary folder, removed afterwards.
@@ -42,7 +45,11 @@ struct TrackerCalibration {
   std::vector<std::string> observed_names;  ///< the map's observed feature points, in its order
   std::vector<int> rigid;                   ///< landmarks the head pose is fitted on
   int frames = 0;                           ///< calibration frames with a face
-  MissingPointFill fill;                    ///< measured observed displacements -> every feature's
+  std::string paint;                        ///< the map's LandmarkMap::paint, which the frames were rendered with
+  /// 3L by k: how the landmarks move with expression on the still head of the calibration's frames
+  /// (LandmarkTrackOptions::expression_basis); empty when not fitted.
+  Eigen::MatrixXd expression_basis;
+  MissingPointFill fill;  ///< measured observed displacements -> every feature's
   /// Per feature point, its largest displacement over the training frames (mesh units): how far
   /// the face's own shapes move it.
   std::vector<double> reach;
@@ -50,18 +57,20 @@ struct TrackerCalibration {
 
 /// The landmark map of a face: its rest front render (`size` pixels square, tracking_render)
 /// tracked as a still, cast onto the mesh, and the feature points `names` / `features` observed.
-/// Writes the render to `png` when given. Error naming `what` when MediaPipe finds no face.
+/// Writes the render to `png` when given. Error naming `what` when MediaPipe finds no face. The
+/// render carries face_paint's colours unless `painted` is false (gray, for comparison).
 LandmarkMap map_face(const Mesh& mesh, const std::vector<std::string>& names, const std::vector<int>& features, int size,
-                     const ObserveOptions& observe, const std::string& what, const std::filesystem::path& png = {});
+                     const ObserveOptions& observe, const std::string& what, const std::filesystem::path& png = {},
+                     bool painted = true);
 
 /// The tracks' positions (#F by 3#vertices, world, with poses) in the head frame, minus `rest`'s
 /// rows `vertices` (one per track column triple).
 MatrixXfR head_frame_displacements(const Tracks& tracks, const Eigen::MatrixXd& rest, const std::vector<int>& vertices);
 
 /// Renders `train` (#F by 3#V absolute frames of `mesh`, head still) as the map's rest render was
-/// made (tracking_render, the map's image size, the rest bounding box) and tracks them.
+/// made (tracking_render with `paint`, the map's image size, the rest bounding box) and tracks them.
 LandmarkFrames track_training_frames(const Mesh& mesh, const MatrixXfR& train, const LandmarkMap& map,
-                                     const TrackerCalibrationOptions& options = {});
+                                     const TrackerCalibrationOptions& options = {}, const VertexColors& paint = {});
 
 /// The calibration from tracked training frames: `cal` the landmarks of `train`'s rows (frames
 /// without a face are skipped), `names` / `features` every feature point (the map's observed ones

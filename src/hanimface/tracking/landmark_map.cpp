@@ -88,14 +88,17 @@ Eigen::Vector3d barycentric_of(const Eigen::Vector3d& p, const Eigen::Vector3d& 
 
 }  // namespace
 
-Image tracking_render(const Mesh& mesh, const Eigen::MatrixXd& V, const BoundingBox& box, int size, RenderCamera* camera) {
+Image tracking_render(const Mesh& mesh, const Eigen::MatrixXd& V, const BoundingBox& box, int size, RenderCamera* camera,
+                      const VertexColors& paint) {
   RenderOptions o;
   o.width = o.height = size;
   o.view = View::Front;
   o.draw_borders = o.draw_point_names = o.draw_legend = o.draw_region_numbers = false;
   o.fit_box = box;
   RenderInfo info;
-  Image img = render_mesh(mesh, V, RenderLayers{}, o, &info);
+  RenderLayers layers;
+  layers.colors = paint;
+  Image img = render_mesh(mesh, V, layers, o, &info);
   if (camera) *camera = info.camera;
   return img;
 }
@@ -256,6 +259,7 @@ void write_landmark_map(const fs::path& path, const LandmarkMap& map) {
   j["num_vertices"] = map.num_vertices;
   j["diagonal"] = map.diagonal;
   j["image"] = {map.image_width, map.image_height};
+  j["paint"] = map.paint;
   const auto& c = map.camera;
   j["camera"] = {{"right", {c.axes.right.x(), c.axes.right.y(), c.axes.right.z()}},
                  {"up", {c.axes.up.x(), c.axes.up.y(), c.axes.up.z()}},
@@ -306,6 +310,7 @@ LandmarkMap read_landmark_map(const fs::path& path) {
     m.diagonal = j.at("diagonal").get<double>();
     m.image_width = json_int(j.at("image").at(0));
     m.image_height = json_int(j.at("image").at(1));
+    m.paint = j.value("paint", std::string());
     if (m.image_width <= 0 || m.image_height <= 0 || !(m.diagonal > 0))
       throw std::runtime_error("expected a positive image size and diagonal");
     where = "camera";

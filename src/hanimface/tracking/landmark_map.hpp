@@ -11,6 +11,7 @@
 
 #include "hanimface/mesh/mesh.hpp"
 #include "hanimface/render/render.hpp"
+#include "hanimface/tracking/face_paint.hpp"
 
 #include <Eigen/Core>
 
@@ -49,6 +50,8 @@ struct LandmarkMap {
   std::vector<bool> hit;        ///< #L the landmark's ray met the surface (else: closest point)
   std::vector<int> rigid;       ///< landmarks the head pose is fitted on
   std::vector<ObservedFeature> features;
+  /// face_paint_version() of the rest render's colours; empty: a map of a gray render.
+  std::string paint;
   int num_landmarks() const { return static_cast<int>(triangle.size()); }
 };
 
@@ -57,11 +60,12 @@ struct LandmarkMapOptions {
   double max_rigid_residual = 0.02;
 };
 
-/// A front render made for the tracker (gray headlight shading; no title, legend or names, which
-/// stop MediaPipe's detection), `size` pixels square, positions V (#V by 3) fitted to `box`, so
-/// that every frame of an animation shares the rest render's camera. Sets `camera` when given.
+/// A front render made for the tracker (headlight shading of `paint`, face_paint's colours, or gray
+/// where empty; no title, legend or names, which stop MediaPipe's detection), `size` pixels square,
+/// positions V (#V by 3) fitted to `box`, so that every frame of an animation shares the rest
+/// render's camera. Sets `camera` when given.
 Image tracking_render(const Mesh& mesh, const Eigen::MatrixXd& V, const BoundingBox& box, int size,
-                      RenderCamera* camera = nullptr);
+                      RenderCamera* camera = nullptr, const VertexColors& paint = {});
 
 /// Landmarks (#L by 3, MediaPipe's normalised coordinates) of a render `width` by `height` made
 /// with `camera`, cast onto `mesh` (triangulated). Error when the mesh has no triangles or the

@@ -149,6 +149,28 @@ Eigen::MatrixXd undo(const Eigen::Matrix4d& T, const Eigen::MatrixXd& P) {
   return ((P.rowwise() - T.topRightCorner<3, 1>().transpose()) * inv.transpose()).eval();
 }
 
+/// The pose refitted to the landmarks `use` of `ref` moved by the expression the basis B (3L by k,
+/// orthonormal columns) finds in the head frame, alternating (block coordinate descent on one
+/// least-squares objective: each step lowers it).
+Eigen::Matrix4d fit_pose_joint(const Eigen::MatrixXd& ref, const Eigen::MatrixXd& P, Eigen::Matrix4d T, const Eigen::MatrixXd& B,
+                               const std::vector<int>& use, const LandmarkTrackOptions& options) {
+  const Eigen::Index L = ref.rows(), U = static_cast<Eigen::Index>(use.size());
+  Eigen::MatrixXd src(3, U), dst(3, U);
+  for (Eigen::Index i = 0; i < U; ++i) dst.col(i) = P.row(use[static_cast<size_t>(i)]).transpose();
+  for (int it = 0; it < options.joint_iterations; ++it) {
+    const Eigen::MatrixXd D = undo(T, P) - ref;
+    Eigen::VectorXd d(3 * L);
+    for (Eigen::Index l = 0; l < L; ++l) d.segment<3>(3 * l) = D.row(l).transpose();
+    const Eigen::VectorXd e = B * (B.transpose() * d);
+    for (Eigen::Index i = 0; i < U; ++i) {
+      const Eigen::Index l = use[static_cast<size_t>(i)];
+      src.col(i) = ref.row(l).transpose() + e.segment<3>(3 * l);
+    }
+    T = Eigen::umeyama(src, dst, options.fit_scale);
+  }
+  return T;
+}
+
 /// The row (of `head`, frames' head-frame landmarks flattened) nearest the per-coordinate median
 /// over the rows: the sequence's most typical face, which in a performance that returns to rest
 /// between expressions, or in speech, is the least expressive one.
@@ -235,11 +257,18 @@ Tracks landmark_tracks(const LandmarkMap& map, const Eigen::MatrixXd& rest, cons
   t.positions.resize(static_cast<Eigen::Index>(kept.size()), 3 * K);
   inf.landmark_displacements.resize(static_cast<Eigen::Index>(kept.size()), 3 * L);
   const Eigen::Index R = static_cast<Eigen::Index>(map.rigid.size());
+  const Eigen::MatrixXd& B = options.expression_basis;
+  if (B.size() != 0 && B.rows() != 3 * L)
+    throw Error(fmt::format("landmark tracks: the expression basis has {} rows, expected {} (3 per landmark)", B.rows(), 3 * L));
+  std::vector<int> near_surface;
+  for (int l = 0; l < L; ++l)
+    if (map.residual[l] <= 0.03 * map.diagonal) near_surface.push_back(l);
   for (size_t row = 0; row < kept.size(); ++row) {
     const int f = kept[row];
     // The head pose: the mesh's frame to this frame, through the reference face.
-    const Eigen::Matrix4d T = nrow < 0 ? fit_pose(map.rigid, map.rest, P[row], map.camera.axes, options)
-                                       : Eigen::Matrix4d(fit_pose(map.rigid, ref, P[row], map.camera.axes, options) * T0);
+    Eigen::Matrix4d T = nrow < 0 ? fit_pose(map.rigid, map.rest, P[row], map.camera.axes, options)
+                                 : Eigen::Matrix4d(fit_pose(map.rigid, ref, P[row], map.camera.axes, options) * T0);
+    if (B.size() != 0 && near_surface.size() >= 3) T = fit_pose_joint(ref_mesh, P[row], T, B, near_surface, options);
     const Eigen::Matrix3d sR = T.topLeftCorner<3, 3>();
     const double s = std::cbrt(sR.determinant());
     const Eigen::Matrix3d Rm = sR / s;

@@ -54,6 +54,13 @@ struct LandmarkTrackOptions {
   /// rest, their identity reads as expression. A neutral frame of their own removes it.
   NeutralReference neutral = NeutralReference::Rest;
   int neutral_frame = 0;  ///< with NeutralReference::Frame: the frame number (the CSV's frame column)
+  /// The pose and the expression solved together: a 3L by k orthonormal basis of how the landmarks
+  /// move with expression on a still head (rows landmark-major, x y z; the calibration's frames
+  /// give it). When not empty, each frame's pose is fitted to every landmark near the surface with
+  /// the expression the basis explains taken out, alternating with the expression's least-squares
+  /// coefficients, starting from the rigid landmarks' fit. Empty: the rigid landmarks alone.
+  Eigen::MatrixXd expression_basis;
+  int joint_iterations = 10;
 };
 
 /// What landmark_tracks found per frame (frames without a face are left out of the tracks).
