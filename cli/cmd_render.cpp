@@ -4,6 +4,7 @@
 #include "hanimface/formats/formats.hpp"
 #include "hanimface/io/annotations.hpp"
 #include "hanimface/render/render.hpp"
+#include "hanimface/tracking/face_paint.hpp"
 
 #include <fmt/format.h>
 
@@ -18,10 +19,11 @@ namespace fs = std::filesystem;
 namespace {
 
 struct RenderArgs {
-  std::string mesh, output, labels, points, values, view = "front", anim, weights, title;
+  std::string mesh, output, labels, points, values, view = "front", anim, weights, title, color_points;
   int frame = -1;
   int width = 1024, height = 1024;
   bool no_borders = false, no_names = false, no_legend = false, flat = false, no_title = false, strict = false;
+  bool face_colors = false;
 };
 
 BoundingBox merge(const BoundingBox& a, const BoundingBox& b) { return {a.min.cwiseMin(b.min), a.max.cwiseMax(b.max)}; }
@@ -88,6 +90,15 @@ void run_render(const RenderArgs& a) {
     layers.values = read_values_text(a.values);
     check_values(layers.values, mesh, a.values);
   }
+  if (!a.color_points.empty() && !a.face_colors) throw Error("render: --color-points needs --face-colors");
+  if (a.face_colors) {
+    FeaturePoints cp;
+    if (!a.color_points.empty()) {
+      cp = read_points_json(a.color_points);
+      check_points(cp, mesh, a.color_points);
+    }
+    layers.colors = face_paint(mesh, cp.names, cp.vertices);
+  }
 
   if (!a.no_title)
     options.title = a.title.empty()
@@ -134,6 +145,11 @@ void add_render_command(CLI::App& app) {
   cmd->add_flag("--no-names", a->no_names, "draw feature points without their names");
   cmd->add_flag("--no-legend", a->no_legend, "draw no region legend");
   cmd->add_flag("--flat", a->flat, "flat shading per triangle instead of smooth");
+  cmd->add_flag("--face-colors", a->face_colors,
+                "draw the face as the tracker's renders do: the mesh's own colours, else irises, sclera, teeth by part name "
+                "(eye occlusion and tear film left out) and skin (docs/tracking.md)");
+  cmd->add_option("--color-points", a->color_points,
+                  "with --face-colors: feature points JSON whose regions colour the lips and brows (not drawn)");
   cmd->add_flag("--strict", a->strict, "repairable defects of the input (an unknown weights column, a bad X3D node) are errors");
   cmd->callback([a] { run_render(*a); });
 }

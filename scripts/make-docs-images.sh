@@ -74,4 +74,12 @@ done
 # The walkthrough's recording frame: a Live Link Face-style CSV driving ICT-FaceKit, head turned.
 "$cli" render "$ict/generic_neutral_mesh.obj" --anim "$ict" --weights "$here/docs/examples/recording.csv" --frame 30 \
   --title "ICT-FaceKit driven by recording.csv, frame 30" -o "$out/walkthrough-recording-frame30.png" 2>/dev/null >/dev/null
+# What the tracker sees, and the closed loop's frame that moves most (docs/tracking.md; MediaPipe
+# in headless chromium, tracker/'s npm packages).
+p3="$here/data/landmarks/ict-facekit-loe3.json"
+"$cli" landmark-map "$ict/generic_neutral_mesh.obj" --points "$p3" --png "$out/tracking-ict-paint.png" -o "$tmp/map.json" >/dev/null
+"$cli" track-eval --anim "$ict" --points "$p3" --split combos -o "$tmp/te-combos" >/dev/null
+cp "$tmp/te-combos/tracking-frame.png" "$out/tracking-ict-combos-frame.png"
+"$cli" track-eval --anim "$ict" --points "$p3" --split leave-out:mouth -o "$tmp/te-mouth" >/dev/null
+cp "$tmp/te-mouth/tracking-frame.png" "$out/tracking-ict-leave-out-mouth-frame.png"
 echo "wrote $out"

@@ -3,15 +3,19 @@
 #include "test_support.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/io/file.hpp"
+#include "hanimface/io/obj.hpp"
 #include "hanimface/render/render.hpp"
 #include "hanimface/tracking/face_paint.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <vector>
 
 using namespace hanimface;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -142,4 +146,23 @@ TEST(FacePaint, TheRenderDrawsSurfaceColoursAndSkipsTransparentTriangles) {
 
   layers.colors = VertexColors(5, 4);
   EXPECT_THROW_MSG(render_mesh(mesh, V, layers, o), Error, "5 surface colours for 6 vertices");
+}
+
+// `render --face-colors` draws the paint (the eye's pupil dark where the gray render is light);
+// `--color-points` alone is an error.
+TEST(FacePaint, TheRenderCommandDrawsTheFaceColours) {
+  const test::TempDir dir;
+  const PaintCase c = paint_case();
+  write_obj(dir / "eye.obj", c.mesh);
+  const std::string d = dir.path().string();
+  test::CliRun r = test::run_cli(fmt::format("render '{0}/eye.obj' --face-colors --no-title -o '{0}/painted.png'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = test::run_cli(fmt::format("render '{0}/eye.obj' --no-title -o '{0}/gray.png'", d));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto painted = read_file_bytes(dir / "painted.png"), gray = read_file_bytes(dir / "gray.png");
+  EXPECT_NE(painted, gray);
+  r = test::run_cli(fmt::format("render '{0}/eye.obj' --color-points '{0}/none.json' -o '{0}/x.png'", d));
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--color-points needs --face-colors"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "x.png"));
 }

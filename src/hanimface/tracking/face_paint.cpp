@@ -17,51 +17,24 @@ namespace {
 
 using Rgba = std::array<std::uint8_t, 4>;
 
-// Plain photographic tones; what matters to the tracker is the contrast between them.
-constexpr Rgba kSkin{224, 172, 138, 255};
-constexpr Rgba kLip{178, 86, 86, 255};
-constexpr Rgba kBrow{78, 56, 42, 255};
-constexpr Rgba kMouth{110, 40, 45, 255};
-constexpr Rgba kTongue{170, 80, 85, 255};
-constexpr Rgba kGum{180, 90, 95, 255};
-constexpr Rgba kTeeth{232, 226, 204, 255};
-constexpr Rgba kSclera{236, 232, 226, 255};
-constexpr Rgba kIris{92, 66, 48, 255};
-constexpr Rgba kPupil{18, 14, 14, 255};
-constexpr Rgba kLash{40, 30, 26, 255};
-constexpr Rgba kHidden{0, 0, 0, 0};
-
 enum class Paint { Skin, Lip, Brow, Mouth, Tongue, Gum, Teeth, Sclera, Iris, Pupil, Lash, Hidden };
 
-Rgba rgba(Paint p) {
-  switch (p) {
-    case Paint::Skin:
-      return kSkin;
-    case Paint::Lip:
-      return kLip;
-    case Paint::Brow:
-      return kBrow;
-    case Paint::Mouth:
-      return kMouth;
-    case Paint::Tongue:
-      return kTongue;
-    case Paint::Gum:
-      return kGum;
-    case Paint::Teeth:
-      return kTeeth;
-    case Paint::Sclera:
-      return kSclera;
-    case Paint::Iris:
-      return kIris;
-    case Paint::Pupil:
-      return kPupil;
-    case Paint::Lash:
-      return kLash;
-    case Paint::Hidden:
-      return kHidden;
-  }
-  return kSkin;
-}
+// Plain photographic tones, in Paint's order; what matters to the tracker is the contrast between
+// them. Hidden has alpha 0.
+constexpr std::array<Rgba, 12> kColours = {{{224, 172, 138, 255},
+                                            {178, 86, 86, 255},
+                                            {78, 56, 42, 255},
+                                            {110, 40, 45, 255},
+                                            {170, 80, 85, 255},
+                                            {180, 90, 95, 255},
+                                            {232, 226, 204, 255},
+                                            {236, 232, 226, 255},
+                                            {92, 66, 48, 255},
+                                            {18, 14, 14, 255},
+                                            {40, 30, 26, 255},
+                                            {0, 0, 0, 0}}};
+
+Rgba rgba(Paint p) { return kColours[static_cast<size_t>(p)]; }
 
 std::string lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
