@@ -1,6 +1,7 @@
 #include "hanimface/tracking/face_paint.hpp"
 
 #include "hanimface/core/error.hpp"
+#include "hanimface/mesh/topology.hpp"
 #include "hanimface/partition/partition.hpp"
 
 #include <fmt/format.h>
@@ -8,7 +9,6 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
-#include <numeric>
 #include <unordered_set>
 
 namespace hanimface {
@@ -71,26 +71,20 @@ Paint region_paint(const std::string& region) {
   return Paint::Skin;
 }
 
-// Union-find over the triangles whose three corners are all `kind`: its connected pieces.
+// The connected pieces of the triangles whose three corners are all `kind`: per vertex its
+// piece's number, -1 for vertices of another kind.
 std::vector<int> pieces(const Mesh& mesh, const std::vector<Paint>& paint, Paint kind) {
-  std::vector<int> parent(paint.size());
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int v) {
-    while (parent[static_cast<size_t>(v)] != v)
-      v = parent[static_cast<size_t>(v)] = parent[static_cast<size_t>(parent[static_cast<size_t>(v)])];
-    return v;
-  };
-  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
-    const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
-    if (paint[static_cast<size_t>(a)] != kind || paint[static_cast<size_t>(b)] != kind || paint[static_cast<size_t>(c)] != kind)
-      continue;
-    parent[static_cast<size_t>(find(b))] = find(a);
-    parent[static_cast<size_t>(find(c))] = find(a);
-  }
-  std::vector<int> root(paint.size(), -1);
+  std::vector<int> kept;
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+    if (paint[static_cast<size_t>(mesh.F(f, 0))] == kind && paint[static_cast<size_t>(mesh.F(f, 1))] == kind &&
+        paint[static_cast<size_t>(mesh.F(f, 2))] == kind)
+      kept.push_back(static_cast<int>(f));
+  const Eigen::MatrixXi F = mesh.F(kept, Eigen::all);
+  const Components c = connected_components(vertex_adjacency(F, static_cast<int>(paint.size())));
+  std::vector<int> piece(paint.size(), -1);
   for (size_t v = 0; v < paint.size(); ++v)
-    if (paint[v] == kind) root[v] = find(static_cast<int>(v));
-  return root;
+    if (paint[v] == kind) piece[v] = c.label[static_cast<Eigen::Index>(v)];
+  return piece;
 }
 
 // Each iris piece is a disc seen from the front (the face looks toward +Z): centred on its
@@ -98,28 +92,30 @@ std::vector<int> pieces(const Mesh& mesh, const std::vector<Paint>& paint, Paint
 // iris and over the sclera in front of it (ICT-FaceKit's sclera is the whole eyeball, its cornea
 // included, and hides the iris from an opaque render), with a pupil of `fraction` of its radius.
 void paint_irises(const Mesh& mesh, std::vector<Paint>& paint, double fraction) {
-  const std::vector<int> root = pieces(mesh, paint, Paint::Iris);
-  std::vector<int> front(paint.size(), -1);
+  const std::vector<int> piece = pieces(mesh, paint, Paint::Iris);
+  const int count = piece.empty() ? 0 : *std::max_element(piece.begin(), piece.end()) + 1;
+  std::vector<int> front(static_cast<size_t>(count), -1);
   for (size_t v = 0; v < paint.size(); ++v) {
-    if (root[v] < 0) continue;
-    int& f = front[static_cast<size_t>(root[v])];
+    if (piece[v] < 0) continue;
+    int& f = front[static_cast<size_t>(piece[v])];
     if (f < 0 || mesh.V(static_cast<Eigen::Index>(v), 2) > mesh.V(f, 2)) f = static_cast<int>(v);
   }
   auto across = [&](size_t v, int f) {
     return (mesh.V.row(static_cast<Eigen::Index>(v)).head<2>() - mesh.V.row(f).head<2>()).norm();
   };
+  std::vector<double> radius(static_cast<size_t>(count), 0.0);
+  for (size_t v = 0; v < paint.size(); ++v)
+    if (piece[v] >= 0) {
+      const size_t p = static_cast<size_t>(piece[v]);
+      radius[p] = std::max(radius[p], across(v, front[p]));
+    }
   struct Disc {
     int centre;
     double radius;
   };
   std::vector<Disc> discs;
-  for (size_t v = 0; v < paint.size(); ++v)
-    if (root[v] == static_cast<int>(v)) {
-      double r = 0;
-      for (size_t u = 0; u < paint.size(); ++u)
-        if (root[u] == root[v]) r = std::max(r, across(u, front[v]));
-      if (r > 0) discs.push_back({front[v], r});
-    }
+  for (size_t p = 0; p < radius.size(); ++p)
+    if (front[p] >= 0 && radius[p] > 0) discs.push_back({front[p], radius[p]});
   for (size_t v = 0; v < paint.size(); ++v) {
     if (paint[v] != Paint::Iris && paint[v] != Paint::Sclera) continue;
     for (const Disc& d : discs) {
